@@ -1,0 +1,75 @@
+"""Air as an ideal gas and the ISO 6358 flow law: constants and pure functions.
+
+Every function accepts floats or :mod:`cosim.expr` expressions.
+"""
+
+from __future__ import annotations
+
+from cosim.expr import sqrt, where
+
+GAS_CONSTANT_AIR = 287.05      # J/(kg K), dry air (DESIGN.md §3)
+HEAT_CAPACITY_RATIO_AIR = 1.4  # -, dry air near room temperature
+T_REFERENCE = 293.15           # K, ISO 8778 standard reference atmosphere (20 degC)
+RHO_REFERENCE = 1.185          # kg/m^3, air density at ISO 8778 reference (20 degC, 100 kPa, 65 % RH)
+P_ATMOSPHERE = 101325.0        # Pa, standard atmosphere
+
+
+def iso6358_flow_function(ratio, critical_ratio, laminar_ratio):
+    r"""ISO 6358-1 flow function phi(r) of the downstream/upstream pressure ratio r in [0, 1].
+
+    .. math:: \phi = 1 \; (r \le b), \quad \phi = \sqrt{1 - ((r - b)/(1 - b))^2} \; (b < r \le r_l),
+              \quad \phi = \phi(r_l)\,(1 - r)/(1 - r_l) \; (r > r_l)
+
+    The linear ("laminar") branch above ``laminar_ratio`` (about 0.999) makes the flow
+    Lipschitz at zero pressure drop (the elliptic law has an infinite slope at r = 1) and
+    continuous in value and slope through flow reversal. ISO 6358-1:1989; PERFORMANCE.md §1.
+    """
+    b, rl = critical_ratio, laminar_ratio
+    phi_l = sqrt(1.0 - ((rl - b) / (1.0 - b)) ** 2)
+    subsonic = sqrt(1.0 - ((ratio - b) / (1.0 - b)) ** 2)
+    laminar = phi_l * (1.0 - ratio) / (1.0 - rl)
+    return where(ratio <= b, 1.0, where(ratio <= rl, subsonic, laminar))
+
+
+def iso6358_mass_flow(p_up, p_down, conductance, critical_ratio, laminar_ratio=0.999,
+                      temperature_up=T_REFERENCE):
+    r"""Forward mass flow [kg/s] through a restriction of sonic conductance C [m^3/(s Pa)].
+
+    .. math:: \dot m = C \rho_0 p_{up} \sqrt{T_0 / T_{up}}\; \phi(p_{down}/p_{up})
+
+    with rho_0 = 1.185 kg/m^3 at T_0 = 293.15 K (ISO 6358-1). Requires p_up >= p_down > 0
+    [Pa, absolute]; :func:`orifice_mass_flow` handles either direction.
+    """
+    phi = iso6358_flow_function(p_down / p_up, critical_ratio, laminar_ratio)
+    return conductance * RHO_REFERENCE * p_up * sqrt(T_REFERENCE / temperature_up) * phi
+
+
+def orifice_mass_flow(p_a, p_b, conductance, critical_ratio, laminar_ratio=0.999,
+                      temperature=T_REFERENCE):
+    """Signed mass flow from a to b [kg/s] (ISO 6358, flow reversal by symmetry)."""
+    forward = iso6358_mass_flow(p_a, p_b, conductance, critical_ratio, laminar_ratio, temperature)
+    backward = iso6358_mass_flow(p_b, p_a, conductance, critical_ratio, laminar_ratio, temperature)
+    return where(p_a >= p_b, forward, -backward)
+
+
+def polytropic_density(pressure, polytropic_index, reference_pressure=P_ATMOSPHERE,
+                       temperature=T_REFERENCE):
+    r"""Gas density [kg/m^3] on the polytropic p/rho^n = const through (p_ref, T).
+
+    .. math:: \rho = \frac{p_{ref}}{R T} \left(\frac{p}{p_{ref}}\right)^{1/n}
+
+    n = 1 is isothermal (rho = p/(R T)); n = gamma = 1.4 is isentropic. Mass conservation
+    then gives V dp/dt + n p dV/dt = n R T m_dot_net (DESIGN.md §3) without an energy state.
+    """
+    if isinstance(polytropic_index, (int, float)) and polytropic_index == 1.0:
+        return pressure / (GAS_CONSTANT_AIR * temperature)
+    rho_ref = reference_pressure / (GAS_CONSTANT_AIR * temperature)
+    return rho_ref * (pressure / reference_pressure) ** (1.0 / polytropic_index)
+
+
+def polytropic_temperature(pressure, polytropic_index, reference_pressure=P_ATMOSPHERE,
+                           temperature=T_REFERENCE):
+    """Gas temperature [K] on the same polytropic: T = T_ref (p/p_ref)^((n-1)/n)."""
+    if isinstance(polytropic_index, (int, float)) and polytropic_index == 1.0:
+        return temperature + 0.0 * pressure
+    return temperature * (pressure / reference_pressure) ** ((polytropic_index - 1.0) / polytropic_index)

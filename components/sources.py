@@ -1,0 +1,174 @@
+"""Boundary conditions of the pneumatic circuit: atmosphere, regulated source, prescribed
+pressure and a volumetric pump. Each keeps the mass it has delivered or received as a state,
+so that air mass can be balanced over the whole circuit."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.component import Component, Equations, Input, Row, Var, param
+from cosim.expr import where
+from components.gas import P_ATMOSPHERE, RHO_REFERENCE
+
+_MASS_NOMINAL = 1e-4       # kg, a few hundred mL of air: scale of the delivered-mass counters
+_FLOW_NOMINAL = 1e-5       # kg/s, about 8 mL/s of air
+
+
+def _counter(name: str, description: str) -> Var:
+    return Var(name, "kg", description, _MASS_NOMINAL)
+
+
+@dataclass(frozen=True, kw_only=True)
+class AtmosphereParams:
+    pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
+                            doc="ambient absolute pressure", source="standard atmosphere")
+
+
+class Atmosphere(Component):
+    """Ambient air: a fixed pressure node that counts the air vented into it."""
+
+    type_name = "atmosphere"
+    Params = AtmosphereParams
+    states = (_counter("mass_received", "air mass vented into the atmosphere"),)
+    inputs = (Input("mass_flow_in", "kg/s", "mass flows vented into the atmosphere", summed=True, default=0.0),)
+    outputs = (Var("pressure", "Pa", "ambient absolute pressure", 1e5),)
+
+    def initial(self):
+        return {"mass_received": 0.0}
+
+    def equations(self, s):
+        return Equations(rows=[Row(s.dx.mass_received - s.u.mass_flow_in, _FLOW_NOMINAL)],
+                         outputs={"pressure": s.p.pressure})
+
+
+@dataclass(frozen=True, kw_only=True)
+class PressureSourceParams:
+    gauge_pressure: float = param(40e3, unit="Pa", doc="regulated supply pressure above ambient",
+                                  source="PERFORMANCE.md §1 (Ps = Patm + 40 kPa)")
+    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
+                                    doc="ambient absolute pressure", source="standard atmosphere")
+
+
+class PressureSource(Component):
+    """A regulated pressure supply (ideal regulator): fixed pressure, counts the air drawn."""
+
+    type_name = "pressure_source"
+    Params = PressureSourceParams
+    states = (_counter("mass_supplied", "air mass drawn from the source"),)
+    inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
+    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
+
+    def check(self):
+        p = self.params
+        if p.ambient_pressure + p.gauge_pressure <= 0:
+            return [("gauge_pressure", f"{p.gauge_pressure} Pa gives a non-positive absolute pressure")]
+        return []
+
+    def max_gauge_pressure(self) -> float:
+        return self.params.gauge_pressure
+
+    def initial(self):
+        return {"mass_supplied": 0.0}
+
+    def equations(self, s):
+        return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
+                         outputs={"pressure": s.p.ambient_pressure + s.p.gauge_pressure})
+
+
+def piecewise_linear(x, xs, ys):
+    """Linear interpolation through (xs, ys) (symbols or numbers), held constant outside."""
+    out = ys[-1]
+    for k in range(len(xs) - 1, 0, -1):
+        segment = ys[k - 1] + (ys[k] - ys[k - 1]) * (x - xs[k - 1]) / (xs[k] - xs[k - 1])
+        out = where(x < xs[k], segment, out)
+    return where(x < xs[0], ys[0], out)
+
+
+@dataclass(frozen=True, kw_only=True)
+class PrescribedPressureParams:
+    times: tuple = param((0.0, 10.0), unit="s", doc="times of the pressure table (increasing)",
+                         source="user schedule (the laboratory's controlled source, FACTS.md §3)")
+    gauge_pressures: tuple = param((0.0, 25e3), unit="Pa", doc="gauge pressure at each time (linear between, held after)",
+                                   source="bending tests up to 25 kPa [SM] Figs. S8, S12")
+    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
+                                    doc="ambient absolute pressure", source="standard atmosphere")
+
+
+class PrescribedPressure(Component):
+    """A pressure that follows a table in time (e.g. a slow ramp for static bending tests)."""
+
+    type_name = "prescribed_pressure"
+    Params = PrescribedPressureParams
+    states = (_counter("mass_supplied", "air mass drawn from the source"),)
+    inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
+    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
+
+    def check(self):
+        p = self.params
+        out = []
+        if len(p.times) != len(p.gauge_pressures) or len(p.times) < 1:
+            out.append(("gauge_pressures", f"needs one value per time: {len(p.gauge_pressures)} values "
+                        f"for {len(p.times)} times"))
+        elif any(b <= a for a, b in zip(p.times, p.times[1:])):
+            out.append(("times", f"{list(p.times)} must be strictly increasing"))
+        if any(p.ambient_pressure + g <= 0 for g in p.gauge_pressures):
+            out.append(("gauge_pressures", "every value must give a positive absolute pressure"))
+        return out
+
+    def max_gauge_pressure(self) -> float:
+        return max(self.params.gauge_pressures)
+
+    def initial(self):
+        return {"mass_supplied": 0.0}
+
+    def equations(self, s):
+        p = self.params
+        ts = [s.constant(v, f"times[{k}]") for k, v in enumerate(p.times)]
+        ps = [s.constant(v, f"gauge_pressures[{k}]") for k, v in enumerate(p.gauge_pressures)]
+        gauge = piecewise_linear(s.t, ts, ps)
+        return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
+                         outputs={"pressure": s.p.ambient_pressure + gauge})
+
+
+@dataclass(frozen=True, kw_only=True)
+class PumpParams:
+    flow_rate: float = param(1.5e-6, unit="m^3/s", positive=True,
+                             doc="free-air delivery at ISO 8778 normal conditions (20 degC, 100 kPa)",
+                             source="FACTS.md Gaps 5 (Est. throttled pump, Q_in about 1-2 mL/s)")
+    stall_pressure: float = param(math.inf, unit="Pa", positive=True,
+                                  doc="gauge back-pressure at which the delivery falls to zero "
+                                      "(linear pump curve); inf = ideal flow source",
+                                  source="ideal volumetric source unless a pump curve is known")
+    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
+                                    doc="ambient absolute pressure", source="standard atmosphere")
+
+
+class Pump(Component):
+    """A volumetric air pump: m_dot = rho_n Q (1 - p_gauge / p_stall), rho_n = 1.185 kg/m^3 (ISO 8778)."""
+
+    type_name = "pump"
+    Params = PumpParams
+    states = (_counter("mass_supplied", "air mass delivered by the pump"),)
+    outputs = (Var("mass_flow", "kg/s", "mass flow delivered", _FLOW_NOMINAL),)
+
+    @property
+    def inputs(self):
+        required = math.isfinite(self.params.stall_pressure)
+        return (Input("outlet_pressure", "Pa", "absolute pressure at the pump outlet",
+                      default=None if required else P_ATMOSPHERE),)
+
+    def max_gauge_pressure(self) -> float:
+        return self.params.stall_pressure
+
+    def initial(self):
+        return {"mass_supplied": 0.0}
+
+    def equations(self, s):
+        p = self.params
+        flow = RHO_REFERENCE * s.p.flow_rate
+        if math.isfinite(p.stall_pressure):
+            back = (s.u.outlet_pressure - s.p.ambient_pressure) / s.p.stall_pressure
+            flow = flow * where(back < 1.0, 1.0 - back, 0.0)
+        return Equations(rows=[Row(s.dx.mass_supplied - flow, _FLOW_NOMINAL)],
+                         outputs={"mass_flow": flow})

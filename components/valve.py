@@ -1,0 +1,163 @@
+"""The soft bistable membrane valve (Rothemund et al. 2018; He et al. 2023 [SM] "Operational
+principle of the mechanical bistable valve").
+
+It senses the gauge pressure p_g = p_in - p_out of the chamber it vents. Closed, it holds
+until p_g reaches the snap pressure P_c; then it snaps open and vents until p_g has fallen
+to the reset pressure P_r, where it snaps shut. Two fidelities share these parameters:
+
+* ``switch``: an ideal hysteresis switch, open/closed as a discrete mode flipped at roots
+  found by IDA (thresholds armed one at a time, so a root never sits at zero after a switch);
+* ``membrane``: a light, damped bistable (cubic) spring driven by the pressure,
+
+      s' = w,   w' = -2 zeta omega w - omega^2 (s^3 - s - (p_g - P_mid)/K_m),
+
+  with P_mid = (P_c + P_r)/2 and K_m = ((P_c - P_r)/2) / (2/(3 sqrt 3)), so the folds of
+  the cubic (where a static branch ends and the membrane must snap) sit exactly at P_c and
+  P_r. The vent opening is u = (1 + tanh(s / s_w))/2 (PERFORMANCE.md §1).
+
+Vent flow: ISO 6358 through the conductance C_closed + (C_open - C_closed) u.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+import numpy as np
+
+from cosim.component import Component, Equations, Event, Input, Row, Var, param
+from cosim.expr import eq, tanh, where
+from components.gas import orifice_mass_flow
+
+FOLD = 2.0 / (3.0 * math.sqrt(3.0))   # |s^3 - s| at its local extrema s = -+1/sqrt(3)
+
+
+class ValveMode(IntEnum):
+    CLOSED = 0
+    OPEN = 1
+
+
+@dataclass(frozen=True, kw_only=True)
+class BistableValveParams:
+    snap_pressure: float = param(22e3, unit="Pa", positive=True,
+                                 doc="gauge pressure P_c at which the closed valve snaps open",
+                                 source="FACTS.md Gaps 4 (Est. 20-25 kPa; 22 kPa stays below the 25 kPa buckling limit)")
+    reset_pressure: float = param(12e3, unit="Pa", positive=True,
+                                  doc="gauge pressure P_r at which the open valve snaps shut",
+                                  source="[SM] 'Operational principle': 12 kPa minimum (FACTS.md §3, H)")
+    open_conductance: float = param(2.0e-10, unit="m^3/(s*Pa)", positive=True,
+                                    doc="ISO 6358 sonic conductance of the vent when open",
+                                    source="PERFORMANCE.md §1 C_v (Est., ~1.6 mm vent tube, FACTS.md Gaps 5)")
+    closed_conductance: float = param(0.0, unit="m^3/(s*Pa)", nonnegative=True,
+                                      doc="leak conductance when closed", source="ideal seal")
+    critical_ratio: float = param(0.4, unit="1", minimum=0.0, maximum=0.99,
+                                  doc="ISO 6358 critical pressure ratio of the vent", source="PERFORMANCE.md §1")
+    laminar_ratio: float = param(0.999, unit="1", minimum=0.5, maximum=0.99999,
+                                 doc="ratio above which the vent flow is linear", source="DESIGN.md §3")
+    fidelity: str = param("switch", unit="", choices=("switch", "membrane"),
+                          doc="'switch': ideal hysteresis with events; 'membrane': snap-through dynamics",
+                          source="DESIGN.md §3")
+    natural_frequency: float = param(2 * math.pi * 100, unit="rad/s", positive=True,
+                                     doc="membrane natural frequency omega (membrane fidelity)",
+                                     source="PERFORMANCE.md §1 (Est.: light membrane, 100 Hz)")
+    damping_ratio: float = param(1.0, unit="1", positive=True, doc="membrane damping ratio zeta",
+                                 source="PERFORMANCE.md §1")
+    switch_width: float = param(0.1, unit="1", positive=True,
+                                doc="membrane position scale s_w of the smooth vent opening",
+                                source="PERFORMANCE.md §1")
+    initially_open: bool = param(False, unit="", doc="valve state at t = 0", source="starts closed")
+
+
+class BistableValve(Component):
+    """A bistable membrane valve venting the chamber it senses (two fidelities, one interface)."""
+
+    type_name = "bistable_valve"
+    Params = BistableValveParams
+    inputs = (Input("p_in", "Pa", "absolute pressure of the sensed and vented chamber"),
+              Input("p_out", "Pa", "absolute pressure on the vent side (atmosphere)"))
+
+    @property
+    def _membrane(self) -> bool:
+        return self.params.fidelity == "membrane"
+
+    @property
+    def states(self):
+        if self._membrane:
+            return (Var("position", "1", "membrane position (closed < 0 < open)", 1.0),
+                    Var("velocity", "1/s", "membrane velocity", 100.0))
+        return ()
+
+    @property
+    def modes(self):
+        return None if self._membrane else ValveMode
+
+    @property
+    def events(self):
+        if self._membrane:  # logged only: times of the membrane passing through its midpoint
+            return (Event("snap_open", +1), Event("snap_close", -1))
+        return (Event("snap_open", +1, ((ValveMode.CLOSED, ValveMode.OPEN),)),
+                Event("snap_close", -1, ((ValveMode.OPEN, ValveMode.CLOSED),)))
+
+    outputs = (Var("mass_flow", "kg/s", "vent mass flow from the chamber to the vent side", 1e-5),
+               Var("sensed_pressure", "Pa", "gauge pressure sensed by the membrane", 1e4),
+               Var("opening", "1", "vent opening (0 closed, 1 open)", 1.0),
+               Var("is_open", "1", "1 when the valve is open", 1.0, integer=True))
+
+    def check(self):
+        p = self.params
+        if p.reset_pressure >= p.snap_pressure:
+            return [("reset_pressure", f"{p.reset_pressure:g} Pa must be below snap_pressure = "
+                     f"{p.snap_pressure:g} Pa (the hysteresis gap is what makes the valve oscillate)")]
+        if p.closed_conductance >= p.open_conductance:
+            return [("closed_conductance", f"{p.closed_conductance:g} must be below open_conductance "
+                     f"= {p.open_conductance:g}")]
+        if not p.critical_ratio < p.laminar_ratio:
+            return [("laminar_ratio", f"{p.laminar_ratio} must be above critical_ratio = {p.critical_ratio}")]
+        return []
+
+    def initial_mode(self):
+        return ValveMode.OPEN if self.params.initially_open else ValveMode.CLOSED
+
+    def membrane_constants(self) -> tuple[float, float]:
+        """(P_mid, K_m): the cubic's centre and pressure scale, folds at P_c and P_r."""
+        p = self.params
+        return 0.5 * (p.snap_pressure + p.reset_pressure), 0.5 * (p.snap_pressure - p.reset_pressure) / FOLD
+
+    def initial(self):
+        if not self._membrane:
+            return {}
+        # static equilibrium at zero gauge pressure on the branch of the initial state
+        mid, km = self.membrane_constants()
+        roots = np.roots([1.0, 0.0, -1.0, mid / km])
+        real = sorted(r.real for r in roots if abs(r.imag) < 1e-9)
+        return {"position": real[-1] if self.params.initially_open else real[0], "velocity": 0.0}
+
+    def equations(self, s):
+        p = s.p
+        gauge = s.u.p_in - s.u.p_out
+        if self._membrane:
+            mid, km = self.membrane_constants()
+            pos, vel = s.x.position, s.x.velocity
+            omega, zeta = p.natural_frequency, p.damping_ratio
+            stiff = self.params.natural_frequency ** 2
+            spring = pos * pos * pos - pos - (gauge - s.constant(mid, "pressure_mid")) / s.constant(km, "pressure_scale")
+            rows = [Row(s.dx.position - vel, 100.0),
+                    Row(s.dx.velocity + 2.0 * zeta * omega * vel + omega * omega * spring, stiff)]
+            opening = 0.5 * (1.0 + tanh(pos / p.switch_width))
+            is_open = where(pos > 0.0, 1.0, 0.0)
+            events = {"snap_open": pos, "snap_close": pos}
+        else:
+            rows = []
+            opening = where(eq(s.mode, float(ValveMode.OPEN)), 1.0, 0.0)
+            is_open = opening
+            closed = eq(s.mode, float(ValveMode.CLOSED))
+            events = {
+                "snap_open": where(closed, gauge - p.snap_pressure, p.reset_pressure - p.snap_pressure),
+                "snap_close": where(closed, p.snap_pressure - p.reset_pressure, gauge - p.reset_pressure),
+            }
+        conductance = p.closed_conductance + (p.open_conductance - p.closed_conductance) * opening
+        flow = orifice_mass_flow(s.u.p_in, s.u.p_out, conductance, p.critical_ratio, p.laminar_ratio)
+        return Equations(rows=rows, outputs={"mass_flow": flow, "sensed_pressure": gauge,
+                                             "opening": opening, "is_open": is_open},
+                         events=events)

@@ -1,0 +1,131 @@
+"""The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tomllib
+import warnings
+from pathlib import Path
+
+from cosim.errors import CosimError
+
+STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
+               "err_test_fails", "root_evals", "n_events", "reinits", "spurious_roots",
+               "wall_time", "assembly_time", "build_time", "solve_time", "cache_hit")
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="cosim", description="Simulate electronics-free soft robots "
+                                "(one DAE per scene, solved with SUNDIALS IDA).")
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="solve a scene and write a netCDF file and a PNG plot")
+    r.add_argument("scene", nargs="?", default=None,
+                   help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
+    r.add_argument("-o", "--output", help="netCDF file to write (default: <scene name>.nc in the current folder)")
+    r.add_argument("--png", help="PNG file to write (default: next to the netCDF file)")
+    r.add_argument("--no-plot", action="store_true", help="do not draw the PNG")
+    r.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene value, e.g. --set components.valve.params.fidelity='\"membrane\"' "
+                        "or --set solver.rtol=1e-8 (VALUE is TOML)")
+    r.add_argument("--stats", action="store_true", help="print the solver statistics")
+    pl = sub.add_parser("plot", help="draw a results file")
+    pl.add_argument("netcdf", help="a file written by 'cosim run'")
+    pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
+    sub.add_parser("scenes", help="list the bundled scenes")
+    return p
+
+
+def _overrides(items: list[str]) -> dict:
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise CosimError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
+        node = out
+        parts = key.strip().split(".")
+        for part in parts[:-1]:
+            node = node.setdefault(part, {})
+        node[parts[-1]] = parsed
+    return out
+
+
+def _print_stats(result) -> None:
+    stats = result.attrs["stats"]
+    print(f"solver statistics ({result.attrs['backend']} backend"
+          + (f"; {result.attrs['backend_fallback']}" if result.attrs["backend_fallback"] else "") + "):")
+    for key in STATS_ORDER:
+        if key in stats:
+            value = stats[key]
+            text = f"{value:.4f} s" if isinstance(value, float) and key.endswith("time") else str(value)
+            print(f"  {key:<18} {text}")
+    steps = stats.get("steps")
+    if steps:
+        print(f"  {'us_per_step':<18} {1e6 * stats['solve_time'] / steps:.3f}")
+
+
+def _cmd_run(args) -> int:
+    from cosim import scene as scene_io
+    from cosim.simulate import run, save
+    path = Path(args.scene) if args.scene and Path(args.scene).suffix == ".toml" else \
+        scene_io.bundled(args.scene or "default")
+    sc = scene_io.load(path, _overrides(args.set))
+    out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
+    png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            result = run(sc, backend=args.backend)
+        for w in caught:
+            print(f"warning: {w.message}", file=sys.stderr)
+    except CosimError as exc:
+        partial = getattr(exc, "partial", None)
+        if partial is not None and len(partial.time):
+            kept = out.with_name(out.stem + ".partial.nc")
+            save(partial, kept)
+            print(f"partial results up to t = {partial.time[-1]:.6g} s written to {kept}", file=sys.stderr)
+        raise
+    nc, png_out = save(result, out, png)
+    print(f"wrote {nc}")
+    if png_out:
+        print(f"wrote {png_out}")
+    if args.stats:
+        _print_stats(result)
+    return 0
+
+
+def _cmd_plot(args) -> int:
+    from cosim.plot import main_plot
+    png = main_plot(args.netcdf, args.output)
+    print(f"wrote {png}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    try:
+        if args.command == "run":
+            return _cmd_run(args)
+        if args.command == "plot":
+            return _cmd_plot(args)
+        if args.command == "scenes":
+            from cosim.scene import BUNDLED
+            for p in sorted(BUNDLED.glob("*.toml")):
+                print(p.stem)
+            return 0
+    except CosimError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

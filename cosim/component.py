@@ -1,0 +1,194 @@
+"""The component protocol: what a physical component declares so that the assembly can wire
+it into one DAE.
+
+A component declares, once and in SI units:
+
+* ``Params`` -- a frozen dataclass; every field made with :func:`param` (unit, meaning,
+  source of the default, bounds);
+* ``states`` (have a time derivative) and ``algebraics`` (no derivative), as :class:`Var`;
+* ``inputs`` (:class:`Input`), wired by the scene to another component's variable;
+* ``outputs`` (:class:`Var`), expressions of the component's own variables and inputs,
+  which other components may read as inputs and which the results record;
+* ``events`` (:class:`Event`) and the discrete ``modes`` (an ``IntEnum``) they switch.
+
+:meth:`Component.equations` returns one residual row per state and algebraic (in that
+order) together with the output and event expressions, all written with
+:mod:`cosim.expr` on the symbols it is handed. It is called once, at assembly; nothing
+runs per time step in Python. Declarations may depend on parameters (an instance can
+override ``states`` etc. as properties), which makes them structural.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from enum import IntEnum
+from typing import Any, ClassVar, Mapping
+
+from cosim.expr import Expr, symbol
+
+_MISSING = dataclasses.MISSING
+
+
+def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
+          positive: bool = False, nonnegative: bool = False, choices: tuple | None = None,
+          minimum: float | None = None, maximum: float | None = None):
+    """A parameter field: SI ``unit`` ('1' for dimensionless, '' for text), meaning and source.
+
+    ``positive``/``nonnegative``/``minimum``/``maximum``/``choices`` are checked by the scene
+    loader before any solving, with a message naming the key, the value and what is expected.
+    A parameter without default is required in every scene.
+    """
+    meta = {"unit": unit, "doc": doc, "source": source, "positive": positive,
+            "nonnegative": nonnegative, "choices": choices, "minimum": minimum,
+            "maximum": maximum}
+    if isinstance(default, (list, tuple)):
+        value = tuple(default)
+        return field(default_factory=lambda: value, metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def param_fields(params_type) -> tuple[dataclasses.Field, ...]:
+    return dataclasses.fields(params_type)
+
+
+@dataclass(frozen=True)
+class Var:
+    """A state, algebraic variable or output. ``nominal`` is its typical magnitude (SI):
+    the assembly scales the variable by it and derives its absolute tolerance from it."""
+
+    name: str
+    unit: str
+    description: str
+    nominal: float = 1.0
+    integer: bool = False   # outputs only: recorded as an integer (e.g. a mode indicator)
+
+
+@dataclass(frozen=True)
+class Input:
+    """A value read from another component. ``summed`` inputs accept any number of
+    connections and add them up; an unconnected input takes ``default`` (None: required)."""
+
+    name: str
+    unit: str
+    description: str
+    summed: bool = False
+    default: float | None = None
+
+
+@dataclass(frozen=True)
+class Event:
+    """A root function declared by name. ``transitions`` are (from_mode, to_mode) pairs applied
+    when the root fires in ``direction``; without transitions the event is only logged."""
+
+    name: str
+    direction: int = 0
+    transitions: tuple[tuple[int, int], ...] = ()
+
+
+@dataclass(frozen=True)
+class Row:
+    """One residual row and its nominal magnitude (the assembly divides the row by it)."""
+
+    expr: Expr | float
+    nominal: float
+
+
+@dataclass
+class Equations:
+    rows: list[Row]
+    outputs: dict[str, Expr | float] = field(default_factory=dict)
+    events: dict[str, Expr | float] = field(default_factory=dict)
+
+
+class _Namespace:
+    """Attribute access to a component's symbols with a clear error for a wrong name."""
+
+    def __init__(self, owner: str, what: str, items: Mapping[str, Expr]):
+        object.__setattr__(self, "_owner", owner)
+        object.__setattr__(self, "_what", what)
+        object.__setattr__(self, "_items", dict(items))
+
+    def __getattr__(self, name: str) -> Expr:
+        items = object.__getattribute__(self, "_items")
+        if name in items:
+            return items[name]
+        raise AttributeError(
+            f"{object.__getattribute__(self, '_owner')} has no {object.__getattribute__(self, '_what')} "
+            f"{name!r} (has: {', '.join(items) or 'none'})")
+
+    def __getitem__(self, name: str) -> Expr:
+        return getattr(self, name)
+
+
+class Symbols:
+    """The symbols handed to :meth:`Component.equations`.
+
+    ``x``/``dx``: states and their time derivatives; ``z``: algebraics; ``u``: inputs;
+    ``p``: parameters (numeric fields become runtime parameters, so changing a value does
+    not recompile); ``t``: time; ``mode``: the component's discrete mode (if it has modes).
+    ``constant(value)`` allocates a runtime parameter for a number derived from parameters.
+    """
+
+    def __init__(self, component: "Component", allocate):
+        name = component.name
+        self._allocate = allocate
+        self.t = symbol("t", None)
+        self.x = _Namespace(name, "state", {v.name: symbol("var", f"{name}.{v.name}") for v in component.states})
+        self.dx = _Namespace(name, "state", {v.name: symbol("der", f"{name}.{v.name}") for v in component.states})
+        self.z = _Namespace(name, "algebraic", {v.name: symbol("var", f"{name}.{v.name}") for v in component.algebraics})
+        self.u = _Namespace(name, "input", {v.name: symbol("in", f"{name}.{v.name}") for v in component.inputs})
+        numeric = {}
+        for f in param_fields(type(component.params)):
+            value = getattr(component.params, f.name)
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                numeric[f.name] = allocate(f"{name}.{f.name}", float(value))
+        self.p = _Namespace(name, "numeric parameter", numeric)
+        self.mode = symbol("modevar", name) if component.modes is not None else None
+        self._name = name
+
+    def constant(self, value: float, label: str = "derived") -> Expr:
+        return self._allocate(f"{self._name}.{label}", float(value))
+
+
+class Component:
+    """Base class of every component (see the module docstring for the contract)."""
+
+    type_name: ClassVar[str] = ""
+    Params: ClassVar[type]
+    states: tuple[Var, ...] = ()
+    algebraics: tuple[Var, ...] = ()
+    inputs: tuple[Input, ...] = ()
+    outputs: tuple[Var, ...] = ()
+    events: tuple[Event, ...] = ()
+    modes: type[IntEnum] | None = None
+
+    def __init__(self, name: str, params=None):
+        self.name = name
+        self.params = params if params is not None else self.Params()
+
+    # -- hooks --------------------------------------------------------------------------
+    def nominal(self, var: str) -> float:
+        """Typical magnitude of a state or algebraic [its unit]; override when it depends on params."""
+        for v in (*self.states, *self.algebraics):
+            if v.name == var:
+                return v.nominal
+        raise KeyError(var)
+
+    def initial(self) -> dict[str, float]:
+        """Initial values of the states and first guesses of the algebraics [SI]."""
+        return {}
+
+    def initial_mode(self) -> int:
+        return 0
+
+    def check(self) -> list[tuple[str, str]]:
+        """Cross-parameter problems as (parameter name, message); single-value bounds are
+        checked from the field metadata by the scene loader."""
+        return []
+
+    def equations(self, s: Symbols) -> Equations:  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"

@@ -1,0 +1,36 @@
+"""The errors cosim raises to users: every one says where (key or component), what and when."""
+
+from __future__ import annotations
+
+
+class CosimError(Exception):
+    """Base of cosim's user-facing errors (the CLI prints them without a traceback)."""
+
+
+class SceneError(CosimError):
+    """One or more problems in a scene, each as (key, message); all are reported at once."""
+
+    def __init__(self, problems: list[tuple[str, str]]):
+        self.problems = list(problems)
+        lines = [f"{key}: {msg}" for key, msg in self.problems]
+        super().__init__(f"{len(lines)} problem{'s' if len(lines) != 1 else ''} in the scene:\n  "
+                         + "\n  ".join(lines))
+
+
+class SolverError(CosimError):
+    """The integration failed or was stopped; names the component, the time and the reason.
+
+    ``partial`` holds the results computed up to the failure (a RunResult), if any.
+    """
+
+    def __init__(self, message: str, *, component: str | None = None, time: float | None = None,
+                 partial=None):
+        self.component = component
+        self.time = time
+        self.partial = partial
+        where = []
+        if component:
+            where.append(f"in component '{component}'")
+        if time is not None:
+            where.append(f"at t = {time:.9g} s")
+        super().__init__(f"solver stopped {' '.join(where)}: {message}" if where else message)

@@ -1,0 +1,14 @@
+"""The registry of component types: scene ``type`` name -> component class."""
+
+from __future__ import annotations
+
+from components.actuator import ActuatorChamber
+from components.chamber import Chamber
+from components.orifice import Orifice
+from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
+from components.valve import BistableValve
+
+COMPONENTS = {cls.type_name: cls for cls in (
+    Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Chamber, ActuatorChamber,
+    BistableValve,
+)}

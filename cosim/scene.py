@@ -1,0 +1,328 @@
+"""Scenes: TOML files describing components, connections, solver settings and the experiment.
+
+The only module that reads TOML. Values are SI numbers or quoted quantities ("25 kPa");
+units are converted by :mod:`cosim.units`. Every problem (unknown keys, wrong dimensions,
+missing or impossible values) is collected and raised together as one SceneError naming
+each key, the value and what is expected -- before anything is assembled or solved.
+
+Layout::
+
+    [meta]        name, description
+    [solver]      rtol, atol, backend, max_step, ... (SolverSettings)
+    [experiment]  duration, output_interval
+    [components.NAME]  type = "...", params = { key = value, ... }
+    [[connections]]    from = "component.variable", to = "component.input"
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim import units
+from cosim.assembly import Connection
+from cosim.component import Component, param_fields
+from cosim.errors import SceneError
+from cosim.registry import COMPONENTS
+
+BUNDLED = Path(__file__).parent / "scenes"
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """IDA settings. Tolerances: rtol, and atol as a fraction of each variable's nominal
+    value (atol_i = atol * nominal_i; default atol = rtol)."""
+
+    rtol: float = 1e-6
+    atol: float | None = None
+    backend: str = "native"             # "native" (compiled, default) or "reference" (sksundae)
+    max_step: float = 0.0               # s, 0 = unbounded
+    first_step: float = 0.0             # s, 0 = IDA's estimate
+    min_step: float = 0.0
+    max_order: int = 5
+    max_num_steps: int = 100_000        # per output interval
+    max_nonlin_iters: int = 4
+    max_conv_fails: int = 10
+    calc_init_dt: float = 0.01          # s, IDACalcIC's tout1 - t0 (as scikit-sundae)
+    chatter_window: float = 1e-3        # s
+    chatter_warn: int = 10              # mode changes of one component within the window: warn
+    chatter_max: int = 50               # ... stop with an error
+    max_events: int = 200_000           # capacity of the event log
+
+    @property
+    def atol_fraction(self) -> float:
+        return self.rtol if self.atol is None else self.atol
+
+
+_SOLVER_UNITS = {"rtol": "1", "atol": "1", "max_step": "s", "first_step": "s", "min_step": "s",
+                 "calc_init_dt": "s", "chatter_window": "s"}
+_SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fails", "chatter_warn",
+                "chatter_max", "max_events")
+BACKENDS = ("native", "reference")
+
+
+@dataclass(frozen=True)
+class Experiment:
+    duration: float = 10.0          # s
+    output_interval: float = 0.01   # s
+
+
+@dataclass
+class Scene:
+    name: str
+    description: str
+    components: list[Component]
+    connections: list[Connection]
+    solver: SolverSettings = field(default_factory=SolverSettings)
+    experiment: Experiment = field(default_factory=Experiment)
+    text: str = ""
+    path: str = ""
+
+
+def bundled(name: str = "default") -> Path:
+    """Path of a scene shipped with the package (``cosim/scenes/NAME.toml``)."""
+    path = BUNDLED / f"{name}.toml"
+    if not path.exists():
+        choices = ", ".join(sorted(p.stem for p in BUNDLED.glob("*.toml")))
+        raise SceneError([("scene", f"no bundled scene {name!r} (bundled: {choices})")])
+    return path
+
+
+def load(path: str | Path, overrides: dict | None = None) -> Scene:
+    """Read and validate a scene file; ``overrides`` are merged into the TOML table first."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise SceneError([("scene", f"cannot read {path}: {exc.strerror}")]) from None
+    return loads(text, overrides, source=str(path))
+
+
+def loads(text: str, overrides: dict | None = None, source: str = "<string>") -> Scene:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError([("scene", f"{source} is not valid TOML: {exc}")]) from None
+    if overrides:
+        data = _merge(data, overrides)
+    problems: list[tuple[str, str]] = []
+    _unknown(problems, "", data, ("meta", "solver", "experiment", "components", "connections"))
+    meta = data.get("meta", {})
+    _unknown(problems, "meta", meta, ("name", "description"))
+    solver = _solver(problems, data.get("solver", {}))
+    experiment = _experiment(problems, data.get("experiment", {}))
+    components = _components(problems, data.get("components", {}))
+    connections = _connections(problems, data.get("connections", []))
+    if not problems:
+        problems += _scene_checks(components)
+    if problems:
+        raise SceneError(problems)
+    return Scene(name=str(meta.get("name", Path(source).stem)), description=str(meta.get("description", "")),
+                 components=components, connections=connections, solver=solver, experiment=experiment,
+                 text=text, path=source)
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = dict(base)
+    for k, v in extra.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _unknown(problems, prefix: str, table, allowed) -> None:
+    if not isinstance(table, dict):
+        problems.append((prefix or "scene", f"expected a table, got {table!r}"))
+        return
+    for key in table:
+        if key not in allowed:
+            near = difflib.get_close_matches(key, allowed, n=1)
+            hint = f" (did you mean {near[0]!r}?)" if near else f" (allowed: {', '.join(allowed)})"
+            problems.append((f"{prefix}.{key}" if prefix else key, f"unknown key{hint}"))
+
+
+def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative=False,
+            minimum=None, maximum=None) -> float | None:
+    try:
+        x = units.to_si(value, unit)
+    except units.UnitProblem as exc:
+        problems.append((key, f"{value!r}: {exc}"))
+        return None
+    shown = f"{value!r}" if isinstance(value, str) else f"{x:g}"
+    u = units.describe(unit)
+    if math.isnan(x):
+        problems.append((key, f"{shown} is not a number"))
+    elif positive and not x > 0:
+        problems.append((key, f"{shown} must be positive ({u})"))
+    elif nonnegative and x < 0:
+        problems.append((key, f"{shown} must not be negative ({u})"))
+    elif minimum is not None and x < minimum:
+        problems.append((key, f"{shown} must be at least {minimum:g} ({u})"))
+    elif maximum is not None and x > maximum:
+        problems.append((key, f"{shown} must be at most {maximum:g} ({u})"))
+    else:
+        return x
+    return None
+
+
+def _solver(problems, table) -> SolverSettings:
+    names = [f.name for f in dataclasses.fields(SolverSettings)]
+    _unknown(problems, "solver", table, names)
+    values = {}
+    for key, value in table.items():
+        k = f"solver.{key}"
+        if key == "backend":
+            if value not in BACKENDS:
+                problems.append((k, f"{value!r}: expected one of {', '.join(BACKENDS)}"))
+            else:
+                values[key] = value
+        elif key in _SOLVER_INTS:
+            if isinstance(value, bool) or not isinstance(value, int) or value < (1 if key != "chatter_warn" else 0):
+                problems.append((k, f"{value!r}: expected a positive integer"))
+            elif key == "max_order" and not 1 <= value <= 5:
+                problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
+            else:
+                values[key] = value
+        elif key in _SOLVER_UNITS:
+            x = _number(problems, k, value, _SOLVER_UNITS[key],
+                        positive=key in ("rtol", "atol", "calc_init_dt", "chatter_window"),
+                        nonnegative=True)
+            if x is not None:
+                if key == "rtol" and not 1e-14 <= x <= 0.1:
+                    problems.append((k, f"{x:g} is outside the usable range 1e-14 ... 0.1"))
+                values[key] = x
+    out = SolverSettings(**values)
+    if out.chatter_warn > out.chatter_max:
+        problems.append(("solver.chatter_warn", f"{out.chatter_warn} must not exceed chatter_max = {out.chatter_max}"))
+    return out
+
+
+def _experiment(problems, table) -> Experiment:
+    _unknown(problems, "experiment", table, ("duration", "output_interval"))
+    values = {}
+    for key in ("duration", "output_interval"):
+        if key in table:
+            x = _number(problems, f"experiment.{key}", table[key], "s", positive=True)
+            if x is not None:
+                values[key] = x
+    out = Experiment(**values)
+    if "duration" in values and "output_interval" in values and out.output_interval > out.duration:
+        problems.append(("experiment.output_interval",
+                         f"{out.output_interval:g} s is longer than the duration {out.duration:g} s"))
+    elif out.duration / out.output_interval > 5e6:
+        problems.append(("experiment.output_interval",
+                         f"{out.output_interval:g} s gives more than 5 million output points; use a longer interval"))
+    return out
+
+
+def _components(problems, table) -> list[Component]:
+    if not isinstance(table, dict) or not table:
+        problems.append(("components", "the scene defines no components (add [components.NAME] tables)"))
+        return []
+    out = []
+    for name, spec in table.items():
+        key = f"components.{name}"
+        if "." in name:
+            problems.append((key, "component names must not contain '.'"))
+            continue
+        if not isinstance(spec, dict):
+            problems.append((key, f"expected a table with 'type' and 'params', got {spec!r}"))
+            continue
+        _unknown(problems, key, spec, ("type", "params"))
+        type_name = spec.get("type")
+        cls = COMPONENTS.get(type_name) if isinstance(type_name, str) else None
+        if cls is None:
+            near = difflib.get_close_matches(str(type_name), COMPONENTS, n=1)
+            hint = f"did you mean {near[0]!r}? " if near else ""
+            problems.append((f"{key}.type", f"{type_name!r} is not a component type ({hint}known: "
+                             f"{', '.join(sorted(COMPONENTS))})"))
+            continue
+        params = _params(problems, f"{key}.params", cls.Params, spec.get("params", {}))
+        if params is None:
+            continue
+        comp = cls(name, params)
+        for pkey, msg in comp.check():
+            problems.append((f"{key}.params.{pkey}", msg))
+        out.append(comp)
+    return out
+
+
+def _params(problems, key: str, params_type, table):
+    fields = {f.name: f for f in param_fields(params_type)}
+    before = len(problems)
+    _unknown(problems, key, table, tuple(fields))
+    values = {}
+    for name, f in fields.items():
+        meta = f.metadata
+        k = f"{key}.{name}"
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                problems.append((k, f"required ({meta['doc']}, {units.describe(meta['unit'])})"))
+            continue
+        raw = table[name]
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        if meta["choices"]:
+            if raw not in meta["choices"]:
+                problems.append((k, f"{raw!r}: expected one of {', '.join(map(repr, meta['choices']))}"))
+            else:
+                values[name] = raw
+        elif isinstance(default, bool):
+            if not isinstance(raw, bool):
+                problems.append((k, f"{raw!r}: expected true or false"))
+            else:
+                values[name] = raw
+        elif isinstance(default, tuple):
+            if not isinstance(raw, list):
+                problems.append((k, f"{raw!r}: expected a list of values in {units.describe(meta['unit'])}"))
+                continue
+            items = [_number(problems, f"{k}[{i}]", v, meta["unit"], positive=meta["positive"],
+                             nonnegative=meta["nonnegative"]) for i, v in enumerate(raw)]
+            if all(x is not None for x in items):
+                values[name] = tuple(items)
+        else:
+            x = _number(problems, k, raw, meta["unit"], positive=meta["positive"], nonnegative=meta["nonnegative"],
+                        minimum=meta["minimum"], maximum=meta["maximum"])
+            if x is not None:
+                values[name] = x
+    if len(problems) > before:
+        return None
+    return params_type(**values)
+
+
+def _connections(problems, items) -> list[Connection]:
+    if not isinstance(items, list):
+        problems.append(("connections", "expected an array of tables ([[connections]])"))
+        return []
+    out = []
+    for i, item in enumerate(items):
+        key = f"connections[{i}]"
+        if not isinstance(item, dict):
+            problems.append((key, f"expected a table with 'from' and 'to', got {item!r}"))
+            continue
+        _unknown(problems, key, item, ("from", "to"))
+        src, dst = item.get("from"), item.get("to")
+        if not isinstance(src, str) or not isinstance(dst, str):
+            problems.append((key, "needs from = \"component.variable\" and to = \"component.input\""))
+            continue
+        out.append(Connection(src, dst, key))
+    return out
+
+
+def _scene_checks(components: list[Component]) -> list[tuple[str, str]]:
+    """Checks across components that need no solving: can each valve ever snap?"""
+    problems = []
+    sources = [c for c in components if hasattr(c, "max_gauge_pressure")]
+    for c in components:
+        snap = getattr(c.params, "snap_pressure", None)
+        if snap is None or not sources:
+            continue
+        best = max(sources, key=lambda s: s.max_gauge_pressure())
+        if best.max_gauge_pressure() <= snap:
+            problems.append((f"components.{c.name}.params.snap_pressure",
+                             f"{snap:g} Pa can never be reached: the highest supply pressure in the scene is "
+                             f"{best.max_gauge_pressure():g} Pa gauge (components.{best.name}); expected a "
+                             f"snap pressure below it"))
+    return problems
