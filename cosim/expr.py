@@ -149,9 +149,22 @@ def _is_num(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
+def _ieee(fn, *args) -> float:
+    """Evaluate like C does: a domain error or a division by zero gives nan/inf, not an exception
+    (the physics functions evaluate both sides of a ``where`` when given plain numbers)."""
+    try:
+        return fn(*args)
+    except (ValueError, ZeroDivisionError, OverflowError):
+        if fn is _NUMERIC["div"] and args[1] == 0.0 and args[0] != 0.0 and not math.isnan(args[0]):
+            return math.copysign(math.inf, args[0]) * math.copysign(1.0, args[1])
+        return math.nan
+
+
 def _unary(op: str, a):
     if not isinstance(a, Expr):
-        return _NUMERIC[op](float(a))
+        if hasattr(a, "dtype") and getattr(a, "shape", ()) != ():
+            raise TypeError("cosim.expr works on scalars; use numpy.vectorize for arrays")
+        return _ieee(_NUMERIC[op], float(a))
     if a.op == "num":
         return number(_NUMERIC[op](a.payload))
     if op == "neg" and a.op == "neg":
@@ -206,7 +219,7 @@ def mul(a, b):
 
 def div(a, b):
     if not isinstance(a, Expr) and not isinstance(b, Expr):
-        return a / b
+        return _ieee(_NUMERIC["div"], a, b)
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
         return number(a.payload / b.payload)
@@ -219,7 +232,7 @@ def div(a, b):
 
 def power(a, b):
     if not isinstance(a, Expr) and not isinstance(b, Expr):
-        return _pow_number(float(a), float(b))
+        return _ieee(_pow_number, float(a), float(b))
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
         return number(_pow_number(a.payload, b.payload))

@@ -21,6 +21,12 @@ from cosim.events import EventBook
 _ROOT_RETURN = 2
 
 
+def too_close(t_next: float, t_now: float) -> bool:
+    """True if IDA would refuse t_next as too close to t_now (IDA_TOO_CLOSE: within
+    2 unit round-offs); the driver then records the restart state as that output."""
+    return t_next - t_now <= 4.0 * np.finfo(float).eps * max(abs(t_now), abs(t_next))
+
+
 def solve(system, settings, t_out: np.ndarray) -> dict:
     """Integrate ``system`` over ``t_out``; returns the same record as the native backend."""
     fns = codegen.load_python(system.python_source())
@@ -67,7 +73,11 @@ def solve(system, settings, t_out: np.ndarray) -> dict:
     y_out[0], yp_out[0], modes_out[0] = r.y, r.yp, modes
     k = 1
     while k < n_out:
-        r = solver.step(float(t_out[k]), method="normal", tstop=t_end)
+        try:
+            r = solver.step(float(t_out[k]), method="normal", tstop=t_end)
+        except (KeyError, RuntimeError) as exc:  # sksundae has no message for some IDA flags
+            probe.add(counters)
+            return finish(k, -99, f"IDASolve failed ({exc})", float(t_out[k - 1]), -1)
         if r.status < 0:
             probe.add(counters)
             return finish(k, int(r.status), r.message, float(r.t), _fastest(r, settings))
@@ -83,6 +93,9 @@ def solve(system, settings, t_out: np.ndarray) -> dict:
                 r, err = restart(float(r.t), r.y, r.yp)
                 if err:
                     return finish(k, -100, err, float(r.t), _fastest(r, settings))
+                if too_close(float(t_out[k]), float(r.t)):   # the root fell on an output time
+                    y_out[k], yp_out[k], modes_out[k] = r.y, r.yp, modes
+                    k += 1
             continue
         y_out[k], yp_out[k], modes_out[k] = r.y, r.yp, modes
         k += 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import math
+import re
 
 import pint
 
@@ -40,27 +41,60 @@ def same_dimension(a: str, b: str) -> bool:
 
 
 def to_si(value, unit: str) -> float:
-    """``value`` (a number already in ``unit``, or a string with a unit) as a float in ``unit``."""
+    """``value`` (a number already in ``unit``, or a string with a unit) as a float in ``unit``.
+
+    Raises UnitProblem with a message that repeats the value and says what was expected.
+    """
+    expected = describe(unit)
     if isinstance(value, bool):
-        raise UnitProblem(f"expected a number in {unit or 'dimensionless'}, got a boolean")
+        raise UnitProblem(f"{value!r}: expected a number in {expected} or a quantity string, got a boolean")
     if isinstance(value, (int, float)):
-        return float(value)
+        try:
+            return float(value)
+        except OverflowError:
+            raise UnitProblem(f"{value!r} is too large for a floating-point number ({expected})") from None
     if not isinstance(value, str):
-        raise UnitProblem(f"expected a number or a quantity string in {unit}, got {type(value).__name__}")
+        raise UnitProblem(f"{value!r}: expected a number in {expected} or a quantity string such as "
+                          f"\"{_example(unit)}\", got a {type(value).__name__}")
+    text = value.strip()
+    if not _NUMBER_FIRST.match(text):
+        raise UnitProblem(f"cannot read {value!r} as a quantity: expected a number followed by a unit, "
+                          f"e.g. \"{_example(unit)}\"")
     ureg = registry()
     try:
-        q = ureg.Quantity(value.strip())
-    except Exception as exc:
-        raise UnitProblem(f"cannot read {value!r} as a quantity ({exc})") from None
+        q = ureg.Quantity(text)
+    except Exception as exc:  # pint raises several types (undefined unit, syntax, dimensionality)
+        raise UnitProblem(f"cannot read {value!r} as a quantity ({exc}); expected a number followed by "
+                          f"a unit, e.g. \"{_example(unit)}\"") from None
     target = _unit(unit)
     if q.dimensionality != target.dimensionality:
-        expected = f"{target:~P}" if unit not in ("", "1", "-") else "dimensionless"
+        if q.dimensionless:
+            raise UnitProblem(f"{value!r} has no unit: expected a quantity in {expected} "
+                              f"(or an unquoted number, taken as {expected})")
         raise UnitProblem(f"{value!r} has dimension {q.dimensionality}, expected a quantity in {expected}")
-    out = float(q.to(target).magnitude)
-    out = float(f"{out:.15g}")  # drop conversion round-off: "10 mL" is exactly 1e-05 m^3
+    if any("hertz" in name for name, _ in q.unit_items()) and \
+            any(name == "radian" for name, _ in ureg.Quantity(1.0, target).unit_items()):
+        raise UnitProblem(f"{value!r} is ambiguous for an angular frequency in {expected} (1 Hz is "
+                          f"2 pi rad/s, but a unit conversion would take it as 1 rad/s); give it in rad/s "
+                          f"or turn/s")
+    try:
+        out = float(q.to(target).magnitude)
+    except Exception as exc:
+        raise UnitProblem(f"cannot convert {value!r} to {expected} ({exc})") from None
     if math.isnan(out):
         raise UnitProblem(f"{value!r} is not a number")
+    if math.isfinite(out):
+        out = float(f"{out:.15g}")  # drop conversion round-off: "10 mL" is exactly 1e-05 m^3
     return out
+
+
+_NUMBER_FIRST = re.compile(r"[-+]?\s*(\d|\.\d|inf|nan)", re.IGNORECASE)
+_EXAMPLES = {"Pa": "25 kPa", "m^3": "10 mL", "m^3/s": "2 mL/s", "s": "5 ms", "K": "20 degC", "m": "14 cm",
+             "m^3/(s*Pa)": "2e-10 m^3/(s*Pa)", "rad/s": "628 rad/s", "kg/s": "1e-5 kg/s"}
+
+
+def _example(unit: str) -> str:
+    return _EXAMPLES.get(unit, f"1 {unit}" if unit not in ("", "1", "-") else "0.5")
 
 
 def describe(unit: str) -> str:
