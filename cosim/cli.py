@@ -47,12 +47,30 @@ def _overrides(items: list[str]) -> dict:
             parsed = tomllib.loads(f"v = {value}")["v"]
         except tomllib.TOMLDecodeError:
             parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
+        parts = [part.strip() for part in key.strip().split(".")]
+        if not all(parts):
+            raise CosimError(f"--set {item!r}: {key.strip()!r} is not a dotted key such as solver.rtol")
         node = out
-        parts = key.strip().split(".")
-        for part in parts[:-1]:
+        for depth, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise CosimError(f"--set {item!r}: {'.'.join(parts[:depth + 1])} was already set to a value, "
+                                 f"so it cannot hold {'.'.join(parts[depth + 1:])}")
+        if isinstance(node.get(parts[-1]), dict):
+            raise CosimError(f"--set {item!r}: {key.strip()} already holds keys set by another --set")
         node[parts[-1]] = parsed
     return out
+
+
+def _scene_path(arg: str | None) -> Path:
+    """A scene file (a .toml name, an existing file or a path), else the name of a bundled scene."""
+    from cosim import scene as scene_io
+    if arg is None:
+        return scene_io.bundled("default")
+    path = Path(arg)
+    if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
+        return path
+    return scene_io.bundled(arg)
 
 
 def _print_stats(result) -> None:
@@ -72,9 +90,7 @@ def _print_stats(result) -> None:
 def _cmd_run(args) -> int:
     from cosim import scene as scene_io
     from cosim.simulate import run, save
-    path = Path(args.scene) if args.scene and Path(args.scene).suffix == ".toml" else \
-        scene_io.bundled(args.scene or "default")
-    sc = scene_io.load(path, _overrides(args.set))
+    sc = scene_io.load(_scene_path(args.scene), _overrides(args.set))
     out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
     try:
@@ -85,6 +101,8 @@ def _cmd_run(args) -> int:
             print(f"warning: {w.message}", file=sys.stderr)
     except CosimError as exc:
         partial = getattr(exc, "partial", None)
+        if partial is not None and args.stats:
+            _print_stats(partial)
         if partial is not None and len(partial.time):
             kept = out.with_name(out.stem + ".partial.nc")
             save(partial, kept)
@@ -100,9 +118,23 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from cosim.plot import main_plot
-    png = main_plot(args.netcdf, args.output)
-    print(f"wrote {png}")
+    from cosim.plot import plot_dataset
+    from cosim.results import read_dataset
+    nc = Path(args.netcdf)
+    if not nc.is_file():
+        raise CosimError(f"cannot plot {nc}: no such file")
+    try:
+        ds = read_dataset(nc)
+    except (OSError, ValueError) as exc:
+        raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
+    png = nc.with_suffix(".png") if args.output is None else Path(args.output)
+    try:
+        out = plot_dataset(ds, png, title=ds.attrs.get("scene_name") or nc.name)
+    except OSError as exc:
+        raise CosimError(f"cannot write {png}: {exc}") from None
+    except (ValueError, KeyError) as exc:
+        raise CosimError(f"cannot plot {nc}: {exc} (expected a results file written by 'cosim run')") from None
+    print(f"wrote {out}")
     return 0
 
 
@@ -121,7 +153,7 @@ def main(argv: list[str] | None = None) -> int:
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    except FileNotFoundError as exc:
+    except OSError as exc:  # e.g. an output folder that cannot be written
         print(f"error: {exc}", file=sys.stderr)
         return 2
     return 1

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["plot_dataset", "main_plot"]
+__all__ = ["plot_dataset", "main_plot", "plot_traces"]
 
 MAX_OTHER_PANELS = 8
 _PLOT_KINDS = ("state", "algebraic", "output")
@@ -170,3 +170,28 @@ def main_plot(nc_path, png_path=None) -> Path:
     png_path = nc_path.with_suffix(".png") if png_path is None else Path(png_path)
     ds = read_dataset(nc_path)
     return plot_dataset(ds, png_path, title=ds.attrs.get("scene_name") or nc_path.name)
+
+
+def plot_traces(traces: dict, png_path, *, ylabel: str, scale: float = 1.0, title: str | None = None,
+                hlines: dict | None = None, zoom: tuple[float, float] | None = None) -> Path:
+    """Overlay several (time, values) traces: the whole run on top and, if ``zoom`` is given,
+    the interval (t0, t1) below. ``scale`` multiplies the values (e.g. 1e-3 for Pa -> kPa)."""
+    fig = Figure(figsize=(10, 6.5 if zoom else 3.8), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2 if zoom else 1, 1, squeeze=False)[:, 0]
+    for ax, window in zip(axes, [None, zoom] if zoom else [None]):
+        for label, (t, y) in traces.items():
+            t = np.asarray(t)
+            sel = slice(None) if window is None else (t >= window[0]) & (t <= window[1])
+            ax.plot(t[sel], np.asarray(y)[sel] * scale, label=label, lw=1.2)
+        for name, value in (hlines or {}).items():
+            ax.axhline(value, color="0.5", lw=0.8, ls="--")
+            ax.annotate(name, (1.0, value), xycoords=("axes fraction", "data"), fontsize=8,
+                        ha="left", va="center", color="0.4")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right", fontsize=8)
+    axes[-1].set_xlabel("time [s]")
+    if title:
+        axes[0].set_title(title, fontsize=10)
+    return _save_atomic(fig, Path(png_path))

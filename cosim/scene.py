@@ -117,8 +117,7 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
     experiment = _experiment(problems, data.get("experiment", {}))
     components = _components(problems, data.get("components", {}))
     connections = _connections(problems, data.get("connections", []))
-    if not problems:
-        problems += _scene_checks(components)
+    problems += _scene_checks(components)
     if problems:
         raise SceneError(problems)
     return Scene(name=str(meta.get("name", Path(source).stem)), description=str(meta.get("description", "")),
@@ -144,17 +143,24 @@ def _unknown(problems, prefix: str, table, allowed) -> None:
             problems.append((f"{prefix}.{key}" if prefix else key, f"unknown key{hint}"))
 
 
+def _failed(problems, prefix: str) -> set[str]:
+    """Names of the keys under ``prefix`` that already have a problem."""
+    return {k[len(prefix) + 1:] for k, _ in problems if k.startswith(prefix + ".")}
+
+
 def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative=False,
-            minimum=None, maximum=None) -> float | None:
+            minimum=None, maximum=None, allow_inf=False) -> float | None:
     try:
         x = units.to_si(value, unit)
     except units.UnitProblem as exc:
-        problems.append((key, f"{value!r}: {exc}"))
+        problems.append((key, str(exc)))  # the message repeats the value and says what is expected
         return None
     shown = f"{value!r}" if isinstance(value, str) else f"{x:g}"
     u = units.describe(unit)
     if math.isnan(x):
-        problems.append((key, f"{shown} is not a number"))
+        problems.append((key, f"{shown} is not a number (expected a value in {u})"))
+    elif math.isinf(x) and not (allow_inf and x > 0):
+        problems.append((key, f"{shown} is not finite (expected a finite value in {u})"))
     elif positive and not x > 0:
         problems.append((key, f"{shown} must be positive ({u})"))
     elif nonnegative and x < 0:
@@ -171,6 +177,8 @@ def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative
 def _solver(problems, table) -> SolverSettings:
     names = [f.name for f in dataclasses.fields(SolverSettings)]
     _unknown(problems, "solver", table, names)
+    if not isinstance(table, dict):
+        return SolverSettings()
     values = {}
     for key, value in table.items():
         k = f"solver.{key}"
@@ -180,8 +188,10 @@ def _solver(problems, table) -> SolverSettings:
             else:
                 values[key] = value
         elif key in _SOLVER_INTS:
-            if isinstance(value, bool) or not isinstance(value, int) or value < (1 if key != "chatter_warn" else 0):
-                problems.append((k, f"{value!r}: expected a positive integer"))
+            lowest = 0 if key == "chatter_warn" else 1
+            if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
+                what = "a non-negative" if lowest == 0 else "a positive"
+                problems.append((k, f"{value!r}: expected {what} integer"))
             elif key == "max_order" and not 1 <= value <= 5:
                 problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
             else:
@@ -195,13 +205,15 @@ def _solver(problems, table) -> SolverSettings:
                     problems.append((k, f"{x:g} is outside the usable range 1e-14 ... 0.1"))
                 values[key] = x
     out = SolverSettings(**values)
-    if out.chatter_warn > out.chatter_max:
+    if out.chatter_warn > out.chatter_max and not {"chatter_warn", "chatter_max"} & _failed(problems, "solver"):
         problems.append(("solver.chatter_warn", f"{out.chatter_warn} must not exceed chatter_max = {out.chatter_max}"))
     return out
 
 
 def _experiment(problems, table) -> Experiment:
     _unknown(problems, "experiment", table, ("duration", "output_interval"))
+    if not isinstance(table, dict):
+        return Experiment()
     values = {}
     for key in ("duration", "output_interval"):
         if key in table:
@@ -209,9 +221,12 @@ def _experiment(problems, table) -> Experiment:
             if x is not None:
                 values[key] = x
     out = Experiment(**values)
-    if "duration" in values and "output_interval" in values and out.output_interval > out.duration:
+    if {"duration", "output_interval"} & _failed(problems, "experiment"):
+        return out  # already reported; comparing with a default would only confuse
+    if "output_interval" in values and out.output_interval > out.duration:
         problems.append(("experiment.output_interval",
-                         f"{out.output_interval:g} s is longer than the duration {out.duration:g} s"))
+                         f"{out.output_interval:g} s is longer than the duration {out.duration:g} s "
+                         f"(expected an output interval of at most the duration)"))
     elif out.duration / out.output_interval > 5e6:
         problems.append(("experiment.output_interval",
                          f"{out.output_interval:g} s gives more than 5 million output points; use a longer interval"))
@@ -219,7 +234,10 @@ def _experiment(problems, table) -> Experiment:
 
 
 def _components(problems, table) -> list[Component]:
-    if not isinstance(table, dict) or not table:
+    if not isinstance(table, dict):
+        problems.append(("components", f"expected a table of components ([components.NAME]), got {table!r}"))
+        return []
+    if not table:
         problems.append(("components", "the scene defines no components (add [components.NAME] tables)"))
         return []
     out = []
@@ -234,6 +252,9 @@ def _components(problems, table) -> list[Component]:
         _unknown(problems, key, spec, ("type", "params"))
         type_name = spec.get("type")
         cls = COMPONENTS.get(type_name) if isinstance(type_name, str) else None
+        if type_name is None:
+            problems.append((f"{key}.type", f"required: the component type (one of: {', '.join(sorted(COMPONENTS))})"))
+            continue
         if cls is None:
             near = difflib.get_close_matches(str(type_name), COMPONENTS, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
@@ -254,6 +275,8 @@ def _params(problems, key: str, params_type, table):
     fields = {f.name: f for f in param_fields(params_type)}
     before = len(problems)
     _unknown(problems, key, table, tuple(fields))
+    if not isinstance(table, dict):
+        return None
     values = {}
     for name, f in fields.items():
         meta = f.metadata
@@ -279,12 +302,14 @@ def _params(problems, key: str, params_type, table):
                 problems.append((k, f"{raw!r}: expected a list of values in {units.describe(meta['unit'])}"))
                 continue
             items = [_number(problems, f"{k}[{i}]", v, meta["unit"], positive=meta["positive"],
-                             nonnegative=meta["nonnegative"]) for i, v in enumerate(raw)]
+                             nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"])
+                     for i, v in enumerate(raw)]
             if all(x is not None for x in items):
                 values[name] = tuple(items)
         else:
             x = _number(problems, k, raw, meta["unit"], positive=meta["positive"], nonnegative=meta["nonnegative"],
-                        minimum=meta["minimum"], maximum=meta["maximum"])
+                        minimum=meta["minimum"], maximum=meta["maximum"],
+                        allow_inf=isinstance(default, float) and math.isinf(default))
             if x is not None:
                 values[name] = x
     if len(problems) > before:

@@ -47,7 +47,8 @@ def to_si(value, unit: str) -> float:
     """
     expected = describe(unit)
     if isinstance(value, bool):
-        raise UnitProblem(f"{value!r}: expected a number in {expected} or a quantity string, got a boolean")
+        raise UnitProblem(f"{str(value).lower()}: expected a number in {expected} or a quantity string "
+                          f"such as \"{_example(unit)}\", got a boolean")
     if isinstance(value, (int, float)):
         try:
             return float(value)

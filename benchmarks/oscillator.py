@@ -1,0 +1,96 @@
+"""Benchmark: the oscillator of PERFORMANCE.md §1 (without the feet) on both backends.
+
+100 valve cycles (141 s simulated, 0.05 s outputs) at rtol 1e-6 with the switch and the
+membrane valve. Prints, per backend: wall time of the integration (median of 5; the model is
+built and cached first), IDA steps, residual calls, us per step and per residual call, and
+the time to a first result in a fresh Python process with a cold and a warm compile cache.
+
+    python benchmarks/oscillator.py [--repeats 5] [--skip-cold]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+import cosim
+from cosim.analysis import cycle_metrics
+from cosim.scene import bundled, load
+from cosim.simulate import build
+
+DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (PERFORMANCE.md §1)
+
+
+def scene(fidelity: str, backend: str, rtol: float = 1e-6):
+    return load(bundled("oscillator_benchmark"), {
+        "solver": {"rtol": rtol, "backend": backend},
+        "experiment": {"duration": DURATION, "output_interval": 0.05},
+        "components": {"valve": {"params": {"fidelity": fidelity}}}})
+
+
+def measure(fidelity: str, backend: str, repeats: int) -> dict:
+    sc = scene(fidelity, backend)
+    system = build(sc)
+    res = cosim.run(sc, system=system)          # warm-up: compile (native) and import costs
+    walls = []
+    for _ in range(repeats):
+        res = cosim.run(sc, system=system)
+        walls.append(res.attrs["stats"]["solve_time"])
+    st = res.attrs["stats"]
+    wall = statistics.median(walls)
+    calls = st["res_evals"] + (st.get("lin_res_evals") or 0)
+    m = cycle_metrics(res, pressure="actuator.gauge_pressure")
+    return {"fidelity": fidelity, "backend": res.attrs["backend"], "wall": wall, "steps": st["steps"],
+            "res": calls, "jac": st["jac_evals"], "events": st["n_events"], "reinits": st["reinits"],
+            "us_step": 1e6 * wall / st["steps"], "us_res": 1e6 * wall / calls, "period": m.period,
+            "cycles": m.cycles}
+
+
+def first_result(cache_dir: str) -> float:
+    code = ("import time; t = time.perf_counter(); import cosim; "
+            "from cosim.scene import bundled; r = cosim.run(bundled('oscillator_benchmark')); "
+            "print(time.perf_counter() - t, r.attrs['stats']['build_time'], r.attrs['stats']['cache_hit'])")
+    env = dict(os.environ, COSIM_CACHE_DIR=cache_dir)
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    total = time.perf_counter() - t0
+    inside, build_s, hit = out.stdout.split()
+    return total, float(inside), float(build_s), hit == "True"
+
+
+def main(argv=None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--skip-cold", action="store_true", help="skip the fresh-process timings")
+    args = ap.parse_args(argv)
+    rows = [measure(f, b, args.repeats) for f in ("switch", "membrane") for b in ("native", "reference")]
+    print(f"Oscillator of PERFORMANCE.md §1 without feet, {DURATION:g} s simulated, rtol 1e-6, "
+          f"median of {args.repeats} (integration only)\n")
+    print("| valve | backend | wall s | steps | residual calls | Jacobians | events | us/step | us/residual | period s |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['fidelity']} | {r['backend']} | {r['wall']:.4f} | {r['steps']} | {r['res']} | {r['jac']} | "
+              f"{r['events']} | {r['us_step']:.2f} | {r['us_res']:.2f} | {r['period']:.5f} |")
+    for f in ("switch", "membrane"):
+        nat, ref = (next(r for r in rows if r["fidelity"] == f and r["backend"] == b) for b in ("native", "reference"))
+        print(f"\n{f}: reference / native wall = {ref['wall'] / nat['wall']:.1f}x; "
+              f"same steps: {nat['steps'] == ref['steps']}")
+    if not args.skip_cold:
+        with tempfile.TemporaryDirectory() as cache:
+            cold = first_result(cache)
+            warm = first_result(cache)
+        print("\nTime to a first result in a fresh process (import + load + assemble + build + solve, 20 s scene):")
+        print("| cache | process wall s | inside Python s | compile s |")
+        print("|---|---|---|---|")
+        for name, (total, inside, build_s, hit) in (("cold", cold), ("warm", warm)):
+            print(f"| {name} (cache hit: {hit}) | {total:.2f} | {inside:.2f} | {build_s:.3f} |")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
