@@ -36,13 +36,6 @@ class CycleMetrics:
         ])
 
 
-def series(result, name: str) -> np.ndarray:
-    for v in result.variables:
-        if v.name == name:
-            return v.data
-    raise KeyError(f"no variable {name!r} in the result (has: {', '.join(v.name for v in result.variables)})")
-
-
 def cycle_metrics(result, valve: str = "valve", pressure: str = "actuator.gauge_pressure") -> CycleMetrics:
     """Metrics over the complete cycles (opening to opening) after the first opening."""
     comp = np.array(result.event_component)
@@ -57,7 +50,7 @@ def cycle_metrics(result, valve: str = "valve", pressure: str = "actuator.gauge_
     fall = closes_after - opens
     rise = opens[1:] - closes_after[:-1]
     t = np.asarray(result.time)
-    p = series(result, pressure)
+    p = result[pressure]
     peaks, troughs = [], []
     for a, b in zip(opens[:-1], opens[1:]):
         window = (t >= a) & (t <= b)

@@ -134,8 +134,8 @@ def symbol(kind: str, key: object) -> Expr:
 def as_expr(value) -> Expr:
     if isinstance(value, Expr):
         return value
-    if isinstance(value, bool):
-        return Expr("bool", (), value)
+    if _is_plain_bool(value):
+        return Expr("bool", (), bool(value))
     if isinstance(value, (int, float)):
         return number(value)
     raise TypeError(f"cannot use {value!r} ({type(value).__name__}) in an expression")
@@ -274,9 +274,17 @@ def eq(a, b): return _compare("eq", a, b)
 def ne(a, b): return _compare("ne", a, b)
 
 
+def _is_plain_bool(x) -> bool:
+    """A Python or NumPy boolean (the result of comparing numbers); not a number or an array."""
+    if isinstance(x, bool):
+        return True
+    dtype = getattr(x, "dtype", None)
+    return dtype is not None and dtype.kind == "b" and getattr(x, "shape", None) == ()
+
+
 def logical_and(a, b):
-    if isinstance(a, bool) and isinstance(b, bool):
-        return a and b
+    if _is_plain_bool(a) and _is_plain_bool(b):
+        return bool(a) and bool(b)
     a, b = as_expr(a), as_expr(b)
     for x, y in ((a, b), (b, a)):
         if x.op == "bool":
@@ -285,8 +293,8 @@ def logical_and(a, b):
 
 
 def logical_or(a, b):
-    if isinstance(a, bool) and isinstance(b, bool):
-        return a or b
+    if _is_plain_bool(a) and _is_plain_bool(b):
+        return bool(a) or bool(b)
     a, b = as_expr(a), as_expr(b)
     for x, y in ((a, b), (b, a)):
         if x.op == "bool":
@@ -296,7 +304,7 @@ def logical_or(a, b):
 
 def where(condition, if_true, if_false):
     """``if_true`` where ``condition`` holds, else ``if_false``; only the taken branch is evaluated."""
-    if isinstance(condition, (bool,)) or (hasattr(condition, "dtype") and condition.shape == ()):
+    if _is_plain_bool(condition):
         return if_true if condition else if_false
     if not isinstance(condition, Expr):
         raise TypeError(f"where() needs a condition, got {condition!r}")
@@ -451,54 +459,87 @@ def _derive(node: Expr, var: Expr, memo: dict) -> Expr:
 
 
 def evaluate(root, leaves: dict) -> float:
-    """Numerically evaluate ``root``; ``leaves`` maps symbol payloads ``(kind, key)`` to values."""
+    """Numerically evaluate ``root``; ``leaves`` maps symbol payloads ``(kind, key)`` to values.
+
+    The arithmetic is that of the generated code (:mod:`cosim.codegen`): the same operations
+    in the same order, ``x**2``/``x**3`` with a constant exponent as products and libm ``pow``
+    otherwise; a :func:`where` evaluates its condition and then only the taken branch (and
+    ``and``/``or`` short-circuit), so a guarded ``sqrt`` of a negative number never runs. The
+    walk uses an explicit stack: deep graphs (long piecewise tables) need no recursion.
+    """
     if not isinstance(root, Expr):
         return root
     values: dict[int, object] = {}
-
-    def value(node: Expr):
-        got = values.get(id(node))
-        if got is not None:
-            return got
-        op = node.op
+    stack = [root]
+    while stack:
+        node = stack[-1]
+        key = id(node)
+        if key in values:
+            stack.pop()
+            continue
+        op, args = node.op, node.args
         if op in ("num", "bool"):
             out = node.payload
         elif op == "sym":
             out = leaves[node.payload]
         elif op == "where":
-            out = value(node.args[1]) if value(node.args[0]) else value(node.args[2])
-        elif op == "and":
-            out = bool(value(node.args[0])) and bool(value(node.args[1]))
-        elif op == "or":
-            out = bool(value(node.args[0])) or bool(value(node.args[1]))
-        elif op == "not":
-            out = not value(node.args[0])
+            cond = args[0]
+            if id(cond) not in values:
+                stack.append(cond)
+                continue
+            taken = args[1] if values[id(cond)] else args[2]
+            if id(taken) not in values:
+                stack.append(taken)
+                continue
+            out = values[id(taken)]
+        elif op in ("and", "or"):
+            first = args[0]
+            if id(first) not in values:
+                stack.append(first)
+                continue
+            head = bool(values[id(first)])
+            if head is (op == "or"):        # short circuit: False and ..., True or ...
+                out = head
+            else:
+                second = args[1]
+                if id(second) not in values:
+                    stack.append(second)
+                    continue
+                out = bool(values[id(second)])
         else:
-            out = _NUMERIC[op](*[value(a) for a in node.args])
-        values[id(node)] = out
-        return out
-
-    for node in walk([root]):  # children first keeps recursion shallow
-        if node.op != "where" and all(id(a) in values for a in node.args):
-            value(node)
-    return value(root)
+            missing = [a for a in args if id(a) not in values]
+            if missing:
+                stack.extend(reversed(missing))
+                continue
+            operands = [values[id(a)] for a in args]
+            if op == "not":
+                out = not operands[0]
+            elif op == "pow" and args[1].op != "num":
+                out = math.pow(*operands)    # a runtime exponent: libm pow, as the generated code
+            else:
+                out = _NUMERIC[op](*operands)
+        values[key] = out
+        stack.pop()
+    return values[id(root)]
 
 
 def to_text(root: Expr) -> str:
     """A readable, fully parenthesised form (for messages and debugging)."""
-    op = root.op
-    if op == "num":
-        return repr(root.payload)
-    if op == "bool":
-        return str(root.payload)
-    if op == "sym":
-        kind, key = root.payload
-        return f"{kind}[{key}]" if not isinstance(key, str) else f"{key}"
     sym = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**", "lt": "<", "le": "<=",
            "gt": ">", "ge": ">=", "eq": "==", "ne": "!=", "and": "and", "or": "or"}
-    if op in sym:
-        return f"({to_text(root.args[0])} {sym[op]} {to_text(root.args[1])})"
-    if op == "where":
-        c, a, b = root.args
-        return f"where({to_text(c)}, {to_text(a)}, {to_text(b)})"
-    return f"{op}({', '.join(to_text(a) for a in root.args)})"
+    text: dict[int, str] = {}
+    for node in walk([root]):   # children first, no recursion
+        op = node.op
+        if op == "num":
+            out = repr(node.payload)
+        elif op == "bool":
+            out = str(node.payload)
+        elif op == "sym":
+            kind, key = node.payload
+            out = kind if key is None else (key if isinstance(key, str) else f"{kind}[{key}]")
+        elif op in sym:
+            out = f"({text[id(node.args[0])]} {sym[op]} {text[id(node.args[1])]})"
+        else:
+            out = f"{op}({', '.join(text[id(a)] for a in node.args)})"
+        text[id(node)] = out
+    return text[id(root)]

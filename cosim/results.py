@@ -31,25 +31,7 @@ _RESERVED_NAMES = ("time", "event", "event_time", "event_component", "event_name
 _INT64_MIN, _INT64_MAX = np.iinfo(np.int64).min, np.iinfo(np.int64).max
 
 
-@dataclass(frozen=True)
-class VariableRecord:
-    name: str  # "actuator.pressure" (component.variable)
-    component: str  # "actuator"
-    unit: str  # SI, pint-parsable: "Pa", "kg", "kg/s", "1" for dimensionless
-    long_name: str  # "absolute pressure in the chamber"
-    kind: str  # "state" | "algebraic" | "output" | "mode"
-    data: np.ndarray  # shape (nt,), float64 (int for kind == "mode")
-    flag_meanings: tuple[str, ...] = ()  # modes: names of the values 0..k-1
-
-
-@dataclass(frozen=True)
-class RunResult:
-    time: np.ndarray  # (nt,) s
-    variables: tuple[VariableRecord, ...]
-    event_time: np.ndarray  # (ne,) s
-    event_component: tuple[str, ...]  # (ne,)
-    event_name: tuple[str, ...]  # (ne,)
-    attrs: dict = field(default_factory=dict)
+from cosim.records import RunResult, VariableRecord  # noqa: E402  (re-exported)
 
 
 # --------------------------------------------------------------------------

@@ -16,7 +16,7 @@ import cosim
 from cosim import scene as scene_io
 from cosim.assembly import System, assemble
 from cosim.errors import SolverError
-from cosim.results import RunResult, VariableRecord
+from cosim.records import RunResult, VariableRecord
 
 
 def output_times(duration: float, interval: float) -> np.ndarray:

@@ -22,9 +22,11 @@ _ROOT_RETURN = 2
 
 
 def too_close(t_next: float, t_now: float) -> bool:
-    """True if IDA would refuse t_next as too close to t_now (IDA_TOO_CLOSE: within
-    2 unit round-offs); the driver then records the restart state as that output."""
-    return t_next - t_now <= 4.0 * np.finfo(float).eps * max(abs(t_now), abs(t_next))
+    """True if IDA would refuse t_next as too close to t_now (IDASolve's first-call test);
+    the event root then lies on the output time and its restart state is recorded as that
+    output (the compiled driver applies the same test)."""
+    gap = abs(t_next - t_now)
+    return gap == 0.0 or gap < 2.0 * np.finfo(float).eps * (abs(t_now) + abs(t_next))
 
 
 def solve(system, settings, t_out: np.ndarray) -> dict:

@@ -42,16 +42,12 @@ def main(argv=None) -> dict:
     sw, mb = metrics["switch"], metrics["membrane"]
     print(f"membrane / switch period: {mb.period / sw.period:.4f} "
           f"(peak overshoot {(mb.peak - sw.peak) / 1e3:+.3f} kPa, trough {(mb.trough - sw.trough) / 1e3:+.3f} kPa)")
-    png = plot_traces({f"{k} valve": (r.time, _gauge(r)) for k, r in results.items()}, out / "pressure_oscillation.png",
+    png = plot_traces({f"{k} valve": (r.time, r["actuator.gauge_pressure"]) for k, r in results.items()}, out / "pressure_oscillation.png",
                       ylabel="actuator gauge pressure [kPa]", scale=1e-3,
                       title="Pneumatic oscillator: pump -> actuator, bistable valve (P_c 22 kPa, P_r 12 kPa)",
                       hlines={"P_c": 22.0, "P_r": 12.0}, zoom=(results["switch"].time[-1] - 8.0, results["switch"].time[-1]))
     print(f"wrote {png}")
     return metrics
-
-
-def _gauge(result):
-    return next(v.data for v in result.variables if v.name == "actuator.gauge_pressure")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,7 @@ P_NOMINAL = 1e5  # Pa, the chambers' pressure nominal (atol = rtol * nominal)
 
 
 def series(result, name):
-    return next(v.data for v in result.variables if v.name == name)
+    return result[name]
 
 
 def solve(text, backend):

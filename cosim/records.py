@@ -1,0 +1,36 @@
+"""What a run produces, as plain arrays (no xarray): one record per variable, the event log
+and the run's attributes. :mod:`cosim.results` turns it into an xarray Dataset / netCDF."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class VariableRecord:
+    name: str  # "actuator.pressure" (component.variable)
+    component: str  # "actuator"
+    unit: str  # SI, pint-parsable: "Pa", "kg", "kg/s", "1" for dimensionless
+    long_name: str  # "absolute pressure in the chamber"
+    kind: str  # "state" | "algebraic" | "output" | "mode"
+    data: np.ndarray  # shape (nt,), float64 (int for kind == "mode")
+    flag_meanings: tuple[str, ...] = ()  # modes: names of the values 0..k-1
+
+
+@dataclass(frozen=True)
+class RunResult:
+    time: np.ndarray  # (nt,) s
+    variables: tuple[VariableRecord, ...]
+    event_time: np.ndarray  # (ne,) s
+    event_component: tuple[str, ...]  # (ne,)
+    event_name: tuple[str, ...]  # (ne,)
+    attrs: dict = field(default_factory=dict)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The data of variable ``name`` ("component.variable")."""
+        for v in self.variables:
+            if v.name == name:
+                return v.data
+        raise KeyError(f"no variable {name!r} (has: {', '.join(v.name for v in self.variables)})")
