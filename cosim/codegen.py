@@ -94,6 +94,9 @@ class _C(_Dialect):
     def else_(self) -> str:
         return "} else {"
 
+    def elif_(self, cond: str) -> str:
+        return f"}} else if ({cond}) {{"
+
     def end(self) -> str | None:
         return "}"
 
@@ -149,6 +152,9 @@ class _Py(_Dialect):
     def else_(self) -> str:
         return "else:"
 
+    def elif_(self, cond: str) -> str:
+        return f"elif {cond}:"
+
     def end(self) -> str | None:
         return None
 
@@ -178,21 +184,13 @@ class _Emitter:
         if op == "sym":
             self.used.add(node.payload)
             return self.d.leaf(node.payload)
-        for scope in reversed(scopes):
-            got = scope.get(id(node))
-            if got is not None:
-                return got
+        got = self._lookup(node, scopes)
+        if got is not None:
+            return got
         if node.is_condition:
             raise TypeError("a condition was used as a value; wrap it in where()")
         if op == "where":
-            cond = self.condition(node.args[0], scopes, depth)
-            name = self._new()
-            self._line(depth, self.d.declare(name))
-            self._line(depth, self.d.if_(cond))
-            self._line(depth + 1, self.d.assign(name, self.value(node.args[1], scopes + [{}], depth + 1)))
-            self._line(depth, self.d.else_())
-            self._line(depth + 1, self.d.assign(name, self.value(node.args[2], scopes + [{}], depth + 1)))
-            self._line(depth, self.d.end())
+            name = self._where(node, scopes, depth)
         else:
             args = [self.value(a, scopes, depth) for a in node.args]
             if op in _BIN:
@@ -212,6 +210,55 @@ class _Emitter:
             name = self._new()
             self._line(depth, self.d.define(name, code))
         scopes[-1][id(node)] = name
+        return name
+
+    @staticmethod
+    def _lookup(node: Expr, scopes: list[dict]) -> str | None:
+        for scope in reversed(scopes):
+            got = scope.get(id(node))
+            if got is not None:
+                return got
+        return None
+
+    def _where(self, node: Expr, scopes: list[dict], depth: int) -> str:
+        """Emit ``node`` (a where) as an if/else chain; return the name holding its value.
+
+        A where in the else branch whose condition needs no statements of its own (the usual
+        piecewise table: ``where(x < x1, f1, where(x < x2, f2, ...))``) continues the chain as
+        ``elif``/``else if`` instead of nesting one block deeper, so long tables neither hit
+        Python's indentation limit (100 levels) nor recurse once per knot. The statements and
+        their order are exactly those of the nested form; only the blocks are flattened.
+        """
+        cond = self.condition(node.args[0], scopes, depth)
+        name = self._new()
+        self._line(depth, self.d.declare(name))
+        self._line(depth, self.d.if_(cond))
+        self._line(depth + 1, self.d.assign(name, self.value(node.args[1], scopes + [{}], depth + 1)))
+        opened = [depth]          # depth of every if-chain still open (C closes each with '}')
+        rest = node.args[2]
+        while True:
+            inner = scopes + [{}]  # the else branch's scope
+            if rest.op != "where" or self._lookup(rest, inner) is not None:
+                self._line(depth, self.d.else_())
+                self._line(depth + 1, self.d.assign(name, self.value(rest, inner, depth + 1)))
+                break
+            mark = len(self.lines)
+            cond = self.condition(rest.args[0], inner, depth + 1)
+            pre = self.lines[mark:]
+            if not pre:           # nothing computed for the condition: one more elif
+                self._line(depth, self.d.elif_(cond))
+            else:                 # else: <statements of the condition> if ...: one level deeper
+                del self.lines[mark:]
+                self._line(depth, self.d.else_())
+                self.lines += pre
+                depth += 1
+                scopes = inner
+                self._line(depth, self.d.if_(cond))
+                opened.append(depth)
+            self._line(depth + 1, self.d.assign(name, self.value(rest.args[1], scopes + [{}], depth + 1)))
+            rest = rest.args[2]
+        for level in reversed(opened):
+            self._line(level, self.d.end())
         return name
 
     def condition(self, node: Expr, scopes: list[dict], depth: int) -> str:
