@@ -79,7 +79,7 @@ class EventBook:
             self.message = (f"chatter: more than {s.chatter_max} mode changes within "
                             f"{s.chatter_window:g} s (a Zeno-like cascade of events)")
             return STATUS_CHATTER
-        if self.warn_event < 0 and len(recent) > s.chatter_warn and \
+        if self.warn_event < 0 and s.chatter_warn > 0 and len(recent) > s.chatter_warn and \
                 t - recent[-(s.chatter_warn + 1)] <= s.chatter_window:
             self.warn_event, self.warn_time = i, t
         return 0

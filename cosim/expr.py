@@ -150,14 +150,34 @@ def _is_num(x) -> bool:
 
 
 def _ieee(fn, *args) -> float:
-    """Evaluate like C does: a domain error or a division by zero gives nan/inf, not an exception
-    (the physics functions evaluate both sides of a ``where`` when given plain numbers)."""
+    """Evaluate like C does (libm, IEEE 754): a domain error, an overflow or a division by zero
+    gives the C result (nan, +-inf), not an exception (the physics functions evaluate both
+    sides of a ``where`` when given plain numbers, and constants fold the same way)."""
     try:
         return fn(*args)
-    except (ValueError, ZeroDivisionError, OverflowError):
-        if fn is _NUMERIC["div"] and args[1] == 0.0 and args[0] != 0.0 and not math.isnan(args[0]):
-            return math.copysign(math.inf, args[0]) * math.copysign(1.0, args[1])
+    except ZeroDivisionError:          # a / +-0
+        a, b = args
+        if a == 0.0 or math.isnan(a):
+            return math.nan
+        return math.copysign(math.inf, a) * math.copysign(1.0, b)
+    except OverflowError:              # exp, cosh, sinh, pow beyond the largest double
+        if fn is math.sinh:
+            return math.copysign(math.inf, args[0])
+        if fn is _pow_number:
+            a, b = args
+            return -math.inf if a < 0.0 and _odd_integer(b) else math.inf
+        return math.inf
+    except ValueError:                 # outside the domain
+        if fn is math.log and args[0] == 0.0:
+            return -math.inf           # log(+-0) = -inf
+        if fn is _pow_number and args[0] == 0.0 and args[1] < 0.0:
+            a, b = args                # pow(+-0, y < 0) = +-inf (odd integer y), +inf otherwise
+            return math.copysign(math.inf, a) if _odd_integer(b) else math.inf
         return math.nan
+
+
+def _odd_integer(b: float) -> bool:
+    return math.isfinite(b) and b % 2.0 == 1.0
 
 
 def _unary(op: str, a):
@@ -166,7 +186,7 @@ def _unary(op: str, a):
             raise TypeError("cosim.expr works on scalars; use numpy.vectorize for arrays")
         return _ieee(_NUMERIC[op], float(a))
     if a.op == "num":
-        return number(_NUMERIC[op](a.payload))
+        return number(_ieee(_NUMERIC[op], a.payload))
     if op == "neg" and a.op == "neg":
         return a.args[0]
     return Expr(op, (a,))
@@ -222,7 +242,7 @@ def div(a, b):
         return _ieee(_NUMERIC["div"], a, b)
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
-        return number(a.payload / b.payload)
+        return number(_ieee(_NUMERIC["div"], a.payload, b.payload))
     if b.op == "num" and b.payload == 1.0:
         return a
     if a.op == "num" and a.payload == 0.0:
@@ -235,7 +255,7 @@ def power(a, b):
         return _ieee(_pow_number, float(a), float(b))
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
-        return number(_pow_number(a.payload, b.payload))
+        return number(_ieee(_pow_number, a.payload, b.payload))
     if b.op == "num":
         if b.payload == 0.0:
             return ONE

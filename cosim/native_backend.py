@@ -365,8 +365,11 @@ class NativeModel:
         n = y.shape[1]
         yp = np.ascontiguousarray(yp, dtype=np.float64).reshape(nt, n)
         modes = np.ascontiguousarray(modes, dtype=np.int32)
-        n_modes = int(modes.size // nt) if nt else (modes.shape[-1] if modes.ndim == 2 else 0)
-        modes = modes.reshape(nt, n_modes)
+        if modes.ndim != 2:
+            modes = modes.reshape(nt, -1) if nt else modes.reshape(0, 0)
+        if modes.shape[0] != nt:
+            raise ValueError("modes: one row per time point expected")
+        n_modes = int(modes.shape[1])
         params = _nonempty(_f64(params, name="params") if np.size(params) else np.zeros(0), np.float64)
         n_outputs = int(n_outputs)
         out = np.zeros((nt, n_outputs), np.float64)

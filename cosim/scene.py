@@ -286,7 +286,7 @@ def _params(problems, key: str, params_type, table):
                 problems.append((k, f"required ({meta['doc']}, {units.describe(meta['unit'])})"))
             continue
         raw = table[name]
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        default = _default_of(f)
         if meta["choices"]:
             if raw not in meta["choices"]:
                 problems.append((k, f"{raw!r}: expected one of {', '.join(map(repr, meta['choices']))}"))
@@ -315,6 +315,16 @@ def _params(problems, key: str, params_type, table):
     if len(problems) > before:
         return None
     return params_type(**values)
+
+
+def _default_of(f: dataclasses.Field):
+    """A parameter's default, or for a required one a stand-in of its declared type (to pick the parser)."""
+    if f.default is not dataclasses.MISSING:
+        return f.default
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
+    type_name = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+    return {"bool": False, "tuple": ()}.get(type_name.split("[")[0].strip(), None)
 
 
 def _connections(problems, items) -> list[Connection]:

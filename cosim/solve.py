@@ -58,9 +58,12 @@ def solve(system, settings, t_out: np.ndarray) -> dict:
     t_end = float(t_out[-1])
 
     def restart(t, y, yp):
-        r = solver.init_step(t, y, yp)
+        try:
+            r = solver.init_step(t, y, yp)
+        except RuntimeError as exc:   # sksundae raises when IDACalcIC fails
+            return None, f"consistent initialisation failed at t={t!r}: {exc}"
         if not r.success:
-            return r, f"consistent initialisation failed: {r.message}"
+            return r, f"consistent initialisation failed at t={t!r}: {r.message}"
         return r, None
 
     def finish(k, status, message="", t_fail=None, fail_var=-1):
@@ -92,12 +95,15 @@ def solve(system, settings, t_out: np.ndarray) -> dict:
             if changed:
                 probe.add(counters)              # IDAReInit resets IDA's counters
                 counters["reinits"] += 1
-                r, err = restart(float(r.t), r.y, r.yp)
+                t_root = float(r.t)
+                r, err = restart(t_root, r.y, r.yp)
                 if err:
-                    return finish(k, -100, err, float(r.t), _fastest(r, settings))
-                if too_close(float(t_out[k]), float(r.t)):   # the root fell on an output time
-                    y_out[k], yp_out[k], modes_out[k] = r.y, r.yp, modes
-                    k += 1
+                    return finish(k, -100, err, t_root, _fastest(r, settings))
+            if too_close(float(t_out[k]), float(r.t)):
+                # the root lies on the output time: asking IDA for it again would be refused
+                # after a re-initialisation, or return the same root forever without one
+                y_out[k], yp_out[k], modes_out[k] = r.y, r.yp, modes
+                k += 1
             continue
         y_out[k], yp_out[k], modes_out[k] = r.y, r.yp, modes
         k += 1
@@ -160,6 +166,8 @@ def _forget_events(ev) -> None:
 
 def _fastest(r, settings) -> int:
     """Index of the variable changing fastest relative to its tolerance (failure diagnosis)."""
+    if r is None:
+        return -1
     y, yp = np.atleast_1d(r.y), np.atleast_1d(r.yp)
     if y.size == 0:
         return -1

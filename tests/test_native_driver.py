@@ -209,7 +209,8 @@ def test_dae_consistent_initialisation():
     y_true = np.exp(-2.0 * k * t_out)
     err = np.abs((r["y"][:, 0] - y_true) / (atol + rtol * y_true))
     assert err.max() < 5
-    assert np.allclose(r["y"][:, 1], 2.0 * r["y"][:, 0], rtol=1e-8, atol=1e-10)
+    # the algebraic constraint holds to the Newton tolerance
+    assert np.allclose(r["y"][:, 1], 2.0 * r["y"][:, 0], rtol=1e-6, atol=1e-8)
     assert r["modes"].shape == (31, 0)
 
 
@@ -270,50 +271,42 @@ def test_relay_events_and_log():
     assert r["mode_final"][0] == r["modes"][-1, 0]
 
 
-def test_relay_matches_sksundae_reference_loop():
-    """Mirror of the driver loop written with sksundae: same event times,
-    same outputs, same total residual evaluations across re-inits."""
+def sksundae_mirror(res, jac, events, n_events, ev_direction, ev_slot, trans,
+                    t_out, y0, yp0, mode0, rtol, atol, max_num_steps=20000):
+    """The driver's loop written with sksundae (the reference backend's
+    building blocks).  res/jac/events take the live ``mode`` list last."""
     ida_mod = pytest.importorskip("sksundae.ida")
-    m = get_model(RELAY)
-    a, b = RELAY_A, RELAY_B
-    t_end, rtol, atol = 9.7, 1e-8, 1e-10
-    t_out = np.linspace(0.0, t_end, 98)
-    r = m.solve(n=1, atol=[atol], id=[1.0], t_out=t_out, params=[a, b],
-                mode0=[0], y0=[0.0], yp0=[0.0], rtol=rtol, **relay_kwargs())
+    mode = list(mode0)
 
-    mode = [0]
+    def resfn(t, y, yp, r):
+        res(t, y, yp, r, mode)
 
-    def resfn(t, y, yp, res):
-        res[0] = yp[0] - (a - float(mode[0]) * b)
-
-    def jacfn(t, y, yp, res, cj, JJ):
-        JJ[0, 0] = cj
+    def jacfn(t, y, yp, r, cj, JJ):
+        JJ[:] = 0.0
+        jac(t, y, yp, cj, JJ, mode)
 
     def eventsfn(t, y, yp, g):
-        g[0] = y[0] - 1.0 if mode[0] == 0 else -1.0
-        g[1] = y[0] if mode[0] == 1 else 1.0
-        g[2] = t - 0.7
-        g[3] = y[0] - 0.5
+        events(t, y, yp, g, mode)
 
-    eventsfn.direction = [1, -1, 0, 1]
-    eventsfn.terminal = [False] * 4
-    ev_slot = [0, 0, -1, 0]
-    trans = [[(0, 1)], [(1, 0)], [], [(7, 0)]]
-
-    s = ida_mod.IDA(resfn, rtol=rtol, atol=np.array([atol]), algebraic_idx=None,
+    eventsfn.direction = list(ev_direction)
+    eventsfn.terminal = [False] * n_events
+    t_end = t_out[-1]
+    s = ida_mod.IDA(resfn, rtol=rtol, atol=np.asarray(atol, float), algebraic_idx=None,
                     calc_initcond="yp0", calc_init_dt=0.01, linsolver="dense",
-                    jacfn=jacfn, eventsfn=eventsfn, num_events=4,
-                    max_num_steps=20000)
-    o = s.init_step(t_out[0], np.array([0.0]), np.array([0.0]))
-    rows, log, total_nfev, spur = [o.y], [], 0, 0
-    k = 1
+                    jacfn=jacfn, eventsfn=eventsfn, num_events=n_events,
+                    max_num_steps=max_num_steps)
+    o = s.init_step(t_out[0], np.asarray(y0, float), np.asarray(yp0, float))
+    rows, modes, log, total_nfev, spur = [o.y], [list(mode)], [], 0, 0
+    k, calls = 1, 0
     while k < len(t_out):
+        calls += 1
+        assert calls < 10 * len(t_out)
         o = s.step(t_out[k], method="normal", tstop=t_end)
         assert o.status >= 0
         if o.status == 2:
             info = o.i_events[-1]
             changed = False
-            for i in range(4):
+            for i in range(n_events):
                 if info[i] == 0:
                     continue
                 if ev_slot[i] < 0:
@@ -329,21 +322,98 @@ def test_relay_matches_sksundae_reference_loop():
             if changed:
                 total_nfev += o.nfev
                 o = s.init_step(o.t, o.y, o.yp)
-                tdist = abs(t_out[k] - o.t)
-                if tdist == 0.0 or tdist < 2 * EPS * (abs(o.t) + abs(t_out[k])):
-                    rows.append(o.y)
-                    k += 1
+            # root at the requested output time: store it, move on
+            tdist = abs(t_out[k] - o.t)
+            if tdist == 0.0 or tdist < 2 * EPS * (abs(o.t) + abs(t_out[k])):
+                rows.append(o.y)
+                modes.append(list(mode))
+                k += 1
             continue
         rows.append(o.y)
+        modes.append(list(mode))
         k += 1
     total_nfev += o.nfev
+    return dict(y=np.array(rows), modes=np.array(modes), log=log,
+                nfev=total_nfev, spurious=spur)
 
-    assert np.array_equal(r["event_time"], [e[0] for e in log])
-    assert list(r["event_index"]) == [e[1] for e in log]
-    assert list(r["event_direction"]) == [e[2] for e in log]
-    assert r["stats"]["spurious_roots"] == spur
-    assert np.array_equal(np.array(rows), r["y"])
-    assert r["stats"]["res_evals"] == total_nfev
+
+def assert_mirrors(r, ref):
+    assert np.array_equal(r["event_time"], [e[0] for e in ref["log"]])
+    assert list(r["event_index"]) == [e[1] for e in ref["log"]]
+    assert list(r["event_direction"]) == [e[2] for e in ref["log"]]
+    assert r["stats"]["spurious_roots"] == ref["spurious"]
+    assert np.array_equal(ref["y"], r["y"])
+    assert np.array_equal(ref["modes"], r["modes"])
+    assert r["stats"]["res_evals"] == ref["nfev"]
+
+
+def test_relay_matches_sksundae_reference_loop():
+    """Same event times, outputs and total residual evaluations (summed over
+    re-initialised segments) as the loop written with sksundae."""
+    m = get_model(RELAY)
+    a, b = RELAY_A, RELAY_B
+    rtol, atol = 1e-8, 1e-10
+    t_out = np.linspace(0.0, 9.7, 98)
+    r = m.solve(n=1, atol=[atol], id=[1.0], t_out=t_out, params=[a, b],
+                mode0=[0], y0=[0.0], yp0=[0.0], rtol=rtol, **relay_kwargs())
+
+    def res(t, y, yp, rr, mode):
+        rr[0] = yp[0] - (a - float(mode[0]) * b)
+
+    def jac(t, y, yp, cj, JJ, mode):
+        JJ[0, 0] = cj
+
+    def events(t, y, yp, g, mode):
+        g[0] = y[0] - 1.0 if mode[0] == 0 else -1.0
+        g[1] = y[0] if mode[0] == 1 else 1.0
+        g[2] = t - 0.7
+        g[3] = y[0] - 0.5
+
+    ref = sksundae_mirror(res, jac, events, 4, [1, -1, 0, 1], [0, 0, -1, 0],
+                          [[(0, 1)], [(1, 0)], [], [(7, 0)]], t_out, [0.0], [0.0],
+                          [0], rtol, [atol])
+    assert t_out[7] == 0.7   # logging root exactly on an output time
+    assert_mirrors(r, ref)
+
+
+CLOCK = model_src(
+    residual="res[0] = yp[0] - (1.0 + (double)mode[0]);",
+    jacobian="J[0] = cj;",
+    events="g[0] = t - 1.0;",
+)
+
+
+def test_mode_switch_exactly_at_output_time():
+    """A time event at t == t_out[k]: IDA reports the root at tret == tout;
+    the re-initialised state is stored as row k (IDASolve would refuse the
+    same tout again)."""
+    m = get_model(CLOCK)
+    t_out = np.linspace(0.0, 2.0, 21)
+    assert t_out[10] == 1.0
+    kw = base_kwargs(ev_direction=[1], ev_mode_index=[0], transitions=[[(0, 1)]])
+    r = m.solve(n=1, atol=[1e-10], id=[1.0], t_out=t_out, params=[], mode0=[0],
+                y0=[0.0], yp0=[0.0], rtol=1e-8, **kw)
+    st = r["stats"]
+    assert st["status"] == 0, st["message"]
+    assert st["n_done"] == 21 and st["reinits"] == 1
+    assert list(r["event_time"]) == [1.0]
+    assert r["modes"][10, 0] == 1 and r["modes"][9, 0] == 0
+    assert r["yp"][10, 0] == pytest.approx(2.0, rel=1e-8)
+    x_true = np.where(t_out <= 1.0, t_out, 1.0 + 2.0 * (t_out - 1.0))
+    assert np.allclose(r["y"][:, 0], x_true, atol=1e-7)
+
+    def res(t, y, yp, rr, mode):
+        rr[0] = yp[0] - (1.0 + float(mode[0]))
+
+    def jac(t, y, yp, cj, JJ, mode):
+        JJ[0, 0] = cj
+
+    def events(t, y, yp, g, mode):
+        g[0] = t - 1.0
+
+    ref = sksundae_mirror(res, jac, events, 1, [1], [0], [[(0, 1)]], t_out,
+                          [0.0], [0.0], [0], 1e-8, [1e-10])
+    assert_mirrors(r, ref)
 
 
 def test_event_log_full():
@@ -356,7 +426,9 @@ def test_event_log_full():
     assert st["status"] == nb.STATUS_EVENT_LOG_FULL
     assert "event log full" in st["message"]
     assert st["n_events"] == 3 and len(r["event_time"]) == 3
-    assert st["t_fail"] == pytest.approx(1.5, abs=1e-6)   # 4th event: x falls through 0
+    # log: 0.7 (time), 1.0 (up), 1.5 (down); the 4th, the rise at 2.5, overflows
+    assert st["t_fail"] == pytest.approx(2.5, abs=1e-6)
+    assert st["fail_event"] == 0
     assert 0 < st["n_done"] < len(t_out)
     assert np.all(r["t"] <= st["t_fail"])
 
@@ -417,7 +489,7 @@ def test_failure_keeps_rows():
     k = 0.7
     t_out = np.linspace(0.0, 2.0, 21)
     r = m.solve(n=1, atol=[1e-8], id=[1.0], t_out=t_out, params=[k], mode0=[],
-                y0=[1.0], yp0=[0.0], rtol=1e-6, **base_kwargs())
+                y0=[1.0], yp0=[0.0], rtol=1e-6, **base_kwargs(max_num_steps=2000))
     st = r["stats"]
     assert st["status"] < 0
     assert st["message"]                   # SUNDIALS message captured

@@ -386,7 +386,7 @@ int cosim_solve(const cosim_problem *pb, const double *p, int *mode,
     memcpy(sm, st->message, sizeof(sm));
     sm[sizeof(sm) - 1] = 0;
     snprintf(st->message, sizeof(st->message),
-             "consistent initialisation failed at t=%.17g: %s", pb->t0, sm);
+             "consistent initialisation failed at t=%.17g: %.400s", pb->t0, sm);
     st->t_fail = pb->t0;
     status = flag;
     st->n_done = 0;
@@ -487,28 +487,30 @@ int cosim_solve(const cosim_problem *pb, const double *p, int *mode,
           memcpy(sm, st->message, sizeof(sm));
           sm[sizeof(sm) - 1] = 0;
           snprintf(st->message, sizeof(st->message),
-                   "consistent initialisation failed at t=%.17g: %s", tret,
+                   "consistent initialisation failed at t=%.17g: %.400s", tret,
                    sm);
           st->t_fail = tret;
           status = flag;
           break;
         }
-        /* An event located (to round-off) at the requested output time:
-           IDASolve would refuse tout == t0 ("tout too close to t0"), so the
-           re-initialised state is stored as row k directly.  Same test as
-           IDASolve's first-call check. */
-        {
-          double tout = pb->t_out[k];
-          double tdist = fabs(tout - tret);
-          if (tdist == 0.0 ||
-              tdist < 2.0 * DBL_EPSILON * (fabs(tret) + fabs(tout))) {
-            store_row(k, n, pb->n_modes, yy, yp, mode, y_out, yp_out,
-                      mode_out);
-            k++;
-          }
+      }
+      /* A root located (to round-off) at the requested output time
+         t_out[k]: asking IDASolve for the same tout again would either
+         return the same root forever (no re-init: IDA re-detects the zero
+         at tlo == thi == tout) or be refused with "tout too close to t0"
+         (after IDAReInit).  So the current state (post re-init if the mode
+         changed) is stored as row k directly.  Same closeness test as
+         IDASolve's first-call check. */
+      {
+        double tout = pb->t_out[k];
+        double tdist = fabs(tout - tret);
+        if (tdist == 0.0 ||
+            tdist < 2.0 * DBL_EPSILON * (fabs(tret) + fabs(tout))) {
+          store_row(k, n, pb->n_modes, yy, yp, mode, y_out, yp_out, mode_out);
+          k++;
         }
       }
-      continue; /* ask for the same t_out[k] again */
+      continue; /* otherwise ask for the same t_out[k] again */
     }
 
     /* IDA_SUCCESS or IDA_TSTOP_RETURN */

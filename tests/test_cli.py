@@ -1,0 +1,114 @@
+"""The ``cosim`` command end to end (few, short runs): bad scenes exit 2 with one line per
+problem and no traceback; a good run writes the netCDF file and the plot and prints statistics."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import pytest
+
+from cosim import scene
+
+DEFAULT = scene.bundled("default").read_text()
+SHORT = 'experiment.duration="3 s"'
+
+
+@pytest.fixture(scope="module")
+def env(tmp_path_factory):
+    cache = tmp_path_factory.mktemp("cosim-cache")
+    return {**os.environ, "COSIM_CACHE_DIR": str(cache)}
+
+
+def cosim(env, cwd, *args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "cosim", *map(str, args)], cwd=cwd, env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def assert_clean_failure(proc):
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout
+    assert proc.stderr.startswith("error: ")
+
+
+def test_help(env, tmp_path):
+    proc = cosim(env, tmp_path, "--help")
+    assert proc.returncode == 0
+    assert "run" in proc.stdout and "plot" in proc.stdout
+
+
+def test_scenes_lists_the_bundled_scenes(env, tmp_path):
+    proc = cosim(env, tmp_path, "scenes")
+    assert proc.returncode == 0
+    assert "default" in proc.stdout.split()
+    assert "oscillator_benchmark" in proc.stdout.split()
+
+
+def test_bad_scene_file_reports_each_problem(env, tmp_path):
+    text = (DEFAULT.replace('duration = "30 s"', "duration = 0")
+            .replace('rest_volume = "10 mL"', 'rest_volume = "-10 mL"')
+            .replace('reset_pressure = "12 kPa"', 'reset_pressure = "12 kPa", snap_presure = "25 kPa"')
+            .replace('backend = "native"', 'backend = "fast"'))
+    (tmp_path / "bad.toml").write_text(text)
+    proc = cosim(env, tmp_path, "run", "bad.toml", "-o", "out.nc")
+    assert_clean_failure(proc)
+    lines = proc.stderr.splitlines()
+    assert "4 problems" in lines[0]
+    expected = {
+        "experiment.duration": ["0", "must be positive"],
+        "components.actuator.params.rest_volume": ["'-10 mL'", "must be positive"],
+        "components.valve.params.snap_presure": ["unknown key", "did you mean 'snap_pressure'"],
+        "solver.backend": ["'fast'", "native"],
+    }
+    for key, fragments in expected.items():
+        matching = [line for line in lines if line.strip().startswith(f"{key}: ")]
+        assert len(matching) == 1, (key, proc.stderr)
+        for fragment in fragments:
+            assert fragment in matching[0]
+    assert len(lines) == 1 + len(expected)   # a header, then one line per problem
+    assert not (tmp_path / "out.nc").exists()
+
+
+def test_bad_wiring_and_bad_set_exit_cleanly(env, tmp_path):
+    wiring = DEFAULT.replace('[[connections]]\nfrom = "atmosphere.pressure"\nto = "valve.p_out"\n', "")
+    (tmp_path / "wiring.toml").write_text(wiring)
+    proc = cosim(env, tmp_path, "run", "wiring.toml")
+    assert_clean_failure(proc)
+    assert "valve.p_out" in proc.stderr and "not connected" in proc.stderr
+
+    proc = cosim(env, tmp_path, "run", "default", "--set", 'components.valve.params.snap_pressure="25 m"')
+    assert_clean_failure(proc)
+    assert "components.valve.params.snap_pressure: '25 m'" in proc.stderr
+
+    proc = cosim(env, tmp_path, "run", "default", "--set", "solver.rtol=1", "--set", "solver.rtol.x=2")
+    assert_clean_failure(proc)
+
+    proc = cosim(env, tmp_path, "run", "no_such_scene")
+    assert_clean_failure(proc)
+    assert "no_such_scene" in proc.stderr
+
+
+def test_run_with_stats_then_plot(env, tmp_path):
+    proc = cosim(env, tmp_path, "run", scene.bundled("default"), "-o", "out.nc", "--stats", "--set", SHORT)
+    assert proc.returncode == 0, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert (tmp_path / "out.nc").is_file() and (tmp_path / "out.png").is_file()
+    assert "solver statistics" in proc.stdout
+    steps = [line.split() for line in proc.stdout.splitlines() if line.strip().startswith("steps")]
+    assert steps and int(steps[0][1]) > 0
+
+    proc = cosim(env, tmp_path, "plot", "out.nc", "-o", "x.png")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "x.png").is_file() and (tmp_path / "x.png").stat().st_size > 0
+    assert "x.png" in proc.stdout
+
+
+def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
+    (tmp_path / "junk.nc").write_text("not a netCDF file\n")
+    proc = cosim(env, tmp_path, "plot", "junk.nc")
+    assert_clean_failure(proc)
+    assert "junk.nc" in proc.stderr
+    proc = cosim(env, tmp_path, "plot", "missing.nc")
+    assert_clean_failure(proc)
+    assert "missing.nc" in proc.stderr
