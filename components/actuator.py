@@ -103,25 +103,30 @@ class ActuatorChamber(ChamberBase):
     def reference_volume(self):
         return self.params.rest_volume + self.params.dead_volume
 
+    def _table_law(self, gauge, number):
+        """The PCHIP table law; ``number(value, label)`` turns each coefficient into a
+        runtime parameter (equations) or leaves it a float (initial values)."""
+        p = self.params
+        coeffs = pchip_coefficients(p.table_pressure, p.table_extension)
+        knots = [number(v, f"table_pressure[{i}]") for i, v in enumerate(p.table_pressure)]
+        cs = [[number(coeffs[k, i], f"pchip[{i},{k}]") for k in range(4)] for i in range(coeffs.shape[1])]
+        # end slopes of the Hermite cubic continue linearly outside the table
+        h = p.table_pressure[-1] - p.table_pressure[-2]
+        right = 3 * coeffs[0, -1] * h * h + 2 * coeffs[1, -1] * h + coeffs[2, -1]
+        return piecewise_cubic(gauge, knots, cs, number(coeffs[2, 0], "slope_left"), number(right, "slope_right"))
+
     def extension(self, s, gauge):
         p = self.params
         if p.extension_law == "tanh":
             return tanh_extension(gauge, s.p.max_extension, s.p.half_pressure, s.p.pressure_width)
-        coeffs = pchip_coefficients(p.table_pressure, p.table_extension)
-        knots = [s.constant(v, f"table_pressure[{i}]") for i, v in enumerate(p.table_pressure)]
-        cs = [[s.constant(coeffs[k, i], f"pchip[{i},{k}]") for k in range(4)] for i in range(coeffs.shape[1])]
-        # end slopes of the Hermite cubic continue linearly outside the table
-        h = p.table_pressure[-1] - p.table_pressure[-2]
-        right = 3 * coeffs[0, -1] * h * h + 2 * coeffs[1, -1] * h + coeffs[2, -1]
-        return piecewise_cubic(gauge, knots, cs, s.constant(coeffs[2, 0], "slope_left"),
-                               s.constant(right, "slope_right"))
+        return self._table_law(gauge, s.constant)
 
     def initial_extension(self) -> float:
         p = self.params
         g = p.initial_pressure - p.ambient_pressure
         if p.extension_law == "tanh":
             return float(tanh_extension(g, p.max_extension, p.half_pressure, p.pressure_width))
-        return float(np.interp(g, p.table_pressure, p.table_extension))
+        return float(self._table_law(g, lambda value, label: float(value)))
 
     def initial(self):
         p = self.params

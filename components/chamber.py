@@ -65,21 +65,25 @@ class ChamberBase(Component):
             return self.mass_nominal()
         return super().nominal(var)
 
-    def density(self, pressure):
+    def density(self, pressure, s=None):
+        """Gas density at ``pressure``; with the symbols ``s`` the reference state is a runtime
+        parameter, without them a float (initial values). The index n is structural."""
         p = self.params
-        return polytropic_density(pressure, p.polytropic_index, p.ambient_pressure, p.temperature)
+        ref_p, ref_t = (s.p.ambient_pressure, s.p.temperature) if s is not None else \
+            (p.ambient_pressure, p.temperature)
+        return polytropic_density(pressure, p.polytropic_index, ref_p, ref_t)
 
     def gas_rows(self, s, volume):
         """The mass balance and the gas law rows, and the shared outputs."""
         p = self.params
         m_nom = self.mass_nominal()
         rows = [Row(s.dx.mass - (s.u.mass_flow_in - s.u.mass_flow_out), m_nom / 1.0),
-                Row(volume * self.density(s.z.pressure) - s.x.mass, m_nom)]
+                Row(volume * self.density(s.z.pressure, s) - s.x.mass, m_nom)]
         outputs = {
             "gauge_pressure": s.z.pressure - s.p.ambient_pressure,
             "volume": volume,
             "temperature": polytropic_temperature(s.z.pressure, p.polytropic_index,
-                                                  p.ambient_pressure, p.temperature),
+                                                  s.p.ambient_pressure, s.p.temperature),
         }
         return rows, outputs
 

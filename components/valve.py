@@ -114,6 +114,9 @@ class BistableValve(Component):
                      f"= {p.open_conductance:g}")]
         if not p.critical_ratio < p.laminar_ratio:
             return [("laminar_ratio", f"{p.laminar_ratio} must be above critical_ratio = {p.critical_ratio}")]
+        if p.initially_open and p.fidelity == "membrane":
+            return [("initially_open", "true is not possible with fidelity = 'membrane': the membrane starts at "
+                     "rest at zero gauge pressure, where only its closed equilibrium exists (reset pressure > 0)")]
         return []
 
     def initial_mode(self):

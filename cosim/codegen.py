@@ -5,8 +5,9 @@ Both dialects emit the same operations in the same order with explicit parenthes
 C code is compiled without floating-point contraction, so the two models compute
 bitwise-identical residuals (the backends then take identical steps). Piecewise nodes
 become ``if``/``else`` blocks, so only the taken branch is evaluated (no ``sqrt`` of a
-negative number in a branch that is not used). Common subexpressions are shared through
-the interning of :mod:`cosim.expr`; a temporary computed inside a branch stays local to it.
+negative number in a branch that is not used), and ``and``/``or`` short-circuit. Common
+subexpressions are shared through the interning of :mod:`cosim.expr`; a temporary computed
+inside a branch stays local to it.
 """
 
 from __future__ import annotations
@@ -85,6 +86,9 @@ class _C(_Dialect):
     def declare(self, name: str) -> str | None:
         return f"double {name};"
 
+    def flag(self, name: str, cond: str) -> str:
+        return f"int {name} = {cond};"
+
     def assign(self, name: str, code: str) -> str:
         return f"{name} = {code};"
 
@@ -142,6 +146,9 @@ class _Py(_Dialect):
 
     def declare(self, name: str) -> str | None:
         return None
+
+    def flag(self, name: str, cond: str) -> str:
+        return f"{name} = {cond}"
 
     def assign(self, name: str, code: str) -> str:
         return f"{name} = {code}"
@@ -271,8 +278,21 @@ class _Emitter:
             return f"({a} {_CMP[op]} {b})"
         if op in ("and", "or"):
             a = self.condition(node.args[0], scopes, depth)
-            b = self.condition(node.args[1], scopes, depth)
-            return f"({a} {self.d.logic(op)} {b})"
+            mark = len(self.lines)
+            b = self.condition(node.args[1], scopes + [{}], depth + 1)
+            pre = self.lines[mark:]
+            if not pre:   # both operands are ready: one expression
+                return f"({a} {self.d.logic(op)} {b})"
+            # the second operand needs statements: compute them only when they decide the
+            # result (short circuit, as evaluate(); no log(x) of x <= 0 behind an x > 0 guard)
+            del self.lines[mark:]
+            flag = self._new()
+            self._line(depth, self.d.flag(flag, a))
+            self._line(depth, self.d.if_(flag if op == "and" else f"({self.d.logic('not')}{flag})"))
+            self.lines += pre
+            self._line(depth + 1, self.d.assign(flag, b))
+            self._line(depth, self.d.end())
+            return flag
         if op == "not":
             return f"({self.d.logic(op)}{self.condition(node.args[0], scopes, depth)})"
         raise TypeError(f"not a condition: {op}")

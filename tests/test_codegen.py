@@ -50,6 +50,11 @@ def model_functions(residuals, events=(), outputs=(), n_modes=1):
                                   outputs=tuple(outputs))
 
 
+# and/or as guards: log(y0) only for y0 > 0, sqrt(-y0) only for y0 < 0 (short circuit)
+GUARDED_BY_LOGIC = E.where(E.logical_and(y(0) > 0.0, E.log(y(0)) < 0.5), 1.0,
+                           E.where(E.logical_or(y(0) >= 0.0, E.sqrt(-y(0)) > 0.5), 2.0, 3.0))
+
+
 def hand_model() -> codegen.ModelFunctions:
     y0, y1, y2 = y(0), y(1), y(2)
     shared = E.sqrt(y2 + 1.0)                       # used inside a branch and outside it
@@ -63,7 +68,8 @@ def hand_model() -> codegen.ModelFunctions:
         + E.fabs(y0 - y1) + E.maximum(y1, p(3) * y0) ** 3 - E.minimum(y2, 1.0) ** 2
         + yp(2) * yp(2) * p(4) + E.sinh(y1) / E.cosh(y0) + p(5) * E.exp(y0)
         + E.where(y1 > 0.2, shared * y1, 0.5) + shared + chain
-        + E.where(E.logical_and(y0 > 0.0, y1 < 0.5), y2 ** 2.5, E.where(E.logical_or(y1 > 1.0, y2 < 0.3), 1.0, -1.0)),
+        + E.where(E.logical_and(y0 > 0.0, y1 < 0.5), y2 ** 2.5, E.where(E.logical_or(y1 > 1.0, y2 < 0.3), 1.0, -1.0))
+        + GUARDED_BY_LOGIC,
     )
     events = (y0 - p(0), E.where(E.eq(MODE, 0.0), y1 - 0.5, -1.0), T - 0.7)
     outputs = (2.0 * y0, E.where(y2 > 0.0, E.sqrt(y2), 0.0), E.where(E.eq(MODE, 1.0), 1.0, 0.0), chain)
@@ -258,6 +264,16 @@ def test_a_temporary_of_a_branch_stays_in_the_branch(y0):
     assert _residual_source(fns).count("_sqrt(") == 2
     value = PyModel(fns).residual(0.0, [y0, 3.0], [0.0, 0.0], [])[0]
     assert value == E.evaluate(row, {("y", 0): y0, ("y", 1): 3.0})
+
+
+@pytest.mark.parametrize("y0, expected", [(0.5, 1.0), (3.0, 2.0), (-2.0, 2.0), (-0.1, 3.0)],
+                         ids=["and-true", "and-false-or-short", "or-true", "or-false"])
+def test_logic_short_circuits_in_generated_python(y0, expected):
+    # before: both operands' statements ran first, so log(-2) raised and the row was NaN
+    fns = model_functions([GUARDED_BY_LOGIC + y(1), y(1)], n_modes=0)
+    res = PyModel(fns).residual(0.0, [y0, 0.0], [0.0, 0.0], [])
+    assert list(res) == [expected, 0.0]
+    assert E.evaluate(GUARDED_BY_LOGIC, {("y", 0): y0}) == expected
 
 
 DOMAIN_ERRORS = {   # expression, y0 where Python raises, y0 where it is finite

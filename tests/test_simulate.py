@@ -77,3 +77,17 @@ def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
     # the robot elongates < 10 % at the 12 kPa trough ([SM] "Operational principle")
     eps = res["actuator.extension"][res.time > 10]
     assert eps.min() < 0.10
+
+
+def test_runtime_parameters_change_the_solution_without_reassembly():
+    # choked filling: dp/dt = R T C rho0 p_s / V is proportional to the chamber gas temperature T
+    import scenes
+    from cosim.scene import loads
+    from cosim.simulate import build
+    sc = loads(scenes.filling(supply_gauge=500e3, conductance=1e-9, volume=1e-4, duration=0.1, interval=0.01))
+    system = build(sc)
+    base = cosim.run(sc, system=system)
+    hot = cosim.run(sc, system=system.with_params({"tank.temperature": 2 * 293.15}))
+    rise = [r["tank.pressure"][-1] - r["tank.pressure"][0] for r in (base, hot)]
+    assert rise[1] == pytest.approx(2 * rise[0], rel=1e-6)
+    assert hot.attrs["structure_hash"] == base.attrs["structure_hash"]
