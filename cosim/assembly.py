@@ -104,15 +104,6 @@ class System:
             pattern[i, j] = True
         return pattern
 
-    def with_params(self, values: dict[str, float]) -> "System":
-        """A copy with some runtime parameters changed (no re-assembly, no recompilation)."""
-        params = self.params.copy()
-        for label, value in values.items():
-            params[self.param_labels.index(label)] = float(value)
-        clone = System(**{k: getattr(self, k) for k in self.__dataclass_fields__})
-        clone.params = params
-        return clone
-
 
 class _Params:
     """Runtime parameter slots (label, value) allocated while equations are built."""
@@ -239,10 +230,11 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
     mode_components = tuple(c.name for c in components if c.modes is not None)
     mode_slot = {name: k for k, name in enumerate(mode_components)}
     leaf_map: dict[Expr, Expr] = {}
-    for v in variables:
+    for v in variables:  # nominals are runtime parameters too: changing them recompiles nothing
         i = index[v.name]
-        leaf_map[symbol("var", v.name)] = symbol("y", i) * v.nominal
-        leaf_map[symbol("der", v.name)] = symbol("yp", i) * v.nominal
+        scale = params.allocate(f"{v.name}:nominal", v.nominal)
+        leaf_map[symbol("var", v.name)] = symbol("y", i) * scale
+        leaf_map[symbol("der", v.name)] = symbol("yp", i) * scale
     for name, k in mode_slot.items():
         leaf_map[symbol("modevar", name)] = symbol("mode", k)
 
@@ -254,7 +246,8 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
     for c in components:
         eq_rows = built[c.name].rows
         scaled = finish([r.expr for r in eq_rows])
-        rows += [e / r.nominal for e, r in zip(scaled, eq_rows)]
+        rows += [e / params.allocate(f"{c.name}:row{k}:nominal", r.nominal)
+                 for k, (e, r) in enumerate(zip(scaled, eq_rows))]
         row_component += [c.name] * len(eq_rows)
 
     events: list[EventInfo] = []

@@ -79,15 +79,14 @@ def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
     assert eps.min() < 0.10
 
 
-def test_runtime_parameters_change_the_solution_without_reassembly():
-    # choked filling: dp/dt = R T C rho0 p_s / V is proportional to the chamber gas temperature T
+def test_a_parameter_change_recompiles_nothing_and_is_physical():
+    # choked filling: dp/dt = R T C rho0 p_s / V is proportional to the chamber gas temperature T;
+    # changing T re-assembles (ms) but reuses the compiled model (parameters are runtime values)
     import scenes
     from cosim.scene import loads
-    from cosim.simulate import build
-    sc = loads(scenes.filling(supply_gauge=500e3, conductance=1e-9, volume=1e-4, duration=0.1, interval=0.01))
-    system = build(sc)
-    base = cosim.run(sc, system=system)
-    hot = cosim.run(sc, system=system.with_params({"tank.temperature": 2 * 293.15}))
+    text = scenes.filling(supply_gauge=500e3, conductance=1e-9, volume=1e-4, duration=0.1, interval=0.01)
+    base = cosim.run(loads(text))
+    hot = cosim.run(loads(text, {"components": {"tank": {"params": {"temperature": 2 * 293.15}}}}))
     rise = [r["tank.pressure"][-1] - r["tank.pressure"][0] for r in (base, hot)]
     assert rise[1] == pytest.approx(2 * rise[0], rel=1e-6)
-    assert hot.attrs["structure_hash"] == base.attrs["structure_hash"]
+    assert hot.attrs["structure_hash"] == base.attrs["structure_hash"] and hot.attrs["stats"]["cache_hit"]
