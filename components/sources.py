@@ -50,14 +50,30 @@ class PressureSourceParams:
                                     doc="ambient absolute pressure", source="standard atmosphere")
 
 
-class PressureSource(Component):
+class _Supply(Component):
+    """A pressure node feeding the circuit: its absolute pressure is ambient + ``gauge(s)``,
+    and it counts the air drawn from it (its ``mass_flow_out`` connections)."""
+
+    states = (_counter("mass_supplied", "air mass drawn from the source"),)
+    inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
+    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
+
+    def gauge(self, s):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def initial(self):
+        return {"mass_supplied": 0.0}
+
+    def equations(self, s):
+        return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
+                         outputs={"pressure": s.p.ambient_pressure + self.gauge(s)})
+
+
+class PressureSource(_Supply):
     """A regulated pressure supply (ideal regulator): fixed pressure, counts the air drawn."""
 
     type_name = "pressure_source"
     Params = PressureSourceParams
-    states = (_counter("mass_supplied", "air mass drawn from the source"),)
-    inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
-    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
 
     def check(self):
         p = self.params
@@ -68,12 +84,8 @@ class PressureSource(Component):
     def max_gauge_pressure(self) -> float:
         return self.params.gauge_pressure
 
-    def initial(self):
-        return {"mass_supplied": 0.0}
-
-    def equations(self, s):
-        return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
-                         outputs={"pressure": s.p.ambient_pressure + s.p.gauge_pressure})
+    def gauge(self, s):
+        return s.p.gauge_pressure
 
 
 def piecewise_linear(x, xs, ys):
@@ -95,14 +107,11 @@ class PrescribedPressureParams:
                                     doc="ambient absolute pressure", source="standard atmosphere")
 
 
-class PrescribedPressure(Component):
+class PrescribedPressure(_Supply):
     """A pressure that follows a table in time (e.g. a slow ramp for static bending tests)."""
 
     type_name = "prescribed_pressure"
     Params = PrescribedPressureParams
-    states = (_counter("mass_supplied", "air mass drawn from the source"),)
-    inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
-    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
 
     def check(self):
         p = self.params
@@ -119,16 +128,11 @@ class PrescribedPressure(Component):
     def max_gauge_pressure(self) -> float:
         return max(self.params.gauge_pressures)
 
-    def initial(self):
-        return {"mass_supplied": 0.0}
-
-    def equations(self, s):
+    def gauge(self, s):
         p = self.params
         ts = [s.constant(v, f"times[{k}]") for k, v in enumerate(p.times)]
         ps = [s.constant(v, f"gauge_pressures[{k}]") for k, v in enumerate(p.gauge_pressures)]
-        gauge = piecewise_linear(s.t, ts, ps)
-        return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
-                         outputs={"pressure": s.p.ambient_pressure + gauge})
+        return piecewise_linear(s.t, ts, ps)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -7,14 +7,14 @@ leaves no global figure state behind.
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from cosim.files import atomic_write
 
 __all__ = ["plot_dataset", "main_plot", "plot_traces"]
 
@@ -63,25 +63,8 @@ def _select(ds, variables: Sequence[str] | None):
 
 
 def _save_atomic(fig: Figure, png_path: Path) -> Path:
-    directory = png_path.parent if str(png_path.parent) else Path(".")
-    directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{png_path.name}.", suffix=".png.tmp")
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        FigureCanvasAgg(fig)
-        fig.savefig(tmp, format="png", dpi=_DPI)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, png_path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        raise
-    return png_path
+    FigureCanvasAgg(fig)
+    return atomic_write(png_path, lambda tmp: fig.savefig(tmp, format="png", dpi=_DPI))
 
 
 def plot_dataset(ds, png_path, variables: Sequence[str] | None = None,

@@ -8,7 +8,6 @@ from __future__ import annotations
 import numbers
 import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
@@ -31,6 +30,7 @@ _RESERVED_NAMES = ("time", "event", "event_time", "event_component", "event_name
 _INT64_MIN, _INT64_MAX = np.iinfo(np.int64).min, np.iinfo(np.int64).max
 
 
+from cosim.files import atomic_write
 from cosim.records import RunResult, VariableRecord  # noqa: E402  (re-exported)
 
 
@@ -179,32 +179,10 @@ def _encoding_for(ds: xr.Dataset) -> dict[str, dict[str, Any]]:
 
 
 def write_netcdf(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write ``ds`` to ``path`` atomically (temp file in same dir + os.replace).
-
-    On any failure the temporary file is removed and an existing target is
-    left untouched.
-    """
-    path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=".nc.tmp")
-    os.close(fd)
-    tmp = Path(tmp_name)
-    try:
-        ds.to_netcdf(tmp, mode="w", format="NETCDF4", engine="netcdf4",
-                     encoding=_encoding_for(ds))
-        # mkstemp creates 0600; give the result ordinary permissions
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            tmp.unlink()
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    """Write ``ds`` to ``path`` atomically (temporary file beside it, then rename); on any
+    failure an existing target is left untouched."""
+    return atomic_write(path, lambda tmp: ds.to_netcdf(tmp, mode="w", format="NETCDF4", engine="netcdf4",
+                                                       encoding=_encoding_for(ds)))
 
 
 def read_dataset(path: str | os.PathLike) -> xr.Dataset:
