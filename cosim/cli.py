@@ -87,19 +87,24 @@ def _print_stats(result) -> None:
         print(f"  {'us_per_step':<18} {1e6 * stats['solve_time'] / steps:.3f}")
 
 
+def _print_warnings(caught) -> None:
+    for w in caught:
+        print(f"warning: {w.message}", file=sys.stderr)
+
+
 def _cmd_run(args) -> int:
     from cosim import scene as scene_io
     from cosim.simulate import run, save
     sc = scene_io.load(_scene_path(args.scene), _overrides(args.set))
     out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
+    caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             result = run(sc, backend=args.backend)
-        for w in caught:
-            print(f"warning: {w.message}", file=sys.stderr)
     except CosimError as exc:
+        _print_warnings(caught)  # e.g. a chatter warning before the run was stopped
         partial = getattr(exc, "partial", None)
         if partial is not None and args.stats:
             _print_stats(partial)
@@ -108,6 +113,7 @@ def _cmd_run(args) -> int:
             save(partial, kept)
             print(f"partial results up to t = {partial.time[-1]:.6g} s written to {kept}", file=sys.stderr)
         raise
+    _print_warnings(caught)
     nc, png_out = save(result, out, png)
     print(f"wrote {nc}")
     if png_out:

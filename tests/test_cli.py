@@ -112,3 +112,13 @@ def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
     proc = cosim(env, tmp_path, "plot", "missing.nc")
     assert_clean_failure(proc)
     assert "missing.nc" in proc.stderr
+
+
+def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
+    proc = cosim(env, tmp_path, "run", "default", "-o", "stop.nc", "--stats", "--no-plot",
+                 "--set", SHORT, "--set", "solver.max_num_steps=2")
+    assert proc.returncode == 2, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert "error: solver stopped" in proc.stderr
+    assert "solver statistics" in proc.stdout and "steps" in proc.stdout
+    assert (tmp_path / "stop.partial.nc").is_file()

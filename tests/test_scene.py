@@ -95,8 +95,9 @@ def test_benchmark_scene_values_are_si():
     (25000, "Pa", 25000.0),
     (1e-5, "m^3", 1e-05),
     (0.4, "1", 0.4),
+    ("100 turn/s", "rad/s", 628.318530717959),
 ], ids=["mL", "kPa", "degC", "mL/s", "1.5mL/s", "ms", "cm", "bar", "percent", "conductance",
-        "int-SI", "float-SI", "dimensionless"])
+        "int-SI", "float-SI", "dimensionless", "turn/s"])
 def test_quantities_convert_to_si_exactly(value, unit, expected):
     x = units.to_si(value, unit)
     assert isinstance(x, float)
@@ -167,6 +168,8 @@ REJECTIONS = [
      ["nan", "not a number"]),
     ("infinite", DEFAULT, _params("actuator", rest_volume="inf mL"), f"{ACTUATOR}.rest_volume",
      ["'inf mL'", "finite", "m^3"]),
+    ("hertz-for-angular-frequency", DEFAULT, _params("valve", natural_frequency="100 Hz"),
+     f"{VALVE}.natural_frequency", ["'100 Hz'", "ambiguous", "rad/s"]),
     ("bad-choice", DEFAULT, _params("valve", fidelity="membrain"), f"{VALVE}.fidelity",
      ["'membrain'", "'switch'", "'membrane'"]),
     ("bad-boolean", DEFAULT, _params("valve", initially_open="yes"), f"{VALVE}.initially_open",
