@@ -209,3 +209,43 @@ def test_solver_failure_names_component_time_and_keeps_partial_results(backend):
     assert err.component in {"tank", "valve", "supply", "atmosphere"} and err.time is not None
     assert f"t = " in str(err) and err.component in str(err)
     assert err.partial is not None and len(err.partial.time) >= 1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_polytropic_choked_filling_follows_the_closed_form(backend):
+    # With constant (choked) inflow the density rises linearly, rho = rho0 + m_dot t / V, and the
+    # polytropic closure p/rho^n = const gives p = p_ref (rho / rho_ref)^n (n = 1.4, adiabatic).
+    rtol, C, V, ps, n = 1e-8, 1e-9, 1e-4, PA + 500e3, 1.4
+    text = scenes.filling(supply_gauge=500e3, conductance=C, volume=V, duration=0.1, interval=0.002, rtol=rtol)
+    text = text.replace('type = "chamber"\nparams = { ', f'type = "chamber"\nparams = {{ polytropic_index = {n}, ')
+    res = solve(text, backend)
+    p = series(res, "tank.pressure")
+    assert p[-1] < 0.4 * ps
+    rho_ref = PA / (R * T)
+    rho = rho_ref + C * 1.185 * ps / V * res.time
+    p_true = PA * (rho / rho_ref) ** n
+    assert np.abs((p - p_true) / (rtol * P_NOMINAL + rtol * p_true)).max() < 5
+    temperature = series(res, "tank.temperature")   # T = T_ref (p/p_ref)^((n-1)/n): compression heats
+    np.testing.assert_allclose(temperature, T * (p / PA) ** ((n - 1) / n), rtol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_elastic_actuator_choked_filling_follows_the_closed_form(backend):
+    # A linear table law eps = p_g / E (two knots: PCHIP is then exactly linear) makes the volume
+    # V = V0 (1 + p_g/E); with constant inflow m = m0 + m_dot t = p V / (R T), a quadratic in p.
+    rtol, C, V0, E, ps = 1e-8, 1e-9, 1e-5, 130e3, PA + 500e3
+    text = (scenes._head("elastic", 0.02, 0.0005, rtol, backend)
+            + scenes._component("supply", "pressure_source", gauge_pressure=500e3)
+            + scenes._component("inlet", "orifice", conductance=C)
+            + scenes._component("act", "actuator_chamber", rest_volume=V0, extension_law="table",
+                                table_pressure=[0.0, 100e3], table_extension=[0.0, 100e3 / E])
+            + scenes._connections([("supply.pressure", "inlet.p_a"), ("act.pressure", "inlet.p_b"),
+                                   ("inlet.mass_flow", "act.mass_flow_in")]))
+    res = solve(text, backend)
+    p = series(res, "act.pressure")
+    assert p[-1] < 0.4 * ps and p[-1] - PA > 50e3  # choked throughout, large extension
+    m = V0 * PA / (R * T) + C * 1.185 * ps * res.time
+    a, b = V0 / E, V0 * (1.0 - PA / E)
+    p_true = (-b + np.sqrt(b * b + 4.0 * a * m * R * T)) / (2.0 * a)
+    assert np.abs((p - p_true) / (rtol * P_NOMINAL + rtol * p_true)).max() < 5
+    np.testing.assert_allclose(series(res, "act.extension"), (p - PA) / E, rtol=1e-6, atol=1e-9)
