@@ -134,46 +134,8 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
         problems += _check_equations(c, eqs)
         built[c.name] = eqs
 
-    # -- connections -> input expressions -------------------------------------------------
-    declared_vars: dict[str, tuple[Component, str, object]] = {}
-    for c in components:
-        for v in c.states:
-            declared_vars[f"{c.name}.{v.name}"] = (c, "state", v)
-        for v in c.algebraics:
-            declared_vars[f"{c.name}.{v.name}"] = (c, "algebraic", v)
-        for v in c.outputs:
-            declared_vars[f"{c.name}.{v.name}"] = (c, "output", v)
-    declared_inputs = {f"{c.name}.{i.name}": (c, i) for c in components for i in c.inputs}
-
-    wired: dict[str, list[str]] = {}
-    for con in connections:
-        ok = True
-        if con.source not in declared_vars:
-            problems.append((con.key, f"'from = {con.source!r}' is not a variable of the scene "
-                             f"(expected 'component.variable', one of: {_short(declared_vars)})"))
-            ok = False
-        if con.target not in declared_inputs:
-            problems.append((con.key, f"'to = {con.target!r}' is not an input of the scene "
-                             f"(expected 'component.input', one of: {_short(declared_inputs)})"))
-            ok = False
-        if not ok:
-            continue
-        src_unit = declared_vars[con.source][2].unit
-        comp, inp = declared_inputs[con.target]
-        if not units.same_dimension(src_unit, inp.unit):
-            problems.append((con.key, f"cannot connect {con.source} [{src_unit}] to {con.target} "
-                             f"[{inp.unit}]: the units have different dimensions"))
-            continue
-        wired.setdefault(con.target, []).append(con.source)
-
-    for target, (comp, inp) in declared_inputs.items():
-        sources = wired.get(target, [])
-        if len(sources) > 1 and not inp.summed:
-            problems.append((f"connections", f"input {target} takes one connection, got {len(sources)}: "
-                             f"{', '.join(sources)}"))
-        if not sources and inp.default is None:
-            problems.append((f"connections", f"input {target} ({inp.description}) is not connected; "
-                             f"add a [[connections]] entry with to = \"{target}\""))
+    wiring, wired, declared_vars, declared_inputs = check_wiring(components, connections)
+    problems += wiring
     if problems:
         raise SceneError(problems)
 
@@ -289,6 +251,57 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
         row_component=tuple(row_component),
         connections=tuple(connections),
     )
+
+
+def check_wiring(components: list[Component], connections: list[Connection], skip=frozenset()):
+    """Check connections against the declared variables and inputs (names, unit dimensions,
+    single-connection inputs, unconnected required inputs) without building any equation.
+
+    Connections touching a component named in ``skip`` (one that failed to load) are not
+    judged. Returns (problems, wired, declared variables, declared inputs).
+    """
+    problems: list[tuple[str, str]] = []
+    declared_vars: dict[str, tuple[Component, str, object]] = {}
+    for c in components:
+        for kind, group in (("state", c.states), ("algebraic", c.algebraics), ("output", c.outputs)):
+            for v in group:
+                declared_vars[f"{c.name}.{v.name}"] = (c, kind, v)
+    declared_inputs = {f"{c.name}.{i.name}": (c, i) for c in components for i in c.inputs}
+
+    wired: dict[str, list[str]] = {}
+    unjudged: set[str] = set()
+    for con in connections:
+        if con.source.split(".")[0] in skip or con.target.split(".")[0] in skip:
+            unjudged.add(con.target)
+            continue
+        ok = True
+        if con.source not in declared_vars:
+            problems.append((con.key, f"'from = {con.source!r}' is not a variable of the scene "
+                             f"(expected 'component.variable', one of: {_short(declared_vars)})"))
+            ok = False
+        if con.target not in declared_inputs:
+            problems.append((con.key, f"'to = {con.target!r}' is not an input of the scene "
+                             f"(expected 'component.input', one of: {_short(declared_inputs)})"))
+            ok = False
+        if not ok:
+            continue
+        src_unit = declared_vars[con.source][2].unit
+        comp, inp = declared_inputs[con.target]
+        if not units.same_dimension(src_unit, inp.unit):
+            problems.append((con.key, f"cannot connect {con.source} [{src_unit}] to {con.target} "
+                             f"[{inp.unit}]: the units have different dimensions"))
+            continue
+        if wired.get(con.target) and not inp.summed:
+            problems.append((con.key, f"input {con.target} takes one connection, got a second one "
+                             f"(from {con.source}; the first is from {wired[con.target][0]})"))
+            continue
+        wired.setdefault(con.target, []).append(con.source)
+
+    for target, (comp, inp) in declared_inputs.items():
+        if not wired.get(target) and inp.default is None and target not in unjudged:
+            problems.append(("connections", f"input {target} ({inp.description}) is not connected; "
+                             f"add a [[connections]] entry with to = \"{target}\""))
+    return problems, wired, declared_vars, declared_inputs
 
 
 def _jacobian(rows: list[Expr], n: int) -> list[tuple[int, int, Expr]]:

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim import units
-from cosim.assembly import Connection
+from cosim.assembly import Connection, check_wiring
 from cosim.component import Component, param_fields
 from cosim.errors import SceneError
 from cosim.registry import COMPONENTS
@@ -117,6 +117,9 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
     experiment = _experiment(problems, data.get("experiment", {}))
     components = _components(problems, data.get("components", {}))
     connections = _connections(problems, data.get("connections", []))
+    listed = data.get("components") if isinstance(data.get("components"), dict) else {}
+    failed = frozenset(listed) - {c.name for c in components}
+    problems += check_wiring(components, connections, skip=failed)[0]
     problems += _scene_checks(components)
     if problems:
         raise SceneError(problems)

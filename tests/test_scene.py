@@ -336,17 +336,37 @@ CONNECTION_REJECTIONS = [
      "connections[2]", ["pump.mass_flow [kg/s]", "valve.p_out [Pa]", "different dimensions"]),
     ("two-connections-to-one-input",
      DEFAULT + '\n[[connections]]\nfrom = "atmosphere.pressure"\nto = "valve.p_in"\n', None,
-     "connections", ["valve.p_in", "takes one connection, got 2", "actuator.pressure", "atmosphere.pressure"]),
+     "connections[5]", ["valve.p_in", "takes one connection", "actuator.pressure", "atmosphere.pressure"]),
 ]
 
 
 @pytest.mark.parametrize("text, overrides, key, fragments", [r[1:] for r in CONNECTION_REJECTIONS],
                          ids=[r[0] for r in CONNECTION_REJECTIONS])
-def test_connection_problems_rejected_at_assembly(text, overrides, key, fragments):
-    sc = scene.loads(text, overrides)   # the tables are fine; the wiring is checked by the assembly
+def test_connection_problems_rejected_at_load_and_by_the_assembly(text, overrides, key, fragments):
+    # the loader checks the wiring with everything else (all problems at once) ...
+    _assert_reported(_problems(text, overrides), key, fragments)
+    # ... and the assembly checks it again for components and connections built in Python
+    import tomllib
+    from cosim.assembly import Connection
+    comps = scene._components([], scene._merge(tomllib.loads(DEFAULT), overrides or {})["components"])
+    cons = [Connection(c["from"], c["to"], f"connections[{i}]")
+            for i, c in enumerate(tomllib.loads(text)["connections"])]
     with pytest.raises(SceneError) as info:
-        assemble(sc.components, sc.connections)
+        assemble(comps, cons)
     _assert_reported(info.value.problems, key, fragments)
+
+
+def test_table_and_wiring_problems_are_reported_together():
+    text = _without(DEFAULT, "atmosphere.pressure", "valve.p_out").replace('duration = "30 s"', 'duration = "-1 s"')
+    problems = _problems(text)
+    keys = {k for k, _ in problems}
+    assert {"experiment.duration", "connections"} <= keys
+
+
+def test_wiring_to_a_component_that_failed_to_load_is_not_misreported():
+    # the valve's params are bad: its connections are not judged (no false 'not a variable')
+    problems = _problems(DEFAULT, _params("valve", reset_pressure="30 kPa"))
+    assert [k for k, _ in problems] == ["components.valve.params.reset_pressure"]
 
 
 def test_connection_without_from_or_to():
@@ -378,8 +398,9 @@ def test_run_rejects_bad_overrides_before_solving(no_solving):
     _assert_reported(info.value.problems, "experiment.output_interval", ["must be positive"])
 
 
-def test_run_rejects_bad_wiring_before_solving(no_solving):
-    sc = scene.loads(_without(DEFAULT, "actuator.pressure", "valve.p_in"))
+def test_run_rejects_bad_wiring_before_solving(no_solving, tmp_path):
+    path = tmp_path / "unwired.toml"
+    path.write_text(_without(DEFAULT, "actuator.pressure", "valve.p_in"))
     with pytest.raises(SceneError) as info:
-        simulate.run(sc)
+        simulate.run(path)
     _assert_reported(info.value.problems, "connections", ["valve.p_in", "not connected"])
