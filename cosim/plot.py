@@ -35,6 +35,11 @@ def _is_float(var) -> bool:
     return np.issubdtype(var.dtype, np.floating)
 
 
+def _constant(var) -> bool:
+    values = np.asarray(var.values, dtype=float)
+    return values.size == 0 or bool(np.all(values == values.flat[0]))
+
+
 def _select(ds, variables: Sequence[str] | None):
     """Return (pressure_names, pressure_is_gauge, other_names, mode_names, n_skipped)."""
     if variables is None:
@@ -57,6 +62,7 @@ def _select(ds, variables: Sequence[str] | None):
         n for n in names
         if n not in pa and n not in gauge and n not in modes
         and _is_float(ds[n]) and ds[n].attrs.get("kind", "output") in _PLOT_KINDS
+        and (variables is not None or not _constant(ds[n]))   # a flat line says nothing
     ]
     skipped = max(0, len(others) - MAX_OTHER_PANELS)
     return pressure, is_gauge, others[:MAX_OTHER_PANELS], modes, skipped
