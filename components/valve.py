@@ -119,6 +119,31 @@ class BistableValve(Component):
                      "rest at zero gauge pressure, where only its closed equilibrium exists (reset pressure > 0)")]
         return []
 
+    def diagnose(self, time, values):
+        """A valve that stops cycling: over the last third of the run it stayed in one state
+        while the sensed pressure settled (an oscillator stall, FACTS.md Gaps 4)."""
+        p = self.params
+        late = time >= time[0] + 2.0 * (time[-1] - time[0]) / 3.0
+        if late.sum() < 3:
+            return []
+        is_open, sensed = values["is_open"][late], values["sensed_pressure"][late]
+        if np.any(is_open != is_open[0]):
+            return []
+        gap = p.snap_pressure - p.reset_pressure
+        tail = sensed[-max(3, len(sensed) // 10):]
+        if np.ptp(tail) > 1e-3 * gap:   # still moving: just slow, not settled
+            return []
+        level = float(tail[-1])
+        if is_open[0] and level > p.reset_pressure:
+            return [f"stuck open: the sensed pressure settled at {level / 1e3:.3f} kPa above the reset "
+                    f"pressure {p.reset_pressure / 1e3:g} kPa, so the valve cannot snap shut; the vent "
+                    f"cannot outflow the supply (raise open_conductance or reduce the supply)"]
+        if not is_open[0] and level < p.snap_pressure:
+            return [f"stalled closed: the sensed pressure settled at {level / 1e3:.3f} kPa below the snap "
+                    f"pressure {p.snap_pressure / 1e3:g} kPa (the supply or a leak balances it); the valve "
+                    f"will not open again"]
+        return []
+
     def initial_mode(self):
         return ValveMode.OPEN if self.params.initially_open else ValveMode.CLOSED
 

@@ -187,6 +187,12 @@ class Component:
         checked from the field metadata by the scene loader."""
         return []
 
+    def diagnose(self, time, values: Mapping[str, Any]) -> list[str]:
+        """Plain-language findings about a finished run (e.g. a valve stuck open), given the
+        component's own variables and outputs by name as arrays over ``time``; the run reports
+        each as a warning naming the component."""
+        return []
+
     def equations(self, s: Symbols) -> Equations:  # pragma: no cover - interface
         raise NotImplementedError
 

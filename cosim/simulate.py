@@ -56,6 +56,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None) -> R
                  build_time=info.get("build_time", 0.0), cache_hit=info.get("cache_hit", False))
     result = _package(scene, system, settings, t_out[:k], z, zp, modes, outs, raw, stats, info)
     status = int(stats["status"])
+    if status == 0:
+        _diagnose(system, result)
     if stats.get("warn_event", -1) is not None and int(stats.get("warn_event", -1)) >= 0:
         ev = system.events[int(stats["warn_event"])]
         warnings.warn(f"chatter: component '{ev.component}' changed mode more than "
@@ -100,6 +102,17 @@ def _integrate(system, settings, t_out, chosen, info):
         rows = [f(ti, zi, zpi, [int(m) for m in mi]) for ti, zi, zpi, mi in zip(t, z, zp, modes)]
         return np.array(rows, dtype=float).reshape(len(t), len(system.outputs))
     return raw, outputs
+
+
+def _diagnose(system, result) -> None:
+    """Warn about what each component finds in the finished run (RuntimeWarning)."""
+    if len(result.time) < 3:
+        return
+    for comp in system.components:
+        prefix = f"{comp.name}."
+        values = {v.name[len(prefix):]: v.data for v in result.variables if v.name.startswith(prefix)}
+        for finding in comp.diagnose(result.time, values):
+            warnings.warn(f"component '{comp.name}': {finding}", RuntimeWarning, stacklevel=3)
 
 
 def _native_problem(system, settings, t_out) -> dict:

@@ -249,3 +249,19 @@ def test_elastic_actuator_choked_filling_follows_the_closed_form(backend):
     p_true = (-b + np.sqrt(b * b + 4.0 * a * m * R * T)) / (2.0 * a)
     assert np.abs((p - p_true) / (rtol * P_NOMINAL + rtol * p_true)).max() < 5
     np.testing.assert_allclose(series(res, "act.extension"), (p - PA) / E, rtol=1e-6, atol=1e-9)
+
+
+@pytest.mark.parametrize("case, change, expected", [
+    ("stuck-open", dict(vent=2e-12), "stuck open"),            # vent far too narrow for the supply
+    ("stalled-closed", dict(valve_extra={"closed_conductance": 6e-11}), "stalled closed"),  # a leaky seal
+    ("slow-but-moving", dict(supply_gauge=25.5e3, snap=25.4e3), None),
+], ids=["stuck-open", "stalled-closed", "slow-but-moving"])
+def test_a_stalled_oscillator_is_diagnosed_not_silent(case, change, expected):
+    text = scenes.rigid_oscillator(duration=30.0, interval=0.05, rtol=1e-6, **change)
+    if expected:
+        with pytest.warns(RuntimeWarning, match=f"component 'valve': {expected}"):
+            solve(text, "native")
+    else:
+        # the supply is barely above P_c: filling is slow, but the valve still cycles: no warning
+        res = solve(text, "native")
+        assert len(res.event_time) >= 2
