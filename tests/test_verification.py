@@ -12,6 +12,7 @@ import pytest
 from scipy.integrate import quad
 
 import cosim
+from cosim.analysis import cycle_metrics
 from cosim.errors import SolverError
 from cosim.scene import loads
 from components.gas import GAS_CONSTANT_AIR as R, P_ATMOSPHERE as PA, T_REFERENCE as T, orifice_mass_flow
@@ -265,3 +266,25 @@ def test_a_stalled_oscillator_is_diagnosed_not_silent(case, change, expected):
         # the supply is barely above P_c: filling is slow, but the valve still cycles: no warning
         res = solve(text, "native")
         assert len(res.event_time) >= 2
+
+
+def test_membrane_tends_to_the_switch_as_it_stiffens():
+    # The membrane's extra period is its saddle-node passage delay at the two folds; at a given
+    # pressure rate that delay shrinks as omega^(-2/3) (time scale of the fold ~ (rate K / omega^2)^(1/3)
+    # over the rate), so ten times the natural frequency divides the excess period by 10^(2/3) = 4.64.
+    def period(fidelity, hz=100.0):
+        sc = load_benchmark(fidelity, hz)
+        m = cycle_metrics(cosim.run(sc))
+        return m.period
+    t_switch = period("switch")
+    excess = np.array([period("membrane", hz) - t_switch for hz in (1e3, 1e4, 1e5)])
+    assert np.all(excess > 0)
+    assert excess[:-1] / excess[1:] == pytest.approx([10 ** (2 / 3)] * 2, rel=0.05)
+    assert excess[-1] < 2e-3 * t_switch
+
+
+def load_benchmark(fidelity, hz):
+    from cosim.scene import bundled, load
+    return load(bundled("oscillator_benchmark"), {
+        "experiment": {"duration": 12.0},
+        "components": {"valve": {"params": {"fidelity": fidelity, "natural_frequency": 2 * np.pi * hz}}}})

@@ -1,0 +1,102 @@
+"""Stress: the PERFORMANCE.md §1 oscillator (no feet) at tolerance extremes, with a very stiff
+membrane, with the snap pressure close to the supply, and over 10^4 cycles (native backend).
+
+Prints tables (no assertions): steps, wall time, period and its error against a tight
+reference (rtol 1e-11) -- a first work-precision view.
+
+    python benchmarks/stress.py [--cycles 10000]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import cosim
+from cosim.analysis import cycle_metrics
+from cosim.errors import CosimError
+from cosim.scene import bundled, load
+
+
+def scene(**over):
+    solver = {k: over.pop(k) for k in ("rtol",) if k in over}
+    experiment = {"duration": over.pop("duration", 30.0), "output_interval": over.pop("output_interval", 0.05)}
+    params = {"valve": {"params": over.pop("valve", {})}, "supply": {"params": over.pop("supply", {})}}
+    return load(bundled("oscillator_benchmark"), {"solver": solver, "experiment": experiment, "components": params})
+
+
+def period_of(sc):
+    t0 = time.perf_counter()
+    res = cosim.run(sc)
+    wall = time.perf_counter() - t0
+    return res, cycle_metrics(res), wall
+
+
+def tolerance_sweep():
+    print("## Tolerance extremes (30 s, native backend)\n")
+    print("| valve | rtol | steps | residual calls | solve s | period s | period rel. error |")
+    print("|---|---|---|---|---|---|---|")
+    for fidelity in ("switch", "membrane"):
+        ref = period_of(scene(rtol=1e-11, valve={"fidelity": fidelity}))[1].period
+        for rtol in (1e-3, 1e-4, 1e-6, 1e-8, 1e-10):
+            try:
+                res, m, _ = period_of(scene(rtol=rtol, valve={"fidelity": fidelity}))
+            except CosimError as exc:
+                print(f"| {fidelity} | {rtol:g} | failed: {exc} | | | | |")
+                continue
+            st = res.attrs["stats"]
+            print(f"| {fidelity} | {rtol:g} | {st['steps']} | {st['res_evals']} | {st['solve_time']:.4f} | "
+                  f"{m.period:.7f} | {abs(m.period - ref) / ref:.1e} |")
+
+
+def stiff_membrane():
+    print("\n## Stiff membranes (rtol 1e-6, 30 s, 1 ms outputs for peak and trough)\n")
+    print("| natural frequency | steps | solve s | period s | peak kPa | trough kPa |")
+    print("|---|---|---|---|---|---|")
+    for hz in (100, 1_000, 10_000, 100_000):
+        res, m, _ = period_of(scene(rtol=1e-6, output_interval=0.001,
+                                    valve={"fidelity": "membrane", "natural_frequency": 2 * math.pi * hz}))
+        st = res.attrs["stats"]
+        print(f"| {hz} Hz | {st['steps']} | {st['solve_time']:.4f} | {m.period:.5f} | {m.peak / 1e3:.3f} | "
+              f"{m.trough / 1e3:.3f} |")
+    res, m, _ = period_of(scene(rtol=1e-6, output_interval=0.001, valve={"fidelity": "switch"}))
+    print(f"| switch (limit) | {res.attrs['stats']['steps']} | {res.attrs['stats']['solve_time']:.4f} | "
+          f"{m.period:.5f} | {m.peak / 1e3:.3f} | {m.trough / 1e3:.3f} |")
+
+
+def near_supply():
+    print("\n## Snap pressure close to the 40 kPa supply (switch, rtol 1e-6)\n")
+    print("| P_s - P_c | duration s | steps | first opening s | period s |")
+    print("|---|---|---|---|---|")
+    for margin in (15e3, 1e3, 100.0, 10.0):
+        sc = scene(rtol=1e-6, duration=300.0, output_interval=0.5, valve={"snap_pressure": 40e3 - margin})
+        res, m, _ = period_of(sc)
+        print(f"| {margin:g} Pa | 300 | {res.attrs['stats']['steps']} | {m.first_opening:.3f} | {m.period:.4f} |")
+
+
+def long_run(cycles: int):
+    print(f"\n## Long run: {cycles} cycles (switch, rtol 1e-6, 1 s outputs)\n")
+    sc = scene(rtol=1e-6, duration=1.3872 * cycles + 1.5, output_interval=1.0)
+    res, m, wall = period_of(sc)
+    st = res.attrs["stats"]
+    opens = [t for t, n in zip(res.event_time, res.event_name) if n == "snap_open"]
+    first, last = opens[1] - opens[0], opens[-1] - opens[-2]
+    print("| cycles | steps | events | solve s | whole run s | us/step | first period s | last period s |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| {m.cycles} | {st['steps']} | {st['n_events']} | {st['solve_time']:.3f} | {wall:.3f} | "
+          f"{1e6 * st['solve_time'] / st['steps']:.2f} | {first:.7f} | {last:.7f} |")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cycles", type=int, default=10_000)
+    args = ap.parse_args(argv)
+    tolerance_sweep()
+    stiff_membrane()
+    near_supply()
+    long_run(args.cycles)
+
+
+if __name__ == "__main__":
+    main()
