@@ -12,7 +12,7 @@ from cosim.errors import CosimError
 
 STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
                "err_test_fails", "root_evals", "n_events", "reinits", "spurious_roots",
-               "wall_time", "assembly_time", "build_time", "solve_time", "cache_hit")
+               "wall_time", "assembly_time", "build_time", "solve_time", "cache_hit", "backend", "fallback")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -78,7 +78,7 @@ def _print_stats(result) -> None:
     print(f"solver statistics ({result.attrs['backend']} backend"
           + (f"; {result.attrs['backend_fallback']}" if result.attrs["backend_fallback"] else "") + "):")
     for key in STATS_ORDER:
-        if key in stats:
+        if key in stats and stats[key] not in ("", None):
             value = stats[key]
             text = f"{value:.4f} s" if isinstance(value, float) and key.endswith("time") else str(value)
             print(f"  {key:<18} {text}")

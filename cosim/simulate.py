@@ -53,7 +53,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None) -> R
     z, zp, modes = raw["y"], raw["yp"], raw["modes"]
     outs = evaluate_outputs(t_out[:k], z, zp, modes)
     stats.update(wall_time=wall, assembly_time=t_assembled - wall0, solve_time=info.get("solve_time", 0.0),
-                 build_time=info.get("build_time", 0.0), cache_hit=info.get("cache_hit", False))
+                 build_time=info.get("build_time", 0.0), cache_hit=info.get("cache_hit", False),
+                 backend=info.get("backend", ""), fallback=info["fallback"])
     result = _package(scene, system, settings, t_out[:k], z, zp, modes, outs, raw, stats, info)
     status = int(stats["status"])
     if status == 0:

@@ -42,6 +42,7 @@ def test_native_falls_back_to_the_reference_and_says_so(monkeypatch):
     res = cosim.run(short_default())
     assert res.attrs["backend"] == "reference" and res.attrs["backend_requested"] == "native"
     assert "no C compiler found (test)" in res.attrs["backend_fallback"]
+    assert res.attrs["stats"]["backend"] == "reference" and "no C compiler" in res.attrs["stats"]["fallback"]
     assert res.attrs["stats"]["steps"] > 0
 
 
