@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tomllib
 import warnings
 from pathlib import Path
 
@@ -35,31 +34,6 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
     sub.add_parser("scenes", help="list the bundled scenes")
     return p
-
-
-def _overrides(items: list[str]) -> dict:
-    out: dict = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise CosimError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            parsed = tomllib.loads(f"v = {value}")["v"]
-        except tomllib.TOMLDecodeError:
-            parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
-        parts = [part.strip() for part in key.strip().split(".")]
-        if not all(parts):
-            raise CosimError(f"--set {item!r}: {key.strip()!r} is not a dotted key such as solver.rtol")
-        node = out
-        for depth, part in enumerate(parts[:-1]):
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise CosimError(f"--set {item!r}: {'.'.join(parts[:depth + 1])} was already set to a value, "
-                                 f"so it cannot hold {'.'.join(parts[depth + 1:])}")
-        if isinstance(node.get(parts[-1]), dict):
-            raise CosimError(f"--set {item!r}: {key.strip()} already holds keys set by another --set")
-        node[parts[-1]] = parsed
-    return out
 
 
 def _scene_path(arg: str | None) -> Path:
@@ -95,7 +69,7 @@ def _print_warnings(caught) -> None:
 def _cmd_run(args) -> int:
     from cosim import scene as scene_io
     from cosim.simulate import run, save
-    sc = scene_io.load(_scene_path(args.scene), _overrides(args.set))
+    sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
     caught: list = []

@@ -128,6 +128,33 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
                  text=text, path=source)
 
 
+def overrides_from(items: list[str]) -> dict:
+    """Nested overrides from "dotted.key=VALUE" strings (VALUE is TOML; a bare word or quantity such
+    as 25 kPa is taken as a string), as the CLI's --set gives them."""
+    out: dict = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise SceneError([("--set", f"{item!r}: expected KEY=VALUE")])
+        try:
+            parsed = tomllib.loads(f"v = {value}")["v"]
+        except tomllib.TOMLDecodeError:
+            parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
+        parts = [part.strip() for part in key.strip().split(".")]
+        if not all(parts):
+            raise SceneError([("--set", f"{item!r}: {key.strip()!r} is not a dotted key such as solver.rtol")])
+        node = out
+        for depth, part in enumerate(parts[:-1]):
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise SceneError([("--set", f"{item!r}: {'.'.join(parts[:depth + 1])} was already set to a "
+                                  f"value, so it cannot hold {'.'.join(parts[depth + 1:])}")])
+        if isinstance(node.get(parts[-1]), dict):
+            raise SceneError([("--set", f"{item!r}: {key.strip()} already holds keys set by another --set")])
+        node[parts[-1]] = parsed
+    return out
+
+
 def _merge(base: dict, extra: dict) -> dict:
     out = dict(base)
     for k, v in extra.items():
