@@ -4,11 +4,12 @@ from __future__ import annotations
 
 from components.actuator import ActuatorChamber
 from components.chamber import Chamber
+from components.leak import Leak
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
 from components.valve import BistableValve
 
 COMPONENTS = {cls.type_name: cls for cls in (
-    Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Chamber, ActuatorChamber,
+    Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
     BistableValve,
 )}

@@ -288,3 +288,27 @@ def load_benchmark(fidelity, hz):
     return load(bundled("oscillator_benchmark"), {
         "experiment": {"duration": 12.0},
         "components": {"valve": {"params": {"fidelity": fidelity, "natural_frequency": 2 * np.pi * hz}}}})
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("v1, v2", [(1e-5, 1e-5), (1e-5, 4e-5)], ids=["equal", "unequal"])
+def test_linear_leak_pressure_difference_decays_exponentially(backend, v1, v2):
+    # Isothermal ideal gas, m_dot = G (p1 - p2) => d(dp)/dt = -dp / tau, tau = V1 V2 / (G R T (V1 + V2))
+    # (the structure of Cantera's test_reactor.py::test_valve2); total mass is conserved.
+    rtol, G = 1e-8, 1e-10
+    text = (scenes._head("two_chambers", 3.0, 0.01, rtol, backend)
+            + scenes._component("one", "chamber", volume=v1, initial_pressure=3e5)
+            + scenes._component("two", "chamber", volume=v2, initial_pressure=1e5)
+            + scenes._component("leak", "leak", conductance=G)
+            + scenes._connections([("one.pressure", "leak.p_a"), ("two.pressure", "leak.p_b"),
+                                   ("leak.mass_flow", "one.mass_flow_out"), ("leak.mass_flow", "two.mass_flow_in")]))
+    res = solve(text, backend)
+    tau = v1 * v2 / (G * R * T * (v1 + v2))
+    p_eq = (v1 * 3e5 + v2 * 1e5) / (v1 + v2)      # mass conservation (isothermal)
+    decay = np.exp(-res.time / tau)
+    assert res.time[-1] > 2 * tau
+    for name, p0 in (("one.pressure", 3e5), ("two.pressure", 1e5)):
+        p, p_true = series(res, name), p_eq + (p0 - p_eq) * decay
+        assert np.abs((p - p_true) / (rtol * P_NOMINAL + rtol * p_true)).max() < 5, name
+    total = series(res, "one.mass") + series(res, "two.mass")
+    assert np.abs(total - total[0]).max() < rtol * total[0]
