@@ -182,7 +182,9 @@ def _failure(system, stats, partial) -> SolverError:
                            time=t_fail, partial=partial)
     var = int(stats.get("fail_var", -1))
     comp = system.variables[var].component if 0 <= var < system.n else None
-    detail = f" (fastest-changing variable: {system.variables[var].name})" if comp else ""
+    # native: the variable with the largest weighted local error estimate; reference (whose
+    # wrapper hides it): the variable changing fastest relative to its tolerance
+    detail = f" (most suspect variable: {system.variables[var].name})" if comp else ""
     msg = stats.get("message") or f"IDA returned {status}"
     return SolverError(f"{msg}{detail}", component=comp, time=t_fail, partial=partial)
 
