@@ -65,7 +65,7 @@ def run(scene, *, backend: str | None = None, system: System | None = None) -> R
                       f"{settings.chatter_warn} times within {settings.chatter_window:g} s "
                       f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=2)
     if status != 0:
-        raise _failure(system, stats, result)
+        raise _failure(system, stats, result, settings)
     return result
 
 
@@ -173,13 +173,15 @@ def _package(scene, system, settings, t, z, zp, modes, outs, raw, stats, info) -
                      event_name=tuple(system.events[i].name for i in idx), attrs=attrs)
 
 
-def _failure(system, stats, partial) -> SolverError:
+def _failure(system, stats, partial, settings) -> SolverError:
     status = int(stats["status"])
     t_fail = stats.get("t_fail")
     if status in (1, 2) and int(stats.get("fail_event", -1)) >= 0:
         ev = system.events[int(stats["fail_event"])]
-        return SolverError(f"{stats['message']} (event {ev.name})", component=ev.component,
-                           time=t_fail, partial=partial)
+        what = (f"chatter: more than {settings.chatter_max} mode changes within {settings.chatter_window:g} s "
+                f"(a Zeno-like cascade of events)" if status == 1 else
+                f"the event log is full ({settings.max_events} events); raise solver.max_events or shorten the run")
+        return SolverError(f"{what} (event {ev.name})", component=ev.component, time=t_fail, partial=partial)
     var = int(stats.get("fail_var", -1))
     comp = system.variables[var].component if 0 <= var < system.n else None
     # native: the variable with the largest weighted local error estimate; reference (whose
