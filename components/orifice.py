@@ -26,14 +26,25 @@ class OrificeParams:
                                doc="upstream gas temperature", source="isothermal model, 20 degC")
 
 
-class Orifice(Component):
+class Restriction(Component):
+    """The interface of every restriction: two pressures in, the mass flow from a to b out."""
+
+    inputs = (Input("p_a", "Pa", "absolute pressure on side a"),
+              Input("p_b", "Pa", "absolute pressure on side b"))
+    outputs = (Var("mass_flow", "kg/s", "mass flow from a to b", 1e-5),)
+
+    def flow(self, s):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def equations(self, s):
+        return Equations(rows=[], outputs={"mass_flow": self.flow(s)})
+
+
+class Orifice(Restriction):
     """Mass flow from side a to side b through an ISO 6358 restriction (either direction)."""
 
     type_name = "orifice"
     Params = OrificeParams
-    inputs = (Input("p_a", "Pa", "absolute pressure on side a"),
-              Input("p_b", "Pa", "absolute pressure on side b"))
-    outputs = (Var("mass_flow", "kg/s", "mass flow from a to b", 1e-5),)
 
     def check(self):
         p = self.params
@@ -41,8 +52,7 @@ class Orifice(Component):
             return [("laminar_ratio", f"{p.laminar_ratio} must be above critical_ratio = {p.critical_ratio}")]
         return []
 
-    def equations(self, s):
+    def flow(self, s):
         p = s.p
-        flow = orifice_mass_flow(s.u.p_a, s.u.p_b, p.conductance, p.critical_ratio,
-                                 p.laminar_ratio, p.temperature)
-        return Equations(rows=[], outputs={"mass_flow": flow})
+        return orifice_mass_flow(s.u.p_a, s.u.p_b, p.conductance, p.critical_ratio, p.laminar_ratio,
+                                 p.temperature)
