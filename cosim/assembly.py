@@ -310,15 +310,13 @@ def _jacobian(rows: list[Expr], n: int) -> list[tuple[int, int, Expr]]:
     for i, row in enumerate(rows):
         leaves = symbols_of([row], ("y", "yp"))
         columns = sorted({s.payload[1] for s in leaves})
-        memo: dict = {}
         for j in columns:
-            dy = derivative(row, symbol("y", j), memo={})
-            dyp = derivative(row, symbol("yp", j), memo={})
+            dy = derivative(row, symbol("y", j))
+            dyp = derivative(row, symbol("yp", j))
             entry = as_expr(dy + cj * dyp)
             if entry.op == "num" and entry.payload == 0.0:
                 continue
             entries.append((i, j, entry))
-        del memo
     return entries
 
 

@@ -59,7 +59,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None) -> R
     status = int(stats["status"])
     if status == 0:
         _diagnose(system, result)
-    if stats.get("warn_event", -1) is not None and int(stats.get("warn_event", -1)) >= 0:
+    warn_event = stats.get("warn_event")
+    if warn_event is not None and int(warn_event) >= 0:
         ev = system.events[int(stats["warn_event"])]
         warnings.warn(f"chatter: component '{ev.component}' changed mode more than "
                       f"{settings.chatter_warn} times within {settings.chatter_window:g} s "
