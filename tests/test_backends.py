@@ -56,3 +56,23 @@ def test_scene_outputs_are_the_same_expression_in_both_backends():
         a = next(v.data for v in native.variables if v.name == name)
         b = next(v.data for v in ref.variables if v.name == name)
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_inconsistent_algebraic_guesses_are_made_consistent_by_calc_ic(backend):
+    # IDACalcIC(IDA_YA_YDP_INIT) keeps the differential states (the air mass) and solves the
+    # algebraics (pressure, extension) and all derivatives: a 30 % wrong pressure guess and a zero
+    # extension guess at 20 kPa must come back as the gas law and the extension law say.
+    from cosim.simulate import build
+    sc = load(bundled("default"), {"experiment": {"duration": 0.5},
+                                   "components": {"actuator": {"params": {"initial_pressure": "121.325 kPa"}}}})
+    system = build(sc)
+    good = cosim.run(sc, system=system, backend=backend)
+    bad = system.z0.copy()
+    bad[system.index("actuator.pressure")] *= 1.3
+    bad[system.index("actuator.extension")] = 0.0
+    system.z0 = bad
+    fixed = cosim.run(sc, system=system, backend=backend)
+    assert fixed["actuator.pressure"][0] == pytest.approx(121325.0, rel=1e-8)
+    assert fixed["actuator.extension"][0] == pytest.approx(good["actuator.extension"][0], rel=1e-8)
+    assert fixed["actuator.mass"][0] == good["actuator.mass"][0]     # differential state untouched
