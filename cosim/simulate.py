@@ -94,10 +94,10 @@ def _integrate(system, settings, t_out, chosen, info):
             return raw, outputs
     from cosim import codegen, solve
     info["backend"] = "reference"
-    t0 = time.perf_counter()
-    raw = solve.solve(system, settings, t_out)
-    info["solve_time"] = time.perf_counter() - t0
     fns = codegen.load_python(system.python_source())
+    t0 = time.perf_counter()
+    raw = solve.solve(system, settings, t_out, fns)
+    info["solve_time"] = time.perf_counter() - t0
 
     def outputs(t, z, zp, modes):
         f = fns["outputs"]

@@ -29,9 +29,10 @@ def too_close(t_next: float, t_now: float) -> bool:
     return gap == 0.0 or gap < 2.0 * np.finfo(float).eps * (abs(t_now) + abs(t_next))
 
 
-def solve(system, settings, t_out: np.ndarray) -> dict:
-    """Integrate ``system`` over ``t_out``; returns the same record as the native backend."""
-    fns = codegen.load_python(system.python_source())
+def solve(system, settings, t_out: np.ndarray, fns: dict | None = None) -> dict:
+    """Integrate ``system`` over ``t_out``; returns the same record as the native backend.
+    ``fns``: the loaded Python model, if the caller already has it."""
+    fns = fns or codegen.load_python(system.python_source())
     n, n_out = system.n, len(t_out)
     modes = [int(m) for m in system.mode0]        # the userdata: mutated in place at events
     ev = fns["events"]
