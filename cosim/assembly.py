@@ -22,7 +22,7 @@ import numpy as np
 from cosim import codegen, units
 from cosim.component import Component, Equations, Row, Symbols
 from cosim.errors import SceneError
-from cosim.expr import Expr, as_expr, derivative, substitute, symbol, symbols_of
+from cosim.expr import Expr, as_expr, derivative, evaluate, substitute, symbol, symbols_of
 
 
 @dataclass(frozen=True)
@@ -106,16 +106,42 @@ class System:
 
 
 class _Params:
-    """Runtime parameter slots (label, value) allocated while equations are built."""
+    """Runtime parameter slots allocated while equations are built.
+
+    A slot holds a user value, or a derived value: an expression of earlier slots, evaluated
+    here and again by :meth:`System.bind`. Environment slots are shared by every component.
+    """
 
     def __init__(self):
         self.labels: list[str] = []
         self.values: list[float] = []
+        self.derived: list[tuple[int, Expr]] = []
+        self._shared: dict[str, Expr] = {}
 
-    def allocate(self, label: str, value: float) -> Expr:
+    def allocate(self, label: str, value) -> Expr:
+        if label in self._shared:
+            return self._shared[label]
+        slot = len(self.values)
         self.labels.append(label)
-        self.values.append(value)
-        return symbol("p", len(self.values) - 1)
+        if isinstance(value, Expr) and value.op != "num":
+            self.derived.append((slot, value))
+            value = evaluate_params(value, self.values)
+        self.values.append(float(value))
+        sym = symbol("p", slot)
+        if label.startswith("environment."):
+            self._shared[label] = sym
+        return sym
+
+
+def evaluate_params(expr, values) -> float:
+    """Value of an expression of parameter slots ('p', k) for the parameter vector ``values``."""
+    expr = as_expr(expr)
+    leaves = {}
+    for s in symbols_of([expr]):
+        if s.payload[0] != "p":
+            raise ValueError(f"a derived parameter may depend only on parameters, not on {s.payload}")
+        leaves[s.payload] = values[s.payload[1]]
+    return float(evaluate(expr, leaves))
 
 
 def assemble(components: list[Component], connections: list[Connection]) -> System:

@@ -88,10 +88,11 @@ class Event:
 
 @dataclass(frozen=True)
 class Row:
-    """One residual row and its nominal magnitude (the assembly divides the row by it)."""
+    """One residual row and its nominal magnitude (the assembly divides the row by it); the
+    nominal may be an expression of parameter symbols (evaluated like ``Symbols.derived``)."""
 
     expr: Expr | float
-    nominal: float
+    nominal: "float | Expr"
 
 
 @dataclass
@@ -121,16 +122,29 @@ class _Namespace:
         return getattr(self, name)
 
 
+@dataclass(frozen=True)
+class Environment:
+    """One ambient state per scene (the ``[environment]`` table): every component uses it unless
+    its own parameter says otherwise. Reached in equations as ``s.env.pressure`` etc. (runtime
+    parameters, like every user value)."""
+
+    pressure: float = 101_325.0      # Pa, absolute (standard atmosphere)
+    temperature: float = 293.15      # K (ISO 8778 / FACTS.md: 20 degC)
+
+
 class Symbols:
     """The symbols handed to :meth:`Component.equations`.
 
     ``x``/``dx``: states and their time derivatives; ``z``: algebraics; ``u``: inputs;
-    ``p``: parameters (numeric fields become runtime parameters, so changing a value does
-    not recompile); ``t``: time; ``mode``: the component's discrete mode (if it has modes).
-    ``constant(value)`` allocates a runtime parameter for a number derived from parameters.
+    ``p``: parameters (numeric fields, and each entry of a numeric tuple, are runtime
+    parameters, so changing a value never recompiles); ``env``: the scene's environment
+    (``pressure``, ``temperature``); ``t``: time; ``mode``: the component's discrete mode
+    (if it has modes). ``derived(expr)`` allocates a runtime slot for a number computed from
+    parameters: ``expr`` is written with ``s.p``/``s.env`` symbols, and the assembly evaluates
+    it from the parameter vector at assembly and again at every :meth:`System.bind`.
     """
 
-    def __init__(self, component: "Component", allocate):
+    def __init__(self, component: "Component", allocate, environment: "Environment | None" = None):
         name = component.name
         self._allocate = allocate
         self.t = symbol("t", None)
@@ -141,14 +155,27 @@ class Symbols:
         numeric = {}
         for f in param_fields(type(component.params)):
             value = getattr(component.params, f.name)
-            if isinstance(value, (int, float)) and not isinstance(value, bool):
+            if _is_number(value):
                 numeric[f.name] = allocate(f"{name}.{f.name}", float(value))
+            elif isinstance(value, tuple) and value and all(_is_number(v) for v in value):
+                numeric[f.name] = tuple(allocate(f"{name}.{f.name}[{k}]", float(v)) for k, v in enumerate(value))
         self.p = _Namespace(name, "numeric parameter", numeric)
+        env = environment or getattr(component, "environment", None) or Environment()
+        self.env = _Namespace(name, "environment value", {
+            f.name: allocate(f"environment.{f.name}", float(getattr(env, f.name)))
+            for f in dataclasses.fields(env)})
         self.mode = symbol("modevar", name) if component.modes is not None else None
         self._name = name
 
-    def constant(self, value: float, label: str = "derived") -> Expr:
-        return self._allocate(f"{self._name}.{label}", float(value))
+    def derived(self, value, label: str = "derived") -> Expr:
+        """A runtime slot holding ``value`` (an expression of ``s.p``/``s.env`` symbols)."""
+        return self._allocate(f"{self._name}.{label}", value)
+
+    constant = derived   # older name
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
 class Component:
@@ -163,9 +190,10 @@ class Component:
     events: tuple[Event, ...] = ()
     modes: type[IntEnum] | None = None
 
-    def __init__(self, name: str, params=None):
+    def __init__(self, name: str, params=None, environment: Environment | None = None):
         self.name = name
         self.params = params if params is not None else self.Params()
+        self.environment = environment or Environment()
 
     # -- hooks --------------------------------------------------------------------------
     def nominal(self, var: str) -> float:
