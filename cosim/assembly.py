@@ -13,13 +13,14 @@ This is the one place that knows the global layout. It
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
 
-from cosim import codegen, units
+from cosim import binding, codegen, units
 from cosim.component import Component, Equations, Row, Symbols
 from cosim.errors import SceneError
 from cosim.expr import Expr, as_expr, derivative, evaluate, substitute, symbol, symbols_of
@@ -45,16 +46,38 @@ class VarInfo:
 
 @dataclass(frozen=True)
 class EventInfo:
+    """One event of the system (root events first, then time events), with its action."""
+
     component: str
     name: str
     direction: int
-    mode_slot: int                          # -1: logging only
+    mode_slot: int                          # -1: no mode transition
     transitions: tuple[tuple[int, int], ...]
+    reset: int = -1                         # index of its reset, -1: none
+    block: int = -1                         # external block whose update it calls, -1: none
+    time: float | None = None               # a time event's scheduled time
+
+
+@dataclass(frozen=True)
+class ElementTable:
+    """Connectivity of one element kind (runtime data of the compiled model)."""
+
+    component: str
+    kernel: str
+    var: np.ndarray      # (count, n_var) global variable indices
+    row: np.ndarray      # (count, n_row) global row indices
+    jac: np.ndarray      # (count, n_jac) Jacobian slots
+    param: np.ndarray    # (count, n_param)
 
 
 @dataclass
 class System:
-    """An assembled scene: layout, scaling, parameters, events and the model expressions."""
+    """An assembled scene: layout, scaling, parameters, events, pattern and the model expressions.
+
+    Structure (the expressions, hence the compiled code) is fixed; values (parameters, nominals,
+    initial values, time-event times) are data: :meth:`bind` gives a runnable system for new
+    parameter values with neither re-assembly nor recompilation.
+    """
 
     components: tuple[Component, ...]
     variables: tuple[VarInfo, ...]          # solver vector order
@@ -64,12 +87,23 @@ class System:
     z0: np.ndarray                          # initial (scaled) values and guesses
     param_labels: tuple[str, ...]
     params: np.ndarray
-    mode_components: tuple[str, ...]        # one mode slot per moded component
+    mode_components: tuple[str, ...]        # component of each mode slot
     mode_names: tuple[tuple[str, ...], ...]
     mode0: np.ndarray
-    events: tuple[EventInfo, ...]
+    events: tuple[EventInfo, ...]           # root events (n_root_events), then time events
+    n_root_events: int
     functions: codegen.ModelFunctions
     row_component: tuple[str, ...]
+    row_nominal: np.ndarray
+    colptr: np.ndarray                      # CSC pattern of the Jacobian
+    rowidx: np.ndarray
+    elements: tuple[ElementTable, ...] = ()
+    blocks: tuple = ()                      # cosim.blocks.BlockSpec per external component
+    mode_slot_names: tuple[str, ...] = ()
+    derived: tuple[tuple[int, Expr], ...] = ()
+    nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    row_nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    row_nominal_exprs: tuple = ()
     connections: tuple[Connection, ...] = field(default=())
 
     @property
@@ -77,8 +111,16 @@ class System:
         return len(self.variables)
 
     @property
+    def nnz(self) -> int:
+        return int(self.colptr[-1])
+
+    @property
     def algebraic_idx(self) -> list[int]:
         return [i for i, v in enumerate(self.variables) if v.kind == "algebraic"]
+
+    @property
+    def time_events(self) -> tuple[EventInfo, ...]:
+        return self.events[self.n_root_events:]
 
     def index(self, name: str) -> int:
         for i, v in enumerate(self.variables):
@@ -90,8 +132,9 @@ class System:
     def c_source(self) -> str:
         return codegen.c_source(self.functions)
 
+    @cached_property
     def python_source(self) -> str:
-        return codegen.python_source(self.functions, self.params)
+        return codegen.python_source(self.functions)
 
     @cached_property
     def structure_hash(self) -> str:
@@ -100,9 +143,29 @@ class System:
     def sparsity(self) -> np.ndarray:
         """Boolean n x n Jacobian pattern (row, column)."""
         pattern = np.zeros((self.n, self.n), dtype=bool)
-        for i, j, _ in self.functions.jacobian:
-            pattern[i, j] = True
+        for j in range(self.n):
+            pattern[self.rowidx[self.colptr[j]:self.colptr[j + 1]], j] = True
         return pattern
+
+    def bandwidths(self) -> tuple[int, int]:
+        """(upper, lower) bandwidth of the pattern."""
+        cols = np.repeat(np.arange(self.n), np.diff(self.colptr))
+        d = self.rowidx - cols
+        return int(max(0, -d.min(initial=0))), int(max(0, d.max(initial=0)))
+
+    def parameter(self, label: str) -> float:
+        return float(self.params[self.param_labels.index(label)])
+
+    def bind(self, values: dict) -> "System":
+        """This system with new parameter values {"component.field": SI value} (a numeric
+        tuple field takes a sequence of the same length): same structure, same compiled code.
+
+        Components are rebuilt from the new parameters (their checks run; a failure raises
+        SceneError naming the key), derived slots, nominals, initial values, initial modes and
+        time events are recomputed. Structural parameters (strings, booleans, table lengths)
+        cannot be bound: re-assemble for those.
+        """
+        return binding.bind(self, values)
 
 
 class _Params:
@@ -146,59 +209,123 @@ def evaluate_params(expr, values) -> float:
 
 def assemble(components: list[Component], connections: list[Connection]) -> System:
     """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem."""
-    problems: list[tuple[str, str]] = []
-    by_name: dict[str, Component] = {}
-    for c in components:
-        if c.name in by_name:
-            problems.append((f"components.{c.name}", "duplicate component name"))
-        by_name[c.name] = c
-
+    problems = _duplicate_names(components)
     params = _Params()
-    built: dict[str, Equations] = {}
-    for c in components:
-        eqs = c.equations(Symbols(c, params.allocate))
-        problems += _check_equations(c, eqs)
-        built[c.name] = eqs
-
+    built, symbols = _build_equations(components, params, problems)
     wiring, wired, declared_vars, declared_inputs = check_wiring(components, connections)
     problems += wiring
     if problems:
         raise SceneError(problems)
+    variables, z0 = _layout(components, problems)
+    if problems:
+        raise SceneError(problems)
+    index = {v.name: i for i, v in enumerate(variables)}
+    resolver = _Resolver(components, built, symbols, wired, declared_vars, declared_inputs)
+    slots = _mode_slots(components)
+    nominal_slots, leaf_map = _leaf_map(variables, params, slots)
 
-    resolved_inputs: dict[str, Expr] = {}
-    output_expr = {f"{c.name}.{k}": as_expr(v) for c in components for k, v in built[c.name].outputs.items()}
-    resolving: list[str] = []
+    def finish(exprs: list) -> list[Expr]:
+        return substitute([resolver.resolve(as_expr(e)) for e in exprs], leaf_map)
 
-    def resolve_input(target: str) -> Expr:
-        if target in resolved_inputs:
-            return resolved_inputs[target]
-        comp, inp = declared_inputs[target]
-        total: Expr | float = 0.0 if wired.get(target) else float(inp.default)
-        for src in wired.get(target, []):
-            total = total + resolve_source(src)
-        resolved_inputs[target] = as_expr(total)
-        return resolved_inputs[target]
+    rows, row_component, row_nominal_slots, row_nominal_exprs = _rows(components, built, params, finish)
+    root_events, time_events, event_exprs, resets = _events(components, built, slots, index, finish, leaf_map)
+    outputs, out_exprs = _outputs(components, built, finish)
+    kernels, element_tables = _kernels(components, symbols, index)
+    blocks = _blocks(components, index, resolver, problems)
+    if problems:
+        raise SceneError(problems)
+    n = len(variables)
+    colptr, rowidx, jac, element_tables = _pattern(n, rows, kernels, element_tables, blocks)
+    fns = codegen.ModelFunctions(
+        n=n, n_params=len(params.values), n_modes=len(slots), residuals=tuple(rows), jacobian=tuple(jac),
+        nnz=int(colptr[-1]), events=tuple(event_exprs), outputs=tuple(out_exprs), resets=tuple(resets),
+        kernels=tuple(kernels))
+    values = np.array(params.values, dtype=float)
+    block_events = [ev for b in blocks for ev in b.events]
+    events = root_events + block_events + time_events
+    system = System(
+        components=tuple(components), variables=tuple(variables), outputs=tuple(outputs),
+        nominal=values[nominal_slots], id=np.array([1.0 if v.kind == "state" else 0.0 for v in variables]),
+        z0=np.array(z0), param_labels=tuple(params.labels), params=values,
+        mode_components=tuple(c.name for c, _, _ in slots),
+        mode_names=tuple(tuple(m.name.lower() for m in enum) for _, _, enum in slots),
+        mode0=_initial_modes(slots), events=tuple(events),
+        n_root_events=len(root_events) + len(block_events), functions=fns, row_component=tuple(row_component),
+        row_nominal=values[row_nominal_slots], colptr=colptr, rowidx=rowidx,
+        elements=tuple(element_tables), blocks=tuple(blocks),
+        mode_slot_names=tuple(name for _, name, _ in slots), derived=tuple(params.derived),
+        nominal_slots=nominal_slots, row_nominal_slots=row_nominal_slots,
+        row_nominal_exprs=tuple(row_nominal_exprs), connections=tuple(connections))
+    return system
 
-    def resolve_source(src: str) -> Expr:
-        kind = declared_vars[src][1]
-        if kind != "output":
+
+# -- the steps of assemble ----------------------------------------------------------------------
+
+def _duplicate_names(components) -> list[tuple[str, str]]:
+    seen, problems = set(), []
+    for c in components:
+        if c.name in seen:
+            problems.append((f"components.{c.name}", "duplicate component name"))
+        seen.add(c.name)
+    return problems
+
+
+def _build_equations(components, params, problems):
+    built: dict[str, Equations] = {}
+    symbols: dict[str, Symbols] = {}
+    for c in components:
+        s = Symbols(c, params.allocate)
+        symbols[c.name] = s
+        eqs = Equations(rows=[]) if c.external else c.equations(s)
+        problems += _check_equations(c, eqs)
+        built[c.name] = eqs
+    return built, symbols
+
+
+class _Resolver:
+    """Replaces each input by what it is wired to (summing several for summed inputs; an
+    unconnected input takes its default or the scene's environment value)."""
+
+    def __init__(self, components, built, symbols, wired, declared_vars, declared_inputs):
+        self.wired, self.declared_vars, self.declared_inputs = wired, declared_vars, declared_inputs
+        self.symbols = symbols
+        self.output_expr = {f"{c.name}.{k}": as_expr(v) for c in components for k, v in built[c.name].outputs.items()}
+        self.inputs: dict[str, Expr] = {}
+        self.stack: list[str] = []
+
+    def input(self, target: str) -> Expr:
+        if target in self.inputs:
+            return self.inputs[target]
+        comp, inp = self.declared_inputs[target]
+        if self.wired.get(target):
+            total: Expr | float = 0.0
+            for src in self.wired[target]:
+                total = total + self.source(src)
+        elif inp.env_default:
+            total = getattr(self.symbols[comp.name].env, inp.env_default)
+        else:
+            total = float(inp.default)
+        self.inputs[target] = as_expr(total)
+        return self.inputs[target]
+
+    def source(self, src: str) -> Expr:
+        if self.declared_vars[src][1] != "output":
             return symbol("var", src)
-        if src in resolving:
-            raise SceneError([("connections", "algebraic loop through outputs: "
-                               + " -> ".join(resolving + [src]))])
-        resolving.append(src)
-        expr = resolve_expr(output_expr[src])
-        resolving.pop()
+        if src in self.stack:
+            raise SceneError([("connections", "algebraic loop through outputs: " + " -> ".join(self.stack + [src]))])
+        self.stack.append(src)
+        expr = self.resolve(self.output_expr[src])
+        self.stack.pop()
         return expr
 
-    def resolve_expr(e: Expr) -> Expr:
+    def resolve(self, e: Expr) -> Expr:
         ins = symbols_of([e], ("in",))
         if not ins:
             return e
-        mapping = {s: resolve_input(s.payload[1]) for s in ins}
-        return substitute([e], mapping)[0]
+        return substitute([e], {s: self.input(s.payload[1]) for s in ins})[0]
 
-    # -- layout ----------------------------------------------------------------------------
+
+def _layout(components, problems):
     variables: list[VarInfo] = []
     z0: list[float] = []
     for c in components:
@@ -210,43 +337,99 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
                 if kind == "state" and v.name not in init:
                     problems.append((f"components.{c.name}", f"no initial value for state {v.name}"))
                 z0.append(float(init.get(v.name, nom)) / nom)
-    if problems:
-        raise SceneError(problems)
-    index = {v.name: i for i, v in enumerate(variables)}
-    nominal = np.array([v.nominal for v in variables])
+    return variables, z0
 
-    mode_components = tuple(c.name for c in components if c.modes is not None)
-    mode_slot = {name: k for k, name in enumerate(mode_components)}
+
+def _mode_slots(components):
+    return [(c, name, enum) for c in components for name, enum in c.mode_slots]
+
+
+def _initial_modes(slots) -> np.ndarray:
+    out = []
+    for c, name, _ in slots:
+        m = c.initial_mode()
+        out.append(int(m[name]) if isinstance(m, dict) else int(m))
+    return np.array(out, dtype=np.int32)
+
+
+def _leaf_map(variables, params, slots):
+    """Scaled solver leaves for the components' symbols; nominals are runtime parameters."""
     leaf_map: dict[Expr, Expr] = {}
-    for v in variables:  # nominals are runtime parameters too: changing them recompiles nothing
-        i = index[v.name]
+    nominal_slots = []
+    for i, v in enumerate(variables):
         scale = params.allocate(f"{v.name}:nominal", v.nominal)
+        nominal_slots.append(scale.payload[1])
         leaf_map[symbol("var", v.name)] = symbol("y", i) * scale
         leaf_map[symbol("der", v.name)] = symbol("yp", i) * scale
-    for name, k in mode_slot.items():
-        leaf_map[symbol("modevar", name)] = symbol("mode", k)
+    for k, (c, name, _) in enumerate(slots):
+        leaf_map[symbol("modevar", (c.name, name))] = symbol("mode", k)
+    return np.array(nominal_slots, dtype=int), leaf_map
 
-    def finish(exprs: list) -> list[Expr]:
-        return substitute([resolve_expr(as_expr(e)) for e in exprs], leaf_map)
 
-    rows: list[Expr] = []
+def _rows(components, built, params, finish):
+    rows: list[Expr | None] = []
     row_component: list[str] = []
+    slots, exprs = [], []
     for c in components:
+        if c.external:
+            for v in (*c.states, *c.algebraics):
+                sym = params.allocate(f"{c.name}.{v.name}:row_nominal", float(c.nominal(v.name)))
+                slots.append(sym.payload[1])
+                exprs.append(None)
+                rows.append(None)
+                row_component.append(c.name)
+            continue
         eq_rows = built[c.name].rows
         scaled = finish([r.expr for r in eq_rows])
-        rows += [e / params.allocate(f"{c.name}:row{k}:nominal", r.nominal)
-                 for k, (e, r) in enumerate(zip(scaled, eq_rows))]
+        for k, (e, r) in enumerate(zip(scaled, eq_rows)):
+            sym = params.allocate(f"{c.name}:row{k}:nominal", r.nominal)
+            slots.append(sym.payload[1])
+            exprs.append(r.nominal if isinstance(r.nominal, Expr) else None)
+            rows.append(None if e.op == "num" and e.payload == 0.0 else e / sym)
         row_component += [c.name] * len(eq_rows)
+    return rows, row_component, np.array(slots, dtype=int), exprs
 
+
+def _events(components, built, slots, index, finish, leaf_map):
+    slot_of = {(c.name, name): k for k, (c, name, _) in enumerate(slots)}
     events: list[EventInfo] = []
+    timed: list[EventInfo] = []
     event_exprs: list[Expr] = []
+    resets: list[tuple[tuple[int, Expr], ...]] = []
+
+    def reset_of(c, name) -> int:
+        values = built[c.name].resets.get(name)
+        if not values:
+            return -1
+        pairs = []
+        for state, value in values.items():
+            i = index[f"{c.name}.{state}"]
+            scaled = finish([value])[0] / leaf_map[symbol("var", f"{c.name}.{state}")].args[1]
+            pairs.append((i, scaled))
+        resets.append(tuple(pairs))
+        return len(resets) - 1
+
+    def slot_index(c, ev) -> int:
+        if not ev.transitions:
+            return -1
+        name = ev.slot or (c.mode_slots[0][0] if c.mode_slots else "")
+        return slot_of.get((c.name, name), -1)
+
     for c in components:
         exprs = built[c.name].events
         for ev, e in zip(c.events, finish([exprs[ev.name] for ev in c.events])):
-            slot = mode_slot.get(c.name, -1) if ev.transitions else -1
-            events.append(EventInfo(c.name, ev.name, ev.direction, slot, tuple(ev.transitions)))
+            events.append(EventInfo(c.name, ev.name, ev.direction, slot_index(c, ev), tuple(ev.transitions),
+                                    reset_of(c, ev.name)))
             event_exprs.append(e)
+    # time events: their actions are structural (declared once per name), times are data
+    for c in components:
+        for te in c.time_events():
+            timed.append(EventInfo(c.name, te.name, 0, slot_index(c, te), tuple(te.transitions),
+                                   reset_of(c, te.name), -1, float(te.time)))
+    return events, sorted(timed, key=lambda ev: ev.time), event_exprs, resets
 
+
+def _outputs(components, built, finish):
     outputs: list[VarInfo] = []
     out_exprs: list[Expr] = []
     for c in components:
@@ -254,29 +437,116 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
             outputs.append(VarInfo(f"{c.name}.{v.name}", c.name, v.unit, v.description, "output",
                                    v.nominal, v.integer))
             out_exprs.append(e)
+    return outputs, out_exprs
 
-    jac = _jacobian(rows, len(variables))
-    fns = codegen.ModelFunctions(
-        n=len(variables), n_params=len(params.values), n_modes=len(mode_components),
-        residuals=tuple(rows), jacobian=tuple(jac), events=tuple(event_exprs), outputs=tuple(out_exprs))
-    comps_by_slot = [by_name[name] for name in mode_components]
-    return System(
-        components=tuple(components),
-        variables=tuple(variables),
-        outputs=tuple(outputs),
-        nominal=nominal,
-        id=np.array([1.0 if v.kind == "state" else 0.0 for v in variables]),
-        z0=np.array(z0),
-        param_labels=tuple(params.labels),
-        params=np.array(params.values, dtype=float),
-        mode_components=mode_components,
-        mode_names=tuple(tuple(m.name.lower() for m in c.modes) for c in comps_by_slot),
-        mode0=np.array([int(c.initial_mode()) for c in comps_by_slot], dtype=np.int32),
-        events=tuple(events),
-        functions=fns,
-        row_component=tuple(row_component),
-        connections=tuple(connections),
-    )
+
+class _ElementSymbols:
+    """What an element kernel's equations see (see ElementKernel)."""
+
+    def __init__(self, kernel, s: Symbols):
+        nv = len(kernel.variables)
+        self.x = tuple(symbol("ey", k) * symbol("enom", k) for k in range(nv))
+        self.dx = tuple(symbol("eyp", k) * symbol("enom", k) for k in range(nv))
+        self.q = tuple(symbol("ep", k) for k in range(len(kernel.parameters)))
+        self.p = s.p
+        self.env = s.env
+        self.t = s.t
+
+
+def _kernels(components, symbols, index):
+    """One Kernel per element set: its equations written once, derivatives taken locally."""
+    kernels: list[codegen.Kernel] = []
+    tables: list[ElementTable] = []
+    cj = symbol("cj", None)
+    for c in components:
+        offsets = np.array([index[f"{c.name}.{v.name}"] for v in (*c.states, *c.algebraics)], dtype=np.int64)
+        for es in c.elements():
+            kern = es.kernel
+            nv = len(kern.variables)
+            contributions = [as_expr(e) / symbol("ernom", r)
+                             for r, e in enumerate(kern.contributions(_ElementSymbols(kern, symbols[c.name])))]
+            if len(contributions) != kern.n_rows:
+                raise SceneError([(f"components.{c.name}", f"element kernel {kern.name} returned "
+                                   f"{len(contributions)} rows, declared {kern.n_rows}")])
+            entries, local = [], []
+            for r, e in enumerate(contributions):
+                for k in range(nv):
+                    d = as_expr(derivative(e, symbol("ey", k)) + cj * derivative(e, symbol("eyp", k)))
+                    if d.op == "num" and d.payload == 0.0:
+                        continue
+                    local.append((r, k))
+                    entries.append((len(entries), d))
+            residual = tuple((r, e) for r, e in enumerate(contributions)
+                             if not (e.op == "num" and e.payload == 0.0))
+            kernels.append(codegen.Kernel(f"{c.name}.{kern.name}", nv, kern.n_rows, len(kern.parameters),
+                                          len(entries), residual, tuple(entries)))
+            var = offsets[np.asarray(es.variables, dtype=np.int64).reshape(-1, nv)]
+            row = offsets[np.asarray(es.rows, dtype=np.int64).reshape(-1, kern.n_rows)]
+            param = np.asarray(es.parameters, dtype=float).reshape(len(var), len(kern.parameters))
+            tables.append(ElementTable(c.name, kern.name, var.astype(np.int32), row.astype(np.int32),
+                                       np.array(local, dtype=np.int32).reshape(-1, 2), param))
+    return kernels, tables
+
+
+def _blocks(components, index, resolver, problems):
+    """External blocks: their rows, dependencies and events (see cosim.blocks)."""
+    out = []
+    for c in components:
+        if not c.external:
+            continue
+        deps = []
+        for v in (*c.states, *c.algebraics):
+            deps.append(index[f"{c.name}.{v.name}"])
+        for inp in c.inputs:
+            e = resolver.input(f"{c.name}.{inp.name}")
+            if not (e.op == "sym" and e.payload[0] == "var"):
+                problems.append((f"components.{c.name}", f"input {inp.name} of an external block must be wired "
+                                 f"to a state or algebraic variable (got {e!r})"))
+                continue
+            deps.append(index[e.payload[1]])
+        rows = [index[f"{c.name}.{v.name}"] for v in (*c.states, *c.algebraics)]
+        out.append(c.block_spec(rows, deps))
+    return out
+
+
+def _pattern(n, rows, kernels, tables, blocks):
+    """The Jacobian's CSC pattern from the scalar rows, the element tables and the blocks;
+    returns it with the scalar entries' slots and the element tables' slot arrays."""
+    scalar = _jacobian(rows, n)
+    ii = [np.array([i for i, _, _ in scalar], dtype=np.int64)]
+    jj = [np.array([j for _, j, _ in scalar], dtype=np.int64)]
+    for kern, tab in zip(kernels, tables):
+        local = tab.jac   # (n_jac, 2) local (row, var) pairs while assembling
+        if len(local):
+            ii.append(tab.row[:, local[:, 0]].ravel().astype(np.int64))
+            jj.append(tab.var[:, local[:, 1]].ravel().astype(np.int64))
+    for b in blocks:
+        r, d = np.meshgrid(np.array(b.rows), np.array(b.deps), indexing="ij")
+        ii.append(r.ravel())
+        jj.append(d.ravel())
+    i_all, j_all = np.concatenate(ii), np.concatenate(jj)
+    keys = np.unique(j_all * n + i_all)
+    rowidx = (keys % n).astype(np.int32)
+    colptr = np.zeros(n + 1, dtype=np.int32)
+    np.add.at(colptr, (keys // n).astype(np.int64) + 1, 1)
+    colptr = np.cumsum(colptr).astype(np.int32)
+
+    def slot(i, j):
+        return np.searchsorted(keys, np.asarray(j, np.int64) * n + np.asarray(i, np.int64)).astype(np.int32)
+
+    jac = [(int(slot(i, j)), e) for i, j, e in scalar]
+    out_tables = []
+    for kern, tab in zip(kernels, tables):
+        local = tab.jac
+        if len(local):
+            slots = slot(tab.row[:, local[:, 0]], tab.var[:, local[:, 1]])
+        else:
+            slots = np.zeros((len(tab.var), 0), dtype=np.int32)
+        out_tables.append(dataclasses.replace(tab, jac=slots.reshape(len(tab.var), -1)))
+    for b in blocks:
+        r, d = np.meshgrid(np.array(b.rows), np.array(b.deps), indexing="ij")
+        b.jac_slots = slot(r, d).T.ravel()   # column-major: k + n_rows * d
+    return colptr, rowidx, jac, out_tables
 
 
 def check_wiring(components: list[Component], connections: list[Connection], skip=frozenset()):
@@ -330,16 +600,16 @@ def check_wiring(components: list[Component], connections: list[Connection], ski
     return problems, wired, declared_vars, declared_inputs
 
 
-def _jacobian(rows: list[Expr], n: int) -> list[tuple[int, int, Expr]]:
+def _jacobian(rows: list, n: int) -> list[tuple[int, int, Expr]]:
+    """(row, column, dF/dz + cj dF/dz') of the scalar rows, symbolically."""
     cj = symbol("cj", None)
     entries = []
     for i, row in enumerate(rows):
-        leaves = symbols_of([row], ("y", "yp"))
-        columns = sorted({s.payload[1] for s in leaves})
+        if row is None:
+            continue
+        columns = sorted({s.payload[1] for s in symbols_of([row], ("y", "yp"))})
         for j in columns:
-            dy = derivative(row, symbol("y", j))
-            dyp = derivative(row, symbol("yp", j))
-            entry = as_expr(dy + cj * dyp)
+            entry = as_expr(derivative(row, symbol("y", j)) + cj * derivative(row, symbol("yp", j)))
             if entry.op == "num" and entry.payload == 0.0:
                 continue
             entries.append((i, j, entry))
@@ -354,7 +624,7 @@ def _check_equations(c: Component, eqs: Equations) -> list[tuple[str, str]]:
         out.append((key, f"{type(c).__name__} returned {len(eqs.rows)} residual rows for "
                     f"{expected} states and algebraics"))
     for r in eqs.rows:
-        if not isinstance(r, Row) or not r.nominal > 0:
+        if not isinstance(r, Row) or not (isinstance(r.nominal, Expr) or r.nominal > 0):
             out.append((key, f"residual rows must be Row(expr, nominal > 0), got {r!r}"))
     missing = [v.name for v in c.outputs if v.name not in eqs.outputs]
     extra = [k for k in eqs.outputs if k not in {v.name for v in c.outputs}]

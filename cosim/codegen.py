@@ -27,19 +27,54 @@ _CMP = {"lt": "<", "le": "<=", "gt": ">", "ge": ">=", "eq": "==", "ne": "!="}
 
 
 @dataclass(frozen=True)
+class Kernel:
+    """The equations of one element kind, written once and looped over its table.
+
+    Leaves: ('ey', k)/('eyp', k) local variable k (scaled) and its derivative, ('enom', k) its
+    nominal, ('ernom', r) the nominal of local row r, ('ep', k) per-element parameter k, and
+    the global ('p', k), ('t', None), ('cj', None). ``residual``: (local row, contribution);
+    ``jacobian``: (local entry m, value) -- the assembly maps m to a Jacobian slot per element.
+    """
+
+    name: str
+    n_var: int
+    n_row: int
+    n_param: int
+    n_jac: int
+    residual: tuple[tuple[int, Expr], ...]
+    jacobian: tuple[tuple[int, Expr], ...]
+
+
+@dataclass(frozen=True)
 class ModelFunctions:
     """The expressions of one assembled scene, in solver (scaled) variables.
 
     Leaves: ('y', i), ('yp', i), ('p', k), ('mode', k), ('t', None), ('cj', None).
+    ``residuals[i]`` is None for a row written only by element kernels or external blocks;
+    ``jacobian`` holds (slot, value) in the CSC pattern's order of the scalar rows;
+    ``resets[k]`` is reset k: (variable index, new scaled value) pairs.
     """
 
     n: int
     n_params: int
     n_modes: int
-    residuals: tuple[Expr, ...]
-    jacobian: tuple[tuple[int, int, Expr], ...]   # (row, column, dF/dy + cj dF/dyp)
+    residuals: tuple[Expr | None, ...]
+    jacobian: tuple[tuple[int, Expr], ...]
+    nnz: int
     events: tuple[Expr, ...]
     outputs: tuple[Expr, ...]
+    resets: tuple[tuple[tuple[int, Expr], ...], ...] = ()
+    kernels: tuple[Kernel, ...] = ()
+
+    @property
+    def zero_rows(self) -> bool:
+        return any(r is None for r in self.residuals) or bool(self.kernels)
+
+
+# element leaves in an element loop (C and Python alike: v, r, q are the element's rows of the
+# variable, row and parameter tables; nom, rnom the nominal arrays)
+_ELEMENT_LEAVES = {"ey": "y[v[{0}]]", "eyp": "yp[v[{0}]]", "enom": "nom[v[{0}]]",
+                   "ernom": "rnom[r[{0}]]", "ep": "q[{0}]"}
 
 
 class _Dialect:
@@ -66,6 +101,8 @@ class _C(_Dialect):
             return f"{kind}[{key}]"
         if kind in ("t", "cj"):
             return kind
+        if kind in _ELEMENT_LEAVES:
+            return _ELEMENT_LEAVES[kind].format(key)
         raise ValueError(f"unresolved symbol {payload!r} reached code generation")
 
     def boolean(self, v: bool) -> str:
@@ -116,17 +153,14 @@ class _Py(_Dialect):
         text = repr(float(v))
         return f"({text})" if v < 0 else text
 
-    def __init__(self, params):
-        self.params = params
-
     def leaf(self, payload) -> str:
         kind, key = payload
-        if kind == "p":
-            return self.num(self.params[key])
-        if kind in ("y", "yp", "mode"):
+        if kind in ("y", "yp", "mode", "p"):
             return f"{kind}_{key}"
         if kind in ("t", "cj"):
             return kind
+        if kind in _ELEMENT_LEAVES:
+            return _ELEMENT_LEAVES[kind].format(key)
         raise ValueError(f"unresolved symbol {payload!r} reached code generation")
 
     def boolean(self, v: bool) -> str:
@@ -302,101 +336,184 @@ class _Emitter:
         return [self.value(e, scopes, 0) for e in exprs]
 
 
-def _c_function(name: str, signature: str, targets: list[str], exprs) -> str:
-    em = _Emitter(_C(), 1)
+# ---------------------------------------------------------------------------------------------
+# C
+# ---------------------------------------------------------------------------------------------
+_C_PROLOGUE = "    const double *p = c->p; const int *mode = c->mode;\n    (void)p; (void)mode; (void)t; (void)y; (void)yp;\n"
+_C_ELEMENT_PROLOGUE = """\
+    const double *p = c->p; const double *nom = c->nominal; const double *rnom = c->row_nominal;
+    const cosim_elements *E = &c->elements[{k}];
+    int e;
+    (void)p; (void)nom; (void)rnom; (void)t; (void)y; (void)yp;
+    for (e = 0; e < E->count; e++) {{
+        const int *v = E->var + (size_t)e * {nv};
+        const int *r = E->row + (size_t)e * {nr};
+        const int *jslot = E->jac + (size_t)e * {nj};
+        const double *q = E->param + (size_t)e * {nq};
+        (void)v; (void)r; (void)jslot; (void)q;
+"""
+
+
+def _c_block(exprs, targets, indent: int, op: str = "=") -> list[str]:
+    em = _Emitter(_C(), indent)
     vals = em.values(exprs)
-    body = em.lines + [f"    {t} = {v};" for t, v in zip(targets, vals)]
-    unused = "    (void)t; (void)y; (void)yp; (void)p; (void)mode;"
-    return f"void {name}({signature})\n{{\n{unused}\n" + "\n".join(body) + "\n}\n"
+    pad = "    " * indent
+    return em.lines + [f"{pad}{tgt} {op} {v};" for tgt, v in zip(targets, vals)]
+
+
+def _c_kernel(k: int, kern: Kernel, what: str, extra: str) -> str:
+    entries = kern.residual if what == "residual" else kern.jacobian
+    target = "res[r[{0}]]" if what == "residual" else "jv[jslot[{0}]]"
+    body = _c_block([e for _, e in entries], [target.format(i) for i, _ in entries], 2, "+=")
+    head = _C_ELEMENT_PROLOGUE.format(k=k, nv=kern.n_var, nr=kern.n_row, nj=kern.n_jac, nq=kern.n_param)
+    return (f"static void cosim_kernel{k}_{what}(const cosim_ctx *c, double t, const double *y, "
+            f"const double *yp{extra})\n{{\n{head}" + "\n".join(body) + "\n    }\n}\n")
 
 
 def c_source(fns: ModelFunctions) -> str:
-    """The model's C translation unit implementing the native ABI (see cosim/native)."""
-    head = (
-        "/* Generated by cosim.codegen from the scene's equations. Do not edit. */\n"
-        "#include <math.h>\n\n"
-    )
-    sig = "double t, const double *y, const double *yp, const double *p, const int *mode"
-    parts = [
-        _c_function("cosim_residual", sig + ", double *res",
-                    [f"res[{i}]" for i in range(fns.n)], fns.residuals),
-        _c_function("cosim_jacobian", sig + ", double cj, double *J",
-                    [f"J[{j * fns.n + i}]" for i, j, _ in fns.jacobian], [e for _, _, e in fns.jacobian]),
-        _c_function("cosim_events", sig + ", double *g",
-                    [f"g[{k}]" for k in range(len(fns.events))], fns.events),
-        _c_function("cosim_outputs", sig + ", double *out",
-                    [f"out[{k}]" for k in range(len(fns.outputs))], fns.outputs),
-    ]
-    return head + "\n".join(parts)
+    """The model's C translation unit implementing the ABI of cosim/native/cosim_model.h."""
+    sig = "const cosim_ctx *c, double t, const double *y, const double *yp"
+    parts = ["/* Generated by cosim.codegen from the scene's equations. Do not edit. */\n"
+             "#include <math.h>\n#include <string.h>\n#include \"cosim_model.h\"\n"]
+    for k, kern in enumerate(fns.kernels):
+        parts.append(_c_kernel(k, kern, "residual", ", double *res"))
+        parts.append(_c_kernel(k, kern, "jacobian", ", double cj, double *jv"))
+
+    rows = [(i, e) for i, e in enumerate(fns.residuals) if e is not None]
+    body = [f"    memset(res, 0, sizeof(double) * {fns.n});"] if fns.zero_rows else []
+    body += _c_block([e for _, e in rows], [f"res[{i}]" for i, _ in rows], 1)
+    body += [f"    cosim_kernel{k}_residual(c, t, y, yp, res);" for k in range(len(fns.kernels))]
+    parts.append(f"void cosim_residual({sig}, double *res)\n{{\n{_C_PROLOGUE}" + "\n".join(body) + "\n}\n")
+
+    body = ["    (void)cj;"] + _c_block([e for _, e in fns.jacobian], [f"jv[{s}]" for s, _ in fns.jacobian], 1, "+=")
+    body += [f"    cosim_kernel{k}_jacobian(c, t, y, yp, cj, jv);" for k in range(len(fns.kernels))]
+    parts.append(f"void cosim_jacobian({sig}, double cj, double *jv)\n{{\n{_C_PROLOGUE}" + "\n".join(body) + "\n}\n")
+
+    body = ["    (void)g;"] + _c_block(list(fns.events), [f"g[{k}]" for k in range(len(fns.events))], 1)
+    parts.append(f"void cosim_events({sig}, double *g)\n{{\n{_C_PROLOGUE}" + "\n".join(body) + "\n}\n")
+
+    body = ["    (void)want; (void)out;"]
+    for k, e in enumerate(fns.outputs):
+        body += [f"    if (want[{k}]) {{"] + _c_block([e], [f"out[{k}]"], 2) + ["    }"]
+    parts.append(f"void cosim_outputs({sig}, const int *want, double *out)\n{{\n{_C_PROLOGUE}"
+                 + "\n".join(body) + "\n}\n")
+
+    body = ["    switch (k) {"]
+    for k, pairs in enumerate(fns.resets):
+        body += [f"    case {k}: {{"]
+        body += _c_block([e for _, e in pairs], [f"const double r{j}" for j in range(len(pairs))], 2)
+        body += [f"        y[{i}] = r{j};" for j, (i, _) in enumerate(pairs)] + ["        break;", "    }"]
+    body += ["    default: break;", "    }"]
+    parts.append("void cosim_reset(const cosim_ctx *c, int k, double t, double *y, const double *yp)\n{\n"
+                 + _C_PROLOGUE + "\n".join(body) + "\n}\n")
+    return "\n".join(parts)
 
 
+# ---------------------------------------------------------------------------------------------
+# Python (the reference backend's model; same operations in the same order)
+# ---------------------------------------------------------------------------------------------
 _PY_PRELUDE = """\
 # Generated by cosim.codegen from the scene's equations. Do not edit.
 from math import tanh as _tanh, sqrt as _sqrt, exp as _exp, log as _log, sin as _sin
 from math import cos as _cos, atan as _atan, cosh as _cosh, sinh as _sinh, pow as _pow
 _nan = float("nan")
 _inf = float("inf")
+_ERRORS = (ZeroDivisionError, ValueError, OverflowError)
 """
 
 
-def _py_unpack(em: _Emitter, n: int, n_modes: int) -> list[str]:
+def _py_block(exprs, targets, indent: int, op: str = "=") -> tuple[list[str], set]:
+    em = _Emitter(_Py(), indent)
+    vals = em.values(exprs)
+    pad = "    " * indent
+    return em.lines + [f"{pad}{tgt} {op} {v}" for tgt, v in zip(targets, vals)], em.used
+
+
+def _py_unpack(used: set, n: int, n_modes: int) -> list[str]:
     lines = []
-    used = em.used
     if any(k == "y" for k, _ in used):
         lines.append("    " + ", ".join(f"y_{i}" for i in range(n)) + ", = y.tolist()")
     if any(k == "yp" for k, _ in used):
         lines.append("    " + ", ".join(f"yp_{i}" for i in range(n)) + ", = yp.tolist()")
     if n_modes and any(k == "mode" for k, _ in used):
         lines.append("    " + ", ".join(f"mode_{i}" for i in range(n_modes)) + ", = ud")
+    for k in sorted(key for kind, key in used if kind == "p"):
+        lines.append(f"    p_{k} = _P[{k}]")
     return lines
 
 
-def _py_function(header: str, fns: ModelFunctions, params, exprs, store, fill_nan: str) -> str:
-    em = _Emitter(_Py(params), 2)
-    vals = em.values(exprs)
-    body = em.lines + ["        " + s for s in store(vals)]
-    unpack = _py_unpack(em, fns.n, fns.n_modes)
+def _py_kernels(fns: ModelFunctions, what: str) -> tuple[list[str], set]:
+    lines, used = [], set()
+    for k, kern in enumerate(fns.kernels):
+        entries = kern.residual if what == "residual" else kern.jacobian
+        target = "_res[r[{0}]]" if what == "residual" else "_jv[jslot[{0}]]"
+        body, u = _py_block([e for _, e in entries], [target.format(i) for i, _ in entries], 3, "+=")
+        used |= u
+        lines += [f"        for v, r, q, jslot in _K{k}:"] + (body or ["            pass"])
+    if lines:
+        lines = ["        y = y.tolist(); yp = yp.tolist(); nom = _NOM; rnom = _RNOM"] + lines
+    return lines, used
+
+
+def _py_def(header: str, fns: ModelFunctions, body: list[str], used: set, on_error: str) -> str:
+    unpack = _py_unpack(used, fns.n, fns.n_modes)
     return (f"{header}\n" + "\n".join(unpack) + "\n    try:\n" + "\n".join(body)
-            + f"\n    except (ZeroDivisionError, ValueError, OverflowError):\n        {fill_nan}\n")
+            + f"\n    except _ERRORS:\n        {on_error}\n")
 
 
-def python_source(fns: ModelFunctions, params) -> str:
-    """Python functions in sksundae's signatures; parameters are inlined as exact literals."""
+def python_source(fns: ModelFunctions) -> str:
+    """Python functions in scikit-sundae's signatures. Parameters are read from the module's
+    ``_P`` list (set by :func:`load_python`), so new values need no new source."""
     n, ne, no = fns.n, len(fns.events), len(fns.outputs)
+    parts = [_PY_PRELUDE]
 
-    def vec(target, count):
-        def store(vals):
-            if not vals:
-                return ["pass"]
-            return [f"{target}[:] = ({', '.join(vals)},)"]
-        return store
+    rows = [(i, e) for i, e in enumerate(fns.residuals) if e is not None]
+    body, used = _py_block([e for _, e in rows], [f"_res[{i}]" for i, _ in rows], 2)
+    kbody, kused = _py_kernels(fns, "residual")
+    body = [f"        _res = [0.0] * {n}"] + body + kbody + ["        res[:] = _res",
+                                                               "        if _post_residual: _post_residual(t, y, yp, res)"]
+    parts.append(_py_def("def residual(t, y, yp, res, ud):", fns, body, used | kused, "res[:] = _nan"))
 
-    jac_entries = list(fns.jacobian)
+    body, used = _py_block([e for _, e in fns.jacobian], [f"_jv[{s}]" for s, _ in fns.jacobian], 2, "+=")
+    kbody, kused = _py_kernels(fns, "jacobian")
+    body = [f"        _jv = [0.0] * {max(fns.nnz, 1)}"] + body + kbody + [
+        "        if _post_jacobian: _post_jacobian(t, y, yp, cj, _jv)", "        _store(JJ, _jv)"]
+    parts.append(_py_def("def jacobian(t, y, yp, res, cj, JJ, ud):", fns, body, used | kused,
+                         "JJ[...] = _nan"))
 
-    def jac_store(vals):
-        out = [f"JJ[{i}, {j}] = {v}" for (i, j, _), v in zip(jac_entries, vals)]
-        return out or ["pass"]
+    body, used = _py_block(list(fns.events), [f"g[{k}]" for k in range(ne)], 2)
+    body = body + ["        if _post_events: _post_events(t, y, yp, g)"]
+    parts.append(_py_def("def events(t, y, yp, g, ud):", fns, body, used, "g[:] = _nan"))
 
-    def out_store(vals):
-        return [f"return ({', '.join(vals)}{',' if vals else ''})"]
+    body, used = [f"        out = [_nan] * {no}"], set()
+    for k, e in enumerate(fns.outputs):
+        lines, u = _py_block([e], [f"out[{k}]"], 3)
+        body += [f"        if want[{k}]:"] + lines
+        used |= u
+    body.append("        return out")
+    parts.append(_py_def("def outputs(t, y, yp, ud, want):", fns, body, used, f"return [_nan] * {no}"))
 
-    parts = [
-        _PY_PRELUDE,
-        _py_function("def residual(t, y, yp, res, ud):", fns, params, fns.residuals,
-                     vec("res", n), "res[:] = _nan"),
-        _py_function("def jacobian(t, y, yp, res, cj, JJ, ud):", fns, params,
-                     [e for _, _, e in jac_entries], jac_store, "JJ[:, :] = _nan"),
-        _py_function("def events(t, y, yp, g, ud):", fns, params, fns.events,
-                     vec("g", ne), "g[:] = _nan"),
-        _py_function("def outputs(t, y, yp, ud):", fns, params, fns.outputs,
-                     out_store, f"return ({', '.join(['_nan'] * no)}{',' if no else ''})"),
-    ]
+    body, used = ["        pass"], set()
+    for k, pairs in enumerate(fns.resets):
+        lines, u = _py_block([e for _, e in pairs], [f"r{j}" for j in range(len(pairs))], 3)
+        body += [f"        if k == {k}:"] + lines + [f"            y[{i}] = r{j}" for j, (i, _) in enumerate(pairs)]
+        used |= u
+    parts.append(_py_def("def reset(k, t, y, yp, ud):", fns, body, used, "y[:] = _nan"))
     return "\n\n".join(parts)
 
 
-def load_python(source: str) -> dict:
-    """Compile generated Python source into a namespace of functions."""
+def load_python(source: str, *, params, nominal, row_nominal, kernels=(), store=None,
+                post_residual=None, post_jacobian=None, post_events=None) -> dict:
+    """Compile generated Python source into a namespace of functions bound to the run data:
+    ``params`` (the ``_P`` list), nominals, element tables ``kernels`` (one per kind: rows of
+    (var, row, param, jac) tuples), the Jacobian ``store(JJ, values)`` and optional hooks
+    (external blocks) called after the generated residual, Jacobian and events."""
     tag = hashlib.sha256(source.encode()).hexdigest()[:12]
     namespace: dict = {}
     exec(compile(source, f"<cosim-model-{tag}>", "exec"), namespace)
+    namespace.update(_P=[float(x) for x in params], _NOM=[float(x) for x in nominal],
+                     _RNOM=[float(x) for x in row_nominal], _store=store,
+                     _post_residual=post_residual, _post_jacobian=post_jacobian, _post_events=post_events)
+    for k, table in enumerate(kernels):
+        namespace[f"_K{k}"] = table
     return namespace

@@ -67,13 +67,19 @@ class Var:
 @dataclass(frozen=True)
 class Input:
     """A value read from another component. ``summed`` inputs accept any number of
-    connections and add them up; an unconnected input takes ``default`` (None: required)."""
+    connections and add them up; an unconnected input takes ``default`` (None: required).
+
+    ``env_default`` names a field of :class:`Environment` ("pressure", "temperature"): an
+    unconnected input then takes ``s.env.<env_default>``, the scene's runtime environment value,
+    instead of ``default`` (which must still be given, as the Environment's default value, so that
+    the input counts as optional)."""
 
     name: str
     unit: str
     description: str
     summed: bool = False
     default: float | None = None
+    env_default: str | None = None
 
 
 @dataclass(frozen=True)
@@ -84,6 +90,47 @@ class Event:
     name: str
     direction: int = 0
     transitions: tuple[tuple[int, int], ...] = ()
+    slot: str = ""          # the mode slot it switches ("" = the component's first slot)
+
+
+@dataclass(frozen=True)
+class TimeEvent:
+    """A scheduled event (a lamp switched, a table's breakpoint): the solver stops exactly at
+    ``time``, applies the transitions (and any resets given under the same name in
+    ``Equations.resets``) and re-initialises consistently. Declared by
+    :meth:`Component.time_events` from the component's parameters."""
+
+    name: str
+    time: float
+    transitions: tuple[tuple[int, int], ...] = ()
+    slot: str = ""
+
+
+@dataclass(frozen=True)
+class ElementKernel:
+    """The equations of one element of a component made of many identical ones (a hinge, a
+    contact, a strip), written once: :meth:`contributions` returns, for each of the ``n_rows``
+    local rows, the element's additive contribution to that row of the component, in terms
+    of ``e.x[k]``/``e.dx[k]`` (local variables and derivatives, SI), ``e.q[k]`` (per-element
+    parameters), ``e.p`` (the component's runtime parameters) and ``e.t``."""
+
+    name: str
+    variables: tuple[str, ...]      # local variable names (documentation, messages)
+    parameters: tuple[str, ...]
+    n_rows: int
+    contributions: Any              # callable(e) -> list of n_rows expressions
+
+
+@dataclass(frozen=True)
+class ElementSet:
+    """A kernel and its connectivity (runtime data): for each element, the component-local
+    indices of its variables (into states then algebraics), of the rows it adds to, and its
+    parameter values."""
+
+    kernel: ElementKernel
+    variables: Any      # int array (count, len(kernel.variables))
+    rows: Any           # int array (count, kernel.n_rows)
+    parameters: Any     # float array (count, len(kernel.parameters))
 
 
 @dataclass(frozen=True)
@@ -100,6 +147,7 @@ class Equations:
     rows: list[Row]
     outputs: dict[str, Expr | float] = field(default_factory=dict)
     events: dict[str, Expr | float] = field(default_factory=dict)
+    resets: dict[str, dict[str, Expr | float]] = field(default_factory=dict)  # event -> state -> value
 
 
 class _Namespace:
@@ -164,7 +212,9 @@ class Symbols:
         self.env = _Namespace(name, "environment value", {
             f.name: allocate(f"environment.{f.name}", float(getattr(env, f.name)))
             for f in dataclasses.fields(env)})
-        self.mode = symbol("modevar", name) if component.modes is not None else None
+        slots = component.mode_slots
+        self.modes = _Namespace(name, "mode slot", {k: symbol("modevar", (name, k)) for k, _ in slots})
+        self.mode = symbol("modevar", (name, slots[0][0])) if slots else None
         self._name = name
 
     def derived(self, value, label: str = "derived") -> Expr:
@@ -189,6 +239,14 @@ class Component:
     outputs: tuple[Var, ...] = ()
     events: tuple[Event, ...] = ()
     modes: type[IntEnum] | None = None
+    extra_mode_slots: tuple[tuple[str, type[IntEnum]], ...] = ()   # more discrete modes
+    external: bool = False   # rows filled by an external block (cosim.blocks), not by equations()
+
+    @property
+    def mode_slots(self) -> tuple[tuple[str, type[IntEnum]], ...]:
+        """(slot name, enum) of every discrete mode: ``modes`` is the slot named "mode"."""
+        first = (("mode", self.modes),) if self.modes is not None else ()
+        return first + tuple(self.extra_mode_slots)
 
     def __init__(self, name: str, params=None, environment: Environment | None = None):
         self.name = name
@@ -207,8 +265,17 @@ class Component:
         """Initial values of the states and first guesses of the algebraics [SI]."""
         return {}
 
-    def initial_mode(self) -> int:
+    def initial_mode(self) -> "int | dict[str, int]":
+        """The initial mode (an int for the single slot, or slot name -> int)."""
         return 0
+
+    def time_events(self) -> list[TimeEvent]:
+        """Scheduled events, computed from the parameters (re-run on every bind)."""
+        return []
+
+    def elements(self) -> list[ElementSet]:
+        """Element sets whose contributions are added to this component's rows."""
+        return []
 
     def check(self) -> list[tuple[str, str]]:
         """Cross-parameter problems as (parameter name, message); single-value bounds are
@@ -219,6 +286,24 @@ class Component:
         """Plain-language findings about a finished run (e.g. a valve stuck open), given the
         component's own variables and outputs by name as arrays over ``time``; the run reports
         each as a warning naming the component."""
+        return []
+
+    def scene_checks(self, components: "list[Component]") -> list[tuple[str, str]]:
+        """Problems that need the rest of the scene (``components``: every component that loaded,
+        this one included), found by the loader before anything is assembled, as (parameter name,
+        message) like :meth:`check` (an empty name reports against the component itself)."""
+        return []
+
+    def max_gauge_pressure(self) -> float | None:
+        """The highest gauge pressure [Pa] this component can impose on the circuit (a supply's
+        regulated, scheduled or stall pressure; inf for an ideal flow source), None if it supplies
+        none. Other components read it in :meth:`scene_checks` (can a valve ever snap?)."""
+        return None
+
+    def summary(self, result) -> list[str]:
+        """Lines about a finished run for the command line (e.g. a valve's period), from the run's
+        results (:class:`cosim.results.RunResult`); ``cosim run`` prints each after the component's
+        name. Return [] when there is nothing to say (a valve that never cycled)."""
         return []
 
     def equations(self, s: Symbols) -> Equations:  # pragma: no cover - interface

@@ -58,14 +58,13 @@ _LIB_PATTERNS = {
     "nvecserial": "libsundials_nvecserial-*.so*",
     "sunmatrixdense": "libsundials_sunmatrixdense-*.so*",
     "sunlinsoldense": "libsundials_sunlinsoldense-*.so*",
+    "sunmatrixband": "libsundials_sunmatrixband-*.so*",
+    "sunlinsolband": "libsundials_sunlinsolband-*.so*",
+    "sunmatrixsparse": "libsundials_sunmatrixsparse-*.so*",
+    "sunlinsolsuperlumt": "libsundials_sunlinsolsuperlumt-*.so*",
 }
-_LINK_ORDER = ("ida", "sunlinsoldense", "sunmatrixdense", "nvecserial", "core")
-
-# driver status codes (besides negative IDA flags)
-STATUS_OK = 0
-STATUS_CHATTER = 1
-STATUS_EVENT_LOG_FULL = 2
-
+_LINK_ORDER = ("ida", "sunlinsoldense", "sunlinsolband", "sunlinsolsuperlumt", "sunmatrixdense",
+               "sunmatrixband", "sunmatrixsparse", "nvecserial", "core")
 
 class NativeUnavailable(Exception):
     """The native path cannot be used (no compiler, no SUNDIALS libraries,
@@ -129,7 +128,7 @@ def cache_dir() -> Path:
 
 
 # ---------------------------------------------------------------------------
-# ctypes mirrors of the C structs (must match ida_driver.c exactly)
+# ctypes mirrors of the C structs (must match ida_driver.c / cosim_model.h exactly)
 # ---------------------------------------------------------------------------
 _c_int, _c_long, _c_double, _c_void_p = (
     ctypes.c_int, ctypes.c_long, ctypes.c_double, ctypes.c_void_p)
@@ -137,64 +136,52 @@ _c_int, _c_long, _c_double, _c_void_p = (
 
 class _Problem(ctypes.Structure):
     _fields_ = [
-        ("n", _c_int), ("n_events", _c_int), ("n_modes", _c_int),
-        ("n_params", _c_int), ("n_outputs", _c_int), ("n_out", _c_int),
-        ("rtol", _c_double), ("t0", _c_double), ("t_end", _c_double),
-        ("first_step", _c_double), ("min_step", _c_double),
-        ("max_step", _c_double), ("calc_init_dt", _c_double),
-        ("max_order", _c_int), ("max_nonlin_iters", _c_int),
-        ("max_conv_fails", _c_int), ("max_num_steps", _c_long),
-        ("atol", _c_void_p), ("id", _c_void_p), ("t_out", _c_void_p),
-        ("ev_direction", _c_void_p), ("ev_mode_index", _c_void_p),
-        ("ev_trans_start", _c_void_p), ("ev_trans_count", _c_void_p),
-        ("trans_from", _c_void_p), ("trans_to", _c_void_p),
-        ("chatter_window", _c_double), ("chatter_warn", _c_int),
-        ("chatter_max", _c_int), ("max_events", _c_int),
+        ("n", _c_int), ("n_events", _c_int), ("n_modes", _c_int), ("n_outputs", _c_int),
+        ("n_params", _c_int), ("n_out", _c_int),
+        ("rtol", _c_double), ("t0", _c_double), ("dt", _c_double), ("t_end", _c_double),
+        ("first_step", _c_double), ("min_step", _c_double), ("max_step", _c_double),
+        ("calc_init_dt", _c_double),
+        ("max_order", _c_int), ("max_nonlin_iters", _c_int), ("max_conv_fails", _c_int),
+        ("max_num_steps", _c_long),
+        ("atol", _c_void_p), ("id", _c_void_p),
+        ("linsol", _c_int), ("mu", _c_int), ("ml", _c_int), ("ordering", _c_int),
+        ("nthreads", _c_int), ("nnz", _c_int),
+        ("colptr", _c_void_p), ("rowidx", _c_void_p),
+        ("ev_direction", _c_void_p), ("ev_action", _c_void_p),
+        ("n_time_events", _c_int), ("te_time", _c_void_p), ("te_action", _c_void_p),
+        ("act_slot", _c_void_p), ("act_trans_start", _c_void_p), ("act_trans_count", _c_void_p),
+        ("trans_from", _c_void_p), ("trans_to", _c_void_p), ("act_reset", _c_void_p),
+        ("act_block", _c_void_p),
+        ("chatter_window", _c_double), ("chatter_warn", _c_int), ("chatter_max", _c_int),
+        ("max_events", _c_int),
+        ("p", _c_void_p), ("nominal", _c_void_p), ("row_nominal", _c_void_p),
+        ("n_kinds", _c_int), ("elements", _c_void_p),
+        ("n_blocks", _c_int), ("blocks", _c_void_p), ("block_jac", _c_void_p),
     ]
+
+
+class _Elements(ctypes.Structure):
+    _fields_ = [("count", _c_int), ("n_var", _c_int), ("n_row", _c_int), ("n_param", _c_int),
+                ("n_jac", _c_int), ("var", _c_void_p), ("row", _c_void_p), ("jac", _c_void_p),
+                ("param", _c_void_p)]
 
 
 class _Stats(ctypes.Structure):
     _fields_ = [
         ("steps", _c_long), ("res_evals", _c_long), ("jac_evals", _c_long),
         ("lin_res_evals", _c_long), ("nonlin_iters", _c_long),
-        ("nonlin_conv_fails", _c_long), ("err_test_fails", _c_long),
-        ("root_evals", _c_long),
-        ("reinits", _c_int), ("n_events", _c_int), ("spurious_roots", _c_int),
-        ("status", _c_int), ("fail_var", _c_int), ("fail_event", _c_int),
-        ("warn_event", _c_int), ("n_done", _c_int),
-        ("t_fail", _c_double), ("warn_time", _c_double),
+        ("nonlin_conv_fails", _c_long), ("err_test_fails", _c_long), ("root_evals", _c_long),
+        ("reinits", _c_long), ("n_events", _c_long), ("spurious_roots", _c_long),
+        ("time_events", _c_long),
+        ("status", _c_int), ("fail_var", _c_int), ("fail_event", _c_int), ("warn_event", _c_int),
+        ("fail_block", _c_int), ("n_done", _c_long),
+        ("t_fail", _c_double), ("warn_time", _c_double), ("t", _c_double),
         ("message", ctypes.c_char * 512),
     ]
 
 
 _STAT_FIELDS = [f for f, _ in _Stats._fields_ if f != "message"]
-
-
-def _f64(a, n=None, name="array"):
-    a = np.ascontiguousarray(a, dtype=np.float64)
-    if a.ndim == 0:
-        a = a.reshape(1)
-    if n is not None and a.size != n:
-        raise ValueError(f"{name}: expected {n} values, got {a.size}")
-    return a
-
-
-def _i32(a, n=None, name="array"):
-    a = np.ascontiguousarray(a, dtype=np.int32)
-    if a.ndim == 0:
-        a = a.reshape(1)
-    if n is not None and a.size != n:
-        raise ValueError(f"{name}: expected {n} values, got {a.size}")
-    return a
-
-
-def _ptr(a: np.ndarray) -> int:
-    return a.ctypes.data
-
-
-def _nonempty(a: np.ndarray, dtype) -> np.ndarray:
-    """Never hand C a NULL/zero-length buffer."""
-    return a if a.size else np.zeros(1, dtype=dtype)
+LINEAR_SOLVERS = {"dense": 0, "band": 1, "sparse": 2}
 
 
 def _load(path: Path) -> ctypes.CDLL:
@@ -202,23 +189,51 @@ def _load(path: Path) -> ctypes.CDLL:
         lib = ctypes.CDLL(str(path))
     except OSError as exc:
         raise NativeUnavailable(f"load error: {exc}") from exc
-    lib.cosim_sizeof_problem.restype = _c_int
-    lib.cosim_sizeof_stats.restype = _c_int
+    for name in ("cosim_sizeof_problem", "cosim_sizeof_stats", "cosim_sizeof_elements",
+                 "cosim_driver_abi_version"):
+        getattr(lib, name).restype = _c_int
     if (lib.cosim_sizeof_problem() != ctypes.sizeof(_Problem)
-            or lib.cosim_sizeof_stats() != ctypes.sizeof(_Stats)):
+            or lib.cosim_sizeof_stats() != ctypes.sizeof(_Stats)
+            or lib.cosim_sizeof_elements() != ctypes.sizeof(_Elements)):
         raise NativeUnavailable("ABI mismatch between ida_driver.c and the ctypes structs")
-    lib.cosim_solve.restype = _c_int
-    lib.cosim_solve.argtypes = [
-        ctypes.POINTER(_Problem), _c_void_p, _c_void_p, _c_void_p, _c_void_p,
-        _c_void_p, _c_void_p, _c_void_p, _c_void_p, _c_void_p, _c_void_p,
-        ctypes.POINTER(_Stats),
-    ]
-    lib.cosim_outputs_batch.restype = None
-    lib.cosim_outputs_batch.argtypes = [
-        _c_int, _c_int, _c_int, _c_int, _c_void_p, _c_void_p, _c_void_p,
-        _c_void_p, _c_void_p, _c_void_p,
-    ]
+    lib.cosim_status_code.restype = _c_int
+    lib.cosim_status_code.argtypes = [ctypes.c_char_p]
+    lib.cosim_create.restype = _c_void_p
+    lib.cosim_create.argtypes = [ctypes.POINTER(_Problem), ctypes.POINTER(_Stats)]
+    lib.cosim_start.restype = _c_int
+    lib.cosim_start.argtypes = [_c_void_p] * 4
+    lib.cosim_advance.restype = _c_int
+    lib.cosim_advance.argtypes = [_c_void_p, _c_int, _c_void_p, _c_void_p, _c_void_p, _c_void_p,
+                                  _c_void_p, _c_int, _c_void_p, _c_void_p, _c_void_p, _c_void_p]
+    lib.cosim_get_stats.restype = None
+    lib.cosim_get_stats.argtypes = [_c_void_p, ctypes.POINTER(_Stats)]
+    lib.cosim_get_state.restype = None
+    lib.cosim_get_state.argtypes = [_c_void_p] * 5
+    lib.cosim_set_params.restype = _c_int
+    lib.cosim_set_params.argtypes = [_c_void_p] * 4
+    lib.cosim_outputs_rows.restype = None
+    lib.cosim_outputs_rows.argtypes = [_c_void_p, _c_int] + [_c_void_p] * 6
+    for name in ("cosim_eval_residual", "cosim_eval_events"):
+        getattr(lib, name).restype = _c_int
+        getattr(lib, name).argtypes = [_c_void_p, _c_double, _c_void_p, _c_void_p, _c_void_p]
+    lib.cosim_eval_jacobian.restype = _c_int
+    lib.cosim_eval_jacobian.argtypes = [_c_void_p, _c_double, _c_void_p, _c_void_p, _c_double, _c_void_p]
+    lib.cosim_free.restype = None
+    lib.cosim_free.argtypes = [_c_void_p]
     return lib
+
+
+def status_codes(lib) -> dict[str, int]:
+    """The driver's status codes, read from the C side (defined once, in cosim_model.h)."""
+    return {name: lib.cosim_status_code(name.encode()) for name in
+            ("RUNNING", "FINISHED", "CHATTER", "EVENT_LOG_FULL", "BLOCK_FAILED", "BAD_INPUT",
+             "NO_MEMORY", "INIT_FAILED")}
+
+
+def _arr(a, dtype) -> np.ndarray:
+    """Contiguous, never empty (C never sees a NULL/zero-length buffer)."""
+    a = np.ascontiguousarray(a, dtype=dtype).ravel()
+    return a if a.size else np.zeros(1, dtype=dtype)
 
 
 # ---------------------------------------------------------------------------
@@ -235,150 +250,164 @@ class NativeModel:
         self.cached = cached
         self.build_seconds = build_seconds
         self.compile_seconds = compile_seconds
+        self.status = status_codes(lib)
 
     def __repr__(self):
         return (f"NativeModel(path={str(self.path)!r}, cached={self.cached}, "
                 f"build_seconds={self.build_seconds:.3f})")
 
-    # ------------------------------------------------------------------
-    def solve(self, *, n, atol, id, t_out, params, mode0, y0, yp0, rtol,
-              first_step=0.0, min_step=0.0, max_step=0.0, calc_init_dt=0.01,
-              max_order=5, max_nonlin_iters=4, max_conv_fails=10,
-              max_num_steps=500, ev_direction=(), ev_mode_index=(),
-              transitions=(), chatter_window=0.0, chatter_warn=0,
-              chatter_max=0, max_events=1000, n_outputs=0) -> dict:
-        """Run the C integration loop.
+    def session(self, problem) -> "NativeSession":
+        return NativeSession(self, problem)
 
-        ``transitions`` is a list (one entry per event) of ``(from, to)``
-        mode pairs.  ``chatter_max``/``chatter_warn`` <= 0 disable the
-        respective check.  Returns a dict with ``t``, ``y``, ``yp``,
-        ``modes`` (rows 0..n_done-1), ``mode_final``, ``event_time``,
-        ``event_index``, ``event_direction``, ``stats`` and, if
-        ``n_outputs > 0``, ``outputs`` (evaluated with cosim_outputs on the
-        stored rows).
-        """
-        n = int(n)
-        atol = _f64(atol, n, "atol")
-        idv = _f64(id, n, "id")
-        t_out = _f64(t_out, name="t_out")
-        if t_out.ndim != 1 or t_out.size < 1:
-            raise ValueError("t_out must be a non-empty 1-D array")
-        if t_out.size > 1 and not np.all(np.diff(t_out) > 0):
-            raise ValueError("t_out must be strictly increasing")
-        params = _f64(params, name="params") if np.size(params) else np.zeros(0)
-        mode = _i32(mode0, name="mode0").copy() if np.size(mode0) else np.zeros(0, np.int32)
-        n_modes = int(mode.size)
-        y0 = _f64(y0, n, "y0").copy()
-        yp0 = _f64(yp0, n, "yp0").copy()
-        ev_direction = _i32(ev_direction, name="ev_direction") if np.size(ev_direction) else np.zeros(0, np.int32)
-        n_events = int(ev_direction.size)
-        if np.size(ev_mode_index):
-            ev_mode_index = _i32(ev_mode_index, n_events, "ev_mode_index")
-        else:
-            ev_mode_index = np.full(n_events, -1, np.int32)
-        transitions = list(transitions) if transitions is not None else []
-        if len(transitions) < n_events:
-            transitions += [()] * (n_events - len(transitions))
-        if len(transitions) != n_events:
-            raise ValueError("transitions: one list of (from, to) pairs per event")
-        counts = np.array([len(tr) for tr in transitions], np.int32)
-        starts = np.zeros(n_events, np.int32)
-        if n_events:
-            starts[1:] = np.cumsum(counts)[:-1]
-        pairs = [pair for tr in transitions for pair in tr]
-        trans_from = np.array([int(a) for a, _ in pairs], np.int32)
-        trans_to = np.array([int(b) for _, b in pairs], np.int32)
-        if n_events and np.any(ev_mode_index >= n_modes):
-            raise ValueError("ev_mode_index refers to a mode slot >= len(mode0)")
-        max_events = int(max_events)
-        n_out = int(t_out.size)
 
-        keep = dict(
-            params=_nonempty(params, np.float64), mode=_nonempty(mode, np.int32),
-            ev_direction=_nonempty(ev_direction, np.int32),
-            ev_mode_index=_nonempty(ev_mode_index, np.int32),
-            starts=_nonempty(starts, np.int32), counts=_nonempty(counts, np.int32),
-            trans_from=_nonempty(trans_from, np.int32),
-            trans_to=_nonempty(trans_to, np.int32),
-        )
-        y_out = np.zeros((n_out, n), np.float64)
-        yp_out = np.zeros((n_out, n), np.float64)
-        mode_out = np.zeros((n_out, max(n_modes, 1)), np.int32)
-        cap = max(max_events, 1)
-        ev_t = np.zeros(cap, np.float64)
-        ev_i = np.zeros(cap, np.int32)
-        ev_d = np.zeros(cap, np.int32)
+class NativeSession:
+    """One IDA instance behind the driver's handle, advanced in chunks of output rows.
 
-        pb = _Problem(
-            n=n, n_events=n_events, n_modes=n_modes, n_params=int(params.size),
-            n_outputs=int(n_outputs), n_out=n_out,
-            rtol=float(rtol), t0=float(t_out[0]), t_end=float(t_out[-1]),
-            first_step=float(first_step), min_step=float(min_step),
-            max_step=float(max_step), calc_init_dt=float(calc_init_dt),
-            max_order=int(max_order), max_nonlin_iters=int(max_nonlin_iters),
-            max_conv_fails=int(max_conv_fails), max_num_steps=int(max_num_steps),
-            atol=_ptr(atol), id=_ptr(idv), t_out=_ptr(t_out),
-            ev_direction=_ptr(keep["ev_direction"]),
-            ev_mode_index=_ptr(keep["ev_mode_index"]),
-            ev_trans_start=_ptr(keep["starts"]),
-            ev_trans_count=_ptr(keep["counts"]),
-            trans_from=_ptr(keep["trans_from"]), trans_to=_ptr(keep["trans_to"]),
-            chatter_window=float(chatter_window), chatter_warn=int(chatter_warn),
-            chatter_max=int(chatter_max), max_events=max_events,
-        )
+    ``problem`` is a :class:`cosim.problem.Problem` (the arrays the driver needs, shared with
+    the reference backend).
+    """
+
+    def __init__(self, model: NativeModel, problem):
+        self.model = model
+        self.lib = model._lib
+        self.problem = problem
+        self.n = problem.n
+        self.n_modes = problem.n_modes
+        self.n_outputs = problem.n_outputs
+        self.status = model.status
+        self._handle = None
+        k = self._keep = {}
+
+        def buf(name, a, dtype):
+            k[name] = _arr(a, dtype)
+            return k[name].ctypes.data
+
+        pb = problem
+        tables = pb.element_tables
+        elements = (_Elements * max(len(tables), 1))()
+        for e, tab in enumerate(tables):
+            elements[e] = _Elements(
+                count=len(tab.var), n_var=tab.var.shape[1], n_row=tab.row.shape[1],
+                n_param=tab.param.shape[1], n_jac=tab.jac.shape[1],
+                var=buf(f"var{e}", tab.var, np.int32), row=buf(f"row{e}", tab.row, np.int32),
+                jac=buf(f"jac{e}", tab.jac, np.int32), param=buf(f"param{e}", tab.param, np.float64))
+        k["elements"] = elements
+        blocks = (_c_void_p * max(len(pb.blocks), 1))(*[b.pointer() for b in pb.blocks])
+        k["blocks"] = blocks
+        self._pb = _Problem(
+            n=pb.n, n_events=pb.n_root_events, n_modes=pb.n_modes, n_outputs=pb.n_outputs,
+            n_params=len(pb.params), n_out=pb.n_out,
+            rtol=pb.rtol, t0=pb.t0, dt=pb.dt, t_end=pb.t_end, first_step=pb.first_step,
+            min_step=pb.min_step, max_step=pb.max_step, calc_init_dt=pb.calc_init_dt,
+            max_order=pb.max_order, max_nonlin_iters=pb.max_nonlin_iters,
+            max_conv_fails=pb.max_conv_fails, max_num_steps=pb.max_num_steps,
+            atol=buf("atol", pb.atol, np.float64), id=buf("id", pb.id, np.float64),
+            linsol=LINEAR_SOLVERS[pb.linear_solver], mu=pb.mu, ml=pb.ml, ordering=pb.ordering,
+            nthreads=1, nnz=pb.nnz, colptr=buf("colptr", pb.colptr, np.int32),
+            rowidx=buf("rowidx", pb.rowidx, np.int32),
+            ev_direction=buf("evd", pb.ev_direction, np.int32), ev_action=buf("eva", pb.ev_action, np.int32),
+            n_time_events=len(pb.te_time), te_time=buf("tet", pb.te_time, np.float64),
+            te_action=buf("tea", pb.te_action, np.int32),
+            act_slot=buf("as", pb.act_slot, np.int32), act_trans_start=buf("ats", pb.act_trans_start, np.int32),
+            act_trans_count=buf("atc", pb.act_trans_count, np.int32),
+            trans_from=buf("tf", pb.trans_from, np.int32), trans_to=buf("tt", pb.trans_to, np.int32),
+            act_reset=buf("ar", pb.act_reset, np.int32), act_block=buf("ab", pb.act_block, np.int32),
+            chatter_window=pb.chatter_window, chatter_warn=pb.chatter_warn, chatter_max=pb.chatter_max,
+            max_events=pb.max_events,
+            p=buf("p", pb.params, np.float64), nominal=buf("nom", pb.nominal, np.float64),
+            row_nominal=buf("rnom", pb.row_nominal, np.float64),
+            n_kinds=len(tables), elements=ctypes.addressof(elements),
+            n_blocks=len(pb.blocks), blocks=ctypes.addressof(blocks),
+            block_jac=buf("bjac", np.concatenate([b.jac_slots for b in pb.blocks]) if pb.blocks else [],
+                          np.int32))
         st = _Stats()
-        self._lib.cosim_solve(
-            ctypes.byref(pb), _ptr(keep["params"]), _ptr(keep["mode"]),
-            _ptr(y0), _ptr(yp0), _ptr(y_out), _ptr(yp_out), _ptr(mode_out),
-            _ptr(ev_t), _ptr(ev_i), _ptr(ev_d), ctypes.byref(st))
+        handle = self.lib.cosim_create(ctypes.byref(self._pb), ctypes.byref(st))
+        if not handle:
+            raise NativeUnavailable(f"cannot create the IDA instance: {st.message.decode('utf-8', 'replace')}")
+        self._handle = handle
+        self._ev_cap = max(256, 4 * (pb.n_root_events + len(pb.te_time) + 2))
 
-        stats = {f: getattr(st, f) for f in _STAT_FIELDS}
-        stats["message"] = st.message.decode("utf-8", "replace")
-        stats["success"] = st.status == STATUS_OK
-        nd = int(st.n_done)
-        ne = int(st.n_events)
-        modes = mode_out[:nd, :n_modes].copy()
-        result = {
-            "t": t_out[:nd].copy(),
-            "y": y_out[:nd].copy(),
-            "yp": yp_out[:nd].copy(),
-            "modes": modes,
-            "mode_final": keep["mode"][:n_modes].copy(),
-            "event_time": ev_t[:ne].copy(),
-            "event_index": ev_i[:ne].copy(),
-            "event_direction": ev_d[:ne].copy(),
-            "stats": stats,
-        }
-        if n_outputs and nd:
-            result["outputs"] = self.outputs_batch(
-                result["t"], result["y"], result["yp"], params, modes, n_outputs)
-        elif n_outputs:
-            result["outputs"] = np.zeros((0, int(n_outputs)))
-        return result
+    # -- driving ----------------------------------------------------------------------------
+    def start(self, y0, yp0, mode0) -> int:
+        y0 = _arr(y0, np.float64).copy()
+        yp0 = _arr(yp0, np.float64).copy()
+        m0 = _arr(mode0, np.int32).copy()
+        return self.lib.cosim_start(self._handle, y0.ctypes.data, yp0.ctypes.data, m0.ctypes.data)
 
-    # ------------------------------------------------------------------
-    def outputs_batch(self, t, y, yp, params, modes, n_outputs) -> np.ndarray:
-        """Evaluate ``cosim_outputs`` on rows (t[i], y[i], yp[i], modes[i])."""
-        t = _f64(t, name="t")
-        nt = int(t.size)
-        y = np.ascontiguousarray(y, dtype=np.float64).reshape(nt, -1)
-        n = y.shape[1]
-        yp = np.ascontiguousarray(yp, dtype=np.float64).reshape(nt, n)
-        modes = np.ascontiguousarray(modes, dtype=np.int32)
-        if modes.ndim != 2:
-            modes = modes.reshape(nt, -1) if nt else modes.reshape(0, 0)
-        if modes.shape[0] != nt:
-            raise ValueError("modes: one row per time point expected")
-        n_modes = int(modes.shape[1])
-        params = _nonempty(_f64(params, name="params") if np.size(params) else np.zeros(0), np.float64)
-        n_outputs = int(n_outputs)
-        out = np.zeros((nt, n_outputs), np.float64)
-        if nt == 0 or n_outputs == 0:
-            return out
-        modes_c = modes if modes.size else np.zeros((nt, 1), np.int32)
-        self._lib.cosim_outputs_batch(nt, n, n_modes, n_outputs, _ptr(t), _ptr(y),
-                                      _ptr(yp), _ptr(params), _ptr(modes_c), _ptr(out))
+    def advance(self, max_rows: int) -> dict:
+        n, nm = self.n, max(self.n_modes, 1)
+        max_rows = max(1, int(max_rows))
+        t = np.empty(max_rows)
+        y = np.empty((max_rows, n))
+        yp = np.empty((max_rows, n))
+        modes = np.zeros((max_rows, nm), np.int32)
+        cap = self._ev_cap
+        ev_t, ev_i, ev_d = np.empty(cap), np.empty(cap, np.int32), np.empty(cap, np.int32)
+        n_rows, n_ev = _c_int(0), _c_int(0)
+        status = self.lib.cosim_advance(
+            self._handle, max_rows, t.ctypes.data, y.ctypes.data, yp.ctypes.data, modes.ctypes.data,
+            ctypes.byref(n_rows), cap, ev_t.ctypes.data, ev_i.ctypes.data, ev_d.ctypes.data,
+            ctypes.byref(n_ev))
+        k, e = n_rows.value, n_ev.value
+        return {"status": int(status), "t": t[:k], "y": y[:k], "yp": yp[:k],
+                "modes": modes[:k, :self.n_modes], "event_time": ev_t[:e], "event_index": ev_i[:e],
+                "event_direction": ev_d[:e]}
+
+    def stats(self) -> dict:
+        st = _Stats()
+        self.lib.cosim_get_stats(self._handle, ctypes.byref(st))
+        out = {f: getattr(st, f) for f in _STAT_FIELDS}
+        out["message"] = st.message.decode("utf-8", "replace")
         return out
+
+    def set_params(self, params, nominal, row_nominal) -> None:
+        p, nom, rn = _arr(params, np.float64), _arr(nominal, np.float64), _arr(row_nominal, np.float64)
+        self.lib.cosim_set_params(self._handle, p.ctypes.data, nom.ctypes.data, rn.ctypes.data)
+
+    def state(self):
+        t = _c_double(0.0)
+        y, yp = np.empty(self.n), np.empty(self.n)
+        m = np.zeros(max(self.n_modes, 1), np.int32)
+        self.lib.cosim_get_state(self._handle, ctypes.byref(t), y.ctypes.data, yp.ctypes.data, m.ctypes.data)
+        return t.value, y, yp, m[:self.n_modes]
+
+    def outputs(self, t, y, yp, modes, want) -> np.ndarray:
+        nt = len(t)
+        out = np.full((nt, max(self.n_outputs, 1)), np.nan)
+        if nt == 0 or self.n_outputs == 0:
+            return out[:, :self.n_outputs]
+        t = _arr(t, np.float64)
+        y = np.ascontiguousarray(y, np.float64)
+        yp = np.ascontiguousarray(yp, np.float64)
+        m = np.ascontiguousarray(modes, np.int32) if self.n_modes else np.zeros((nt, 1), np.int32)
+        w = _arr(want, np.int32)
+        self.lib.cosim_outputs_rows(self._handle, nt, t.ctypes.data, y.ctypes.data, yp.ctypes.data,
+                                    m.ctypes.data, w.ctypes.data, out.ctypes.data)
+        return out
+
+    def residual(self, t, y, yp) -> np.ndarray:
+        res = np.empty(self.n)
+        y, yp = _arr(y, np.float64), _arr(yp, np.float64)
+        self.lib.cosim_eval_residual(self._handle, float(t), y.ctypes.data, yp.ctypes.data, res.ctypes.data)
+        return res
+
+    def jacobian(self, t, y, yp, cj) -> np.ndarray:
+        jv = np.empty(max(self.problem.nnz, 1))
+        y, yp = _arr(y, np.float64), _arr(yp, np.float64)
+        self.lib.cosim_eval_jacobian(self._handle, float(t), y.ctypes.data, yp.ctypes.data, float(cj),
+                                     jv.ctypes.data)
+        return jv[:self.problem.nnz]
+
+    def close(self) -> None:
+        if self._handle:
+            self.lib.cosim_free(self._handle)
+            self._handle = None
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown
+            pass
 
 
 # ---------------------------------------------------------------------------
@@ -389,7 +418,7 @@ _lock = threading.Lock()
 
 
 def compile_command(cc: str, libs: dict, output: str, model_path: str) -> list[str]:
-    return ([cc, *CFLAGS, *DIAG_FLAGS, "-o", output, str(DRIVER_PATH), model_path]
+    return ([cc, *CFLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-o", output, str(DRIVER_PATH), model_path]
             + [libs[k] for k in _LINK_ORDER]
             + [f"-Wl,-rpath,{libs['libdir']}", "-lm"])
 
@@ -408,7 +437,7 @@ def build(model_c_source: str) -> NativeModel:
         raise NativeUnavailable("no C compiler found (gcc or $COSIM_CC)")
     libs = find_sundials()
     try:
-        driver_src = DRIVER_PATH.read_text()
+        driver_src = DRIVER_PATH.read_text() + (DRIVER_PATH.parent / "cosim_model.h").read_text()
     except OSError as exc:
         raise NativeUnavailable(f"driver source missing: {exc}") from exc
 

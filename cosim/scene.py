@@ -8,6 +8,8 @@ each key, the value and what is expected -- before anything is assembled or solv
 Layout::
 
     [meta]        name, description
+    [environment] pressure (absolute), temperature: the ambient state every component uses
+                  unless its own parameter says otherwise
     [solver]      rtol, atol, backend, max_step, ... (SolverSettings)
     [experiment]  duration, output_interval
     [components.NAME]  type = "...", params = { key = value, ... }
@@ -20,12 +22,13 @@ import dataclasses
 import difflib
 import math
 import tomllib
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim import units
 from cosim.assembly import Connection, check_wiring
-from cosim.component import Component, param_fields
+from cosim.component import Component, Environment, param_fields
 from cosim.errors import SceneError
 from cosim.registry import COMPONENTS
 
@@ -52,6 +55,7 @@ class SolverSettings:
     chatter_warn: int = 10              # mode changes of one component within the window: warn
     chatter_max: int = 50               # ... stop with an error
     max_events: int = 200_000           # capacity of the event log
+    linear_solver: str = "auto"         # "auto" (from the Jacobian pattern), "dense", "band", "sparse"
 
     @property
     def atol_fraction(self) -> float:
@@ -63,12 +67,15 @@ _SOLVER_UNITS = {"rtol": "1", "atol": "1", "max_step": "s", "first_step": "s", "
 _SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fails", "chatter_warn",
                 "chatter_max", "max_events")
 BACKENDS = ("native", "reference")
+LINEAR_SOLVERS = ("auto", "dense", "band", "sparse")
 
 
 @dataclass(frozen=True)
 class Experiment:
     duration: float = 10.0          # s
     output_interval: float = 0.01   # s
+    record: tuple[str, ...] = ("*",)   # variables to record: names or globs ("valve.*")
+    compression: bool = False          # zlib-compress the netCDF variables
 
 
 @dataclass
@@ -79,8 +86,10 @@ class Scene:
     connections: list[Connection]
     solver: SolverSettings = field(default_factory=SolverSettings)
     experiment: Experiment = field(default_factory=Experiment)
+    environment: Environment = field(default_factory=Environment)
     text: str = ""
     path: str = ""
+    data: dict = field(default_factory=dict)    # the scene as read, with the overrides merged in
 
 
 def bundled(name: str = "default") -> Path:
@@ -110,12 +119,13 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
     if overrides:
         data = _merge(data, overrides)
     problems: list[tuple[str, str]] = []
-    _unknown(problems, "", data, ("meta", "solver", "experiment", "components", "connections"))
+    _unknown(problems, "", data, ("meta", "environment", "solver", "experiment", "components", "connections"))
     meta = data.get("meta", {})
     _unknown(problems, "meta", meta, ("name", "description"))
     solver = _solver(problems, data.get("solver", {}))
     experiment = _experiment(problems, data.get("experiment", {}))
-    components = _components(problems, data.get("components", {}))
+    environment = _environment(problems, data.get("environment", {}))
+    components = _components(problems, data.get("components", {}), environment)
     connections = _connections(problems, data.get("connections", []))
     listed = data.get("components") if isinstance(data.get("components"), dict) else {}
     failed = frozenset(listed) - {c.name for c in components}
@@ -125,7 +135,7 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
         raise SceneError(problems)
     return Scene(name=str(meta.get("name", Path(source).stem)), description=str(meta.get("description", "")),
                  components=components, connections=connections, solver=solver, experiment=experiment,
-                 text=text, path=source)
+                 environment=environment, text=text, path=source, data=data)
 
 
 def overrides_from(items: list[str]) -> dict:
@@ -217,6 +227,11 @@ def _solver(problems, table) -> SolverSettings:
                 problems.append((k, f"{value!r}: expected one of {', '.join(BACKENDS)}"))
             else:
                 values[key] = value
+        elif key == "linear_solver":
+            if value not in LINEAR_SOLVERS:
+                problems.append((k, f"{value!r}: expected one of {', '.join(LINEAR_SOLVERS)}"))
+            else:
+                values[key] = value
         elif key in _SOLVER_INTS:
             lowest = 0 if key == "chatter_warn" else 1
             if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
@@ -241,10 +256,24 @@ def _solver(problems, table) -> SolverSettings:
 
 
 def _experiment(problems, table) -> Experiment:
-    _unknown(problems, "experiment", table, ("duration", "output_interval"))
+    _unknown(problems, "experiment", table, ("duration", "output_interval", "record", "compression"))
     if not isinstance(table, dict):
         return Experiment()
     values = {}
+    if "record" in table:
+        rec = table["record"]
+        if isinstance(rec, str):
+            rec = [rec]
+        if not isinstance(rec, list) or not rec or not all(isinstance(r, str) and r.strip() for r in rec):
+            problems.append(("experiment.record", f"{table['record']!r}: expected a list of variable names or "
+                             f"globs such as [\"valve.*\", \"actuator.pressure\"]"))
+        else:
+            values["record"] = tuple(r.strip() for r in rec)
+    if "compression" in table:
+        if not isinstance(table["compression"], bool):
+            problems.append(("experiment.compression", f"{table['compression']!r}: expected true or false"))
+        else:
+            values["compression"] = table["compression"]
     for key in ("duration", "output_interval"):
         if key in table:
             x = _number(problems, f"experiment.{key}", table[key], "s", positive=True)
@@ -257,13 +286,72 @@ def _experiment(problems, table) -> Experiment:
         problems.append(("experiment.output_interval",
                          f"{out.output_interval:g} s is longer than the duration {out.duration:g} s "
                          f"(expected an output interval of at most the duration)"))
-    elif out.duration / out.output_interval > 5e6:
+    elif out.duration / out.output_interval > 1e8:
         problems.append(("experiment.output_interval",
-                         f"{out.output_interval:g} s gives more than 5 million output points; use a longer interval"))
+                         f"{out.output_interval:g} s gives more than 100 million output points; use a longer interval"))
     return out
 
 
-def _components(problems, table) -> list[Component]:
+# plausible ranges of the [environment] table (SI): a lab, a mountain, a pressurised room
+_ENVIRONMENT = {"pressure": ("Pa", 50e3, 200e3, "50-200 kPa absolute"),
+                "temperature": ("K", 200.0, 400.0, "200-400 K")}
+
+
+def _environment(problems, table) -> Environment:
+    """The ``[environment]`` table: ambient absolute pressure and temperature, in plausible ranges.
+    A temperature difference ("20 delta_degC") is refused where a temperature is expected."""
+    _unknown(problems, "environment", table, tuple(_ENVIRONMENT))
+    if not isinstance(table, dict):
+        return Environment()
+    values = {}
+    for key, (unit, low, high, text) in _ENVIRONMENT.items():
+        if key not in table:
+            continue
+        k, raw = f"environment.{key}", table[key]
+        if unit == "K" and _is_difference(raw):
+            problems.append((k, f"{raw!r} is a temperature difference; expected an absolute temperature "
+                             f"such as \"20 degC\" or \"293.15 K\""))
+            continue
+        x = _number(problems, k, raw, unit, positive=True)
+        if x is None:
+            continue
+        if not low <= x <= high:
+            shown = f"{raw!r}" if isinstance(raw, str) else f"{x:g}"
+            problems.append((k, f"{shown} = {x:g} {unit} is outside the plausible range {text}"))
+            continue
+        values[key] = x
+    return Environment(**values)
+
+
+def _is_difference(value) -> bool:
+    """True for a quantity string in a temperature-difference unit (pint's delta_degC, delta_degF)."""
+    if not isinstance(value, str):
+        return False
+    try:
+        q = units.registry().Quantity(value.strip())
+    except Exception:  # unreadable: _number reports it
+        return False
+    return any(name.startswith("delta_") for name, _ in q.unit_items())
+
+
+def _warn_ambient(key: str, comp: Component, table: dict, environment: Environment) -> None:
+    """Warn when a component's explicitly given ambient parameter disagrees with the environment
+    (it keeps its own value; components/ambient.py: ``ambient_params``)."""
+    defaults = getattr(comp, "environment_defaults", {})
+    for name in getattr(comp, "ambient_params", ()):
+        value = getattr(comp.params, name, None)
+        env_field = defaults.get(name)
+        if name not in table or value is None or env_field is None:
+            continue
+        env_value = getattr(environment, env_field)
+        if not math.isclose(value, env_value, rel_tol=1e-12, abs_tol=0.0):
+            unit = _ENVIRONMENT[env_field][0]
+            warnings.warn(f"{key}.params.{name} = {value:g} {unit} disagrees with environment.{env_field} = "
+                          f"{env_value:g} {unit}; the component keeps its own value", UserWarning, stacklevel=4)
+
+
+def _components(problems, table, environment: Environment | None = None) -> list[Component]:
+    environment = environment or Environment()
     if not isinstance(table, dict):
         problems.append(("components", f"expected a table of components ([components.NAME]), got {table!r}"))
         return []
@@ -294,7 +382,8 @@ def _components(problems, table) -> list[Component]:
         params = _params(problems, f"{key}.params", cls.Params, spec.get("params", {}))
         if params is None:
             continue
-        comp = cls(name, params)
+        comp = cls(name, params, environment)
+        _warn_ambient(key, comp, spec.get("params", {}), environment)
         for pkey, msg in comp.check():
             problems.append((f"{key}.params.{pkey}", msg))
         out.append(comp)
@@ -377,17 +466,10 @@ def _connections(problems, items) -> list[Connection]:
 
 
 def _scene_checks(components: list[Component]) -> list[tuple[str, str]]:
-    """Checks across components that need no solving: can each valve ever snap?"""
+    """Checks across components that need no solving (each component's ``scene_checks``, e.g. can a
+    valve ever snap?), keyed like ``check()``'s: components.NAME.params.PARAM (or components.NAME)."""
     problems = []
-    sources = [c for c in components if hasattr(c, "max_gauge_pressure")]
     for c in components:
-        snap = getattr(c.params, "snap_pressure", None)
-        if snap is None or not sources:
-            continue
-        best = max(sources, key=lambda s: s.max_gauge_pressure())
-        if best.max_gauge_pressure() <= snap:
-            problems.append((f"components.{c.name}.params.snap_pressure",
-                             f"{snap:g} Pa can never be reached: the highest supply pressure in the scene is "
-                             f"{best.max_gauge_pressure():g} Pa gauge (components.{best.name}); expected a "
-                             f"snap pressure below it"))
+        for pkey, msg in c.scene_checks(components):
+            problems.append((f"components.{c.name}.params.{pkey}" if pkey else f"components.{c.name}", msg))
     return problems

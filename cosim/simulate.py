@@ -1,11 +1,18 @@
-"""Run a scene: assemble, integrate with the chosen backend, and package the results.
+"""Run a scene: assemble, open a solver session, advance it in chunks and hand every chunk to
+a sink (memory for short runs, the netCDF file for long ones), then report.
 
-``run(scene)`` is the one entry point used by the CLI, the experiments, the benchmarks
-and the tests.
+``run(scene)`` returns the results in memory; ``run(scene, output="OUT.nc")`` streams them to
+the file as they are computed (memory stays flat whatever the duration) and returns a
+:class:`RunResult` holding the attributes only. Both raise :class:`SolverError` naming the
+component and the time on failure, with the partial results (in memory, or ``OUT.partial.nc``).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import fnmatch
+import json
+import re
 import time
 import warnings
 from pathlib import Path
@@ -15,17 +22,12 @@ import numpy as np
 import cosim
 from cosim import scene as scene_io
 from cosim.assembly import System, assemble
-from cosim.errors import SolverError
-from cosim.records import RunResult, VariableRecord
+from cosim.errors import SceneError, SolverError
+from cosim.problem import Problem, make_problem, output_times  # noqa: F401  (output_times re-exported)
+from cosim.records import RunResult, VariableRecord, VariableSpec
 
-
-def output_times(duration: float, interval: float) -> np.ndarray:
-    n = int(np.floor(duration / interval * (1 + 1e-12)))
-    t = np.arange(n + 1) * interval
-    if duration - t[-1] > 1e-9 * interval:
-        t = np.append(t, duration)
-    t[-1] = duration
-    return t
+BACKENDS = ("native", "reference")
+_ARRAY_NAME = re.compile(r"^(.*)\[(\d+)\]$")
 
 
 def build(scene) -> System:
@@ -35,8 +37,168 @@ def build(scene) -> System:
     return assemble(scene.components, scene.connections)
 
 
-def run(scene, *, backend: str | None = None, system: System | None = None) -> RunResult:
-    """Solve ``scene`` (a Scene or a path); raises SolverError (with partial results) on failure."""
+# -- what is recorded -----------------------------------------------------------------------------
+
+@dataclasses.dataclass
+class Column:
+    """One recorded variable: where its values come from (y indices, an output, a mode slot)."""
+
+    spec: VariableSpec
+    source: str                 # "y" | "output" | "mode"
+    index: np.ndarray           # indices into y, outputs or modes
+    scale: np.ndarray | None    # nominals (for y)
+
+
+def columns(system: System, record=("*",)) -> list[Column]:
+    """The recorded variables: every state, algebraic, mode and output whose name matches one of
+    ``record`` (names or globs); ``name[k]`` variables of one component form one array variable."""
+    def wanted(name):
+        return any(fnmatch.fnmatchcase(name, pat) for pat in record)
+
+    groups: dict[str, list[int]] = {}
+    order: list[tuple[str, str]] = []
+    for i, v in enumerate(system.variables):
+        m = _ARRAY_NAME.match(v.name)
+        base = m.group(1) if m else v.name
+        if not (wanted(v.name) or wanted(base)):
+            continue
+        if base not in groups:
+            groups[base] = []
+            order.append(("y", base))
+        groups[base].append(i)
+    out: list[Column] = []
+    for _, base in order:
+        idx = np.array(groups[base])
+        v = system.variables[idx[0]]
+        size = None if len(idx) == 1 and not _ARRAY_NAME.match(v.name) else len(idx)
+        out.append(Column(VariableSpec(base, v.component, v.unit, v.description, v.kind, "f8", (), size),
+                          "y", idx, system.nominal[idx]))
+    for k, name in enumerate(system.mode_components):
+        slot = system.mode_slot_names[k] if system.mode_slot_names else "mode"
+        full = f"{name}.{slot}"
+        if wanted(full):
+            out.append(Column(VariableSpec(full, name, "1", f"discrete mode {slot} of {name}", "mode", "i4",
+                                           system.mode_names[k]), "mode", np.array([k]), None))
+    for j, v in enumerate(system.outputs):
+        if wanted(v.name):
+            out.append(Column(VariableSpec(v.name, v.component, v.unit, v.description, "output",
+                                           "i4" if v.integer else "f8"), "output", np.array([j]), None))
+    return out
+
+
+def _values(cols: list[Column], chunk: dict, outs: np.ndarray) -> dict[str, np.ndarray]:
+    data = {}
+    for c in cols:
+        if c.source == "y":
+            block = chunk["y"][:, c.index] * c.scale
+            data[c.spec.name] = block if c.spec.size is not None else block[:, 0]
+        elif c.source == "mode":
+            data[c.spec.name] = chunk["modes"][:, c.index[0]].astype(np.int32)
+        else:
+            col = outs[:, c.index[0]]
+            data[c.spec.name] = np.rint(col).astype(np.int32) if c.spec.dtype == "i4" else col
+    return data
+
+
+# -- sinks ------------------------------------------------------------------------------------------
+
+class MemorySink:
+    """Collects the chunks in memory and packs a RunResult."""
+
+    def __init__(self, specs, attrs):
+        self.specs = specs
+        self.attrs = attrs
+        self.t: list[np.ndarray] = []
+        self.data: dict[str, list[np.ndarray]] = {s.name: [] for s in specs}
+        self.events: list[tuple] = []
+        self.rows = 0
+
+    def append(self, t, data):
+        self.t.append(t)
+        for k, v in data.items():
+            self.data[k].append(v)
+        self.rows += len(t)
+
+    def append_events(self, times, comps, names):
+        self.events += list(zip(times, comps, names))
+
+    def result(self, attrs) -> RunResult:
+        t = np.concatenate(self.t) if self.t else np.zeros(0)
+        records = []
+        for s in self.specs:
+            parts = self.data[s.name]
+            shape = (0,) if s.size is None else (0, s.size)
+            data = np.concatenate(parts) if parts else np.zeros(shape, dtype=s.dtype)
+            records.append(VariableRecord(s.name, s.component, s.unit, s.long_name, s.kind, data, s.flag_meanings))
+        ev = self.events
+        return RunResult(time=t, variables=tuple(records), event_time=np.array([e[0] for e in ev], dtype=float),
+                         event_component=tuple(e[1] for e in ev), event_name=tuple(e[2] for e in ev),
+                         attrs={**self.attrs, **attrs})
+
+
+class FileSink:
+    """Streams the chunks into the netCDF file (cosim.results.StreamWriter)."""
+
+    def __init__(self, path, specs, attrs, compression=False):
+        from cosim.results import StreamWriter
+        self.writer = StreamWriter(path, specs, attrs, compression=compression)
+        self.attrs = attrs
+        self.rows = 0
+        self.path = Path(path)
+
+    def append(self, t, data):
+        self.writer.append(t, data)
+        self.rows += len(t)
+
+    def append_events(self, times, comps, names):
+        if len(times):
+            self.writer.append_events(np.asarray(times, float), list(comps), list(names))
+
+    def finish(self, attrs, ok: bool):
+        self.writer.update_attrs(attrs)
+        return self.writer.close(final=ok)
+
+    def abort(self):
+        try:
+            self.writer.close(final=False)
+        except Exception:  # already closed
+            pass
+
+
+# -- sessions ---------------------------------------------------------------------------------------
+
+def open_session(system: System, problem: Problem, backend: str, info: dict):
+    """A solver session on ``backend``; falls back to the reference backend (recorded in ``info``)
+    when the native library cannot be built or loaded."""
+    if backend not in BACKENDS:
+        raise SceneError([("solver.backend", f"{backend!r}: expected one of {', '.join(BACKENDS)}")])
+    if backend == "native":
+        from cosim import native_backend
+        try:
+            t0 = time.perf_counter()
+            model = native_backend.build(system.c_source)
+            info["build_time"] = time.perf_counter() - t0
+            info["compile_time"] = model.compile_seconds
+            info["cache_hit"] = bool(model.cached)
+            session = model.session(problem)
+        except native_backend.NativeUnavailable as exc:
+            info["fallback"] = f"native backend unavailable ({exc}); used the reference backend"
+        else:
+            info["backend"] = "native"
+            return session
+    from cosim.reference_backend import ReferenceSession
+    info["backend"] = "reference"
+    return ReferenceSession(system, problem)
+
+
+def _chunk_rows(n: int) -> int:
+    return int(max(64, min(8192, 2 ** 21 // max(8 * n, 1))))
+
+
+def run(scene, *, backend: str | None = None, system: System | None = None, output=None,
+        record=None, max_wall: float | None = None, progress=None) -> RunResult:
+    """Solve ``scene`` (a Scene or a path). With ``output`` the results stream into that netCDF
+    file and the returned RunResult carries the attributes only (``attrs['output']``)."""
     if not isinstance(scene, scene_io.Scene):
         scene = scene_io.load(scene)
     settings = scene.solver
@@ -44,111 +206,85 @@ def run(scene, *, backend: str | None = None, system: System | None = None) -> R
     wall0 = time.perf_counter()
     system = system or assemble(scene.components, scene.connections)
     t_assembled = time.perf_counter()
-    t_out = output_times(scene.experiment.duration, scene.experiment.output_interval)
+    exp = scene.experiment
+    problem = make_problem(system, settings, exp.duration, exp.output_interval)
     info = {"requested": chosen, "fallback": ""}
-    raw, evaluate_outputs = _integrate(system, settings, t_out, chosen, info)
-    wall = time.perf_counter() - wall0
-    stats = dict(raw["stats"])
-    k = int(stats["n_done"])
-    z, zp, modes = raw["y"], raw["yp"], raw["modes"]
-    outs = evaluate_outputs(t_out[:k], z, zp, modes)
-    stats.update(wall_time=wall, assembly_time=t_assembled - wall0, solve_time=info.get("solve_time", 0.0),
-                 build_time=info.get("build_time", 0.0), cache_hit=info.get("cache_hit", False),
-                 backend=info.get("backend", ""), fallback=info["fallback"])
-    result = _package(scene, system, settings, t_out[:k], z, zp, modes, outs, raw, stats, info)
-    status = int(stats["status"])
-    if status == 0:
-        _diagnose(system, result)
+    session = open_session(system, problem, chosen, info)
+    cols = columns(system, tuple(record or exp.record))
+    want = np.zeros(len(system.outputs), dtype=np.int32)
+    for c in cols:
+        if c.source == "output":
+            want[c.index[0]] = 1
+    attrs = _attrs(scene, system, settings, problem, info)
+    specs = [c.spec for c in cols]
+    sink = FileSink(output, specs, attrs, exp.compression) if output is not None else MemorySink(specs, attrs)
+    status, message = 0, ""
+    t_solve = 0.0
+    interrupted = None
+    try:
+        t0 = time.perf_counter()
+        status = session.start(system.z0, np.zeros(system.n), system.mode0)
+        rows = _chunk_rows(system.n)
+        while status == 0:
+            chunk = session.advance(rows)
+            status = chunk["status"]
+            if len(chunk["t"]):
+                outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
+                    if want.any() else np.zeros((len(chunk["t"]), len(want)))
+                sink.append(chunk["t"], _values(cols, chunk, outs))
+            if len(chunk["event_time"]):
+                idx = chunk["event_index"]
+                sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
+                                   [system.events[i].name for i in idx])
+            if progress is not None:
+                progress(session.stats().get("t", np.nan) if hasattr(session, "lib") else float(chunk["t"][-1])
+                         if len(chunk["t"]) else np.nan, problem.t_end)
+            if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
+                status, message = -200, f"stopped after the wall-clock limit of {max_wall:g} s"
+        t_solve = time.perf_counter() - t0
+    except KeyboardInterrupt as exc:
+        interrupted = exc
+        status, message = -201, "interrupted"
+    except BaseException:
+        if isinstance(sink, FileSink):
+            sink.abort()
+        session.close()
+        raise
+    stats = dict(session.stats())
+    session.close()
+    stats["message"] = message or stats.get("message", "")
+    finished = status == 1
+    stats.update(status=0 if finished else status, n_done=sink.rows, wall_time=time.perf_counter() - wall0,
+                 assembly_time=t_assembled - wall0, solve_time=t_solve, build_time=info.get("build_time", 0.0),
+                 compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
+                 backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver)
+    final = {"stats": {k: v for k, v in stats.items() if k != "message"},
+             "status": "ok" if finished else "failed", "message": stats["message"]}
+    if isinstance(sink, FileSink):
+        path = sink.finish(final, finished)
+        result = RunResult(time=np.zeros(0), variables=(), event_time=np.zeros(0), event_component=(),
+                           event_name=(), attrs={**attrs, **final, "output": str(path) if path else ""})
+    else:
+        result = sink.result(final)
+    if interrupted is not None:
+        raise interrupted
     warn_event = stats.get("warn_event")
     if warn_event is not None and int(warn_event) >= 0:
-        ev = system.events[int(stats["warn_event"])]
+        ev = system.events[int(warn_event)]
         warnings.warn(f"chatter: component '{ev.component}' changed mode more than "
                       f"{settings.chatter_warn} times within {settings.chatter_window:g} s "
                       f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=2)
-    if status != 0:
+    if not finished:
         raise _failure(system, stats, result, settings)
+    if output is None:
+        _diagnose(system, result)
     return result
 
 
-def _integrate(system, settings, t_out, chosen, info):
-    if chosen == "native":
-        from cosim import native_backend
-        try:
-            t0 = time.perf_counter()
-            model = native_backend.build(system.c_source)
-            info["build_time"] = time.perf_counter() - t0
-            info["cache_hit"] = bool(model.cached)
-        except native_backend.NativeUnavailable as exc:
-            info["fallback"] = f"native backend unavailable ({exc}); used the reference backend"
-            chosen = "reference"
-        else:
-            info["backend"] = "native"
-            t0 = time.perf_counter()
-            raw = model.solve(**_native_problem(system, settings, t_out))
-            info["solve_time"] = time.perf_counter() - t0
-
-            def outputs(t, z, zp, modes):
-                if not len(system.outputs):
-                    return np.empty((len(t), 0))
-                return model.outputs_batch(t, z, zp, system.params, modes, len(system.outputs))
-            return raw, outputs
-    from cosim import codegen, solve
-    info["backend"] = "reference"
-    fns = codegen.load_python(system.python_source())
-    t0 = time.perf_counter()
-    raw = solve.solve(system, settings, t_out, fns)
-    info["solve_time"] = time.perf_counter() - t0
-
-    def outputs(t, z, zp, modes):
-        f = fns["outputs"]
-        rows = [f(ti, zi, zpi, [int(m) for m in mi]) for ti, zi, zpi, mi in zip(t, z, zp, modes)]
-        return np.array(rows, dtype=float).reshape(len(t), len(system.outputs))
-    return raw, outputs
-
-
-def _diagnose(system, result) -> None:
-    """Warn about what each component finds in the finished run (RuntimeWarning)."""
-    if len(result.time) < 3:
-        return
-    for comp in system.components:
-        prefix = f"{comp.name}."
-        values = {v.name[len(prefix):]: v.data for v in result.variables if v.name.startswith(prefix)}
-        for finding in comp.diagnose(result.time, values):
-            warnings.warn(f"component '{comp.name}': {finding}", RuntimeWarning, stacklevel=3)
-
-
-def _native_problem(system, settings, t_out) -> dict:
-    return dict(
-        n=system.n, atol=np.full(system.n, settings.atol_fraction), id=system.id, t_out=t_out,
-        params=system.params, mode0=system.mode0, y0=system.z0, yp0=np.zeros(system.n),
-        rtol=settings.rtol, first_step=settings.first_step, min_step=settings.min_step,
-        max_step=settings.max_step, calc_init_dt=settings.calc_init_dt, max_order=settings.max_order,
-        max_nonlin_iters=settings.max_nonlin_iters, max_conv_fails=settings.max_conv_fails,
-        max_num_steps=settings.max_num_steps,
-        ev_direction=[e.direction for e in system.events],
-        ev_mode_index=[e.mode_slot for e in system.events],
-        transitions=[list(e.transitions) for e in system.events],
-        chatter_window=settings.chatter_window, chatter_warn=settings.chatter_warn,
-        chatter_max=settings.chatter_max, max_events=settings.max_events,
-        n_outputs=len(system.outputs))
-
-
-def _package(scene, system, settings, t, z, zp, modes, outs, raw, stats, info) -> RunResult:
-    records = []
-    y = z * system.nominal
-    for i, v in enumerate(system.variables):
-        records.append(VariableRecord(v.name, v.component, v.unit, v.description, v.kind, y[:, i]))
-    for k, name in enumerate(system.mode_components):
-        records.append(VariableRecord(f"{name}.mode", name, "1", f"discrete mode of {name}", "mode",
-                                      modes[:, k].astype(np.int32), system.mode_names[k]))
-    for j, v in enumerate(system.outputs):
-        data = outs[:, j]
-        kind = "output"
-        if v.integer:
-            data = np.rint(data).astype(np.int32)
-        records.append(VariableRecord(v.name, v.component, v.unit, v.description, kind, data))
-    idx = raw["event_index"].astype(int)
-    attrs = {
+def _attrs(scene, system, settings, problem, info) -> dict:
+    parameters = {c.name: {f.name: _plain(getattr(c.params, f.name)) for f in dataclasses.fields(c.params)}
+                  for c in system.components}
+    return {
         "title": scene.name,
         "scene_name": scene.name,
         "scene_description": scene.description,
@@ -158,31 +294,57 @@ def _package(scene, system, settings, t, z, zp, modes, outs, raw, stats, info) -
         "backend_fallback": info["fallback"],
         "solver": {"rtol": settings.rtol, "atol_fraction": settings.atol_fraction,
                    "max_step": settings.max_step, "max_order": settings.max_order,
-                   "calc_init_dt": settings.calc_init_dt, "linear_solver": "dense",
+                   "calc_init_dt": settings.calc_init_dt, "linear_solver": problem.linear_solver,
                    "jacobian": "analytic (symbolic)"},
-        "stats": {k: v for k, v in stats.items() if k not in ("message",)},
-        "status": "ok" if int(stats["status"]) == 0 else "failed",
-        "message": stats.get("message", ""),
         "n_variables": system.n,
+        "jacobian_nonzeros": problem.nnz,
         "structure_hash": system.structure_hash,
         "scene": scene.text,
+        "scene_merged": json.dumps(scene.data, sort_keys=True, default=str),
+        "parameters": json.dumps(parameters, sort_keys=True),
         "scene_path": scene.path,
     }
-    return RunResult(time=np.asarray(t, float), variables=tuple(records),
-                     event_time=raw["event_time"].astype(float),
-                     event_component=tuple(system.events[i].component for i in idx),
-                     event_name=tuple(system.events[i].name for i in idx), attrs=attrs)
+
+
+def _plain(value):
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    return str(value)
+
+
+def _diagnose(system, result) -> None:
+    """Warn about what each component finds in the finished run (RuntimeWarning)."""
+    if len(result.time) < 3:
+        return
+    for comp in system.components:
+        prefix = f"{comp.name}."
+        values = {v.name[len(prefix):]: v.data for v in result.variables if v.name.startswith(prefix)}
+        try:
+            findings = comp.diagnose(result.time, values)
+        except KeyError:   # a variable it needs was not recorded
+            continue
+        for finding in findings:
+            warnings.warn(f"component '{comp.name}': {finding}", RuntimeWarning, stacklevel=3)
 
 
 def _failure(system, stats, partial, settings) -> SolverError:
     status = int(stats["status"])
     t_fail = stats.get("t_fail")
-    if status in (1, 2) and int(stats.get("fail_event", -1)) >= 0:
+    t_fail = None if t_fail is None or not np.isfinite(t_fail) else float(t_fail)
+    if status in (-200, -201):
+        return SolverError(stats["message"], time=float(stats.get("t", np.nan)), partial=partial)
+    if status in (2, 3) and int(stats.get("fail_event", -1)) >= 0:
         ev = system.events[int(stats["fail_event"])]
         what = (f"chatter: more than {settings.chatter_max} mode changes within {settings.chatter_window:g} s "
-                f"(a Zeno-like cascade of events)" if status == 1 else
+                f"(a Zeno-like cascade of events)" if status == 2 else
                 f"the event log is full ({settings.max_events} events); raise solver.max_events or shorten the run")
         return SolverError(f"{what} (event {ev.name})", component=ev.component, time=t_fail, partial=partial)
+    block = int(stats.get("fail_block", -1))
+    if block >= 0 and block < len(system.blocks):
+        return SolverError(stats.get("message") or "external block failed", component=system.blocks[block].component,
+                           time=t_fail, partial=partial)
     var = int(stats.get("fail_var", -1))
     comp = system.variables[var].component if 0 <= var < system.n else None
     # native: the variable with the largest weighted local error estimate; reference (whose

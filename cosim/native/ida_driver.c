@@ -1,22 +1,22 @@
 /*
- * cosim native IDA driver.
+ * cosim native IDA driver: one IDA instance behind a handle.
  *
- * Runs the whole SUNDIALS IDA integration loop (output times, root finding,
- * mode switches, re-initialisation, chatter detection) in C.  It is compiled
- * together with a *generated* model C file which defines
+ *   cosim_create(problem) -> handle; cosim_start(h, y0, yp0, mode0) (consistent initial
+ *   conditions); cosim_advance(h, ...) in chunks of output rows (and event-log entries) until
+ *   COSIM_FINISHED or a failure; cosim_get_state / cosim_set_params / cosim_start again to
+ *   reset; cosim_outputs_rows to evaluate outputs on stored rows; cosim_free.
  *
- *   cosim_residual, cosim_jacobian, cosim_events, cosim_outputs
+ * The loop: IDASetStopTime(min(next time event, t_end)); IDASolve(t_k, IDA_NORMAL);
+ * IDAClearStopTime. At a root the fired events' actions are applied from the event table (mode
+ * transitions, state resets, external-block updates); at a stop on a time event its actions
+ * are applied. After any change, and at every time event, IDA is re-initialised consistently
+ * (IDAReInit + IDACalcIC(IDA_YA_YDP_INIT)). The Python reference (cosim/reference_backend.py)
+ * makes the same calls in the same order.
  *
- * and linked against the SUNDIALS shared libraries shipped in the
- * scikit-sundae wheel.  That wheel ships no headers, so every SUNDIALS type
- * and function used here is declared by hand below (SUNDIALS 7.x, double
- * precision, 32-bit sunindextype, no MPI).
- *
- * The call sequence mirrors the sksundae-based Python reference backend
- * exactly so that both take the same IDA steps:
- *   setup -> IDACalcIC(YA_YDP_INIT, t0+dt) -> for each output time:
- *   IDASetStopTime(t_end); IDASolve(t_out[k], NORMAL); IDAClearStopTime
- *   and on a mode change IDAReInit(tret) + IDACalcIC(tret+dt).
+ * The generated model (cosim_model.h) is linked in; external blocks are reached through
+ * function pointers. The scikit-sundae wheel ships no SUNDIALS headers, so every SUNDIALS
+ * type and function used is declared here by hand (SUNDIALS 7.x, double precision, 32-bit
+ * sunindextype, no MPI).
  *
  * Compile: gcc -O2 -fPIC -shared -ffp-contract=off -std=c99 ...
  */
@@ -25,6 +25,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+
+#include "cosim_model.h"
 
 /* ------------------------------------------------------------------ */
 /* Hand-written SUNDIALS 7.x declarations                              */
@@ -61,6 +63,19 @@ void SUNMatDestroy(SUNMatrix A);
 
 SUNLinearSolver SUNLinSol_Dense(N_Vector y, SUNMatrix A, SUNContext sunctx);
 SUNErrCode SUNLinSolFree(SUNLinearSolver S);
+SUNMatrix SUNBandMatrix(sunindextype N, sunindextype mu, sunindextype ml, SUNContext sunctx);
+sunrealtype *SUNBandMatrix_Column(SUNMatrix A, sunindextype j);
+SUNLinearSolver SUNLinSol_Band(N_Vector y, SUNMatrix A, SUNContext sunctx);
+SUNMatrix SUNSparseMatrix(sunindextype M, sunindextype N, sunindextype NNZ, int sparsetype,
+                          SUNContext sunctx);
+sunrealtype *SUNSparseMatrix_Data(SUNMatrix A);
+sunindextype *SUNSparseMatrix_IndexValues(SUNMatrix A);
+sunindextype *SUNSparseMatrix_IndexPointers(SUNMatrix A);
+SUNLinearSolver SUNLinSol_SuperLUMT(N_Vector y, SUNMatrix A, int num_threads, SUNContext sunctx);
+SUNErrCode SUNLinSol_SuperLUMTSetOrdering(SUNLinearSolver S, int ordering_choice);
+SUNErrCode SUNMatZero(SUNMatrix A);
+#define CSC_MAT 0
+
 
 typedef int (*IDAResFn)(sunrealtype tt, N_Vector yy, N_Vector yp, N_Vector rr,
                         void *user_data);
@@ -116,102 +131,205 @@ int IDAGetEstLocalErrors(void *ida_mem, N_Vector ele);
 int IDAGetCurrentTime(void *ida_mem, sunrealtype *tcur);
 void IDAFree(void **ida_mem);
 
-/* ------------------------------------------------------------------ */
-/* Generated model ABI                                                 */
-/* ------------------------------------------------------------------ */
-void cosim_residual(double t, const double *y, const double *yp,
-                    const double *p, const int *mode, double *res);
-void cosim_jacobian(double t, const double *y, const double *yp,
-                    const double *p, const int *mode, double cj, double *J);
-void cosim_events(double t, const double *y, const double *yp,
-                  const double *p, const int *mode, double *g);
-void cosim_outputs(double t, const double *y, const double *yp,
-                   const double *p, const int *mode, double *out);
 
 /* ------------------------------------------------------------------ */
-/* Public driver structs (mirrored by ctypes in cosim/native_backend)  */
+/* Problem and statistics (mirrored by ctypes in cosim/native_backend) */
 /* ------------------------------------------------------------------ */
 typedef struct {
-  int n, n_events, n_modes, n_params, n_outputs, n_out;
-  double rtol, t0, t_end, first_step, min_step, max_step, calc_init_dt;
+  int n, n_events, n_modes, n_outputs, n_params, n_out;
+  double rtol, t0, dt, t_end, first_step, min_step, max_step, calc_init_dt;
   int max_order, max_nonlin_iters, max_conv_fails;
   long max_num_steps;
-  const double *atol, *id, *t_out;
-  const int *ev_direction;
-  const int *ev_mode_index;
-  const int *ev_trans_start, *ev_trans_count, *trans_from, *trans_to;
+  const double *atol, *id;
+  /* linear solver: 0 dense, 1 band (mu, ml), 2 sparse (SuperLU_MT, ordering) */
+  int linsol, mu, ml, ordering, nthreads, nnz;
+  const int *colptr, *rowidx;      /* CSC pattern of dF/dz + cj dF/dz' */
+  /* events: root events 0..n_events-1 (generated ones, then the blocks'), then time events */
+  const int *ev_direction, *ev_action;
+  int n_time_events;
+  const double *te_time;
+  const int *te_action;
+  /* actions (one per event, shared table) */
+  const int *act_slot, *act_trans_start, *act_trans_count, *trans_from, *trans_to;
+  const int *act_reset, *act_block;
   double chatter_window;
-  int chatter_warn, chatter_max;
-  int max_events;
+  int chatter_warn, chatter_max, max_events;
+  /* model context */
+  const double *p, *nominal, *row_nominal;
+  int n_kinds;
+  const cosim_elements *elements;
+  int n_blocks;
+  cosim_block *const *blocks;
+  const int *block_jac;            /* per block n_rows*n_dep Jacobian slots, concatenated */
 } cosim_problem;
 
 typedef struct {
   long steps, res_evals, jac_evals, lin_res_evals, nonlin_iters,
       nonlin_conv_fails, err_test_fails, root_evals;
-  int reinits, n_events, spurious_roots, status, fail_var, fail_event,
-      warn_event, n_done;
-  double t_fail, warn_time;
+  long reinits, n_events, spurious_roots, time_events;
+  int status, fail_var, fail_event, warn_event, fail_block;
+  long n_done;
+  double t_fail, warn_time, t;
   char message[512];
 } cosim_stats;
 
-/* status codes besides the (negative) IDA flags */
-#define COSIM_OK 0
-#define COSIM_CHATTER 1
-#define COSIM_EVENT_LOG_FULL 2
-#define COSIM_BAD_INPUT (-100)
-#define COSIM_NO_MEMORY (-101)
+typedef struct cosim_handle {
+  cosim_problem pb;
+  cosim_ctx ctx;
+  cosim_stats st;
+  SUNContext sctx;
+  N_Vector yy, yp, atol, idv, ele, ewt;
+  SUNMatrix A;
+  SUNLinearSolver LS;
+  void *mem;
+  double *p, *nominal, *row_nominal, *jv, *bx, *bxp, *br, *bJ, *bg;
+  int *mode, *rootsfound, *chat_count, *chat_head, *block_jac_off;
+  double *chat_times;
+  int chat_cap, n_gen_events, bmax_rows, bmax_dep;
+  int counted;   /* the current IDA segment's counters are in st already */
+  long k;        /* next output row */
+  int te_next;   /* next time event */
+  int started, finished;
+} cosim_handle;
+
+/* ------------------------------------------------------------------ */
+/* Blocks                                                              */
+/* ------------------------------------------------------------------ */
+static void gather(cosim_handle *h, const cosim_block *b, const double *y, const double *yp) {
+  int d;
+  for (d = 0; d < b->n_dep; d++) {
+    int j = b->dep[d];
+    h->bx[d] = y[j] * h->nominal[j];
+    h->bxp[d] = yp[j] * h->nominal[j];
+  }
+}
+
+static int blocks_residual(cosim_handle *h, double t, const double *y, const double *yp,
+                           double *res) {
+  int b, k;
+  for (b = 0; b < h->pb.n_blocks; b++) {
+    const cosim_block *B = h->pb.blocks[b];
+    gather(h, B, y, yp);
+    if (B->residual(B->self, t, h->bx, h->bxp, h->br) != 0) {
+      h->st.fail_block = b;
+      return -1;
+    }
+    for (k = 0; k < B->n_rows; k++) res[B->rows[k]] = h->br[k] / h->row_nominal[B->rows[k]];
+  }
+  return 0;
+}
+
+static int blocks_jacobian(cosim_handle *h, double t, double cj, const double *y,
+                           const double *yp) {
+  int b, k, d;
+  for (b = 0; b < h->pb.n_blocks; b++) {
+    const cosim_block *B = h->pb.blocks[b];
+    const int *slot = h->pb.block_jac + h->block_jac_off[b];
+    int nr = B->n_rows;
+    gather(h, B, y, yp);
+    if (B->jacobian) {
+      if (B->jacobian(B->self, t, h->bx, h->bxp, cj, h->bJ) != 0) { h->st.fail_block = b; return -1; }
+    } else {
+      /* finite differences over the declared dependencies: perturbing x by dx and xp by
+         cj*dx at once gives dF/dx + cj dF/dxp in one evaluation per column */
+      if (B->residual(B->self, t, h->bx, h->bxp, h->br) != 0) { h->st.fail_block = b; return -1; }
+      for (d = 0; d < B->n_dep; d++) {
+        double x0 = h->bx[d], xp0 = h->bxp[d];
+        double scale = fabs(x0) > h->nominal[B->dep[d]] ? fabs(x0) : h->nominal[B->dep[d]];
+        double dx = sqrt(DBL_EPSILON) * scale;
+        double *col = h->bJ + (size_t)nr * d;
+        h->bx[d] = x0 + dx;
+        h->bxp[d] = xp0 + cj * dx;
+        if (B->residual(B->self, t, h->bx, h->bxp, col) != 0) { h->st.fail_block = b; return -1; }
+        for (k = 0; k < nr; k++) col[k] = (col[k] - h->br[k]) / dx;
+        h->bx[d] = x0;
+        h->bxp[d] = xp0;
+      }
+    }
+    for (d = 0; d < B->n_dep; d++)
+      for (k = 0; k < nr; k++)
+        h->jv[slot[k + nr * d]] += h->bJ[k + nr * d] * h->nominal[B->dep[d]] /
+                                   h->row_nominal[B->rows[k]];
+  }
+  return 0;
+}
 
 /* ------------------------------------------------------------------ */
 /* Callbacks                                                           */
 /* ------------------------------------------------------------------ */
-typedef struct {
-  int n;
-  const double *p;
-  const int *mode; /* points to the caller's live mode array */
-} cosim_udata;
-
-static int res_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr,
-                       void *ud) {
-  cosim_udata *u = (cosim_udata *)ud;
-  cosim_residual(t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), u->p,
-                 u->mode, N_VGetArrayPointer(rr));
+static int res_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *ud) {
+  cosim_handle *h = (cosim_handle *)ud;
+  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
+  double *res = N_VGetArrayPointer(rr);
+  cosim_residual(&h->ctx, t, y, ypd, res);
+  if (h->pb.n_blocks && blocks_residual(h, t, y, ypd, res) != 0) return -1;
   return 0;
 }
 
-static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp,
-                       N_Vector rr, SUNMatrix J, void *ud, N_Vector t1,
-                       N_Vector t2, N_Vector t3) {
-  cosim_udata *u = (cosim_udata *)ud;
-  double *data = SUNDenseMatrix_Data(J);
+static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vector rr,
+                       SUNMatrix J, void *ud, N_Vector t1, N_Vector t2, N_Vector t3) {
+  cosim_handle *h = (cosim_handle *)ud;
+  const cosim_problem *pb = &h->pb;
+  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
+  int j, q;
   (void)rr; (void)t1; (void)t2; (void)t3;
-  memset(data, 0, sizeof(double) * (size_t)u->n * (size_t)u->n);
-  cosim_jacobian(t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), u->p,
-                 u->mode, cj, data);
+  memset(h->jv, 0, sizeof(double) * (size_t)(pb->nnz > 0 ? pb->nnz : 1));
+  cosim_jacobian(&h->ctx, t, y, ypd, cj, h->jv);
+  if (pb->n_blocks && blocks_jacobian(h, t, cj, y, ypd) != 0) return -1;
+  if (pb->linsol == 2) {
+    sunindextype *cp = SUNSparseMatrix_IndexPointers(J), *ri = SUNSparseMatrix_IndexValues(J);
+    for (j = 0; j <= pb->n; j++) cp[j] = pb->colptr[j];
+    for (q = 0; q < pb->nnz; q++) ri[q] = pb->rowidx[q];
+    memcpy(SUNSparseMatrix_Data(J), h->jv, sizeof(double) * (size_t)pb->nnz);
+    return 0;
+  }
+  SUNMatZero(J);
+  if (pb->linsol == 1) {
+    for (j = 0; j < pb->n; j++) {
+      double *col = SUNBandMatrix_Column(J, j);
+      for (q = pb->colptr[j]; q < pb->colptr[j + 1]; q++) col[pb->rowidx[q] - j] = h->jv[q];
+    }
+    return 0;
+  }
+  {
+    double *data = SUNDenseMatrix_Data(J);
+    for (j = 0; j < pb->n; j++)
+      for (q = pb->colptr[j]; q < pb->colptr[j + 1]; q++)
+        data[(size_t)j * pb->n + pb->rowidx[q]] = h->jv[q];
+  }
   return 0;
 }
 
-static int root_wrapper(sunrealtype t, N_Vector yy, N_Vector yp,
-                        sunrealtype *g, void *ud) {
-  cosim_udata *u = (cosim_udata *)ud;
-  cosim_events(t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), u->p,
-               u->mode, g);
+static int root_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, sunrealtype *g, void *ud) {
+  cosim_handle *h = (cosim_handle *)ud;
+  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
+  int b, off = h->n_gen_events;
+  cosim_events(&h->ctx, t, y, ypd, g);
+  for (b = 0; b < h->pb.n_blocks; b++) {
+    const cosim_block *B = h->pb.blocks[b];
+    if (B->n_ev == 0) continue;
+    gather(h, B, y, ypd);
+    if (B->events(B->self, t, h->bx, h->bxp, g + off) != 0) { h->st.fail_block = b; return -1; }
+    off += B->n_ev;
+  }
   return 0;
 }
 
-static void err_handler(int line, const char *func, const char *file,
-                        const char *msg, SUNErrCode err_code, void *ud,
-                        SUNContext ctx) {
+static void err_handler(int line, const char *func, const char *file, const char *msg,
+                        SUNErrCode err_code, void *ud, SUNContext ctx) {
   cosim_stats *st = (cosim_stats *)ud;
   (void)line; (void)file; (void)ctx;
-  snprintf(st->message, sizeof(st->message), "[%s, error %d] %s",
-           func ? func : "?", (int)err_code, msg ? msg : "");
+  snprintf(st->message, sizeof(st->message), "[%s, error %d] %s", func ? func : "?",
+           (int)err_code, msg ? msg : "");
 }
 
 /* ------------------------------------------------------------------ */
 /* Helpers                                                             */
 /* ------------------------------------------------------------------ */
-static void add_counters(void *mem, cosim_stats *st) {
+static void add_counters(cosim_handle *h) {
   long v;
+  void *mem = h->mem;
+  cosim_stats *st = &h->st;
   v = 0; IDAGetNumSteps(mem, &v); st->steps += v;
   v = 0; IDAGetNumResEvals(mem, &v); st->res_evals += v;
   v = 0; IDAGetNumJacEvals(mem, &v); st->jac_evals += v;
@@ -220,26 +338,18 @@ static void add_counters(void *mem, cosim_stats *st) {
   v = 0; IDAGetNumNonlinSolvConvFails(mem, &v); st->nonlin_conv_fails += v;
   v = 0; IDAGetNumErrTestFails(mem, &v); st->err_test_fails += v;
   v = 0; IDAGetNumGEvals(mem, &v); st->root_evals += v;
-}
-
-static void store_row(int k, int n, int n_modes, N_Vector yy, N_Vector yp,
-                      const int *mode, double *y_out, double *yp_out,
-                      int *mode_out) {
-  memcpy(y_out + (size_t)k * n, N_VGetArrayPointer(yy), sizeof(double) * n);
-  memcpy(yp_out + (size_t)k * n, N_VGetArrayPointer(yp), sizeof(double) * n);
-  if (n_modes > 0)
-    memcpy(mode_out + (size_t)k * n_modes, mode, sizeof(int) * n_modes);
+  h->counted = 1;
 }
 
 /* argmax_i |ele_i * ewt_i|; the first NaN wins (like numpy.argmax). */
-static int failing_variable(void *mem, N_Vector ele, N_Vector ewt, int n) {
+static int failing_variable(cosim_handle *h) {
   double *e, *w, best = -1.0;
   int i, arg = -1;
-  if (IDAGetEstLocalErrors(mem, ele) < 0) return -1;
-  if (IDAGetErrWeights(mem, ewt) < 0) return -1;
-  e = N_VGetArrayPointer(ele);
-  w = N_VGetArrayPointer(ewt);
-  for (i = 0; i < n; i++) {
+  if (IDAGetEstLocalErrors(h->mem, h->ele) < 0) return -1;
+  if (IDAGetErrWeights(h->mem, h->ewt) < 0) return -1;
+  e = N_VGetArrayPointer(h->ele);
+  w = N_VGetArrayPointer(h->ewt);
+  for (i = 0; i < h->pb.n; i++) {
     double v = fabs(e[i] * w[i]);
     if (v != v) return i;
     if (v > best) { best = v; arg = i; }
@@ -247,310 +357,496 @@ static int failing_variable(void *mem, N_Vector ele, N_Vector ewt, int n) {
   return arg;
 }
 
-/* ------------------------------------------------------------------ */
-/* Entry points                                                        */
-/* ------------------------------------------------------------------ */
-int cosim_solve(const cosim_problem *pb, const double *p, int *mode,
-                double *y0, double *yp0, double *y_out, double *yp_out,
-                int *mode_out, double *ev_t, int *ev_index, int *ev_dir,
-                cosim_stats *st) {
-  SUNContext ctx = NULL;
-  N_Vector yy = NULL, yp = NULL, atol = NULL, idv = NULL, ele = NULL,
-           ewt = NULL;
-  SUNMatrix A = NULL;
-  SUNLinearSolver LS = NULL;
-  void *mem = NULL;
-  int *rootsfound = NULL, *chat_count = NULL, *chat_head = NULL;
-  double *chat_times = NULL;
-  int chat_cap = 1;
-  cosim_udata ud;
-  int n, i, k, flag, status = COSIM_OK;
-  int tail = 1; /* do the final counter accumulation */
-  sunrealtype tret = 0.0;
+static double t_row(const cosim_handle *h, long k) {
+  return k >= h->pb.n_out - 1 ? h->pb.t_end : h->pb.t0 + (double)k * h->pb.dt;
+}
 
-  memset(st, 0, sizeof(*st));
-  st->fail_var = -1;
-  st->fail_event = -1;
-  st->warn_event = -1;
-  st->t_fail = NAN;
-  st->warn_time = NAN;
-
-  n = pb->n;
-  if (n <= 0 || pb->n_out < 1 || pb->n_events < 0 || pb->n_modes < 0) {
-    snprintf(st->message, sizeof(st->message), "invalid problem dimensions");
-    st->status = COSIM_BAD_INPUT;
-    return COSIM_BAD_INPUT;
-  }
-  for (i = 0; i < pb->n_events; i++) {
-    int slot = pb->ev_mode_index[i];
-    if (slot >= pb->n_modes ||
-        (slot >= 0 && (pb->ev_trans_start[i] < 0 || pb->ev_trans_count[i] < 0))) {
-      snprintf(st->message, sizeof(st->message),
-               "invalid event description for event %d", i);
-      st->status = COSIM_BAD_INPUT;
-      return COSIM_BAD_INPUT;
-    }
-  }
-
-  if (SUNContext_Create(SUN_COMM_NULL, &ctx) != 0 || ctx == NULL) {
-    snprintf(st->message, sizeof(st->message), "SUNContext_Create failed");
-    st->status = COSIM_NO_MEMORY;
-    return COSIM_NO_MEMORY;
-  }
-  SUNContext_ClearErrHandlers(ctx);
-  SUNContext_PushErrHandler(ctx, err_handler, (void *)st);
-
-  ud.n = n;
-  ud.p = p;
-  ud.mode = mode;
-
-  yy = N_VNew_Serial(n, ctx);
-  yp = N_VNew_Serial(n, ctx);
-  atol = N_VNew_Serial(n, ctx);
-  idv = N_VNew_Serial(n, ctx);
-  ele = N_VNew_Serial(n, ctx);
-  ewt = N_VNew_Serial(n, ctx);
-  if (pb->n_events > 0) rootsfound = (int *)calloc(pb->n_events, sizeof(int));
-  if (pb->n_modes > 0) {
-    chat_cap = (pb->chatter_max > pb->chatter_warn ? pb->chatter_max
-                                                   : pb->chatter_warn) + 1;
-    if (chat_cap < 1) chat_cap = 1;
-    chat_count = (int *)calloc(pb->n_modes, sizeof(int));
-    chat_head = (int *)calloc(pb->n_modes, sizeof(int));
-    chat_times = (double *)calloc((size_t)pb->n_modes * chat_cap,
-                                  sizeof(double));
-  }
-  if (!yy || !yp || !atol || !idv || !ele || !ewt ||
-      (pb->n_events > 0 && !rootsfound) ||
-      (pb->n_modes > 0 && (!chat_count || !chat_head || !chat_times))) {
-    snprintf(st->message, sizeof(st->message), "memory allocation failed");
-    status = COSIM_NO_MEMORY;
-    tail = 0;
-    goto cleanup;
-  }
-  memcpy(N_VGetArrayPointer(yy), y0, sizeof(double) * n);
-  memcpy(N_VGetArrayPointer(yp), yp0, sizeof(double) * n);
-  memcpy(N_VGetArrayPointer(atol), pb->atol, sizeof(double) * n);
-  memcpy(N_VGetArrayPointer(idv), pb->id, sizeof(double) * n);
-
-  A = SUNDenseMatrix(n, n, ctx);
-  if (A) LS = SUNLinSol_Dense(yy, A, ctx);
-  if (A && LS) mem = IDACreate(ctx);
-  if (!A || !LS || !mem) {
-    if (!st->message[0])
-      snprintf(st->message, sizeof(st->message), "SUNDIALS allocation failed");
-    status = COSIM_NO_MEMORY;
-    tail = 0;
-    goto cleanup;
-  }
-
-  /* ---- 1. setup (same order as sksundae) ---- */
-#define CHECK(call)                                                        \
-  do {                                                                     \
-    flag = (call);                                                         \
-    if (flag < 0) {                                                        \
-      if (!st->message[0])                                                 \
-        snprintf(st->message, sizeof(st->message), "%s failed (%d)", #call, \
-                 flag);                                                    \
-      status = flag;                                                       \
-      tail = 0;                                                            \
-      goto cleanup;                                                        \
-    }                                                                      \
-  } while (0)
-
-  CHECK(IDASetUserData(mem, (void *)&ud));
-  CHECK(IDAInit(mem, res_wrapper, pb->t0, yy, yp));
-  CHECK(IDASVtolerances(mem, pb->rtol, atol));
-  CHECK(IDASetLinearSolver(mem, LS, A));
-  CHECK(IDASetJacFn(mem, jac_wrapper));
-  CHECK(IDASetMaxNonlinIters(mem, pb->max_nonlin_iters));
-  CHECK(IDASetMaxConvFails(mem, pb->max_conv_fails));
-  if (pb->n_events > 0) {
-    CHECK(IDARootInit(mem, pb->n_events, root_wrapper));
-    /* IDASetRootDirection copies the array; cast away const for the API */
-    CHECK(IDASetRootDirection(mem, (int *)pb->ev_direction));
-  }
-  CHECK(IDASetId(mem, idv));
-  CHECK(IDASetInitStep(mem, pb->first_step));
-  CHECK(IDASetMinStep(mem, pb->min_step));
-  CHECK(IDASetMaxStep(mem, pb->max_step));
-  CHECK(IDASetMaxOrd(mem, pb->max_order));
-  CHECK(IDASetMaxNumSteps(mem, pb->max_num_steps));
-#undef CHECK
-
-  /* ---- 2. consistent initial conditions ---- */
-  flag = IDACalcIC(mem, IDA_YA_YDP_INIT, pb->t0 + pb->calc_init_dt);
-  if (flag >= 0) flag = IDAGetConsistentIC(mem, yy, yp);
-  if (flag < 0) {
-    char sm[512];
-    memcpy(sm, st->message, sizeof(sm));
-    sm[sizeof(sm) - 1] = 0;
-    snprintf(st->message, sizeof(st->message),
-             "consistent initialisation failed at t=%.17g: %.400s", pb->t0, sm);
-    st->t_fail = pb->t0;
-    status = flag;
-    st->n_done = 0;
-    goto cleanup;
-  }
-  store_row(0, n, pb->n_modes, yy, yp, mode, y_out, yp_out, mode_out);
-
-  /* ---- 3. main loop over output times ---- */
-  k = 1;
-  while (k < pb->n_out) {
-    IDASetStopTime(mem, pb->t_end);
-    flag = IDASolve(mem, pb->t_out[k], &tret, yy, yp, IDA_NORMAL);
-    IDAClearStopTime(mem);
-
-    if (flag < 0) {
-      sunrealtype tc = tret;
-      IDAGetCurrentTime(mem, &tc);
-      st->t_fail = tc;
-      st->fail_var = failing_variable(mem, ele, ewt, n);
-      if (!st->message[0])
-        snprintf(st->message, sizeof(st->message), "IDASolve failed (%d)",
-                 flag);
-      status = flag;
-      break;
-    }
-
-    if (flag == IDA_ROOT_RETURN) {
-      int changed = 0, stop = 0;
-      IDAGetRootInfo(mem, rootsfound);
-      for (i = 0; i < pb->n_events && !stop; i++) {
-        int slot, j, found = -1;
-        if (rootsfound[i] == 0) continue;
-        slot = pb->ev_mode_index[i];
-        if (slot >= 0) {
-          for (j = pb->ev_trans_start[i];
-               j < pb->ev_trans_start[i] + pb->ev_trans_count[i]; j++) {
-            if (pb->trans_from[j] == mode[slot]) { found = j; break; }
-          }
-          if (found < 0) { st->spurious_roots++; continue; }
-        }
-        /* this event gets logged */
-        if (st->n_events >= pb->max_events) {
-          snprintf(st->message, sizeof(st->message),
-                   "event log full (max_events=%d) at t=%.17g (event %d)",
-                   pb->max_events, tret, i);
-          st->t_fail = tret;
-          st->fail_event = i;
-          status = COSIM_EVENT_LOG_FULL;
-          stop = 1;
-          break;
-        }
-        ev_t[st->n_events] = tret;
-        ev_index[st->n_events] = i;
-        ev_dir[st->n_events] = rootsfound[i];
-        st->n_events++;
-        if (slot < 0) continue;
-
-        /* mode switch */
-        mode[slot] = pb->trans_to[found];
-        changed = 1;
-        {
-          double *ts = chat_times + (size_t)slot * chat_cap;
-          int c, cnt = 0;
-          ts[chat_head[slot]] = tret;
-          chat_head[slot] = (chat_head[slot] + 1) % chat_cap;
-          if (chat_count[slot] < chat_cap) chat_count[slot]++;
-          for (c = 0; c < chat_count[slot]; c++)
-            if (tret - ts[c] <= pb->chatter_window) cnt++;
-          if (pb->chatter_warn > 0 && cnt > pb->chatter_warn &&
-              st->warn_event < 0) {
-            st->warn_event = i;
-            st->warn_time = tret;
-          }
-          if (pb->chatter_max > 0 && cnt > pb->chatter_max) {
-            snprintf(st->message, sizeof(st->message),
-                     "chattering: mode slot %d changed %d times within %g s "
-                     "(event %d, t=%.17g)",
-                     slot, cnt, pb->chatter_window, i, tret);
-            st->fail_event = i;
-            st->t_fail = tret;
-            status = COSIM_CHATTER;
-            stop = 1;
-            break;
-          }
-        }
-      }
-      if (stop) break;
-
-      if (changed) {
-        add_counters(mem, st);
-        flag = IDAReInit(mem, tret, yy, yp);
-        if (flag >= 0)
-          flag = IDACalcIC(mem, IDA_YA_YDP_INIT, tret + pb->calc_init_dt);
-        if (flag >= 0) flag = IDAGetConsistentIC(mem, yy, yp);
-        st->reinits++;
-        if (flag < 0) {
-          char sm[512];
-          memcpy(sm, st->message, sizeof(sm));
-          sm[sizeof(sm) - 1] = 0;
-          snprintf(st->message, sizeof(st->message),
-                   "consistent initialisation failed at t=%.17g: %.400s", tret,
-                   sm);
-          st->t_fail = tret;
-          status = flag;
-          break;
-        }
-      }
-      /* A root located (to round-off) at the requested output time
-         t_out[k]: asking IDASolve for the same tout again would either
-         return the same root forever (no re-init: IDA re-detects the zero
-         at tlo == thi == tout) or be refused with "tout too close to t0"
-         (after IDAReInit).  So the current state (post re-init if the mode
-         changed) is stored as row k directly.  Same closeness test as
-         IDASolve's first-call check. */
-      {
-        double tout = pb->t_out[k];
-        double tdist = fabs(tout - tret);
-        if (tdist == 0.0 ||
-            tdist < 2.0 * DBL_EPSILON * (fabs(tret) + fabs(tout))) {
-          store_row(k, n, pb->n_modes, yy, yp, mode, y_out, yp_out, mode_out);
-          k++;
-        }
-      }
-      continue; /* otherwise ask for the same t_out[k] again */
-    }
-
-    /* IDA_SUCCESS or IDA_TSTOP_RETURN */
-    store_row(k, n, pb->n_modes, yy, yp, mode, y_out, yp_out, mode_out);
-    k++;
-  }
-  st->n_done = k;
-
-cleanup:
-  if (mem && tail) add_counters(mem, st);
-  if (status == COSIM_OK) st->message[0] = 0;
-  st->status = status;
-  if (mem) IDAFree(&mem);
-  if (LS) SUNLinSolFree(LS);
-  if (A) SUNMatDestroy(A);
-  if (yy) N_VDestroy(yy);
-  if (yp) N_VDestroy(yp);
-  if (atol) N_VDestroy(atol);
-  if (idv) N_VDestroy(idv);
-  if (ele) N_VDestroy(ele);
-  if (ewt) N_VDestroy(ewt);
-  free(rootsfound);
-  free(chat_count);
-  free(chat_head);
-  free(chat_times);
-  if (ctx) SUNContext_Free(&ctx);
+static int fail(cosim_handle *h, int status, double t, const char *what) {
+  char sm[512];
+  memcpy(sm, h->st.message, sizeof(sm));
+  sm[sizeof(sm) - 1] = 0;
+  if (what)
+    snprintf(h->st.message, sizeof(h->st.message), "%s at t=%.17g: %.400s", what, t, sm);
+  h->st.t_fail = t;
+  h->st.status = status;
+  h->finished = 1;
   return status;
 }
 
-void cosim_outputs_batch(int nt, int n, int n_modes, int n_outputs,
-                         const double *t, const double *y, const double *yp,
-                         const double *p, const int *modes, double *out) {
-  int i;
-  for (i = 0; i < nt; i++) {
-    cosim_outputs(t[i], y + (size_t)i * n, yp + (size_t)i * n, p,
-                  modes + (size_t)i * n_modes, out + (size_t)i * n_outputs);
+/* the chatter guard; returns nonzero to stop */
+static int chatter(cosim_handle *h, int slot, int ev, double t) {
+  const cosim_problem *pb = &h->pb;
+  double *ts = h->chat_times + (size_t)slot * h->chat_cap;
+  int c, cnt = 0;
+  ts[h->chat_head[slot]] = t;
+  h->chat_head[slot] = (h->chat_head[slot] + 1) % h->chat_cap;
+  if (h->chat_count[slot] < h->chat_cap) h->chat_count[slot]++;
+  for (c = 0; c < h->chat_count[slot]; c++)
+    if (t - ts[c] <= pb->chatter_window) cnt++;
+  if (pb->chatter_warn > 0 && cnt > pb->chatter_warn && h->st.warn_event < 0) {
+    h->st.warn_event = ev;
+    h->st.warn_time = t;
+  }
+  if (pb->chatter_max > 0 && cnt > pb->chatter_max) {
+    snprintf(h->st.message, sizeof(h->st.message),
+             "chattering: mode slot %d changed %d times within %g s (event %d, t=%.17g)", slot,
+             cnt, pb->chatter_window, ev, t);
+    h->st.fail_event = ev;
+    return 1;
+  }
+  return 0;
+}
+
+/* Apply event ev (its action); returns 1 if the state or a mode changed, 0 if not, -1 if
+   ignored as spurious (not logged), or a negative status - 10 on a stop. */
+static int apply_event(cosim_handle *h, int ev, int action, double t, int *stop) {
+  const cosim_problem *pb = &h->pb;
+  int slot = pb->act_slot[action], changed = 0, j;
+  double *y = N_VGetArrayPointer(h->yy), *yp = N_VGetArrayPointer(h->yp);
+  if (slot >= 0) {
+    int found = -1;
+    for (j = pb->act_trans_start[action];
+         j < pb->act_trans_start[action] + pb->act_trans_count[action]; j++)
+      if (pb->trans_from[j] == h->mode[slot]) { found = j; break; }
+    if (found < 0) return -1;
+    h->mode[slot] = pb->trans_to[found];
+    changed = 1;
+  }
+  if (pb->act_reset[action] >= 0) {
+    cosim_reset(&h->ctx, pb->act_reset[action], t, y, yp);
+    changed = 1;
+  }
+  if (pb->act_block[action] >= 0) {
+    int b = pb->act_block[action], d, bchanged = 0;
+    const cosim_block *B = pb->blocks[b];
+    gather(h, B, y, yp);
+    if (B->event_update(B->self, t, h->bx, &bchanged) != 0) {
+      h->st.fail_block = b;
+      snprintf(h->st.message, sizeof(h->st.message), "external block %d: event update failed", b);
+      *stop = COSIM_BLOCK_FAILED;
+      return changed;
+    }
+    if (bchanged) {
+      for (d = 0; d < B->n_dep; d++) y[B->dep[d]] = h->bx[d] / h->nominal[B->dep[d]];
+      changed = 1;
+    }
+  }
+  if (h->st.n_events >= pb->max_events) {
+    snprintf(h->st.message, sizeof(h->st.message), "event log full (max_events=%d) at t=%.17g (event %d)",
+             pb->max_events, t, ev);
+    h->st.fail_event = ev;
+    *stop = COSIM_EVENT_LOG_FULL;
+    return changed;
+  }
+  if (slot >= 0 && chatter(h, slot, ev, t)) *stop = COSIM_CHATTER;
+  return changed;
+}
+
+static int reinit(cosim_handle *h, double t) {
+  int flag;
+  add_counters(h);
+  flag = IDAReInit(h->mem, t, h->yy, h->yp);
+  h->counted = 0;
+  if (flag >= 0) flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, t + h->pb.calc_init_dt);
+  if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
+  h->st.reinits++;
+  return flag;
+}
+
+/* ------------------------------------------------------------------ */
+/* Entry points                                                        */
+/* ------------------------------------------------------------------ */
+void cosim_free(cosim_handle *h) {
+  if (!h) return;
+  if (h->mem) IDAFree(&h->mem);
+  if (h->LS) SUNLinSolFree(h->LS);
+  if (h->A) SUNMatDestroy(h->A);
+  if (h->yy) N_VDestroy(h->yy);
+  if (h->yp) N_VDestroy(h->yp);
+  if (h->atol) N_VDestroy(h->atol);
+  if (h->idv) N_VDestroy(h->idv);
+  if (h->ele) N_VDestroy(h->ele);
+  if (h->ewt) N_VDestroy(h->ewt);
+  free(h->p); free(h->nominal); free(h->row_nominal); free(h->jv);
+  free(h->bx); free(h->bxp); free(h->br); free(h->bJ); free(h->bg);
+  free(h->mode); free(h->rootsfound); free(h->chat_count); free(h->chat_head);
+  free(h->chat_times); free(h->block_jac_off);
+  if (h->sctx) SUNContext_Free(&h->sctx);
+  free(h);
+}
+
+#define NEED(ptr)                                                            \
+  do {                                                                       \
+    if (!(ptr)) {                                                            \
+      snprintf(st->message, sizeof(st->message), "memory allocation failed"); \
+      st->status = COSIM_NO_MEMORY;                                          \
+      cosim_free(h);                                                         \
+      return NULL;                                                           \
+    }                                                                        \
+  } while (0)
+
+/* Creates the IDA instance; the problem's arrays must outlive the handle, except p, nominal
+   and row_nominal, which are copied (cosim_set_params replaces them). */
+cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
+  cosim_handle *h;
+  int n = pb->n, b, flag, nev = pb->n_events > 0 ? pb->n_events : 1;
+  memset(st, 0, sizeof(*st));
+  if (n <= 0 || pb->n_out < 1 || pb->n_events < 0 || pb->n_modes < 0 || pb->nnz < 0 ||
+      pb->linsol < 0 || pb->linsol > 2 || pb->n_blocks < 0) {
+    snprintf(st->message, sizeof(st->message), "invalid problem dimensions");
+    st->status = COSIM_BAD_INPUT;
+    return NULL;
+  }
+  h = (cosim_handle *)calloc(1, sizeof(cosim_handle));
+  if (!h) { st->status = COSIM_NO_MEMORY; return NULL; }
+  h->pb = *pb;
+  h->st.fail_var = h->st.fail_event = h->st.warn_event = h->st.fail_block = -1;
+  h->st.t_fail = h->st.warn_time = NAN;
+  NEED(h->p = (double *)calloc((size_t)(pb->n_params > 0 ? pb->n_params : 1), sizeof(double)));
+  NEED(h->nominal = (double *)malloc(sizeof(double) * (size_t)n));
+  NEED(h->row_nominal = (double *)malloc(sizeof(double) * (size_t)n));
+  NEED(h->jv = (double *)calloc((size_t)(pb->nnz > 0 ? pb->nnz : 1), sizeof(double)));
+  NEED(h->mode = (int *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1), sizeof(int)));
+  NEED(h->rootsfound = (int *)calloc((size_t)nev, sizeof(int)));
+  if (pb->n_params > 0) memcpy(h->p, pb->p, sizeof(double) * (size_t)pb->n_params);
+  memcpy(h->nominal, pb->nominal, sizeof(double) * (size_t)n);
+  memcpy(h->row_nominal, pb->row_nominal, sizeof(double) * (size_t)n);
+  h->chat_cap = (pb->chatter_max > pb->chatter_warn ? pb->chatter_max : pb->chatter_warn) + 1;
+  if (h->chat_cap < 1) h->chat_cap = 1;
+  NEED(h->chat_count = (int *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1), sizeof(int)));
+  NEED(h->chat_head = (int *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1), sizeof(int)));
+  NEED(h->chat_times = (double *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1) * h->chat_cap,
+                                        sizeof(double)));
+  h->n_gen_events = pb->n_events;
+  NEED(h->block_jac_off = (int *)calloc((size_t)(pb->n_blocks > 0 ? pb->n_blocks : 1), sizeof(int)));
+  h->bmax_rows = h->bmax_dep = 1;
+  for (b = 0; b < pb->n_blocks; b++) {
+    const cosim_block *B = pb->blocks[b];
+    if (!B || !B->residual || B->n_rows < 0 || B->n_dep < 0 || (B->n_ev > 0 && !B->events)) {
+      snprintf(st->message, sizeof(st->message), "invalid external block %d", b);
+      st->status = COSIM_BAD_INPUT;
+      cosim_free(h);
+      return NULL;
+    }
+    h->n_gen_events -= B->n_ev;
+    if (b + 1 < pb->n_blocks) h->block_jac_off[b + 1] = h->block_jac_off[b] + B->n_rows * B->n_dep;
+    if (B->n_rows > h->bmax_rows) h->bmax_rows = B->n_rows;
+    if (B->n_dep > h->bmax_dep) h->bmax_dep = B->n_dep;
+  }
+  NEED(h->bx = (double *)malloc(sizeof(double) * (size_t)h->bmax_dep));
+  NEED(h->bxp = (double *)malloc(sizeof(double) * (size_t)h->bmax_dep));
+  NEED(h->br = (double *)malloc(sizeof(double) * (size_t)h->bmax_rows));
+  NEED(h->bJ = (double *)malloc(sizeof(double) * (size_t)h->bmax_rows * h->bmax_dep));
+  h->ctx.p = h->p;
+  h->ctx.mode = h->mode;
+  h->ctx.nominal = h->nominal;
+  h->ctx.row_nominal = h->row_nominal;
+  h->ctx.elements = pb->elements;
+  h->ctx.n_kinds = pb->n_kinds;
+
+  if (SUNContext_Create(SUN_COMM_NULL, &h->sctx) != 0 || !h->sctx) NEED(NULL);
+  SUNContext_ClearErrHandlers(h->sctx);
+  SUNContext_PushErrHandler(h->sctx, err_handler, (void *)&h->st);
+  NEED(h->yy = N_VNew_Serial(n, h->sctx));
+  NEED(h->yp = N_VNew_Serial(n, h->sctx));
+  NEED(h->atol = N_VNew_Serial(n, h->sctx));
+  NEED(h->idv = N_VNew_Serial(n, h->sctx));
+  NEED(h->ele = N_VNew_Serial(n, h->sctx));
+  NEED(h->ewt = N_VNew_Serial(n, h->sctx));
+  memcpy(N_VGetArrayPointer(h->atol), pb->atol, sizeof(double) * (size_t)n);
+  memcpy(N_VGetArrayPointer(h->idv), pb->id, sizeof(double) * (size_t)n);
+  if (pb->linsol == 1) {
+    NEED(h->A = SUNBandMatrix(n, pb->mu, pb->ml, h->sctx));
+    NEED(h->LS = SUNLinSol_Band(h->yy, h->A, h->sctx));
+  } else if (pb->linsol == 2) {
+    NEED(h->A = SUNSparseMatrix(n, n, pb->nnz > 0 ? pb->nnz : 1, CSC_MAT, h->sctx));
+    NEED(h->LS = SUNLinSol_SuperLUMT(h->yy, h->A, pb->nthreads > 0 ? pb->nthreads : 1, h->sctx));
+    SUNLinSol_SuperLUMTSetOrdering(h->LS, pb->ordering);
+  } else {
+    NEED(h->A = SUNDenseMatrix(n, n, h->sctx));
+    NEED(h->LS = SUNLinSol_Dense(h->yy, h->A, h->sctx));
+  }
+  NEED(h->mem = IDACreate(h->sctx));
+  memcpy(st, &h->st, sizeof(*st));
+  (void)flag;
+  return h;
+}
+#undef NEED
+
+void cosim_get_stats(cosim_handle *h, cosim_stats *out) {
+  cosim_stats saved = h->st;
+  if (h->started && !h->counted && h->mem) {  /* add the live counters of this IDA segment */
+    add_counters(h);
+    *out = h->st;
+    h->st = saved;
+    h->counted = 0;
+  } else {
+    *out = saved;
   }
 }
 
-/* ABI/version probe for the Python side */
-int cosim_driver_abi_version(void) { return 1; }
+/* new parameter values (same structure); takes effect at once: call cosim_start to restart */
+int cosim_set_params(cosim_handle *h, const double *p, const double *nominal,
+                     const double *row_nominal) {
+  if (h->pb.n_params > 0) memcpy(h->p, p, sizeof(double) * (size_t)h->pb.n_params);
+  memcpy(h->nominal, nominal, sizeof(double) * (size_t)h->pb.n);
+  memcpy(h->row_nominal, row_nominal, sizeof(double) * (size_t)h->pb.n);
+  return 0;
+}
+
+/* (Re)start at t0 from y0, yp0, mode0: setup on first call, IDAReInit afterwards, then the
+   time events at or before t0 and IDACalcIC. Counters and the event log restart. */
+int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int *mode0) {
+  const cosim_problem *pb = &h->pb;
+  int flag, n = pb->n;
+  memset(&h->st, 0, sizeof(h->st));
+  h->st.fail_var = h->st.fail_event = h->st.warn_event = h->st.fail_block = -1;
+  h->st.t_fail = h->st.warn_time = NAN;
+  memset(h->chat_count, 0, sizeof(int) * (size_t)(pb->n_modes > 0 ? pb->n_modes : 1));
+  memset(h->chat_head, 0, sizeof(int) * (size_t)(pb->n_modes > 0 ? pb->n_modes : 1));
+  h->k = 0;
+  h->te_next = 0;
+  h->finished = 0;
+  memcpy(N_VGetArrayPointer(h->yy), y0, sizeof(double) * (size_t)n);
+  memcpy(N_VGetArrayPointer(h->yp), yp0, sizeof(double) * (size_t)n);
+  if (pb->n_modes > 0) memcpy(h->mode, mode0, sizeof(int) * (size_t)pb->n_modes);
+  /* time events at or before t0 act on the initial state */
+  while (h->te_next < pb->n_time_events && pb->te_time[h->te_next] <= pb->t0) {
+    int stop = 0;
+    apply_event(h, pb->n_events + h->te_next, pb->te_action[h->te_next], pb->t0, &stop);
+    h->te_next++;
+  }
+  if (!h->started) {
+#define CHECK(call)                                                             \
+  do {                                                                          \
+    flag = (call);                                                              \
+    if (flag < 0) {                                                             \
+      if (!h->st.message[0])                                                    \
+        snprintf(h->st.message, sizeof(h->st.message), "%s failed (%d)", #call, flag); \
+      h->st.status = flag;                                                      \
+      h->finished = 1;                                                          \
+      return flag;                                                              \
+    }                                                                           \
+  } while (0)
+    CHECK(IDASetUserData(h->mem, (void *)h));
+    CHECK(IDAInit(h->mem, res_wrapper, pb->t0, h->yy, h->yp));
+    CHECK(IDASVtolerances(h->mem, pb->rtol, h->atol));
+    CHECK(IDASetLinearSolver(h->mem, h->LS, h->A));
+    CHECK(IDASetJacFn(h->mem, jac_wrapper));
+    CHECK(IDASetMaxNonlinIters(h->mem, pb->max_nonlin_iters));
+    CHECK(IDASetMaxConvFails(h->mem, pb->max_conv_fails));
+    if (pb->n_events > 0) {
+      CHECK(IDARootInit(h->mem, pb->n_events, root_wrapper));
+      CHECK(IDASetRootDirection(h->mem, (int *)pb->ev_direction));
+    }
+    CHECK(IDASetId(h->mem, h->idv));
+    CHECK(IDASetInitStep(h->mem, pb->first_step));
+    CHECK(IDASetMinStep(h->mem, pb->min_step));
+    CHECK(IDASetMaxStep(h->mem, pb->max_step));
+    CHECK(IDASetMaxOrd(h->mem, pb->max_order));
+    CHECK(IDASetMaxNumSteps(h->mem, pb->max_num_steps));
+#undef CHECK
+    h->started = 1;
+  } else {
+    flag = IDAReInit(h->mem, pb->t0, h->yy, h->yp);
+    if (flag < 0) return fail(h, flag, pb->t0, "IDAReInit failed");
+  }
+  h->counted = 0;
+  flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, pb->t0 + pb->calc_init_dt);
+  if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
+  if (flag < 0) return fail(h, flag, pb->t0, "consistent initialisation failed");
+  h->st.t = pb->t0;
+  return 0;
+}
+
+static void store(cosim_handle *h, long row, double *t_rows, double *y_rows, double *yp_rows,
+                  int *mode_rows, double t) {
+  int n = h->pb.n;
+  t_rows[row] = t;
+  memcpy(y_rows + (size_t)row * n, N_VGetArrayPointer(h->yy), sizeof(double) * (size_t)n);
+  memcpy(yp_rows + (size_t)row * n, N_VGetArrayPointer(h->yp), sizeof(double) * (size_t)n);
+  if (h->pb.n_modes > 0)
+    memcpy(mode_rows + (size_t)row * h->pb.n_modes, h->mode, sizeof(int) * (size_t)h->pb.n_modes);
+}
+
+static int log_event(cosim_handle *h, int ev, int dir, double t, int max_ev, double *ev_t,
+                     int *ev_i, int *ev_d, int *n_ev) {
+  ev_t[*n_ev] = t;
+  ev_i[*n_ev] = ev;
+  ev_d[*n_ev] = dir;
+  (*n_ev)++;
+  h->st.n_events++;
+  return *n_ev >= max_ev;
+}
+
+/* Advance until max_rows output rows are stored, the event buffer (max_ev, at least
+   n_events + n_time_events + 1 entries) may overflow, t_end is reached or the run stops.
+   Returns COSIM_RUNNING, COSIM_FINISHED or a stop status (st.status). */
+int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
+                  double *yp_rows, int *mode_rows, int *n_rows, int max_ev, double *ev_t,
+                  int *ev_i, int *ev_d, int *n_ev) {
+  const cosim_problem *pb = &h->pb;
+  int flag, i;
+  sunrealtype tret = h->st.t;
+  *n_rows = 0;
+  *n_ev = 0;
+  if (h->finished) return h->st.status;
+  if (!h->started) { snprintf(h->st.message, sizeof(h->st.message), "cosim_start not called");
+                     return fail(h, COSIM_BAD_INPUT, pb->t0, NULL); }
+  if (h->k == 0) {
+    store(h, (*n_rows)++, t_rows, y_rows, yp_rows, mode_rows, pb->t0);
+    h->k = 1;
+  }
+  while (h->k < pb->n_out && *n_rows < max_rows && *n_ev + pb->n_events + 1 < max_ev) {
+    double tout = t_row(h, h->k);
+    double tstop = pb->t_end;
+    int changed = 0, stop = 0, at_time_event = 0;
+    if (h->te_next < pb->n_time_events && pb->te_time[h->te_next] < tstop)
+      tstop = pb->te_time[h->te_next];
+    IDASetStopTime(h->mem, tstop);
+    flag = IDASolve(h->mem, tout, &tret, h->yy, h->yp, IDA_NORMAL);
+    IDAClearStopTime(h->mem);
+    h->st.t = tret;
+    if (flag < 0) {
+      sunrealtype tc = tret;
+      IDAGetCurrentTime(h->mem, &tc);
+      h->st.fail_var = failing_variable(h);
+      if (!h->st.message[0]) snprintf(h->st.message, sizeof(h->st.message), "IDASolve failed (%d)", flag);
+      if (h->st.fail_block >= 0) {
+        char sm[512];
+        memcpy(sm, h->st.message, sizeof(sm));
+        sm[sizeof(sm) - 1] = 0;
+        snprintf(h->st.message, sizeof(h->st.message), "external block %d failed: %.400s",
+                 h->st.fail_block, sm);
+      }
+      add_counters(h);
+      h->st.n_done = h->k;
+      return fail(h, flag, tc, NULL);
+    }
+    if (flag == IDA_ROOT_RETURN) {
+      IDAGetRootInfo(h->mem, h->rootsfound);
+      for (i = 0; i < pb->n_events && !stop; i++) {
+        int c;
+        if (h->rootsfound[i] == 0) continue;
+        c = apply_event(h, i, pb->ev_action[i], tret, &stop);
+        if (c < 0) { h->st.spurious_roots++; continue; }
+        if (stop == COSIM_EVENT_LOG_FULL) break;
+        changed |= c;
+        log_event(h, i, h->rootsfound[i], tret, max_ev, ev_t, ev_i, ev_d, n_ev);
+      }
+    } else if (flag == IDA_TSTOP_RETURN && tret == tstop && tstop < pb->t_end) {
+      at_time_event = 1;
+      while (h->te_next < pb->n_time_events && pb->te_time[h->te_next] <= tret && !stop) {
+        int id = pb->n_events + h->te_next, c;
+        c = apply_event(h, id, pb->te_action[h->te_next], tret, &stop);
+        h->te_next++;
+        h->st.time_events++;
+        if (c < 0) { h->st.spurious_roots++; continue; }
+        if (stop == COSIM_EVENT_LOG_FULL) break;
+        log_event(h, id, 0, tret, max_ev, ev_t, ev_i, ev_d, n_ev);
+      }
+      changed = 1;  /* a scheduled time is a restart: the forcing may have a kink there */
+    }
+    if (stop) {
+      add_counters(h);
+      h->st.n_done = h->k;
+      return fail(h, stop, tret, NULL);
+    }
+    if (flag == IDA_ROOT_RETURN || at_time_event) {
+      if (changed) {
+        flag = reinit(h, tret);
+        if (flag < 0) {
+          h->st.n_done = h->k;
+          return fail(h, flag, tret, "consistent initialisation failed");
+        }
+      }
+      /* A stop located (to round-off) at the requested output time: asking IDASolve for the
+         same tout again would return the same root forever (no re-init) or be refused as too
+         close (after IDAReInit); the current state is stored as row k. */
+      {
+        double tdist = fabs(tout - tret);
+        if (tdist == 0.0 || tdist < 2.0 * DBL_EPSILON * (fabs(tret) + fabs(tout))) {
+          store(h, (*n_rows)++, t_rows, y_rows, yp_rows, mode_rows, tout);
+          h->k++;
+        }
+      }
+      continue;
+    }
+    store(h, (*n_rows)++, t_rows, y_rows, yp_rows, mode_rows, tout);
+    h->k++;
+  }
+  h->st.n_done = h->k;
+  if (h->k >= pb->n_out) {
+    add_counters(h);
+    h->finished = 1;
+    h->st.status = COSIM_FINISHED;
+    h->st.message[0] = 0;
+    return COSIM_FINISHED;
+  }
+  return COSIM_RUNNING;
+}
+
+void cosim_get_state(cosim_handle *h, double *t, double *y, double *yp, int *mode) {
+  *t = h->st.t;
+  memcpy(y, N_VGetArrayPointer(h->yy), sizeof(double) * (size_t)h->pb.n);
+  memcpy(yp, N_VGetArrayPointer(h->yp), sizeof(double) * (size_t)h->pb.n);
+  if (h->pb.n_modes > 0) memcpy(mode, h->mode, sizeof(int) * (size_t)h->pb.n_modes);
+}
+
+/* outputs on stored rows (each with its own modes); want[k] != 0 selects output k */
+void cosim_outputs_rows(cosim_handle *h, int nt, const double *t, const double *y,
+                        const double *yp, const int *modes, const int *want, double *out) {
+  int i, n = h->pb.n, nm = h->pb.n_modes, no = h->pb.n_outputs;
+  cosim_ctx c = h->ctx;
+  for (i = 0; i < nt; i++) {
+    c.mode = nm > 0 ? modes + (size_t)i * nm : h->mode;
+    cosim_outputs(&c, t[i], y + (size_t)i * n, yp + (size_t)i * n, want, out + (size_t)i * no);
+  }
+}
+
+/* residual and Jacobian values at a point (tests and the reference backend's blocks) */
+int cosim_eval_residual(cosim_handle *h, double t, const double *y, const double *yp, double *res) {
+  cosim_residual(&h->ctx, t, y, yp, res);
+  return h->pb.n_blocks ? blocks_residual(h, t, y, yp, res) : 0;
+}
+
+int cosim_eval_jacobian(cosim_handle *h, double t, const double *y, const double *yp, double cj,
+                        double *jv) {
+  memset(h->jv, 0, sizeof(double) * (size_t)(h->pb.nnz > 0 ? h->pb.nnz : 1));
+  cosim_jacobian(&h->ctx, t, y, yp, cj, h->jv);
+  if (h->pb.n_blocks && blocks_jacobian(h, t, cj, y, yp) != 0) return -1;
+  memcpy(jv, h->jv, sizeof(double) * (size_t)h->pb.nnz);
+  return 0;
+}
+
+int cosim_eval_events(cosim_handle *h, double t, const double *y, const double *yp, double *g) {
+  cosim_events(&h->ctx, t, y, yp, g);
+  {
+    int b, off = h->n_gen_events;
+    for (b = 0; b < h->pb.n_blocks; b++) {
+      const cosim_block *B = h->pb.blocks[b];
+      if (B->n_ev == 0) continue;
+      gather(h, B, y, yp);
+      if (B->events(B->self, t, h->bx, h->bxp, g + off) != 0) return -1;
+      off += B->n_ev;
+    }
+  }
+  return 0;
+}
+
+int cosim_driver_abi_version(void) { return COSIM_ABI_VERSION; }
 int cosim_sizeof_problem(void) { return (int)sizeof(cosim_problem); }
 int cosim_sizeof_stats(void) { return (int)sizeof(cosim_stats); }
+int cosim_sizeof_elements(void) { return (int)sizeof(cosim_elements); }
+int cosim_sizeof_block(void) { return (int)sizeof(cosim_block); }
+int cosim_status_code(const char *name) {
+  static const struct { const char *name; int code; } codes[] = {
+      {"RUNNING", COSIM_RUNNING}, {"FINISHED", COSIM_FINISHED}, {"CHATTER", COSIM_CHATTER},
+      {"EVENT_LOG_FULL", COSIM_EVENT_LOG_FULL}, {"BLOCK_FAILED", COSIM_BLOCK_FAILED},
+      {"BAD_INPUT", COSIM_BAD_INPUT}, {"NO_MEMORY", COSIM_NO_MEMORY},
+      {"INIT_FAILED", COSIM_INIT_FAILED}};
+  size_t i;
+  for (i = 0; i < sizeof(codes) / sizeof(codes[0]); i++)
+    if (strcmp(codes[i].name, name) == 0) return codes[i].code;
+  return -1000;
+}

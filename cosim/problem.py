@@ -1,0 +1,136 @@
+"""What a solver session needs, as arrays: one description shared by both backends.
+
+:func:`make_problem` turns an assembled :class:`~cosim.assembly.System`, the solver settings and
+the output grid into a :class:`Problem`: tolerances, the Jacobian pattern and the linear solver
+chosen from it, the event table (one action per event: mode transitions, resets, block
+updates) and the scheduled times, the runtime parameters and the element tables. The native
+driver receives exactly these arrays; the reference backend interprets the same table.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: below this many unknowns a dense matrix is cheapest whatever the pattern
+DENSE_MAX = 40
+LINEAR_SOLVERS = ("auto", "dense", "band", "sparse")
+
+
+@dataclass
+class Problem:
+    n: int
+    n_modes: int
+    n_outputs: int
+    n_root_events: int
+    n_out: int
+    t0: float
+    dt: float
+    t_end: float
+    rtol: float
+    atol: np.ndarray
+    id: np.ndarray
+    first_step: float
+    min_step: float
+    max_step: float
+    calc_init_dt: float
+    max_order: int
+    max_nonlin_iters: int
+    max_conv_fails: int
+    max_num_steps: int
+    linear_solver: str
+    mu: int
+    ml: int
+    ordering: int
+    colptr: np.ndarray
+    rowidx: np.ndarray
+    ev_direction: np.ndarray
+    ev_action: np.ndarray
+    te_time: np.ndarray
+    te_action: np.ndarray
+    act_slot: np.ndarray
+    act_trans_start: np.ndarray
+    act_trans_count: np.ndarray
+    trans_from: np.ndarray
+    trans_to: np.ndarray
+    act_reset: np.ndarray
+    act_block: np.ndarray
+    chatter_window: float
+    chatter_warn: int
+    chatter_max: int
+    max_events: int
+    params: np.ndarray
+    nominal: np.ndarray
+    row_nominal: np.ndarray
+    element_tables: tuple
+    blocks: tuple
+
+    @property
+    def nnz(self) -> int:
+        return int(self.colptr[-1])
+
+    def output_time(self, k: int) -> float:
+        """Output time k, as the driver computes it."""
+        return self.t_end if k >= self.n_out - 1 else self.t0 + k * self.dt
+
+
+def output_count(duration: float, interval: float) -> int:
+    """Number of output rows: every ``interval`` from 0, and ``duration`` itself at the end."""
+    n = int(np.floor(duration / interval * (1 + 1e-12)))
+    return n + 1 if duration - n * interval <= 1e-9 * interval else n + 2
+
+
+def output_times(duration: float, interval: float) -> np.ndarray:
+    n_out = output_count(duration, interval)
+    t = np.arange(n_out) * interval
+    t[-1] = duration
+    return t
+
+
+def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int]:
+    """(solver, upper, lower bandwidth). ``auto``: dense for small systems, band when the
+    pattern is narrow, else sparse (SuperLU_MT with its COLAMD fill-reducing ordering)."""
+    mu, ml = system.bandwidths()
+    if requested != "auto":
+        return requested, mu, ml
+    n = system.n
+    if n <= DENSE_MAX:
+        return "dense", mu, ml
+    if (mu + ml + 1) <= max(8, n // 20):
+        return "band", mu, ml
+    return "sparse", mu, ml
+
+
+def make_problem(system, settings, duration: float, interval: float, t0: float = 0.0) -> Problem:
+    events = system.events
+    n_root = system.n_root_events
+    slot, start, count, frm, to, reset, block = [], [], [], [], [], [], []
+    for ev in events:
+        slot.append(ev.mode_slot)
+        start.append(len(frm))
+        count.append(len(ev.transitions))
+        frm += [int(a) for a, _ in ev.transitions]
+        to += [int(b) for _, b in ev.transitions]
+        reset.append(ev.reset)
+        block.append(ev.block)
+    timed = events[n_root:]
+    solver, mu, ml = choose_linear_solver(system, getattr(settings, "linear_solver", "auto"))
+    i32 = lambda a: np.asarray(a, dtype=np.int32)  # noqa: E731
+    return Problem(
+        n=system.n, n_modes=len(system.mode0), n_outputs=len(system.outputs), n_root_events=n_root,
+        n_out=output_count(duration, interval), t0=float(t0), dt=float(interval), t_end=float(duration),
+        rtol=settings.rtol, atol=np.full(system.n, settings.atol_fraction), id=system.id,
+        first_step=settings.first_step, min_step=settings.min_step, max_step=settings.max_step,
+        calc_init_dt=settings.calc_init_dt, max_order=settings.max_order,
+        max_nonlin_iters=settings.max_nonlin_iters, max_conv_fails=settings.max_conv_fails,
+        max_num_steps=settings.max_num_steps, linear_solver=solver, mu=mu, ml=ml, ordering=3,
+        colptr=i32(system.colptr), rowidx=i32(system.rowidx),
+        ev_direction=i32([ev.direction for ev in events[:n_root]]), ev_action=i32(range(n_root)),
+        te_time=np.array([ev.time for ev in timed], dtype=float), te_action=i32(range(n_root, len(events))),
+        act_slot=i32(slot), act_trans_start=i32(start), act_trans_count=i32(count), trans_from=i32(frm),
+        trans_to=i32(to), act_reset=i32(reset), act_block=i32(block),
+        chatter_window=settings.chatter_window, chatter_warn=settings.chatter_warn,
+        chatter_max=settings.chatter_max, max_events=settings.max_events,
+        params=system.params, nominal=system.nominal, row_nominal=system.row_nominal,
+        element_tables=system.elements, blocks=system.blocks)
