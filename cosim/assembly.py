@@ -132,9 +132,27 @@ class System:
     def c_source(self) -> str:
         return codegen.c_source(self.functions)
 
-    @cached_property
     def python_source(self) -> str:
-        return codegen.python_source(self.functions)
+        if "_python_source" not in self.__dict__:
+            self.__dict__["_python_source"] = codegen.python_source(self.functions)
+        return self.__dict__["_python_source"]
+
+    def python_model(self, linear_solver: str = "dense") -> dict:
+        """The generated Python model bound to this system's values (for checks and tests):
+        ``residual(t, z, z', res, modes)``, ``jacobian(t, z, z', res, cj, JJ, modes)`` (JJ an
+        n x n array, or the nnz values for "sparse"), ``events``, ``outputs(t, z, z', modes, want)``
+        and ``reset(k, t, z, z', modes)``."""
+        cols = np.repeat(np.arange(self.n), np.diff(self.colptr))
+        if linear_solver == "sparse":
+            def store(JJ, values):
+                JJ[:] = values
+        else:
+            def store(JJ, values):
+                JJ[self.rowidx, cols] = values
+        kernels = [list(zip(map(tuple, t.var.tolist()), map(tuple, t.row.tolist()), map(tuple, t.param.tolist()),
+                            map(tuple, t.jac.tolist()))) for t in self.elements]
+        return codegen.load_python(self.python_source(), params=self.params, nominal=self.nominal,
+                                   row_nominal=self.row_nominal, kernels=kernels, store=store)
 
     @cached_property
     def structure_hash(self) -> str:

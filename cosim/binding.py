@@ -19,7 +19,7 @@ from cosim.component import param_fields
 from cosim.errors import SceneError
 from cosim.expr import Expr
 
-_CACHED = ("c_source", "python_source", "structure_hash")
+_CACHED = ("c_source", "_python_source", "structure_hash")
 
 
 def bind(system, values: dict):

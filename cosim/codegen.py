@@ -380,7 +380,7 @@ def c_source(fns: ModelFunctions) -> str:
         parts.append(_c_kernel(k, kern, "jacobian", ", double cj, double *jv"))
 
     rows = [(i, e) for i, e in enumerate(fns.residuals) if e is not None]
-    body = [f"    memset(res, 0, sizeof(double) * {fns.n});"] if fns.zero_rows else []
+    body = ["    memset(res, 0, sizeof(double) * (size_t)c->n);"] if fns.zero_rows else []
     body += _c_block([e for _, e in rows], [f"res[{i}]" for i, _ in rows], 1)
     body += [f"    cosim_kernel{k}_residual(c, t, y, yp, res);" for k in range(len(fns.kernels))]
     parts.append(f"void cosim_residual({sig}, double *res)\n{{\n{_C_PROLOGUE}" + "\n".join(body) + "\n}\n")

@@ -12,6 +12,7 @@ time). Same calls, same residual bits, same steps.
 from __future__ import annotations
 
 import ctypes
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -61,7 +62,7 @@ class ReferenceSession:
         kernels = [list(zip(map(tuple, t.var.tolist()), map(tuple, t.row.tolist()),
                             map(tuple, t.param.tolist()), map(tuple, t.jac.tolist())))
                    for t in pb.element_tables]
-        self.fns = codegen.load_python(system.python_source, params=pb.params, nominal=pb.nominal,
+        self.fns = codegen.load_python(system.python_source(), params=pb.params, nominal=pb.nominal,
                                        row_nominal=pb.row_nominal, kernels=kernels,
                                        store=_store(pb.linear_solver, pb.rowidx, cols), **hooks)
         self.modes = [0] * pb.n_modes   # the userdata: mutated in place at events
@@ -85,7 +86,9 @@ class ReferenceSession:
                 (np.ones(pb.nnz), pb.rowidx, pb.colptr), shape=(pb.n, pb.n)))
         if n_ev:
             options.update(eventsfn=ev, num_events=n_ev)
-        self.solver = IDA(self.fns["residual"], **options)
+        with warnings.catch_warnings():   # sksundae notes that our analytic Jacobian replaces its own
+            warnings.filterwarnings("ignore", message="Custom sparse Jacobian approximation")
+            self.solver = IDA(self.fns["residual"], **options)
         self.probe = None
         self.counters: dict = {}
         self.finished = False

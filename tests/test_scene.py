@@ -217,8 +217,8 @@ REJECTIONS = [
      "experiment.output_interval", ["'-5 ms'", "must be positive"]),
     ("output-interval-above-duration", DEFAULT, {"experiment": {"output_interval": "40 s"}},
      "experiment.output_interval", ["40 s", "longer than the duration 30 s", "at most the duration"]),
-    ("too-many-output-points", DEFAULT, {"experiment": {"duration": "1e5 s", "output_interval": "1 ms"}},
-     "experiment.output_interval", ["0.001 s", "5 million"]),
+    ("too-many-output-points", DEFAULT, {"experiment": {"duration": "1e6 s", "output_interval": "1 ms"}},
+     "experiment.output_interval", ["0.001 s", "100 million"]),
     ("rtol-out-of-range", DEFAULT, {"solver": {"rtol": 0.5}}, "solver.rtol", ["0.5", "1e-14 ... 0.1"]),
     ("rtol-negative", DEFAULT, {"solver": {"rtol": -1e-6}}, "solver.rtol", ["-1e-06", "must be positive"]),
     ("rtol-with-unit", DEFAULT, {"solver": {"rtol": "1e-6 s"}}, "solver.rtol", ["'1e-6 s'", "dimensionless"]),
@@ -381,7 +381,7 @@ def test_connection_without_from_or_to():
 def no_solving(monkeypatch):
     def fail(*args, **kwargs):
         pytest.fail("the solver was called for an invalid scene")
-    monkeypatch.setattr(simulate, "_integrate", fail)
+    monkeypatch.setattr(simulate, "open_session", fail)
 
 
 def test_run_rejects_a_bad_scene_file_before_solving(no_solving, tmp_path):

@@ -44,6 +44,7 @@ typedef struct {
   const double *row_nominal;  /* residual row nominals */
   const cosim_elements *elements;
   int n_kinds;
+  int n;                      /* number of unknowns */
 } cosim_ctx;
 
 /* ---- generated model ---- */

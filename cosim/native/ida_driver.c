@@ -543,6 +543,7 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
   h->ctx.row_nominal = h->row_nominal;
   h->ctx.elements = pb->elements;
   h->ctx.n_kinds = pb->n_kinds;
+  h->ctx.n = pb->n;
 
   if (SUNContext_Create(SUN_COMM_NULL, &h->sctx) != 0 || !h->sctx) NEED(NULL);
   SUNContext_ClearErrHandlers(h->sctx);
