@@ -15,8 +15,25 @@ class VariableRecord:
     unit: str  # SI, pint-parsable: "Pa", "kg", "kg/s", "1" for dimensionless
     long_name: str  # "absolute pressure in the chamber"
     kind: str  # "state" | "algebraic" | "output" | "mode"
-    data: np.ndarray  # shape (nt,), float64 (int for kind == "mode")
+    data: np.ndarray  # shape (nt,) or (nt, n) for an array variable; float64 (int for kind == "mode")
     flag_meanings: tuple[str, ...] = ()  # modes: names of the values 0..k-1
+
+
+@dataclass(frozen=True)
+class VariableSpec:
+    """What a results file holds for one variable, without its data (for streamed writing).
+
+    ``size`` is None for a scalar over time (dims ``(time,)``), or ``n`` for an array variable
+    stored with dims ``(time, <name>_index)`` of length ``n`` (e.g. all unknowns of a lattice).
+    """
+    name: str  # "actuator.pressure" (component.variable)
+    component: str  # "actuator"
+    unit: str  # SI, UDUNITS-parsable: "Pa", "kg", "kg/s", "m^3", "K", "1" for dimensionless
+    long_name: str  # "absolute pressure in the chamber"
+    kind: str  # "state" | "algebraic" | "output" | "mode"
+    dtype: str = "f8"  # "f8" or "i4" (modes are "i4")
+    flag_meanings: tuple[str, ...] = ()  # modes: names of the values 0..k-1
+    size: int | None = None  # None: scalar over time; n: array variable of n values per time
 
 
 @dataclass(frozen=True)

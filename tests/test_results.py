@@ -67,7 +67,8 @@ def ds():
 
 def test_dataset_structure(ds):
     assert dict(ds.sizes) == {"time": 51, "event": 2}
-    assert ds["time"].attrs == {"units": "s", "long_name": "time"}
+    assert ds["time"].attrs == results.TIME_ATTRS
+    assert ds["time"].attrs["units"] == "s" and ds.attrs["Conventions"] == "CF-1.10"
     expected = {"actuator.pressure", "actuator.gauge_pressure", "actuator.mass",
                 "valve.mdot", "finger.angle", "valve.state",
                 "event_time", "event_component", "event_name"}
@@ -141,12 +142,13 @@ def test_atomic_write_keeps_old_file(tmp_path, ds, monkeypatch):
     write_netcdf(ds, target)
     before = target.read_bytes()
 
-    def broken_to_netcdf(self, path, *args, **kwargs):
-        with open(path, "wb") as fh:  # simulate a half-written file
-            fh.write(b"CDF\x01 partial")
+    real_append = results.StreamWriter.append
+
+    def broken_append(self, t, columns):
+        real_append(self, t, columns)  # the temporary file is half-written
         raise RuntimeError("disk full")
 
-    monkeypatch.setattr(xr.Dataset, "to_netcdf", broken_to_netcdf)
+    monkeypatch.setattr(results.StreamWriter, "append", broken_append)
     modified = ds.assign_attrs(status="failed")
     with pytest.raises(RuntimeError, match="disk full"):
         results.write_netcdf(modified, target)
@@ -158,7 +160,7 @@ def test_atomic_write_keeps_old_file(tmp_path, ds, monkeypatch):
 
 
 def test_atomic_write_no_target_left_on_failure(tmp_path, ds, monkeypatch):
-    monkeypatch.setattr(xr.Dataset, "to_netcdf",
+    monkeypatch.setattr(results.StreamWriter, "set_events",
                         lambda self, *a, **k: (_ for _ in ()).throw(OSError("boom")))
     with pytest.raises(OSError):
         write_netcdf(ds, tmp_path / "new.nc")
