@@ -294,7 +294,10 @@ def _build_equations(components, params, problems):
     for c in components:
         s = Symbols(c, params.allocate)
         symbols[c.name] = s
-        eqs = Equations(rows=[]) if c.external else c.equations(s)
+        if c.external:
+            built[c.name] = Equations(rows=[])
+            continue
+        eqs = c.equations(s)
         problems += _check_equations(c, eqs)
         built[c.name] = eqs
     return built, symbols
@@ -523,7 +526,13 @@ def _blocks(components, index, resolver, problems):
                 continue
             deps.append(index[e.payload[1]])
         rows = [index[f"{c.name}.{v.name}"] for v in (*c.states, *c.algebraics)]
-        out.append(c.block_spec(rows, deps))
+        from cosim.blocks import BlockError, number_blocks
+        try:
+            out.append(c.block_spec(rows, deps))
+        except BlockError as exc:
+            problems.append((f"components.{c.name}", str(exc)))
+    if out:
+        number_blocks(out)
     return out
 
 
