@@ -10,8 +10,8 @@ writer, so both produce the same layout:
 - dimensions ``time`` (unlimited), ``event`` (unlimited), ``strlen`` (characters of the event
   strings) and, for each array variable ``X`` of n values per time, ``X_index`` (n);
 - coordinate ``time`` (float64, ``units = "s"``, no fill value);
-- one variable per state, algebraic and output (float64, ``_FillValue`` NaN) and per mode
-  (int32, CF ``flag_values``/``flag_meanings``), each with ``units``, ``long_name``,
+- one variable per state, algebraic and output (float64, ``_FillValue`` NaN; int32 for integer
+  outputs) and per mode (int32, CF ``flag_values``/``flag_meanings``), each with ``units``, ``long_name``,
   ``component`` and ``kind``; chunked along time, optionally zlib-compressed;
 - the event log: ``event_time`` (s), ``event_component`` and ``event_name`` as UTF-8 char arrays
   ``(event, strlen)`` (CF 2.2; read back as strings);
@@ -542,9 +542,12 @@ def _check_run(run: RunResult) -> np.ndarray:
 
 
 def _spec_of(rec: VariableRecord) -> VariableSpec:
+    """The spec of a record: modes and integer data (e.g. an integer output) are int32, as the
+    simulator streams them; everything else float64."""
     shape = np.shape(rec.data)
+    integer = rec.kind == "mode" or np.asarray(rec.data).dtype.kind in "iub"
     return VariableSpec(rec.name, rec.component, rec.unit, rec.long_name, rec.kind,
-                        dtype="i4" if rec.kind == "mode" else "f8",
+                        dtype="i4" if integer else "f8",
                         flag_meanings=tuple(rec.flag_meanings),
                         size=None if len(shape) == 1 else int(shape[1]))
 

@@ -176,6 +176,22 @@ def test_array_variables_round_trip(tmp_path):
     xr.testing.assert_identical(to_dataset(run)["lattice.u"], back["lattice.u"])
 
 
+def test_integer_outputs_stay_int32_on_both_paths(tmp_path):
+    t = np.arange(5.0)
+    count = np.array([0, 1, 1, 2, 3], dtype=np.int32)
+    spec = VariableSpec("foot.contacts", "foot", "1", "contacts so far", "output", "i4")
+    with StreamWriter(tmp_path / "s.nc", [spec], {}) as w:
+        w.append(t, {"foot.contacts": count})
+    run = RunResult(t, (VariableRecord("foot.contacts", "foot", "1", "contacts so far", "output", count),),
+                    np.empty(0), (), (), {})
+    assert results._spec_of(run.variables[0]) == spec
+    memory = write_netcdf(run, tmp_path / "m.nc")
+    assert layout(tmp_path / "s.nc", chunking=False) == layout(memory, chunking=False)
+    back = read_dataset(memory)
+    assert back["foot.contacts"].dtype == np.int32 and to_dataset(run)["foot.contacts"].dtype == np.int32
+    xr.testing.assert_identical(back, read_dataset(tmp_path / "s.nc"))
+
+
 def test_compression_and_chunking(tmp_path):
     run = make_run(nt=3000)
     plain = stream(run, tmp_path / "plain.nc", [500], chunk=256)
