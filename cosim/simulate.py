@@ -139,9 +139,9 @@ class MemorySink:
 class FileSink:
     """Streams the chunks into the netCDF file (cosim.results.StreamWriter)."""
 
-    def __init__(self, path, specs, attrs, compression=False):
+    def __init__(self, path, specs, attrs, compression=False, strlen=64):
         from cosim.results import StreamWriter
-        self.writer = StreamWriter(path, specs, attrs, compression=compression)
+        self.writer = StreamWriter(path, specs, attrs, compression=compression, event_strlen=strlen)
         self.attrs = attrs
         self.rows = 0
         self.path = Path(path)
@@ -217,7 +217,11 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
             want[c.index[0]] = 1
     attrs = _attrs(scene, system, settings, problem, info)
     specs = [c.spec for c in cols]
-    sink = FileSink(output, specs, attrs, exp.compression) if output is not None else MemorySink(specs, attrs)
+    if output is not None:
+        strlen = max([64] + [len(x.encode()) for ev in system.events for x in (ev.component, ev.name)])
+        sink = FileSink(output, specs, attrs, exp.compression, strlen)
+    else:
+        sink = MemorySink(specs, attrs)
     status, message = 0, ""
     t_solve = 0.0
     interrupted = None

@@ -1,0 +1,86 @@
+"""Typed parameters and cheap reruns: System.bind, pickling, and what a run records."""
+
+import json
+import pickle
+
+import numpy as np
+import pytest
+
+from cosim import scene as scene_io
+from cosim.assembly import assemble
+from cosim.errors import SceneError
+from cosim.simulate import run
+
+NEW = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "pump.flow_rate": 2.0e-6}
+
+
+def _default(overrides=None):
+    return scene_io.load(scene_io.bundled("default"), overrides)
+
+
+def _fresh():
+    return _default({"components": {"valve": {"params": {"snap_pressure": 20e3, "reset_pressure": 11e3}},
+                                    "pump": {"params": {"flow_rate": 2.0e-6}}},
+                     "experiment": {"duration": "8 s"}})
+
+
+@pytest.mark.parametrize("fidelity", ["switch", "membrane"])
+def test_a_bound_system_runs_exactly_like_a_freshly_assembled_one(fidelity):
+    over = {"components": {"valve": {"params": {"fidelity": fidelity}}}, "experiment": {"duration": "8 s"}}
+    sc = _default(over)
+    base = assemble(sc.components, sc.connections)
+    bound = base.bind(NEW)
+    fresh_scene = _default({**over, "components": {"valve": {"params": {"fidelity": fidelity, "snap_pressure": 20e3,
+                                                                       "reset_pressure": 11e3}},
+                                                  "pump": {"params": {"flow_rate": 2.0e-6}}}})
+    fresh = assemble(fresh_scene.components, fresh_scene.connections)
+    assert bound.c_source == base.c_source == fresh.c_source          # nothing to recompile
+    np.testing.assert_array_equal(bound.params, fresh.params)
+    np.testing.assert_array_equal(bound.z0, fresh.z0)
+    a, b = run(sc, system=bound), run(fresh_scene, system=fresh)
+    assert a.attrs["stats"]["steps"] == b.attrs["stats"]["steps"]
+    np.testing.assert_array_equal(a["actuator.pressure"], b["actuator.pressure"])
+    np.testing.assert_array_equal(a.event_time, b.event_time)
+    assert json.loads(a.attrs["parameters"])["valve"]["snap_pressure"] == 20e3
+
+
+def test_bind_refuses_structural_and_out_of_range_values_naming_the_key():
+    sc = _default()
+    system = assemble(sc.components, sc.connections)
+    with pytest.raises(SceneError) as info:
+        system.bind({"valve.fidelity": "membrane", "valve.snap_pressure": -5.0, "nothing.x": 1.0})
+    text = str(info.value)
+    assert "components.valve.params.fidelity" in text and "structural" in text
+    assert "components.valve.params.snap_pressure" in text
+    assert "nothing.x" in text
+    with pytest.raises(SceneError) as info:     # a component's own cross-check (P_r < P_c)
+        system.bind({"valve.reset_pressure": 30e3})
+    assert "reset_pressure" in str(info.value)
+
+
+def test_scene_and_system_pickle():
+    sc = _default()
+    system = assemble(sc.components, sc.connections)
+    sc2 = pickle.loads(pickle.dumps(sc))
+    system2 = pickle.loads(pickle.dumps(system))
+    assert system2.c_source == system.c_source
+    np.testing.assert_array_equal(system2.params, system.params)
+    assert [c.name for c in sc2.components] == [c.name for c in sc.components]
+
+
+def test_overrides_are_recorded_in_the_results():
+    sc = _default(scene_io.overrides_from(["components.valve.params.snap_pressure=\"21 kPa\"",
+                                           "experiment.duration=\"3 s\""]))
+    r = run(sc)
+    assert json.loads(r.attrs["parameters"])["valve"]["snap_pressure"] == pytest.approx(21e3)
+    merged = json.loads(r.attrs["scene_merged"])
+    assert merged["components"]["valve"]["params"]["snap_pressure"] == "21 kPa"
+    assert merged["experiment"]["duration"] == "3 s"
+
+
+def test_record_selects_variables_and_skips_outputs():
+    sc = _default({"experiment": {"duration": "3 s", "record": ["valve.*", "actuator.pressure"]}})
+    r = run(sc)
+    names = {v.name for v in r.variables}
+    assert "actuator.pressure" in names and "valve.sensed_pressure" in names
+    assert not any(n.startswith("pump.") for n in names)
