@@ -274,6 +274,14 @@ def _finalize(state: _State) -> None:
         discard(state.tmp)
 
 
+def _small_cache(var, chunks) -> None:
+    """A chunk cache of a few chunks per variable: rows are appended once and never re-read, and
+    netCDF-C's default cache (16 MiB per variable) would make memory grow with the run's length
+    until every variable's cache is full (measured: +300 MB over 10^4 cycles)."""
+    size = 8 * int(np.prod(chunks))
+    var.set_var_chunk_cache(size=4 * size, nelems=7, preemption=1.0)
+
+
 class StreamWriter:
     """Write a run's results to netCDF chunk by chunk, as they are computed.
 
@@ -325,7 +333,7 @@ class StreamWriter:
             raise
 
     # -- creation ------------------------------------------------------------
-    def _filters(self) -> dict[str, Any]:
+    def _filters(self) -> dict[str, Any]:  # noqa: D401
         if self.compression:
             return {"compression": "zlib", "complevel": 4, "shuffle": True}
         return {"compression": None}
@@ -341,6 +349,7 @@ class StreamWriter:
         ds.createDimension(STRLEN_DIM, self.event_strlen)
         f = self._filters()
         t = ds.createVariable("time", "f8", ("time",), fill_value=False, chunksizes=(self.chunk,), **f)
+        _small_cache(t, (self.chunk,))
         t.setncatts(TIME_ATTRS)
         self._vars = {}
         for spec in self.variables:
@@ -353,6 +362,7 @@ class StreamWriter:
                 dims, chunks = ("time", _index_dim(spec.name)), (rows, n)
             fill = np.nan if spec.dtype == "f8" else None
             v = ds.createVariable(spec.name, spec.dtype, dims, fill_value=fill, chunksizes=chunks, **f)
+            _small_cache(v, chunks)
             extra = var_attrs.get(spec.name)
             v.setncatts(dict(_var_attrs(spec) if extra is None else extra))
             self._vars[spec.name] = v
