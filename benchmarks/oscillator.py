@@ -44,7 +44,7 @@ def measure(fidelity: str, backend: str, repeats: int) -> dict:
     st = res.attrs["stats"]
     wall = statistics.median(walls)
     calls = st["res_evals"] + (st.get("lin_res_evals") or 0)
-    m = cycle_metrics(res, pressure="actuator.gauge_pressure")
+    m = cycle_metrics(res, "valve", "actuator.gauge_pressure")
     return {"fidelity": fidelity, "backend": res.attrs["backend"], "wall": wall, "steps": st["steps"],
             "res": calls, "jac": st["jac_evals"], "events": st["n_events"], "reinits": st["reinits"],
             "us_step": 1e6 * wall / st["steps"], "us_res": 1e6 * wall / calls, "period": m.period,

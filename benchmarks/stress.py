@@ -30,7 +30,7 @@ def period_of(sc):
     t0 = time.perf_counter()
     res = cosim.run(sc)
     wall = time.perf_counter() - t0
-    return res, cycle_metrics(res), wall
+    return res, cycle_metrics(res, "valve", "actuator.gauge_pressure"), wall
 
 
 def tolerance_sweep():

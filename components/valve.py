@@ -189,3 +189,26 @@ class BistableValve(Component):
         return Equations(rows=rows, outputs={"mass_flow": flow, "sensed_pressure": gauge,
                                              "opening": opening, "is_open": is_open},
                          events=events)
+
+    def scene_checks(self, components):
+        """Can the valve ever snap? Some supply of the scene must reach above the snap pressure."""
+        supplies = [(c.max_gauge_pressure(), c) for c in components]
+        supplies = [(p, c) for p, c in supplies if p is not None]
+        if not supplies:
+            return []
+        best, source = max(supplies, key=lambda item: item[0])
+        snap = self.params.snap_pressure
+        if best > snap:
+            return []
+        return [("snap_pressure", f"{snap:g} Pa can never be reached: the highest supply pressure in the scene is "
+                 f"{best:g} Pa gauge (components.{source.name}); expected a snap pressure below it")]
+
+    def summary(self, result):
+        """For a valve that cycled: period, rise and fall times, range of the sensed pressure."""
+        from cosim.analysis import cycle_metrics
+        try:
+            m = cycle_metrics(result, self.name, f"{self.name}.sensed_pressure")
+        except (ValueError, KeyError):
+            return []
+        return [f"{m.cycles} cycles, period {m.period:.4f} s (rise {m.rise_time:.4f} s, fall {m.fall_time:.4f} s), "
+                f"sensed pressure {m.trough / 1e3:.2f} to {m.peak / 1e3:.2f} kPa gauge"]

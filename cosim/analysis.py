@@ -36,8 +36,12 @@ class CycleMetrics:
         ])
 
 
-def cycle_metrics(result, valve: str = "valve", pressure: str = "actuator.gauge_pressure") -> CycleMetrics:
-    """Metrics over the complete cycles (opening to opening) after the first opening."""
+def cycle_metrics(result, valve: str, pressure: str | None = None) -> CycleMetrics:
+    """Metrics over the complete cycles (opening to opening) after the first opening of the
+    component named ``valve``; peak and trough are those of the variable ``pressure`` (a gauge
+    pressure; default: the valve's own ``sensed_pressure``)."""
+    if pressure is None:
+        pressure = f"{valve}.sensed_pressure"
     comp = np.array(result.event_component)
     names = np.array(result.event_name)
     t_ev = np.asarray(result.event_time)

@@ -92,24 +92,17 @@ def _cmd_run(args) -> int:
     print(f"wrote {nc}")
     if png_out:
         print(f"wrote {png_out}")
-    _print_oscillation(sc, result)
+    _print_summaries(sc, result)
     if args.stats:
         _print_stats(result)
     return 0
 
 
-def _print_oscillation(sc, result) -> None:
-    """For each valve that cycled: period, rise and fall times, peak and trough."""
-    from cosim.analysis import cycle_metrics
-    valves = [c.name for c in sc.components if c.type_name == "bistable_valve"]
-    for valve in valves:
-        sensed = f"{valve}.sensed_pressure"
-        try:
-            m = cycle_metrics(result, valve=valve, pressure=sensed)
-        except (ValueError, KeyError):
-            continue
-        print(f"{valve}: {m.cycles} cycles, period {m.period:.4f} s (rise {m.rise_time:.4f} s, fall "
-              f"{m.fall_time:.4f} s), sensed pressure {m.trough / 1e3:.2f} to {m.peak / 1e3:.2f} kPa gauge")
+def _print_summaries(sc, result) -> None:
+    """Each component's own lines about the run (``Component.summary``: a valve's period, ...)."""
+    for c in sc.components:
+        for line in c.summary(result):
+            print(f"{c.name}: {line}")
 
 
 def _cmd_plot(args) -> int:

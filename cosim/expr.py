@@ -10,13 +10,24 @@ Nodes are immutable and interned (structurally equal nodes are the same object),
 makes common-subexpression elimination an identity lookup. Comparisons (``<``, ``<=``,
 ``>``, ``>=``) build condition nodes used only inside :func:`where`; ``==`` keeps its
 Python meaning, use :func:`eq` for a symbolic equality test.
+
+Interning is thread-safe: graphs may be built, differentiated and assembled from several
+threads at once and structurally equal nodes are still one object (see :meth:`Expr.__new__`).
+Nodes pickle (and ``copy``) into the interned node of the receiving process, for graphs of any
+depth. The module keeps no other state: every function here works on its arguments only.
 """
 
 from __future__ import annotations
 
 import math
+import threading
 import weakref
 from typing import Iterable, Union
+
+try:
+    from _weakref import _remove_dead_weakref   # CPython and PyPy: what WeakValueDictionary uses
+except ImportError:  # pragma: no cover - other implementations
+    _remove_dead_weakref = None
 
 Number = Union[int, float]
 
@@ -24,6 +35,7 @@ _UNARY = ("neg", "tanh", "sqrt", "exp", "log", "sin", "cos", "atan", "abs", "cos
 _BINARY = ("add", "sub", "mul", "div", "pow")
 _COMPARE = ("lt", "le", "gt", "ge", "eq", "ne")
 _LOGIC = ("and", "or", "not")
+_REPR_LIMIT = 2000   # characters of each node's text in repr() and messages (see to_text)
 
 _NUMERIC = {
     "neg": lambda a: -a,
@@ -60,26 +72,85 @@ def _pow_number(a: float, b: float) -> float:
     return math.pow(a, b)
 
 
+# The intern table: structural key -> weak reference to the one live node with that structure.
+# A key is (op, payload, id(arg0), id(arg1), ...). Ids are unique only among live objects, but a
+# live node holds its args, so the ids in the key of a live entry still name exactly those args.
+# An entry whose node has died is removed by the reference's callback (:func:`_forget`); until
+# then it is found dead (the reference returns None) and treated as absent, so a new node whose
+# args reuse the ids of dead ones can never be given the dead node's entry. A found node is
+# also compared with the requested structure (op, payload, args by identity) before it is used.
+#
+# Threads: a lookup takes no lock (one dict lookup is atomic). A miss makes the new node first
+# (allocating may run the garbage collector and so arbitrary finalizers), then, under the lock
+# and without allocating, inserts it unless a live node of that structure got there first
+# (another thread, or a reentrant call from this one: hence an RLock), replacing a dead entry.
+# So two threads can never both install a node for one key.
+_INTERNED: "dict[tuple, weakref.KeyedRef]" = {}
+_INTERN_LOCK = threading.RLock()
+
+
+def _forget(ref: "weakref.KeyedRef", _table=_INTERNED, _remove=_remove_dead_weakref) -> None:
+    """Weak-reference callback: drop the entry of a node that died, unless it was replaced since.
+
+    Runs in whichever thread released the node, possibly while that thread holds the intern lock
+    or inside a garbage collection, so it takes no lock: the removal is one atomic 'delete the key
+    if its value is a dead reference' (a newer live node under the same key is kept)."""
+    if _remove is not None:
+        _remove(_table, ref.key)
+    else:  # pragma: no cover - without the atomic helper (not CPython or PyPy)
+        current = _table.get(ref.key)
+        if current is not None and current() is None:
+            _table.pop(ref.key, None)
+
+
 class Expr:
     """An immutable node of a scalar expression graph (use the module functions to build)."""
 
     __slots__ = ("op", "args", "payload", "__weakref__")
-    _interned: "weakref.WeakValueDictionary[tuple, Expr]" = weakref.WeakValueDictionary()
 
     op: str
     args: tuple["Expr", ...]
     payload: object
 
     def __new__(cls, op: str, args: tuple["Expr", ...] = (), payload: object = None) -> "Expr":
+        # Interned (see _INTERNED). ``node.args == args`` compares the args by identity (Expr has
+        # no __eq__), so a node is returned only for exactly these operands.
+        if type(args) is not tuple:
+            args = tuple(args)
         key = (op, payload, *map(id, args))
-        node = cls._interned.get(key)
-        if node is None:
-            node = object.__new__(cls)
-            object.__setattr__(node, "op", op)
-            object.__setattr__(node, "args", args)
-            object.__setattr__(node, "payload", payload)
-            cls._interned[key] = node
+        ref = _INTERNED.get(key)
+        if ref is not None:
+            node = ref()
+            if (node is not None and node.args == args and node.op == op
+                    and (node.payload is payload or node.payload == payload)):
+                return node
+        node = object.__new__(cls)
+        _set_op(node, op)
+        _set_args(node, args)
+        _set_payload(node, payload)
+        mine = weakref.KeyedRef(node, _forget, key)
+        with _INTERN_LOCK:
+            ref = _INTERNED.setdefault(key, mine)
+            if ref is not mine:
+                found = ref()
+                if (found is not None and found.args == args and found.op == op
+                        and (found.payload is payload or found.payload == payload)):
+                    return found             # made meanwhile by another thread: ours is dropped
+                _INTERNED[key] = mine        # a dead entry whose callback has not run yet
         return node
+
+    def __reduce__(self):
+        # A flat post-order table, not nested (op, args) tuples: pickle recurses once per level of
+        # nesting, which a deep graph (a long chain of sums, a large piecewise table) would exceed.
+        nodes = walk([self])
+        index = {node: k for k, node in enumerate(nodes)}
+        return _unpickle, (tuple((n.op, n.payload, tuple([index[a] for a in n.args])) for n in nodes),)
+
+    def __copy__(self):
+        return self
+
+    def __deepcopy__(self, memo):
+        return self
 
     def __setattr__(self, name, value):  # pragma: no cover - immutability guard
         raise AttributeError("Expr nodes are immutable")
@@ -108,7 +179,7 @@ class Expr:
         raise TypeError("a symbolic expression has no truth value; use cosim.expr.where()")
 
     def __repr__(self) -> str:
-        return to_text(self)
+        return to_text(self, limit=_REPR_LIMIT)   # bounded: a shared DAG's full text can be huge
 
     @property
     def is_number(self) -> bool:
@@ -117,6 +188,20 @@ class Expr:
     @property
     def is_condition(self) -> bool:
         return self.op in _COMPARE or self.op in _LOGIC or self.op == "bool"
+
+
+_set_op = Expr.op.__set__            # the slots' own setters: Expr.__setattr__ refuses every write
+_set_args = Expr.args.__set__
+_set_payload = Expr.payload.__set__
+
+
+def _unpickle(table: tuple) -> Expr:
+    """Rebuild a node from :meth:`Expr.__reduce__`'s table (children first, the node last) through
+    the interning constructor: the result is the receiving process's node of that structure."""
+    built: list[Expr] = []
+    for op, payload, args in table:
+        built.append(Expr(op, tuple([built[k] for k in args]), payload))
+    return built[-1]
 
 
 # -- constructors -----------------------------------------------------------------------
@@ -143,10 +228,6 @@ def as_expr(value) -> Expr:
 
 ZERO = number(0.0)
 ONE = number(1.0)
-
-
-def _is_num(x) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _ieee(fn, *args) -> float:
@@ -331,7 +412,7 @@ def where(condition, if_true, if_false):
     if condition.op == "bool":
         return if_true if condition.payload else if_false
     if not condition.is_condition:
-        raise TypeError(f"where() needs a comparison as condition, got {to_text(condition)}")
+        raise TypeError(f"where() needs a comparison as condition, got {condition!r}")
     a, b = as_expr(if_true), as_expr(if_false)
     if a is b:
         return a
@@ -357,7 +438,7 @@ def sign_select(x, positive, negative):
 
 def walk(roots: Iterable[Expr]):
     """All distinct nodes reachable from ``roots``, children before parents."""
-    seen: set[int] = set()
+    seen: set[Expr] = set()      # nodes, not ids: Expr hashes and compares by identity
     order: list[Expr] = []
     stack = [(r, False) for r in roots if isinstance(r, Expr)]
     while stack:
@@ -365,12 +446,12 @@ def walk(roots: Iterable[Expr]):
         if expanded:
             order.append(node)
             continue
-        if id(node) in seen:
+        if node in seen:
             continue
-        seen.add(id(node))
+        seen.add(node)
         stack.append((node, True))
         for child in node.args:
-            if id(child) not in seen:
+            if child not in seen:
                 stack.append((child, False))
     return order
 
@@ -386,15 +467,15 @@ def symbols_of(roots: Iterable[Expr], kinds: tuple[str, ...] | None = None) -> l
 
 def substitute(roots: list[Expr], mapping: dict[Expr, Expr]) -> list[Expr]:
     """Replace leaves by expressions (keys are symbol nodes), rebuilding with simplification."""
-    memo: dict[int, Expr] = {}
+    memo: dict[Expr, Expr] = {}
     for node in walk(roots):
         if node.op == "sym":
-            memo[id(node)] = as_expr(mapping.get(node, node))
+            memo[node] = as_expr(mapping.get(node, node))
         elif not node.args:
-            memo[id(node)] = node
+            memo[node] = node
         else:
-            memo[id(node)] = _rebuild(node, [memo[id(a)] for a in node.args])
-    return [memo[id(r)] if isinstance(r, Expr) else as_expr(r) for r in roots]
+            memo[node] = _rebuild(node, [memo[a] for a in node.args])
+    return [memo[r] if isinstance(r, Expr) else as_expr(r) for r in roots]
 
 
 def _rebuild(node: Expr, args: list[Expr]) -> Expr:
@@ -419,11 +500,17 @@ def _rebuild(node: Expr, args: list[Expr]) -> Expr:
 
 
 def derivative(root: Expr, var: Expr, memo: dict | None = None) -> Expr:
-    """d(root)/d(var) for a symbol ``var``; piecewise nodes differentiate branch-wise."""
+    """d(root)/d(var) for a symbol ``var``; piecewise nodes differentiate branch-wise.
+
+    ``memo`` (optional) maps nodes to their derivatives by ``var`` and is filled in; pass the same
+    dict to differentiate several roots by the same ``var`` without repeating shared work (never
+    one dict for different variables). It is keyed by the nodes themselves, which it keeps alive.
+    """
     memo = {} if memo is None else memo
     for node in walk([root]):
-        memo[id(node)] = _derive(node, var, memo)
-    return memo[id(root)]
+        if node not in memo:
+            memo[node] = _derive(node, var, memo)
+    return memo[root]
 
 
 def _derive(node: Expr, var: Expr, memo: dict) -> Expr:
@@ -432,7 +519,7 @@ def _derive(node: Expr, var: Expr, memo: dict) -> Expr:
         return ONE if node is var else ZERO
     if op in ("num", "bool") or node.is_condition:
         return ZERO
-    d = [memo[id(a)] for a in args]
+    d = [memo[a] for a in args]
     if op == "where":
         return as_expr(where(args[0], d[1], d[2]))
     a = args[0]
@@ -489,12 +576,11 @@ def evaluate(root, leaves: dict) -> float:
     """
     if not isinstance(root, Expr):
         return root
-    values: dict[int, object] = {}
+    values: dict[Expr, object] = {}
     stack = [root]
     while stack:
         node = stack[-1]
-        key = id(node)
-        if key in values:
+        if node in values:
             stack.pop()
             continue
         op, args = node.op, node.args
@@ -504,50 +590,54 @@ def evaluate(root, leaves: dict) -> float:
             out = leaves[node.payload]
         elif op == "where":
             cond = args[0]
-            if id(cond) not in values:
+            if cond not in values:
                 stack.append(cond)
                 continue
-            taken = args[1] if values[id(cond)] else args[2]
-            if id(taken) not in values:
+            taken = args[1] if values[cond] else args[2]
+            if taken not in values:
                 stack.append(taken)
                 continue
-            out = values[id(taken)]
+            out = values[taken]
         elif op in ("and", "or"):
             first = args[0]
-            if id(first) not in values:
+            if first not in values:
                 stack.append(first)
                 continue
-            head = bool(values[id(first)])
+            head = bool(values[first])
             if head is (op == "or"):        # short circuit: False and ..., True or ...
                 out = head
             else:
                 second = args[1]
-                if id(second) not in values:
+                if second not in values:
                     stack.append(second)
                     continue
-                out = bool(values[id(second)])
+                out = bool(values[second])
         else:
-            missing = [a for a in args if id(a) not in values]
+            missing = [a for a in args if a not in values]
             if missing:
                 stack.extend(reversed(missing))
                 continue
-            operands = [values[id(a)] for a in args]
+            operands = [values[a] for a in args]
             if op == "not":
                 out = not operands[0]
             elif op == "pow" and args[1].op != "num":
                 out = math.pow(*operands)    # a runtime exponent: libm pow, as the generated code
             else:
                 out = _NUMERIC[op](*operands)
-        values[key] = out
+        values[node] = out
         stack.pop()
-    return values[id(root)]
+    return values[root]
 
 
-def to_text(root: Expr) -> str:
-    """A readable, fully parenthesised form (for messages and debugging)."""
+def to_text(root: Expr, limit: int | None = None) -> str:
+    """A readable, fully parenthesised form (for messages and debugging).
+
+    A shared subexpression is written out at every use, so the text of a graph with much sharing
+    can grow exponentially with its size; with ``limit`` each node's text is cut to that many
+    characters (marked by '...'), which keeps the text linear in the number of nodes."""
     sym = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**", "lt": "<", "le": "<=",
            "gt": ">", "ge": ">=", "eq": "==", "ne": "!=", "and": "and", "or": "or"}
-    text: dict[int, str] = {}
+    text: dict[Expr, str] = {}
     for node in walk([root]):   # children first, no recursion
         op = node.op
         if op == "num":
@@ -558,8 +648,10 @@ def to_text(root: Expr) -> str:
             kind, key = node.payload
             out = kind if key is None else (key if isinstance(key, str) else f"{kind}[{key}]")
         elif op in sym:
-            out = f"({text[id(node.args[0])]} {sym[op]} {text[id(node.args[1])]})"
+            out = f"({text[node.args[0]]} {sym[op]} {text[node.args[1]]})"
         else:
-            out = f"{op}({', '.join(text[id(a)] for a in node.args)})"
-        text[id(node)] = out
-    return text[id(root)]
+            out = f"{op}({', '.join(text[a] for a in node.args)})"
+        if limit is not None and len(out) > limit:
+            out = out[:limit] + "..."
+        text[node] = out
+    return text[root]

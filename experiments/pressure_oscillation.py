@@ -35,7 +35,7 @@ def main(argv=None) -> dict:
             "components": {"valve": {"params": {"fidelity": fidelity}}}})
         res = cosim.run(scene)
         nc, _ = save(res, out / f"pressure_oscillation_{fidelity}.nc")
-        results[fidelity], metrics[fidelity] = res, cycle_metrics(res)
+        results[fidelity], metrics[fidelity] = res, cycle_metrics(res, "valve", "actuator.gauge_pressure")
         print(f"{fidelity} valve ({res.attrs['backend']} backend, {res.attrs['stats']['steps']} steps, "
               f"{res.attrs['stats']['solve_time']:.3f} s) -> {nc}")
         print(metrics[fidelity].table())

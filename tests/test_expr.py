@@ -1,6 +1,13 @@
 """The symbolic expression graph (cosim/expr.py): building, numbers, derivatives, evaluation."""
 
+import copy
+import gc
 import math
+import os
+import pickle
+import subprocess
+import sys
+import weakref
 
 import numpy as np
 import pytest
@@ -420,3 +427,172 @@ def test_to_text_is_readable():
     assert E.to_text(E.where(X > 0.0, E.sqrt(X), A * E.symbol("t", None))) == \
         "where((y[0] > 0.0), sqrt(y[0]), (p[0] * t))"
     assert repr(X + 1.0) == "(y[0] + 1.0)"
+
+
+# -- interning: the table, stale entries, reused ids -------------------------------------------
+
+def _fresh(tag):
+    """A leaf no other test uses (its nodes die when the test drops them)."""
+    return E.symbol("test-fresh", tag)
+
+
+def test_dead_nodes_leave_the_intern_table():
+    gc.collect()
+    before = len(E._INTERNED)
+    x = _fresh("table")
+    f = x
+    for k in range(3000):
+        f = E.tanh(f * (1.0 + k)) + x
+    assert len(E._INTERNED) > before + 6000
+    del f, x
+    gc.collect()
+    assert len(E._INTERNED) <= before + 2        # only the constants and leaf kept by someone else
+
+
+def test_nodes_built_on_reused_ids_are_right():
+    # build, drop, rebuild with other operands: the new operands often get the ids of the dead
+    # ones, and the table must never hand out a node for different operands
+    for k in range(300):
+        a, b = _fresh(("a", k)), _fresh(("b", k))
+        node = a + b
+        assert node.args[0] is a and node.args[1] is b
+        assert a + b is node and b + a is not node
+        del a, b, node
+        if k % 50 == 0:
+            gc.collect()
+
+
+def test_a_found_node_is_checked_against_the_requested_structure():
+    # a stale entry (here planted by hand) under the key of (a, b) that holds a node of other
+    # operands is not returned, and is replaced by the right node
+    a, b = _fresh("stale-a"), _fresh("stale-b")
+    decoy = E.Expr("add", (a, a))
+    key = ("add", None, id(a), id(b))
+    E._INTERNED[key] = weakref.KeyedRef(decoy, E._forget, key)
+    node = E.Expr("add", (a, b))
+    assert node is not decoy and node.args[0] is a and node.args[1] is b
+    assert E.Expr("add", (a, b)) is node
+    assert E.Expr("add", (a, a)) is decoy
+
+
+def test_nan_constants_keep_their_payload_and_signed_zero_folds_to_zero():
+    nan = float("nan")
+    assert math.isnan(E.number(nan).payload)
+    assert E.Expr("num", (), nan) is E.Expr("num", (), nan)     # the same NaN object: one node
+    assert E.number(-0.0) is E.number(0.0)                       # as before: payloads compare with ==
+
+
+def test_repr_of_a_graph_with_much_sharing_stays_short():
+    f = X
+    for _ in range(200):           # 2^200 characters if every use were written out
+        f = f * f + 1.0
+    assert len(repr(f)) < 3 * E._REPR_LIMIT
+    assert repr(X + 1.0) == E.to_text(X + 1.0)
+
+
+def test_derivative_memo_is_shared_by_roots_and_keyed_by_nodes():
+    memo = {}
+    f = E.tanh(X * Y) + X
+    g = f * f
+    df = E.derivative(f, X, memo)
+    assert memo[f] is df
+    assert E.derivative(g, X, memo) is E.derivative(g, X)
+    assert all(isinstance(k, E.Expr) for k in memo)
+
+
+# -- pickling ---------------------------------------------------------------------------------
+
+def _chain(leaf, n):
+    f = leaf
+    for k in range(n):
+        f = f + leaf if k % 2 else f + E.number(float(k)) * leaf
+    return f
+
+
+def _structure(root):
+    nodes = E.walk([root])
+    index = {n: k for k, n in enumerate(nodes)}
+    return [(n.op, n.payload, tuple(index[a] for a in n.args)) for n in nodes]
+
+
+SAMPLES = {
+    "leaf": lambda: X,
+    "number": lambda: E.number(2.5),
+    "bool": lambda: E.number(1.0) < 2.0,
+    "arithmetic": lambda: E.sqrt(X * X + A) / (1.0 + E.exp(-A * X)) - Y ** 3,
+    "piecewise": lambda: E.where(E.logical_and(X > 0.0, Y < 1.0), E.log(X), E.fabs(Y)),
+    "shared": lambda: (lambda s: s * s + E.tanh(s))(E.sqrt(X + 1.0)),
+    "time-and-cj": lambda: E.symbol("t", None) * E.symbol("cj", None) + E.symbol("yp", 0),
+}
+
+
+@pytest.mark.parametrize("name", list(SAMPLES))
+@pytest.mark.parametrize("protocol", range(pickle.HIGHEST_PROTOCOL + 1))
+def test_pickle_round_trip_gives_the_interned_node(name, protocol):
+    f = SAMPLES[name]()
+    g = pickle.loads(pickle.dumps(f, protocol=protocol))
+    assert g is f
+
+
+def test_pickle_of_several_roots_keeps_identity_and_sharing():
+    s = E.sqrt(X + 1.0)
+    roots = [s * s, s + Y, s]
+    out = pickle.loads(pickle.dumps(roots))
+    assert all(a is b for a, b in zip(out, roots))
+    assert out[0].args[0] is out[1].args[0] is out[2]
+
+
+def test_unpickled_graph_rebuilds_the_structure_after_the_original_died():
+    leaf = _fresh("pickle")
+    f = E.where(leaf > 0.5, E.sqrt(leaf * leaf + 1.0) * leaf, -leaf) + E.tanh(leaf * 3.0)
+    leaves = {("test-fresh", "pickle"): 0.8}
+    value, structure, data = E.evaluate(f, leaves), _structure(f), pickle.dumps(f)
+    before = len(E._INTERNED)
+    del f, leaf
+    gc.collect()
+    assert len(E._INTERNED) < before              # the nodes are gone
+    g = pickle.loads(data)
+    assert _structure(g) == structure
+    assert E.evaluate(g, leaves) == value
+    assert pickle.loads(data) is g                # interned again
+    assert g.args[1] is E.tanh(_fresh("pickle") * 3.0)
+
+
+def test_unpickle_in_a_fresh_process_evaluates_the_same():
+    f = SAMPLES["arithmetic"]() + SAMPLES["piecewise"]() * SAMPLES["shared"]()
+    leaves = {("y", 0): 0.7, ("y", 1): 0.4, ("p", 0): 2.5}
+    code = ("import pickle, sys; from cosim import expr as E; g = pickle.loads(sys.stdin.buffer.read()); "
+            "print(repr(E.evaluate(g, {('y', 0): 0.7, ('y', 1): 0.4, ('p', 0): 2.5})), "
+            "len(E.walk([g])), E.to_text(g) == sys.argv[1])")
+    root = os.path.dirname(os.path.dirname(os.path.abspath(E.__file__)))   # this checkout's cosim
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    proc = subprocess.run([sys.executable, "-c", code, E.to_text(f)], input=pickle.dumps(f),
+                          capture_output=True, check=True, cwd=root, env=env)
+    value, count, same_text = proc.stdout.decode().split()
+    assert float(value) == E.evaluate(f, leaves)
+    assert int(count) == len(E.walk([f])) and same_text == "True"
+
+
+@pytest.mark.parametrize("depth", [20_000], ids=["20000"])
+def test_pickle_of_a_deep_graph_needs_no_recursion(depth):
+    leaf = _fresh("deep")
+    f = _chain(leaf, depth)
+    table = E.where(leaf < 0.0, -leaf, E.number(0.0))
+    for k in range(depth // 4):                      # a deep piecewise table as well
+        table = E.where(leaf < float(k), leaf * float(k), table)
+    limit = sys.getrecursionlimit()
+    sys.setrecursionlimit(1000)                      # the default: no headroom borrowed
+    try:
+        data = pickle.dumps([f, table])
+        out = pickle.loads(data)
+    finally:
+        sys.setrecursionlimit(limit)
+    assert out[0] is f and out[1] is table
+    leaves = {("test-fresh", "deep"): 0.5}
+    assert E.evaluate(out[0], leaves) == E.evaluate(f, leaves)
+
+
+def test_copy_and_deepcopy_are_the_node():
+    f = E.sqrt(X + 1.0) * Y
+    assert copy.copy(f) is f and copy.deepcopy(f) is f
+    assert copy.deepcopy({"row": [f, 2.0]})["row"][0] is f

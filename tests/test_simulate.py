@@ -69,7 +69,7 @@ def test_pressure_oscillation_experiment_runs(tmp_path, monkeypatch, capsys):
 def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
     from cosim.analysis import cycle_metrics
     res = cosim.run(load(bundled("default"), {"experiment": {"output_interval": "1 ms"}}))
-    m = cycle_metrics(res)
+    m = cycle_metrics(res, "valve", "actuator.gauge_pressure")
     # [SM] "Operational principle": the pressure oscillates with a 12 kPa minimum; P_c = 22 kPa (FACTS Gaps 4)
     assert m.trough == pytest.approx(12e3, abs=20) and m.peak == pytest.approx(22e3, abs=20)
     assert m.rise_time > 5 * m.fall_time            # slow rise (supply-limited), fast fall (vent-limited)

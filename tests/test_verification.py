@@ -274,7 +274,7 @@ def test_membrane_tends_to_the_switch_as_it_stiffens():
     # over the rate), so ten times the natural frequency divides the excess period by 10^(2/3) = 4.64.
     def period(fidelity, hz=100.0):
         sc = load_benchmark(fidelity, hz)
-        m = cycle_metrics(cosim.run(sc))
+        m = cycle_metrics(cosim.run(sc), "valve", "actuator.gauge_pressure")
         return m.period
     t_switch = period("switch")
     excess = np.array([period("membrane", hz) - t_switch for hz in (1e3, 1e4, 1e5)])
