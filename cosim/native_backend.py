@@ -414,6 +414,7 @@ class NativeSession:
 # build + cache
 # ---------------------------------------------------------------------------
 _loaded: dict[tuple[str, str], ctypes.CDLL] = {}  # (key, cache dir) -> lib
+_built: dict[tuple, "NativeModel"] = {}           # (source, cache dir, overrides) -> model
 _lock = threading.Lock()
 
 
@@ -432,6 +433,17 @@ def build(model_c_source: str) -> NativeModel:
     concurrent builders never see a half-written file.
     """
     t_start = time.perf_counter()
+    memo = (model_c_source, str(cache_dir()), os.environ.get("COSIM_CC", ""),
+            os.environ.get("COSIM_SUNDIALS_LIBDIR", ""))
+    hit = _built.get(memo)
+    if hit is not None:   # this process built or loaded it already: no hashing, globbing or file reads
+        return NativeModel(hit._lib, hit.path, hit.key, True, time.perf_counter() - t_start, 0.0)
+    model = _build(model_c_source, t_start)
+    _built[memo] = model
+    return model
+
+
+def _build(model_c_source: str, t_start: float) -> NativeModel:
     cc = compiler()
     if cc is None:
         raise NativeUnavailable("no C compiler found (gcc or $COSIM_CC)")
