@@ -3,7 +3,9 @@
 Until the body-mechanics model supplies the force balance, the extension follows a
 quasi-static pressure-extension law eps(p_gauge): a smooth saturating parametric law or a
 measured, monotone table (piecewise-cubic Hermite, PCHIP). Volume V = V_dead + V0 (1 + eps);
-the extension is an algebraic variable of the DAE (DESIGN.md §3).
+the extension is an algebraic variable of the DAE (DESIGN.md §3). With ``thermal = "energy"``
+(chamber.py) the p dV work needs the volume rate, V' = V0 (d eps/d p) p', with d eps/d p
+the symbolic derivative of the law (pressure is then a state).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cosim.component import Equations, Row, Var, param
-from cosim.expr import tanh, where
+from cosim.expr import Expr, derivative, div, eq, fabs, logical_and, logical_or, ne, tanh, where
 from components.chamber import ChamberBase, GasParams
 
 
@@ -29,12 +31,56 @@ def tanh_extension(gauge_pressure, max_extension, half_pressure, width):
     return max_extension * (tanh((gauge_pressure - half_pressure) / width) + offset) / (1.0 + offset)
 
 
-def pchip_coefficients(xs, ys) -> np.ndarray:
-    """Coefficients c[k, i] of the monotone cubic Hermite (Fritsch-Carlson, as scipy's
-    PchipInterpolator) on each interval: y = sum_k c[k] (x - x_i)^(3-k)."""
-    from scipy.interpolate import PchipInterpolator
+def _sign(x):
+    return where(x > 0.0, 1.0, where(x < 0.0, -1.0, 0.0))
 
-    return PchipInterpolator(np.asarray(xs, float), np.asarray(ys, float)).c
+
+def _pchip_edge_slope(h0, h1, m0, m1):
+    """One-sided three-point end slope, shape-preserving (Moler, *Numerical Computing with
+    MATLAB*, ch. 3.6, pchiptx.m; as scipy's PchipInterpolator)."""
+    d = div((2.0 * h0 + h1) * m0 - h0 * m1, h0 + h1)
+    overshoot = logical_and(ne(_sign(m0), _sign(m1)), fabs(d) > 3.0 * fabs(m0))
+    return where(ne(_sign(d), _sign(m0)), 0.0, where(overshoot, 3.0 * m0, d))
+
+
+def pchip_slopes(xs, ys) -> list:
+    """Knot slopes of the monotone piecewise-cubic Hermite interpolant (Fritsch & Carlson, SIAM
+    J. Numer. Anal. 17, 238 (1980); Fritsch & Butland's weighted harmonic mean, as scipy's
+    PchipInterpolator), written with :mod:`cosim.expr` so that the knots and values may be
+    runtime parameter symbols (or floats). Two knots: the straight line."""
+    n = len(xs)
+    h = [xs[i + 1] - xs[i] for i in range(n - 1)]
+    m = [div(ys[i + 1] - ys[i], h[i]) for i in range(n - 1)]
+    if n == 2:
+        return [m[0], m[0]]
+    d = [0.0] * n
+    for k in range(1, n - 1):
+        flat = logical_or(logical_or(ne(_sign(m[k]), _sign(m[k - 1])), eq(m[k], 0.0)), eq(m[k - 1], 0.0))
+        w1, w2 = 2.0 * h[k] + h[k - 1], h[k] + 2.0 * h[k - 1]
+        harmonic = div(div(w1, m[k - 1]) + div(w2, m[k]), w1 + w2)
+        d[k] = where(flat, 0.0, div(1.0, harmonic))
+    d[0] = _pchip_edge_slope(h[0], h[1], m[0], m[1])
+    d[-1] = _pchip_edge_slope(h[-1], h[-2], m[-1], m[-2])
+    return d
+
+
+def hermite_coefficients(xs, ys, slopes) -> list[list]:
+    """Coefficients [c0, c1, c2, c3] of each interval's cubic y = sum_k c_k (x - x_i)^(3-k) through
+    (x_i, y_i) and (x_{i+1}, y_{i+1}) with the given knot slopes (as scipy's CubicHermiteSpline)."""
+    out = []
+    for i in range(len(xs) - 1):
+        h = xs[i + 1] - xs[i]
+        secant = div(ys[i + 1] - ys[i], h)
+        t = div(slopes[i] + slopes[i + 1] - 2.0 * secant, h)
+        out.append([div(t, h), div(secant - slopes[i], h) - t, slopes[i], ys[i]])
+    return out
+
+
+def pchip_coefficients(xs, ys) -> np.ndarray:
+    """Coefficients c[k, i] of the PCHIP cubics for float tables (scipy's ``PchipInterpolator.c``
+    layout): y = sum_k c[k, i] (x - x_i)^(3-k) on interval i."""
+    xs, ys = [float(v) for v in xs], [float(v) for v in ys]
+    return np.array(hermite_coefficients(xs, ys, pchip_slopes(xs, ys)), dtype=float).T
 
 
 def piecewise_cubic(x, knots, coefficients, slope_left, slope_right):
@@ -81,8 +127,8 @@ class ActuatorChamber(ChamberBase):
 
     type_name = "actuator_chamber"
     Params = ActuatorChamberParams
-    algebraics = ChamberBase.algebraics + (Var("extension", "1", "axial extension (strain) of the actuator", 0.3),)
-    outputs = ChamberBase.common_outputs + (Var("length", "m", "actuator length", 0.1),)
+    extra_algebraics = (Var("extension", "1", "axial extension (strain) of the actuator", 0.3),)
+    extra_outputs = (Var("length", "m", "actuator length", 0.1),)
 
     def check(self):
         p = self.params
@@ -100,46 +146,57 @@ class ActuatorChamber(ChamberBase):
             return [("table_extension", "extensions must stay above -1 (positive volume)")]
         return []
 
-    def reference_volume(self):
-        return self.params.rest_volume + self.params.dead_volume
+    def reference_volume(self, s=None):
+        if s is None:
+            return self.params.rest_volume + self.params.dead_volume
+        return s.p.rest_volume + s.p.dead_volume
 
-    def _table_law(self, gauge, number):
-        """The PCHIP table law; ``number(value, label)`` turns each coefficient into a
-        runtime parameter (equations) or leaves it a float (initial values)."""
+    def _table_law(self, gauge, s=None):
+        """The PCHIP table law. With the symbols ``s`` the knots are the runtime tuple parameters
+        and the slopes and coefficients derived slots computed from them (so a new table of the
+        same length needs no re-assembly); without, floats (initial values)."""
         p = self.params
-        coeffs = pchip_coefficients(p.table_pressure, p.table_extension)
-        knots = [number(v, f"table_pressure[{i}]") for i, v in enumerate(p.table_pressure)]
-        cs = [[number(coeffs[k, i], f"pchip[{i},{k}]") for k in range(4)] for i in range(coeffs.shape[1])]
-        # end slopes of the Hermite cubic continue linearly outside the table
-        h = p.table_pressure[-1] - p.table_pressure[-2]
-        right = 3 * coeffs[0, -1] * h * h + 2 * coeffs[1, -1] * h + coeffs[2, -1]
-        return piecewise_cubic(gauge, knots, cs, number(coeffs[2, 0], "slope_left"), number(right, "slope_right"))
+        if s is None:
+            xs, ys = list(p.table_pressure), list(p.table_extension)
+            number = lambda value, label: value  # noqa: E731
+        else:
+            xs, ys = list(s.p.table_pressure), list(s.p.table_extension)
+
+            def number(value, label):
+                leaf = isinstance(value, Expr) and value.op == "sym"
+                return value if leaf or not isinstance(value, Expr) else s.derived(value, label)
+        slopes = [number(v, f"pchip_slope[{i}]") for i, v in enumerate(pchip_slopes(xs, ys))]
+        cs = [[number(c, f"pchip[{i},{k}]") for k, c in enumerate(row)]
+              for i, row in enumerate(hermite_coefficients(xs, ys, slopes))]
+        # the Hermite end slopes continue linearly outside the table
+        return piecewise_cubic(gauge, xs, cs, slopes[0], slopes[-1])
 
     def extension(self, s, gauge):
-        p = self.params
-        if p.extension_law == "tanh":
+        if self.params.extension_law == "tanh":
             return tanh_extension(gauge, s.p.max_extension, s.p.half_pressure, s.p.pressure_width)
-        return self._table_law(gauge, s.constant)
+        return self._table_law(gauge, s)
 
     def initial_extension(self) -> float:
         p = self.params
         g = p.initial_pressure - p.ambient_pressure
         if p.extension_law == "tanh":
             return float(tanh_extension(g, p.max_extension, p.half_pressure, p.pressure_width))
-        return float(self._table_law(g, lambda value, label: float(value)))
+        return float(self._table_law(g))
 
     def initial(self):
         p = self.params
         eps = self.initial_extension()
         volume = p.dead_volume + p.rest_volume * (1.0 + eps)
-        return {"mass": volume * self.density(p.initial_pressure), "pressure": p.initial_pressure,
-                "extension": eps}
+        return {**self.initial_gas(volume), "extension": eps}
 
     def equations(self, s):
-        gauge = s.z.pressure - s.p.ambient_pressure
+        pressure = self.pressure(s)
+        law = self.extension(s, pressure - s.p.ambient_pressure)
         eps = s.z.extension
         volume = s.p.dead_volume + s.p.rest_volume * (1.0 + eps)
-        rows, outputs = self.gas_rows(s, volume)
-        rows.append(Row(eps - self.extension(s, gauge), 0.3))
+        # V' = V0 d eps/dt, with d eps/dt = (d eps/d p) p' on the law (energy model only)
+        rate = s.p.rest_volume * derivative(law, pressure) * s.dx.pressure if self.energy else 0.0
+        rows, outputs = self.gas_rows(s, volume, rate)
+        rows.append(Row(eps - law, 0.3))
         outputs["length"] = s.p.rest_length * (1.0 + eps)
         return Equations(rows=rows, outputs=outputs)

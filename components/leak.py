@@ -16,7 +16,10 @@ class LeakParams:
 
 
 class Leak(Restriction):
-    """m_dot = G (p_a - p_b): the linear (Hagen-Poiseuille-like) limit of a small restriction."""
+    """m_dot = G (p_a - p_b): the linear (Hagen-Poiseuille-like) limit of a small restriction.
+
+    G is a fitted mass conductance at the conditions of the fit; its temperature dependence
+    (rho/mu) is not modelled, so the temperature inputs only set the enthalpy flow."""
 
     type_name = "leak"
     Params = LeakParams

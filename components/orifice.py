@@ -1,11 +1,23 @@
-"""A pneumatic restriction (tubing, fitting, needle valve) with the ISO 6358 flow law."""
+"""A pneumatic restriction (tubing, fitting, needle valve) with the ISO 6358 flow law.
+
+Every restriction reads the absolute pressures and gas temperatures of its two sides and
+outputs the mass flow from a to b and the enthalpy flow it carries (c_p T_up m_dot, the
+upstream side chosen by the flow direction: gas.py ``enthalpy_flow``). Unconnected temperature
+inputs are the environment's temperature (``Input.env_default``).
+"""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
 from cosim.component import Component, Equations, Input, Var, param
-from components.gas import T_REFERENCE, orifice_mass_flow
+from components.gas import T_REFERENCE, enthalpy_flow, orifice_mass_flow
+
+
+def temperature_input(name: str, side: str) -> Input:
+    """A gas-temperature input; unconnected, it is the scene's environment temperature."""
+    return Input(name, "K", f"gas temperature on {side} (unconnected: the environment's temperature)",
+                 default=T_REFERENCE, env_default="temperature")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -22,26 +34,34 @@ class OrificeParams:
         0.999, unit="1", minimum=0.5, maximum=0.99999,
         doc="pressure ratio above which the flow is linear in the pressure drop",
         source="DESIGN.md §3 (regularisation, about 0.999)")
-    temperature: float = param(T_REFERENCE, unit="K", positive=True,
-                               doc="upstream gas temperature", source="isothermal model, 20 degC")
 
 
 class Restriction(Component):
-    """The interface of every restriction: two pressures in, the mass flow from a to b out."""
+    """The interface of every restriction: two pressures and temperatures in, the mass flow
+    and enthalpy flow from a to b out."""
 
     inputs = (Input("p_a", "Pa", "absolute pressure on side a"),
-              Input("p_b", "Pa", "absolute pressure on side b"))
-    outputs = (Var("mass_flow", "kg/s", "mass flow from a to b", 1e-5),)
+              Input("p_b", "Pa", "absolute pressure on side b"),
+              temperature_input("temperature_a", "side a"),
+              temperature_input("temperature_b", "side b"))
+    outputs = (Var("mass_flow", "kg/s", "mass flow from a to b", 1e-5),
+               Var("enthalpy_flow", "W", "enthalpy flow from a to b (c_p T_upstream m_dot)", 3.0))
 
     def flow(self, s):  # pragma: no cover - interface
         raise NotImplementedError
 
     def equations(self, s):
-        return Equations(rows=[], outputs={"mass_flow": self.flow(s)})
+        u = s.u
+        flow = self.flow(s)
+        return Equations(rows=[], outputs={
+            "mass_flow": flow,
+            "enthalpy_flow": enthalpy_flow(flow, u.p_a, u.p_b, u.temperature_a, u.temperature_b)})
 
 
 class Orifice(Restriction):
-    """Mass flow from side a to side b through an ISO 6358 restriction (either direction)."""
+    """Mass flow from side a to side b through an ISO 6358 restriction (either direction):
+    m_dot = C rho_0 p_up sqrt(T_0/T_up) phi(p_down/p_up), the upstream side (pressure and
+    temperature) chosen by the flow direction, reversal by symmetry (ISO 6358-1, gas.py)."""
 
     type_name = "orifice"
     Params = OrificeParams
@@ -53,6 +73,6 @@ class Orifice(Restriction):
         return []
 
     def flow(self, s):
-        p = s.p
-        return orifice_mass_flow(s.u.p_a, s.u.p_b, p.conductance, p.critical_ratio, p.laminar_ratio,
-                                 p.temperature)
+        p, u = s.p, s.u
+        return orifice_mass_flow(u.p_a, u.p_b, p.conductance, p.critical_ratio, p.laminar_ratio,
+                                 u.temperature_a, u.temperature_b)

@@ -1,6 +1,11 @@
 """Boundary conditions of the pneumatic circuit: atmosphere, regulated source, prescribed
 pressure and a volumetric pump. Each keeps the mass it has delivered or received as a state,
-so that air mass can be balanced over the whole circuit."""
+so that air mass can be balanced over the whole circuit.
+
+The nodes (atmosphere, sources) output their absolute ``pressure`` and the ``temperature`` of
+their air, for the restrictions' ISO 6358 law (upstream temperature) and enthalpy flows; the
+pump outputs the ``enthalpy_flow`` it delivers. Pressures and temperatures left unset are the
+scene's environment (components/ambient.py)."""
 
 from __future__ import annotations
 
@@ -9,54 +14,70 @@ from dataclasses import dataclass
 
 from cosim.component import Component, Equations, Input, Row, Var, param
 from cosim.expr import where
-from components.gas import P_ATMOSPHERE, RHO_REFERENCE
+from components.ambient import UsesEnvironment
+from components.gas import CP_AIR, P_ATMOSPHERE, RHO_REFERENCE
 
 _MASS_NOMINAL = 1e-4       # kg, a few hundred mL of air: scale of the delivered-mass counters
 _FLOW_NOMINAL = 1e-5       # kg/s, about 8 mL/s of air
+_TEMPERATURE = Var("temperature", "K", "air temperature of the node", 300.0)
 
 
 def _counter(name: str, description: str) -> Var:
     return Var(name, "kg", description, _MASS_NOMINAL)
 
 
+def _ambient_pressure(doc="ambient absolute pressure (default: the environment's pressure)"):
+    return param(None, unit="Pa", positive=True, doc=doc, source="standard atmosphere")
+
+
+def _air_temperature(doc):
+    return param(None, unit="K", positive=True, doc=doc + " (default: the environment's temperature)",
+                 source="20 degC lab (FACTS.md; ISO 8778 reference)")
+
+
 @dataclass(frozen=True, kw_only=True)
 class AtmosphereParams:
-    pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
-                            doc="ambient absolute pressure", source="standard atmosphere")
+    pressure: float | None = _ambient_pressure()
+    temperature: float | None = _air_temperature("ambient air temperature")
 
 
-class Atmosphere(Component):
+class Atmosphere(UsesEnvironment, Component):
     """Ambient air: a fixed pressure node that counts the air vented into it."""
 
     type_name = "atmosphere"
     Params = AtmosphereParams
+    environment_defaults = {"pressure": "pressure", "temperature": "temperature"}
+    ambient_params = ("pressure", "temperature")
     states = (_counter("mass_received", "air mass vented into the atmosphere"),)
     inputs = (Input("mass_flow_in", "kg/s", "mass flows vented into the atmosphere", summed=True, default=0.0),)
-    outputs = (Var("pressure", "Pa", "ambient absolute pressure", 1e5),)
+    outputs = (Var("pressure", "Pa", "ambient absolute pressure", 1e5), _TEMPERATURE)
 
     def initial(self):
         return {"mass_received": 0.0}
 
     def equations(self, s):
         return Equations(rows=[Row(s.dx.mass_received - s.u.mass_flow_in, _FLOW_NOMINAL)],
-                         outputs={"pressure": s.p.pressure})
+                         outputs={"pressure": s.p.pressure,
+                                  "temperature": s.p.temperature})
 
 
 @dataclass(frozen=True, kw_only=True)
 class PressureSourceParams:
     gauge_pressure: float = param(40e3, unit="Pa", doc="regulated supply pressure above ambient",
                                   source="PERFORMANCE.md §1 (Ps = Patm + 40 kPa)")
-    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
-                                    doc="ambient absolute pressure", source="standard atmosphere")
+    ambient_pressure: float | None = _ambient_pressure()
+    temperature: float | None = _air_temperature("temperature of the supplied air")
 
 
-class _Supply(Component):
+class _Supply(UsesEnvironment, Component):
     """A pressure node feeding the circuit: its absolute pressure is ambient + ``gauge(s)``,
     and it counts the air drawn from it (its ``mass_flow_out`` connections)."""
 
+    environment_defaults = {"ambient_pressure": "pressure", "temperature": "temperature"}
+    ambient_params = ("ambient_pressure",)
     states = (_counter("mass_supplied", "air mass drawn from the source"),)
     inputs = (Input("mass_flow_out", "kg/s", "mass flows drawn from the source", summed=True, default=0.0),)
-    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5),)
+    outputs = (Var("pressure", "Pa", "supply absolute pressure", 1e5), _TEMPERATURE)
 
     def gauge(self, s):  # pragma: no cover - interface
         raise NotImplementedError
@@ -66,7 +87,8 @@ class _Supply(Component):
 
     def equations(self, s):
         return Equations(rows=[Row(s.dx.mass_supplied - s.u.mass_flow_out, _FLOW_NOMINAL)],
-                         outputs={"pressure": s.p.ambient_pressure + self.gauge(s)})
+                         outputs={"pressure": s.p.ambient_pressure + self.gauge(s),
+                                  "temperature": s.p.temperature})
 
 
 class PressureSource(_Supply):
@@ -103,8 +125,8 @@ class PrescribedPressureParams:
                          source="user schedule (the laboratory's controlled source, FACTS.md §3)")
     gauge_pressures: tuple = param((0.0, 25e3), unit="Pa", doc="gauge pressure at each time (linear between, held after)",
                                    source="bending tests up to 25 kPa [SM] Figs. S8, S12")
-    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
-                                    doc="ambient absolute pressure", source="standard atmosphere")
+    ambient_pressure: float | None = _ambient_pressure()
+    temperature: float | None = _air_temperature("temperature of the supplied air")
 
 
 class PrescribedPressure(_Supply):
@@ -129,10 +151,13 @@ class PrescribedPressure(_Supply):
         return max(self.params.gauge_pressures)
 
     def gauge(self, s):
-        p = self.params
-        ts = [s.constant(v, f"times[{k}]") for k, v in enumerate(p.times)]
-        ps = [s.constant(v, f"gauge_pressures[{k}]") for k, v in enumerate(p.gauge_pressures)]
-        return piecewise_linear(s.t, ts, ps)
+        # the table's times and values are runtime tuple parameters (the length is structural)
+        return piecewise_linear(s.t, s.p.times, s.p.gauge_pressures)
+
+    def time_events(self):
+        """The table's breakpoints: the solver steps to each kink of the pressure instead of across it."""
+        from cosim.component import TimeEvent
+        return [TimeEvent(f"breakpoint_{k}", float(t)) for k, t in enumerate(self.params.times)]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -144,23 +169,32 @@ class PumpParams:
                                   doc="gauge back-pressure at which the delivery falls to zero "
                                       "(linear pump curve); inf = ideal flow source",
                                   source="ideal volumetric source unless a pump curve is known")
-    ambient_pressure: float = param(P_ATMOSPHERE, unit="Pa", positive=True,
-                                    doc="ambient absolute pressure", source="standard atmosphere")
+    ambient_pressure: float | None = _ambient_pressure()
+    temperature: float | None = _air_temperature("temperature of the delivered air")
 
 
-class Pump(Component):
-    """A volumetric air pump: m_dot = rho_n Q (1 - p_gauge / p_stall), rho_n = 1.185 kg/m^3 (ISO 8778)."""
+class Pump(UsesEnvironment, Component):
+    """A volumetric air pump: m_dot = rho_n Q (1 - p_gauge / p_stall), rho_n = 1.185 kg/m^3 (ISO 8778).
+
+    The pump curve is always part of the equations (p_stall = inf gives back = 0: the ideal
+    source), so the stall pressure is a runtime parameter like every other value. The delivered
+    air carries the enthalpy flow c_p T m_dot (T: the pump's ``temperature``)."""
 
     type_name = "pump"
     Params = PumpParams
+    environment_defaults = {"ambient_pressure": "pressure", "temperature": "temperature"}
+    ambient_params = ("ambient_pressure",)
     states = (_counter("mass_supplied", "air mass delivered by the pump"),)
-    outputs = (Var("mass_flow", "kg/s", "mass flow delivered", _FLOW_NOMINAL),)
+    outputs = (Var("mass_flow", "kg/s", "mass flow delivered", _FLOW_NOMINAL),
+               Var("enthalpy_flow", "W", "enthalpy flow delivered", 3.0))
 
     @property
     def inputs(self):
-        required = math.isfinite(self.params.stall_pressure)
-        return (Input("outlet_pressure", "Pa", "absolute pressure at the pump outlet",
-                      default=None if required else P_ATMOSPHERE),)
+        # wiring is structural: a finite stall pressure needs the outlet pressure connected
+        if math.isfinite(self.params.stall_pressure):
+            return (Input("outlet_pressure", "Pa", "absolute pressure at the pump outlet"),)
+        return (Input("outlet_pressure", "Pa", "absolute pressure at the pump outlet "
+                      "(unconnected: the environment's pressure)", default=P_ATMOSPHERE, env_default="pressure"),)
 
     def max_gauge_pressure(self) -> float:
         return self.params.stall_pressure
@@ -169,10 +203,8 @@ class Pump(Component):
         return {"mass_supplied": 0.0}
 
     def equations(self, s):
-        p = self.params
-        flow = RHO_REFERENCE * s.p.flow_rate
-        if math.isfinite(p.stall_pressure):
-            back = (s.u.outlet_pressure - s.p.ambient_pressure) / s.p.stall_pressure
-            flow = flow * where(back < 1.0, 1.0 - back, 0.0)
+        back = (s.u.outlet_pressure - s.p.ambient_pressure) / s.p.stall_pressure
+        flow = RHO_REFERENCE * s.p.flow_rate * where(back < 1.0, 1.0 - back, 0.0)
         return Equations(rows=[Row(s.dx.mass_supplied - flow, _FLOW_NOMINAL)],
-                         outputs={"mass_flow": flow})
+                         outputs={"mass_flow": flow,
+                                  "enthalpy_flow": CP_AIR * s.p.temperature * flow})

@@ -15,7 +15,11 @@ to the reset pressure P_r, where it snaps shut. Two fidelities share these param
   the cubic (where a static branch ends and the membrane must snap) sit exactly at P_c and
   P_r. The vent opening is u = (1 + tanh(s / s_w))/2 (PERFORMANCE.md §1).
 
-Vent flow: ISO 6358 through the conductance C_closed + (C_open - C_closed) u.
+Vent flow: ISO 6358 through the conductance C_closed + (C_open - C_closed) u, with the
+temperature of the upstream side (``temperature_in``/``temperature_out``; unconnected, the
+environment's temperature), and the enthalpy flow it carries (orifice.py, gas.py).
+
+Every parameter acts at run time: P_mid and K_m are derived slots computed from P_c and P_r.
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ import numpy as np
 
 from cosim.component import Component, Equations, Event, Input, Row, Var, param
 from cosim.expr import eq, tanh, where
-from components.gas import orifice_mass_flow
+from components.gas import enthalpy_flow, orifice_mass_flow
+from components.orifice import temperature_input
 
 FOLD = 2.0 / (3.0 * math.sqrt(3.0))   # |s^3 - s| at its local extrema s = -+1/sqrt(3)
 
@@ -75,7 +80,9 @@ class BistableValve(Component):
     type_name = "bistable_valve"
     Params = BistableValveParams
     inputs = (Input("p_in", "Pa", "absolute pressure of the sensed and vented chamber"),
-              Input("p_out", "Pa", "absolute pressure on the vent side (atmosphere)"))
+              Input("p_out", "Pa", "absolute pressure on the vent side (atmosphere)"),
+              temperature_input("temperature_in", "the chamber side"),
+              temperature_input("temperature_out", "the vent side"))
 
     @property
     def _membrane(self) -> bool:
@@ -100,6 +107,7 @@ class BistableValve(Component):
                 Event("snap_close", -1, ((ValveMode.OPEN, ValveMode.CLOSED),)))
 
     outputs = (Var("mass_flow", "kg/s", "vent mass flow from the chamber to the vent side", 1e-5),
+               Var("enthalpy_flow", "W", "enthalpy flow carried by the vent flow", 3.0),
                Var("sensed_pressure", "Pa", "gauge pressure sensed by the membrane", 1e4),
                Var("opening", "1", "vent opening (0 closed, 1 open)", 1.0),
                Var("is_open", "1", "1 when the valve is open", 1.0, integer=True))
@@ -147,10 +155,15 @@ class BistableValve(Component):
     def initial_mode(self):
         return ValveMode.OPEN if self.params.initially_open else ValveMode.CLOSED
 
+    @staticmethod
+    def membrane_law(snap_pressure, reset_pressure):
+        """(P_mid, K_m) = ((P_c + P_r)/2, ((P_c - P_r)/2) / FOLD): the cubic's centre and pressure
+        scale, folds at P_c and P_r (numbers or runtime symbols)."""
+        return 0.5 * (snap_pressure + reset_pressure), 0.5 * (snap_pressure - reset_pressure) / FOLD
+
     def membrane_constants(self) -> tuple[float, float]:
-        """(P_mid, K_m): the cubic's centre and pressure scale, folds at P_c and P_r."""
-        p = self.params
-        return 0.5 * (p.snap_pressure + p.reset_pressure), 0.5 * (p.snap_pressure - p.reset_pressure) / FOLD
+        """(P_mid, K_m) for the component's numeric parameters (initial values)."""
+        return self.membrane_law(self.params.snap_pressure, self.params.reset_pressure)
 
     def initial(self):
         if not self._membrane:
@@ -165,13 +178,12 @@ class BistableValve(Component):
         p = s.p
         gauge = s.u.p_in - s.u.p_out
         if self._membrane:
-            mid, km = self.membrane_constants()
+            mid, km = self.membrane_law(p.snap_pressure, p.reset_pressure)
             pos, vel = s.x.position, s.x.velocity
             omega, zeta = p.natural_frequency, p.damping_ratio
-            stiff = self.params.natural_frequency ** 2
-            spring = pos * pos * pos - pos - (gauge - s.constant(mid, "pressure_mid")) / s.constant(km, "pressure_scale")
+            spring = pos * pos * pos - pos - (gauge - s.derived(mid, "pressure_mid")) / s.derived(km, "pressure_scale")
             rows = [Row(s.dx.position - vel, 100.0),
-                    Row(s.dx.velocity + 2.0 * zeta * omega * vel + omega * omega * spring, stiff)]
+                    Row(s.dx.velocity + 2.0 * zeta * omega * vel + omega * omega * spring, omega * omega)]
             opening = 0.5 * (1.0 + tanh(pos / p.switch_width))
             is_open = where(pos > 0.0, 1.0, 0.0)
             events = {"snap_open": pos, "snap_close": pos}
@@ -185,8 +197,12 @@ class BistableValve(Component):
                 "snap_close": where(closed, p.snap_pressure - p.reset_pressure, gauge - p.reset_pressure),
             }
         conductance = p.closed_conductance + (p.open_conductance - p.closed_conductance) * opening
-        flow = orifice_mass_flow(s.u.p_in, s.u.p_out, conductance, p.critical_ratio, p.laminar_ratio)
+        u = s.u
+        flow = orifice_mass_flow(u.p_in, u.p_out, conductance, p.critical_ratio, p.laminar_ratio,
+                                 u.temperature_in, u.temperature_out)
         return Equations(rows=rows, outputs={"mass_flow": flow, "sensed_pressure": gauge,
+                                             "enthalpy_flow": enthalpy_flow(flow, u.p_in, u.p_out, u.temperature_in,
+                                                                            u.temperature_out),
                                              "opening": opening, "is_open": is_open},
                          events=events)
 

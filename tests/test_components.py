@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from scipy.interpolate import PchipInterpolator
 
-from cosim import assembly, codegen, units
+from cosim import assembly, units
 from cosim import expr as E
 from cosim.assembly import Connection
-from cosim.component import Symbols, param_fields
+from cosim.component import Environment, Symbols, param_fields
 from cosim.registry import COMPONENTS
 from components.actuator import ActuatorChamber, piecewise_cubic, pchip_coefficients, tanh_extension
 from components.gas import (GAS_CONSTANT_AIR, RHO_REFERENCE, T_REFERENCE, iso6358_flow_function,
@@ -70,6 +70,13 @@ VARIANTS.update({
     "pump-stall": ("pump", {"stall_pressure": 50e3}),
     "prescribed_pressure-3pt": ("prescribed_pressure", {"times": (0.0, 1.0, 2.0),
                                                         "gauge_pressures": (0.0, 3e4, 1e4)}),
+    "chamber-own-ambient": ("chamber", {"ambient_pressure": 1e5, "temperature": 300.0, "initial_pressure": 1.2e5}),
+    "chamber-energy": ("chamber", {"thermal": "energy", "heat_transfer": 0.05, "initial_pressure": 1.3e5}),
+    "actuator_chamber-energy": ("actuator_chamber", {"thermal": "energy", "heat_transfer": 0.02}),
+    "actuator_chamber-table-energy": ("actuator_chamber", {"thermal": "energy", "extension_law": "table",
+                                                           "table_pressure": (0.0, 5e3, 1e4, 2e4, 3e4),
+                                                           "table_extension": (0.0, 0.02, 0.08, 0.25, 0.30),
+                                                           "initial_pressure": 101325.0 + 7e3}),
 })
 
 
@@ -87,12 +94,29 @@ def minimal_system(comp):
 
 
 class Allocator:
+    """Runtime parameter slots as the assembly allocates them: a derived slot (an expression of
+    earlier slots) holds its value, evaluated from the slots before it."""
+
     def __init__(self):
         self.values = []
+        self.labels = []
+        self.derived = {}
 
     def __call__(self, label, value):
-        self.values.append(value)
+        if isinstance(value, E.Expr) and not value.is_number:
+            self.derived[len(self.values)] = value
+            value = E.evaluate(value, self.leaves())
+        self.values.append(float(E.evaluate(value, {})))
+        self.labels.append(label)
         return E.symbol("p", len(self.values) - 1)
+
+    def rebound(self, user_values):
+        """The slot values for new user values (a list over all slots; derived slots ignored):
+        the derived slots re-evaluated in order, as System.bind does."""
+        values = list(user_values)
+        for slot, expr in sorted(self.derived.items()):
+            values[slot] = E.evaluate(expr, {("p", k): v for k, v in enumerate(values[:slot])})
+        return values
 
     def leaves(self):
         return {("p", k): v for k, v in enumerate(self.values)}
@@ -103,9 +127,13 @@ def test_equations_have_one_row_per_state_and_algebraic(variant):
     comp = make(variant)
     assert comp.check() == []
     expected = len(comp.states) + len(comp.algebraics)
-    eqs = comp.equations(Symbols(comp, Allocator()))
+    alloc = Allocator()
+    eqs = comp.equations(Symbols(comp, alloc))
     assert len(eqs.rows) == expected
-    assert all(r.nominal > 0 for r in eqs.rows)
+    # row nominals are numbers or expressions of runtime parameters only, and positive
+    assert all(E.symbols_of([E.as_expr(r.nominal)]) == E.symbols_of([E.as_expr(r.nominal)], ("p",))
+               for r in eqs.rows)
+    assert all(E.evaluate(E.as_expr(r.nominal), alloc.leaves()) > 0 for r in eqs.rows)
     assert set(eqs.outputs) == {v.name for v in comp.outputs}
     assert {e.name for e in comp.events} <= set(eqs.events)
 
@@ -116,17 +144,78 @@ def test_equations_have_one_row_per_state_and_algebraic(variant):
         units.check_unit(var.unit)
 
 
+def _perturbed(params, factor=1.001):
+    """Every numeric value (and tuple entry) of ``params`` moved by about 0.1 %, inside its bounds
+    and keeping tables increasing; zeros become small positive values; strings, booleans and
+    infinities (structural or limits) are kept."""
+    changes = {}
+    for f in param_fields(type(params)):
+        value, meta = getattr(params, f.name), f.metadata
+        if isinstance(value, (bool, str)) or value is None:
+            continue
+
+        def move(x, zero):
+            if x == 0.0:
+                return zero
+            if not math.isfinite(x):
+                return x
+            up = x * factor
+            return x / factor if meta["maximum"] is not None and up > meta["maximum"] else up
+        if isinstance(value, tuple):
+            if value:
+                changes[f.name] = tuple(move(x, 1e-3 * max(abs(v) for v in value)) for x in value)
+        else:
+            changes[f.name] = move(value, 1e-12)
+    return dataclasses.replace(params, **changes)
+
+
+def _graph(comp, alloc):
+    eqs = comp.equations(Symbols(comp, alloc))
+    nodes = [E.as_expr(r.expr) for r in eqs.rows] + [E.as_expr(r.nominal) for r in eqs.rows]
+    nodes += [E.as_expr(eqs.outputs[k]) for k in sorted(eqs.outputs)]
+    nodes += [E.as_expr(eqs.events[k]) for k in sorted(eqs.events)]
+    return nodes
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS), ids=list(VARIANTS))
+def test_equations_do_not_depend_on_parameter_values(variant):
+    # "Typed parameters and cheap reruns": every numeric parameter (and the environment) acts at
+    # run time, so the equations built for other values are the *same* expression graph (interned
+    # nodes: identical objects), with the same slots; only the parameter vector differs, and the
+    # derived slots re-evaluated from the new user values give the new vector (what bind does).
+    type_name, overrides = VARIANTS[variant]
+    cls = COMPONENTS[type_name]
+    a = cls("dut", cls.Params(**overrides))
+    b = cls("dut", _perturbed(a.params), Environment(pressure=101325.0 * 1.001, temperature=293.15 * 1.001))
+    assert b.check() == []
+    alloc_a, alloc_b = Allocator(), Allocator()
+    graph_a, graph_b = _graph(a, alloc_a), _graph(b, alloc_b)
+    assert alloc_a.labels == alloc_b.labels
+    assert all(x is y for x, y in zip(graph_a, graph_b)) and len(graph_a) == len(graph_b)
+    # every user slot changed (nothing left at its old value by accident), except kept limits (inf)
+    users = [k for k in range(len(alloc_a.values)) if k not in alloc_a.derived]
+    # a slot that is not derived must be a user value: a parameter field, a tuple entry or the
+    # environment (a number computed in Python from parameters would be a stale copy after bind)
+    fields = {f.name for f in param_fields(cls.Params)}
+    assert all(alloc_a.labels[k].startswith("environment.")
+               or alloc_a.labels[k].split(".", 1)[1].split("[")[0] in fields for k in users), \
+        [alloc_a.labels[k] for k in users]
+    assert all(alloc_a.values[k] != alloc_b.values[k] or math.isinf(alloc_a.values[k]) for k in users)
+    np.testing.assert_allclose(alloc_a.rebound(alloc_b.values), alloc_b.values, rtol=1e-15, atol=0.0)
+
+
 @pytest.mark.parametrize("variant", list(VARIANTS), ids=list(VARIANTS))
 def test_residual_is_finite_at_the_initial_guess_and_algebraic_rows_vanish(variant):
     # initial() is a consistent point: the algebraic rows (gas law, extension law) are zero at it,
     # up to the round-off of rows scaled to O(1) (1e-12 is ~1e4 ulp, far below a real mismatch).
     system = minimal_system(make(variant))
-    model = codegen.load_python(system.python_source())
+    model = system.python_model()
     res = np.zeros(system.n)
     model["residual"](0.0, system.z0.copy(), np.zeros(system.n), res, [int(m) for m in system.mode0])
     assert np.all(np.isfinite(res))
     np.testing.assert_allclose(res[system.algebraic_idx], 0.0, atol=1e-12)
-    outputs = model["outputs"](0.0, system.z0.copy(), np.zeros(system.n), [int(m) for m in system.mode0])
+    outputs = model["outputs"](0.0, system.z0.copy(), np.zeros(system.n), [int(m) for m in system.mode0],
+                               [1] * len(system.outputs))
     assert np.all(np.isfinite(outputs))
 
 
@@ -322,7 +411,7 @@ def test_table_actuator_initial_point_is_consistent_between_knots():
         extension_law="table", table_pressure=tuple(TABLE_P), table_extension=tuple(TABLE_E),
         initial_pressure=101325.0 + 7e3))
     system = minimal_system(comp)
-    model = codegen.load_python(system.python_source())
+    model = system.python_model()
     res = np.zeros(system.n)
     model["residual"](0.0, system.z0.copy(), np.zeros(system.n), res, [])
     np.testing.assert_allclose(res[system.algebraic_idx], 0.0, atol=1e-12)

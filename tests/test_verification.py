@@ -167,7 +167,8 @@ def _membrane_overshoot(ramp_time, backend):
 def test_switch_valve_snaps_exactly_at_its_thresholds(backend):
     ramp = 10.0
     res = solve(scenes.valve_on_ramp(ramp_time=ramp, fidelity="switch"), backend)
-    t_ev, names = np.array(res.event_time), list(res.event_name)
+    valve = np.array(res.event_component) == "valve"       # (the source logs its table breakpoints too)
+    t_ev, names = np.array(res.event_time)[valve], list(np.array(res.event_name)[valve])
     assert names == ["snap_open", "snap_close"]
     # the prescribed ramp crosses 25 kPa at t = 25/30 T and 12 kPa on the way down at (2 - 12/30) T
     assert t_ev == pytest.approx([25 / 30 * ramp, (2 - 12 / 30) * ramp], rel=1e-8)
@@ -208,7 +209,7 @@ def test_solver_failure_names_component_time_and_keeps_partial_results(backend):
         solve(text, backend)
     err = info.value
     assert err.component in {"tank", "valve", "supply", "atmosphere"} and err.time is not None
-    assert f"t = " in str(err) and err.component in str(err)
+    assert "t = " in str(err) and err.component in str(err)
     assert err.partial is not None and len(err.partial.time) >= 1
 
 
