@@ -11,7 +11,7 @@ from cosim.errors import CosimError
 
 STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
                "err_test_fails", "root_evals", "n_events", "reinits", "spurious_roots",
-               "wall_time", "assembly_time", "build_time", "solve_time", "cache_hit", "backend", "fallback")
+               "wall_time", "assembly_time", "build_time", "solve_time", "record_time", "cache_hit", "backend", "fallback")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -68,7 +68,9 @@ def _print_warnings(caught) -> None:
 
 def _cmd_run(args) -> int:
     from cosim import scene as scene_io
-    from cosim.simulate import run, save
+    from cosim.results import from_dataset, partial_path, read_dataset
+    from cosim.plot import plot_dataset
+    from cosim.simulate import run
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
@@ -76,26 +78,33 @@ def _cmd_run(args) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            result = run(sc, backend=args.backend)
+            result = run(sc, backend=args.backend, output=out)   # streamed to the file as computed
     except CosimError as exc:
         _print_warnings(caught)  # e.g. a chatter warning before the run was stopped
         partial = getattr(exc, "partial", None)
         if partial is not None and args.stats:
             _print_stats(partial)
-        if partial is not None and len(partial.time):
-            kept = out.with_name(out.stem + ".partial.nc")
-            save(partial, kept)
-            print(f"partial results up to t = {partial.time[-1]:.6g} s written to {kept}", file=sys.stderr)
+        kept = partial_path(out)
+        if kept.exists():
+            print(f"partial results written to {kept}", file=sys.stderr)
         raise
     _print_warnings(caught)
-    nc, png_out = save(result, out, png)
-    print(f"wrote {nc}")
-    if png_out:
-        print(f"wrote {png_out}")
-    _print_summaries(sc, result)
+    print(f"wrote {out}")
+    rows = int(result.attrs["stats"].get("n_done", 0))
+    if rows <= READ_BACK_ROWS:   # small enough to read back for the plot and the summaries
+        ds = read_dataset(out)
+        if png is not None:
+            print(f"wrote {plot_dataset(ds, png, title=sc.name)}")
+        _print_summaries(sc, from_dataset(ds))
+    else:
+        print(f"{rows} rows: no plot or summary drawn from the file (use 'cosim plot')")
     if args.stats:
         _print_stats(result)
     return 0
+
+
+#: above this many output rows `cosim run` does not read its file back for the plot and summaries
+READ_BACK_ROWS = 2_000_000
 
 
 def _print_summaries(sc, result) -> None:

@@ -256,10 +256,10 @@ class Component:
     # -- hooks --------------------------------------------------------------------------
     def nominal(self, var: str) -> float:
         """Typical magnitude of a state or algebraic [its unit]; override when it depends on params."""
-        for v in (*self.states, *self.algebraics):
-            if v.name == var:
-                return v.nominal
-        raise KeyError(var)
+        table = self.__dict__.get("_declared_nominals")
+        if table is None:   # built once per instance: params are frozen, so are the declarations
+            table = self.__dict__["_declared_nominals"] = {v.name: v.nominal for v in (*self.states, *self.algebraics)}
+        return table[var]
 
     def initial(self) -> dict[str, float]:
         """Initial values of the states and first guesses of the algebraics [SI]."""

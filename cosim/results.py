@@ -684,3 +684,20 @@ def read_dataset(path: str | os.PathLike) -> xr.Dataset:
         ds = ds.load()
     strings = {name: ds[name].astype(str) for name in ds.data_vars if ds[name].dtype == object}
     return ds.assign(strings) if strings else ds
+
+
+def from_dataset(ds: xr.Dataset) -> RunResult:
+    """A results file read back as a RunResult (the inverse of :func:`to_dataset`)."""
+    records = []
+    for name, var in ds.data_vars.items():
+        if name in _RESERVED_NAMES or "time" not in var.dims:
+            continue
+        meanings = tuple(str(var.attrs.get("flag_meanings", "")).split()) if var.attrs.get("kind") == "mode" else ()
+        records.append(VariableRecord(name, str(var.attrs.get("component", "")), str(var.attrs.get("units", "")),
+                                      str(var.attrs.get("long_name", "")), str(var.attrs.get("kind", "output")),
+                                      np.asarray(var.values), meanings))
+    ev_t = np.asarray(ds["event_time"].values, dtype=float) if "event_time" in ds else np.zeros(0)
+    comps = tuple(str(x) for x in np.asarray(ds["event_component"].values)) if "event_component" in ds else ()
+    names = tuple(str(x) for x in np.asarray(ds["event_name"].values)) if "event_name" in ds else ()
+    return RunResult(time=np.asarray(ds["time"].values, dtype=float), variables=tuple(records), event_time=ev_t,
+                     event_component=comps, event_name=names, attrs=dict(ds.attrs))

@@ -223,14 +223,16 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     else:
         sink = MemorySink(specs, attrs)
     status, message = 0, ""
-    t_solve = 0.0
+    t_solve = t_integrate = 0.0
     interrupted = None
     try:
         t0 = time.perf_counter()
         status = session.start(system.z0, np.zeros(system.n), system.mode0)
         rows = _chunk_rows(system.n)
         while status == 0:
+            ta = time.perf_counter()
             chunk = session.advance(rows)
+            t_integrate += time.perf_counter() - ta
             status = chunk["status"]
             if len(chunk["t"]):
                 outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
@@ -240,9 +242,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
                 idx = chunk["event_index"]
                 sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
                                    [system.events[i].name for i in idx])
-            if progress is not None:
-                progress(session.stats().get("t", np.nan) if hasattr(session, "lib") else float(chunk["t"][-1])
-                         if len(chunk["t"]) else np.nan, problem.t_end)
+            if progress is not None and len(chunk["t"]):
+                progress(float(chunk["t"][-1]), problem.t_end)
             if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
                 status, message = -200, f"stopped after the wall-clock limit of {max_wall:g} s"
         t_solve = time.perf_counter() - t0
@@ -259,7 +260,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     stats["message"] = message or stats.get("message", "")
     finished = status == 1
     stats.update(status=0 if finished else status, n_done=sink.rows, wall_time=time.perf_counter() - wall0,
-                 assembly_time=t_assembled - wall0, solve_time=t_solve, build_time=info.get("build_time", 0.0),
+                 assembly_time=t_assembled - wall0, solve_time=t_integrate, record_time=t_solve - t_integrate,
+                 build_time=info.get("build_time", 0.0),
                  compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
                  backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver)
     final = {"stats": {k: v for k, v in stats.items() if k != "message"},

@@ -11,6 +11,7 @@ not depend on N); ``ChainScalar`` writes every row as a scalar expression.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -29,7 +30,7 @@ class ChainParams:
 class _Chain(Component):
     Params = ChainParams
 
-    @property
+    @cached_property
     def states(self):
         return tuple(Var(f"T[{k}]", "K", f"temperature of node {k}", 300.0) for k in range(int(self.params.count)))
 

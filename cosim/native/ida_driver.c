@@ -655,7 +655,7 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
   h->counted = 0;
   flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, pb->t0 + pb->calc_init_dt);
   if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
-  if (flag < 0) return fail(h, flag, pb->t0, "consistent initialisation failed");
+  if (flag < 0) return fail(h, COSIM_INIT_FAILED, pb->t0, "consistent initialisation failed");
   h->st.t = pb->t0;
   return 0;
 }
@@ -698,7 +698,8 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
     store(h, (*n_rows)++, t_rows, y_rows, yp_rows, mode_rows, pb->t0);
     h->k = 1;
   }
-  while (h->k < pb->n_out && *n_rows < max_rows && *n_ev + pb->n_events + 1 < max_ev) {
+  while (h->k < pb->n_out && *n_rows < max_rows &&
+         *n_ev + pb->n_events + pb->n_time_events + 1 <= max_ev) {
     double tout = t_row(h, h->k);
     double tstop = pb->t_end;
     int changed = 0, stop = 0, at_time_event = 0;
@@ -758,7 +759,7 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
         flag = reinit(h, tret);
         if (flag < 0) {
           h->st.n_done = h->k;
-          return fail(h, flag, tret, "consistent initialisation failed");
+          return fail(h, COSIM_INIT_FAILED, tret, "consistent initialisation failed");
         }
       }
       /* A stop located (to round-off) at the requested output time: asking IDASolve for the
