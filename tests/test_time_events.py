@@ -108,3 +108,43 @@ def test_prescribed_breakpoints_are_stepped_to():
     # BDF integrates each linear piece exactly, up to rounding
     assert r["int.area"][-1] == pytest.approx(exact, rel=1e-11)
     assert {t for t in r.event_time} >= {0.37, 1.1, 1.9}
+
+
+class Door(IntEnum):
+    SHUT = 0
+    AJAR = 1
+
+
+class TwoSlots(Component):
+    """Two mode slots on one component: the lamp (first slot) and a door (extra slot), each switched
+    by its own time event; x' = lamp + 10 door."""
+    type_name = "two_slots"
+    Params = IntegratorParams
+    modes = Lamp
+    extra_mode_slots = (("door", Door),)
+    states = (Var("x", "1", "integral", 1.0),)
+
+    def initial(self):
+        return {"x": 0.0}
+
+    def initial_mode(self):
+        return {"mode": int(Lamp.OFF), "door": int(Door.SHUT)}
+
+    def time_events(self):
+        return [TimeEvent("lamp_on", 0.25, ((Lamp.OFF, Lamp.ON),)),
+                TimeEvent("door_open", 0.5, ((Door.SHUT, Door.AJAR),), slot="door")]
+
+    def equations(self, s):
+        from cosim.expr import eq, where
+        return Equations(rows=[Row(s.dx.x - where(eq(s.mode, 1.0), 1.0, 0.0)
+                                   - 10.0 * where(eq(s.modes.door, 1.0), 1.0, 0.0), 1.0)])
+
+
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_several_mode_slots_switch_independently(backend):
+    r = run(Scene("slots", "", [TwoSlots("c")], [], SolverSettings(rtol=1e-8),
+                  Experiment(duration=1.0, output_interval=0.05)), backend=backend)
+    assert r["c.mode"][-1] == 1 and r["c.door"][-1] == 1
+    assert r["c.door"][int(np.argmin(abs(r.time - 0.45)))] == 0
+    # closed form: lamp on for 0.75 s, door open for 0.5 s
+    assert r["c.x"][-1] == pytest.approx(0.75 + 10.0 * 0.5, rel=1e-12)
