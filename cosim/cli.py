@@ -3,11 +3,15 @@
 from __future__ import annotations
 
 import argparse
+import math
+import signal
 import sys
+import threading
 import warnings
 from pathlib import Path
 
-from cosim.errors import CosimError
+from cosim.errors import CosimError, Interrupted
+from cosim.files import check_target, safe_name, same_file
 
 STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
                "err_test_fails", "root_evals", "n_events", "reinits", "spurious_roots",
@@ -29,6 +33,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="override a scene value, e.g. --set components.valve.params.fidelity='\"membrane\"' "
                         "or --set solver.rtol=1e-8 (VALUE is TOML)")
     r.add_argument("--stats", action="store_true", help="print the solver statistics")
+    r.add_argument("--max-wall", type=float, metavar="SECONDS",
+                   help="stop cleanly after this much wall-clock time (partial results kept)")
     pl = sub.add_parser("plot", help="draw a results file")
     pl.add_argument("netcdf", help="a file written by 'cosim run'")
     pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
@@ -71,14 +77,22 @@ def _cmd_run(args) -> int:
     from cosim.results import from_dataset, partial_path, read_dataset
     from cosim.plot import plot_dataset
     from cosim.simulate import run
+    if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
+        raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
-    out = Path(args.output) if args.output else Path.cwd() / f"{sc.name}.nc"
+    out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(sc.name)}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
+    if png is not None and same_file(png, out):
+        raise CosimError(f"the PNG and the netCDF file would be the same file ({out}); give --png another name")
+    check_target(out, "netCDF file")     # before anything is solved
+    if png is not None:
+        check_target(png, "plot")
     caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            result = run(sc, backend=args.backend, output=out)   # streamed to the file as computed
+            result = run(sc, backend=args.backend, output=out,   # streamed to the file as computed
+                         max_wall=args.max_wall)
     except CosimError as exc:
         _print_warnings(caught)  # e.g. a chatter warning before the run was stopped
         partial = getattr(exc, "partial", None)
@@ -125,6 +139,9 @@ def _cmd_plot(args) -> int:
     except (OSError, ValueError) as exc:
         raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
     png = nc.with_suffix(".png") if args.output is None else Path(args.output)
+    if same_file(png, nc):
+        raise CosimError(f"cannot plot {nc} onto itself; give -o another name")
+    check_target(png, "plot")
     try:
         out = plot_dataset(ds, png, title=ds.attrs.get("scene_name") or nc.name)
     except OSError as exc:
@@ -135,8 +152,14 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _terminate(signum, frame):
+    raise KeyboardInterrupt   # SIGTERM stops a run like Ctrl-C: partial results kept, exit 130
+
+
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGTERM, _terminate)
     try:
         if args.command == "run":
             return _cmd_run(args)
@@ -147,6 +170,12 @@ def main(argv: list[str] | None = None) -> int:
             for p in sorted(BUNDLED.glob("*.toml")):
                 print(p.stem)
             return 0
+    except Interrupted as exc:
+        print(f"stopped: {exc}", file=sys.stderr)
+        return 130 if exc.by_signal else 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -34,3 +34,14 @@ class SolverError(CosimError):
         if time is not None:
             where.append(f"at t = {time:.9g} s")
         super().__init__(f"solver stopped {' '.join(where)}: {message}" if where else message)
+
+
+class Interrupted(CosimError):
+    """The run was interrupted (Ctrl-C, SIGTERM) or hit its wall-clock limit; ``partial`` holds the
+    results computed so far (in memory, or the attributes of the ``OUT.partial.nc`` file kept)."""
+
+    def __init__(self, message: str, *, time: float | None = None, partial=None, by_signal: bool = True):
+        self.time = time
+        self.partial = partial
+        self.by_signal = by_signal   # False: the wall-clock limit
+        super().__init__(message if time is None else f"{message} at t = {time:.9g} s")

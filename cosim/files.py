@@ -6,23 +6,84 @@ Every file is first written under a recognisable temporary name beside its targe
 
 from __future__ import annotations
 
+import glob
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Callable
 
-__all__ = ["TEMP_SUFFIX", "atomic_write", "temporary_path", "publish", "discard"]
+from cosim.errors import CosimError
+
+__all__ = ["TEMP_SUFFIX", "atomic_write", "temporary_path", "publish", "discard", "check_target",
+           "same_file", "safe_name"]
 
 TEMP_SUFFIX = ".cosim-tmp"
 
 
+class OutputError(CosimError):
+    """An output target that cannot or must not be written."""
+
+
+def check_target(path: str | os.PathLike, what: str = "output") -> Path:
+    """Refuse, before anything is computed, a target that is not (or cannot become) a regular file
+    in a writable folder: a directory, a device, a FIFO or a socket is never replaced. Removes
+    temporary files of the same target left by processes that no longer run."""
+    path = Path(path)
+    if path.exists() or path.is_symlink():
+        if not path.is_file():
+            raise OutputError(f"cannot write the {what} to {path}: it exists and is not a regular file "
+                              f"(expected a file name)")
+    directory = path.parent if str(path.parent) else Path(".")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        discard(temporary_path(path))
+    except OSError as exc:
+        raise OutputError(f"cannot write the {what} to {path}: {exc.strerror or exc}") from None
+    _remove_stale(path)
+    return path
+
+
+def safe_name(name: str, default: str = "cosim") -> str:
+    """A file name made from a scene's name: letters, digits, '-', '_' and inner dots only (no
+    separators, NUL or leading dot), at most 100 characters; ``default`` if nothing is left."""
+    text = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name)).lstrip("._")[:100].rstrip(".")
+    return text or default
+
+
+def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
+    """True if two paths name the same file (existing or not)."""
+    a, b = Path(a), Path(b)
+    if a.exists() and b.exists():
+        return os.path.samefile(a, b)
+    return a.resolve() == b.resolve()
+
+
+def _remove_stale(path: Path) -> None:
+    directory = path.parent if str(path.parent) else Path(".")
+    for tmp in directory.glob(f".{glob.escape(path.name)}.*{TEMP_SUFFIX}"):
+        pid = tmp.name[len(path.name) + 2:].split(".", 1)[0]
+        if pid.isdigit() and not _alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:   # exists, owned by someone else
+        return True
+    return True
+
+
 def temporary_path(path: str | os.PathLike) -> Path:
     """Create (empty, exclusively) and return a temporary file beside ``path``:
-    ``<folder>/.<name>.<random>.cosim-tmp``. The folder is created if missing."""
+    ``<folder>/.<name>.<pid>.<random>.cosim-tmp``. The folder is created if missing."""
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     directory.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.", suffix=TEMP_SUFFIX)
+    fd, tmp_name = tempfile.mkstemp(dir=directory, prefix=f".{path.name}.{os.getpid()}.", suffix=TEMP_SUFFIX)
     os.close(fd)
     return Path(tmp_name)
 
@@ -58,7 +119,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
 
     On any failure the temporary file is removed and an existing ``path`` is left untouched.
     """
-    path = Path(path)
+    path = check_target(path)
     tmp = temporary_path(path)
     try:
         write(tmp)

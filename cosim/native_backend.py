@@ -46,7 +46,7 @@ DRIVER_PATH = Path(__file__).resolve().parent / "native" / "ida_driver.c"
 #: Code-generation flags.  No -ffast-math and no FMA contraction: the Python
 #: reference evaluates the same expressions and must get bitwise-identical
 #: residuals.
-CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-std=c99")
+CFLAGS = ("-O2", "-fPIC", "-shared", "-ffp-contract=off", "-std=c99", "-Wl,-z,defs")
 #: Diagnostics only (do not change the generated code): an undeclared
 #: function (e.g. a math function without <math.h>) would otherwise be
 #: called with a wrong implicit prototype.
@@ -462,45 +462,89 @@ def _build(model_c_source: str, t_start: float) -> NativeModel:
 
     with _lock:
         cdir = cache_dir()
-        so_path = cdir / f"cosim_{key}.so"
         lib = _loaded.get((key, str(cdir)))
         if lib is not None:
-            return NativeModel(lib, so_path, key, True,
-                               time.perf_counter() - t_start, 0.0)
-
+            return NativeModel(lib, cdir / f"cosim_{key}.so", key, True, time.perf_counter() - t_start, 0.0)
         try:
             cdir.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise NativeUnavailable(f"cannot create cache dir {cdir}: {exc}") from exc
-        cached = so_path.exists()
+            probe = tempfile.NamedTemporaryFile(dir=cdir, prefix=".probe-")
+            probe.close()
+        except OSError:   # an unwritable cache: build in a private folder for this process
+            cdir = Path(tempfile.mkdtemp(prefix="cosim-native-"))
+        _remove_stale_builds(cdir)
+        so_path = cdir / f"cosim_{key}.so"
+        cached = _valid_cached(so_path, key)
         compile_seconds = 0.0
         if not cached:
-            tmpdir = tempfile.mkdtemp(prefix=".build-", dir=cdir)
-            try:
-                model_path = os.path.join(tmpdir, "model.c")
-                with open(model_path, "w") as f:
-                    f.write(model_c_source)
-                tmp_so = os.path.join(tmpdir, "out.so")
-                cmd = compile_command(cc, libs, tmp_so, model_path)
-                t_c = time.perf_counter()
-                try:
-                    proc = subprocess.run(cmd, capture_output=True, text=True,
-                                          timeout=600)
-                except (OSError, subprocess.TimeoutExpired) as exc:
-                    raise NativeUnavailable(f"compiler failed to run: {exc}") from exc
-                compile_seconds = time.perf_counter() - t_c
-                if proc.returncode != 0 or not os.path.exists(tmp_so):
-                    raise NativeUnavailable(
-                        "compile error:\n" + " ".join(cmd) + "\n"
-                        + proc.stderr + proc.stdout)
-                # keep the model source next to the binary for debugging
-                src_tmp = os.path.join(tmpdir, "src.c")
-                os.replace(model_path, src_tmp)
-                os.replace(src_tmp, cdir / f"cosim_{key}.c")
-                os.replace(tmp_so, so_path)
-            finally:
-                shutil.rmtree(tmpdir, ignore_errors=True)
-        lib = _load(so_path)
+            compile_seconds = _compile(cc, libs, model_c_source, cdir, key)
+        try:
+            lib = _load(so_path)
+        except NativeUnavailable:
+            if not cached:
+                raise
+            # a cached library that passed its digest yet does not load: rebuild it once
+            compile_seconds = _compile(cc, libs, model_c_source, cdir, key)
+            cached = False
+            lib = _load(so_path)
         _loaded[(key, str(cdir))] = lib
-        return NativeModel(lib, so_path, key, cached,
-                           time.perf_counter() - t_start, compile_seconds)
+        return NativeModel(lib, so_path, key, cached, time.perf_counter() - t_start, compile_seconds)
+
+
+def _sidecar(so_path: Path) -> Path:
+    return so_path.with_suffix(".sha256")
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _valid_cached(so_path: Path, key: str) -> bool:
+    """A cached library is used only if the digest kept beside it names this model's key and the
+    binary's own digest: a truncated, overwritten or foreign library is rebuilt, never loaded."""
+    try:
+        recorded = _sidecar(so_path).read_text().split()
+        return recorded == [key, _file_digest(so_path)]
+    except OSError:
+        return False
+
+
+def _compile(cc, libs, model_c_source: str, cdir: Path, key: str) -> float:
+    """Compile driver + model into ``cdir`` (temporary folder, then renames); returns seconds."""
+    so_path = cdir / f"cosim_{key}.so"
+    tmpdir = tempfile.mkdtemp(prefix=".build-", dir=cdir)
+    try:
+        model_path = os.path.join(tmpdir, "model.c")
+        with open(model_path, "w") as f:
+            f.write(model_c_source)
+        tmp_so = os.path.join(tmpdir, "out.so")
+        cmd = compile_command(cc, libs, tmp_so, model_path)
+        t_c = time.perf_counter()
+        try:
+            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise NativeUnavailable(f"compiler failed to run: {exc}") from exc
+        seconds = time.perf_counter() - t_c
+        if proc.returncode != 0 or not os.path.exists(tmp_so):
+            raise NativeUnavailable("compile error:\n" + " ".join(cmd) + "\n" + proc.stderr + proc.stdout)
+        digest = os.path.join(tmpdir, "digest")
+        with open(digest, "w") as f:
+            f.write(f"{key} {_file_digest(Path(tmp_so))}\n")
+        os.replace(model_path, cdir / f"cosim_{key}.c")   # the source beside the binary, for debugging
+        os.replace(tmp_so, so_path)
+        os.replace(digest, _sidecar(so_path))
+        return seconds
+    except OSError as exc:
+        raise NativeUnavailable(f"cannot write the compiled model into {cdir}: {exc}") from exc
+    finally:
+        shutil.rmtree(tmpdir, ignore_errors=True)
+
+
+def _remove_stale_builds(cdir: Path, age: float = 3600.0) -> None:
+    """Build folders left by killed processes (older than an hour: no build takes that long)."""
+    now = time.time()
+    for d in cdir.glob(".build-*"):
+        try:
+            if now - d.stat().st_mtime > age:
+                shutil.rmtree(d, ignore_errors=True)
+        except OSError:
+            pass

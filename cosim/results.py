@@ -35,7 +35,7 @@ import netCDF4
 import numpy as np
 import xarray as xr
 
-from cosim.files import discard, publish, temporary_path
+from cosim.files import check_target, discard, publish, temporary_path
 from cosim.records import RunResult, VariableRecord, VariableSpec  # noqa: F401  (re-exported)
 
 __all__ = [
@@ -324,6 +324,8 @@ class StreamWriter:
         self._last_time = -np.inf
         self._synced = 0
         self._n_events = 0
+        check_target(self.path)
+        check_target(self.partial_path, "partial results")
         self._state = _State(temporary_path(self.path), self.partial_path)
         self._finalizer = weakref.finalize(self, _finalize, self._state)
         try:

@@ -9,10 +9,13 @@ component and the time on failure, with the partial results (in memory, or ``OUT
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import fnmatch
 import json
 import re
+import signal
+import threading
 import time
 import warnings
 from pathlib import Path
@@ -22,7 +25,7 @@ import numpy as np
 import cosim
 from cosim import scene as scene_io
 from cosim.assembly import System, assemble
-from cosim.errors import SceneError, SolverError
+from cosim.errors import Interrupted, SceneError, SolverError
 from cosim.problem import Problem, make_problem, output_times  # noqa: F401  (output_times re-exported)
 from cosim.records import RunResult, VariableRecord, VariableSpec
 
@@ -222,34 +225,9 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
         sink = FileSink(output, specs, attrs, exp.compression, strlen)
     else:
         sink = MemorySink(specs, attrs)
-    status, message = 0, ""
-    t_solve = t_integrate = 0.0
-    interrupted = None
     try:
-        t0 = time.perf_counter()
-        status = session.start(system.z0, np.zeros(system.n), system.mode0)
-        rows = _chunk_rows(system.n)
-        while status == 0:
-            ta = time.perf_counter()
-            chunk = session.advance(rows)
-            t_integrate += time.perf_counter() - ta
-            status = chunk["status"]
-            if len(chunk["t"]):
-                outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
-                    if want.any() else np.zeros((len(chunk["t"]), len(want)))
-                sink.append(chunk["t"], _values(cols, chunk, outs))
-            if len(chunk["event_time"]):
-                idx = chunk["event_index"]
-                sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
-                                   [system.events[i].name for i in idx])
-            if progress is not None and len(chunk["t"]):
-                progress(float(chunk["t"][-1]), problem.t_end)
-            if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
-                status, message = -200, f"stopped after the wall-clock limit of {max_wall:g} s"
-        t_solve = time.perf_counter() - t0
-    except KeyboardInterrupt as exc:
-        interrupted = exc
-        status, message = -201, "interrupted"
+        status, message, t_integrate, t_record, t_now = _advance(session, system, problem, cols, want, sink,
+                                                                 wall0, max_wall, progress)
     except BaseException:
         if isinstance(sink, FileSink):
             sink.abort()
@@ -260,20 +238,21 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     stats["message"] = message or stats.get("message", "")
     finished = status == 1
     stats.update(status=0 if finished else status, n_done=sink.rows, wall_time=time.perf_counter() - wall0,
-                 assembly_time=t_assembled - wall0, solve_time=t_integrate, record_time=t_solve - t_integrate,
+                 assembly_time=t_assembled - wall0, solve_time=t_integrate, record_time=t_record,
                  build_time=info.get("build_time", 0.0),
                  compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
                  backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver)
     final = {"stats": {k: v for k, v in stats.items() if k != "message"},
              "status": "ok" if finished else "failed", "message": stats["message"]}
     if isinstance(sink, FileSink):
-        path = sink.finish(final, finished)
+        with _deferred_signals():   # a second Ctrl-C must not cut the file's closing short
+            path = sink.finish(final, finished)
         result = RunResult(time=np.zeros(0), variables=(), event_time=np.zeros(0), event_component=(),
                            event_name=(), attrs={**attrs, **final, "output": str(path) if path else ""})
     else:
         result = sink.result(final)
-    if interrupted is not None:
-        raise interrupted
+    if status in (STOP_WALL, STOP_INTERRUPT):
+        raise Interrupted(stats["message"], time=t_now, partial=result, by_signal=status == STOP_INTERRUPT)
     warn_event = stats.get("warn_event")
     if warn_event is not None and int(warn_event) >= 0:
         ev = system.events[int(warn_event)]
@@ -285,6 +264,58 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     if output is None:
         _diagnose(system, result)
     return result
+
+
+STOP_WALL, STOP_INTERRUPT = -200, -201
+
+
+def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progress):
+    """Start the session and advance it chunk by chunk into ``sink`` until it finishes, fails, is
+    interrupted (Ctrl-C; SIGTERM where the CLI maps it) or passes ``max_wall`` seconds.
+    Returns (status, message, seconds integrating, seconds recording, last time reached)."""
+    status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
+    t0 = time.perf_counter()
+    try:
+        status = session.start(system.z0, np.zeros(system.n), system.mode0)
+        rows = _chunk_rows(system.n)
+        while status == 0:
+            ta = time.perf_counter()
+            chunk = session.advance(rows)
+            t_integrate += time.perf_counter() - ta
+            status = chunk["status"]
+            if len(chunk["t"]):
+                t_now = float(chunk["t"][-1])
+                outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
+                    if want.any() else np.zeros((len(chunk["t"]), len(want)))
+                sink.append(chunk["t"], _values(cols, chunk, outs))
+            if len(chunk["event_time"]):
+                idx = chunk["event_index"]
+                sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
+                                   [system.events[i].name for i in idx])
+            if progress is not None:
+                progress(t_now, problem.t_end)
+            if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
+                status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
+    except KeyboardInterrupt:
+        status, message = STOP_INTERRUPT, "interrupted"
+    return status, message, t_integrate, time.perf_counter() - t0 - t_integrate, t_now
+
+
+@contextlib.contextmanager
+def _deferred_signals():
+    """Hold SIGINT/SIGTERM while a file is being closed and renamed; re-deliver them afterwards."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    old = {sig: signal.signal(sig, lambda s, f: caught.append(s)) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, handler in old.items():
+            signal.signal(sig, handler)
+        if caught:
+            raise KeyboardInterrupt
 
 
 def _attrs(scene, system, settings, problem, info) -> dict:
@@ -339,8 +370,6 @@ def _failure(system, stats, partial, settings) -> SolverError:
     status = int(stats["status"])
     t_fail = stats.get("t_fail")
     t_fail = None if t_fail is None or not np.isfinite(t_fail) else float(t_fail)
-    if status in (-200, -201):
-        return SolverError(stats["message"], time=float(stats.get("t", np.nan)), partial=partial)
     if status in (2, 3) and int(stats.get("fail_event", -1)) >= 0:
         ev = system.events[int(stats["fail_event"])]
         what = (f"chatter: more than {settings.chatter_max} mode changes within {settings.chatter_window:g} s "
