@@ -152,6 +152,14 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _exiting() -> None:
+    """After an interrupt the results are safe and the process is leaving: further Ctrl-C or SIGTERM
+    (a user pressing again) must not kill it half-way through printing or interpreter shutdown."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
 def _terminate(signum, frame):
     raise KeyboardInterrupt   # SIGTERM stops a run like Ctrl-C: partial results kept, exit 130
 
@@ -171,9 +179,12 @@ def main(argv: list[str] | None = None) -> int:
                 print(p.stem)
             return 0
     except Interrupted as exc:
+        if exc.by_signal:
+            _exiting()
         print(f"stopped: {exc}", file=sys.stderr)
         return 130 if exc.by_signal else 2
     except KeyboardInterrupt:
+        _exiting()
         print("interrupted", file=sys.stderr)
         return 130
     except CosimError as exc:

@@ -1,0 +1,178 @@
+"""Faults and interrupts: real signals during a streamed run, a corrupted compiled-model cache,
+and output targets that must never be written (README: "What happens to bad input and faults")."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import xarray as xr
+
+from cosim import native_backend
+from cosim.cli import main
+from cosim.files import TEMP_SUFFIX
+
+LONG = ["run", "oscillator_benchmark", "--set", 'experiment.duration="20000 s"',
+        "--set", 'experiment.output_interval="1 ms"', "--no-plot", "-o", "long.nc"]
+
+
+def _interactive():
+    # as started from a terminal: CI may start the suite with SIGINT ignored, which children inherit
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
+def _cosim(args, cwd):
+    return subprocess.Popen([sys.executable, "-m", "cosim", *args], cwd=cwd, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_interactive)
+
+
+def _wait_for_rows(folder: Path, timeout=60.0):
+    """Until the temporary file of the streamed run has grown (the run is writing)."""
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        tmps = list(folder.glob(f".long.nc.*{TEMP_SUFFIX}"))
+        if tmps and tmps[0].stat().st_size > 2_000_000:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the run never started writing")
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_a_streamed_run_keeps_a_readable_partial_file(tmp_path, sig):
+    p = _cosim(LONG, tmp_path)
+    _wait_for_rows(tmp_path)
+    p.send_signal(sig)
+    out, err = p.communicate(timeout=60)            # never a hang
+    assert p.returncode == 130, (out, err)
+    assert "Traceback" not in err and "interrupted" in err
+    assert not list(tmp_path.glob(f"*{TEMP_SUFFIX}")) and not (tmp_path / "long.nc").exists()
+    with xr.open_dataset(tmp_path / "long.partial.nc") as ds:
+        assert ds.sizes["time"] > 1000 and ds.attrs["status"] == "failed"
+        assert float(ds["time"][-1]) > 0
+
+
+def test_repeated_interrupts_while_closing_still_leave_the_partial_file(tmp_path):
+    p = _cosim(LONG, tmp_path)
+    _wait_for_rows(tmp_path)
+    for _ in range(30):
+        p.send_signal(signal.SIGINT)
+        time.sleep(0.005)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 130 and "Traceback" not in err
+    assert not list(tmp_path.glob(f"*{TEMP_SUFFIX}"))
+    with xr.open_dataset(tmp_path / "long.partial.nc") as ds:
+        assert ds.sizes["time"] > 1000
+
+
+def test_the_wall_clock_limit_stops_cleanly(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main([*LONG, "--max-wall", "0.5"]) == 2
+    err = capsys.readouterr().err
+    assert "wall-clock limit" in err and "partial results written" in err
+    with xr.open_dataset(tmp_path / "long.partial.nc") as ds:
+        assert ds.sizes["time"] > 10
+    assert main([*LONG, "--max-wall", "nan"]) == 2
+    assert "--max-wall" in capsys.readouterr().err
+
+
+# -- the compiled-model cache ---------------------------------------------------------------------
+
+SOURCE = """#include <math.h>
+#include <string.h>
+#include "cosim_model.h"
+void cosim_residual(const cosim_ctx *c, double t, const double *y, const double *yp, double *r)
+{ (void)c; (void)t; r[0] = yp[0] + y[0] * %s; }
+void cosim_jacobian(const cosim_ctx *c, double t, const double *y, const double *yp, double cj, double *jv)
+{ (void)c; (void)t; (void)y; (void)yp; jv[0] = cj + %s; }
+void cosim_events(const cosim_ctx *c, double t, const double *y, const double *yp, double *g)
+{ (void)c; (void)t; (void)y; (void)yp; (void)g; }
+void cosim_outputs(const cosim_ctx *c, double t, const double *y, const double *yp, const int *w, double *o)
+{ (void)c; (void)t; (void)y; (void)yp; (void)w; (void)o; }
+void cosim_reset(const cosim_ctx *c, int k, double t, double *y, const double *yp)
+{ (void)c; (void)k; (void)t; (void)y; (void)yp; }
+"""
+
+
+@pytest.fixture
+def cache(tmp_path, monkeypatch):
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(native_backend, "_built", {})
+    monkeypatch.setattr(native_backend, "_loaded", {})
+    return tmp_path / "cache"
+
+
+def _fresh_process_build(source: str) -> str:
+    """Build (or load from the cache) in a fresh process: a crash there cannot hide as a pass."""
+    code = ("import sys; from cosim import native_backend as nb; m = nb.build(sys.stdin.read()); "
+            "print('cached' if m.cached else 'built')")
+    proc = subprocess.run([sys.executable, "-c", code], input=source, capture_output=True, text=True,
+                          env=os.environ, timeout=120)
+    assert proc.returncode == 0, proc.stderr   # no SIGBUS, no traceback
+    return proc.stdout.strip()
+
+
+def test_corrupted_cache_entries_are_rebuilt_never_loaded(cache):
+    src = SOURCE % ("1.0", "1.0")
+    assert _fresh_process_build(src) == "built"
+    assert _fresh_process_build(src) == "cached"
+    (so,) = cache.glob("*.so")
+    data = so.read_bytes()
+    so.write_bytes(data[: len(data) // 3])          # truncated (crashed every later run before)
+    assert _fresh_process_build(src) == "built"
+    other = SOURCE % ("2.0", "2.0")
+    assert _fresh_process_build(other) == "built"
+    (so_other,) = [p for p in cache.glob("*.so") if p != so]
+    so.write_bytes(so_other.read_bytes())            # another model's library under this name
+    assert _fresh_process_build(src) == "built"
+    so.with_suffix(".sha256").unlink()               # no digest: not trusted
+    assert _fresh_process_build(src) == "built"
+
+
+def test_stale_build_folders_are_removed(cache):
+    cache.mkdir(parents=True)
+    stale = cache / ".build-killed"
+    stale.mkdir()
+    old = time.time() - 7200
+    os.utime(stale, (old, old))
+    assert _fresh_process_build(SOURCE % ("3.0", "3.0")) == "built"
+    assert not stale.exists()
+
+
+# -- output targets --------------------------------------------------------------------------------
+
+def test_non_regular_and_clashing_targets_are_refused_before_solving(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    os.mkfifo(tmp_path / "fifo.nc")
+    (tmp_path / "folder.nc").mkdir()
+    for args in (["-o", "fifo.nc"], ["-o", "folder.nc"], ["-o", "x.nc", "--png", "x.nc"], ["-o", "out.png"]):
+        assert main(["run", *args]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error:") and "Traceback" not in err
+    assert (tmp_path / "fifo.nc").is_fifo() and (tmp_path / "folder.nc").is_dir()
+    assert main(["run", "--no-plot", "-o", "r.nc"]) == 0
+    assert main(["plot", "r.nc", "-o", "r.nc"]) == 2 and "onto itself" in capsys.readouterr().err
+    assert xr.open_dataset(tmp_path / "r.nc").sizes["time"] > 10   # the input survived
+
+
+def test_default_names_are_sanitised(tmp_path, capsys, monkeypatch):
+    sub = tmp_path / "work"
+    sub.mkdir()
+    monkeypatch.chdir(sub)
+    for name, expected in (("../../evil", "evil.nc"), ("", "cosim.nc"), (".hidden", "hidden.nc"), ("a/b", "a_b.nc")):
+        assert main(["run", "--no-plot", "--set", f"meta.name={name!r}".replace("'", '"'),
+                     "--set", 'experiment.duration="1 s"']) == 0
+        assert (sub / expected).is_file(), (name, sorted(p.name for p in sub.iterdir()))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]   # nothing written outside
+
+
+def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    stale = tmp_path / f".r.nc.{dead}.abc123{TEMP_SUFFIX}"
+    stale.write_bytes(b"x" * 100)
+    assert main(["run", "--no-plot", "-o", "r.nc", "--set", 'experiment.duration="1 s"']) == 0
+    assert not stale.exists()
