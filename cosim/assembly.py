@@ -137,22 +137,15 @@ class System:
             self.__dict__["_python_source"] = codegen.python_source(self.functions)
         return self.__dict__["_python_source"]
 
-    def python_model(self, linear_solver: str = "dense") -> dict:
-        """The generated Python model bound to this system's values (for checks and tests):
-        ``residual(t, z, z', res, modes)``, ``jacobian(t, z, z', res, cj, JJ, modes)`` (JJ an
-        n x n array, or the nnz values for "sparse"), ``events``, ``outputs(t, z, z', modes, want)``
-        and ``reset(k, t, z, z', modes)``."""
-        cols = np.repeat(np.arange(self.n), np.diff(self.colptr))
-        if linear_solver == "sparse":
-            def store(JJ, values):
-                JJ[:] = values
-        else:
-            def store(JJ, values):
-                JJ[self.rowidx, cols] = values
-        kernels = [list(zip(map(tuple, t.var.tolist()), map(tuple, t.row.tolist()), map(tuple, t.param.tolist()),
-                            map(tuple, t.jac.tolist()))) for t in self.elements]
-        return codegen.load_python(self.python_source(), params=self.params, nominal=self.nominal,
-                                   row_nominal=self.row_nominal, kernels=kernels, store=store)
+    def python_model(self, linear_solver: str = "dense", **hooks) -> dict:
+        """The generated Python model bound to this system's values (the reference backend's model,
+        and for checks and tests): ``residual(t, z, z', res, modes)``, ``jacobian(t, z, z', res, cj,
+        JJ, modes)`` (JJ an n x n array, or the nnz values for "sparse"), ``events``,
+        ``outputs(t, z, z', modes, want)`` and ``reset(k, t, z, z', modes)``. ``hooks``: see
+        :func:`cosim.codegen.load_python` (external blocks)."""
+        return codegen.bind_python(self.python_source(), params=self.params, nominal=self.nominal,
+                                   row_nominal=self.row_nominal, colptr=self.colptr, rowidx=self.rowidx,
+                                   element_tables=self.elements, linear_solver=linear_solver, **hooks)
 
     @cached_property
     def structure_hash(self) -> str:
@@ -526,13 +519,11 @@ def _blocks(components, index, resolver, problems):
                 continue
             deps.append(index[e.payload[1]])
         rows = [index[f"{c.name}.{v.name}"] for v in (*c.states, *c.algebraics)]
-        from cosim.blocks import BlockError, number_blocks
+        from cosim.blocks import BlockError
         try:
-            out.append(c.block_spec(rows, deps))
+            out.append(c.block_spec(rows, deps, len(out)))
         except BlockError as exc:
             problems.append((f"components.{c.name}", str(exc)))
-    if out:
-        number_blocks(out)
     return out
 
 

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from cosim.component import param_fields
+from cosim.component import param_fields, range_problem
 from cosim.errors import SceneError
 from cosim.expr import Expr
 
@@ -101,12 +101,12 @@ def _checked(key, old, value, meta, problems):
             problems.append((where, f"{x!r}: expected a number in SI units ({meta['unit']})"))
             return None
         x = float(x)
-        bad = (math.isnan(x) or (math.isinf(x) and not math.isinf(old if not isinstance(old, tuple) else 0.0))
-               or (meta["positive"] and not x > 0) or (meta["nonnegative"] and x < 0)
-               or (meta["minimum"] is not None and x < meta["minimum"])
-               or (meta["maximum"] is not None and x > meta["maximum"]))
-        if bad:
-            problems.append((where, f"{x:g} is outside the allowed values of this parameter"))
+        previous = old[0] if isinstance(old, tuple) and old else old
+        problem = range_problem(x, f"{x:g}", meta["unit"], positive=meta["positive"],
+                                nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"],
+                                allow_inf=isinstance(previous, float) and math.isinf(previous))
+        if problem:
+            problems.append((where, problem))
             return None
         return x
 

@@ -85,7 +85,8 @@ class ExternalBlock(Component):
     def block_parameters(self) -> list[float]:
         return []
 
-    def block_spec(self, rows, deps) -> BlockSpec:
+    def block_spec(self, rows, deps, number: int) -> BlockSpec:
+        """Instantiate the block as the system's block ``number`` (its events update it)."""
         path = Path(self.library)
         try:
             lib = ctypes.CDLL(str(path))
@@ -108,15 +109,8 @@ class ExternalBlock(Component):
         struct.dep = keep["deps"].ctypes.data
         from cosim.assembly import EventInfo
         spec = BlockSpec(self.name, list(rows), list(deps), int(struct.n_ev), _struct=struct, _lib=lib, _keep=keep)
-        spec.events = [EventInfo(self.name, f"indicator{i}", 0, -1, (), -1, -1) for i in range(struct.n_ev)]
+        spec.events = [EventInfo(self.name, f"indicator{i}", 0, -1, (), -1, number) for i in range(struct.n_ev)]
         return spec
-
-
-def number_blocks(blocks) -> None:
-    """Point each block's events at its index (the event table's block update)."""
-    import dataclasses
-    for b, spec in enumerate(blocks):
-        spec.events = [dataclasses.replace(ev, block=b) for ev in spec.events]
 
 
 # -- the reference backend's path: the same arithmetic through ctypes ------------------------------
@@ -136,7 +130,7 @@ def _ptr(a):
 class PythonHooks:
     """post_residual / post_jacobian / post_events for the generated Python model."""
 
-    def __init__(self, problem, functions=None):
+    def __init__(self, problem):
         self.pb = problem
         self.nom = np.asarray(problem.nominal, float)
         self.rnom = np.asarray(problem.row_nominal, float)

@@ -517,3 +517,23 @@ def load_python(source: str, *, params, nominal, row_nominal, kernels=(), store=
     for k, table in enumerate(kernels):
         namespace[f"_K{k}"] = table
     return namespace
+
+
+def bind_python(source: str, *, params, nominal, row_nominal, colptr, rowidx, element_tables=(),
+                linear_solver: str = "dense", **hooks) -> dict:
+    """:func:`load_python` for a system's data: the element tables become the kernels' rows and
+    the Jacobian values are stored into scikit-sundae's matrix (2-D for dense and band, the nnz
+    values in CSC order for sparse)."""
+    import numpy as np
+    rowidx = np.asarray(rowidx)
+    cols = np.repeat(np.arange(len(colptr) - 1), np.diff(np.asarray(colptr)))
+    if linear_solver == "sparse":
+        def store(JJ, values):
+            JJ[:] = values
+    else:
+        def store(JJ, values):
+            JJ[rowidx, cols] = values
+    kernels = [list(zip(map(tuple, t.var.tolist()), map(tuple, t.row.tolist()), map(tuple, t.param.tolist()),
+                        map(tuple, t.jac.tolist()))) for t in element_tables]
+    return load_python(source, params=params, nominal=nominal, row_nominal=row_nominal, kernels=kernels,
+                       store=store, **hooks)

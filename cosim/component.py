@@ -21,6 +21,7 @@ override ``states`` etc. as properties), which makes them structural.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 from typing import Any, ClassVar, Mapping
@@ -46,6 +47,26 @@ def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
         value = tuple(default)
         return field(default_factory=lambda: value, metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def range_problem(x: float, shown: str, unit: str, *, positive=False, nonnegative=False, minimum=None,
+                  maximum=None, allow_inf=False) -> str | None:
+    """What is wrong with the SI value ``x`` against a parameter's bounds (None if nothing);
+    ``shown`` is the value as the user wrote it, ``unit`` its unit in words. The scene loader and
+    :meth:`System.bind` both judge values with it."""
+    if math.isnan(x):
+        return f"{shown} is not a number (expected a value in {unit})"
+    if math.isinf(x) and not (allow_inf and x > 0):
+        return f"{shown} is not finite (expected a finite value in {unit})"
+    if positive and not x > 0:
+        return f"{shown} must be positive ({unit})"
+    if nonnegative and x < 0:
+        return f"{shown} must not be negative ({unit})"
+    if minimum is not None and x < minimum:
+        return f"{shown} must be at least {minimum:g} ({unit})"
+    if maximum is not None and x > maximum:
+        return f"{shown} must be at most {maximum:g} ({unit})"
+    return None
 
 
 def param_fields(params_type) -> tuple[dataclasses.Field, ...]:

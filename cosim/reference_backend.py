@@ -20,6 +20,7 @@ from sksundae.ida import IDA
 
 from cosim import codegen
 
+
 _ROOT_RETURN = 2
 _TSTOP_RETURN = 1
 # status codes as in cosim_model.h (the native module reads them from the C side; the
@@ -34,16 +35,6 @@ def too_close(t_next: float, t_now: float) -> bool:
     return gap == 0.0 or gap < 2.0 * np.finfo(float).eps * (abs(t_now) + abs(t_next))
 
 
-def _store(linear_solver, rows, cols):
-    if linear_solver == "sparse":
-        def store(JJ, values):
-            JJ[:] = values
-    else:
-        def store(JJ, values):
-            JJ[rows, cols] = values
-    return store
-
-
 class ReferenceSession:
     """One scikit-sundae IDA instance, driven like the native handle."""
 
@@ -54,17 +45,13 @@ class ReferenceSession:
         self.system, self.pb = system, problem
         pb = problem
         self.n, self.n_modes, self.n_outputs = pb.n, pb.n_modes, pb.n_outputs
-        cols = np.repeat(np.arange(pb.n), np.diff(pb.colptr))
         hooks = {}
         if pb.blocks:
             from cosim.blocks import PythonHooks
-            hooks = PythonHooks(pb, system.functions).hooks()
-        kernels = [list(zip(map(tuple, t.var.tolist()), map(tuple, t.row.tolist()),
-                            map(tuple, t.param.tolist()), map(tuple, t.jac.tolist())))
-                   for t in pb.element_tables]
-        self.fns = codegen.load_python(system.python_source(), params=pb.params, nominal=pb.nominal,
-                                       row_nominal=pb.row_nominal, kernels=kernels,
-                                       store=_store(pb.linear_solver, pb.rowidx, cols), **hooks)
+            hooks = PythonHooks(pb).hooks()
+        self.fns = codegen.bind_python(system.python_source(), params=pb.params, nominal=pb.nominal,
+                                       row_nominal=pb.row_nominal, colptr=pb.colptr, rowidx=pb.rowidx,
+                                       element_tables=pb.element_tables, linear_solver=pb.linear_solver, **hooks)
         self.modes = [0] * pb.n_modes   # the userdata: mutated in place at events
         ev = self.fns["events"]
         n_ev = pb.n_root_events
@@ -119,26 +106,26 @@ class ReferenceSession:
             return True
         return False
 
-    def _apply(self, ev: int, t: float, y: np.ndarray, yp: np.ndarray):
-        """(changed, stop) for event ``ev``; changed is None for a spurious root."""
+    def _apply(self, ev: int, action: int, t: float, y: np.ndarray, yp: np.ndarray):
+        """(changed, stop) for event ``ev`` with its ``action``; changed is None for a spurious root."""
         pb = self.pb
-        slot, changed, stop = int(pb.act_slot[ev]), False, 0
+        slot, changed, stop = int(pb.act_slot[action]), False, 0
         if slot >= 0:
-            a, k = int(pb.act_trans_start[ev]), int(pb.act_trans_count[ev])
+            a, k = int(pb.act_trans_start[action]), int(pb.act_trans_count[action])
             target = next((int(pb.trans_to[j]) for j in range(a, a + k) if pb.trans_from[j] == self.modes[slot]), None)
             if target is None:
                 return None, 0
             self.modes[slot] = target
             changed = True
-        if pb.act_reset[ev] >= 0:
-            self.fns["reset"](int(pb.act_reset[ev]), t, y, yp, self.modes)
+        if pb.act_reset[action] >= 0:
+            self.fns["reset"](int(pb.act_reset[action]), t, y, yp, self.modes)
             changed = True
-        if pb.act_block[ev] >= 0:
+        if pb.act_block[action] >= 0:
             from cosim.blocks import event_update
-            ok, bchanged = event_update(pb, int(pb.act_block[ev]), t, y, yp)
+            ok, bchanged = event_update(pb, int(pb.act_block[action]), t, y, yp)
             if not ok:
-                self.counters["fail_block"] = int(pb.act_block[ev])
-                self.counters["message"] = f"external block {int(pb.act_block[ev])}: event update failed"
+                self.counters["fail_block"] = int(pb.act_block[action])
+                self.counters["message"] = f"external block {int(pb.act_block[action])}: event update failed"
                 return changed, BLOCK_FAILED
             changed = changed or bchanged
         if self.counters["n_events"] >= pb.max_events:
@@ -179,7 +166,7 @@ class ReferenceSession:
         self.k, self.te_next, self.finished = 0, 0, False
         y, yp = np.array(y0, dtype=float), np.array(yp0, dtype=float)
         while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= pb.t0:
-            self._apply(int(pb.te_action[self.te_next]), pb.t0, y, yp)
+            self._apply(pb.n_root_events + self.te_next, int(pb.te_action[self.te_next]), pb.t0, y, yp)
             self.te_next += 1
         r, err = self._init(pb.t0, y, yp)
         if err:
@@ -236,7 +223,7 @@ class ReferenceSession:
                 for i, d in enumerate(fired):
                     if d == 0:
                         continue
-                    ch, stop = self._apply(i, self.t, y, self.yp)
+                    ch, stop = self._apply(i, int(pb.ev_action[i]), self.t, y, self.yp)
                     if ch is None:
                         c["spurious_roots"] += 1
                         continue
@@ -252,8 +239,8 @@ class ReferenceSession:
                 stopped = True
                 y = np.array(r.y)
                 while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= self.t and not stop:
-                    ev = int(pb.te_action[self.te_next])
-                    ch, stop = self._apply(ev, self.t, y, self.yp)
+                    ev = pb.n_root_events + self.te_next
+                    ch, stop = self._apply(ev, int(pb.te_action[self.te_next]), self.t, y, self.yp)
                     self.te_next += 1
                     c["time_events"] += 1
                     if ch is None:

@@ -28,7 +28,7 @@ from pathlib import Path
 
 from cosim import units
 from cosim.assembly import Connection, check_wiring
-from cosim.component import Component, Environment, param_fields
+from cosim.component import Component, Environment, param_fields, range_problem
 from cosim.errors import SceneError
 from cosim.registry import COMPONENTS
 
@@ -67,6 +67,12 @@ _SOLVER_UNITS = {"rtol": "1", "atol": "1", "max_step": "s", "first_step": "s", "
 _SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fails", "chatter_warn",
                 "chatter_max", "max_events")
 BACKENDS = ("native", "reference")
+_C_INT_MAX = 2 ** 31 - 1                    # the C driver's int
+_INT_LIMITS = {"max_num_steps": 2 ** 62}     # a C long
+# (low, high, reason): outside these the numbers stop meaning anything
+_SOLVER_RANGES = {"rtol": (1e-14, 0.1, ""),
+                  "atol": (1e-16, 1.0, " (a fraction of each variable's nominal value)"),
+                  "calc_init_dt": (1e-9, 1e6, " s (IDACalcIC's look-ahead)")}
 LINEAR_SOLVERS = ("auto", "dense", "band", "sparse")
 
 
@@ -196,22 +202,12 @@ def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative
         problems.append((key, str(exc)))  # the message repeats the value and says what is expected
         return None
     shown = f"{value!r}" if isinstance(value, str) else f"{x:g}"
-    u = units.describe(unit)
-    if math.isnan(x):
-        problems.append((key, f"{shown} is not a number (expected a value in {u})"))
-    elif math.isinf(x) and not (allow_inf and x > 0):
-        problems.append((key, f"{shown} is not finite (expected a finite value in {u})"))
-    elif positive and not x > 0:
-        problems.append((key, f"{shown} must be positive ({u})"))
-    elif nonnegative and x < 0:
-        problems.append((key, f"{shown} must not be negative ({u})"))
-    elif minimum is not None and x < minimum:
-        problems.append((key, f"{shown} must be at least {minimum:g} ({u})"))
-    elif maximum is not None and x > maximum:
-        problems.append((key, f"{shown} must be at most {maximum:g} ({u})"))
-    else:
-        return x
-    return None
+    problem = range_problem(x, shown, units.describe(unit), positive=positive, nonnegative=nonnegative,
+                            minimum=minimum, maximum=maximum, allow_inf=allow_inf)
+    if problem:
+        problems.append((key, problem))
+        return None
+    return x
 
 
 def _solver(problems, table) -> SolverSettings:
@@ -239,6 +235,9 @@ def _solver(problems, table) -> SolverSettings:
                 problems.append((k, f"{value!r}: expected {what} integer"))
             elif key == "max_order" and not 1 <= value <= 5:
                 problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
+            elif value > _INT_LIMITS.get(key, _C_INT_MAX):
+                problems.append((k, f"{value}: expected at most {_INT_LIMITS.get(key, _C_INT_MAX)} "
+                                 f"(the solver's integer range)"))
             else:
                 values[key] = value
         elif key in _SOLVER_UNITS:
@@ -246,10 +245,13 @@ def _solver(problems, table) -> SolverSettings:
                         positive=key in ("rtol", "atol", "calc_init_dt", "chatter_window"),
                         nonnegative=True)
             if x is not None:
-                if key == "rtol" and not 1e-14 <= x <= 0.1:
-                    problems.append((k, f"{x:g} is outside the usable range 1e-14 ... 0.1"))
+                lo, hi, why = _SOLVER_RANGES.get(key, (None, None, ""))
+                if lo is not None and not lo <= x <= hi:
+                    problems.append((k, f"{x:g} is outside the usable range {lo:g} ... {hi:g}{why}"))
                 values[key] = x
     out = SolverSettings(**values)
+    if 0 < out.max_step < out.min_step and not {"min_step", "max_step"} & _failed(problems, "solver"):
+        problems.append(("solver.min_step", f"{out.min_step:g} s must not exceed max_step = {out.max_step:g} s"))
     if out.chatter_warn > out.chatter_max and not {"chatter_warn", "chatter_max"} & _failed(problems, "solver"):
         problems.append(("solver.chatter_warn", f"{out.chatter_warn} must not exceed chatter_max = {out.chatter_max}"))
     return out

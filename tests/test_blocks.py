@@ -38,32 +38,29 @@ class LeakyParams:
     with_jacobian: bool = param(True, unit="", doc="the block provides its Jacobian")
 
 
-class LeakyBlock(ExternalBlock):
-    type_name = "leaky_block"
+class _LeakyDeclarations:
+    """What both forms of the leaky integrator declare."""
     Params = LeakyParams
     states = (Var("x", "1", "integrator state", 1.0),)
     algebraics = (Var("z", "1", "output c x", 1.0),)
     inputs = (Input("u", "1", "input"),)
+
+    def initial(self):
+        return {"x": 0.0, "z": 0.0}
+
+
+class LeakyBlock(_LeakyDeclarations, ExternalBlock):
+    type_name = "leaky_block"
     factory = "leaky_integrator_create"
 
     def block_parameters(self):
         return [A, B, C, X_MAX, X_RESET, 1.0 if self.params.with_jacobian else 0.0]
 
-    def initial(self):
-        return {"x": 0.0, "z": 0.0}
 
-
-class LeakyNative(Component):
+class LeakyNative(_LeakyDeclarations, Component):
     """The block's equations written as a native component (the independent path)."""
     type_name = "leaky_native"
-    Params = LeakyParams
-    states = LeakyBlock.states
-    algebraics = LeakyBlock.algebraics
-    inputs = LeakyBlock.inputs
     events = (Event("over", 0),)
-
-    def initial(self):
-        return {"x": 0.0, "z": 0.0}
 
     def equations(self, s):
         return Equations(rows=[Row(s.dx.x + A * s.x.x - B * s.u.u, 1.0), Row(s.z.z - C * s.x.x, 1.0)],

@@ -257,25 +257,45 @@ static int blocks_jacobian(cosim_handle *h, double t, double cj, const double *y
 /* ------------------------------------------------------------------ */
 /* Callbacks                                                           */
 /* ------------------------------------------------------------------ */
-static int res_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *ud) {
-  cosim_handle *h = (cosim_handle *)ud;
-  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
-  double *res = N_VGetArrayPointer(rr);
-  cosim_residual(&h->ctx, t, y, ypd, res);
-  if (h->pb.n_blocks && blocks_residual(h, t, y, ypd, res) != 0) return -1;
+/* The whole model at a point: the generated functions, then the external blocks. Used by the
+   IDA callbacks and by the evaluation entry points alike. */
+static int model_residual(cosim_handle *h, double t, const double *y, const double *yp, double *res) {
+  cosim_residual(&h->ctx, t, y, yp, res);
+  return h->pb.n_blocks ? blocks_residual(h, t, y, yp, res) : 0;
+}
+
+/* fills h->jv (the pattern's nnz values) */
+static int model_jacobian(cosim_handle *h, double t, const double *y, const double *yp, double cj) {
+  memset(h->jv, 0, sizeof(double) * (size_t)(h->pb.nnz > 0 ? h->pb.nnz : 1));
+  cosim_jacobian(&h->ctx, t, y, yp, cj, h->jv);
+  return h->pb.n_blocks ? blocks_jacobian(h, t, cj, y, yp) : 0;
+}
+
+static int model_events(cosim_handle *h, double t, const double *y, const double *yp, double *g) {
+  int b, off = h->n_gen_events;
+  cosim_events(&h->ctx, t, y, yp, g);
+  for (b = 0; b < h->pb.n_blocks; b++) {
+    const cosim_block *B = h->pb.blocks[b];
+    if (B->n_ev == 0) continue;
+    gather(h, B, y, yp);
+    if (B->events(B->self, t, h->bx, h->bxp, g + off) != 0) { h->st.fail_block = b; return -1; }
+    off += B->n_ev;
+  }
   return 0;
+}
+
+static int res_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, N_Vector rr, void *ud) {
+  return model_residual((cosim_handle *)ud, t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp),
+                        N_VGetArrayPointer(rr)) == 0 ? 0 : -1;
 }
 
 static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, N_Vector rr,
                        SUNMatrix J, void *ud, N_Vector t1, N_Vector t2, N_Vector t3) {
   cosim_handle *h = (cosim_handle *)ud;
   const cosim_problem *pb = &h->pb;
-  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
   int j, q;
   (void)rr; (void)t1; (void)t2; (void)t3;
-  memset(h->jv, 0, sizeof(double) * (size_t)(pb->nnz > 0 ? pb->nnz : 1));
-  cosim_jacobian(&h->ctx, t, y, ypd, cj, h->jv);
-  if (pb->n_blocks && blocks_jacobian(h, t, cj, y, ypd) != 0) return -1;
+  if (model_jacobian(h, t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), cj) != 0) return -1;
   if (pb->linsol == 2) {
     sunindextype *cp = SUNSparseMatrix_IndexPointers(J), *ri = SUNSparseMatrix_IndexValues(J);
     for (j = 0; j <= pb->n; j++) cp[j] = pb->colptr[j];
@@ -301,18 +321,7 @@ static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, 
 }
 
 static int root_wrapper(sunrealtype t, N_Vector yy, N_Vector yp, sunrealtype *g, void *ud) {
-  cosim_handle *h = (cosim_handle *)ud;
-  double *y = N_VGetArrayPointer(yy), *ypd = N_VGetArrayPointer(yp);
-  int b, off = h->n_gen_events;
-  cosim_events(&h->ctx, t, y, ypd, g);
-  for (b = 0; b < h->pb.n_blocks; b++) {
-    const cosim_block *B = h->pb.blocks[b];
-    if (B->n_ev == 0) continue;
-    gather(h, B, y, ypd);
-    if (B->events(B->self, t, h->bx, h->bxp, g + off) != 0) { h->st.fail_block = b; return -1; }
-    off += B->n_ev;
-  }
-  return 0;
+  return model_events((cosim_handle *)ud, t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), g) == 0 ? 0 : -1;
 }
 
 static void err_handler(int line, const char *func, const char *file, const char *msg,
@@ -808,32 +817,18 @@ void cosim_outputs_rows(cosim_handle *h, int nt, const double *t, const double *
 
 /* residual and Jacobian values at a point (tests and the reference backend's blocks) */
 int cosim_eval_residual(cosim_handle *h, double t, const double *y, const double *yp, double *res) {
-  cosim_residual(&h->ctx, t, y, yp, res);
-  return h->pb.n_blocks ? blocks_residual(h, t, y, yp, res) : 0;
+  return model_residual(h, t, y, yp, res);
 }
 
 int cosim_eval_jacobian(cosim_handle *h, double t, const double *y, const double *yp, double cj,
                         double *jv) {
-  memset(h->jv, 0, sizeof(double) * (size_t)(h->pb.nnz > 0 ? h->pb.nnz : 1));
-  cosim_jacobian(&h->ctx, t, y, yp, cj, h->jv);
-  if (h->pb.n_blocks && blocks_jacobian(h, t, cj, y, yp) != 0) return -1;
+  if (model_jacobian(h, t, y, yp, cj) != 0) return -1;
   memcpy(jv, h->jv, sizeof(double) * (size_t)h->pb.nnz);
   return 0;
 }
 
 int cosim_eval_events(cosim_handle *h, double t, const double *y, const double *yp, double *g) {
-  cosim_events(&h->ctx, t, y, yp, g);
-  {
-    int b, off = h->n_gen_events;
-    for (b = 0; b < h->pb.n_blocks; b++) {
-      const cosim_block *B = h->pb.blocks[b];
-      if (B->n_ev == 0) continue;
-      gather(h, B, y, yp);
-      if (B->events(B->self, t, h->bx, h->bxp, g + off) != 0) return -1;
-      off += B->n_ev;
-    }
-  }
-  return 0;
+  return model_events(h, t, y, yp, g);
 }
 
 int cosim_driver_abi_version(void) { return COSIM_ABI_VERSION; }
