@@ -164,9 +164,6 @@ class System:
         d = self.rowidx - cols
         return int(max(0, -d.min(initial=0))), int(max(0, d.max(initial=0)))
 
-    def parameter(self, label: str) -> float:
-        return float(self.params[self.param_labels.index(label)])
-
     def bind(self, values: dict) -> "System":
         """This system with new parameter values {"component.field": SI value} (a numeric
         tuple field takes a sequence of the same length): same structure, same compiled code.

@@ -143,8 +143,7 @@ def _time_events(system, components, changed):
             continue
         old = [ev for ev in system.time_events if ev.component == c.name]
         new = c.time_events()
-        if [e.name for e in new] != [e.name for e in sorted(old, key=lambda ev: ev.name)] and \
-                sorted(e.name for e in new) != sorted(e.name for e in old):
+        if sorted(e.name for e in new) != sorted(e.name for e in old):
             raise SceneError([(f"components.{c.name}", "the new parameters change the component's scheduled "
                                "events; assemble the scene again")])
         template = {e.name: e for e in old}

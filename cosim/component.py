@@ -242,8 +242,6 @@ class Symbols:
         """A runtime slot holding ``value`` (an expression of ``s.p``/``s.env`` symbols)."""
         return self._allocate(f"{self._name}.{label}", value)
 
-    constant = derived   # older name
-
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool)

@@ -81,13 +81,6 @@ def output_count(duration: float, interval: float) -> int:
     return n + 1 if duration - n * interval <= 1e-9 * interval else n + 2
 
 
-def output_times(duration: float, interval: float) -> np.ndarray:
-    n_out = output_count(duration, interval)
-    t = np.arange(n_out) * interval
-    t[-1] = duration
-    return t
-
-
 def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int]:
     """(solver, upper, lower bandwidth). ``auto``: dense for small systems, band when the
     pattern is narrow, else sparse (SuperLU_MT with its COLAMD fill-reducing ordering)."""

@@ -26,7 +26,7 @@ import cosim
 from cosim import scene as scene_io
 from cosim.assembly import System, assemble
 from cosim.errors import Interrupted, SceneError, SolverError
-from cosim.problem import Problem, make_problem, output_times  # noqa: F401  (output_times re-exported)
+from cosim.problem import Problem, make_problem
 from cosim.records import RunResult, VariableRecord, VariableSpec
 
 BACKENDS = ("native", "reference")

@@ -148,3 +148,15 @@ def test_several_mode_slots_switch_independently(backend):
     assert r["c.door"][int(np.argmin(abs(r.time - 0.45)))] == 0
     # closed form: lamp on for 0.75 s, door open for 0.5 s
     assert r["c.x"][-1] == pytest.approx(0.75 + 10.0 * 0.5, rel=1e-12)
+
+
+def test_bind_moves_scheduled_times_without_recompiling():
+    from cosim.assembly import assemble
+    heater = Heater("heater")
+    scene = Scene("lamp", "", [heater], [], SolverSettings(rtol=1e-8), Experiment(duration=2.0, output_interval=0.1))
+    base = assemble(scene.components, scene.connections)
+    moved = base.bind({"heater.switch_times": (0.2, 0.9, 1.5)})
+    assert moved.c_source == base.c_source
+    r = run(scene, system=moved)
+    np.testing.assert_array_equal(r.event_time, [0.2, 0.9, 1.5])
+    assert r["heater.x"][-1] == pytest.approx(2.0 * _on_time((0.2, 0.9, 1.5), 2.0), rel=1e-12)
