@@ -111,10 +111,33 @@ def load(path: str | Path, overrides: dict | None = None) -> Scene:
     """Read and validate a scene file; ``overrides`` are merged into the TOML table first."""
     path = Path(path)
     try:
-        text = path.read_text()
+        if path.exists() and not path.is_file():
+            raise SceneError([("scene", f"cannot read {path}: not a regular file")])
+        if path.stat().st_size > _MAX_SCENE_BYTES:
+            raise SceneError([("scene", f"{path} is larger than {_MAX_SCENE_BYTES // 2**20} MiB; "
+                               f"expected a TOML scene")])
+        raw = path.read_bytes()
     except OSError as exc:
         raise SceneError([("scene", f"cannot read {path}: {exc.strerror}")]) from None
-    return loads(text, overrides, source=str(path))
+    return loads(_decode(raw, path), overrides, source=str(path))
+
+
+_MAX_SCENE_BYTES = 16 * 2 ** 20
+
+
+def _decode(raw: bytes, path) -> str:
+    """TOML is UTF-8; a UTF-8 or UTF-16 byte-order mark is honoured, anything else is refused."""
+    for bom, codec in ((b"\xef\xbb\xbf", "utf-8-sig"), (b"\xff\xfe", "utf-16"), (b"\xfe\xff", "utf-16")):
+        if raw.startswith(bom):
+            try:
+                return raw.decode(codec)
+            except UnicodeDecodeError:
+                break
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise SceneError([("scene", f"{path} is not UTF-8 text (byte {exc.start}: {raw[exc.start:exc.start + 1]!r});"
+                           f" expected a TOML scene saved as UTF-8")]) from None
 
 
 def loads(text: str, overrides: dict | None = None, source: str = "<string>") -> Scene:
@@ -122,6 +145,8 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SceneError([("scene", f"{source} is not valid TOML: {exc}")]) from None
+    except RecursionError:
+        raise SceneError([("scene", f"{source} nests arrays or tables too deeply to be a scene")]) from None
     if overrides:
         data = _merge(data, overrides)
     problems: list[tuple[str, str]] = []
@@ -154,6 +179,8 @@ def overrides_from(items: list[str]) -> dict:
             raise SceneError([("--set", f"{item!r}: expected KEY=VALUE")])
         try:
             parsed = tomllib.loads(f"v = {value}")["v"]
+        except RecursionError:
+            raise SceneError([("--set", f"{key.strip()}: the value nests arrays too deeply")]) from None
         except tomllib.TOMLDecodeError:
             parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
         parts = [part.strip() for part in key.strip().split(".")]

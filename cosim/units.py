@@ -45,6 +45,14 @@ def to_si(value, unit: str) -> float:
 
     Raises UnitProblem with a message that repeats the value and says what was expected.
     """
+    try:
+        return _to_si(value, unit)
+    except (ArithmeticError, RecursionError, MemoryError) as exc:   # "2 kPa**99999" and the like
+        raise UnitProblem(f"cannot read {value!r} as a quantity in {describe(unit)}: "
+                          f"{type(exc).__name__} ({exc})") from None
+
+
+def _to_si(value, unit: str) -> float:
     expected = describe(unit)
     if isinstance(value, bool):
         raise UnitProblem(f"{str(value).lower()}: expected a number in {expected} or a quantity string "

@@ -176,3 +176,36 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, monkeypatch):
     stale.write_bytes(b"x" * 100)
     assert main(["run", "--no-plot", "-o", "r.nc", "--set", 'experiment.duration="1 s"']) == 0
     assert not stale.exists()
+
+
+# -- the scene boundary ----------------------------------------------------------------------------
+
+def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, capsys):
+    from cosim.scene import bundled
+    (tmp_path / "binary.toml").write_bytes(bytes(range(256)) * 8)
+    (tmp_path / "latin1.toml").write_bytes('[meta]\nname = "caf\xe9"\n'.encode("latin-1"))
+    (tmp_path / "deep.toml").write_text("x = " + "[" * 5000 + "]" * 5000)
+    (tmp_path / "utf16.toml").write_text(bundled("default").read_text(), encoding="utf-16")
+    for name, fragment in (("binary.toml", "not UTF-8"), ("latin1.toml", "not UTF-8"), ("deep.toml", "too deeply")):
+        assert main(["run", str(tmp_path / name), "-o", str(tmp_path / "o.nc")]) == 2
+        err = capsys.readouterr().err
+        assert fragment in err and "Traceback" not in err
+    assert main(["run", str(tmp_path / "utf16.toml"), "--no-plot", "-o", str(tmp_path / "u.nc")]) == 0  # BOM honoured
+    for value, fragment in (('"2 kPa**99999"', "OverflowError"), ("[" * 3000 + "]" * 3000, "too deeply")):
+        assert main(["run", "--set", f"components.valve.params.snap_pressure={value}", "-o",
+                     str(tmp_path / "o.nc")]) == 2
+        err = capsys.readouterr().err
+        assert fragment in err and "Traceback" not in err
+    assert not (tmp_path / "o.nc").exists()
+
+
+@pytest.mark.parametrize("setting, fragment", [
+    ("solver.chatter_max=99999999999", "integer range"), ("solver.max_events=4611686018427387904", "integer range"),
+    ("solver.atol=1e-300", "usable range"), ("solver.calc_init_dt=1e-300", "usable range"),
+])
+def test_solver_settings_beyond_what_the_driver_accepts_are_refused(tmp_path, capsys, setting, fragment):
+    assert main(["run", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
+    assert fragment in capsys.readouterr().err
+    assert main(["run", "--set", "solver.min_step=0.5", "--set", "solver.max_step=0.1", "-o",
+                 str(tmp_path / "o.nc")]) == 2
+    assert "must not exceed max_step" in capsys.readouterr().err
