@@ -26,6 +26,7 @@ import cosim
 from cosim import scene as scene_io
 from cosim.assembly import System, assemble
 from cosim.errors import Interrupted, SceneError, SolverError
+from cosim.files import OutputError
 from cosim.problem import Problem, make_problem
 from cosim.records import RunResult, VariableRecord, VariableSpec
 
@@ -245,12 +246,19 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     final = {"stats": {k: v for k, v in stats.items() if k != "message"},
              "status": "ok" if finished else "failed", "message": stats["message"]}
     if isinstance(sink, FileSink):
-        with _deferred_signals():   # a second Ctrl-C must not cut the file's closing short
-            path = sink.finish(final, finished)
+        try:
+            with _deferred_signals():   # a second Ctrl-C must not cut the file's closing short
+                path = sink.finish(final, finished)
+        except (OSError, RuntimeError) as exc:
+            sink.abort()
+            raise OutputError(f"{stats['message'] or 'the results were computed'}, but the file could not be "
+                              f"completed ({exc}); nothing was kept") from None
         result = RunResult(time=np.zeros(0), variables=(), event_time=np.zeros(0), event_component=(),
                            event_name=(), attrs={**attrs, **final, "output": str(path) if path else ""})
     else:
         result = sink.result(final)
+    if status == STOP_WRITE:
+        raise OutputError(f"{stats['message']}; the rows written before are in {path}" if path else stats["message"])
     if status in (STOP_WALL, STOP_INTERRUPT):
         raise Interrupted(stats["message"], time=t_now, partial=result, by_signal=status == STOP_INTERRUPT)
     warn_event = stats.get("warn_event")
@@ -266,7 +274,7 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     return result
 
 
-STOP_WALL, STOP_INTERRUPT = -200, -201
+STOP_WALL, STOP_INTERRUPT, STOP_WRITE = -200, -201, -202
 
 
 def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progress):
@@ -287,11 +295,17 @@ def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progre
                 t_now = float(chunk["t"][-1])
                 outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
                     if want.any() else np.zeros((len(chunk["t"]), len(want)))
-                sink.append(chunk["t"], _values(cols, chunk, outs))
-            if len(chunk["event_time"]):
-                idx = chunk["event_index"]
-                sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
-                                   [system.events[i].name for i in idx])
+                values = _values(cols, chunk, outs)
+            try:
+                if len(chunk["t"]):
+                    sink.append(chunk["t"], values)
+                if len(chunk["event_time"]):
+                    idx = chunk["event_index"]
+                    sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
+                                       [system.events[i].name for i in idx])
+            except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
+                status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
+                break
             if progress is not None:
                 progress(t_now, problem.t_end)
             if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:

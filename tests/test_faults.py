@@ -209,3 +209,26 @@ def test_solver_settings_beyond_what_the_driver_accepts_are_refused(tmp_path, ca
     assert main(["run", "--set", "solver.min_step=0.5", "--set", "solver.max_step=0.1", "-o",
                  str(tmp_path / "o.nc")]) == 2
     assert "must not exceed max_step" in capsys.readouterr().err
+
+
+def test_a_write_failure_mid_run_is_a_clear_error_and_keeps_what_was_written(tmp_path, capsys, monkeypatch):
+    # the disk filling up shows as an HDF5 error from netCDF4 on the next append
+    from cosim import results
+    real = results.StreamWriter.append
+    calls = {"n": 0}
+
+    def failing(self, t, columns):
+        calls["n"] += 1
+        if calls["n"] > 3:
+            raise RuntimeError("NetCDF: HDF error")
+        return real(self, t, columns)
+
+    monkeypatch.setattr(results.StreamWriter, "append", failing)
+    out = tmp_path / "o.nc"
+    assert main(["run", "oscillator_benchmark", "--set", 'experiment.duration="2000 s"', "--set",
+                 'experiment.output_interval="1 ms"', "--no-plot", "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "cannot write the results" in err and "Traceback" not in err
+    assert not out.exists() and not list(tmp_path.glob(f"*{TEMP_SUFFIX}"))
+    with xr.open_dataset(tmp_path / "o.partial.nc") as ds:   # the three chunks written before
+        assert ds.sizes["time"] > 3
