@@ -491,12 +491,34 @@ def _kernels(components, symbols, index):
                              if not (e.op == "num" and e.payload == 0.0))
             kernels.append(codegen.Kernel(f"{c.name}.{kern.name}", nv, kern.n_rows, len(kern.parameters),
                                           len(entries), residual, tuple(entries)))
-            var = offsets[np.asarray(es.variables, dtype=np.int64).reshape(-1, nv)]
-            row = offsets[np.asarray(es.rows, dtype=np.int64).reshape(-1, kern.n_rows)]
-            param = np.asarray(es.parameters, dtype=float).reshape(len(var), len(kern.parameters))
+            local_var, local_row, param = _element_table(c, es, len(offsets))
+            var, row = offsets[local_var], offsets[local_row]
             tables.append(ElementTable(c.name, kern.name, var.astype(np.int32), row.astype(np.int32),
                                        np.array(local, dtype=np.int32).reshape(-1, 2), param))
     return kernels, tables
+
+
+def _element_table(c, es, n_local):
+    """An element set's connectivity, checked: shapes, integer indices inside the component, finite
+    parameters (a negative or stray index would silently address another variable)."""
+    kern, key = es.kernel, f"components.{c.name}"
+    try:
+        var = np.asarray(es.variables)
+        row = np.asarray(es.rows)
+        param = np.asarray(es.parameters, dtype=float)
+        count = len(var)
+        for name, a, width in (("variables", var, len(kern.variables)), ("rows", row, kern.n_rows)):
+            if a.ndim != 2 or a.shape != (count, width) or (a.size and a.dtype.kind not in "iu"):
+                raise ValueError(f"{name} must be an integer array of shape ({count}, {width}), got "
+                                 f"{a.dtype} {a.shape}")
+            if a.size and (a.min() < 0 or a.max() >= n_local):
+                raise ValueError(f"{name} index outside 0..{n_local - 1} (the component's states and algebraics)")
+        param = param.reshape(count, len(kern.parameters))
+        if not np.all(np.isfinite(param)):
+            raise ValueError("parameters must be finite")
+    except (ValueError, TypeError) as exc:
+        raise SceneError([(key, f"element kernel {kern.name}: {exc}")]) from None
+    return var.astype(np.int64), row.astype(np.int64), param
 
 
 def _blocks(components, index, resolver, problems):

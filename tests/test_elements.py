@@ -86,3 +86,27 @@ def test_auto_chooses_by_pattern():
     large = run(_scene(ChainElements, count=400, solver="auto", duration=2.0))
     assert small.attrs["solver"]["linear_solver"] == "dense"
     assert large.attrs["solver"]["linear_solver"] == "band"
+
+
+@pytest.mark.parametrize("bad", ["negative", "too-large", "float", "shape"])
+def test_bad_connectivity_is_a_scene_error_naming_the_component(bad):
+    from cosim.component import ElementSet
+    from cosim.errors import SceneError
+    from element_models import LINK
+
+    class Broken(ChainElements):
+        def elements(self):
+            links = np.array([[0, 1], [1, 2]])
+            if bad == "negative":
+                links[1, 1] = -1
+            elif bad == "too-large":
+                links[1, 1] = 99
+            elif bad == "float":
+                links = links.astype(float)
+            else:
+                links = links[:, :1]
+            return [ElementSet(LINK, links, np.array([[0, 1], [1, 2]]), np.ones((2, 1)))]
+
+    with pytest.raises(SceneError) as info:
+        assemble([Broken("chain", ChainParams(count=3))], [])
+    assert "components.chain" in str(info.value) and "link" in str(info.value)
