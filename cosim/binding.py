@@ -104,7 +104,8 @@ def _checked(key, old, value, meta, problems):
         previous = old[0] if isinstance(old, tuple) and old else old
         problem = range_problem(x, f"{x:g}", meta["unit"], positive=meta["positive"],
                                 nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"],
-                                allow_inf=isinstance(previous, float) and math.isinf(previous))
+                                allow_inf=isinstance(previous, float) and math.isinf(previous),
+                                si_unit=meta["unit"])
         if problem:
             problems.append((where, problem))
             return None

@@ -49,11 +49,19 @@ def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
     return field(default=default, metadata=meta)
 
 
+#: Physical plausibility by SI unit, for every parameter without bounds of its own: values outside
+#: are typing errors (a forgotten prefix, a wrong unit), not robots. Documented in the README.
+PLAUSIBLE = {"Pa": (-10e6, 10e6, "±10 MPa"), "K": (100.0, 1000.0, "100-1000 K"),
+             "m^3": (0.0, 1.0, "up to 1 m^3"), "m": (0.0, 100.0, "up to 100 m"),
+             "rad/s": (0.0, 1e8, "up to 1e8 rad/s"), "s": (-1e9, 1e9, "±1e9 s")}
+
+
 def range_problem(x: float, shown: str, unit: str, *, positive=False, nonnegative=False, minimum=None,
-                  maximum=None, allow_inf=False) -> str | None:
+                  maximum=None, allow_inf=False, si_unit: str | None = None) -> str | None:
     """What is wrong with the SI value ``x`` against a parameter's bounds (None if nothing);
-    ``shown`` is the value as the user wrote it, ``unit`` its unit in words. The scene loader and
-    :meth:`System.bind` both judge values with it."""
+    ``shown`` is the value as the user wrote it, ``unit`` its unit in words; with ``si_unit`` and
+    no bounds of its own, the unit's plausible range (:data:`PLAUSIBLE`) applies. The scene loader
+    and :meth:`System.bind` both judge values with it."""
     if math.isnan(x):
         return f"{shown} is not a number (expected a value in {unit})"
     if math.isinf(x) and not (allow_inf and x > 0):
@@ -66,6 +74,10 @@ def range_problem(x: float, shown: str, unit: str, *, positive=False, nonnegativ
         return f"{shown} must be at least {minimum:g} ({unit})"
     if maximum is not None and x > maximum:
         return f"{shown} must be at most {maximum:g} ({unit})"
+    if si_unit in PLAUSIBLE and minimum is None and maximum is None and math.isfinite(x):
+        low, high, text = PLAUSIBLE[si_unit]
+        if not low <= x <= high:
+            return f"{shown} = {x:g} {si_unit} is outside the plausible range {text} (a wrong unit or prefix?)"
     return None
 
 

@@ -222,7 +222,7 @@ def _failed(problems, prefix: str) -> set[str]:
 
 
 def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative=False,
-            minimum=None, maximum=None, allow_inf=False) -> float | None:
+            minimum=None, maximum=None, allow_inf=False, plausible=False) -> float | None:
     try:
         x = units.to_si(value, unit)
     except units.UnitProblem as exc:
@@ -230,7 +230,8 @@ def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative
         return None
     shown = f"{value!r}" if isinstance(value, str) else f"{x:g}"
     problem = range_problem(x, shown, units.describe(unit), positive=positive, nonnegative=nonnegative,
-                            minimum=minimum, maximum=maximum, allow_inf=allow_inf)
+                            minimum=minimum, maximum=maximum, allow_inf=allow_inf,
+                            si_unit=unit if plausible else None)
     if problem:
         problems.append((key, problem))
         return None
@@ -328,7 +329,7 @@ _ENVIRONMENT = {"pressure": ("Pa", 50e3, 200e3, "50-200 kPa absolute"),
 
 def _environment(problems, table) -> Environment:
     """The ``[environment]`` table: ambient absolute pressure and temperature, in plausible ranges.
-    A temperature difference ("20 delta_degC") is refused where a temperature is expected."""
+    (A temperature difference such as "20 delta_degC" is refused by cosim.units.)"""
     _unknown(problems, "environment", table, tuple(_ENVIRONMENT))
     if not isinstance(table, dict):
         return Environment()
@@ -337,10 +338,6 @@ def _environment(problems, table) -> Environment:
         if key not in table:
             continue
         k, raw = f"environment.{key}", table[key]
-        if unit == "K" and _is_difference(raw):
-            problems.append((k, f"{raw!r} is a temperature difference; expected an absolute temperature "
-                             f"such as \"20 degC\" or \"293.15 K\""))
-            continue
         x = _number(problems, k, raw, unit, positive=True)
         if x is None:
             continue
@@ -350,17 +347,6 @@ def _environment(problems, table) -> Environment:
             continue
         values[key] = x
     return Environment(**values)
-
-
-def _is_difference(value) -> bool:
-    """True for a quantity string in a temperature-difference unit (pint's delta_degC, delta_degF)."""
-    if not isinstance(value, str):
-        return False
-    try:
-        q = units.registry().Quantity(value.strip())
-    except Exception:  # unreadable: _number reports it
-        return False
-    return any(name.startswith("delta_") for name, _ in q.unit_items())
 
 
 def _warn_ambient(key: str, comp: Component, table: dict, environment: Environment) -> None:
@@ -450,14 +436,15 @@ def _params(problems, key: str, params_type, table):
                 problems.append((k, f"{raw!r}: expected a list of values in {units.describe(meta['unit'])}"))
                 continue
             items = [_number(problems, f"{k}[{i}]", v, meta["unit"], positive=meta["positive"],
-                             nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"])
+                             nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"],
+                             plausible=True)
                      for i, v in enumerate(raw)]
             if all(x is not None for x in items):
                 values[name] = tuple(items)
         else:
             x = _number(problems, k, raw, meta["unit"], positive=meta["positive"], nonnegative=meta["nonnegative"],
                         minimum=meta["minimum"], maximum=meta["maximum"],
-                        allow_inf=isinstance(default, float) and math.isinf(default))
+                        allow_inf=isinstance(default, float) and math.isinf(default), plausible=True)
             if x is not None:
                 values[name] = x
     if len(problems) > before:

@@ -76,6 +76,9 @@ def _to_si(value, unit: str) -> float:
         raise UnitProblem(f"cannot read {value!r} as a quantity ({exc}); expected a number followed by "
                           f"a unit, e.g. \"{_example(unit)}\"") from None
     target = _unit(unit)
+    if unit == "K" and any(name.startswith("delta_") for name, _ in q.unit_items()):
+        raise UnitProblem(f"{value!r} is a temperature difference; expected an absolute temperature such as "
+                          f"\"20 degC\" or \"293.15 K\"")
     if q.dimensionality != target.dimensionality:
         if q.dimensionless:
             raise UnitProblem(f"{value!r} has no unit: expected a quantity in {expected} "

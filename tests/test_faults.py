@@ -232,3 +232,25 @@ def test_a_write_failure_mid_run_is_a_clear_error_and_keeps_what_was_written(tmp
     assert not out.exists() and not list(tmp_path.glob(f"*{TEMP_SUFFIX}"))
     with xr.open_dataset(tmp_path / "o.partial.nc") as ds:   # the three chunks written before
         assert ds.sizes["time"] > 3
+
+
+@pytest.mark.parametrize("setting, fragment", [
+    ('components.valve.params.snap_pressure="22 MPa"', "plausible range"),        # kPa meant
+    ('components.actuator.params.rest_volume="10 m^3"', "plausible range"),       # mL meant
+    ('components.actuator.params.initial_temperature="20 delta_degC"', None),     # not a parameter: unknown key
+    ('environment.temperature="20 delta_degC"', "temperature difference"),
+])
+def test_implausible_values_and_temperature_differences_are_refused(tmp_path, capsys, setting, fragment):
+    assert main(["run", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
+    err = capsys.readouterr().err
+    assert (fragment or "unknown key") in err and "Traceback" not in err
+
+
+def test_bind_applies_the_same_plausibility():
+    from cosim import scene as scene_io
+    from cosim.assembly import assemble
+    from cosim.errors import SceneError
+    sc = scene_io.load(scene_io.bundled("default"))
+    system = assemble(sc.components, sc.connections)
+    with pytest.raises(SceneError, match="plausible range"):
+        system.bind({"valve.snap_pressure": 22e6})
