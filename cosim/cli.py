@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import signal
 import sys
@@ -91,8 +92,9 @@ def _cmd_run(args) -> int:
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
-            result = run(sc, backend=args.backend, output=out,   # streamed to the file as computed
-                         max_wall=args.max_wall)
+            with _progress(sc.experiment.duration) as progress:
+                result = run(sc, backend=args.backend, output=out,   # streamed to the file as computed
+                             max_wall=args.max_wall, progress=progress)
     except CosimError as exc:
         _print_warnings(caught)  # e.g. a chatter warning before the run was stopped
         partial = getattr(exc, "partial", None)
@@ -119,6 +121,23 @@ def _cmd_run(args) -> int:
 
 #: above this many output rows `cosim run` does not read its file back for the plot and summaries
 READ_BACK_ROWS = 2_000_000
+
+
+@contextlib.contextmanager
+def _progress(t_end: float):
+    """A progress bar in simulated seconds on a terminal, shown once a run has taken 2 s; nothing
+    when stderr is not a terminal (logs, CI, pipes)."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+    bar = tqdm(total=t_end, unit="s", unit_scale=True, desc="simulated", delay=2.0, leave=False,
+               file=sys.stderr, bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.4g}/{total:.4g} s "
+                                           "[{elapsed}<{remaining}]")
+    try:
+        yield lambda t, total: bar.update(max(0.0, min(t, total) - bar.n))
+    finally:
+        bar.close()
 
 
 def _print_summaries(sc, result) -> None:

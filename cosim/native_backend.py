@@ -157,6 +157,7 @@ class _Problem(ctypes.Structure):
         ("p", _c_void_p), ("nominal", _c_void_p), ("row_nominal", _c_void_p),
         ("n_kinds", _c_int), ("elements", _c_void_p),
         ("n_blocks", _c_int), ("blocks", _c_void_p), ("block_jac", _c_void_p),
+        ("act_chatter", _c_void_p), ("n_chatter", _c_int),
     ]
 
 
@@ -319,7 +320,8 @@ class NativeSession:
             n_kinds=len(tables), elements=ctypes.addressof(elements),
             n_blocks=len(pb.blocks), blocks=ctypes.addressof(blocks),
             block_jac=buf("bjac", np.concatenate([b.jac_slots for b in pb.blocks]) if pb.blocks else [],
-                          np.int32))
+                          np.int32),
+            act_chatter=buf("ach", pb.chatter_groups, np.int32), n_chatter=pb.n_chatter)
         st = _Stats()
         handle = self.lib.cosim_create(ctypes.byref(self._pb), ctypes.byref(st))
         if not handle:

@@ -65,10 +65,20 @@ class Problem:
     row_nominal: np.ndarray
     element_tables: tuple
     blocks: tuple
+    act_chatter: np.ndarray | None = None   # chatter group per action; None: the mode slots
+    n_chatter_groups: int | None = None
 
     @property
     def nnz(self) -> int:
         return int(self.colptr[-1])
+
+    @property
+    def chatter_groups(self) -> np.ndarray:
+        return np.asarray(self.act_slot if self.act_chatter is None else self.act_chatter, dtype=np.int32)
+
+    @property
+    def n_chatter(self) -> int:
+        return self.n_modes if self.n_chatter_groups is None else int(self.n_chatter_groups)
 
     def output_time(self, k: int) -> float:
         """Output time k, as the driver computes it."""
@@ -108,6 +118,7 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         reset.append(ev.reset)
         block.append(ev.block)
     timed = events[n_root:]
+    groups = _chatter_groups(events, len(system.mode0))
     solver, mu, ml = choose_linear_solver(system, getattr(settings, "linear_solver", "auto"))
     i32 = lambda a: np.asarray(a, dtype=np.int32)  # noqa: E731
     return Problem(
@@ -126,4 +137,22 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         chatter_window=settings.chatter_window, chatter_warn=settings.chatter_warn,
         chatter_max=settings.chatter_max, max_events=settings.max_events,
         params=system.params, nominal=system.nominal, row_nominal=system.row_nominal,
-        element_tables=system.elements, blocks=system.blocks)
+        element_tables=system.elements, blocks=system.blocks,
+        act_chatter=np.asarray(groups, dtype=np.int32),
+        n_chatter_groups=max([len(system.mode0) - 1] + groups) + 1)
+
+
+def _chatter_groups(events, n_modes: int) -> list[int]:
+    """The chatter guard counts mode changes per mode slot, and the logged root events of a
+    component without a mode change (a membrane's crossings, a block's indicators) per component;
+    scheduled events are never chatter."""
+    extra: dict[str, int] = {}
+    out = []
+    for ev in events:
+        if ev.time is not None:
+            out.append(-1)
+        elif ev.mode_slot >= 0:
+            out.append(ev.mode_slot)
+        else:
+            out.append(extra.setdefault(ev.component, n_modes + len(extra)))
+    return out

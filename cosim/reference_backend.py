@@ -87,7 +87,7 @@ class ReferenceSession:
                              fail_event=-1, warn_event=-1, fail_block=-1, t_fail=float("nan"),
                              warn_time=float("nan"), message="")
         cap = max(self.pb.chatter_max, self.pb.chatter_warn) + 1
-        self._chat = [[] for _ in range(self.pb.n_modes)]
+        self._chat = [[] for _ in range(self.pb.n_chatter)]
         self._chat_cap = max(cap, 1)
 
     def _chatter(self, slot, ev, t) -> bool:
@@ -100,7 +100,7 @@ class ReferenceSession:
         if self.pb.chatter_warn > 0 and cnt > self.pb.chatter_warn and c["warn_event"] < 0:
             c["warn_event"], c["warn_time"] = ev, t
         if self.pb.chatter_max > 0 and cnt > self.pb.chatter_max:
-            c["message"] = (f"chattering: mode slot {slot} changed {cnt} times within "
+            c["message"] = (f"chattering: chatter group {slot} fired {cnt} times within "
                             f"{self.pb.chatter_window:g} s (event {ev}, t={t!r})")
             c["fail_event"] = ev
             return True
@@ -132,7 +132,8 @@ class ReferenceSession:
             self.counters["message"] = f"event log full (max_events={pb.max_events}) at t={t!r} (event {ev})"
             self.counters["fail_event"] = ev
             return changed, EVENT_LOG_FULL
-        if slot >= 0 and self._chatter(slot, ev, t):
+        group = int(pb.chatter_groups[action])
+        if group >= 0 and self._chatter(group, ev, t):
             stop = CHATTER
         return changed, stop
 

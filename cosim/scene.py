@@ -68,7 +68,8 @@ _SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fail
                 "chatter_max", "max_events")
 BACKENDS = ("native", "reference")
 _C_INT_MAX = 2 ** 31 - 1                    # the C driver's int
-_INT_LIMITS = {"max_num_steps": 2 ** 62}     # a C long
+_INT_LIMITS = {"max_num_steps": 2 ** 62,     # a C long
+               "chatter_warn": 10 ** 6, "chatter_max": 10 ** 6}   # the guard keeps that many times per group
 # (low, high, reason): outside these the numbers stop meaning anything
 _SOLVER_RANGES = {"rtol": (1e-14, 0.1, ""),
                   "atol": (1e-16, 1.0, " (a fraction of each variable's nominal value)"),

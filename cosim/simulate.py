@@ -264,7 +264,7 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
     warn_event = stats.get("warn_event")
     if warn_event is not None and int(warn_event) >= 0:
         ev = system.events[int(warn_event)]
-        warnings.warn(f"chatter: component '{ev.component}' changed mode more than "
+        warnings.warn(f"chatter: component '{ev.component}' had more than "
                       f"{settings.chatter_warn} times within {settings.chatter_window:g} s "
                       f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=2)
     if not finished:
@@ -386,7 +386,7 @@ def _failure(system, stats, partial, settings) -> SolverError:
     t_fail = None if t_fail is None or not np.isfinite(t_fail) else float(t_fail)
     if status in (2, 3) and int(stats.get("fail_event", -1)) >= 0:
         ev = system.events[int(stats["fail_event"])]
-        what = (f"chatter: more than {settings.chatter_max} mode changes within {settings.chatter_window:g} s "
+        what = (f"chatter: more than {settings.chatter_max} events of one component within {settings.chatter_window:g} s "
                 f"(a Zeno-like cascade of events)" if status == 2 else
                 f"the event log is full ({settings.max_events} events); raise solver.max_events or shorten the run")
         return SolverError(f"{what} (event {ev.name})", component=ev.component, time=t_fail, partial=partial)

@@ -135,3 +135,26 @@ def test_a_missing_block_library_is_a_scene_error(tmp_path):
     with pytest.raises(SceneError) as info:
         run(_scene(comp))
     assert "components.leaky" in str(info.value) and "nothing.so" in str(info.value)
+
+
+def test_a_cascade_of_logged_events_is_stopped_by_the_chatter_guard(library):
+    # a reset to just below the threshold fires again after ~1e-9 s: a Zeno cascade of logged events
+    # without a mode change (as a membrane's crossings would be); the guard names the component
+    import cosim.errors
+
+    class Zeno(LeakyBlock):
+        def block_parameters(self):
+            return [A, B, C, X_MAX, X_MAX - 1e-9, 1.0]
+
+    for comp in (Zeno("leaky"), LeakyNative("leaky")):
+        if isinstance(comp, LeakyNative):
+            comp.equations = lambda s: Equations(
+                rows=[Row(s.dx.x + A * s.x.x - B * s.u.u, 1.0), Row(s.z.z - C * s.x.x, 1.0)],
+                events={"over": s.x.x - X_MAX}, resets={"over": {"x": X_MAX - 1e-9}})
+        else:
+            comp.library = library
+        for backend in ("native", "reference"):
+            with pytest.raises(cosim.errors.SolverError) as info, pytest.warns(RuntimeWarning, match="chatter"):
+                run(_scene(comp), backend=backend)
+            assert info.value.component == "leaky" and "chatter" in str(info.value)
+            assert info.value.time == pytest.approx(closed_form_event_times(3.0)[0], rel=1e-3)

@@ -161,6 +161,9 @@ typedef struct {
   int n_blocks;
   cosim_block *const *blocks;
   const int *block_jac;            /* per block n_rows*n_dep Jacobian slots, concatenated */
+  /* chatter guard: the group each action counts in (-1: none), n_chatter groups */
+  const int *act_chatter;
+  int n_chatter;
 } cosim_problem;
 
 typedef struct {
@@ -383,6 +386,7 @@ static int fail(cosim_handle *h, int status, double t, const char *what) {
 }
 
 /* the chatter guard; returns nonzero to stop */
+/* counts one more event of chatter group `slot` (a mode slot, or a component's logged events) */
 static int chatter(cosim_handle *h, int slot, int ev, double t) {
   const cosim_problem *pb = &h->pb;
   double *ts = h->chat_times + (size_t)slot * h->chat_cap;
@@ -398,7 +402,7 @@ static int chatter(cosim_handle *h, int slot, int ev, double t) {
   }
   if (pb->chatter_max > 0 && cnt > pb->chatter_max) {
     snprintf(h->st.message, sizeof(h->st.message),
-             "chattering: mode slot %d changed %d times within %g s (event %d, t=%.17g)", slot,
+             "chattering: chatter group %d fired %d times within %g s (event %d, t=%.17g)", slot,
              cnt, pb->chatter_window, ev, t);
     h->st.fail_event = ev;
     return 1;
@@ -447,7 +451,7 @@ static int apply_event(cosim_handle *h, int ev, int action, double t, int *stop)
     *stop = COSIM_EVENT_LOG_FULL;
     return changed;
   }
-  if (slot >= 0 && chatter(h, slot, ev, t)) *stop = COSIM_CHATTER;
+  if (pb->act_chatter[action] >= 0 && chatter(h, pb->act_chatter[action], ev, t)) *stop = COSIM_CHATTER;
   return changed;
 }
 
@@ -522,9 +526,9 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
   memcpy(h->row_nominal, pb->row_nominal, sizeof(double) * (size_t)n);
   h->chat_cap = (pb->chatter_max > pb->chatter_warn ? pb->chatter_max : pb->chatter_warn) + 1;
   if (h->chat_cap < 1) h->chat_cap = 1;
-  NEED(h->chat_count = (int *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1), sizeof(int)));
-  NEED(h->chat_head = (int *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1), sizeof(int)));
-  NEED(h->chat_times = (double *)calloc((size_t)(pb->n_modes > 0 ? pb->n_modes : 1) * h->chat_cap,
+  NEED(h->chat_count = (int *)calloc((size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1), sizeof(int)));
+  NEED(h->chat_head = (int *)calloc((size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1), sizeof(int)));
+  NEED(h->chat_times = (double *)calloc((size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1) * h->chat_cap,
                                         sizeof(double)));
   h->n_gen_events = pb->n_events;
   NEED(h->block_jac_off = (int *)calloc((size_t)(pb->n_blocks > 0 ? pb->n_blocks : 1), sizeof(int)));
@@ -612,8 +616,8 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
   memset(&h->st, 0, sizeof(h->st));
   h->st.fail_var = h->st.fail_event = h->st.warn_event = h->st.fail_block = -1;
   h->st.t_fail = h->st.warn_time = NAN;
-  memset(h->chat_count, 0, sizeof(int) * (size_t)(pb->n_modes > 0 ? pb->n_modes : 1));
-  memset(h->chat_head, 0, sizeof(int) * (size_t)(pb->n_modes > 0 ? pb->n_modes : 1));
+  memset(h->chat_count, 0, sizeof(int) * (size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1));
+  memset(h->chat_head, 0, sizeof(int) * (size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1));
   h->k = 0;
   h->te_next = 0;
   h->finished = 0;
