@@ -140,6 +140,12 @@ class ActuatorChamber(ChamberBase):
                      f"got {len(xs)} pressures and {len(ys)} extensions")]
         if any(b <= a for a, b in zip(xs, xs[1:])):
             return [("table_pressure", f"{list(xs)} must be strictly increasing")]
+        span = xs[-1] - xs[0]
+        if any(b - a < 1e-9 * span for a, b in zip(xs, xs[1:])):
+            # the interpolant divides by the spacing: steps a billion times below the span are
+            # round-off, not data (and 1e-320 Pa steps underflow to a division by zero)
+            return [("table_pressure", f"{list(xs)}: consecutive pressures closer than 1e-9 of the table's "
+                     f"span ({span:g} Pa); expected distinct measured points")]
         if any(b < a for a, b in zip(ys, ys[1:])):
             return [("table_extension", f"{list(ys)} must be non-decreasing (a monotone law)")]
         if any(e <= -1.0 for e in ys):

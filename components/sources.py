@@ -143,6 +143,9 @@ class PrescribedPressure(_Supply):
                         f"for {len(p.times)} times"))
         elif any(b <= a for a, b in zip(p.times, p.times[1:])):
             out.append(("times", f"{list(p.times)} must be strictly increasing"))
+        elif any(b - a < 1e-9 * (p.times[-1] - p.times[0]) for a, b in zip(p.times, p.times[1:])):
+            out.append(("times", f"{list(p.times)}: consecutive times closer than 1e-9 of the table's span; "
+                        f"expected distinct breakpoints (the interpolant divides by the spacing)"))
         if any(p.ambient_pressure + g <= 0 for g in p.gauge_pressures):
             out.append(("gauge_pressures", "every value must give a positive absolute pressure"))
         return out

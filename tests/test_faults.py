@@ -254,3 +254,34 @@ def test_bind_applies_the_same_plausibility():
     system = assemble(sc.components, sc.connections)
     with pytest.raises(SceneError, match="plausible range"):
         system.bind({"valve.snap_pressure": 22e6})
+
+
+@pytest.mark.parametrize("setting", [
+    ['components.actuator.params.extension_law="table"', "components.actuator.params.table_pressure=[0.0, 1e-320, 2e-320, 20e3]",
+     "components.actuator.params.table_extension=[0.0, 0.1, 0.2, 0.3]"],
+    ['components.actuator.params.extension_law="table"', "components.actuator.params.table_pressure=[0.0, 1e4, 1e4, 2e4]",
+     "components.actuator.params.table_extension=[0.0, 0.1, 0.2, 0.3]"],
+])
+def test_tables_that_would_break_the_interpolant_are_refused(tmp_path, capsys, setting):
+    args = [x for s in setting for x in ("--set", s)]
+    assert main(["run", *args, "-o", str(tmp_path / "o.nc")]) == 2
+    err = capsys.readouterr().err
+    assert "components.actuator.params.table_pressure" in err and "Traceback" not in err
+
+
+def test_an_unknown_backend_is_refused_by_the_python_api():
+    from cosim import scene as scene_io
+    from cosim.errors import SceneError
+    from cosim.simulate import run
+    with pytest.raises(SceneError, match="solver.backend"):
+        run(scene_io.load(scene_io.bundled("default")), backend="fortran")
+
+
+def test_the_progress_bar_shows_on_a_terminal_only(monkeypatch, capsys):
+    import cosim.cli as cli
+    with cli._progress(10.0) as p:
+        assert p is None                      # pytest's stderr is not a terminal
+    monkeypatch.setattr(cli.sys.stderr, "isatty", lambda: True, raising=False)
+    with cli._progress(10.0) as p:
+        p(4.0, 10.0)
+        p(12.0, 10.0)                         # clipped at the end
