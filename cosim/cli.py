@@ -80,7 +80,10 @@ def _cmd_run(args) -> int:
     from cosim.simulate import run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
-    sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
+    with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol, an ambient mismatch
+        warnings.simplefilter("always")
+        sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
+    _print_warnings(load_warnings)
     out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(sc.name)}.nc"
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
     if png is not None and same_file(png, out):

@@ -285,3 +285,19 @@ def test_the_progress_bar_shows_on_a_terminal_only(monkeypatch, capsys):
     with cli._progress(10.0) as p:
         p(4.0, 10.0)
         p(12.0, 10.0)                         # clipped at the end
+
+
+def test_a_loose_rtol_is_warned_about():
+    from cosim import scene as scene_io
+    with pytest.warns(UserWarning, match="above 1e-3"):
+        scene_io.load(scene_io.bundled("default"), {"solver": {"rtol": 0.01}})
+
+
+def test_an_unusable_cache_folder_builds_privately(tmp_path, monkeypatch):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("not a folder")
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(blocker / "cache"))   # cannot be created
+    monkeypatch.setattr(native_backend, "_built", {})
+    monkeypatch.setattr(native_backend, "_loaded", {})
+    model = native_backend.build(SOURCE % ("4.0", "4.0"))
+    assert not str(model.path).startswith(str(blocker)) and model.path.exists()
