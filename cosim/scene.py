@@ -279,7 +279,7 @@ def _solver(problems, table) -> SolverSettings:
                     problems.append((k, f"{x:g} is outside the usable range {lo:g} ... {hi:g}{why}"))
                 values[key] = x
     out = SolverSettings(**values)
-    if out.rtol > 1e-3 and "rtol" in values:
+    if out.rtol > 1e-3 and "rtol" in values and "rtol" not in _failed(problems, "solver"):
         warnings.warn(f"solver.rtol = {out.rtol:g} is above 1e-3: expect errors of a percent or more (the "
                       f"oscillator's period is 1 % off at 1e-3; README, Stress)", UserWarning, stacklevel=4)
     if 0 < out.max_step < out.min_step and not {"min_step", "max_step"} & _failed(problems, "solver"):
