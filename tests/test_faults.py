@@ -301,3 +301,16 @@ def test_an_unusable_cache_folder_builds_privately(tmp_path, monkeypatch):
     monkeypatch.setattr(native_backend, "_loaded", {})
     model = native_backend.build(SOURCE % ("4.0", "4.0"))
     assert not str(model.path).startswith(str(blocker)) and model.path.exists()
+
+
+def test_the_membrane_crossings_count_for_the_chatter_guard():
+    from cosim import scene as scene_io
+    from cosim.assembly import assemble
+    from cosim.problem import make_problem
+    sc = scene_io.load(scene_io.bundled("default"), {"components": {"valve": {"params": {"fidelity": "membrane"}}}})
+    system = assemble(sc.components, sc.connections)
+    pb = make_problem(system, sc.solver, 1.0, 0.1)
+    groups = {ev.name: int(g) for ev, g in zip(system.events, pb.chatter_groups) if ev.component == "valve"}
+    assert set(groups) == {"snap_open", "snap_close"}
+    assert len(set(groups.values())) == 1 and min(groups.values()) >= 0   # one group: the valve's crossings
+    assert pb.n_chatter > max(groups.values())
