@@ -182,19 +182,28 @@ def _exiting() -> None:
         signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
-def _terminate(signum, frame):
-    raise KeyboardInterrupt   # SIGTERM stops a run like Ctrl-C: partial results kept, exit 130
+def _on_signal(signum, frame):
+    """Ctrl-C and SIGTERM: a running solve stops after its chunk (partial results kept, exit 130);
+    before or after it, the command stops at once."""
+    from cosim.simulate import request_stop
+    if not request_stop():
+        raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     main_thread = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGTERM, _terminate) if main_thread else None
+    previous = {}
+    if main_thread:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            if signal.getsignal(sig) is not signal.SIG_IGN:   # an ignored Ctrl-C (a background job) stays ignored
+                previous[sig] = signal.signal(sig, _on_signal)
     try:
         return _dispatch(args)
     finally:
-        if main_thread and signal.getsignal(signal.SIGTERM) is _terminate:
-            signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            if signal.getsignal(sig) is _on_signal:
+                signal.signal(sig, handler)
 
 
 def _dispatch(args) -> int:

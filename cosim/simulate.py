@@ -275,6 +275,17 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
 
 
 STOP_WALL, STOP_INTERRUPT, STOP_WRITE = -200, -201, -202
+_stop = threading.Event()      # set by request_stop(): the running loop ends after its chunk
+_running = threading.Event()
+
+
+def request_stop() -> bool:
+    """Ask the run in progress to stop after its current chunk, as Ctrl-C would (what the CLI's
+    signal handlers call: no exception lands in the middle of a write). False if none runs."""
+    if not _running.is_set():
+        return False
+    _stop.set()
+    return True
 
 
 def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progress):
@@ -283,6 +294,8 @@ def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progre
     Returns (status, message, seconds integrating, seconds recording, last time reached)."""
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
     t0 = time.perf_counter()
+    _stop.clear()
+    _running.set()
     try:
         status = session.start(system.z0, np.zeros(system.n), system.mode0)
         rows = _chunk_rows(system.n)
@@ -310,8 +323,12 @@ def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progre
                 progress(t_now, problem.t_end)
             if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
                 status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
+            if _stop.is_set() and status == 0:
+                status, message = STOP_INTERRUPT, "interrupted"
     except KeyboardInterrupt:
         status, message = STOP_INTERRUPT, "interrupted"
+    finally:
+        _running.clear()
     return status, message, t_integrate, time.perf_counter() - t0 - t_integrate, t_now
 
 
