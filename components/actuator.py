@@ -1,11 +1,20 @@
 """The fibre-reinforced actuator as a chamber whose volume grows with its extension.
 
-Until the body-mechanics model supplies the force balance, the extension follows a
-quasi-static pressure-extension law eps(p_gauge): a smooth saturating parametric law or a
-measured, monotone table (piecewise-cubic Hermite, PCHIP). Volume V = V_dead + V0 (1 + eps);
-the extension is an algebraic variable of the DAE (DESIGN.md §3). With ``thermal = "energy"``
-(chamber.py) the p dV work needs the volume rate, V' = V0 (d eps/d p) p', with d eps/d p
-the symbolic derivative of the law (pressure is then a state).
+Two mechanics (parameter ``mechanics``):
+
+* ``"law"`` (default): the extension follows a quasi-static pressure-extension law eps(p_gauge),
+  a smooth saturating parametric law or a measured, monotone table (piecewise-cubic Hermite,
+  PCHIP), whatever loads the actuator. Volume V = V_dead + V0 (1 + eps); the extension is an
+  algebraic variable (DESIGN.md §3). With ``thermal = "energy"`` (chamber.py) the p dV work needs
+  the volume rate, V' = V0 (d eps/d p) p', d eps/d p the symbolic derivative of the law.
+* ``"force_balance"``: the force balance on the end caps, p_g A = F_tube + F_load + F_damp
+  (DESIGN.md §3, issue "body mechanics"), with F_load the summed ``load`` input (the kirigami
+  body's force and the feet's axial force) and F_tube from the HGO wall of :mod:`components.tube`
+  (``tube_law = "hgo"``: axial and hoop stretch, both from the wall's energy) or from a measured
+  free-actuator table inverted (``tube_law = "table"``). F_damp = 4 eta A_w eps' is the wall's
+  Kelvin-Voigt viscosity (the small-strain, plane-strain analogue of the 8 C10 elastic modulus);
+  it makes the extension a differential state whose rate is well defined even with no load, and
+  it is what the body and the gait read (outputs ``extension_rate``, ``length_rate``).
 """
 
 from __future__ import annotations
@@ -14,9 +23,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.component import Equations, Row, Var, param
+import math
+
+from cosim.component import Equations, Input, Row, Var, param
 from cosim.expr import Expr, derivative, div, eq, fabs, logical_and, logical_or, ne, tanh, where
 from components.chamber import ChamberBase, GasParams
+from components import tube
 
 
 def tanh_extension(gauge_pressure, max_extension, half_pressure, width):
@@ -120,20 +132,104 @@ class ActuatorChamberParams(GasParams):
                                   source="measured curve, e.g. [SM] Fig. S6A")
     table_extension: tuple = param((), unit="1", doc="extension at each table pressure (non-decreasing)",
                                    source="measured curve, e.g. [SM] Fig. S6A")
+    mechanics: str = param("law", unit="", choices=("law", "force_balance"),
+                           doc="'law': extension from eps(p) whatever the load; 'force_balance': the end caps' "
+                               "force balance with the load input (body, feet) and the tube's wall",
+                           source="DESIGN.md §3 Actuator")
+    tube_law: str = param("hgo", unit="", choices=("hgo", "table"),
+                          doc="force_balance: the wall as an HGO membrane ('hgo') or the free-actuator table "
+                              "(table_pressure, table_extension) inverted ('table')",
+                          source="[SM] Eq. 12, Fig. S6A")
+    wall_thickness: float = param(3e-3, unit="m", positive=True, maximum=0.05,
+                                  doc="wall thickness of the tube (hgo)",
+                                  source="FACTS.md Gaps 3 (Est. ID 10 mm, OD 16 mm)")
+    matrix_c10: float = param(14e3, unit="Pa", positive=True, doc="HGO matrix constant C10 (Ecoflex 30)",
+                              source="[SM] Fig. S6A fit (FACTS.md §2, H)")
+    fibre_k1: float = param(350e3, unit="Pa", nonnegative=True, doc="HGO fibre stiffness k1 (Kevlar winding)",
+                            source="[SM] Fig. S6A fit (FACTS.md §2, H)")
+    fibre_k2: float = param(0.01, unit="1", positive=True, doc="HGO fibre nonlinearity k2",
+                            source="[SM] Eq. 12 (little influence, FACTS.md §2, H)")
+    fibre_angle: float = param(math.radians(85.0), unit="rad", minimum=0.0, maximum=math.pi / 2,
+                               doc="angle of the two fibre families from the tube axis (90 deg = hoop)",
+                               source="Est.: a near-hoop helical Kevlar winding ([SM] Fig. S43); with it the "
+                                      "free actuator extends 6.9 % at 12 kPa and 16 % at 25 kPa")
+    wall_viscosity: float = param(150.0, unit="Pa*s", nonnegative=True,
+                                  doc="Kelvin-Voigt viscosity of the wall (force_balance); 0 needs a load with "
+                                      "a rate (feet) to keep the extension's rate defined",
+                                  source="Est.: eta = E tan(delta)/omega, E 84 kPa, tan(delta) 0.05 at 5 Hz "
+                                         "(platinum silicones, Lit.); relaxation time eta/(2 C10) about 5 ms")
+    buckling_pressure: float = param(25e3, unit="Pa", positive=True,
+                                     doc="gauge pressure above which the actuator buckles (a warning after a run)",
+                                     source="[SM] Figs. S10C, S45B (FACTS.md §2: keep p <= 25 kPa)")
+
+
+EXTENSION = Var("extension", "1", "axial extension (strain) of the actuator", 0.3)
+HOOP = Var("hoop_stretch", "1", "hoop stretch of the tube wall (force_balance, hgo)", 1.0)
+LOAD = Input("load", "N", "axial forces resisting the extension (the body's force, the feet's axial force)",
+             summed=True, default=0.0)
+FORCE_OUTPUTS = (
+    Var("extension_rate", "1/s", "rate of the axial extension", 1.0),
+    Var("length_rate", "m/s", "rate of the actuator's length", 0.1),
+    Var("tube_force", "N", "axial force of the tube's wall at its stretches", 1.0),
+    Var("damping_force", "N", "viscous axial force of the wall", 1.0),
+    Var("cap_force", "N", "pressure force on the end caps, p_g times the deformed inner area", 1.0),
+)
+WALL_ENERGY = Var("wall_energy", "J", "elastic energy stored in the tube's wall (hgo)", 0.01)
 
 
 class ActuatorChamber(ChamberBase):
-    """A chamber of volume V_dead + V0 (1 + eps(p_g)), eps from a pressure-extension law."""
+    """A chamber of volume V_dead + V0 (1 + eps) (law) or V_dead + V0 lambda_t^2 (1 + eps)
+    (force_balance): see the module docstring."""
 
     type_name = "actuator_chamber"
     Params = ActuatorChamberParams
-    extra_algebraics = (Var("extension", "1", "axial extension (strain) of the actuator", 0.3),)
-    extra_outputs = (Var("length", "m", "actuator length", 0.1),)
+
+    @property
+    def force_balance(self) -> bool:
+        return self.params.mechanics == "force_balance"
+
+    @property
+    def hgo(self) -> bool:
+        return self.force_balance and self.params.tube_law == "hgo"
+
+    @property
+    def extra_states(self):
+        return (EXTENSION,) if self.force_balance else ()
+
+    @property
+    def extra_algebraics(self):
+        if not self.force_balance:
+            return (EXTENSION,)
+        return (HOOP,) if self.hgo else ()
+
+    @property
+    def extra_inputs(self):
+        return (LOAD,) if self.force_balance else ()
+
+    @property
+    def extra_outputs(self):
+        return (Var("length", "m", "actuator length", 0.1),) + (FORCE_OUTPUTS if self.force_balance else ()) \
+            + ((WALL_ENERGY,) if self.hgo else ())
 
     def check(self):
         p = self.params
-        if p.extension_law != "table":
+        if self.force_balance and p.tube_law == "table":
+            problems = self._table_problems()
+            if problems:
+                return problems
+            if any(b <= a for a, b in zip(p.table_extension, p.table_extension[1:])):
+                return [("table_extension", f"{list(p.table_extension)} must be strictly increasing for "
+                         f"tube_law = 'table' (the table is inverted: force from extension)")]
+            if p.table_extension[0] > 0.0 or p.table_pressure[0] > 0.0:
+                return [("table_pressure", "the table must start at or below zero gauge pressure and extension "
+                         f"(got {p.table_pressure[0]:g} Pa, {p.table_extension[0]:g}): the free actuator rests at 0")]
             return []
+        if p.extension_law != "table" or self.force_balance:
+            return []
+        return self._table_problems()
+
+    def _table_problems(self):
+        p = self.params
         xs, ys = p.table_pressure, p.table_extension
         if len(xs) < 2 or len(xs) != len(ys):
             return [("table_extension", f"needs at least two (pressure, extension) pairs of equal length, "
@@ -157,16 +253,20 @@ class ActuatorChamber(ChamberBase):
             return self.params.rest_volume + self.params.dead_volume
         return s.p.rest_volume + s.p.dead_volume
 
-    def _table_law(self, gauge, s=None):
-        """The PCHIP table law. With the symbols ``s`` the knots are the runtime tuple parameters
-        and the slopes and coefficients derived slots computed from them (so a new table of the
-        same length needs no re-assembly); without, floats (initial values)."""
+    def _table_law(self, gauge, s=None, inverse=False):
+        """The PCHIP table law eps(p_g) (or, ``inverse``, p_g(eps) with ``gauge`` an extension). With
+        the symbols ``s`` the knots are the runtime tuple parameters and the slopes and coefficients
+        derived slots computed from them (so a new table of the same length needs no re-assembly);
+        without, floats (initial values)."""
         p = self.params
         if s is None:
             xs, ys = list(p.table_pressure), list(p.table_extension)
             number = lambda value, label: value  # noqa: E731
         else:
             xs, ys = list(s.p.table_pressure), list(s.p.table_extension)
+        if inverse:
+            xs, ys = ys, xs
+        if s is not None:
 
             def number(value, label):
                 leaf = isinstance(value, Expr) and value.op == "sym"
@@ -182,8 +282,35 @@ class ActuatorChamber(ChamberBase):
             return tanh_extension(gauge, s.p.max_extension, s.p.half_pressure, s.p.pressure_width)
         return self._table_law(gauge, s)
 
+    def inner_area(self, s=None):
+        """Inner cross-section at rest A0 = V0 / L0 [m^2] (runtime expression with ``s``)."""
+        p = self.params if s is None else s.p
+        return p.rest_volume / p.rest_length
+
+    def initial_stretches(self) -> tuple[float, float]:
+        """(extension, hoop stretch) of the free actuator at the initial pressure (force_balance)."""
+        p = self.params
+        g = p.initial_pressure - p.ambient_pressure
+        if not self.hgo:
+            return float(self._inverse_table_extension(g)), 1.0
+        return tube.free_stretches(g, self.inner_area(), p.wall_thickness, p.matrix_c10, p.fibre_k1,
+                                   p.fibre_k2, p.fibre_angle)
+
+    def _inverse_table_extension(self, gauge: float) -> float:
+        """The extension where the inverted table's force balances ``gauge`` (bisection: monotone)."""
+        lo, hi = -0.9, 10.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            if float(self._table_law(mid, inverse=True)) < gauge:
+                lo = mid
+            else:
+                hi = mid
+        return 0.5 * (lo + hi)
+
     def initial_extension(self) -> float:
         p = self.params
+        if self.force_balance:
+            return self.initial_stretches()[0]
         g = p.initial_pressure - p.ambient_pressure
         if p.extension_law == "tanh":
             return float(tanh_extension(g, p.max_extension, p.half_pressure, p.pressure_width))
@@ -191,11 +318,58 @@ class ActuatorChamber(ChamberBase):
 
     def initial(self):
         p = self.params
+        if self.force_balance:
+            eps, hoop = self.initial_stretches()
+            volume = p.dead_volume + p.rest_volume * hoop * hoop * (1.0 + eps)
+            return {**self.initial_gas(volume), "extension": eps, **({"hoop_stretch": hoop} if self.hgo else {})}
         eps = self.initial_extension()
         volume = p.dead_volume + p.rest_volume * (1.0 + eps)
         return {**self.initial_gas(volume), "extension": eps}
 
+    def _force_balance(self, s):
+        """Rows and outputs of the end caps' force balance (module docstring)."""
+        p = s.p
+        pressure = self.pressure(s)
+        gauge = pressure - p.ambient_pressure
+        eps, rate = s.x.extension, s.dx.extension
+        area0 = self.inner_area(s)
+        wall = tube.wall_area(area0, p.wall_thickness)
+        damping = 4.0 * p.wall_viscosity * wall * rate
+        outputs = {}
+        if self.hgo:
+            hoop = s.z.hoop_stretch
+            axial_row, hoop_row, tube_force, energy = tube.equilibrium_rows(
+                eps, hoop, gauge, area0, wall, p.matrix_c10, p.fibre_k1, p.fibre_k2, p.fibre_angle)
+            volume = p.dead_volume + p.rest_volume * hoop * hoop * (1.0 + eps)
+            outputs["wall_energy"] = wall * p.rest_length * energy
+        else:
+            hoop = 1.0
+            tube_force = area0 * self._table_law(eps, s, inverse=True)
+            axial_row = gauge * area0 - tube_force
+            hoop_row = None
+            volume = p.dead_volume + p.rest_volume * (1.0 + eps)
+        rows_axial = Row(axial_row - damping - s.u.load, 1.0)
+        volume_rate = 0.0
+        if self.energy:
+            # V' = V0 (2 lambda_t lambda_z lambda_t' + lambda_t^2 eps'), lambda_t' from the hoop row
+            # differentiated implicitly: h_t lambda_t' + h_z eps' + h_p p' = 0
+            hoop_rate = 0.0
+            if hoop_row is not None:
+                hoop_rate = -(derivative(hoop_row, eps) * rate + derivative(hoop_row, pressure) * s.dx.pressure) \
+                    / derivative(hoop_row, hoop)
+            volume_rate = p.rest_volume * (2.0 * hoop * (1.0 + eps) * hoop_rate + hoop * hoop * rate)
+        rows, gas_outputs = self.gas_rows(s, volume, volume_rate)
+        rows.append(rows_axial)
+        if hoop_row is not None:
+            rows.append(Row(hoop_row, 1.0))
+        outputs.update(gas_outputs)
+        outputs.update(length=p.rest_length * (1.0 + eps), extension_rate=rate, length_rate=p.rest_length * rate,
+                       tube_force=tube_force, damping_force=damping, cap_force=gauge * area0 * hoop * hoop)
+        return Equations(rows=rows, outputs=outputs)
+
     def equations(self, s):
+        if self.force_balance:
+            return self._force_balance(s)
         pressure = self.pressure(s)
         law = self.extension(s, pressure - s.p.ambient_pressure)
         eps = s.z.extension

@@ -95,7 +95,9 @@ class ChamberBase(UsesEnvironment, Component):
     environment_defaults = {"initial_pressure": "pressure", "temperature": "temperature",
                             "ambient_pressure": "pressure", "wall_temperature": "temperature"}
     ambient_params = ("ambient_pressure",)
+    extra_states: tuple[Var, ...] = ()
     extra_algebraics: tuple[Var, ...] = ()
+    extra_inputs: tuple[Input, ...] = ()
     extra_outputs: tuple[Var, ...] = ()
     common_outputs = (
         Var("gauge_pressure", "Pa", "pressure above ambient", 1e4),
@@ -111,7 +113,7 @@ class ChamberBase(UsesEnvironment, Component):
 
     @property
     def states(self):
-        return (MASS, PRESSURE) if self.energy else (MASS,)
+        return ((MASS, PRESSURE) if self.energy else (MASS,)) + tuple(self.extra_states)
 
     @property
     def algebraics(self):
@@ -119,7 +121,7 @@ class ChamberBase(UsesEnvironment, Component):
 
     @property
     def inputs(self):
-        return MASS_FLOW_INPUTS + (ENTHALPY_FLOW_INPUTS if self.energy else ())
+        return MASS_FLOW_INPUTS + (ENTHALPY_FLOW_INPUTS if self.energy else ()) + tuple(self.extra_inputs)
 
     @property
     def outputs(self):
