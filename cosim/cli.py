@@ -1,4 +1,4 @@
-"""The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``."""
+"""The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim sweep SWEEP.toml``."""
 
 from __future__ import annotations
 
@@ -40,6 +40,15 @@ def _parser() -> argparse.ArgumentParser:
     pl.add_argument("netcdf", help="a file written by 'cosim run'")
     pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
     sub.add_parser("scenes", help="list the bundled scenes")
+    sw = sub.add_parser("sweep", help="run a design sweep (grids, Monte Carlo) on Dask: one results dataset")
+    sw.add_argument("sweep", help="sweep TOML file, or the name of a bundled sweep (cosim/scenes/sweeps/)")
+    sw.add_argument("-o", "--output", help="netCDF file of the results (default: <sweep name>.nc in the current "
+                    "folder; finished cases are kept in <name>.cases/ for resuming)")
+    sw.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://host:8786 "
+                    "(default: a LocalCluster on this machine)")
+    sw.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
+    sw.add_argument("--batch", type=int, help="cases per Dask task (default: from the number of cases and workers)")
+    sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
     return p
 
 
@@ -150,6 +159,46 @@ def _print_summaries(sc, result) -> None:
             print(f"{c.name}: {line}")
 
 
+def _cmd_sweep(args) -> int:
+    from cosim import sweep
+    for flag, value in (("--workers", args.workers), ("--batch", args.batch)):
+        if value is not None and value < 1:
+            raise CosimError(f"{flag} {value}: expected a positive integer")
+    spec = sweep.load(sweep.sweep_path(args.sweep))    # every problem of the file before anything runs
+    out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(spec.name)}.nc"
+    check_target(out, "sweep results")
+    print(f"sweep {spec.name}: {len(spec.cases)} cases over {' x '.join(map(str, spec.shape)) or '1'} "
+          f"({', '.join(spec.dim_names) or 'no axes'})")
+    with _case_progress() as progress:
+        done = sweep.run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers, batch=args.batch,
+                               resume=not args.fresh, progress=progress)
+    print(f"{done.computed} cases computed on {done.cluster}, {done.reused} taken from {sweep.store_dir(out)}; "
+          f"{done.count('ok')} ok, {done.count('failed')} failed, {done.count('refused')} refused"
+          + (f", {done.count('lost')} lost" if done.count("lost") else "") + f" ({done.wall_time:.1f} s)")
+    shown = [r for r in done.records.values() if r["status"] != "ok"][:3]
+    for rec in shown:
+        print(f"  {rec['status']} case {rec['hash']}: {rec['error'].splitlines()[-1].strip()}", file=sys.stderr)
+    print(f"wrote {out}")
+    return 0
+
+
+@contextlib.contextmanager
+def _case_progress():
+    """A progress bar in cases on a terminal; nothing when stderr is not a terminal."""
+    if not sys.stderr.isatty():
+        yield None
+        return
+    from tqdm import tqdm
+    bar = tqdm(unit="case", desc="cases", leave=False, file=sys.stderr)
+    try:
+        def update(done, total):
+            bar.total = total
+            bar.update(done - bar.n)
+        yield update
+    finally:
+        bar.close()
+
+
 def _cmd_plot(args) -> int:
     from cosim.plot import plot_dataset
     from cosim.results import read_dataset
@@ -212,6 +261,8 @@ def _dispatch(args) -> int:
             return _cmd_run(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "sweep":
+            return _cmd_sweep(args)
         if args.command == "scenes":
             from cosim.scene import BUNDLED
             for p in sorted(BUNDLED.glob("*.toml")):
