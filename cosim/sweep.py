@@ -145,6 +145,7 @@ class Sweep:
     name: str
     path: str
     text: str
+    description: str
     scene_path: str
     scene_text: str
     base: dict                  # the base scene (with [set]), quantities in SI
@@ -257,6 +258,7 @@ def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".") 
     if problems:
         raise SweepError(problems)
     sw = Sweep(name=str(table.get("name") or Path(source).stem), path=source, text=text,
+               description=str(table.get("description", "")),
                scene_path=scene_path, scene_text=scene_text, base=base, dims=dims, draws=draws,
                samples=samples, seed=seed, metric_specs=specs, metrics=parsed, series=series,
                imports=tuple(imports), record=record)
@@ -1013,7 +1015,8 @@ def to_dataset(sw: Sweep, records: dict, run: SweepRun | None = None):
         data["series_file"] = (dims, files, {"long_name": "time series of the case (in OUT.series/)"})
     counts = collections.Counter(STATUS[s] for s in status.reshape(-1))
     attrs = {"title": f"cosim sweep {sw.name}", "Conventions": "CF-1.10", "cosim_version": cosim.__version__,
-             "sweep_name": sw.name, "sweep_path": sw.path, "sweep_file": sw.text,
+             "sweep_name": sw.name, "sweep_description": sw.description, "sweep_path": sw.path,
+             "sweep_file": sw.text,
              "base_scene_path": sw.scene_path, "base_scene": sw.scene_text,
              "base_scene_merged": json.dumps(sw.base, sort_keys=True, default=str),
              "metrics": " ".join(columns), "n_cases": len(sw.cases),
