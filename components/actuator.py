@@ -326,6 +326,17 @@ class ActuatorChamber(ChamberBase):
         volume = p.dead_volume + p.rest_volume * (1.0 + eps)
         return {**self.initial_gas(volume), "extension": eps}
 
+    def diagnose(self, time, values):
+        """Pressures past the buckling limit: the straight-tube model no longer holds there."""
+        gauge = values.get("gauge_pressure")
+        limit = self.params.buckling_pressure
+        if gauge is None or len(gauge) == 0 or not np.nanmax(gauge) > limit:
+            return []
+        first = float(np.asarray(time)[np.argmax(gauge > limit)])
+        return [f"gauge pressure reached {np.nanmax(gauge) / 1e3:.1f} kPa (from t = {first:.3g} s), above the "
+                f"buckling pressure {limit / 1e3:g} kPa: the real actuator buckles there ([SM] Fig. S10C) and the "
+                f"straight-tube model does not describe it"]
+
     def _force_balance(self, s):
         """Rows and outputs of the end caps' force balance (module docstring)."""
         p = s.p

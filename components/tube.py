@@ -13,7 +13,8 @@ C10 = 14 kPa, k1 = 350 kPa, k2 = 0.01) with two fibre families at +-beta from th
     I_1 = \lambda_z^2 + \lambda_\theta^2 + \lambda_z^{-2}\lambda_\theta^{-2},\quad
     I_4 = \lambda_z^2 \cos^2\beta + \lambda_\theta^2 \sin^2\beta
 
-(fibres carry tension only, the usual HGO switch; the fibre term's first derivative is zero at
+(fibres carry tension only, the usual HGO switch, taken at I4 >= 1 so that the tube at rest is on
+the loaded branch and a pressure rise never crosses it; the fibre term's first derivative is zero at
 I4 = 1, so the stresses are continuous). The equilibrium is the stationarity of the potential
 
 .. math:: \Pi(\lambda_z, \lambda_\theta) = A_w L_0\, W - p_g\, V(\lambda_z, \lambda_\theta) + \ldots,
@@ -52,7 +53,7 @@ def hgo_energy(axial, hoop, c10, k1, k2, fibre_angle):
     c, s = cos(fibre_angle), sin(fibre_angle)
     i4 = axial * axial * c * c + hoop * hoop * s * s
     stretch = i4 - 1.0
-    fibres = where(i4 > 1.0, k1 / k2 * (exp(k2 * stretch * stretch) - 1.0), 0.0)
+    fibres = where(i4 >= 1.0, k1 / k2 * (exp(k2 * stretch * stretch) - 1.0), 0.0)
     return c10 * (i1 - 3.0) + fibres
 
 
