@@ -162,7 +162,8 @@ def main_plot(nc_path, png_path=None) -> Path:
 
 
 def plot_traces(traces: dict, png_path, *, ylabel: str, scale: float = 1.0, title: str | None = None,
-                hlines: dict | None = None, zoom: tuple[float, float] | None = None) -> Path:
+                hlines: dict | None = None, zoom: tuple[float, float] | None = None,
+                xlabel: str = "time [s]") -> Path:
     """Overlay several (time, values) traces: the whole run on top and, if ``zoom`` is given,
     the interval (t0, t1) below. ``scale`` multiplies the values (e.g. 1e-3 for Pa -> kPa)."""
     fig = Figure(figsize=(10, 6.5 if zoom else 3.8), constrained_layout=True)
@@ -180,7 +181,7 @@ def plot_traces(traces: dict, png_path, *, ylabel: str, scale: float = 1.0, titl
         ax.set_ylabel(ylabel)
         ax.grid(alpha=0.3)
         ax.legend(loc="lower right", fontsize=8)
-    axes[-1].set_xlabel("time [s]")
+    axes[-1].set_xlabel(xlabel)
     if title:
         axes[0].set_title(title, fontsize=10)
     return _save_atomic(fig, Path(png_path))
