@@ -924,14 +924,22 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout) -> tup
         size = batch or max(1, min(25, math.ceil(len(cases) / (8 * max(n, 1)))))
         payloads = _payloads(sw, cases, size, series)
         token = _digest([time.time_ns(), os.getpid()])[:8]
-        futures = {client.submit(run_cases, p, key=f"cosim-sweep-{token}-{k}", pure=False): p
+        futures = {client.submit(run_cases, p, key=f"cosim-sweep-{token}-{k}", pure=False): (p, 0)
                    for k, p in enumerate(payloads)}
         try:
-            for fut in as_completed(list(futures)):
-                payload = futures.pop(fut)
+            pending = as_completed(list(futures))
+            for fut in pending:
+                payload, attempt = futures.pop(fut)
                 try:
                     recs = fut.result()
-                except Exception as exc:   # the task was lost (its worker died too often) or failed
+                except Exception as exc:   # the task was lost (its worker died too often) or its transfer failed
+                    fut.release()
+                    if attempt < _RETRIES:    # nothing of it was stored: run it again
+                        again = client.submit(run_cases, payload, key=f"cosim-sweep-{token}-r{attempt + 1}-"
+                                              f"{_digest([c['hash'] for c in payload['cases']])[:8]}", pure=False)
+                        futures[again] = (payload, attempt + 1)
+                        pending.add(again)
+                        continue
                     recs = [_lost(c, exc) for c in payload["cases"]]
                 fut.release()
                 for rec in recs:
@@ -946,6 +954,9 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout) -> tup
             if cluster is not None:
                 cluster.close(timeout=timeout)
     return n, text
+
+
+_RETRIES = 2   # resubmissions of a task whose result did not arrive (beyond Dask's own reruns after a lost worker)
 
 
 def _lost(case: dict, exc: Exception) -> dict:
