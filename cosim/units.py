@@ -36,6 +36,7 @@ def check_unit(text: str) -> None:
         raise UnitProblem(f"unknown unit {text!r} ({exc})") from None
 
 
+@functools.lru_cache(maxsize=1024)   # pure; the scene loader's wiring check calls it per connection
 def same_dimension(a: str, b: str) -> bool:
     return _unit(a).dimensionality == _unit(b).dimensionality
 
