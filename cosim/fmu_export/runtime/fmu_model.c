@@ -1,0 +1,722 @@
+/*
+ * fmu_model.c -- the model side of an exported cosim FMU (see fmu_model.h).
+ *
+ * Model Exchange needs explicit derivatives of a DAE F(t, z, z') = 0 (z scaled by nominals,
+ * differential variables id = 1, algebraic id = 0). At (t, differential z) the unknowns
+ * w = (z'_differential, z_algebraic) solve F = 0 by Newton's method with the generated analytic
+ * Jacobian: dF/dz' = J(cj = 1) - J(cj = 0) for the differential columns, dF/dz = J(cj = 0) for the
+ * algebraic ones. Exact directional derivatives follow from the implicit function theorem with the
+ * same matrix. Events: an indicator fires when it crosses zero in its declared direction since the
+ * last event (the driver's IDASetRootDirection semantics); its action comes from the same event table
+ * the simulator interprets (mode transitions, state resets).
+ */
+#include <math.h>
+#include <stdarg.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "fmu_model.h"
+
+#define NEWTON_MAX_ITERS 50
+#define NEWTON_TOL 1e-12
+
+static size_t at_least1(int k) { return (size_t)(k > 0 ? k : 1); }
+
+void fmu_logf(fmu_inst *m, int status, const char *category, const char *fmt, ...) {
+  char buf[1024];
+  va_list ap;
+  if (!m || !m->log) return;
+  if (status == FMU_OK && !m->logging) return;
+  va_start(ap, fmt);
+  vsnprintf(buf, sizeof(buf), fmt, ap);
+  va_end(ap);
+  m->log(m, status, category, buf);
+}
+
+static void load_starts(fmu_inst *m) {
+  memcpy(m->p, fmu_p0, sizeof(double) * at_least1(fmu_n_params));
+  memcpy(m->z, fmu_z0, sizeof(double) * at_least1(fmu_n));
+  memset(m->zp, 0, sizeof(double) * at_least1(fmu_n));
+  memcpy(m->mode, fmu_mode0, sizeof(int) * at_least1(fmu_n_modes));
+  m->solved = 0;
+  m->inputs_changed = 0;
+  m->n_events = 0;
+  m->last_event = NAN;
+  m->t = m->t_start = 0.0;
+  m->stop_defined = 0;
+  m->t_stop = 0.0;
+}
+
+fmu_inst *fmu_new(fmu_kind kind, const char *name) {
+  fmu_inst *m = (fmu_inst *)calloc(1, sizeof(fmu_inst));
+  size_t n = at_least1(fmu_n), no = at_least1(fmu_n_outputs), ni = at_least1(fmu_n_inputs);
+  size_t ne = at_least1(fmu_n_events);
+  int k;
+  if (!m) return NULL;
+  m->kind = kind;
+  snprintf(m->name, sizeof(m->name), "%s", name ? name : "");
+#define ALLOC(ptr, type, count) if (!((ptr) = (type *)calloc((count), sizeof(type)))) { fmu_free(m); return NULL; }
+  ALLOC(m->p, double, at_least1(fmu_n_params));
+  ALLOC(m->z, double, n);
+  ALLOC(m->zp, double, n);
+  ALLOC(m->g_ref, double, ne);
+  ALLOC(m->g_max, double, ne);
+  ALLOC(m->g, double, ne);
+  ALLOC(m->out, double, no);
+  ALLOC(m->res, double, n);
+  ALLOC(m->jv, double, at_least1(fmu_nnz));
+  ALLOC(m->J0, double, n * n);
+  ALLOC(m->M, double, n * n);
+  ALLOC(m->rhs, double, n);
+  ALLOC(m->seed_z, double, n);
+  ALLOC(m->dz, double, n);
+  ALLOC(m->dzp, double, n);
+  ALLOC(m->dres_du, double, n * ni);
+  ALLOC(m->dy, double, no * n);
+  ALLOC(m->dyp, double, no * n);
+  ALLOC(m->du, double, no * ni);
+  ALLOC(m->u_seed, double, ni);
+  ALLOC(m->mode, int, at_least1(fmu_n_modes));
+  ALLOC(m->piv, int, n);
+  ALLOC(m->want, int, no);
+  ALLOC(m->cs_atol, double, n);
+#undef ALLOC
+  for (k = 0; k < fmu_n_outputs; k++) m->want[k] = 1;
+  m->ctx.p = m->p;
+  m->ctx.mode = m->mode;
+  m->ctx.nominal = fmu_nominal;
+  m->ctx.row_nominal = fmu_row_nominal;
+  m->ctx.elements = NULL;
+  m->ctx.n_kinds = 0;
+  m->ctx.n = fmu_n;
+  load_starts(m);
+  m->phase = PH_INSTANTIATED;
+  return m;
+}
+
+void fmu_free(fmu_inst *m) {
+  if (!m) return;
+  fmu_cs_free(m);
+  free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->g); free(m->out); free(m->res);
+  free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->seed_z); free(m->dz); free(m->dzp);
+  free(m->dres_du); free(m->dy); free(m->dyp); free(m->du); free(m->u_seed); free(m->mode);
+  free(m->piv); free(m->want); free(m->cs_atol);
+  free(m);
+}
+
+void fmu_reset(fmu_inst *m) {
+  fmu_cs_free(m);
+  load_starts(m);
+  m->phase = PH_INSTANTIATED;
+}
+
+/* ---------------- dense linear algebra (n is small: the export refuses large systems) -------- */
+static int lu_factor(double *A, int n, int *piv) {
+  int i, j, k;
+  for (k = 0; k < n; k++) {
+    int p = k;
+    double best = fabs(A[k + (size_t)n * k]);
+    for (i = k + 1; i < n; i++)
+      if (fabs(A[i + (size_t)n * k]) > best) { best = fabs(A[i + (size_t)n * k]); p = i; }
+    if (!(best > 0.0) || !isfinite(best)) return -1;
+    piv[k] = p;
+    if (p != k)
+      for (j = 0; j < n; j++) {
+        double tmp = A[k + (size_t)n * j];
+        A[k + (size_t)n * j] = A[p + (size_t)n * j];
+        A[p + (size_t)n * j] = tmp;
+      }
+    for (i = k + 1; i < n; i++) {
+      double f = A[i + (size_t)n * k] / A[k + (size_t)n * k];
+      A[i + (size_t)n * k] = f;
+      for (j = k + 1; j < n; j++) A[i + (size_t)n * j] -= f * A[k + (size_t)n * j];
+    }
+  }
+  return 0;
+}
+
+static void lu_solve(const double *A, int n, const int *piv, double *b) {
+  int i, j;
+  for (i = 0; i < n; i++) {
+    int p = piv[i];
+    if (p != i) { double tmp = b[i]; b[i] = b[p]; b[p] = tmp; }
+  }
+  for (i = 0; i < n; i++)
+    for (j = 0; j < i; j++) b[i] -= A[i + (size_t)n * j] * b[j];
+  for (i = n - 1; i >= 0; i--) {
+    for (j = i + 1; j < n; j++) b[i] -= A[i + (size_t)n * j] * b[j];
+    b[i] /= A[i + (size_t)n * i];
+  }
+}
+
+/* dense column-major J(cj) from the generated CSC values */
+static void dense_jacobian(fmu_inst *m, double cj, double *J) {
+  int n = fmu_n, j, q;
+  memset(m->jv, 0, sizeof(double) * at_least1(fmu_nnz));
+  cosim_jacobian(&m->ctx, m->t, m->z, m->zp, cj, m->jv);
+  memset(J, 0, sizeof(double) * (size_t)n * (size_t)n);
+  for (j = 0; j < n; j++)
+    for (q = fmu_colptr[j]; q < fmu_colptr[j + 1]; q++) J[fmu_rowidx[q] + (size_t)n * j] = m->jv[q];
+}
+
+/* Newton matrix at the current point: dF/dz' (differential columns), dF/dz (algebraic), LU-factored;
+   J0 keeps dF/dz */
+static int newton_matrix(fmu_inst *m) {
+  int n = fmu_n, i, j;
+  dense_jacobian(m, 0.0, m->J0);
+  dense_jacobian(m, 1.0, m->M);
+  for (j = 0; j < n; j++)
+    for (i = 0; i < n; i++) {
+      size_t q = i + (size_t)n * j;
+      m->M[q] = fmu_id[j] != 0.0 ? m->M[q] - m->J0[q] : m->J0[q];
+    }
+  return lu_factor(m->M, n, m->piv);
+}
+
+/* z' of the differential and z of the algebraic variables from F = 0 */
+static int solve(fmu_inst *m) {
+  int n = fmu_n, i, it;
+  if (m->solved) return 0;
+  for (i = 0; i < n; i++)
+    if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
+  for (it = 0; it < NEWTON_MAX_ITERS; it++) {
+    double step = 0.0, size = 1.0;
+    cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
+    for (i = 0; i < n; i++)
+      if (!isfinite(m->res[i])) {
+        fmu_logf(m, FMU_ERROR, "logStatusError", "residual row %d is not finite at t=%.17g", i, m->t);
+        return -1;
+      }
+    if (newton_matrix(m) != 0) {
+      fmu_logf(m, FMU_ERROR, "logStatusError",
+               "singular Newton matrix at t=%.17g (the DAE is not index 1 at this point)", m->t);
+      return -1;
+    }
+    for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
+    lu_solve(m->M, n, m->piv, m->rhs);
+    for (i = 0; i < n; i++) {
+      double *w = fmu_id[i] != 0.0 ? &m->zp[i] : &m->z[i];
+      *w += m->rhs[i];
+      if (fabs(m->rhs[i]) > step) step = fabs(m->rhs[i]);
+      if (fabs(*w) > size) size = fabs(*w);
+    }
+    if (!isfinite(step)) break;
+    if (step <= NEWTON_TOL * size) {
+      m->solved = 1;
+      return 0;
+    }
+  }
+  fmu_logf(m, FMU_ERROR, "logStatusError",
+           "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g", m->t);
+  return -1;
+}
+
+static int outputs(fmu_inst *m) {
+  if (solve(m) != 0) return -1;
+  if (fmu_n_outputs > 0) cosim_outputs(&m->ctx, m->t, m->z, m->zp, m->want, m->out);
+  return 0;
+}
+
+static int indicators(fmu_inst *m) {
+  if (solve(m) != 0) return -1;
+  if (fmu_n_events > 0) cosim_events(&m->ctx, m->t, m->z, m->zp, m->g);
+  return 0;
+}
+
+/* ---------------- value access ---------------- */
+static int check_vr(fmu_inst *m, unsigned vr) {
+  if ((int)vr >= fmu_n_vr || vr >= 0x7fffffffu) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "unknown value reference %u", vr);
+    return -1;
+  }
+  return 0;
+}
+
+int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value) {
+  size_t k;
+  int need_out = 0, need_g = 0;
+  for (k = 0; k < nvr; k++) {
+    if (check_vr(m, vr[k]) != 0) return FMU_ERROR;
+    if (fmu_vr_kind[vr[k]] == VR_OUTPUT) need_out = 1;
+    if (fmu_vr_kind[vr[k]] == VR_INDICATOR) need_g = 1;
+    if (fmu_vr_kind[vr[k]] == VR_DER || fmu_vr_kind[vr[k]] == VR_ALG) if (solve(m) != 0) return FMU_ERROR;
+  }
+  if (need_out && outputs(m) != 0) return FMU_ERROR;
+  if (need_g && indicators(m) != 0) return FMU_ERROR;
+  for (k = 0; k < nvr; k++) {
+    int i = fmu_vr_index[vr[k]];
+    switch (fmu_vr_kind[vr[k]]) {
+    case VR_TIME: value[k] = m->t; break;
+    case VR_STATE: case VR_ALG: value[k] = fmu_nominal[i] * m->z[i]; break;
+    case VR_DER: value[k] = fmu_nominal[i] * m->zp[i]; break;
+    case VR_OUTPUT: value[k] = m->out[i]; break;
+    case VR_PARAM: case VR_CALC_PARAM: value[k] = m->p[i]; break;
+    case VR_INPUT: value[k] = m->p[fmu_input_slot[i]]; break;
+    case VR_INDICATOR: value[k] = m->g[i]; break;
+    case VR_EVENT_COUNT: value[k] = (double)m->n_events; break;
+    case VR_LAST_EVENT: value[k] = m->last_event; break;
+    default: return FMU_ERROR;
+    }
+  }
+  return FMU_OK;
+}
+
+int fmu_set_real(fmu_inst *m, const unsigned *vr, size_t nvr, const double *value) {
+  size_t k;
+  int early = m->phase == PH_INSTANTIATED || m->phase == PH_INIT;
+  for (k = 0; k < nvr; k++) {
+    int kind, i;
+    if (check_vr(m, vr[k]) != 0) return FMU_ERROR;
+    kind = fmu_vr_kind[vr[k]];
+    i = fmu_vr_index[vr[k]];
+    if (isnan(value[k]) || (!isfinite(value[k]) && kind != VR_PARAM)) {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "value reference %u: %g is not a finite number", vr[k], value[k]);
+      return FMU_ERROR;
+    }
+    if (kind == VR_INPUT) {
+      double *slot = &m->p[fmu_input_slot[i]];
+      if (*slot != value[k]) { *slot = value[k]; m->solved = 0; m->inputs_changed = 1; }
+    } else if ((kind == VR_PARAM || kind == VR_STATE) && early) {
+      if (kind == VR_PARAM) m->p[i] = value[k];
+      else m->z[i] = value[k] / fmu_nominal[i];
+      m->solved = 0;
+    } else if (kind == VR_PARAM || kind == VR_STATE) {
+      fmu_logf(m, FMU_ERROR, "logStatusError",
+               "value reference %u is a %s: it can be set only before initialization ends", vr[k],
+               kind == VR_PARAM ? "fixed parameter" : "state's start value");
+      return FMU_ERROR;
+    } else {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "value reference %u cannot be set (it is calculated)", vr[k]);
+      return FMU_ERROR;
+    }
+  }
+  if (early) fmu_derived(m->p);
+  return FMU_OK;
+}
+
+/* ---------------- life cycle ---------------- */
+int fmu_enter_init(fmu_inst *m, double t_start, int stop_defined, double t_stop) {
+  if (!isfinite(t_start) || (stop_defined && !(t_stop >= t_start))) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "start time %g / stop time %g: expected finite, start <= stop",
+             t_start, t_stop);
+    return FMU_ERROR;
+  }
+  m->t = m->t_start = t_start;
+  m->stop_defined = stop_defined;
+  m->t_stop = t_stop;
+  m->solved = 0;
+  m->phase = PH_INIT;
+  return FMU_OK;
+}
+
+/* The side of zero each indicator is taken to be on (g_ref: -1, 0, +1). An importer locates a crossing
+   to within its own tolerance, so at the event the indicator may still be a hair before zero: a value
+   within eps = 1e-10 of the largest magnitude the indicator has shown counts as crossed. */
+static double eps_of(const fmu_inst *m, int e) { return 1e-10 * m->g_max[e]; }
+
+static double side(double g, double eps, double keep) {
+  if (g > eps) return 1.0;
+  if (g < -eps) return -1.0;
+  return keep;
+}
+
+static void reference_signs(fmu_inst *m, int first) {
+  int e;
+  for (e = 0; e < fmu_n_events; e++) {
+    double a = fabs(m->g[e]);
+    if (first) m->g_max[e] = 0.0;
+    if (isfinite(a) && a > m->g_max[e]) m->g_max[e] = a;
+    m->g_ref[e] = side(m->g[e], first ? 0.0 : eps_of(m, e), first ? 0.0 : m->g_ref[e]);
+  }
+}
+
+static int fired(const fmu_inst *m, int e) {
+  double before = m->g_ref[e], now = m->g[e], eps = eps_of(m, e);
+  int dir = fmu_ev_direction[e];
+  if (dir > 0) return before < 0.0 && now >= -eps;
+  if (dir < 0) return before > 0.0 && now <= eps;
+  return (before < 0.0 && now >= -eps) || (before > 0.0 && now <= eps);
+}
+
+int fmu_exit_init(fmu_inst *m) {
+  fmu_derived(m->p);
+  m->solved = 0;
+  if (m->kind == FMU_CS && fmu_n > 0) {
+    /* IDA starts from the start values and guesses, z' = 0, exactly as the simulator does */
+    memcpy(m->dz, m->z, sizeof(double) * (size_t)fmu_n);   /* dz: scratch, solve() uses rhs */
+    if (indicators(m) != 0) return FMU_ERROR;
+    reference_signs(m, 1);
+    memcpy(m->z, m->dz, sizeof(double) * (size_t)fmu_n);
+    memset(m->zp, 0, sizeof(double) * (size_t)fmu_n);
+    if (fmu_cs_start(m) != 0) return FMU_ERROR;
+  } else {
+    if (indicators(m) != 0) return FMU_ERROR;
+    reference_signs(m, 1);
+  }
+  m->inputs_changed = 0;
+  m->phase = m->kind == FMU_ME ? PH_EVENT : PH_STEP;
+  return FMU_OK;
+}
+
+
+/* the action of event e (the simulator's event table): 1 changed, 0 logged only, -1 spurious */
+static int apply_action(fmu_inst *m, int e) {
+  int a = fmu_ev_action[e], slot = fmu_act_slot[a], changed = 0, j;
+  if (slot >= 0) {
+    int found = -1;
+    for (j = fmu_act_trans_start[a]; j < fmu_act_trans_start[a] + fmu_act_trans_count[a]; j++)
+      if (fmu_trans_from[j] == m->mode[slot]) { found = j; break; }
+    if (found < 0) return -1;
+    m->mode[slot] = fmu_trans_to[found];
+    changed = 1;
+  }
+  if (fmu_act_reset[a] >= 0) {
+    cosim_reset(&m->ctx, fmu_act_reset[a], m->t, m->z, m->zp);
+    changed = 1;
+  }
+  return changed;
+}
+
+int fmu_update_discrete(fmu_inst *m, int *values_changed) {
+  int e, changed = 0;
+  *values_changed = 0;
+  if (indicators(m) != 0) return FMU_ERROR;
+  for (e = 0; e < fmu_n_events; e++) {
+    int c;
+    if (!fired(m, e)) continue;
+    /* crossed: its side is now the far one, whatever a later re-evaluation says at the event point */
+    m->g_ref[e] = fmu_ev_direction[e] > 0 ? 1.0 : fmu_ev_direction[e] < 0 ? -1.0 : -m->g_ref[e];
+    c = apply_action(m, e);
+    if (c < 0) continue;
+    m->n_events++;
+    m->last_event = m->t;
+    fmu_logf(m, FMU_OK, "logEvents", "event %d at t=%.17g%s", e, m->t, c ? " (mode or state changed)" : "");
+    changed |= c;
+  }
+  if (changed) {
+    m->solved = 0;
+    if (indicators(m) != 0) return FMU_ERROR;
+    /* new mode: every indicator may have a new expression, its side is read afresh */
+    for (e = 0; e < fmu_n_events; e++) m->g_ref[e] = side(m->g[e], eps_of(m, e), m->g_ref[e]);
+  }
+  reference_signs(m, 0);
+  /* a mode switch changes the dynamics: importers must restart their integrator (FMI.md 2.5.6) */
+  *values_changed = changed;
+  return FMU_OK;
+}
+
+int fmu_set_time(fmu_inst *m, double t) {
+  if (!isfinite(t)) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "time %g is not finite", t);
+    return FMU_ERROR;
+  }
+  if (t != m->t) { m->t = t; m->solved = 0; }
+  return FMU_OK;
+}
+
+static int check_nx(fmu_inst *m, size_t nx, size_t expected, const char *what) {
+  if (nx != expected) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: %zu values, expected %zu", what, nx, expected);
+    return -1;
+  }
+  return 0;
+}
+
+int fmu_set_states(fmu_inst *m, const double *x, size_t nx) {
+  int k;
+  if (check_nx(m, nx, (size_t)fmu_n_states, "continuous states") != 0) return FMU_ERROR;
+  for (k = 0; k < fmu_n_states; k++) {
+    int i = fmu_state_index[k];
+    double zi;
+    if (!isfinite(x[k])) {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "continuous state %d is not finite", k);
+      return FMU_ERROR;
+    }
+    zi = x[k] / fmu_nominal[i];
+    if (zi != m->z[i]) { m->z[i] = zi; m->solved = 0; }
+  }
+  return FMU_OK;
+}
+
+int fmu_get_states(fmu_inst *m, double *x, size_t nx) {
+  int k;
+  if (check_nx(m, nx, (size_t)fmu_n_states, "continuous states") != 0) return FMU_ERROR;
+  for (k = 0; k < fmu_n_states; k++) x[k] = fmu_nominal[fmu_state_index[k]] * m->z[fmu_state_index[k]];
+  return FMU_OK;
+}
+
+int fmu_get_derivatives(fmu_inst *m, double *dx, size_t nx) {
+  int k;
+  if (check_nx(m, nx, (size_t)fmu_n_states, "state derivatives") != 0) return FMU_ERROR;
+  if (solve(m) != 0) return FMU_ERROR;
+  for (k = 0; k < fmu_n_states; k++) dx[k] = fmu_nominal[fmu_state_index[k]] * m->zp[fmu_state_index[k]];
+  return FMU_OK;
+}
+
+int fmu_get_nominals(fmu_inst *m, double *nom, size_t nx) {
+  int k;
+  if (check_nx(m, nx, (size_t)fmu_n_states, "nominals") != 0) return FMU_ERROR;
+  for (k = 0; k < fmu_n_states; k++) nom[k] = fmu_nominal[fmu_state_index[k]];
+  return FMU_OK;
+}
+
+int fmu_get_indicators(fmu_inst *m, double *g, size_t ng) {
+  if (check_nx(m, ng, (size_t)fmu_n_events, "event indicators") != 0) return FMU_ERROR;
+  if (indicators(m) != 0) return FMU_ERROR;
+  if (ng) memcpy(g, m->g, sizeof(double) * ng);
+  return FMU_OK;
+}
+
+/* exact directional derivatives: knowns are states and inputs; unknowns derivatives, outputs,
+   algebraic (local) variables and states */
+int fmu_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsigned *known, size_t nk,
+                    const double *seed, double *sens) {
+  int n = fmu_n, no = fmu_n_outputs, ni = fmu_n_inputs, i, j, q;
+  size_t k;
+  for (k = 0; k < nk; k++) {
+    if (check_vr(m, known[k]) != 0) return FMU_ERROR;
+    if (fmu_vr_kind[known[k]] != VR_STATE && fmu_vr_kind[known[k]] != VR_INPUT) {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "known %u is neither a continuous state nor an input", known[k]);
+      return FMU_ERROR;
+    }
+  }
+  for (k = 0; k < nu; k++) {
+    int kind;
+    if (check_vr(m, unknown[k]) != 0) return FMU_ERROR;
+    kind = fmu_vr_kind[unknown[k]];
+    if (kind != VR_DER && kind != VR_OUTPUT && kind != VR_ALG && kind != VR_STATE) {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "unknown %u is not a derivative, output or local variable",
+               unknown[k]);
+      return FMU_ERROR;
+    }
+  }
+  if (solve(m) != 0) return FMU_ERROR;
+  if (n > 0 && newton_matrix(m) != 0) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "singular Newton matrix at t=%.17g", m->t);
+    return FMU_ERROR;
+  }
+  memset(m->seed_z, 0, sizeof(double) * at_least1(n));
+  memset(m->u_seed, 0, sizeof(double) * at_least1(ni));
+  for (k = 0; k < nk; k++) {
+    int idx = fmu_vr_index[known[k]];
+    if (fmu_vr_kind[known[k]] == VR_STATE) m->seed_z[idx] += seed[k] / fmu_nominal[idx];
+    else m->u_seed[idx] += seed[k];
+  }
+  if (ni > 0) fmu_dres_du(&m->ctx, m->t, m->z, m->zp, m->dres_du);
+  for (i = 0; i < n; i++) {
+    double r = 0.0;
+    for (j = 0; j < n; j++)
+      if (fmu_id[j] != 0.0) r += m->J0[i + (size_t)n * j] * m->seed_z[j];
+    for (q = 0; q < ni; q++) r += m->dres_du[i + (size_t)n * q] * m->u_seed[q];
+    m->rhs[i] = -r;
+  }
+  if (n > 0) lu_solve(m->M, n, m->piv, m->rhs);
+  for (j = 0; j < n; j++) {
+    m->dz[j] = fmu_id[j] != 0.0 ? m->seed_z[j] : m->rhs[j];
+    m->dzp[j] = fmu_id[j] != 0.0 ? m->rhs[j] : 0.0;
+  }
+  if (no > 0) fmu_dout(&m->ctx, m->t, m->z, m->zp, m->dy, m->dyp, m->du);
+  for (k = 0; k < nu; k++) {
+    int idx = fmu_vr_index[unknown[k]];
+    switch (fmu_vr_kind[unknown[k]]) {
+    case VR_DER: sens[k] = fmu_nominal[idx] * m->dzp[idx]; break;
+    case VR_ALG: case VR_STATE: sens[k] = fmu_nominal[idx] * m->dz[idx]; break;
+    default: {
+      double s = 0.0;
+      for (j = 0; j < n; j++) s += m->dy[idx + (size_t)no * j] * m->dz[j] + m->dyp[idx + (size_t)no * j] * m->dzp[j];
+      for (q = 0; q < ni; q++) s += m->du[idx + (size_t)no * q] * m->u_seed[q];
+      sens[k] = s;
+    }
+    }
+  }
+  return FMU_OK;
+}
+
+/* ---------------- Co-Simulation step ---------------- */
+int fmu_do_step(fmu_inst *m, double t, double h) {
+  int changed;
+  if (!(h >= 0.0) || !isfinite(h) || !isfinite(t)) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "doStep: step size %g at %g is not a finite non-negative number", h, t);
+    return FMU_ERROR;
+  }
+  if (fabs(t - m->t) > 1e-9 * (1.0 + fabs(t))) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "doStep: communication point %.17g, the FMU is at %.17g", t, m->t);
+    return FMU_ERROR;
+  }
+  if (m->stop_defined && t + h > m->t_stop * (1.0 + 1e-12) + 1e-12) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "doStep: %.17g + %.17g is past the stop time %.17g", t, h, m->t_stop);
+    return FMU_ERROR;
+  }
+  if (fmu_n > 0) {
+    if (fmu_cs_step(m, m->t, h) != 0) return FMU_ERROR;
+    return FMU_OK;
+  }
+  /* no continuous states: the inputs are held over the step, the indicators are checked at its end */
+  m->t = t + h;
+  m->solved = 0;
+  return fmu_update_discrete(m, &changed);
+}
+
+/* ---------------- FMU state ---------------- */
+struct fmu_state {
+  int phase, solved;
+  double t;
+  long n_events;
+  double last_event;
+  double *p, *z, *zp, *g_ref, *g_max;
+  int *mode;
+};
+
+static const char STATE_MAGIC[8] = {'C', 'O', 'S', 'I', 'M', 'F', 'M', 'U'};
+#define STATE_VERSION 1u
+#define STATE_ENDIAN 0x01020304u
+
+static uint64_t token_hash(void) {
+  uint64_t h = 1469598103934665603ull;
+  const unsigned char *s = (const unsigned char *)fmu_token;
+  while (*s) { h ^= *s++; h *= 1099511628211ull; }
+  return h;
+}
+
+void fmu_state_free(fmu_state *s) {
+  if (!s) return;
+  free(s->p); free(s->z); free(s->zp); free(s->g_ref); free(s->g_max); free(s->mode);
+  free(s);
+}
+
+static fmu_state *state_alloc(void) {
+  fmu_state *s = (fmu_state *)calloc(1, sizeof(fmu_state));
+  if (!s) return NULL;
+  s->p = (double *)calloc(at_least1(fmu_n_params), sizeof(double));
+  s->z = (double *)calloc(at_least1(fmu_n), sizeof(double));
+  s->zp = (double *)calloc(at_least1(fmu_n), sizeof(double));
+  s->g_ref = (double *)calloc(at_least1(fmu_n_events), sizeof(double));
+  s->g_max = (double *)calloc(at_least1(fmu_n_events), sizeof(double));
+  s->mode = (int *)calloc(at_least1(fmu_n_modes), sizeof(int));
+  if (!s->p || !s->z || !s->zp || !s->g_ref || !s->g_max || !s->mode) { fmu_state_free(s); return NULL; }
+  return s;
+}
+
+fmu_state *fmu_state_get(fmu_inst *m, fmu_state *s) {
+  if (!s) s = state_alloc();
+  if (!s) return NULL;
+  s->phase = m->phase;
+  s->solved = m->solved;
+  s->t = m->t;
+  s->n_events = m->n_events;
+  s->last_event = m->last_event;
+  memcpy(s->p, m->p, sizeof(double) * at_least1(fmu_n_params));
+  memcpy(s->z, m->z, sizeof(double) * at_least1(fmu_n));
+  memcpy(s->zp, m->zp, sizeof(double) * at_least1(fmu_n));
+  memcpy(s->g_ref, m->g_ref, sizeof(double) * at_least1(fmu_n_events));
+  memcpy(s->g_max, m->g_max, sizeof(double) * at_least1(fmu_n_events));
+  memcpy(s->mode, m->mode, sizeof(int) * at_least1(fmu_n_modes));
+  return s;
+}
+
+int fmu_state_set(fmu_inst *m, const fmu_state *s) {
+  fmu_phase before = m->phase;
+  m->phase = (fmu_phase)s->phase;
+  m->solved = 0;
+  m->t = s->t;
+  m->n_events = s->n_events;
+  m->last_event = s->last_event;
+  memcpy(m->p, s->p, sizeof(double) * at_least1(fmu_n_params));
+  memcpy(m->z, s->z, sizeof(double) * at_least1(fmu_n));
+  memcpy(m->zp, s->zp, sizeof(double) * at_least1(fmu_n));
+  memcpy(m->g_ref, s->g_ref, sizeof(double) * at_least1(fmu_n_events));
+  memcpy(m->g_max, s->g_max, sizeof(double) * at_least1(fmu_n_events));
+  memcpy(m->mode, s->mode, sizeof(int) * at_least1(fmu_n_modes));
+  if (m->kind == FMU_CS && fmu_n > 0 && m->phase == PH_STEP) {
+    /* the integrator restarts from the restored point (IDAReInit + consistent initialisation) */
+    int rc = before == PH_STEP && m->cs ? fmu_cs_restart(m) : fmu_cs_start(m);
+    if (rc != 0) return FMU_ERROR;
+  }
+  return FMU_OK;
+}
+
+size_t fmu_state_size(void) {
+  return 8 + 4 * 4 + 8 + 4 * 6 + 8 + 8 + 8 +
+         sizeof(double) * (size_t)(fmu_n_params + 2 * fmu_n + 2 * fmu_n_events) + 4 * (size_t)fmu_n_modes;
+}
+
+#define PUT(ptr, len) do { memcpy(buf + off, (ptr), (len)); off += (len); } while (0)
+#define GET(ptr, len) do { memcpy((ptr), buf + off, (len)); off += (len); } while (0)
+
+int fmu_state_serialize(const fmu_state *s, char *buf, size_t size) {
+  size_t off = 0;
+  uint32_t u;
+  int32_t i32[6];
+  int64_t ev = s->n_events;
+  uint64_t h = token_hash();
+  int k;
+  if (size < fmu_state_size()) return -1;
+  PUT(STATE_MAGIC, 8);
+  u = STATE_VERSION; PUT(&u, 4);
+  u = STATE_ENDIAN; PUT(&u, 4);
+  u = (uint32_t)sizeof(double); PUT(&u, 4);
+  u = 0; PUT(&u, 4);
+  PUT(&h, 8);
+  i32[0] = fmu_n; i32[1] = fmu_n_params; i32[2] = fmu_n_modes; i32[3] = fmu_n_events;
+  i32[4] = s->phase; i32[5] = s->solved;
+  PUT(i32, sizeof(i32));
+  PUT(&s->t, 8);
+  PUT(&ev, 8);
+  PUT(&s->last_event, 8);
+  PUT(s->p, sizeof(double) * (size_t)fmu_n_params);
+  PUT(s->z, sizeof(double) * (size_t)fmu_n);
+  PUT(s->zp, sizeof(double) * (size_t)fmu_n);
+  PUT(s->g_ref, sizeof(double) * (size_t)fmu_n_events);
+  PUT(s->g_max, sizeof(double) * (size_t)fmu_n_events);
+  for (k = 0; k < fmu_n_modes; k++) { int32_t md = s->mode[k]; PUT(&md, 4); }
+  return 0;
+}
+
+fmu_state *fmu_state_deserialize(fmu_inst *m, const char *buf, size_t size) {
+  size_t off = 0;
+  char magic[8];
+  uint32_t version, endian, dsize, pad;
+  uint64_t h;
+  int32_t i32[6];
+  int64_t ev;
+  int k;
+  fmu_state *s;
+  if (size != fmu_state_size()) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "serialized FMU state of %zu bytes, expected %zu", size,
+             fmu_state_size());
+    return NULL;
+  }
+  GET(magic, 8);
+  GET(&version, 4);
+  GET(&endian, 4);
+  GET(&dsize, 4);
+  GET(&pad, 4);
+  GET(&h, 8);
+  GET(i32, sizeof(i32));
+  if (memcmp(magic, STATE_MAGIC, 8) != 0 || version != STATE_VERSION || endian != STATE_ENDIAN ||
+      dsize != sizeof(double) || h != token_hash() || i32[0] != fmu_n || i32[1] != fmu_n_params ||
+      i32[2] != fmu_n_modes || i32[3] != fmu_n_events || i32[4] < PH_INSTANTIATED || i32[4] > PH_TERMINATED) {
+    fmu_logf(m, FMU_ERROR, "logStatusError",
+             "serialized FMU state does not belong to this FMU (layout version, byte order or model differ)");
+    return NULL;
+  }
+  s = state_alloc();
+  if (!s) return NULL;
+  s->phase = i32[4];
+  s->solved = i32[5];
+  GET(&s->t, 8);
+  GET(&ev, 8);
+  GET(&s->last_event, 8);
+  s->n_events = (long)ev;
+  GET(s->p, sizeof(double) * (size_t)fmu_n_params);
+  GET(s->z, sizeof(double) * (size_t)fmu_n);
+  GET(s->zp, sizeof(double) * (size_t)fmu_n);
+  GET(s->g_ref, sizeof(double) * (size_t)fmu_n_events);
+  GET(s->g_max, sizeof(double) * (size_t)fmu_n_events);
+  for (k = 0; k < fmu_n_modes; k++) { int32_t md; GET(&md, 4); s->mode[k] = md; }
+  return s;
+}
+#undef PUT
+#undef GET
