@@ -532,6 +532,9 @@ def _blocks(components, index, resolver, problems):
             deps.append(index[f"{c.name}.{v.name}"])
         for inp in c.inputs:
             e = resolver.input(f"{c.name}.{inp.name}")
+            if e.op == "num" and hasattr(c, "constant_input"):   # an unwired input the block holds itself
+                c.constant_input(inp.name, float(e.payload))
+                continue
             if not (e.op == "sym" and e.payload[0] == "var"):
                 problems.append((f"components.{c.name}", f"input {inp.name} of an external block must be wired "
                                  f"to a state or algebraic variable (got {e!r})"))

@@ -31,12 +31,15 @@ _JAC = ctypes.CFUNCTYPE(_c_int, _c_void_p, _c_double, _DP, _DP, _c_double, _DP)
 _EV = ctypes.CFUNCTYPE(_c_int, _c_void_p, _c_double, _DP, _DP, _DP)
 _UPD = ctypes.CFUNCTYPE(_c_int, _c_void_p, _c_double, _DP, ctypes.POINTER(_c_int))
 _FREE = ctypes.CFUNCTYPE(None, _c_void_p)
+_NEXT = ctypes.CFUNCTYPE(_c_double, _c_void_p, _c_double)
+_START = ctypes.CFUNCTYPE(_c_int, _c_void_p, _c_double, _DP, ctypes.POINTER(_c_int))
 
 
 class _Block(ctypes.Structure):
     _fields_ = [("self", _c_void_p), ("n_rows", _c_int), ("rows", _c_void_p), ("n_dep", _c_int),
                 ("dep", _c_void_p), ("n_ev", _c_int), ("residual", _c_void_p), ("jacobian", _c_void_p),
-                ("events", _c_void_p), ("event_update", _c_void_p), ("free", _c_void_p)]
+                ("events", _c_void_p), ("event_update", _c_void_p), ("free", _c_void_p),
+                ("next_time", _c_void_p), ("start", _c_void_p)]
 
 
 class BlockError(Exception):
@@ -56,6 +59,11 @@ class BlockSpec:
     _struct: object = None
     _lib: object = None
     _keep: dict = field(default_factory=dict)
+    #: the reference backend's own implementation of the block (e.g. an FMU through fmpy), with the
+    #: struct's functions as methods on NumPy arrays: residual(t, x, xp), jacobian(t, x, xp, cj) or
+    #: None, events(t, x, xp), event_update(t, x) -> changed, next_time(t), start(t0, x) -> changed;
+    #: None: the struct
+    python: object = None
 
     def pointer(self) -> int:
         return ctypes.addressof(self._struct)
@@ -116,6 +124,8 @@ class ExternalBlock(Component):
 # -- the reference backend's path: the same arithmetic through ctypes ------------------------------
 
 def _call_residual(spec, t, x, xp):
+    if spec.python is not None:
+        return np.asarray(spec.python.residual(t, x, xp), float)
     s = spec._struct
     out = np.empty(s.n_rows)
     if _RES(s.residual)(s.self, t, _ptr(x), _ptr(xp), _ptr(out)) != 0:
@@ -153,7 +163,10 @@ class PythonHooks:
             x, xp = self._gather(spec, y, yp)
             nr, nd = s.n_rows, s.n_dep
             J = np.empty(nr * nd)
-            if s.jacobian:
+            pj = spec.python.jacobian(t, x, xp, cj) if spec.python is not None else None
+            if pj is not None:
+                J[:] = np.asarray(pj, float).ravel(order="F")
+            elif spec.python is None and s.jacobian:
                 if _JAC(s.jacobian)(s.self, t, _ptr(x), _ptr(xp), cj, _ptr(J)) != 0:
                     raise BlockError(spec.component)
             else:   # as the C driver: perturb x by dx and xp by cj dx together
@@ -178,7 +191,9 @@ class PythonHooks:
                 continue
             x, xp = self._gather(spec, y, yp)
             out = np.empty(s.n_ev)
-            if _EV(s.events)(s.self, t, _ptr(x), _ptr(xp), _ptr(out)) != 0:
+            if spec.python is not None:
+                out[:] = spec.python.events(t, x, xp)
+            elif _EV(s.events)(s.self, t, _ptr(x), _ptr(xp), _ptr(out)) != 0:
                 raise BlockError(spec.component)
             g[off:off + s.n_ev] = out
             off += s.n_ev
@@ -195,8 +210,43 @@ def event_update(problem, b: int, t: float, y: np.ndarray, yp: np.ndarray) -> tu
     d = np.asarray(spec.deps)
     x = np.ascontiguousarray(y[d] * nom[d])
     changed = _c_int(0)
-    if not s.event_update or _UPD(s.event_update)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
+    if spec.python is not None:
+        try:
+            changed.value = int(bool(spec.python.event_update(t, x)))
+        except Exception:
+            return False, False
+    elif not s.event_update or _UPD(s.event_update)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
         return False, False
     if changed.value:
         y[d] = x / nom[d]
     return True, bool(changed.value)
+
+
+def next_time(spec, t: float) -> float:
+    """The block's next scheduled event after t (inf: none), as the driver asks for it."""
+    if spec.python is not None:
+        return float(spec.python.next_time(t))
+    s = spec._struct
+    return float(_NEXT(s.next_time)(s.self, t)) if s.next_time else math.inf
+
+
+def start(problem, b: int, t0: float, y: np.ndarray, yp: np.ndarray) -> bool:
+    """Block b's start hook (every start and restart) on y (in place); False on failure."""
+    spec = problem.blocks[b]
+    s = spec._struct
+    if spec.python is None and not s.start:
+        return True
+    nom = np.asarray(problem.nominal, float)
+    d = np.asarray(spec.deps)
+    x = np.ascontiguousarray(y[d] * nom[d])
+    changed = _c_int(0)
+    if spec.python is not None:
+        try:
+            changed.value = int(bool(spec.python.start(t0, x)))
+        except Exception:
+            return False
+    elif _START(s.start)(s.self, t0, _ptr(x), ctypes.byref(changed)) != 0:
+        return False
+    if changed.value:
+        y[d] = x / nom[d]
+    return True

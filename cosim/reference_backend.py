@@ -12,6 +12,7 @@ time). Same calls, same residual bits, same steps.
 from __future__ import annotations
 
 import ctypes
+import math
 import warnings
 from pathlib import Path
 
@@ -166,6 +167,12 @@ class ReferenceSession:
         self.modes[:] = [int(m) for m in np.asarray(mode0).ravel()[:pb.n_modes]]
         self.k, self.te_next, self.finished = 0, 0, False
         y, yp = np.array(y0, dtype=float), np.array(yp0, dtype=float)
+        if pb.blocks:
+            from cosim.blocks import start
+            for b in range(len(pb.blocks)):
+                if not start(pb, b, pb.t0, y, yp):
+                    self.counters["fail_block"] = b
+                    return self._fail(BLOCK_FAILED, pb.t0, f"external block start failed at t={pb.t0!r}")
         while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= pb.t0:
             self._apply(pb.n_root_events + self.te_next, int(pb.te_action[self.te_next]), pb.t0, y, yp)
             self.te_next += 1
@@ -206,6 +213,13 @@ class ReferenceSession:
             tstop = pb.t_end
             if self.te_next < len(pb.te_time) and pb.te_time[self.te_next] < tstop:
                 tstop = float(pb.te_time[self.te_next])
+            t_before, due = self.t, []
+            if pb.blocks:   # blocks' scheduled events (an FMU's time events), as the driver
+                from cosim.blocks import next_time
+                due = [next_time(spec, t_before) for spec in pb.blocks]
+                for tb in due:
+                    if t_before < tb < tstop:
+                        tstop = tb
             try:
                 r = self.solver.step(tout, method="normal", tstop=tstop)
             except (KeyError, RuntimeError) as exc:  # sksundae has no message for some IDA flags
@@ -251,6 +265,18 @@ class ReferenceSession:
                         break
                     ev_t.append(self.t), ev_i.append(ev), ev_d.append(0)
                     c["n_events"] += 1
+                off = pb.n_root_events - sum(spec.n_ev for spec in pb.blocks)
+                for spec, tb in zip(pb.blocks, due):
+                    if stop:
+                        break
+                    if tb != math.inf and spec.n_ev > 0 and t_before < tb <= self.t:
+                        ev = off + spec.n_ev - 1
+                        ch, stop = self._apply(ev, int(pb.ev_action[ev]), self.t, y, self.yp)
+                        c["time_events"] += 1
+                        if ch is not None and stop != EVENT_LOG_FULL:
+                            ev_t.append(self.t), ev_i.append(ev), ev_d.append(0)
+                            c["n_events"] += 1
+                    off += spec.n_ev
                 self.y = y
                 changed = True
             if stop:

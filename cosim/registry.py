@@ -8,8 +8,9 @@ from components.leak import Leak
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
 from components.valve import BistableValve
+from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
-    BistableValve,
+    BistableValve, FmuComponent,
 )}

@@ -398,6 +398,12 @@ def _components(problems, table, environment: Environment | None = None) -> list
             problems.append((f"{key}.type", f"{type_name!r} is not a component type ({hint}known: "
                              f"{', '.join(sorted(COMPONENTS))})"))
             continue
+        loader = getattr(cls, "from_scene", None)
+        if loader is not None:   # a component that reads its own table (an FMU: its variables come from its file)
+            comp = loader(name, spec.get("params", {}), f"{key}.params", problems, environment)
+            if comp is not None:
+                out.append(comp)
+            continue
         params = _params(problems, f"{key}.params", cls.Params, spec.get("params", {}))
         if params is None:
             continue

@@ -81,6 +81,13 @@ typedef struct cosim_block {
   /* after one of its indicators fired: may change x (its own states); *changed = 1 if so */
   int (*event_update)(void *self, double t, double *x, int *changed);
   void (*free)(void *self);
+  /* optional (NULL: none): the block's next scheduled event after time t (INFINITY: none).
+     The driver stops there exactly (IDASetStopTime) and applies the action of the block's last
+     indicator (which should stay nonzero), i.e. calls event_update; an FMU's time events. */
+  double (*next_time)(void *self, double t);
+  /* optional: called by cosim_start, at every start and restart, before the initialisation;
+     x as for event_update (may set the block's own initial values; *changed = 1 if so) */
+  int (*start)(void *self, double t0, double *x, int *changed);
 } cosim_block;
 
 #endif

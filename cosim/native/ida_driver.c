@@ -624,6 +624,22 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
   memcpy(N_VGetArrayPointer(h->yy), y0, sizeof(double) * (size_t)n);
   memcpy(N_VGetArrayPointer(h->yp), yp0, sizeof(double) * (size_t)n);
   if (pb->n_modes > 0) memcpy(h->mode, mode0, sizeof(int) * (size_t)pb->n_modes);
+  {
+    int b, d, bchanged;
+    double *y = N_VGetArrayPointer(h->yy);
+    for (b = 0; b < pb->n_blocks; b++) {
+      const cosim_block *B = pb->blocks[b];
+      if (!B->start) continue;
+      bchanged = 0;
+      gather(h, B, y, N_VGetArrayPointer(h->yp));
+      if (B->start(B->self, pb->t0, h->bx, &bchanged) != 0) {
+        h->st.fail_block = b;
+        return fail(h, COSIM_BLOCK_FAILED, pb->t0, "external block start failed");
+      }
+      if (bchanged)
+        for (d = 0; d < B->n_dep; d++) y[B->dep[d]] = h->bx[d] / h->nominal[B->dep[d]];
+    }
+  }
   /* time events at or before t0 act on the initial state */
   while (h->te_next < pb->n_time_events && pb->te_time[h->te_next] <= pb->t0) {
     int stop = 0;
@@ -715,9 +731,15 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
          *n_ev + pb->n_events + pb->n_time_events + 1 <= max_ev) {
     double tout = t_row(h, h->k);
     double tstop = pb->t_end;
-    int changed = 0, stop = 0, at_time_event = 0;
+    int changed = 0, stop = 0, at_time_event = 0, b;
+    double t_before = h->st.t;
     if (h->te_next < pb->n_time_events && pb->te_time[h->te_next] < tstop)
       tstop = pb->te_time[h->te_next];
+    for (b = 0; b < pb->n_blocks; b++)   /* blocks' scheduled events (an FMU's time events) */
+      if (pb->blocks[b]->next_time) {
+        double tb = pb->blocks[b]->next_time(pb->blocks[b]->self, t_before);
+        if (tb > t_before && tb < tstop) tstop = tb;
+      }
     IDASetStopTime(h->mem, tstop);
     flag = IDASolve(h->mem, tout, &tret, h->yy, h->yp, IDA_NORMAL);
     IDAClearStopTime(h->mem);
@@ -759,6 +781,23 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
         if (c < 0) { h->st.spurious_roots++; continue; }
         if (stop == COSIM_EVENT_LOG_FULL) break;
         log_event(h, id, 0, tret, max_ev, ev_t, ev_i, ev_d, n_ev);
+      }
+      {
+        int off = h->n_gen_events;
+        for (b = 0; b < pb->n_blocks && !stop; b++) {
+          const cosim_block *B = pb->blocks[b];
+          if (B->next_time && B->n_ev > 0) {
+            double tb = B->next_time(B->self, t_before);
+            if (tb > t_before && tb <= tret) {
+              int id = off + B->n_ev - 1, c;
+              c = apply_event(h, id, pb->ev_action[id], tret, &stop);
+              h->st.time_events++;
+              if (c >= 0 && stop != COSIM_EVENT_LOG_FULL)
+                log_event(h, id, 0, tret, max_ev, ev_t, ev_i, ev_d, n_ev);
+            }
+          }
+          off += B->n_ev;
+        }
       }
       changed = 1;  /* a scheduled time is a restart: the forcing may have a kink there */
     }
