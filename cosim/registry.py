@@ -5,7 +5,6 @@ from __future__ import annotations
 from components.actuator import ActuatorChamber
 from components.body import KirigamiBody
 from components.chamber import Chamber
-from components.feet import LumpedFeet
 from components.leak import Leak
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
@@ -14,5 +13,5 @@ from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
-    BistableValve, FmuComponent, LumpedFeet, KirigamiBody,
+    BistableValve, FmuComponent, KirigamiBody,
 )}
