@@ -5,7 +5,9 @@ from __future__ import annotations
 from components.actuator import ActuatorChamber
 from components.body import KirigamiBody
 from components.chamber import Chamber
+from components.environment import Stimuli
 from components.leak import Leak
+from components.materials import LceMask, LceStrip, SwellingStrip
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
 from components.valve import BistableValve
@@ -14,4 +16,5 @@ from cosim.fmu.importer import FmuComponent
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
     BistableValve, FmuComponent, KirigamiBody,
+    Stimuli, LceStrip, LceMask, SwellingStrip,
 )}

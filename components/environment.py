@@ -1,0 +1,327 @@
+"""The robot's world: lamps, heat sources, water and solvent regions, and what a module senses.
+
+One component, ``type = "stimuli"``, holds every stimulus of a scene as data (parallel lists, one
+entry per lamp, heat source or region; the counts are structural, every value a runtime parameter)
+and the body-frame *sites* where modules sit. Given the robot's pose (x, y, heading: inputs, from
+the planar gait; unconnected they are 0, a bench test in the world frame) it outputs, for each
+site k, what that site senses:
+
+* ``irradiance_k`` [W/m^2]: the sum over the lamps that are on of
+  E = I(theta) * max(0, n . u) / r^2 -- inverse-square falloff, the lamp's beam profile I(theta)
+  (theta between the lamp's axis and the ray to the site) and the incidence on the site's own side
+  (u the unit vector from the site to the lamp, n the site's outward horizontal normal: the body
+  shades a module from a lamp on the other side, n . u <= 0);
+* ``temperature_k`` [K]: the local ambient temperature, the scene's [environment] temperature raised
+  by every heat source that is on (a Gaussian field around a floor point);
+* ``water_k``, ``solvent_k`` [1]: how far the site is immersed in water / solvent (toluene), 0..1,
+  from smoothly bounded discs on the floor.
+
+Each entry switches on at ``*_on`` and off at ``*_off`` (one window per entry; a lamp switched
+several times is several entries at the same place). Every switch is a time event: the solver stops
+exactly there and the entry's on/off mode flips (mode slots ``lamp_0``, ``heat_0``, ``water_0``,
+``solvent_0``, ...). A scene without this component assembles none of it; the component itself has
+no states (the materials in components/materials.py carry the kinetics).
+
+Beam profile (a reflector lamp): I(theta) = eta_r P (m + 1)/(2 pi) cos^m(theta) for theta < 90 deg,
+0 behind the lamp, so that the radiated power over the forward hemisphere is eta_r P exactly; the
+exponent follows from the beam's half-intensity half-angle theta_h, cos^m(theta_h) = 1/2, i.e.
+m = ln 2 / (-ln cos theta_h) (the Lambertian m = 1 is theta_h = 60 deg). Source: the generalised
+Lambertian (Phong) emitter, e.g. Moreno & Sun, Opt. Express 16, 1808 (2008); calibration of the
+lamp in FACTS.md Gaps 9 and README "Responsive materials and the environment".
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+
+from cosim import expr as E
+from cosim.component import Component, Equations, Input, TimeEvent, Var, param
+
+_POSITION = dict(unit="m", minimum=-1e3, maximum=1e3)
+
+
+class Switch(IntEnum):
+    OFF = 0
+    ON = 1
+
+
+# -- the physics (cosim.expr; every function also works on floats) -----------------------------
+
+def body_to_world(x, y, heading, xb, yb):
+    """World position of the body-frame point (xb, yb) of a robot at (x, y) heading psi:
+    (x + xb cos psi - yb sin psi, y + xb sin psi + yb cos psi). Body frame x forward, y left."""
+    c, s = E.cos(heading), E.sin(heading)
+    return x + xb * c - yb * s, y + xb * s + yb * c
+
+
+def beam_exponent(half_angle):
+    """m of the cos^m beam from its half-intensity half-angle: cos^m(theta_h) = 1/2."""
+    return math.log(2.0) / -E.log(E.cos(half_angle))
+
+
+def lamp_intensity(power, efficiency, exponent, cos_theta):
+    """Radiant intensity [W/sr] at angle theta off the lamp's axis:
+    I = eta_r P (m + 1)/(2 pi) cos^m theta for cos theta > 0, else 0 (the back of the reflector)."""
+    peak = efficiency * power * (exponent + 1.0) / (2.0 * math.pi)
+    return E.where(E.gt(cos_theta, 0.0), peak * E.power(E.maximum(cos_theta, 1e-12), exponent), 0.0)
+
+
+def irradiance(power, efficiency, half_angle, lamp, target, site, normal, min_distance):
+    """Irradiance [W/m^2] of one lamp on a site facing the horizontal unit vector ``normal``.
+
+    lamp, target, site: (x, y, z) [m] of the lamp, the point it aims at and the site.
+    E = I(theta) max(0, n . u) / max(r^2, r_min^2): inverse square with r the lamp-site distance,
+    u = (lamp - site)/r, cos theta = a . (site - lamp)/r with a the lamp's unit axis; r_min (the
+    reflector's size) only keeps a site inside the lamp finite."""
+    dx, dy, dz = (lamp[k] - site[k] for k in range(3))
+    r2 = dx * dx + dy * dy + dz * dz
+    r = E.sqrt(r2)
+    ax, ay, az = (target[k] - lamp[k] for k in range(3))
+    a = E.sqrt(ax * ax + ay * ay + az * az)
+    cos_theta = -(ax * dx + ay * dy + az * dz) / (a * r)
+    facing = E.maximum((normal[0] * dx + normal[1] * dy) / r, 0.0)
+    intensity = lamp_intensity(power, efficiency, beam_exponent(half_angle), cos_theta)
+    return intensity * facing / E.maximum(r2, min_distance * min_distance)
+
+
+def heat_profile(dx, dy, radius):
+    """Shape of a heat source's ambient field, exp(-d^2 / (2 R^2)) at floor distance d (1 at the
+    centre, 0.61 at d = R): the local ambient temperature is T_env + (T_source - T_env) times this."""
+    return E.exp(-(dx * dx + dy * dy) / (2.0 * radius * radius))
+
+
+def region_fraction(dx, dy, radius, edge):
+    """Immersion 0..1 of a point at floor offset (dx, dy) from a disc's centre:
+    (1 - tanh((d - R)/w))/2 with d = sqrt(dx^2 + dy^2 + (w/1000)^2) (smooth at the centre):
+    1 inside, 1/2 on the rim, 0 outside, over a band of width about w."""
+    d = E.sqrt(dx * dx + dy * dy + (1e-3 * edge) ** 2)
+    return 0.5 * (1.0 - E.tanh((d - radius) / edge))
+
+
+def union(fractions):
+    """Combined exposure to several regions, 1 - prod(1 - f_i): 0..1, smooth, each alone itself."""
+    out = 1.0
+    for f in fractions:
+        out = out * (1.0 - f)
+    return 1.0 - out
+
+
+# -- the component ----------------------------------------------------------------------------
+
+def _list(unit, doc, source="scene data", **bounds):
+    return param((), unit=unit, doc=doc, source=source, **bounds)
+
+
+_FAMILIES = {   # family -> (required lists, optional lists with their per-entry defaults)
+    "lamp": (("power", "x", "y"), ("z", "target_x", "target_y", "target_z", "half_angle", "efficiency",
+                                   "on", "off")),
+    "heat": (("temperature", "x", "y"), ("radius", "on", "off")),
+    "water": (("x", "y", "radius"), ("on", "off")),
+    "solvent": (("x", "y", "radius"), ("on", "off")),
+}
+_SITE_REQUIRED, _SITE_OPTIONAL = ("x", "y", "normal"), ("z",)
+
+
+@dataclass(frozen=True, kw_only=True)
+class StimuliParams:
+    lamp_power: tuple = _list("W", "electrical power of each lamp", "600 W lamp [SM] Figs. S24, S31", positive=True,
+                              maximum=1e5)
+    lamp_x: tuple = _list(doc="lamp position x (world frame)", **_POSITION)
+    lamp_y: tuple = _list(doc="lamp position y (world frame)", **_POSITION)
+    lamp_z: tuple = _list(doc="lamp height above the floor (default 0: level with the sites)", **_POSITION)
+    lamp_target_x: tuple = _list(doc="point the lamp aims at, x (default: the world origin)", **_POSITION)
+    lamp_target_y: tuple = _list(doc="point the lamp aims at, y (default: the world origin)", **_POSITION)
+    lamp_target_z: tuple = _list(doc="point the lamp aims at, z (default: the lamp's height, a level beam)",
+                                 **_POSITION)
+    lamp_half_angle: tuple = _list("rad", "half-intensity half-angle of the beam (default 30 deg, a reflector "
+                                   "lamp)", "Est. calibrated with Fig. S18 (README)", minimum=1e-3, maximum=1.5)
+    lamp_efficiency: tuple = _list("1", "radiated fraction of the electrical power (default 0.85)",
+                                   "Lit. (L) halogen/incandescent lamps radiate 80-90 % of their input",
+                                   positive=True, maximum=1.0)
+    lamp_on: tuple = _list("s", "time each lamp switches on (default 0: on from the start)", nonnegative=True)
+    lamp_off: tuple = _list("s", "time each lamp switches off (omitted: never)", nonnegative=True)
+    lamp_min_distance: float = param(0.05, unit="m", positive=True,
+                                     doc="reflector size: the inverse-square law is floored at this distance",
+                                     source="Est. (a reflector lamp's radius)")
+    heat_temperature: tuple = _list("K", "ambient temperature at the centre of each heat source",
+                                    "Est.: the modules were tested up to 145 degC ([SM] Figs. S21-S23)")
+    heat_x: tuple = _list(doc="heat source centre x (world frame)", **_POSITION)
+    heat_y: tuple = _list(doc="heat source centre y (world frame)", **_POSITION)
+    heat_radius: tuple = _list("m", "heat source field radius R (Gaussian; default 50 mm)", positive=True,
+                               maximum=1e3)
+    heat_on: tuple = _list("s", "time each heat source switches on (default 0)", nonnegative=True)
+    heat_off: tuple = _list("s", "time each heat source switches off (omitted: never)", nonnegative=True)
+    water_x: tuple = _list(doc="water region (disc) centre x", **_POSITION)
+    water_y: tuple = _list(doc="water region (disc) centre y", **_POSITION)
+    water_radius: tuple = _list("m", "water region radius", positive=True, maximum=1e3)
+    water_on: tuple = _list("s", "time each water region appears (default 0)", nonnegative=True)
+    water_off: tuple = _list("s", "time each water region is removed (omitted: never)", nonnegative=True)
+    solvent_x: tuple = _list(doc="solvent (toluene) region centre x", **_POSITION)
+    solvent_y: tuple = _list(doc="solvent (toluene) region centre y", **_POSITION)
+    solvent_radius: tuple = _list("m", "solvent region radius", positive=True, maximum=1e3)
+    solvent_on: tuple = _list("s", "time each solvent region appears (default 0)", nonnegative=True)
+    solvent_off: tuple = _list("s", "time each solvent region is removed (omitted: never)", nonnegative=True)
+    region_edge: float = param(0.005, unit="m", positive=True, doc="width of the regions' smooth rim",
+                               source="Est. (a wetted margin of a few mm)")
+    site_x: tuple = _list(doc="sensing site x in the body frame (forward)", **_POSITION)
+    site_y: tuple = _list(doc="sensing site y in the body frame (+ = left)", **_POSITION)
+    site_z: tuple = _list(doc="sensing site height above the floor (default 10 mm)", **_POSITION)
+    site_normal: tuple = _list("rad", "direction of the site's outward normal in the body frame "
+                               "(+90 deg = facing left, -90 deg = right)", minimum=-10.0, maximum=10.0)
+
+
+_DEFAULTS = {"lamp_z": 0.0, "lamp_half_angle": math.radians(30.0), "lamp_efficiency": 0.85, "lamp_on": 0.0,
+             "heat_radius": 0.05, "heat_on": 0.0, "water_on": 0.0, "solvent_on": 0.0, "site_z": 0.01}
+
+
+class Stimuli(Component):
+    """Lamps, heat sources, water and solvent regions, and the sensing sites (module docstring)."""
+
+    type_name = "stimuli"
+    Params = StimuliParams
+    inputs = (Input("x", "m", "robot position x (world frame; from the gait)", default=0.0),
+              Input("y", "m", "robot position y (world frame; from the gait)", default=0.0),
+              Input("heading", "rad", "robot heading psi (+ = counter-clockwise; from the gait)", default=0.0))
+
+    def __init__(self, name, params=None, environment=None):
+        super().__init__(name, params, environment)
+        self.given_params = self.params
+        self.problems = self._lengths()
+        if not self.problems:
+            self.params = dataclasses.replace(self.params, **self._filled())
+
+    # -- declarations ---------------------------------------------------------------------------
+    def count(self, family: str) -> int:
+        lists = _FAMILIES[family][0] if family != "site" else _SITE_REQUIRED
+        return len(getattr(self.params, f"{family}_{lists[0]}"))
+
+    def _lengths(self) -> list[tuple[str, str]]:
+        out = []
+        for family, (required, optional) in (*_FAMILIES.items(), ("site", (_SITE_REQUIRED, _SITE_OPTIONAL))):
+            n = len(getattr(self.params, f"{family}_{required[0]}"))
+            for key in (*required, *optional):
+                k = f"{family}_{key}"
+                m = len(getattr(self.params, k))
+                if key in required and m != n:
+                    out.append((k, f"{m} values for {n} {family} entries (one value per entry expected)"))
+                elif key not in required and m not in (0, n):
+                    out.append((k, f"{m} values for {n} {family} entries (expected {n}, or none for the default)"))
+        return out
+
+    def _filled(self) -> dict:
+        """Omitted optional lists as their per-entry defaults (so that every value is a runtime slot):
+        a lamp aims level (at its own height) at the world origin unless told otherwise."""
+        p, out = self.params, {}
+        for family, (_, optional) in (*_FAMILIES.items(), ("site", (_SITE_REQUIRED, _SITE_OPTIONAL))):
+            n = self.count(family)
+            for key in optional:
+                k = f"{family}_{key}"
+                if n and key != "off" and not getattr(p, k):
+                    out[k] = (_DEFAULTS[k],) * n if k in _DEFAULTS else None
+        if "lamp_target_z" in out:
+            out["lamp_target_z"] = out.get("lamp_z", p.lamp_z)
+        for k in ("lamp_target_x", "lamp_target_y"):
+            if k in out:
+                out[k] = (0.0,) * self.count("lamp")
+        return out
+
+    def check(self):
+        if self.problems:
+            return self.problems
+        p, out = self.params, []
+        for family in _FAMILIES:
+            on, off = getattr(p, f"{family}_on"), getattr(p, f"{family}_off")
+            for k, (a, b) in enumerate(zip(on, off)):
+                if not b > a:
+                    out.append((f"{family}_off[{k}]", f"{b:g} s must be later than {family}_on[{k}] = {a:g} s "
+                                f"(a schedule's times must increase; a second window is a second entry)"))
+        for k in range(self.count("lamp")):
+            aim = (p.lamp_target_x[k] - p.lamp_x[k], p.lamp_target_y[k] - p.lamp_y[k], p.lamp_target_z[k] - p.lamp_z[k])
+            if math.hypot(*aim) < 1e-6:
+                out.append((f"lamp_target_x[{k}]", "the lamp aims at itself: give a target point away from the lamp"))
+        return out
+
+    @property
+    def extra_mode_slots(self):
+        return tuple((f"{family}_{k}", Switch) for family in _FAMILIES for k in range(self.count(family)))
+
+    @property
+    def outputs(self):
+        out = []
+        for k in range(self.count("site")):
+            out += [Var(f"irradiance_{k}", "W/m^2", f"irradiance on site {k} (its own side)", 1e3),
+                    Var(f"temperature_{k}", "K", f"local ambient temperature at site {k}", 300.0),
+                    Var(f"water_{k}", "1", f"immersion of site {k} in water (0..1)", 1.0),
+                    Var(f"solvent_{k}", "1", f"immersion of site {k} in solvent (0..1)", 1.0)]
+        return tuple(out)
+
+    def _window(self, family, k):
+        p = self.params
+        on = getattr(p, f"{family}_on")[k]
+        off = getattr(p, f"{family}_off")
+        return on, (off[k] if off else None)
+
+    def initial_mode(self):
+        out = {}
+        for family in _FAMILIES:
+            for k in range(self.count(family)):
+                on, _ = self._window(family, k)
+                out[f"{family}_{k}"] = int(Switch.ON if on <= 0.0 else Switch.OFF)
+        return out
+
+    def time_events(self):
+        out = []
+        for family in _FAMILIES:
+            for k in range(self.count(family)):
+                on, off = self._window(family, k)
+                slot = f"{family}_{k}"
+                if on > 0.0:
+                    out.append(TimeEvent(f"{slot}_on", float(on), ((Switch.OFF, Switch.ON),), slot))
+                if off is not None:
+                    out.append(TimeEvent(f"{slot}_off", float(off), ((Switch.ON, Switch.OFF),), slot))
+        return out
+
+    # -- equations ------------------------------------------------------------------------------
+    def sensed(self, s, xb, yb, zb, normal_angle):
+        """What a site at body-frame (xb, yb, zb) facing ``normal_angle`` (body frame) senses, as
+        expressions: (irradiance, ambient temperature, water, solvent). The one place the sensing
+        geometry is written."""
+        p = s.p
+        px, py = body_to_world(s.u.x, s.u.y, s.u.heading, xb, yb)
+        direction = s.u.heading + normal_angle
+        normal = (E.cos(direction), E.sin(direction))
+
+        def on(family, k):
+            return E.eq(s.modes[f"{family}_{k}"], float(Switch.ON))
+
+        light = 0.0
+        for k in range(self.count("lamp")):
+            e = irradiance(p.lamp_power[k], p.lamp_efficiency[k], p.lamp_half_angle[k],
+                           (p.lamp_x[k], p.lamp_y[k], p.lamp_z[k]),
+                           (p.lamp_target_x[k], p.lamp_target_y[k], p.lamp_target_z[k]),
+                           (px, py, zb), normal, p.lamp_min_distance)
+            light = light + E.where(on("lamp", k), e, 0.0)
+        temperature = s.env.temperature
+        for k in range(self.count("heat")):
+            rise = (p.heat_temperature[k] - s.env.temperature) * heat_profile(px - p.heat_x[k], py - p.heat_y[k],
+                                                                              p.heat_radius[k])
+            temperature = temperature + E.where(on("heat", k), rise, 0.0)
+        wet = {}
+        for family in ("water", "solvent"):
+            wet[family] = union(E.where(on(family, k), region_fraction(
+                px - getattr(p, f"{family}_x")[k], py - getattr(p, f"{family}_y")[k],
+                getattr(p, f"{family}_radius")[k], p.region_edge), 0.0) for k in range(self.count(family)))
+        return light, temperature, wet["water"], wet["solvent"]
+
+    def equations(self, s):
+        outputs = {}
+        p = s.p
+        for k in range(self.count("site")):
+            light, temperature, water, solvent = self.sensed(s, p.site_x[k], p.site_y[k], p.site_z[k],
+                                                            p.site_normal[k])
+            outputs.update({f"irradiance_{k}": light, f"temperature_{k}": temperature,
+                            f"water_{k}": water, f"solvent_{k}": solvent})
+        return Equations(rows=[], outputs=outputs)

@@ -1,0 +1,401 @@
+"""Responsive materials of the control modules: LCE and CNT-LCE strips, the polydomain-LCE mask,
+and the swelling strips (hydrogel in water, PDMS in toluene).
+
+Sources: [SM] = the supplement of He et al. 2023 (Figs. S14-S30), FACTS.md §§8-9 and Gaps 8-10;
+the calibrated numbers and their sources are tabulated in README "Responsive materials and the
+environment". Every equation below is written once, with :mod:`cosim.expr` (the functions work on
+floats too), and used by the components at the end of the file.
+
+* Lumped film temperature (one temperature per strip: a 1 mm film has a Biot number h t / k of
+  about 40 * 0.001 / 0.2 = 0.2, a uniform temperature within a few per cent), per unit of the
+  irradiated face area A:
+      rho c t dT/dt = eta tau_m E + h (T_amb - T) [- eps sigma (T^4 - T_amb^4) n_faces]
+  i.e. m c dT/dt = eta A I_eff + h A (T_amb - T) (DESIGN.md §3) with m = rho A t and I_eff = tau_m E
+  (E the irradiance on the module's side, tau_m a mask's transmittance). h is the combined
+  coefficient of both faces referred to A (convection and, by default, linearised radiation).
+  Closed form for constant E: T = T_amb + dT_ss (1 - exp(-t/tau)), tau = rho c t / h,
+  dT_ss = eta tau_m E / h.
+* Nematic-isotropic transition fraction f(T) = (s(T) - s(T_ref))/(1 - s(T_ref)),
+  s(T) = 1/(1 + exp(-(T - T_NI)/w)): 0 at the reference temperature (where the strip's length L is
+  measured, [SM] Fig. S15: epsilon = (L - l)/L), 1 far above T_NI, smooth and saturating
+  (FACTS.md Gaps 8: centred at about 80 degC, 30-40 % above about 120 degC).
+* Actuation strain epsilon = epsilon_max f_tot, rest length L (1 - epsilon); pristine LCE also
+  contracts in toluene ([SM] Fig. S23D: the solvent induces the transition): f_tot = 1 - (1 - f(T))(1 - phi)
+  with phi the solvent uptake (first order, below).
+* Stiffness falling with temperature: k(T)/k(T_ref) = 1 - (1 - F_hot/F_ref) f(T)/f(T_hot), which is
+  F_hot/F_ref at T_hot exactly: the maximum force of a 45x15x1 mm film falls 50 N -> 10 N from 24 to
+  145 degC (CNT-LCE, [SM] Fig. S19A) and 60 N -> 10 N from 24 to 150 degC (LCE, Fig. S20A), taken as
+  the scale of the modulus (Est.: strength and modulus fall together through the transition).
+* Strip tension across a span S (the distance between its rods): F = E(T) A_x ramp(S - L_r)/L_r, the
+  strip pulls only when taut, with ramp(x) = (x + sqrt(x^2 + delta^2))/2 (delta = 0.1 mm, smooth);
+  E(T) = E_ref k(T)/k(T_ref). Unconnected (S = 0), S = L: a strip clamped at its reference length
+  (the blocked force, E A epsilon/(1 - epsilon)).
+* First-order uptake (swelling, solvent): d phi/dt = (w - phi)/tau, w the immersion 0..1,
+  tau_up while taking up (w > phi) and tau_release while drying out; closed form for a step into a
+  region: phi = w (1 - exp(-t/tau_up)). Hydrogel: linear swelling ratio lambda_s, strain
+  (lambda_s - 1) phi (FACTS.md Gaps 10).
+* Mask transmittance tau_m(T) = tau_cold + (tau_hot - tau_cold) f(T): opaque (scattering) polydomain
+  LCE at room temperature, transparent when isotropic ([SM] Fig. S36; ref. 61 Wang et al. 2017).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from cosim import expr as E
+from cosim.component import Component, Equations, Input, Row, Var, param
+from components.ambient import UsesEnvironment
+
+STEFAN_BOLTZMANN = 5.670374419e-8   # W/(m^2 K^4), CODATA 2018 (exact in the 2019 SI)
+_TAUT_WIDTH = 1e-4                  # m, the smooth ramp's width (0.1 mm against a 45 mm strip)
+_T_NOMINAL = 300.0
+_FLUX_NOMINAL = 2e3                 # W/m^2: rho c t dT/dt of a film heating by ~1 K/s
+
+
+# -- the physics -------------------------------------------------------------------------------
+
+def film_heat_rate(absorptance, irradiance, transmittance, h, ambient, temperature,
+                   emissivity=0.0, faces=2.0):
+    """Net heat flux into a lumped film per unit irradiated area [W/m^2] (= rho c t dT/dt):
+    eta tau_m E + h (T_amb - T) - eps sigma n_faces (T^4 - T_amb^4)."""
+    out = absorptance * transmittance * irradiance + h * (ambient - temperature)
+    if not (isinstance(emissivity, (int, float)) and emissivity == 0.0):
+        out = out - emissivity * STEFAN_BOLTZMANN * faces * (temperature ** 4 - ambient ** 4)
+    return out
+
+
+def _logistic(x):
+    return 0.5 * (1.0 + E.tanh(0.5 * x))   # = 1/(1 + exp(-x)), overflow-free
+
+
+def transition_fraction(temperature, centre, width, reference):
+    """Nematic-isotropic fraction f(T) = (s(T) - s(T_ref))/(1 - s(T_ref)), s the logistic of
+    (T - T_NI)/w: f(T_ref) = 0, f -> 1 far above T_NI (smooth, monotone)."""
+    s0 = _logistic((reference - centre) / width)
+    return (_logistic((temperature - centre) / width) - s0) / (1.0 - s0)
+
+
+def actuation_strain(temperature, max_strain, centre, width, reference, solvent_uptake=0.0):
+    """epsilon = epsilon_max (1 - (1 - f(T))(1 - phi)): heat and solvent both drive the transition."""
+    f = transition_fraction(temperature, centre, width, reference)
+    return max_strain * (1.0 - (1.0 - f) * (1.0 - solvent_uptake))
+
+
+def stiffness_scale(temperature, hot_ratio, hot_temperature, centre, width, reference):
+    """k(T)/k(T_ref) = 1 - (1 - r) f(T)/f(T_hot), r = F_hot/F_ref: 1 at T_ref, r at T_hot."""
+    f = transition_fraction(temperature, centre, width, reference)
+    f_hot = transition_fraction(hot_temperature, centre, width, reference)
+    return 1.0 - (1.0 - hot_ratio) * f / f_hot
+
+
+def taut(x, width=_TAUT_WIDTH):
+    """Smooth ramp (x + sqrt(x^2 + w^2))/2: ~x when taut (x >> w), ~0 when slack."""
+    return 0.5 * (x + E.sqrt(x * x + width * width))
+
+
+def uptake_rate(exposure, uptake, tau_up, tau_release):
+    """d phi/dt = (w - phi)/tau, tau_up while w > phi, tau_release while drying."""
+    return E.where(E.gt(exposure, uptake), (exposure - uptake) / tau_up, (exposure - uptake) / tau_release)
+
+
+def mask_transmittance(temperature, cold, hot, centre, width, reference):
+    """tau_m = tau_cold + (tau_hot - tau_cold) f(T)."""
+    return cold + (hot - cold) * transition_fraction(temperature, centre, width, reference)
+
+
+# -- calibrated material data (README table) ---------------------------------------------------
+
+@dataclass(frozen=True)
+class _Material:
+    absorptance: float
+    cold_force: float        # N, maximum force of the 45x15x1 mm film at 24 degC
+    hot_force: float         # N, ... at hot_temperature
+    hot_temperature: float   # K
+    solvent: bool            # contracts in toluene
+
+
+LCE_MATERIALS = {
+    # CNT-LCE: strongly absorbing (the strips run hotter than the body under light, [SM] Fig. S16)
+    "cnt_lce": _Material(0.9, 50.0, 10.0, 418.15, False),
+    # pristine LCE: pale, weakly absorbing; contracts in toluene ([SM] Fig. S23D)
+    "lce": _Material(0.15, 60.0, 10.0, 423.15, True),
+}
+SWELLING_MATERIALS = {   # material -> (liquid, tau_up [s], linear swelling ratio)
+    "hydrogel": ("water", 40 * 60.0, 1.2),
+    "pdms": ("solvent", 4 * 60.0, 1.3),
+}
+
+
+@dataclass(frozen=True, kw_only=True)
+class FilmParams:
+    """The lumped film's thermal and transition parameters (shared by strips and the mask)."""
+
+    thickness: float = param(1e-3, unit="m", positive=True, doc="film thickness t",
+                             source="[SM] Figs. S19-S20 (45 x 15 x 1 mm test films)")
+    density: float = param(1100.0, unit="kg/m^3", positive=True, doc="film density rho",
+                           source="FACTS.md Gaps 8 (Est., LCE elastomers 1000-1200)")
+    heat_capacity: float = param(1500.0, unit="J/(kg*K)", positive=True, doc="specific heat c",
+                                 source="FACTS.md Gaps 8 (Est.)")
+    heat_transfer: float = param(40.0, unit="W/(m^2*K)", positive=True,
+                                 doc="combined heat-transfer coefficient h of both faces per irradiated area",
+                                 source="calibrated to [SM] Fig. S18 (tau = rho c t / h = 41 s; FACTS.md Gaps 8: ~36)")
+    absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
+                                      doc="absorptance eta of the irradiated face (default: the material's)",
+                                      source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; README)")
+    emissivity: float = param(0.0, unit="1", minimum=0.0, maximum=1.0,
+                              doc="emissivity for explicit radiation (0: radiation is in h, linearised); with "
+                                  "eps > 0 give h as convection only (structural: 0 or not)",
+                              source="Lit. polymers ~0.9")
+    initial_temperature: float | None = param(None, unit="K", positive=True,
+                                              doc="film temperature at t = 0 (default: the environment's)",
+                                              source="in equilibrium with the room")
+    transition_temperature: float = param(353.15, unit="K", positive=True, doc="nematic-isotropic centre T_NI",
+                                          source="FACTS.md Gaps 8 (Lit./Est. ~80 degC, RM257/thiol LCE)")
+    transition_width: float = param(16.0, unit="K", minimum=0.5, maximum=200.0, doc="width w of the transition",
+                                    source="calibrated to [SM] Fig. S18 (steady strain ~100 s after light on); "
+                                           "f(120 degC) = 0.92 (Gaps 8: saturating above ~120 degC)")
+    reference_temperature: float | None = param(None, unit="K", positive=True,
+                                                doc="temperature at which the rest length is measured (strain 0; "
+                                                    "default: the environment's)",
+                                                source="[SM] Fig. S15 definition of the strain")
+
+
+class _LumpedFilm(UsesEnvironment, Component):
+    """A film with one temperature: the state ``temperature`` and its heat balance."""
+
+    environment_defaults = {"initial_temperature": "temperature", "reference_temperature": "temperature"}
+
+    def _thermal_inputs(self):
+        return (Input("irradiance", "W/m^2", "irradiance on the film's face (stimuli.irradiance_k; summed)",
+                      summed=True, default=0.0),
+                Input("ambient_temperature", "K", "local ambient temperature (stimuli.temperature_k)",
+                      default=293.15, env_default="temperature"))
+
+    def heat_row(self, s, transmittance=1.0) -> Row:
+        p = s.p
+        emissivity = p.emissivity if self.params.emissivity > 0.0 else 0.0   # structural: radiation term or not
+        rate = film_heat_rate(p.absorptance, s.u.irradiance, transmittance, p.heat_transfer,
+                              s.u.ambient_temperature, s.x.temperature, emissivity)
+        return Row(p.density * p.heat_capacity * p.thickness * s.dx.temperature - rate, _FLUX_NOMINAL)
+
+    def transition(self, s):
+        p = s.p
+        return transition_fraction(s.x.temperature, p.transition_temperature, p.transition_width,
+                                   p.reference_temperature)
+
+    def initial(self):
+        return {"temperature": self.params.initial_temperature}
+
+    def check(self):
+        p = self.params
+        if p.reference_temperature is not None and p.transition_temperature <= p.reference_temperature:
+            return [("transition_temperature", f"{p.transition_temperature:g} K must lie above the reference "
+                     f"temperature {p.reference_temperature:g} K (the strip is nematic at room temperature)")]
+        return []
+
+
+@dataclass(frozen=True, kw_only=True)
+class LceStripParams(FilmParams):
+    """Parameters of an LCE or CNT-LCE strip."""
+
+    material: str = param("cnt_lce", unit="", choices=tuple(LCE_MATERIALS),
+                          doc="cnt_lce (light and heat, modules 1 and 3) or lce (pristine: heat and toluene, "
+                              "module 2)", source="[SM] Figs. S14, S46-S48")
+    length: float = param(0.045, unit="m", positive=True, doc="strip length L at the reference temperature",
+                          source="[SM] Figs. S21, S23 (45 mm chosen)")
+    width: float = param(0.015, unit="m", positive=True, doc="strip width", source="[SM] Figs. S19-S20 (test films)")
+    max_strain: float = param(0.35, unit="1", positive=True, maximum=0.9, doc="saturated actuation strain epsilon_max",
+                              source="FACTS.md Gaps 8 (30-40 %); below 1 - 35/55 = 0.36 so that a 55 mm strip "
+                                     "can stay slack where 35 mm is taut ([SM] Fig. S21)")
+    modulus: float = param(3e6, unit="Pa", positive=True, doc="Young's modulus at the reference temperature",
+                           source="Est. (L): 50 N / 15 mm^2 = 3.3 MPa strength at ~100 % stretch, [SM] Fig. S19")
+    hot_force_ratio: float | None = param(None, unit="1", positive=True, maximum=1.0,
+                                          doc="stiffness at hot_temperature relative to the reference "
+                                              "(default: the material's)",
+                                          source="[SM] Fig. S19A 10/50 (CNT-LCE), Fig. S20A 10/60 (LCE)")
+    hot_temperature: float | None = param(None, unit="K", positive=True,
+                                          doc="temperature of the hot stiffness point (default: the material's)",
+                                          source="[SM] Figs. S19A (145 degC), S20A (150 degC)")
+    solvent_time_constant: float = param(120.0, unit="s", positive=True,
+                                         doc="first-order toluene uptake of pristine LCE (tau_up = tau_release)",
+                                         source="Est. (L): a 1 mm film, diffusion time t^2/D with D ~ 1e-8 m^2/s")
+
+
+class LceStrip(_LumpedFilm):
+    """An LCE or CNT-LCE strip (module docstring: heat balance, transition, strain, stiffness, tension).
+
+    States: ``temperature`` (and ``solvent_uptake`` for pristine LCE). Outputs: ``actuation_strain``,
+    ``rest_length`` L (1 - epsilon), ``stiffness_scale`` k(T)/k(T_ref), ``max_force`` (the film's
+    maximum-force scale, N), ``stiffness`` E(T) A_x / L_r [N/m] and ``tension`` across the ``span`` input."""
+
+    type_name = "lce_strip"
+    Params = LceStripParams
+
+    def __init__(self, name, params=None, environment=None):
+        super().__init__(name, params, environment)
+        self.material = LCE_MATERIALS.get(self.params.material)
+        if self.material is not None:
+            m, p = self.material, self.params
+            self.params = dataclasses.replace(p, **{k: v for k, v in (
+                ("absorptance", m.absorptance), ("hot_force_ratio", m.hot_force / m.cold_force),
+                ("hot_temperature", m.hot_temperature)) if getattr(p, k) is None})
+
+    @property
+    def states(self):
+        out = (Var("temperature", "K", "strip temperature", _T_NOMINAL),)
+        if self.material is not None and self.material.solvent:
+            out += (Var("solvent_uptake", "1", "toluene uptake phi (0..1)", 1.0),)
+        return out
+
+    @property
+    def inputs(self):
+        out = self._thermal_inputs() + (
+            Input("transmittance", "1", "transmittance of a mask over the strip (lce_mask.transmittance)",
+                  default=1.0),
+            Input("span", "m", "distance between the strip's anchors (0 or unconnected: clamped at its "
+                               "reference length, the tension is then the blocked force)", default=0.0))
+        if self.material is not None and self.material.solvent:
+            out += (Input("solvent", "1", "immersion in toluene (stimuli.solvent_k)", default=0.0),)
+        return out
+
+    outputs = (Var("actuation_strain", "1", "actuation strain epsilon = (L - l)/L", 0.1),
+               Var("rest_length", "m", "rest length L (1 - epsilon)", 0.04),
+               Var("stiffness_scale", "1", "stiffness relative to the reference temperature", 1.0),
+               Var("max_force", "N", "maximum-force scale of the 45x15x1 mm film at this temperature", 10.0),
+               Var("stiffness", "N/m", "axial stiffness E(T) A / L_r", 1e3),
+               Var("tension", "N", "tension across the span (0 when slack)", 1.0))
+
+    def check(self):
+        if self.material is None:
+            return [("material", f"{self.params.material!r}: expected one of {', '.join(map(repr, LCE_MATERIALS))}")]
+        out = super().check()
+        p = self.params
+        if p.hot_temperature is not None and p.reference_temperature is not None \
+                and p.hot_temperature <= p.reference_temperature:
+            out.append(("hot_temperature", f"{p.hot_temperature:g} K must lie above the reference temperature "
+                        f"{p.reference_temperature:g} K"))
+        return out
+
+    def initial(self):
+        out = super().initial()
+        if self.material.solvent:
+            out["solvent_uptake"] = 0.0
+        return out
+
+    def equations(self, s):
+        p = s.p
+        rows = [self.heat_row(s, s.u.transmittance)]
+        uptake = 0.0
+        if self.material.solvent:
+            uptake = s.x.solvent_uptake
+            rows.append(Row(s.dx.solvent_uptake - uptake_rate(s.u.solvent, uptake, p.solvent_time_constant,
+                                                              p.solvent_time_constant), 1e-2))
+        strain = actuation_strain(s.x.temperature, p.max_strain, p.transition_temperature, p.transition_width,
+                                  p.reference_temperature, uptake)
+        scale = stiffness_scale(s.x.temperature, p.hot_force_ratio, p.hot_temperature, p.transition_temperature,
+                                p.transition_width, p.reference_temperature)
+        rest = p.length * (1.0 - strain)
+        stiffness = p.modulus * scale * p.width * p.thickness / rest
+        span = E.where(E.gt(s.u.span, 0.0), s.u.span, p.length)
+        return Equations(rows=rows, outputs={
+            "actuation_strain": strain, "rest_length": rest, "stiffness_scale": scale,
+            "max_force": self.material.cold_force * scale, "stiffness": stiffness,
+            "tension": stiffness * taut(span - rest)})
+
+
+@dataclass(frozen=True, kw_only=True)
+class MaskParams(FilmParams):
+    """Parameters of the polydomain-LCE mask (module 7)."""
+
+    absorptance: float = param(0.15, unit="1", minimum=0.0, maximum=1.0, doc="absorptance of the mask",
+                               source="Est.: pale polydomain LCE, as pristine LCE")
+    transmittance_cold: float = param(0.05, unit="1", minimum=0.0, maximum=1.0,
+                                      doc="transmittance when opaque (nematic)",
+                                      source="Est. ([SM] Fig. S36: opaque at room temperature)")
+    transmittance_hot: float = param(0.9, unit="1", minimum=0.0, maximum=1.0,
+                                     doc="transmittance when clear (isotropic)",
+                                     source="Est. ([SM] Fig. S36: transparent when hot)")
+
+
+class LceMask(_LumpedFilm):
+    """The polydomain-LCE mask (module 7): a lumped film whose transmittance rises through the
+    transition; its ``transmittance`` output feeds the ``transmittance`` input of the strip beneath."""
+
+    type_name = "lce_mask"
+    Params = MaskParams
+    states = (Var("temperature", "K", "mask temperature", _T_NOMINAL),)
+    outputs = (Var("transmittance", "1", "fraction of the light passed to the strip beneath", 1.0),)
+
+    @property
+    def inputs(self):
+        return self._thermal_inputs()
+
+    def check(self):
+        out = super().check()
+        if self.params.transmittance_hot < self.params.transmittance_cold:
+            out.append(("transmittance_hot", f"{self.params.transmittance_hot:g} is below transmittance_cold = "
+                        f"{self.params.transmittance_cold:g} (the mask clears when hot)"))
+        return out
+
+    def equations(self, s):
+        p = s.p
+        return Equations(rows=[self.heat_row(s)], outputs={"transmittance": mask_transmittance(
+            s.x.temperature, p.transmittance_cold, p.transmittance_hot, p.transition_temperature,
+            p.transition_width, p.reference_temperature)})
+
+
+@dataclass(frozen=True, kw_only=True)
+class SwellingParams:
+    """Parameters of a swelling strip (hydrogel or PDMS)."""
+
+    material: str = param("hydrogel", unit="", choices=tuple(SWELLING_MATERIALS),
+                          doc="hydrogel (swells in water, module 4) or pdms (in toluene, module 5)",
+                          source="[SM] Figs. S26-S28, S49")
+    length: float = param(0.045, unit="m", positive=True, doc="dry strip length", source="as the LCE strips (Est.)")
+    time_constant: float | None = param(None, unit="s", positive=True, doc="first-order uptake time constant tau_up",
+                                        source="FACTS.md Gaps 10: hydrogel 30-60 min (40), PDMS in toluene 3-5 min (4)")
+    release_time_constant: float | None = param(None, unit="s", positive=True,
+                                                doc="drying time constant (default: tau_up)", source="Est.")
+    swelling_ratio: float | None = param(None, unit="1", minimum=1.0, maximum=5.0,
+                                         doc="linear swelling ratio at saturation",
+                                         source="FACTS.md Gaps 10: PDMS in toluene ~1.3 (Lit.); hydrogel 1.2 (Est., L)")
+
+
+class SwellingStrip(Component):
+    """A strip that swells in a liquid: first-order uptake phi of its liquid (water for hydrogel,
+    toluene for PDMS), linear swelling strain (lambda_s - 1) phi. Connect ``exposure`` to
+    stimuli.water_k (hydrogel) or stimuli.solvent_k (PDMS)."""
+
+    type_name = "swelling_strip"
+    Params = SwellingParams
+    states = (Var("uptake", "1", "liquid uptake phi (0 dry .. 1 saturated)", 1.0),)
+    outputs = (Var("swelling_strain", "1", "linear swelling strain (lambda_s - 1) phi", 0.1),
+               Var("swollen_length", "m", "strip length L (1 + strain)", 0.05))
+
+    def __init__(self, name, params=None, environment=None):
+        super().__init__(name, params, environment)
+        spec = SWELLING_MATERIALS.get(self.params.material)
+        if spec is not None:
+            liquid, tau, ratio = spec
+            p = self.params
+            self.liquid = liquid
+            self.params = dataclasses.replace(p, time_constant=p.time_constant or tau,
+                                              release_time_constant=p.release_time_constant or p.time_constant or tau,
+                                              swelling_ratio=p.swelling_ratio or ratio)
+
+    @property
+    def inputs(self):
+        return (Input("exposure", "1", f"immersion in {getattr(self, 'liquid', 'the liquid')} "
+                      f"(stimuli.{getattr(self, 'liquid', 'water')}_k)", default=0.0),)
+
+    def initial(self):
+        return {"uptake": 0.0}
+
+    def equations(self, s):
+        p = s.p
+        phi = s.x.uptake
+        strain = (p.swelling_ratio - 1.0) * phi
+        return Equations(rows=[Row(s.dx.uptake - uptake_rate(s.u.exposure, phi, p.time_constant,
+                                                             p.release_time_constant), 1e-3)],
+                         outputs={"swelling_strain": strain, "swollen_length": p.length * (1.0 + strain)})
