@@ -6,6 +6,7 @@ from components.actuator import ActuatorChamber
 from components.body import KirigamiBody
 from components.chamber import Chamber
 from components.environment import Stimuli
+from components.feet import LumpedFeet
 from components.leak import Leak
 from components.materials import LceMask, LceStrip, SwellingStrip
 from components.orifice import Orifice
@@ -15,6 +16,6 @@ from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
-    BistableValve, FmuComponent, KirigamiBody,
+    BistableValve, FmuComponent, LumpedFeet, KirigamiBody,
     Stimuli, LceStrip, LceMask, SwellingStrip,
 )}

@@ -1,0 +1,141 @@
+"""Two lumped feet joined by the actuator (PERFORMANCE.md §1), and the anisotropic friction law
+the planar gait (gait.py) shares.
+
+The front and rear feet are point masses M on the ground, joined by the actuator, modelled as
+a spring-damper whose rest length is the actuator's length L0 (1 + eps) (eps: the actuator's
+axial extension, an input)::
+
+    xf' = vf,   M vf' =  Fa - Fmu(vf)
+    xr' = vr,   M vr' = -Fa - Fmu(vr)
+    Fa  = ka (L0 (1 + eps) - (xf - xr)) - ca (vf - vr)
+
+with anisotropic, regularised Coulomb friction (forward mu_f < backward mu_b: the feet slide
+forward easily and anchor against backward motion, [SM] Fig. S2)::
+
+    Fmu(v) = N (mubar + dmu tanh(v/vs)) tanh(v/vs),   mubar = (mu_f + mu_b)/2,
+             dmu = (mu_f - mu_b)/2,   N = M g
+
+(Fmu -> +mu_f N for v >> vs, -> -mu_b N for v << -vs). Fa > 0 compresses the actuator: it is
+the force the ground exerts through the feet that resists extension (output ``axial_force``).
+The friction power Fmu(vf) vf + Fmu(vr) vr >= 0 is output as ``dissipation``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.component import Component, Equations, Input, Row, Var, param
+from cosim.expr import tanh
+
+STANDARD_GRAVITY = 9.80665   # m/s^2 (CGPM 1901, the conventional value)
+
+
+def anisotropic_friction(v, normal, mu_forward, mu_backward, slip_velocity):
+    r"""Regularised anisotropic Coulomb friction magnitude-with-sign Fmu(v) [N] (PERFORMANCE.md §1):
+
+    .. math:: F_\mu(v) = N\,(\bar\mu + \Delta\mu\,\tanh(v/v_s))\,\tanh(v/v_s),\quad
+              \bar\mu = (\mu_f + \mu_b)/2,\ \Delta\mu = (\mu_f - \mu_b)/2
+
+    The force on the body is -Fmu(v): it opposes the sliding velocity v, reaching mu_f N
+    forward (v >> v_s) and mu_b N backward (v << -v_s). Its slope is
+    N sech^2(v/v_s) (mubar + 2 dmu T)/v_s, T = tanh(v/v_s): monotone only while mu_b <= 3 mu_f.
+    With a stronger anisotropy (the defaults: 0.8 > 3 x 0.1) the forward branch peaks at
+    N mubar^2 / (4 |dmu|) (0.145 N per N for the defaults) where T = mubar / (2 |dmu|) and falls
+    back to mu_f N, a static peak as on a Stribeck curve. The feet carry mass, so the negative
+    slope is harmless here; the quasi-static gait uses the monotone law of gait.py.
+    """
+    t = tanh(v / slip_velocity)
+    mean = 0.5 * (mu_forward + mu_backward)
+    half = 0.5 * (mu_forward - mu_backward)
+    return normal * (mean + half * t) * t
+
+
+def creep_velocity(force, normal, mu_forward, mu_backward, slip_velocity):
+    """The sliding velocity v [m/s] at which the regularised law transmits the friction force
+    ``force`` = Fmu(v) [N] (|force| below the Coulomb limit in that direction): the creep of a
+    contact that an ideal Coulomb law would hold still. Inverts Fmu: with T = tanh(v/vs),
+    dmu T^2 + mubar T - F/N = 0, the root on the branch through v = 0, and v = vs atanh(T);
+    isotropic (mu_f = mu_b = mu): v = vs atanh(F/(mu N)). Refused at or beyond -mu_b N and mu_f N.
+    Floats only (a bound for tests and reports)."""
+    mean, half = 0.5 * (mu_forward + mu_backward), 0.5 * (mu_forward - mu_backward)
+    ratio = force / normal
+    if not -mu_backward < ratio < mu_forward:
+        raise ValueError(f"force {force:g} N is at or beyond the Coulomb limit (mu_f {mu_forward:g}, "
+                         f"mu_b {mu_backward:g}, N {normal:g} N): no creep velocity")
+    t = ratio / mean if half == 0.0 else (-mean + math.sqrt(mean * mean + 4.0 * half * ratio)) / (2.0 * half)
+    return slip_velocity * math.atanh(t)
+
+
+@dataclass(frozen=True, kw_only=True)
+class LumpedFeetParams:
+    rest_length: float = param(0.05, unit="m", positive=True,
+                               doc="actuator rest length L0 between the feet",
+                               source="PERFORMANCE.md §1 L0")
+    stiffness: float = param(100.0, unit="N/m", positive=True, doc="axial stiffness ka of the actuator link",
+                             source="PERFORMANCE.md §1 ka")
+    damping: float = param(3.0, unit="N*s/m", nonnegative=True, doc="axial damping ca of the actuator link",
+                           source="PERFORMANCE.md §1 ca")
+    foot_mass: float = param(0.1, unit="kg", positive=True, doc="mass M of each foot (normal load N = M g)",
+                             source="PERFORMANCE.md §1 M (half the ~0.2 kg robot, FACTS.md Gaps 2)")
+    forward_friction: float = param(0.1, unit="1", nonnegative=True,
+                                    doc="Coulomb coefficient mu_f against forward sliding",
+                                    source="PERFORMANCE.md §1 mu_f (FACTS.md Gaps 6 suggests 0.3)")
+    backward_friction: float = param(0.8, unit="1", nonnegative=True,
+                                     doc="Coulomb coefficient mu_b against backward sliding",
+                                     source="PERFORMANCE.md §1 mu_b (FACTS.md Gaps 6 suggests 1.0)")
+    slip_velocity: float = param(1e-4, unit="m/s", positive=True,
+                                 doc="regularisation width vs of the tanh friction law",
+                                 source="PERFORMANCE.md §1 vs")
+    gravity: float = param(STANDARD_GRAVITY, unit="m/s^2", positive=True, doc="gravitational acceleration g",
+                           source="standard gravity (CGPM)")
+
+
+class LumpedFeet(Component):
+    """Front and rear foot masses on the ground, joined by the actuator's spring-damper."""
+
+    type_name = "lumped_feet"
+    Params = LumpedFeetParams
+    states = (Var("front_position", "m", "front foot position xf", 0.05),
+              Var("front_velocity", "m/s", "front foot velocity vf", 0.01),
+              Var("rear_position", "m", "rear foot position xr", 0.05),
+              Var("rear_velocity", "m/s", "rear foot velocity vr", 0.01))
+    inputs = (Input("extension", "1", "axial extension eps of the actuator joining the feet", default=0.0),)
+    outputs = (Var("axial_force", "N", "compressive force Fa of the actuator link (+ resists extension)", 1.0),
+               Var("front_friction", "N", "friction force on the front foot (-Fmu(vf))", 0.1),
+               Var("rear_friction", "N", "friction force on the rear foot (-Fmu(vr))", 0.1),
+               Var("centre_position", "m", "midpoint of the feet", 0.05),
+               Var("gap", "m", "distance xf - xr between the feet", 0.05),
+               Var("dissipation", "W", "friction power Fmu(vf) vf + Fmu(vr) vr (>= 0)", 1e-3))
+
+    def check(self):
+        p = self.params
+        if p.forward_friction == 0.0 and p.backward_friction == 0.0:
+            return [("backward_friction", "both friction coefficients are 0: the feet have nothing to push "
+                     "against (expected mu_f or mu_b > 0)")]
+        return []
+
+    def initial(self):
+        # at rest, the link at its rest length (eps = 0 at t = 0; PERFORMANCE.md §1)
+        return {"front_position": self.params.rest_length, "front_velocity": 0.0,
+                "rear_position": 0.0, "rear_velocity": 0.0}
+
+    def equations(self, s):
+        p, x, dx = s.p, s.x, s.dx
+        normal = p.foot_mass * p.gravity
+        link = (p.stiffness * (p.rest_length * (1.0 + s.u.extension) - (x.front_position - x.rear_position))
+                - p.damping * (x.front_velocity - x.rear_velocity))
+        fmu_front = anisotropic_friction(x.front_velocity, normal, p.forward_friction, p.backward_friction,
+                                         p.slip_velocity)
+        fmu_rear = anisotropic_friction(x.rear_velocity, normal, p.forward_friction, p.backward_friction,
+                                        p.slip_velocity)
+        force_nominal = normal * p.backward_friction + normal * p.forward_friction
+        rows = [Row(dx.front_position - x.front_velocity, 0.01),
+                Row(p.foot_mass * dx.front_velocity - (link - fmu_front), force_nominal),
+                Row(dx.rear_position - x.rear_velocity, 0.01),
+                Row(p.foot_mass * dx.rear_velocity - (-link - fmu_rear), force_nominal)]
+        outputs = {"axial_force": link, "front_friction": -fmu_front, "rear_friction": -fmu_rear,
+                   "centre_position": 0.5 * (x.front_position + x.rear_position),
+                   "gap": x.front_position - x.rear_position,
+                   "dissipation": fmu_front * x.front_velocity + fmu_rear * x.rear_velocity}
+        return Equations(rows=rows, outputs=outputs)
