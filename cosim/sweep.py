@@ -71,7 +71,7 @@ from cosim import scene as scene_io
 from cosim import units
 from cosim.component import param_fields
 from cosim.errors import CosimError, SceneError
-from cosim.files import atomic_write, check_target
+from cosim.files import atomic_write, check_target, discard, publish, temporary_path
 
 __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to_dataset", "open_series",
            "bundled", "store_dir", "series_dir", "STATUS"]
@@ -765,7 +765,7 @@ def _write_series(results_io, result, case, folder) -> str:
     coords = {name: value for name, value in case["coords"].items() if not isinstance(value, (list, dict))}
     ds = ds.assign_coords(case_hash=case["hash"], **coords)
     name = f"{case['hash']}.nc"
-    atomic_write(Path(folder) / name, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+    _publish(Path(folder) / name, write=lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
     return name
 
 
@@ -800,8 +800,22 @@ class Store:
         return rec if isinstance(rec, dict) and rec.get("hash") == h else None
 
     def put(self, rec: dict) -> None:
-        text = json.dumps(rec, sort_keys=True, default=_json_default)
-        atomic_write(self.path(rec["hash"]), lambda tmp: Path(tmp).write_text(text))
+        _publish(self.path(rec["hash"]), json.dumps(rec, sort_keys=True, default=_json_default).encode())
+
+
+def _publish(path: Path, data: bytes | None = None, write=None) -> None:
+    """Atomic write of one small file of a folder holding thousands (temporary file beside it, then
+    rename: cosim.files without its per-write scan of the folder for stale temporaries)."""
+    tmp = temporary_path(path)
+    try:
+        if write is not None:
+            write(tmp)
+        else:
+            tmp.write_bytes(data)
+        publish(tmp, path)
+    except BaseException:
+        discard(tmp)
+        raise
 
 
 def _json_default(value):
@@ -832,6 +846,7 @@ class SweepRun:
     workers: int
     cluster: str
     wall_time: float
+    timings: dict = field(default_factory=dict)   # s: start (cluster or connection), compute, write
     dataset: object = None
 
     def count(self, status: str) -> int:
@@ -865,6 +880,7 @@ def run_sweep(sw: Sweep, output: str | os.PathLike, *, scheduler: str | None = N
             todo[case.hash] = case
     reused = len(records)
     n_workers, cluster_text = 0, "none (every case from the store)"
+    timings = {"start": 0.0, "compute": 0.0}
     if todo:
         def keep(rec):
             records[rec["hash"]] = rec
@@ -873,9 +889,10 @@ def run_sweep(sw: Sweep, output: str | os.PathLike, *, scheduler: str | None = N
             if progress is not None:
                 progress(len(records) - reused, len(todo))
         n_workers, cluster_text = _execute(sw, list(todo.values()), keep, scheduler, workers, batch, series,
-                                           timeout)
+                                           timeout, timings)
+    t_write = time.perf_counter()
     out = SweepRun(output, records, computed=len(todo), reused=reused, workers=n_workers, cluster=cluster_text,
-                   wall_time=time.perf_counter() - t0)
+                   wall_time=t_write - t0, timings=timings)
     ds = to_dataset(sw, records, out)
     atomic_write(output, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
     if series is not None:
@@ -883,6 +900,8 @@ def run_sweep(sw: Sweep, output: str | os.PathLike, *, scheduler: str | None = N
                  "concat_dim": "case", "results": output.name}
         text = json.dumps(index, indent=1)
         atomic_write(series / "index.json", lambda tmp: Path(tmp).write_text(text))
+    timings["write"] = time.perf_counter() - t_write
+    out.wall_time = time.perf_counter() - t0
     out.dataset = ds
     return out
 
@@ -899,9 +918,10 @@ def _payloads(sw: Sweep, cases: list[Case], batch: int, series: Path | None) -> 
     return out
 
 
-def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout) -> tuple[int, str]:
+def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timings) -> tuple[int, str]:
     from distributed import Client, LocalCluster, as_completed
     cluster = None
+    t0 = time.perf_counter()
     if scheduler:
         try:
             client = Client(scheduler, timeout=f"{timeout}s")
@@ -916,10 +936,12 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout) -> tup
         n = workers or os.cpu_count() or 1
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise CosimError(f"--workers {workers!r}: expected a positive number of worker processes")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
         client = Client(cluster)
         text = f"LocalCluster ({n} worker processes)"
+    t1 = time.perf_counter()
+    timings["start"] = t1 - t0
     try:
         size = batch or max(1, min(25, math.ceil(len(cases) / (8 * max(n, 1)))))
         payloads = _payloads(sw, cases, size, series)
@@ -947,6 +969,7 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout) -> tup
         finally:
             if futures:
                 client.cancel(list(futures))
+            timings["compute"] = time.perf_counter() - t1
     finally:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
@@ -1035,7 +1058,7 @@ def to_dataset(sw: Sweep, records: dict, run: SweepRun | None = None):
              "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")}
     if run is not None:
         attrs.update(cases_computed=run.computed, cases_reused=run.reused, cluster=run.cluster,
-                     sweep_wall_time=run.wall_time)
+                     sweep_wall_time=run.wall_time, sweep_compute_time=run.timings.get("compute", 0.0))
     return xr.Dataset(data, coords=coords, attrs=attrs)
 
 

@@ -21,9 +21,57 @@ import cosim
 from cosim import metrics, scene as scene_io, sweep
 from cosim.analysis import cycle_metrics
 
-ROOT = Path(__file__).resolve().parents[1]
-BENCH = "oscillator_benchmark"
 TIMEOUT = 60
+BENCH = "scene.toml"     # written beside each sweep file: the sweeps name it relative to themselves
+# PERFORMANCE.md §1's oscillator without the feet (the bundled oscillator_benchmark as of this test):
+# regulated supply behind an ISO 6358 restriction, 10 mL actuator, bistable valve
+SCENE = """
+[meta]
+name = "sweep_test_oscillator"
+[solver]
+rtol = 1e-6
+[experiment]
+duration = "20 s"
+output_interval = "50 ms"
+[components.supply]
+type = "pressure_source"
+params = { gauge_pressure = "40 kPa" }
+[components.inlet]
+type = "orifice"
+params = { conductance = "4.5e-11 m^3/(s*Pa)", critical_ratio = 0.4 }
+[components.actuator]
+type = "actuator_chamber"
+params = { rest_volume = "10 mL", max_extension = 0.34, half_pressure = "15 kPa", pressure_width = "7 kPa" }
+[components.valve]
+type = "bistable_valve"
+params = { snap_pressure = "25 kPa", reset_pressure = "12 kPa", open_conductance = "2e-10 m^3/(s*Pa)", critical_ratio = 0.4 }
+[components.atmosphere]
+type = "atmosphere"
+[[connections]]
+from = "supply.pressure"
+to = "inlet.p_a"
+[[connections]]
+from = "actuator.pressure"
+to = "inlet.p_b"
+[[connections]]
+from = "inlet.mass_flow"
+to = "actuator.mass_flow_in"
+[[connections]]
+from = "inlet.mass_flow"
+to = "supply.mass_flow_out"
+[[connections]]
+from = "actuator.pressure"
+to = "valve.p_in"
+[[connections]]
+from = "atmosphere.pressure"
+to = "valve.p_out"
+[[connections]]
+from = "valve.mass_flow"
+to = "actuator.mass_flow_out"
+[[connections]]
+from = "valve.mass_flow"
+to = "atmosphere.mass_flow_in"
+"""
 
 
 @pytest.fixture(scope="module")
@@ -31,7 +79,7 @@ def cluster():
     """Two worker processes (one thread each), closed whatever happens."""
     from distributed import Client, LocalCluster
     import logging
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                       silence_logs=logging.ERROR) as lc, Client(lc, timeout="30s") as client:
         client.wait_for_workers(2, timeout=TIMEOUT)
         yield lc, client
@@ -39,6 +87,7 @@ def cluster():
 
 
 def _write(folder: Path, text: str, name="sweep.toml") -> Path:
+    (folder / BENCH).write_text(SCENE)
     path = folder / name
     path.write_text(text)
     return path
@@ -66,9 +115,9 @@ zip = [{{ key = "components.supply.params.gauge_pressure", values = ["36 kPa", "
 """)
 
 
-def _one_by_one(overrides: dict):
+def _one_by_one(folder: Path, overrides: dict):
     """A case run on its own: the scene loaded with unit strings, assembled and solved afresh."""
-    sc = scene_io.load(scene_io.bundled(BENCH), overrides)
+    sc = scene_io.load(folder / BENCH, overrides)
     result = cosim.run(sc)
     return result, cycle_metrics(result, "valve")
 
@@ -86,11 +135,11 @@ def test_sweep_gives_the_numbers_of_the_cases_run_one_by_one(cluster, tmp_path):
     assert ds["final.actuator.pressure"].attrs["units"] == "Pa"
     assert list(ds["gauge_pressure"].values) == [36e3, 44e3] and ds["gauge_pressure"].dims == ("supply",)
     assert ds.attrs["cosim_version"] == cosim.__version__ and "[[grid]]" in ds.attrs["sweep_file"]
-    assert "oscillator_benchmark" in ds.attrs["base_scene"]
+    assert "sweep_test_oscillator" in ds.attrs["base_scene"]
     for i, snap in enumerate(["19 kPa", "23 kPa"]):
         for j, fid in enumerate(["switch", "membrane"]):
             for k, (supply, cond) in enumerate([("36 kPa", "4e-11 m^3/(s*Pa)"), ("44 kPa", "5e-11 m^3/(s*Pa)")]):
-                result, m = _one_by_one({"experiment": {"duration": "6 s"}, "components": {
+                result, m = _one_by_one(tmp_path, {"experiment": {"duration": "6 s"}, "components": {
                     "valve": {"params": {"snap_pressure": snap, "fidelity": fid}},
                     "supply": {"params": {"gauge_pressure": supply}}, "inlet": {"params": {"conductance": cond}}}})
                 at = dict(snap_pressure=i, fidelity=j, supply=k)
@@ -417,3 +466,11 @@ values = ["25 kPa"]
     assert rec["status"] == "ok" and math.isnan(rec["metrics"]["period"])
     assert "fewer than two openings" in rec["notes"]["period"]
     assert rec["metrics"]["maximum.actuator.pressure"] > 101e3
+
+
+@pytest.mark.parametrize("path", sorted(sweep.BUNDLED.glob("*.toml")), ids=lambda p: p.stem)
+def test_the_bundled_sweeps_load(path):
+    sw = sweep.load(path)
+    assert len(sw.cases) == math.prod(sw.shape) > 1
+    assert len({c.hash for c in sw.cases}) == len(sw.cases)
+    assert sweep.sweep_path(path.stem) == path

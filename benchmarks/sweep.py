@@ -1,0 +1,85 @@
+"""Sweep throughput on Dask: the bundled 200-case oscillator sweep (``oscillator_benchmark``:
+PERFORMANCE.md §1 oscillator, 20 s, snap pressure x supply pressure) in this process one case
+after another, then on a LocalCluster of 1 and 2 worker processes.
+
+Throughput = cases / wall time of ``run_sweep`` (every case computed: ``resume=False``) on a warm
+cluster (one sweep run first, so the workers have imported cosim and built their model); the
+cluster's start-up is reported apart. Parallel efficiency(n) = throughput(n) / (n x throughput(1)).
+Per-case overhead outside the solve = a case's wall time on its worker minus its time inside the
+solver loop (load and check the case's scene, rebind, session, metrics), and the client's share per
+case (Dask messaging, the per-case store file, the Dataset) = (compute wall x workers - sum of
+the cases' worker wall times) / cases.
+
+    python benchmarks/sweep.py [--sweep oscillator_benchmark] [--repeats 3] [--workers 1 2]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from cosim import sweep
+
+
+def _serial(sw) -> tuple[float, list[dict]]:
+    payload = sweep._payloads(sw, sw.cases, len(sw.cases), None)[0]
+    sweep.run_cases({**payload, "cases": payload["cases"][:1]})       # build / load the model once
+    t0 = time.perf_counter()
+    recs = sweep.run_cases(payload)
+    return time.perf_counter() - t0, recs
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sweep", default="oscillator_benchmark", help="bundled sweep name or sweep file")
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    args = ap.parse_args(argv)
+    from distributed import LocalCluster
+    sw = sweep.load(sweep.sweep_path(args.sweep))
+    n = len(sw.cases)
+    wall, recs = _serial(sw)
+    solve = statistics.median(r["solve_time"] for r in recs)
+    over = statistics.median(r["wall_time"] - r["solve_time"] for r in recs)
+    print(f"sweep {sw.name}: {n} cases; median solve {1e3 * solve:.2f} ms, median overhead outside the "
+          f"solve {1e3 * over:.2f} ms per case (in this process)")
+    print()
+    print("| where | workers | cluster start s | sweep wall s (median) | cases/s | parallel efficiency | "
+          "worker overhead ms/case | client share ms/case |")
+    print("|---|---|---|---|---|---|---|---|")
+    print(f"| this process, one by one | — | — | {wall:.3f} | {n / wall:.0f} | — | {1e3 * over:.2f} | — |")
+    base = None
+    with tempfile.TemporaryDirectory() as tmp:
+        for workers in args.workers:
+            t0 = time.perf_counter()
+            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                              silence_logs=logging.ERROR) as cluster:
+                start = time.perf_counter() - t0
+                runs = []
+                for k in range(args.repeats + 1):   # the first warms the workers
+                    done = sweep.run_sweep(sw, Path(tmp) / f"w{workers}_{k}.nc", scheduler=cluster.scheduler_address,
+                                           resume=False)
+                    assert done.count("ok") == n, f"{n - done.count('ok')} cases not ok"
+                    if k:
+                        runs.append(done)
+            walls = [r.wall_time for r in runs]
+            best = runs[walls.index(statistics.median(walls))] if len(walls) % 2 else runs[0]
+            w = statistics.median(walls)
+            rate = n / w
+            base = base or rate * 1.0 / workers if workers == 1 else base
+            eff = rate / (workers * base) if base else float("nan")
+            worker_over = statistics.median(r["wall_time"] - r["solve_time"] for r in best.records.values())
+            busy = sum(r["wall_time"] for r in best.records.values())
+            client = (best.timings["compute"] * workers - busy) / n
+            print(f"| LocalCluster | {workers} | {start:.2f} | {w:.3f} | {rate:.0f} | {100 * eff:.0f} % | "
+                  f"{1e3 * worker_over:.2f} | {1e3 * client:.2f} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
