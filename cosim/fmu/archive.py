@@ -20,6 +20,7 @@ import stat
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
+import zlib
 from dataclasses import dataclass, field
 from pathlib import Path, PurePosixPath
 
@@ -189,7 +190,7 @@ def _open(path: Path) -> zipfile.ZipFile:
     except FmuError:
         zf.close()
         raise
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError, RuntimeError) as exc:
+    except (zipfile.BadZipFile, OSError, ValueError, EOFError, NotImplementedError, RuntimeError, zlib.error) as exc:
         zf.close()
         raise FmuError(f"{path}: not a valid FMU: the archive is corrupt ({exc})") from None
     return zf

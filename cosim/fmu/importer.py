@@ -358,7 +358,7 @@ def _release(fmu, folder):
 def from_scene(name: str, table, key: str, problems: list, environment) -> FmuComponent | None:
     """Build the component from its scene table (``components.NAME.params``), adding problems."""
     if not fmpy_available():
-        problems.append((f"{key}.type", f"'fmu': {INSTALL_HINT}"))
+        problems.append((f"{key.removesuffix('.params')}.type", f"'fmu': {INSTALL_HINT}"))
         return None
     if not isinstance(table, dict):
         problems.append((key, f"expected a table of FMU settings, got {table!r}"))
