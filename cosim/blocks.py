@@ -39,7 +39,7 @@ class _Block(ctypes.Structure):
     _fields_ = [("self", _c_void_p), ("n_rows", _c_int), ("rows", _c_void_p), ("n_dep", _c_int),
                 ("dep", _c_void_p), ("n_ev", _c_int), ("residual", _c_void_p), ("jacobian", _c_void_p),
                 ("events", _c_void_p), ("event_update", _c_void_p), ("free", _c_void_p),
-                ("next_time", _c_void_p), ("start", _c_void_p)]
+                ("next_time", _c_void_p), ("start", _c_void_p), ("quiet_next_time", _c_int)]
 
 
 class BlockError(Exception):

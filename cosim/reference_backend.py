@@ -273,7 +273,7 @@ class ReferenceSession:
                         ev = off + spec.n_ev - 1
                         ch, stop = self._apply(ev, int(pb.ev_action[ev]), self.t, y, self.yp)
                         c["time_events"] += 1
-                        if ch is not None and stop != EVENT_LOG_FULL:
+                        if ch is not None and stop != EVENT_LOG_FULL and not spec._struct.quiet_next_time:
                             ev_t.append(self.t), ev_i.append(ev), ev_d.append(0)
                             c["n_events"] += 1
                     off += spec.n_ev

@@ -7,6 +7,7 @@
     params = { path = "valve.fmu", interface = "ModelExchange",      # or "CoSimulation", "auto"
                parameters = { snap_pressure = "22 kPa" },            # FMU parameters / start values
                nominals = { mass_flow = 1e-5 },                      # typical magnitudes (SI)
+               outputs = ["mass_flow"],                              # real outputs to use (default: all)
                communication_step = "1 ms" }                         # Co-Simulation only
 
 Model Exchange: the FMU's continuous states join the DAE's states, its real outputs become
@@ -57,6 +58,7 @@ class FmuParams:
                                       doc="communication step of a Co-Simulation FMU (required for it)")
     parameters: tuple = param((), unit="", doc="(name, value in the FMU's own unit) pairs set before initialisation")
     nominals: tuple = param((), unit="", doc="(variable, typical magnitude in SI) pairs")
+    outputs: tuple = param((), unit="", doc="the real outputs to bring into the DAE (empty: all)")
     max_event_iterations: int = param(100, unit="1", positive=True,
                                       doc="cap on the rounds of the event iteration after an event")
 
@@ -166,6 +168,14 @@ class FmuComponent(ExternalBlock):
         reals = [v for v in info.variables if v.is_real]
         self.state_vars = [info.real(s) for s in state_vrs]
         self.output_vars = [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs]
+        chosen = list(self.params.outputs)
+        if chosen:
+            names = [v.name for v in self.output_vars]
+            for key in chosen:
+                if key not in names:
+                    raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
+                                   f"the FMU ({_near(key, names)})")
+            self.output_vars = [v for v in self.output_vars if v.name in chosen]
         self.alg_vars = [info.real(a) for a in alg_vrs]
         self.input_vars = [v for v in reals if v.causality == "input"]
         self.states = tuple(var(v) for v in self.state_vars)
@@ -405,6 +415,11 @@ def from_scene(name: str, table, key: str, problems: list, environment) -> FmuCo
             values["nominals"] = tuple(pairs)
         else:
             values["parameters"] = tuple(sub.items())
+    outs = table.get("outputs", [])
+    if not isinstance(outs, list) or not all(isinstance(o, str) for o in outs):
+        problems.append((f"{key}.outputs", f"{outs!r}: expected a list of output names"))
+    else:
+        values["outputs"] = tuple(outs)
     mi = table.get("max_event_iterations", 100)
     if isinstance(mi, bool) or not isinstance(mi, int) or mi < 1:
         problems.append((f"{key}.max_event_iterations", f"{mi!r}: expected a positive integer"))

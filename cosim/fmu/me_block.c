@@ -391,6 +391,8 @@ static void destroy(void *self) {
   free(B);
 }
 
+int cosim_fmu_sizeof_block(void) { return (int)sizeof(cosim_block); }
+
 const char *cosim_fmu_message(const cosim_block *blk) {
   return ((const fmu_block *)blk->self)->message;
 }
@@ -488,5 +490,6 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   blk->free = destroy;
   blk->next_time = next_time;
   blk->start = start;
+  blk->quiet_next_time = c->cs;   /* communication points are not events worth a log entry */
   return blk;
 }

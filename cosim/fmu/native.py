@@ -83,6 +83,10 @@ def library() -> ctypes.CDLL:
             raise FmuError("cannot compile the native FMU adapter:\n" + " ".join(cmd) + "\n" + proc.stderr)
         os.replace(tmp, so)
     lib = ctypes.CDLL(str(so))
+    from cosim.blocks import _Block
+    lib.cosim_fmu_sizeof_block.restype = ctypes.c_int
+    if lib.cosim_fmu_sizeof_block() != ctypes.sizeof(_Block):
+        raise FmuError("ABI mismatch between me_block.c's cosim_block and cosim.blocks")
     lib.cosim_fmu_block_create.restype = ctypes.c_void_p
     lib.cosim_fmu_block_create.argtypes = [ctypes.POINTER(Config)]
     lib.cosim_fmu_message.restype = ctypes.c_char_p

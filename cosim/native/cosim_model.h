@@ -88,6 +88,8 @@ typedef struct cosim_block {
   /* optional: called by cosim_start, at every start and restart, before the initialisation;
      x as for event_update (may set the block's own initial values; *changed = 1 if so) */
   int (*start)(void *self, double t0, double *x, int *changed);
+  /* nonzero: the events at next_time are not logged (a CS FMU's communication points) */
+  int quiet_next_time;
 } cosim_block;
 
 #endif

@@ -792,7 +792,7 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
               int id = off + B->n_ev - 1, c;
               c = apply_event(h, id, pb->ev_action[id], tret, &stop);
               h->st.time_events++;
-              if (c >= 0 && stop != COSIM_EVENT_LOG_FULL)
+              if (c >= 0 && stop != COSIM_EVENT_LOG_FULL && !B->quiet_next_time)
                 log_event(h, id, 0, tret, max_ev, ev_t, ev_i, ev_d, n_ev);
             }
           }
