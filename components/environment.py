@@ -168,13 +168,13 @@ class StimuliParams:
                                source="Est. (a wetted margin of a few mm)")
     site_x: tuple = _list(doc="sensing site x in the body frame (forward)", **_POSITION)
     site_y: tuple = _list(doc="sensing site y in the body frame (+ = left)", **_POSITION)
-    site_z: tuple = _list(doc="sensing site height above the floor (default 10 mm)", **_POSITION)
+    site_z: tuple = _list(doc="sensing site height (default 0: level with the lamps' default height)", **_POSITION)
     site_normal: tuple = _list("rad", "direction of the site's outward normal in the body frame "
                                "(+90 deg = facing left, -90 deg = right)", minimum=-10.0, maximum=10.0)
 
 
 _DEFAULTS = {"lamp_z": 0.0, "lamp_half_angle": math.radians(30.0), "lamp_efficiency": 0.85, "lamp_on": 0.0,
-             "heat_radius": 0.05, "heat_on": 0.0, "water_on": 0.0, "solvent_on": 0.0, "site_z": 0.01}
+             "heat_radius": 0.05, "heat_on": 0.0, "water_on": 0.0, "solvent_on": 0.0, "site_z": 0.0}
 
 
 class Stimuli(Component):
