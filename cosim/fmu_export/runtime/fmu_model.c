@@ -20,7 +20,10 @@
 #include "fmu_model.h"
 
 #define NEWTON_MAX_ITERS 50
-#define NEWTON_TOL 1e-12
+#define NEWTON_TOL 1e-12   /* relative, per unknown */
+#define NEWTON_ATOL 1e-14  /* absolute, scaled unknowns (z ~ 1; z' ~ 1/s) */
+#define NEWTON_STALL_TOL 1e-8
+#define NEWTON_STALL_ATOL 1e-10
 
 static size_t at_least1(int k) { return (size_t)(k > 0 ? k : 1); }
 
@@ -63,6 +66,7 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   ALLOC(m->zp, double, n);
   ALLOC(m->g_ref, double, ne);
   ALLOC(m->g_max, double, ne);
+  ALLOC(m->hit, int, ne);
   ALLOC(m->g, double, ne);
   ALLOC(m->out, double, no);
   ALLOC(m->res, double, n);
@@ -99,7 +103,7 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
 void fmu_free(fmu_inst *m) {
   if (!m) return;
   fmu_cs_free(m);
-  free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->g); free(m->out); free(m->res);
+  free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->hit); free(m->g); free(m->out); free(m->res);
   free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->seed_z); free(m->dz); free(m->dzp);
   free(m->dres_du); free(m->dy); free(m->dyp); free(m->du); free(m->u_seed); free(m->mode);
   free(m->piv); free(m->want); free(m->cs_atol);
@@ -178,18 +182,21 @@ static int newton_matrix(fmu_inst *m) {
 /* z' of the differential and z of the algebraic variables from F = 0 */
 static int solve(fmu_inst *m) {
   int n = fmu_n, i, it;
+  double last = INFINITY;
   if (m->solved) return 0;
   for (i = 0; i < n; i++)
     if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
   for (it = 0; it < NEWTON_MAX_ITERS; it++) {
-    double step = 0.0, size = 1.0;
+    double worst = 0.0, loose = 0.0;   /* max_i |step_i| / (rtol |w_i| + atol), per unknown (scaled) */
+    int stalled;
     cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
     for (i = 0; i < n; i++)
       if (!isfinite(m->res[i])) {
         fmu_logf(m, FMU_ERROR, "logStatusError", "residual row %d is not finite at t=%.17g", i, m->t);
         return -1;
       }
-    if (newton_matrix(m) != 0) {
+    /* the matrix is refreshed every few iterations (a chord step in between) */
+    if (it % 4 == 0 && newton_matrix(m) != 0) {
       fmu_logf(m, FMU_ERROR, "logStatusError",
                "singular Newton matrix at t=%.17g (the DAE is not index 1 at this point)", m->t);
       return -1;
@@ -198,18 +205,26 @@ static int solve(fmu_inst *m) {
     lu_solve(m->M, n, m->piv, m->rhs);
     for (i = 0; i < n; i++) {
       double *w = fmu_id[i] != 0.0 ? &m->zp[i] : &m->z[i];
+      double r;
       *w += m->rhs[i];
-      if (fabs(m->rhs[i]) > step) step = fabs(m->rhs[i]);
-      if (fabs(*w) > size) size = fabs(*w);
+      r = fabs(m->rhs[i]) / (NEWTON_TOL * fabs(*w) + NEWTON_ATOL);
+      if (!(r <= worst)) worst = r;   /* NaN propagates */
+      r = fabs(m->rhs[i]) / (NEWTON_STALL_TOL * fabs(*w) + NEWTON_STALL_ATOL);
+      if (!(r <= loose)) loose = r;
     }
-    if (!isfinite(step)) break;
-    if (step <= NEWTON_TOL * size) {
+    if (!isfinite(worst)) break;
+    /* converged, or stalled at round-off: the step no longer shrinks and is within the looser bound
+       (rows that subtract large terms, e.g. absolute pressures, carry round-off of ~1e-15 of them) */
+    stalled = it > 0 && worst > 0.25 * last && loose <= 1.0;
+    if (worst <= 1.0 || stalled) {
       m->solved = 1;
       return 0;
     }
+    last = worst;
   }
   fmu_logf(m, FMU_ERROR, "logStatusError",
-           "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g", m->t);
+           "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g (step %g "
+           "times the tolerance)", m->t, last);
   return -1;
 }
 
@@ -311,24 +326,21 @@ int fmu_enter_init(fmu_inst *m, double t_start, int stop_defined, double t_stop)
   return FMU_OK;
 }
 
-/* The side of zero each indicator is taken to be on (g_ref: -1, 0, +1). An importer locates a crossing
-   to within its own tolerance, so at the event the indicator may still be a hair before zero: a value
-   within eps = 1e-10 of the largest magnitude the indicator has shown counts as crossed. */
+/* The side of zero each indicator is taken to be on (g_ref: -1, 0, +1), from its sign. An importer
+   locates a crossing to within its own tolerance, so at the event the indicator may still be a hair
+   before zero: a value within eps = 1e-10 of the largest magnitude the indicator has shown counts as
+   crossed, and a crossed indicator is put on its far side (unless its expression changed with the mode). */
 static double eps_of(const fmu_inst *m, int e) { return 1e-10 * m->g_max[e]; }
 
-static double side(double g, double eps, double keep) {
-  if (g > eps) return 1.0;
-  if (g < -eps) return -1.0;
-  return keep;
-}
+static double sign_of(double g, double keep) { return g > 0.0 ? 1.0 : g < 0.0 ? -1.0 : keep; }
 
-static void reference_signs(fmu_inst *m, int first) {
+static void track_magnitudes(fmu_inst *m, int first) {
   int e;
   for (e = 0; e < fmu_n_events; e++) {
     double a = fabs(m->g[e]);
     if (first) m->g_max[e] = 0.0;
     if (isfinite(a) && a > m->g_max[e]) m->g_max[e] = a;
-    m->g_ref[e] = side(m->g[e], first ? 0.0 : eps_of(m, e), first ? 0.0 : m->g_ref[e]);
+    if (first) m->g_ref[e] = sign_of(m->g[e], 0.0);
   }
 }
 
@@ -347,13 +359,13 @@ int fmu_exit_init(fmu_inst *m) {
     /* IDA starts from the start values and guesses, z' = 0, exactly as the simulator does */
     memcpy(m->dz, m->z, sizeof(double) * (size_t)fmu_n);   /* dz: scratch, solve() uses rhs */
     if (indicators(m) != 0) return FMU_ERROR;
-    reference_signs(m, 1);
+    track_magnitudes(m, 1);
     memcpy(m->z, m->dz, sizeof(double) * (size_t)fmu_n);
     memset(m->zp, 0, sizeof(double) * (size_t)fmu_n);
     if (fmu_cs_start(m) != 0) return FMU_ERROR;
   } else {
     if (indicators(m) != 0) return FMU_ERROR;
-    reference_signs(m, 1);
+    track_magnitudes(m, 1);
   }
   m->inputs_changed = 0;
   m->phase = m->kind == FMU_ME ? PH_EVENT : PH_STEP;
@@ -385,11 +397,11 @@ int fmu_update_discrete(fmu_inst *m, int *values_changed) {
   if (indicators(m) != 0) return FMU_ERROR;
   for (e = 0; e < fmu_n_events; e++) {
     int c;
+    m->hit[e] = 0;
     if (!fired(m, e)) continue;
-    /* crossed: its side is now the far one, whatever a later re-evaluation says at the event point */
-    m->g_ref[e] = fmu_ev_direction[e] > 0 ? 1.0 : fmu_ev_direction[e] < 0 ? -1.0 : -m->g_ref[e];
     c = apply_action(m, e);
     if (c < 0) continue;
+    m->hit[e] = 1;
     m->n_events++;
     m->last_event = m->t;
     fmu_logf(m, FMU_OK, "logEvents", "event %d at t=%.17g%s", e, m->t, c ? " (mode or state changed)" : "");
@@ -398,10 +410,15 @@ int fmu_update_discrete(fmu_inst *m, int *values_changed) {
   if (changed) {
     m->solved = 0;
     if (indicators(m) != 0) return FMU_ERROR;
-    /* new mode: every indicator may have a new expression, its side is read afresh */
-    for (e = 0; e < fmu_n_events; e++) m->g_ref[e] = side(m->g[e], eps_of(m, e), m->g_ref[e]);
   }
-  reference_signs(m, 0);
+  for (e = 0; e < fmu_n_events; e++) {
+    int dir = fmu_ev_direction[e];
+    if (m->hit[e] && !changed)
+      m->g_ref[e] = dir > 0 ? 1.0 : dir < 0 ? -1.0 : -m->g_ref[e];
+    else
+      m->g_ref[e] = sign_of(m->g[e], m->g_ref[e]);
+  }
+  track_magnitudes(m, 0);
   /* a mode switch changes the dynamics: importers must restart their integrator (FMI.md 2.5.6) */
   *values_changed = changed;
   return FMU_OK;
