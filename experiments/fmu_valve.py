@@ -1,0 +1,106 @@
+"""The Fig. 7 oscillator with its valve replaced by an FMU of the same valve: exported by cosim
+(``cosim.fmu_export``), then imported back (``type = "fmu"``), as Model Exchange inside the DAE
+(native and reference backends, FMI 3.0 and 2.0) and as Co-Simulation at several communication
+steps. Prints the period, the event times and the pressure trace against the built-in valve.
+
+    python experiments/fmu_valve.py [--out DIR] [--duration 30] [--rtol 1e-6]
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from cosim import scene as scenes
+from cosim.simulate import run
+
+P_ATM = 101325.0
+FMU_VALVE = ('[components.valve]\ntype = "fmu"\nparams = {{ path = "{path}", interface = "{interface}", '
+             'outputs = ["valve.mass_flow"], nominals = {{ "valve.mass_flow" = 1e-5 }}{extra} }}\n')
+
+
+def export_valve(folder: Path, fmi_version: int) -> Path:
+    from cosim.fmu_export import export_fmu
+    return export_fmu(scenes.bundled("default"), folder / f"valve{fmi_version}.fmu", components=["valve"],
+                      fmi_version=fmi_version)
+
+
+def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30.0, rtol=1e-6) -> scenes.Scene:
+    """The default scene with its valve replaced by the FMU at ``path``. The FMU's p_out stays at its
+    start value (the atmosphere's pressure, as exported); the connections are renamed."""
+    text = scenes.bundled("default").read_text()
+    extra = f', communication_step = "{step} s"' if step else ""
+    text = re.sub(r'\[components\.valve\]\ntype = "bistable_valve"\nparams = \{[^\n]*\}\n',
+                  FMU_VALVE.format(path=path, interface=interface, extra=extra), text)
+    text = text.replace('to = "valve.p_in"', 'to = "valve.valve.p_in"')
+    text = text.replace('[[connections]]\nfrom = "atmosphere.pressure"\nto = "valve.p_out"\n', '')
+    text = text.replace('from = "valve.mass_flow"', 'from = "valve.valve.mass_flow"')
+    return scenes.loads(text, overrides={"solver": {"rtol": rtol}, "experiment": {"duration": f"{duration} s"}})
+
+
+def native_scene(duration=30.0, rtol=1e-6) -> scenes.Scene:
+    return scenes.load(scenes.bundled("default"), overrides={"solver": {"rtol": rtol},
+                                                            "experiment": {"duration": f"{duration} s"}})
+
+
+def rising_crossings(result, level=17e3) -> np.ndarray:
+    """Times at which the actuator's gauge pressure rises through ``level`` (interpolated)."""
+    t = np.asarray(result.time)
+    g = np.asarray(result["actuator.pressure"]) - P_ATM
+    i = np.where((g[:-1] < level) & (g[1:] >= level))[0]
+    return t[i] + (level - g[i]) / (g[i + 1] - g[i]) * (t[i + 1] - t[i])
+
+
+def compare(fmu_result, ref, rtol) -> dict:
+    """Event times, period and pressure trace of an FMU run against the built-in valve's run. The
+    pressure tolerance allows the timing the event tolerance allows: |dp| <= 10 rtol (|p| + |p'| t)."""
+    out = {}
+    ev = np.array([t for t, n in zip(fmu_result.event_time, fmu_result.event_name) if n != "communication_point"])
+    if len(ev) == len(ref.event_time) and len(ev):
+        out["event_error"] = float(np.max(np.abs(ev - ref.event_time) / np.maximum(ref.event_time, 1e-300)))
+    c, cr = rising_crossings(fmu_result), rising_crossings(ref)
+    if len(c) >= 2 and len(cr) >= 2:
+        out["period"] = float(np.diff(c).mean())
+        out["period_error"] = abs(out["period"] - np.diff(cr).mean()) / np.diff(cr).mean()
+    t = np.asarray(ref.time)
+    p, q = np.asarray(ref["actuator.pressure"]), np.asarray(fmu_result["actuator.pressure"])
+    dp = np.gradient(p, t)
+    out["pressure_error"] = float(np.max(np.abs(q - p) / (np.abs(p) + np.abs(dp) * t)))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=None, help="folder for the exported FMUs (default: a temporary one)")
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--rtol", type=float, default=1e-6)
+    args = ap.parse_args(argv)
+    folder = Path(args.out or tempfile.mkdtemp(prefix="fmu-valve-"))
+    folder.mkdir(parents=True, exist_ok=True)
+    fmus = {v: export_valve(folder, v) for v in (3, 2)}
+    ref = run(native_scene(args.duration, args.rtol))
+    cr = rising_crossings(ref)
+    print(f"built-in valve: period {np.diff(cr).mean():.6f} s, {len(ref.event_time)} events, "
+          f"{ref.attrs['stats']['steps']} steps (rtol {args.rtol:g}, {args.duration:g} s)")
+    print("| valve | backend | period s | rel. period error | max event-time error / t | pressure error | wall s |")
+    print("|---|---|---|---|---|---|---|")
+    rows = [(f"FMU ME, FMI {v}", b, dict(path=fmus[v])) for v in (3, 2) for b in ("native", "reference")]
+    rows += [(f"FMU CS, FMI 3, h = {h * 1e3:g} ms", "native", dict(path=fmus[3], interface="CoSimulation", step=h))
+             for h in (1e-2, 1e-3, 1e-4)]
+    for label, backend, kw in rows:
+        t0 = time.perf_counter()
+        r = run(with_fmu_valve(duration=args.duration, rtol=args.rtol, **kw), backend=backend)
+        wall = time.perf_counter() - t0
+        m = compare(r, ref, args.rtol)
+        print(f"| {label} | {backend} | {m.get('period', float('nan')):.6f} | {m.get('period_error', float('nan')):.1e} | "
+              f"{m.get('event_error', float('nan')):.1e} | {m['pressure_error']:.1e} | {wall:.2f} |")
+    print(f"(10 x rtol = {10 * args.rtol:.0e}; CS runs log no valve events: the valve switches inside the FMU)")
+
+
+if __name__ == "__main__":
+    main()

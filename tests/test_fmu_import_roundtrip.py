@@ -1,0 +1,49 @@
+"""Round trip: the built-in valve exported as an FMU (cosim.fmu_export) and imported back in its
+place (experiments/fmu_valve.py) reproduces the native oscillation -- pressure trace, event times
+and period within 10 x rtol -- as Model Exchange on both backends (FMI 3.0 and 2.0), and as
+Co-Simulation with an error that falls with the communication step (0.1 ms: period within 1e-3)."""
+
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
+
+sys.path.insert(0, str(Path(__file__).parent.parent / "experiments"))
+import fmu_valve  # noqa: E402
+
+from cosim.simulate import run  # noqa: E402
+
+RTOL, DURATION = 1e-6, 13.0
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory):
+    d = tmp_path_factory.mktemp("valve")
+    return {v: fmu_valve.export_valve(d, v) for v in (3, 2)}
+
+
+@pytest.fixture(scope="module")
+def reference():
+    return run(fmu_valve.native_scene(DURATION, RTOL))
+
+
+@pytest.mark.parametrize("version, backend", [(3, "native"), (3, "reference"), (2, "native")])
+def test_model_exchange_round_trip_reproduces_the_native_valve(exported, reference, version, backend):
+    r = run(fmu_valve.with_fmu_valve(exported[version], duration=DURATION, rtol=RTOL), backend=backend)
+    assert len(r.event_time) == len(reference.event_time) >= 8
+    m = fmu_valve.compare(r, reference, RTOL)
+    assert m["event_error"] < 10 * RTOL
+    assert m["period_error"] < 10 * RTOL
+    assert m["pressure_error"] < 10 * RTOL
+
+
+def test_co_simulation_round_trip_converges_with_the_communication_step(exported, reference):
+    errors = []
+    for h in (1e-3, 1e-4):
+        r = run(fmu_valve.with_fmu_valve(exported[3], "CoSimulation", h, duration=DURATION, rtol=RTOL))
+        assert not [n for n in r.event_name if n == "communication_point"]   # not logged
+        errors.append(fmu_valve.compare(r, reference, RTOL)["period_error"])
+    assert errors[1] < 1e-3 and errors[0] < 1e-2
+    assert errors[1] < errors[0] / 4     # roughly first order in the step
