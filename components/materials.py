@@ -143,10 +143,11 @@ class FilmParams:
     absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
                                       doc="absorptance eta of the irradiated face (default: the material's)",
                                       source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; README)")
-    emissivity: float = param(0.0, unit="1", minimum=0.0, maximum=1.0,
-                              doc="emissivity for explicit radiation (0: radiation is in h, linearised); with "
-                                  "eps > 0 give h as convection only (structural: 0 or not)",
-                              source="Lit. polymers ~0.9")
+    radiation: bool = param(False, unit="", doc="explicit radiation eps sigma n (T^4 - T_amb^4) from both faces "
+                            "(structural); off, radiation is in h, linearised; on, give h as convection only",
+                            source="DESIGN.md §3 (radiation optional)")
+    emissivity: float = param(0.9, unit="1", minimum=0.0, maximum=1.0, doc="emissivity (used with radiation = true)",
+                              source="Lit. (L): polymers and CNT composites 0.85-0.95")
     initial_temperature: float | None = param(None, unit="K", positive=True,
                                               doc="film temperature at t = 0 (default: the environment's)",
                                               source="in equilibrium with the room")
@@ -174,7 +175,7 @@ class _LumpedFilm(UsesEnvironment, Component):
 
     def heat_row(self, s, transmittance=1.0) -> Row:
         p = s.p
-        emissivity = p.emissivity if self.params.emissivity > 0.0 else 0.0   # structural: radiation term or not
+        emissivity = p.emissivity if self.params.radiation else 0.0   # structural: the radiation term or not
         rate = film_heat_rate(p.absorptance, s.u.irradiance, transmittance, p.heat_transfer,
                               s.u.ambient_temperature, s.x.temperature, emissivity)
         return Row(p.density * p.heat_capacity * p.thickness * s.dx.temperature - rate, _FLUX_NOMINAL)

@@ -79,8 +79,8 @@ def test_step_response_is_the_first_order_closed_form_on_and_off(backend):
 
 
 def test_radiation_option_settles_where_the_full_balance_does():
-    # eps > 0: the steady state solves eta E = h dT + eps sigma 2 (T^4 - T_a^4) (h then convection only)
-    r = cosim.run(bench('material = "cnt_lce", emissivity = 0.9, heat_transfer = 20.0', duration=900.0,
+    # radiation on: the steady state solves eta E = h dT + eps sigma 2 (T^4 - T_a^4) (h then convection only)
+    r = cosim.run(bench('material = "cnt_lce", radiation = true, heat_transfer = 20.0', duration=900.0,
                         world='lamp_power = ["600 W"], lamp_x = [0.0], lamp_y = ["320 mm"], site_x = [0.0], '
                               'site_y = [0.0], site_normal = ["90 deg"]'))
     e = float(r["world.irradiance_0"][0])
