@@ -206,10 +206,12 @@ class KirigamiBody(Component):
     def _lattice_equations(self, s):
         lat = self.lattice
         names, dof, tangent = self._layout
+        # stiffness and arm as derived runtime slots: computed once per bind, not per hinge and call
+        self.__dict__["_hinge_slots"] = tuple(s.derived(v, label) for v, label in zip(
+            (*self._stiffness(s.p), *self._arm(s.p)), ("k_l", "k_s", "k_theta", "arm_along", "arm_across")))
         z = [s.z[name] for name, *_ in names]
         index = {name: i for i, (name, *_) in enumerate(names)}
-        along = self._arm(s.p)[0]
-        spacing = 2.0 * along
+        spacing = 2.0 * self._hinge_slots[3]
         length = (lat.n_length - 1) * spacing
         force_nom = 0.1
         rows: list = [None] * len(names)
@@ -257,7 +259,11 @@ class KirigamiBody(Component):
             return []
         lat = self.lattice
         _, dof, tangent = self._layout
-        hinge, hinge_tangent = hinge_kernels(self._stiffness, self._arm)
+        slots = self.__dict__.get("_hinge_slots")     # set by equations(), which the assembly calls first
+        if slots is None:
+            hinge, hinge_tangent = hinge_kernels(self._stiffness, self._arm)
+        else:
+            hinge, hinge_tangent = hinge_kernels(lambda p: slots[:3], lambda p: slots[3:])
         dofs = lat.hinge_dofs
         var = np.vectorize(dof.__getitem__)(dofs).astype(np.int64)
         wvar = np.vectorize(tangent.__getitem__)(dofs).astype(np.int64)

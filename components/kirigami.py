@@ -65,7 +65,7 @@ from functools import cached_property
 import numpy as np
 
 from cosim.component import ElementKernel
-from cosim.expr import atan, cos, derivative, sin, substitute, symbol
+from cosim.expr import atan, cos, derivative, power, sin, substitute, symbol
 
 #: local variables of one hinge: square A's (u, v, phi), then square B's
 HINGE_VARIABLES = ("u_a", "v_a", "phi_a", "u_b", "v_b", "phi_b")
@@ -97,7 +97,7 @@ def hinge_energy(x, q, stiffness, arm):
     stretch = ex * gap_x + ey * gap_y
     shear = ex * gap_y - ey * gap_x
     twist = p_b - p_a
-    return 0.5 * k_l * stretch * stretch + 0.5 * k_s * shear * shear + 0.5 * factor * k_t * twist * twist
+    return 0.5 * (k_l * power(stretch, 2) + k_s * power(shear, 2) + factor * k_t * power(twist, 2))
 
 
 def _arm_motion(r_x, r_y, phi):
@@ -144,12 +144,11 @@ def _build() -> HingeExpressions:
     energy = hinge_energy(_X, _Q, _K, _R)
     gradient = tuple(derivative(energy, x) for x in _X)
     hessian = tuple(derivative(g, x) for g in gradient for x in _X)
-    tangent = []
-    for k in range(6):
-        total = 0.0
-        for j in range(6):
-            total = total + hessian[6 * k + j] * _W[j]
-        tangent.append(total)
+    # the Hessian times w as a directional derivative d/ds grad W(x + s w) at s = 0 (forward mode:
+    # far fewer operations than the 36 entries times w)
+    step = symbol("hinge_s", None)
+    moved = substitute(list(gradient), {x: x + step * w for x, w in zip(_X, _W)})
+    tangent = substitute([derivative(g, step) for g in moved], {step: 0.0})
     return HingeExpressions(_X, _W, _Q, _K, _R, energy, gradient, hessian, tuple(tangent))
 
 
