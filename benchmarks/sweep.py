@@ -10,13 +10,17 @@ solver loop (load and check the case's scene, rebind, session, metrics), and the
 case (Dask messaging, the per-case store file, the Dataset) = (compute wall x workers - sum of
 the cases' worker wall times) / cases.
 
-    python benchmarks/sweep.py [--sweep oscillator_benchmark] [--repeats 3] [--workers 1 2]
+    python benchmarks/sweep.py [--sweep oscillator_benchmark] [--repeats 3] [--workers 1 2] [--duration "300 s"]
+
+The machine's own parallel capacity is measured first (a CPU-bound loop in 1 and in 2 processes at
+once): on a shared machine the sweep cannot scale beyond it.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+import os
 import statistics
 import sys
 import tempfile
@@ -34,15 +38,40 @@ def _serial(sw) -> tuple[float, list[dict]]:
     return time.perf_counter() - t0, recs
 
 
+def _spin(_=None) -> float:
+    t0 = time.perf_counter()
+    x = 0
+    for i in range(4_000_000):
+        x += i
+    return time.perf_counter() - t0
+
+
+def capacity(n: int) -> float:
+    """How many cores' worth of CPU n processes get at once right now (n x single / parallel time;
+    1 by definition for one process)."""
+    import multiprocessing
+    ctx = multiprocessing.get_context("spawn")
+    with ctx.Pool(n) as pool:
+        pool.map(_spin, range(n))     # start-up
+        single = min(pool.map(_spin, [None]) for _ in range(3))[0]
+        together = min(max(pool.map(_spin, range(n))) for _ in range(3))
+    return n * single / together
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", default="oscillator_benchmark", help="bundled sweep name or sweep file")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--duration", help="override the simulated time of every case, e.g. \"300 s\"")
     args = ap.parse_args(argv)
     from distributed import LocalCluster
-    sw = sweep.load(sweep.sweep_path(args.sweep))
+    overrides = {"experiment": {"duration": args.duration}} if args.duration else None
+    sw = sweep.load(sweep.sweep_path(args.sweep), overrides)
     n = len(sw.cases)
+    cap = {w: capacity(w) if w > 1 else 1.0 for w in args.workers}
+    print("machine capacity now (CPU-bound loop, n processes at once): "
+          + ", ".join(f"{w} -> {c:.2f} cores" for w, c in cap.items()) + f"; load average {os.getloadavg()[0]:.2f}")
     wall, recs = _serial(sw)
     solve = statistics.median(r["solve_time"] for r in recs)
     over = statistics.median(r["wall_time"] - r["solve_time"] for r in recs)
@@ -71,12 +100,14 @@ def main(argv=None) -> int:
             best = runs[walls.index(statistics.median(walls))] if len(walls) % 2 else runs[0]
             w = statistics.median(walls)
             rate = n / w
-            base = base or rate * 1.0 / workers if workers == 1 else base
+            if workers == 1:
+                base = rate
             eff = rate / (workers * base) if base else float("nan")
             worker_over = statistics.median(r["wall_time"] - r["solve_time"] for r in best.records.values())
             busy = sum(r["wall_time"] for r in best.records.values())
             client = (best.timings["compute"] * workers - busy) / n
-            print(f"| LocalCluster | {workers} | {start:.2f} | {w:.3f} | {rate:.0f} | {100 * eff:.0f} % | "
+            print(f"| LocalCluster | {workers} | {start:.2f} | {w:.3f} | {rate:.0f} | {100 * eff:.0f} % "
+                  f"({100 * eff * workers / cap[workers] if workers in cap else float('nan'):.0f} % of capacity) | "
                   f"{1e3 * worker_over:.2f} | {1e3 * client:.2f} |")
     return 0
 

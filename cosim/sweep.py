@@ -190,8 +190,9 @@ def sweep_path(arg: str) -> Path:
     return bundled(arg)
 
 
-def load(path: str | os.PathLike) -> Sweep:
-    """Read and check a sweep file and generate its cases; SweepError names every problem."""
+def load(path: str | os.PathLike, overrides: dict | None = None) -> Sweep:
+    """Read and check a sweep file and generate its cases; SweepError names every problem.
+    ``overrides`` (nested, as cosim.scene.overrides_from gives them) are merged into its [set]."""
     path = Path(path)
     try:
         if not path.is_file():
@@ -205,10 +206,11 @@ def load(path: str | os.PathLike) -> Sweep:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise SweepError([("sweep", f"{path} is not UTF-8 text (byte {exc.start})")]) from None
-    return loads(text, source=str(path), folder=path.parent)
+    return loads(text, source=str(path), folder=path.parent, overrides=overrides)
 
 
-def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".") -> Sweep:
+def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".",
+          overrides: dict | None = None) -> Sweep:
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -227,7 +229,10 @@ def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".") 
             importlib.import_module(module)
         except Exception as exc:   # any import failure is the user's module: report it
             problems.append((f"sweep.imports[{k}]", f"cannot import {module!r}: {type(exc).__name__}: {exc}"))
-    base_scene, scene_path, scene_text = _base_scene(problems, table, data.get("set", {}), folder)
+    fixed = data.get("set", {})
+    if overrides and isinstance(fixed, dict):
+        fixed = scene_io._merge(fixed, overrides)
+    base_scene, scene_path, scene_text = _base_scene(problems, table, fixed, folder)
     if base_scene is None:
         raise SweepError(problems)
     base = _canonical(base_scene)
@@ -939,7 +944,7 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                                silence_logs=logging.ERROR)
         client = Client(cluster)
-        text = f"LocalCluster ({n} worker processes)"
+        text = f"LocalCluster ({n} worker process{'es' if n > 1 else ''})"
     t1 = time.perf_counter()
     timings["start"] = t1 - t0
     try:
