@@ -48,6 +48,9 @@ def _parser() -> argparse.ArgumentParser:
                     "(default: a LocalCluster on this machine)")
     sw.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
     sw.add_argument("--batch", type=int, help="cases per Dask task (default: from the number of cases and workers)")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change the base scene for every case, as the sweep file's [set] (VALUE is TOML), "
+                         "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
     return p
 
@@ -164,7 +167,8 @@ def _cmd_sweep(args) -> int:
     for flag, value in (("--workers", args.workers), ("--batch", args.batch)):
         if value is not None and value < 1:
             raise CosimError(f"{flag} {value}: expected a positive integer")
-    spec = sweep.load(sweep.sweep_path(args.sweep))    # every problem of the file before anything runs
+    from cosim.scene import overrides_from
+    spec = sweep.load(sweep.sweep_path(args.sweep), overrides_from(args.set))   # every problem before anything runs
     out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(spec.name)}.nc"
     check_target(out, "sweep results")
     print(f"sweep {spec.name}: {len(spec.cases)} cases over {' x '.join(map(str, spec.shape)) or '1'} "
