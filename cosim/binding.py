@@ -111,7 +111,7 @@ def _checked(key, old, value, meta, problems):
             return None
         return x
 
-    if isinstance(old, bool) or isinstance(old, str) or meta.get("choices"):
+    if isinstance(old, bool) or isinstance(old, str) or meta.get("choices") or meta.get("structural"):
         problems.append((key, "is structural (a choice or switch): it changes the equations, so assemble "
                          "the scene again instead of binding"))
         return None

@@ -33,16 +33,18 @@ _MISSING = dataclasses.MISSING
 
 def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
           positive: bool = False, nonnegative: bool = False, choices: tuple | None = None,
-          minimum: float | None = None, maximum: float | None = None):
+          minimum: float | None = None, maximum: float | None = None, structural: bool = False):
     """A parameter field: SI ``unit`` ('1' for dimensionless, '' for text), meaning and source.
 
     ``positive``/``nonnegative``/``minimum``/``maximum``/``choices`` are checked by the scene
     loader before any solving, with a message naming the key, the value and what is expected.
-    A parameter without default is required in every scene.
+    A parameter without default is required in every scene. ``structural``: a number that shapes
+    the equations (a count, or a value baked into a precomputed table), which
+    :meth:`System.bind` refuses like a choice.
     """
     meta = {"unit": unit, "doc": doc, "source": source, "positive": positive,
             "nonnegative": nonnegative, "choices": choices, "minimum": minimum,
-            "maximum": maximum}
+            "maximum": maximum, "structural": structural}
     if isinstance(default, (list, tuple)):
         value = tuple(default)
         return field(default_factory=lambda: value, metadata=meta)
