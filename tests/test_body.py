@@ -184,3 +184,18 @@ def test_bad_body_parameters_are_scene_errors_naming_the_key(params, key):
     with pytest.raises(SceneError) as info:
         loads(text)
     assert f"components.body.params.{key}" in str(info.value)
+
+
+@pytest.mark.parametrize("fidelity", ["table", "lattice"])
+def test_bind_scales_the_force_and_refuses_structural_values(fidelity):
+    comps = [Swing("swing"), KirigamiBody("body", KirigamiBodyParams(fidelity=fidelity, **SMALL))]
+    system = assemble(comps, WIRES)
+    scene = Scene("body", "", comps, WIRES, SolverSettings(rtol=1e-8), Experiment(duration=0.5, output_interval=0.05))
+    a = run(scene, system=system)
+    b = run(scene, system=system.bind({"body.c10": 40e3}))       # E doubles: every force doubles
+    np.testing.assert_allclose(b["body.force"], 2.0 * np.asarray(a["body.force"]), rtol=1e-6, atol=1e-9)
+    np.testing.assert_allclose(b["body.bending"], a["body.bending"], rtol=1e-6, atol=1e-9)
+    for key in ("hinge_thickness", "n_length", "constraint_count"):
+        with pytest.raises(SceneError) as info:
+            system.bind({f"body.{key}": 3.0})
+        assert f"components.body.params.{key}" in str(info.value) and "structural" in str(info.value)
