@@ -39,7 +39,8 @@ class _Block(ctypes.Structure):
     _fields_ = [("self", _c_void_p), ("n_rows", _c_int), ("rows", _c_void_p), ("n_dep", _c_int),
                 ("dep", _c_void_p), ("n_ev", _c_int), ("residual", _c_void_p), ("jacobian", _c_void_p),
                 ("events", _c_void_p), ("event_update", _c_void_p), ("free", _c_void_p),
-                ("next_time", _c_void_p), ("start", _c_void_p), ("quiet_next_time", _c_int)]
+                ("next_time", _c_void_p), ("start", _c_void_p), ("quiet_next_time", _c_int),
+                ("message", _c_void_p)]
 
 
 class BlockError(Exception):
@@ -64,6 +65,7 @@ class BlockSpec:
     #: None, events(t, x, xp), event_update(t, x) -> changed, next_time(t), start(t0, x) -> changed;
     #: None: the struct
     python: object = None
+    error: str = ""          # the reference path's last failure, quoted in the message
 
     def pointer(self) -> int:
         return ctypes.addressof(self._struct)
@@ -213,7 +215,8 @@ def event_update(problem, b: int, t: float, y: np.ndarray, yp: np.ndarray) -> tu
     if spec.python is not None:
         try:
             changed.value = int(bool(spec.python.event_update(t, x)))
-        except Exception:
+        except Exception as exc:
+            spec.error = str(exc)
             return False, False
     elif not s.event_update or _UPD(s.event_update)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
         return False, False
@@ -243,7 +246,8 @@ def start(problem, b: int, t0: float, y: np.ndarray, yp: np.ndarray) -> bool:
     if spec.python is not None:
         try:
             changed.value = int(bool(spec.python.start(t0, x)))
-        except Exception:
+        except Exception as exc:
+            spec.error = str(exc)
             return False
     elif _START(s.start)(s.self, t0, _ptr(x), ctypes.byref(changed)) != 0:
         return False

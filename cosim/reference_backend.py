@@ -126,7 +126,8 @@ class ReferenceSession:
             ok, bchanged = event_update(pb, int(pb.act_block[action]), t, y, yp)
             if not ok:
                 self.counters["fail_block"] = int(pb.act_block[action])
-                self.counters["message"] = f"external block {int(pb.act_block[action])}: event update failed"
+                b = int(pb.act_block[action])
+                self.counters["message"] = f"external block {b}: event update failed: {pb.blocks[b].error}"
                 return changed, BLOCK_FAILED
             changed = changed or bchanged
         if self.counters["n_events"] >= pb.max_events:
@@ -172,7 +173,8 @@ class ReferenceSession:
             for b in range(len(pb.blocks)):
                 if not start(pb, b, pb.t0, y, yp):
                     self.counters["fail_block"] = b
-                    return self._fail(BLOCK_FAILED, pb.t0, f"external block start failed at t={pb.t0!r}")
+                    return self._fail(BLOCK_FAILED, pb.t0,
+                                      f"external block start failed at t={pb.t0!r}: {pb.blocks[b].error}")
         while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= pb.t0:
             self._apply(pb.n_root_events + self.te_next, int(pb.te_action[self.te_next]), pb.t0, y, yp)
             self.te_next += 1

@@ -253,3 +253,19 @@ def test_co_simulation_fmu_is_a_sampled_component_with_first_order_error_in_the_
     np.testing.assert_allclose(r["osc.y"], ref["osc.y"], rtol=1e-12, atol=1e-12)
     two, _ = _cs_error(fmus["linear", 2], 0.04)
     np.testing.assert_allclose(r["osc.y"], two["osc.y"], rtol=1e-12)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_event_iteration_runs_to_a_fixed_point_and_its_cap_is_a_clear_error(fmus, backend):
+    from cosim.errors import SolverError
+    # each event asks for 3 more rounds: within the cap the result is the plain staircase
+    ok = run(scene([fmu("stair", fmus["stair", 3], params={"parameters": (("extra_rounds", 3),)})],
+                   duration=2.5, interval=0.5), backend=backend)
+    assert list(ok.event_time) == [1.0, 2.0]
+    np.testing.assert_allclose(ok["stair.x"][-1], 0 + 1 + 0.5 * 2, atol=1e-9)
+    capped = scene([fmu("stair", fmus["stair", 2], params={"parameters": (("extra_rounds", 5),),
+                                                             "max_event_iterations": 3})], duration=2.5)
+    with pytest.raises(SolverError) as info:
+        run(capped, backend=backend)
+    assert info.value.component == "stair" and info.value.time == pytest.approx(1.0)
+    assert "did not reach a fixed point in 3 rounds" in str(info.value)

@@ -171,3 +171,13 @@ def test_without_fmpy_the_cli_says_what_to_install_and_other_scenes_run(good, tm
                         "--set", 'experiment.duration="1 s"'], capture_output=True, text=True, env=env,
                        cwd=tmp_path, timeout=120)
     assert q.returncode == 0, q.stderr
+
+
+def test_a_connection_between_mismatched_units_is_refused(good, tmp_path, marker):
+    text = scene_text(good).replace("[components.osc]", "[components.other]\ntype = \"fmu\"\n"
+                                    f"params = {{ path = \"{good}\" }}\n[components.osc]")
+    text += '[[connections]]\nfrom = "other.y"\nto = "osc.u"\n'    # other.y is a pressure (kPa -> Pa)
+    with pytest.raises(SceneError) as info:
+        loads(text)
+    assert "other.y" in str(info.value) and "osc.u" in str(info.value)
+    assert not marker.exists()

@@ -148,6 +148,11 @@ class FmuComponent(ExternalBlock):
                            f"(got {p.communication_step!r})")
         self._held: dict[str, float] = {}
         self._declare()
+        if self.itf.needs_completed_integrator_step and not self.cs:
+            import warnings
+            warnings.warn(f"component '{name}': the FMU declares needsCompletedIntegratorStep, which cosim does not "
+                          f"call (step events inside the FMU are not detected; state and time events are)",
+                          RuntimeWarning, stacklevel=2)
 
     # -- declarations from the model description ------------------------------------------------
     def _declare(self):

@@ -393,9 +393,7 @@ static void destroy(void *self) {
 
 int cosim_fmu_sizeof_block(void) { return (int)sizeof(cosim_block); }
 
-const char *cosim_fmu_message(const cosim_block *blk) {
-  return ((const fmu_block *)blk->self)->message;
-}
+static const char *message(void *self) { return ((const fmu_block *)self)->message; }
 
 static unsigned *take_vr(unsigned **cur, const unsigned *src, int n) {
   unsigned *out = *cur;
@@ -491,5 +489,6 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   blk->next_time = next_time;
   blk->start = start;
   blk->quiet_next_time = c->cs;   /* communication points are not events worth a log entry */
+  blk->message = message;
   return blk;
 }

@@ -89,8 +89,6 @@ def library() -> ctypes.CDLL:
         raise FmuError("ABI mismatch between me_block.c's cosim_block and cosim.blocks")
     lib.cosim_fmu_block_create.restype = ctypes.c_void_p
     lib.cosim_fmu_block_create.argtypes = [ctypes.POINTER(Config)]
-    lib.cosim_fmu_message.restype = ctypes.c_char_p
-    lib.cosim_fmu_message.argtypes = [ctypes.c_void_p]
     return lib
 
 
@@ -139,7 +137,3 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     if not ptr:
         raise FmuError("the native FMU adapter refused the FMU's layout (a missing FMI function?)")
     return ptr
-
-
-def message(block_address: int) -> str:
-    return library().cosim_fmu_message(block_address).decode("utf-8", "replace")

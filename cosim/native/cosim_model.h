@@ -90,6 +90,8 @@ typedef struct cosim_block {
   int (*start)(void *self, double t0, double *x, int *changed);
   /* nonzero: the events at next_time are not logged (a CS FMU's communication points) */
   int quiet_next_time;
+  /* optional: what went wrong after a call returned nonzero (the driver quotes it) */
+  const char *(*message)(void *self);
 } cosim_block;
 
 #endif

@@ -198,6 +198,11 @@ typedef struct cosim_handle {
 /* ------------------------------------------------------------------ */
 /* Blocks                                                              */
 /* ------------------------------------------------------------------ */
+static const char *block_message(const cosim_block *B) {
+  const char *m = B->message ? B->message(B->self) : NULL;
+  return m ? m : "";
+}
+
 static void gather(cosim_handle *h, const cosim_block *b, const double *y, const double *yp) {
   int d;
   for (d = 0; d < b->n_dep; d++) {
@@ -435,7 +440,8 @@ static int apply_event(cosim_handle *h, int ev, int action, double t, int *stop)
     gather(h, B, y, yp);
     if (B->event_update(B->self, t, h->bx, &bchanged) != 0) {
       h->st.fail_block = b;
-      snprintf(h->st.message, sizeof(h->st.message), "external block %d: event update failed", b);
+      snprintf(h->st.message, sizeof(h->st.message), "external block %d: event update failed: %.400s", b,
+               block_message(B));
       *stop = COSIM_BLOCK_FAILED;
       return changed;
     }
@@ -634,6 +640,7 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
       gather(h, B, y, N_VGetArrayPointer(h->yp));
       if (B->start(B->self, pb->t0, h->bx, &bchanged) != 0) {
         h->st.fail_block = b;
+        snprintf(h->st.message, sizeof(h->st.message), "%.400s", block_message(B));
         return fail(h, COSIM_BLOCK_FAILED, pb->t0, "external block start failed");
       }
       if (bchanged)
@@ -753,8 +760,9 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
         char sm[512];
         memcpy(sm, h->st.message, sizeof(sm));
         sm[sizeof(sm) - 1] = 0;
-        snprintf(h->st.message, sizeof(h->st.message), "external block %d failed: %.400s",
-                 h->st.fail_block, sm);
+        snprintf(h->st.message, sizeof(h->st.message), "external block %d failed: %.200s%s%.200s",
+                 h->st.fail_block, block_message(pb->blocks[h->st.fail_block]),
+                 block_message(pb->blocks[h->st.fail_block])[0] ? "; " : "", sm);
       }
       add_counters(h);
       h->st.n_done = h->k;

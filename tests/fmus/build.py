@@ -35,7 +35,9 @@ MODELS = {
         variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
                    ("x", 1, "Real", "local", "continuous", "exact", 0.0, "", None),
                    ("der(x)", 2, "Real", "local", "continuous", None, None, "", 1),
-                   ("y", 3, "Real", "output", "discrete", None, None, "", None)],
+                   ("y", 3, "Real", "output", "discrete", None, None, "", None),
+                   ("extra_rounds", 4, "Integer", "parameter", "fixed", "exact", 0, "", None),
+                   ("pending", 5, "Integer", "local", "discrete", "exact", 0, "", None)],
         units={}),
     "linear": dict(
         token="{cosim-test-linear}", states=[(1, 2), (3, 4)], indicators=[], outputs=[6], dd=True,
@@ -106,7 +108,7 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
                        f'providesDirectionalDerivatives="{_fmt(dd)}"/>')
         rows = []
         for name, vr, typ, caus, var, init, start, unit, der in spec["variables"]:
-            tag = "Float64" if typ == "Real" else typ
+            tag = {"Real": "Float64", "Integer": "Int32"}.get(typ, typ)
             a = [f"name={quoteattr(name)}", f'valueReference="{vr}"', f'causality="{caus}"', f'variability="{var}"']
             if init:
                 a.append(f'initial="{init}"')

@@ -1,7 +1,8 @@
 /* A time-event staircase: y steps by 1 at t = 1, 2, 3, ... (nextEventTime), x' = y.
-   Closed form on [k, k+1): y = k, x = k (k - 1) / 2 + k (t - k). */
+   Closed form on [k, k+1): y = k, x = k (k - 1) / 2 + k (t - k). The integer parameter
+   extra_rounds makes every event ask for that many more rounds of the event iteration. */
 #define NR 4
-#define NI 0
+#define NI 2
 #define NB 0
 #define NX 1
 #define NZ 0
@@ -16,9 +17,12 @@ static void model_calc(Model *m) { m->r[2] = m->r[3]; }
 static void model_z(Model *m, double *z) { (void)m; (void)z; }
 static int model_event(Model *m, int *changed) {
   (void)changed;
+  if (m->i[1] > 0) return --m->i[1] > 0;   /* the extra rounds asked for */
   if (m->r[0] >= m->next_event - 1e-9) {
     m->r[3] += 1.0;
     m->next_event += 1.0;
+    m->i[1] = m->i[0];
+    return m->i[1] > 0;
   }
   return 0;
 }
