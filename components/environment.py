@@ -73,18 +73,18 @@ def irradiance(power, efficiency, half_angle, lamp, target, site, normal, min_di
     """Irradiance [W/m^2] of one lamp on a site facing the horizontal unit vector ``normal``.
 
     lamp, target, site: (x, y, z) [m] of the lamp, the point it aims at and the site.
-    E = I(theta) max(0, n . u) / max(r^2, r_min^2): inverse square with r the lamp-site distance,
-    u = (lamp - site)/r, cos theta = a . (site - lamp)/r with a the lamp's unit axis; r_min (the
-    reflector's size) only keeps a site inside the lamp finite."""
+    E = I(theta) max(0, n . u) / r^2: inverse square with r the lamp-site distance, u = (lamp - site)/r,
+    cos theta = a . (site - lamp)/r with a the lamp's unit axis. r is floored at r_min (the reflector's
+    size), which only keeps a site inside the lamp finite (and its derivatives too)."""
     dx, dy, dz = (lamp[k] - site[k] for k in range(3))
-    r2 = dx * dx + dy * dy + dz * dz
+    r2 = E.maximum(dx * dx + dy * dy + dz * dz, min_distance * min_distance)
     r = E.sqrt(r2)
     ax, ay, az = (target[k] - lamp[k] for k in range(3))
     a = E.sqrt(ax * ax + ay * ay + az * az)
     cos_theta = -(ax * dx + ay * dy + az * dz) / (a * r)
     facing = E.maximum((normal[0] * dx + normal[1] * dy) / r, 0.0)
     intensity = lamp_intensity(power, efficiency, beam_exponent(half_angle), cos_theta)
-    return intensity * facing / E.maximum(r2, min_distance * min_distance)
+    return intensity * facing / r2
 
 
 def heat_profile(dx, dy, radius):

@@ -262,3 +262,30 @@ def test_a_scene_with_stimuli_loads_with_units():
     assert comp.params.lamp_off == (240.0,) and comp.params.site_normal == (pytest.approx(LEFT),)
     assert comp.params.lamp_half_angle == (pytest.approx(HALF),) and comp.params.lamp_target_z == (0.0,)
     assert [te.time for te in comp.time_events()] == [240.0]
+
+
+def test_bind_moves_a_lamp_switch_and_its_power_without_recompiling():
+    from cosim.assembly import assemble
+    comp = world(lamp_power=(P,), lamp_x=(0.0,), lamp_y=(0.32,), lamp_on=(1.0,), lamp_off=(3.0,), site_x=(0.0,),
+                 site_y=(0.0,), site_z=(0.0,), site_normal=(LEFT,))
+    scene = _scene([comp, TurningRobot("robot", TurningRobot.Params(rate=0.0))], duration=5.0, dt=0.5)
+    base = assemble(scene.components, scene.connections)
+    moved = base.bind({"world.lamp_off": (2.25,), "world.lamp_power": (300.0,)})
+    assert moved.c_source == base.c_source
+    r = cosim.run(scene, system=moved)
+    assert list(r.event_time) == [1.0, 2.25]
+    t = r.time
+    np.testing.assert_allclose(r["world.irradiance_0"], np.where((t >= 1.0) & (t < 2.25), on_axis(0.32) / 2, 0.0),
+                               rtol=1e-14)
+    # a switch moved to t = 0 removes the 'on' event: a structural change, refused with the component named
+    with pytest.raises(SceneError, match="components.world"):
+        base.bind({"world.lamp_on": (0.0,)})
+
+
+def test_a_site_inside_the_lamp_stays_finite():
+    # the robot driven into the lamp: the distance is floored at the reflector size (50 mm)
+    comp = one_site()
+    out = sense(comp, pose=(0.0, 0.32, 0.0))
+    assert math.isfinite(out["irradiance_0"]) and 0.0 <= out["irradiance_0"] <= PEAK / 0.05 ** 2
+    # just outside the floor the law is exact again
+    assert sense(comp, pose=(0.0, 0.32 - 0.06, 0.0))["irradiance_0"] == pytest.approx(on_axis(0.06), rel=1e-13)
