@@ -7,6 +7,7 @@ from components.body import KirigamiBody
 from components.chamber import Chamber
 from components.environment import Stimuli
 from components.feet import LumpedFeet
+from components.gait import PlanarGait
 from components.leak import Leak
 from components.materials import LceMask, LceStrip, SwellingStrip
 from components.orifice import Orifice

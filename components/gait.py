@@ -1,0 +1,340 @@
+"""The planar gait: a quasi-static body on anisotropic frictional contacts (DESIGN.md §3, "Feet
+and planar gait"; FACTS.md Gaps 6-7).
+
+Kinematics. The body is a circular arc of length L and total turning (bending) alpha from its
+rear end to its front end; L, alpha and their exact rates are inputs (actuator and body). The pose
+states are the rear end's position (x, y) and its tangent heading psi. The point at arc fraction
+sigma (0 rear, 1 front) is
+
+    p(sigma) = (x, y) + sigma L sinc(sigma alpha / 2) e(psi + sigma alpha / 2),   heading psi + sigma alpha,
+
+e(a) = (cos a, sin a), sinc(u) = sin(u)/u (a series below |u| = 0.01). Contact k sits at arc
+fraction sigma_k with a lateral offset w_k (+ to the left, a foot beside the spine). Its velocity
+v_k = sum_q (d c_k / d q) q' over q = (x, y, psi, L, alpha) follows from the pose rates and the
+shape rates, resolved in the contact's own frame: axial (forward along the local tangent) and
+lateral (to the left).
+
+Friction. Each contact carries the normal load N_k = m g f_k / sum(f) (load shares f) and, per
+axis, a Coulomb law with direction-dependent coefficients: forward mu_f / backward mu_b axially,
+mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Either
+
+* ``friction = "regularised"``: F = -N (mubar T + dmu A(T)), T = tanh(v / v_s), mubar and dmu the
+  mean and half difference of the two coefficients, A(T) = (sqrt(T^2 + d^2) - d)/(sqrt(1 + d^2) - d)
+  a smoothed |T| (d = 0.05): smooth, reaching mu_f N and mu_b N for |v| >> v_s, and monotone while
+  mu_b / mu_f < 39 (checked). (mu(sign v) tanh(v/v_s) has a kink at v = 0 that stalls Newton's
+  iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T is not monotone beyond
+  mu_b = 3 mu_f.) A contact that Coulomb friction would hold still creeps while transmitting F,
+  at v with F(v) = F, about v_s atanh(F / (mu N)) (``creep_velocity``);
+* ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
+  ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
+  stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
+  the only creep, is bounded by 2 v_st: 1e-6 m/s by default, 1 % of the regularised width); slip F = -/+ N mu - eta (v -/+ edge)
+  with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % force per cm/s). A
+  stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
+  when its velocity re-enters the band. The law is continuous in v, so every switch is consistent:
+  the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
+  more stuck contacts than the pose has freedoms (statically indeterminate anchoring: the load
+  sharing of a stiff contact penalty), the slip viscosity the case of fewer (the Coulomb forces
+  alone then cannot balance: the motion accelerates until a sliding contact sticks).
+
+Quasi-static balance (the body's inertia is negligible): the friction forces have no resultant,
+written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 for q = x, y, psi
+(force balance and moment balance about the rear end). These rows contain the pose rates only
+through the friction forces. The pose rates are algebraic variables (velocity_x, velocity_y,
+turn_rate; the pose rows are x' = velocity_x etc.), so that IDA's Newton iteration resolves them
+to their own tolerance, atol x VELOCITY_NOMINAL: with the rates only as y' of the pose the
+iteration stops once the pose has converged, which leaves the rates uncertain by ~atol/h, far
+more than the switched law's stick band its events test against. A stuck contact's force is its
+stick slope times its velocity, so it is known to ~ N mubar (rtol VELOCITY_NOMINAL / v_st): 1e-4
+relative at rtol 1e-6 with the defaults (the regularised law: rtol VELOCITY_NOMINAL / v_s).
+
+Outputs. ``axial_force`` = -Q_L and ``bending_moment`` = -Q_alpha, the generalised forces of the
+ground on the body conjugate to the shape (positive: resisting extension / bending), so that the
+friction power (``dissipation`` = -sum F . v >= 0) equals axial_force L' + bending_moment alpha'
+(virtual power: the pose terms vanish by the balance). ``axial_force`` is the load the ground puts
+on the actuator's force balance. The state ``dissipated`` integrates the dissipation.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from functools import cached_property
+
+from cosim.component import Component, Equations, Event, Input, Row, Var, param
+from cosim.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
+from components.feet import STANDARD_GRAVITY
+
+SMOOTH_ABS = 0.05          # d of the regularised law's smoothed |tanh| (module docstring)
+VELOCITY_NOMINAL = 1e-4    # m/s: the pose rates' scale, hence their absolute tolerance (module docstring)
+SINC_SERIES_BELOW = 0.01   # |u| below which sinc uses 1 - u^2/6 + u^4/120 (error < u^6/5040 < 2e-16)
+
+
+class FrictionMode(IntEnum):
+    STICK = 0
+    SLIP_POSITIVE = 1   # sliding forward (axial) or to the left (lateral)
+    SLIP_NEGATIVE = 2
+
+
+def sinc(u):
+    """sin(u)/u, with its Taylor series near 0 (floats or expressions)."""
+    if isinstance(u, float):
+        return 1.0 - u * u / 6.0 + u ** 4 / 120.0 if abs(u) < SINC_SERIES_BELOW else math.sin(u) / u
+    return where(fabs(u) < SINC_SERIES_BELOW, 1.0 - u * u / 6.0 + u * u * u * u / 120.0, sin(u) / u)
+
+
+def arc_point(x, y, heading, length, bending, sigma, offset=0.0):
+    """Position (px, py) and tangent heading of the point at arc fraction ``sigma`` of the body arc
+    (rear end at (x, y) with tangent ``heading``), shifted by ``offset`` to the left of the arc
+    (floats or expressions)."""
+    half = 0.5 * sigma * bending
+    chord = sigma * length * sinc(half)
+    h = heading + sigma * bending
+    px = x + chord * cos(heading + half)
+    py = y + chord * sin(heading + half)
+    if isinstance(offset, float) and offset == 0.0:
+        return px, py, h
+    return px - offset * sin(h), py + offset * cos(h), h
+
+
+def regularised_coulomb(v, normal, mu_positive, mu_negative, width):
+    """Friction force on the body [N] of the regularised law (module docstring; floats or
+    expressions): -N (mubar T + dmu A(T)), T = tanh(v / width)."""
+    t = tanh(v / width)
+    mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
+    d = SMOOTH_ABS
+    smooth_abs = (sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
+    return -normal * (mean * t + half * smooth_abs)
+
+
+def creep_velocity(force, normal, mu_positive, mu_negative, width):
+    """The velocity [m/s] at which the regularised law puts the friction force ``force`` [N] on the
+    body (strictly between -mu_positive N and mu_negative N): the creep of a contact that Coulomb
+    friction would hold still. Floats (bisection on the monotone law in T = tanh(v / width), to
+    round-off)."""
+    lo, hi = -1.0, 1.0
+    target = -force / normal
+    mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
+    if not -mu_negative < target < mu_positive:
+        raise ValueError(f"force {force:g} N is at or beyond the Coulomb limits (-{mu_positive:g} N, "
+                         f"{mu_negative:g} N per N of load {normal:g} N): no creep velocity")
+    d = SMOOTH_ABS
+    for _ in range(200):
+        t = 0.5 * (lo + hi)
+        value = mean * t + half * (math.sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
+        lo, hi = (t, hi) if value < target else (lo, t)
+    return width * math.atanh(0.5 * (lo + hi))
+
+
+def switched_coulomb(v, mode, normal, mu_positive, mu_negative, stick_velocity, viscous_velocity):
+    """Friction force on the body [N] of the switched law in ``mode`` (FrictionMode), and the band
+    edges (v_plus, v_minus) where stick and slip meet (module docstring)."""
+    mean = 0.5 * (mu_positive + mu_negative)
+    stiff = normal * mean / stick_velocity
+    eta = normal * mean / viscous_velocity
+    v_plus = stick_velocity * mu_positive / mean
+    v_minus = -stick_velocity * mu_negative / mean
+    force = where(eq(mode, float(FrictionMode.STICK)), -stiff * v,
+                  where(eq(mode, float(FrictionMode.SLIP_POSITIVE)), -normal * mu_positive - eta * (v - v_plus),
+                        normal * mu_negative - eta * (v - v_minus)))
+    return force, v_plus, v_minus
+
+
+@dataclass(frozen=True, kw_only=True)
+class PlanarGaitParams:
+    friction: str = param("regularised", unit="", choices=("regularised", "switched"),
+                          doc="'regularised' (tanh, width slip_velocity) or 'switched' (stick/slip modes and events)",
+                          source="DESIGN.md §3")
+    mass: float = param(0.2, unit="kg", positive=True, doc="robot mass m (the contacts share its weight)",
+                        source="FACTS.md Gaps 2 (Est. 0.15-0.24 kg)")
+    gravity: float = param(STANDARD_GRAVITY, unit="m/s^2", positive=True, doc="gravitational acceleration g",
+                           source="standard gravity (CGPM)")
+    forward_friction: float = param(0.3, unit="1", positive=True, doc="Coulomb coefficient mu_f against forward sliding",
+                                    source="FACTS.md Gaps 6 (Est.: silicone feet, 0.3)")
+    backward_friction: float = param(1.0, unit="1", positive=True,
+                                     doc="Coulomb coefficient mu_b against backward sliding",
+                                     source="FACTS.md Gaps 6 (Est.: 1.0)")
+    lateral_friction: float = param(1.0, unit="1", positive=True, doc="Coulomb coefficient mu_l against sideways sliding",
+                                    source="Est.: silicone on a lab surface, as backward (FACTS.md Gaps 6)")
+    slip_velocity: float = param(1e-4, unit="m/s", positive=True,
+                                 doc="width v_s of the regularised (tanh) law; creep v_s atanh(F/(mu N))",
+                                 source="PERFORMANCE.md §1 vs")
+    stick_velocity: float = param(1e-6, unit="m/s", positive=True,
+                                  doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
+                                  source="numerical: far below any stroke rate, above round-off")
+    viscous_velocity: float = param(10.0, unit="m/s", positive=True,
+                                    doc="v_eta of the switched law's slip viscosity N mubar / v_eta",
+                                    source="numerical: +0.1 % of the Coulomb force per cm/s")
+    contact_positions: tuple = param((0.0, 1.0), unit="1",
+                                     doc="arc fraction of each contact (0 rear end, 1 front end)",
+                                     source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
+    contact_offsets: tuple = param((0.0, 0.0), unit="m", doc="lateral offset of each contact (+ left of the arc)",
+                                   source="point feet on the spine")
+    contact_loads: tuple = param((1.0, 1.0), unit="1", doc="share of the weight on each contact (normalised)",
+                                 source="Est.: equal shares")
+    initial_x: float = param(0.0, unit="m", minimum=-100.0, maximum=100.0, doc="rear end x at t = 0",
+                             source="origin")
+    initial_y: float = param(0.0, unit="m", minimum=-100.0, maximum=100.0, doc="rear end y at t = 0",
+                             source="origin")
+    initial_heading: float = param(0.0, unit="rad", minimum=-100.0, maximum=100.0,
+                                   doc="rear tangent heading at t = 0 (0 = +x, counter-clockwise)", source="+x")
+
+
+class PlanarGait(Component):
+    """A quasi-static arc-shaped body on frictional contacts: pose rates from the friction balance."""
+
+    type_name = "planar_gait"
+    Params = PlanarGaitParams
+    inputs = (Input("length", "m", "body length L between the rear and front ends", default=0.14),
+              Input("length_rate", "m/s", "dL/dt", default=0.0),
+              Input("bending", "rad", "total turning alpha of the body arc (+ left)", default=0.0),
+              Input("bending_rate", "rad/s", "d alpha/dt", default=0.0))
+    states = (Var("x", "m", "rear end x", 0.05), Var("y", "m", "rear end y", 0.05),
+              Var("heading", "rad", "rear tangent heading psi", 1.0),
+              Var("dissipated", "J", "friction energy dissipated since t = 0", 0.01))
+
+    @property
+    def count(self) -> int:
+        return len(self.params.contact_positions)
+
+    @property
+    def switched(self) -> bool:
+        return self.params.friction == "switched"
+
+    algebraics = (Var("velocity_x", "m/s", "rear end velocity x'", VELOCITY_NOMINAL),
+                  Var("velocity_y", "m/s", "rear end velocity y'", VELOCITY_NOMINAL),
+                  Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 10.0 * VELOCITY_NOMINAL))
+
+    @cached_property
+    def outputs(self):
+        out = [Var("front_x", "m", "front end x", 0.05), Var("front_y", "m", "front end y", 0.05),
+               Var("front_heading", "rad", "front tangent heading psi + alpha", 1.0),
+               Var("centre_x", "m", "arc midpoint x", 0.05), Var("centre_y", "m", "arc midpoint y", 0.05),
+               Var("mean_heading", "rad", "heading of the arc midpoint psi + alpha/2", 1.0),
+               Var("axial_force", "N", "ground force resisting the body's extension (-Q_L)", 0.5),
+               Var("bending_moment", "N*m", "ground moment resisting the body's bending (-Q_alpha)", 0.05),
+               Var("dissipation", "W", "friction power -sum F.v over the contacts (>= 0)", 1e-3)]
+        for k in range(self.count):
+            out += [Var(f"axial_velocity_{k}", "m/s", f"forward sliding velocity of contact {k}", 0.01),
+                    Var(f"lateral_velocity_{k}", "m/s", f"leftward sliding velocity of contact {k}", 0.01),
+                    Var(f"axial_friction_{k}", "N", f"forward friction force on the body at contact {k}", 0.5),
+                    Var(f"lateral_friction_{k}", "N", f"leftward friction force on the body at contact {k}", 0.5)]
+        return tuple(out)
+
+    @property
+    def extra_mode_slots(self):
+        if not self.switched:
+            return ()
+        return tuple((f"{axis}_{k}", FrictionMode) for k in range(self.count) for axis in ("axial", "lateral"))
+
+    def initial_mode(self):
+        return {name: int(FrictionMode.STICK) for name, _ in self.extra_mode_slots}
+
+    @cached_property
+    def events(self):
+        if not self.switched:
+            return ()
+        S, P, N = FrictionMode.STICK, FrictionMode.SLIP_POSITIVE, FrictionMode.SLIP_NEGATIVE
+        out = []
+        for name, _ in self.extra_mode_slots:
+            out += [Event(f"{name}_slip_positive", +1, ((S, P),), slot=name),
+                    Event(f"{name}_stick_positive", -1, ((P, S),), slot=name),
+                    Event(f"{name}_slip_negative", -1, ((S, N),), slot=name),
+                    Event(f"{name}_stick_negative", +1, ((N, S),), slot=name)]
+        return tuple(out)
+
+    def check(self):
+        p = self.params
+        pos, off, load = p.contact_positions, p.contact_offsets, p.contact_loads
+        if len(pos) < 2:
+            return [("contact_positions", f"{list(pos)}: expected at least two contacts (rear and front)")]
+        if len(off) != len(pos) or len(load) != len(pos):
+            return [("contact_offsets", f"{len(pos)} contact positions, {len(off)} offsets and {len(load)} loads: "
+                     f"expected one offset and one load per contact")]
+        if any(not 0.0 <= s <= 1.0 for s in pos):
+            return [("contact_positions", f"{list(pos)}: expected arc fractions between 0 (rear) and 1 (front)")]
+        if any(abs(w) > 1.0 for w in off):
+            return [("contact_offsets", f"{list(off)}: expected lateral offsets within 1 m of the body")]
+        if any(f < 0.0 for f in load) or sum(load) <= 0.0:
+            return [("contact_loads", f"{list(load)}: expected non-negative shares with a positive sum")]
+        if p.friction == "regularised":
+            d = SMOOTH_ABS
+            for mu_key in ("forward_friction", "backward_friction"):
+                other = p.backward_friction if mu_key == "forward_friction" else p.forward_friction
+                mine = getattr(p, mu_key)
+                if abs(mine - other) / (mine + other) >= math.sqrt(1.0 + d * d) - d:
+                    return [(mu_key, f"{mine:g} against {other:g}: the regularised law is monotone only while the "
+                             f"ratio of the axial coefficients stays below 39; expected a smaller anisotropy "
+                             f"(or friction = 'switched')")]
+        loaded = {(s, w) for s, w, f in zip(pos, off, load) if f > 0.0}
+        if len(loaded) < 2:
+            return [("contact_loads", f"{list(load)} on contacts {list(zip(pos, off))}: at least two distinct "
+                     f"contact points must carry load, or the body can spin on one point freely")]
+        return []
+
+    def initial(self):
+        p = self.params
+        return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
+                "velocity_x": 0.0, "velocity_y": 0.0, "turn_rate": 0.0}
+
+    def equations(self, s):
+        p, u, x, dx, z = s.p, s.u, s.x, s.dx, s.z
+        length, bending = u.length, u.bending
+        coords = (x.x, x.y, x.heading, length, bending)
+        rates = (z.velocity_x, z.velocity_y, z.turn_rate, u.length_rate, u.bending_rate)
+        weight = p.mass * p.gravity
+        total = p.contact_loads[0]
+        for f in p.contact_loads[1:]:
+            total = total + f
+        share = s.derived(weight / total, "weight_per_share")
+        q_gen = [0.0] * 5
+        power = 0.0
+        outputs, events = {}, {}
+        for k in range(self.count):
+            cx, cy, h = arc_point(x.x, x.y, x.heading, length, bending, p.contact_positions[k], p.contact_offsets[k])
+            dcx = [derivative(cx, q) for q in coords]
+            dcy = [derivative(cy, q) for q in coords]
+            vx = sum((d * r for d, r in zip(dcx, rates)), start=0.0)
+            vy = sum((d * r for d, r in zip(dcy, rates)), start=0.0)
+            ch, sh = cos(h), sin(h)
+            v_ax = vx * ch + vy * sh
+            v_lat = -vx * sh + vy * ch
+            normal = share * p.contact_loads[k]
+            if self.switched:
+                f_ax, ax_plus, ax_minus = switched_coulomb(
+                    v_ax, s.modes[f"axial_{k}"], normal, p.forward_friction, p.backward_friction,
+                    p.stick_velocity, p.viscous_velocity)
+                f_lat, lat_plus, lat_minus = switched_coulomb(
+                    v_lat, s.modes[f"lateral_{k}"], normal, p.lateral_friction, p.lateral_friction,
+                    p.stick_velocity, p.viscous_velocity)
+                for axis, v, plus, minus in (("axial", v_ax, ax_plus, ax_minus), ("lateral", v_lat, lat_plus, lat_minus)):
+                    mode = s.modes[f"{axis}_{k}"]
+                    stick = eq(mode, float(FrictionMode.STICK))
+                    # armed in the mode it leaves, a constant of the inactive sign otherwise
+                    events[f"{axis}_{k}_slip_positive"] = where(stick, v - plus, -p.stick_velocity)
+                    events[f"{axis}_{k}_stick_positive"] = where(
+                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), v - plus, p.stick_velocity)
+                    events[f"{axis}_{k}_slip_negative"] = where(stick, v - minus, p.stick_velocity)
+                    events[f"{axis}_{k}_stick_negative"] = where(
+                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - minus, -p.stick_velocity)
+            else:
+                f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity)
+                f_lat = regularised_coulomb(v_lat, normal, p.lateral_friction, p.lateral_friction, p.slip_velocity)
+            fx = f_ax * ch - f_lat * sh
+            fy = f_ax * sh + f_lat * ch
+            for j in range(5):
+                q_gen[j] = q_gen[j] + fx * dcx[j] + fy * dcy[j]
+            power = power + f_ax * v_ax + f_lat * v_lat
+            outputs.update({f"axial_velocity_{k}": v_ax, f"lateral_velocity_{k}": v_lat,
+                            f"axial_friction_{k}": f_ax, f"lateral_friction_{k}": f_lat})
+        moment_nominal = weight * 0.1
+        rows = [Row(dx.x - z.velocity_x, 0.01), Row(dx.y - z.velocity_y, 0.01), Row(dx.heading - z.turn_rate, 0.1),
+                Row(dx.dissipated + power, 1e-3),
+                Row(q_gen[0], weight), Row(q_gen[1], weight), Row(q_gen[2], moment_nominal)]
+        fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
+        mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
+        outputs.update({"front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
+                        "mean_heading": x.heading + 0.5 * bending,
+                        "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power})
+        return Equations(rows=rows, outputs=outputs, events=events)
