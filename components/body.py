@@ -120,7 +120,7 @@ class KirigamiBody(Component):
     type_name = "kirigami_body"
     Params = KirigamiBodyParams
     inputs = (Input("extension", "1", "axial strain of the body (= the actuator's)"),
-              Input("extension_rate", "1/s", "rate of the axial strain", default=0.0))
+              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)"))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
                Var("bending_rate", "rad/s", "rate of the bending", 0.1))
@@ -193,7 +193,7 @@ class KirigamiBody(Component):
     def _table_equations(self, s):
         from cosim.body_table import body_table, table_expression
         p = self.params
-        table = body_table(self.lattice_key())
+        table = self._solved(lambda: body_table(self.lattice_key()))
         eps = s.u.extension
         k_l = self._stiffness(s.p)[0]
         force = k_l * s.p.square_side * table_expression(table.extension, table.force, eps)
@@ -282,7 +282,8 @@ class KirigamiBody(Component):
         p, lat = self.params, self.lattice
         names, dof, tangent = self._layout
         statics = LatticeStatics(lat, physical_stiffness(p.c10, p.layer_thickness, p.hinge_thickness, p.hinge_length))
-        force, _, states = statics.stretch_path([0.0] if p.initial_extension == 0.0 else [0.0, p.initial_extension])
+        steps = 1 + int(math.ceil(abs(p.initial_extension) / 0.02))
+        force, _, states = self._solved(lambda: statics.stretch_path(np.linspace(0.0, p.initial_extension, steps)))
         q, f = states[-1], float(force[-1])
         w, w_f = statics.tangent(q, f)
         k = statics.stiffness_matrix(q)
@@ -297,6 +298,16 @@ class KirigamiBody(Component):
             out[f"r[{j}]"] = float(g[d])
             out[f"w_r[{j}]"] = float(kw[d])
         return out
+
+    def _solved(self, solve):
+        """Run a statics solve; a failure is a scene error naming this component."""
+        from cosim.errors import SceneError
+        from cosim.statics import StaticsError
+        try:
+            return solve()
+        except StaticsError as exc:
+            raise SceneError([(f"components.{self.name}", f"the lattice's statics failed ({exc}); check the "
+                               "hinge, constraint and table parameters")]) from None
 
     # -- the table's identity --------------------------------------------------------------
     def lattice_key(self) -> dict:
