@@ -17,6 +17,6 @@ from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
-    BistableValve, FmuComponent, LumpedFeet, KirigamiBody,
+    BistableValve, FmuComponent, LumpedFeet, PlanarGait, KirigamiBody,
     Stimuli, LceStrip, LceMask, SwellingStrip,
 )}
