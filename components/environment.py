@@ -244,6 +244,13 @@ class Stimuli(Component):
                 out.append((f"lamp_target_x[{k}]", "the lamp aims at itself: give a target point away from the lamp"))
         return out
 
+    def scene_checks(self, components):
+        # the stimuli have no states: a scene of nothing else has no equations to integrate
+        if all(not (c.states or c.algebraics) for c in components):
+            return [("", "the scene has nothing to solve: stimuli only describe the world; add what responds "
+                     "to them (lce_strip, lce_mask, swelling_strip) or the robot")]
+        return []
+
     @property
     def extra_mode_slots(self):
         return tuple((f"{family}_{k}", Switch) for family in _FAMILIES for k in range(self.count(family)))

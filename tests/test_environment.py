@@ -226,12 +226,12 @@ def test_the_loop_closes_through_the_pose_a_turning_robot_sees_the_lamp_from_one
 
 # -- refusals -----------------------------------------------------------------------------------
 
-def _load(params: str):
+def _load(params: str, film: bool = False):
     return loads(f"""
 [components.world]
 type = "stimuli"
 params = {{ {params} }}
-""")
+""" + ('[components.film]\ntype = "lce_strip"\n' if film else ""))
 
 
 @pytest.mark.parametrize("params, key, words", [
@@ -250,14 +250,14 @@ params = {{ {params} }}
 ])
 def test_bad_input_is_refused_before_solving_with_the_key_named(params, key, words):
     with pytest.raises(SceneError) as info:
-        _load(params)
+        _load(params, film=True)
     text = str(info.value)
     assert f"components.world.params.{key}" in text and words in text
 
 
 def test_a_scene_with_stimuli_loads_with_units():
     scene = _load('lamp_power = ["600 W"], lamp_x = ["0 mm"], lamp_y = ["320 mm"], lamp_off = ["4 min"], '
-                  'site_x = ["10 mm"], site_y = ["20 mm"], site_normal = ["90 deg"]')
+                  'site_x = ["10 mm"], site_y = ["20 mm"], site_normal = ["90 deg"]', film=True)
     comp = scene.components[0]
     assert comp.params.lamp_off == (240.0,) and comp.params.site_normal == (pytest.approx(LEFT),)
     assert comp.params.lamp_half_angle == (pytest.approx(HALF),) and comp.params.lamp_target_z == (0.0,)
@@ -289,3 +289,9 @@ def test_a_site_inside_the_lamp_stays_finite():
     assert math.isfinite(out["irradiance_0"]) and 0.0 <= out["irradiance_0"] <= PEAK / 0.05 ** 2
     # just outside the floor the law is exact again
     assert sense(comp, pose=(0.0, 0.32 - 0.06, 0.0))["irradiance_0"] == pytest.approx(on_axis(0.06), rel=1e-13)
+
+
+def test_a_scene_of_stimuli_alone_is_refused_before_solving():
+    with pytest.raises(SceneError, match="components.world: the scene has nothing to solve"):
+        _load('lamp_power = ["600 W"], lamp_x = [0.0], lamp_y = [0.3], site_x = [0.0], site_y = [0.0], '
+              'site_normal = [0.0]')
