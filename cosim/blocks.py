@@ -204,25 +204,35 @@ class PythonHooks:
         return {"post_residual": self.residual, "post_jacobian": self.jacobian, "post_events": self.events}
 
 
-def event_update(problem, b: int, t: float, y: np.ndarray, yp: np.ndarray) -> tuple[bool, bool]:
-    """Call block b's event update on y (in place); (ok, changed)."""
+def _update_deps(problem, b: int, t: float, y: np.ndarray, method: str, fn_type):
+    """Call block b's ``event_update`` or ``start`` (the Python twin's method, else the struct's
+    function) on the physical values of its dependencies, and write them back to y if it says so;
+    (ok, changed). A missing optional hook is a success without change."""
     spec = problem.blocks[b]
     s = spec._struct
+    fn = getattr(s, method)
+    if spec.python is None and not fn:
+        return method == "start", False
     nom = np.asarray(problem.nominal, float)
     d = np.asarray(spec.deps)
     x = np.ascontiguousarray(y[d] * nom[d])
     changed = _c_int(0)
     if spec.python is not None:
         try:
-            changed.value = int(bool(spec.python.event_update(t, x)))
+            changed.value = int(bool(getattr(spec.python, method)(t, x)))
         except Exception as exc:
             spec.error = str(exc)
             return False, False
-    elif not s.event_update or _UPD(s.event_update)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
+    elif fn_type(fn)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
         return False, False
     if changed.value:
         y[d] = x / nom[d]
     return True, bool(changed.value)
+
+
+def event_update(problem, b: int, t: float, y: np.ndarray, yp: np.ndarray) -> tuple[bool, bool]:
+    """Call block b's event update on y (in place); (ok, changed)."""
+    return _update_deps(problem, b, t, y, "event_update", _UPD)
 
 
 def next_time(spec, t: float) -> float:
@@ -235,22 +245,4 @@ def next_time(spec, t: float) -> float:
 
 def start(problem, b: int, t0: float, y: np.ndarray, yp: np.ndarray) -> bool:
     """Block b's start hook (every start and restart) on y (in place); False on failure."""
-    spec = problem.blocks[b]
-    s = spec._struct
-    if spec.python is None and not s.start:
-        return True
-    nom = np.asarray(problem.nominal, float)
-    d = np.asarray(spec.deps)
-    x = np.ascontiguousarray(y[d] * nom[d])
-    changed = _c_int(0)
-    if spec.python is not None:
-        try:
-            changed.value = int(bool(spec.python.start(t0, x)))
-        except Exception as exc:
-            spec.error = str(exc)
-            return False
-    elif _START(s.start)(s.self, t0, _ptr(x), ctypes.byref(changed)) != 0:
-        return False
-    if changed.value:
-        y[d] = x / nom[d]
-    return True
+    return _update_deps(problem, b, t0, y, "start", _START)[0]

@@ -26,6 +26,7 @@ from cosim.fmu.importer import FmuComponent, FmuParams  # noqa: E402
 from cosim.problem import make_problem  # noqa: E402
 from cosim.scene import Experiment, Scene, SolverSettings  # noqa: E402
 from cosim.simulate import run  # noqa: E402
+from test_blocks import Constant, ConstantParams  # noqa: E402  (a constant source component)
 
 sys.path.insert(0, str(Path(__file__).parent / "fmus"))
 import build as fmu_build  # noqa: E402
@@ -42,20 +43,6 @@ def fmus(tmp_path_factory):
             out[model, version] = fmu_build.build(model, version, d)
     out["vanderpol_fd", 3] = fmu_build.build("vanderpol", 3, d, identifier="vanderpolfd3", dd=False)
     return out
-
-
-@dataclass(frozen=True, kw_only=True)
-class ConstantParams:
-    value: float = param(1.0, unit="1", doc="value")
-
-
-class Constant(Component):
-    type_name = "constant"
-    Params = ConstantParams
-    algebraics = (Var("u", "1", "the constant", 1.0),)
-
-    def equations(self, s):
-        return Equations(rows=[Row(s.z.u - s.p.value, 1.0)])
 
 
 class OscillatorNative(Component):

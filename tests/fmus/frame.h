@@ -71,6 +71,27 @@ static int set_reals(Model *m, const unsigned *vr, size_t n, const double *v) {
   return 0;
 }
 
+
+/* integers at NR..NR+NI-1 (both APIs' integer types are int) */
+static int get_ints(Model *m, const unsigned *vr, size_t n, int *v) {
+  size_t k;
+  for (k = 0; k < n; k++) {
+    if (vr[k] < NR || vr[k] >= NR + NI) return 3;
+    v[k] = m->i[vr[k] - NR];
+  }
+  return 0;
+}
+
+static int set_ints(Model *m, const unsigned *vr, size_t n, const int *v) {
+  size_t k;
+  for (k = 0; k < n; k++) {
+    if (vr[k] < NR || vr[k] >= NR + NI) return 3;
+    m->i[vr[k] - NR] = v[k];
+  }
+  return 0;
+}
+
+
 static void store_z(Model *m) {
   double z[NZ + 1];
   int k;
@@ -208,24 +229,10 @@ fmi3Status fmi3SetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t 
   (void)nv; return set_reals((Model *)c, vr, n, v) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3GetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Int32 v[], size_t nv) {
-  Model *m = (Model *)c;
-  size_t k;
-  (void)nv;
-  for (k = 0; k < n; k++) {
-    if (vr[k] < NR || vr[k] >= NR + NI) return fmi3Error;
-    v[k] = m->i[vr[k] - NR];
-  }
-  return fmi3OK;
+  (void)nv; return get_ints((Model *)c, vr, n, v) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3SetInt32(fmi3Instance c, const fmi3ValueReference vr[], size_t n, const fmi3Int32 v[], size_t nv) {
-  Model *m = (Model *)c;
-  size_t k;
-  (void)nv;
-  for (k = 0; k < n; k++) {
-    if (vr[k] < NR || vr[k] >= NR + NI) return fmi3Error;
-    m->i[vr[k] - NR] = v[k];
-  }
-  return fmi3OK;
+  (void)nv; return set_ints((Model *)c, vr, n, v) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3GetBoolean(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Boolean v[], size_t nv) {
   Model *m = (Model *)c;
@@ -362,22 +369,10 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n,
   return set_reals((Model *)c, vr, n, v) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Integer v[]) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n; k++) {
-    if (vr[k] < NR || vr[k] >= NR + NI) return fmi2Error;
-    v[k] = m->i[vr[k] - NR];
-  }
-  return fmi2OK;
+  return get_ints((Model *)c, vr, n, v) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t n, const fmi2Integer v[]) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n; k++) {
-    if (vr[k] < NR || vr[k] >= NR + NI) return fmi2Error;
-    m->i[vr[k] - NR] = v[k];
-  }
-  return fmi2OK;
+  return set_ints((Model *)c, vr, n, v) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Boolean v[]) {
   Model *m = (Model *)c;
