@@ -54,7 +54,7 @@ import numpy as np
 from cosim.component import Component, ElementSet, Equations, Input, Row, Var, param
 from cosim.expr import derivative
 from components.bending import sector_bending
-from components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernels, normalised_stiffness,
+from components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
                                  physical_stiffness)
 
 FIDELITIES = ("lattice", "table", "sector")
@@ -265,15 +265,15 @@ class KirigamiBody(Component):
         _, dof, tangent = self._layout
         slots = self.__dict__.get("_hinge_slots")     # set by equations(), which the assembly calls first
         if slots is None:
-            hinge, hinge_tangent = hinge_kernels(self._stiffness, self._arm)
+            hinge = hinge_kernel(self._stiffness, self._arm)
         else:
-            hinge, hinge_tangent = hinge_kernels(lambda p: slots[:3], lambda p: slots[3:])
+            hinge = hinge_kernel(lambda p: slots[:3], lambda p: slots[3:])
         dofs = lat.hinge_dofs
         var = np.vectorize(dof.__getitem__)(dofs).astype(np.int64)
         wvar = np.vectorize(tangent.__getitem__)(dofs).astype(np.int64)
         data = lat.hinges[1]
-        return [ElementSet(hinge, var, var, data),
-                ElementSet(hinge_tangent, np.hstack([var, wvar]), wvar, data)]
+        both = np.hstack([var, wvar])
+        return [ElementSet(hinge, both, both, data)]
 
     def initial(self):
         if not self.lattice_mode:

@@ -21,8 +21,8 @@ coincide in the moulded state, where every spring is slack):
 
 c = 1, or 1000 for a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven
 steering"). Forces and moments are its symbolic gradient, the stiffness its Hessian, both by
-:func:`cosim.expr.derivative` (:data:`HINGE_EXPRESSIONS`); :func:`hinge_kernels` makes the DAE's
-element kernels from them: the hinge's forces, and its Hessian times a tangent vector (the rows of
+:func:`cosim.expr.derivative` (:data:`HINGE_EXPRESSIONS`); :func:`hinge_kernel` makes the DAE's
+element kernel from them: the hinge's forces, and its Hessian times a tangent vector (the rows of
 d q/d(load), for exact rates in the DAE).
 
 Comparison with the printed equations ([SM] Eqs. 1-6), checked term by term in
@@ -155,29 +155,25 @@ def _build() -> HingeExpressions:
 HINGE_EXPRESSIONS = _build()
 
 
-def hinge_kernels(stiffness_of, arm_of) -> tuple[ElementKernel, ElementKernel]:
-    """The hinge's element kernels for a component: ``stiffness_of(p)`` and ``arm_of(p)`` give
+def hinge_kernel(stiffness_of, arm_of) -> ElementKernel:
+    """The hinge's element kernel for a component: ``stiffness_of(p)`` and ``arm_of(p)`` give
     (K_l, K_s, K_theta) and (d cos theta0, d sin theta0) from the component's runtime parameters
-    ``p`` (``e.p``), so that binding new values never changes the code.
+    ``p`` (``e.p``, or derived slots), so that binding new values never changes the code.
 
-    Returns (HINGE, HINGE_TANGENT): the forces and moments of one hinge on its two squares (rows:
-    A's u, v, phi, then B's), and its stiffness times a tangent (w_A, w_B) (rows of J w for the
-    tangent system; local variables x then w)."""
-    def rows(which):
-        def contributions(e):
-            mapping = dict(zip(_X, e.x[:6]))
-            mapping.update(zip(_Q, e.q))
-            mapping.update(zip(_K, stiffness_of(e.p)))
-            mapping.update(zip(_R, arm_of(e.p)))
-            if which == "tangent":
-                mapping.update(zip(_W, e.x[6:12]))
-                return substitute(list(HINGE_EXPRESSIONS.tangent), mapping)
-            return substitute(list(HINGE_EXPRESSIONS.gradient), mapping)
-        return contributions
+    Local variables: the two squares' (u, v, phi), then their tangents (w_u, w_v, w_phi). Rows:
+    the hinge's forces and moments on A's then B's dofs (6), then its stiffness times the tangent
+    (6, rows of J w for the tangent system). One kernel, so that the generated loop shares the
+    trigonometry and the force terms between the two sets of rows."""
+    def contributions(e):
+        mapping = dict(zip(_X, e.x[:6]))
+        mapping.update(zip(_W, e.x[6:12]))
+        mapping.update(zip(_Q, e.q))
+        mapping.update(zip(_K, stiffness_of(e.p)))
+        mapping.update(zip(_R, arm_of(e.p)))
+        return substitute(list(HINGE_EXPRESSIONS.gradient) + list(HINGE_EXPRESSIONS.tangent), mapping)
 
-    return (ElementKernel("hinge", HINGE_VARIABLES, HINGE_PARAMETERS, 6, rows("gradient")),
-            ElementKernel("hinge_tangent", HINGE_VARIABLES + tuple(f"w_{v}" for v in HINGE_VARIABLES),
-                          HINGE_PARAMETERS, 6, rows("tangent")))
+    return ElementKernel("hinge", HINGE_VARIABLES + tuple(f"w_{v}" for v in HINGE_VARIABLES), HINGE_PARAMETERS,
+                         12, contributions)
 
 
 # -- the lattice ---------------------------------------------------------------------------------
@@ -357,4 +353,4 @@ def arm_of(side, theta0):
 
 
 __all__ = ["HINGE_EXPRESSIONS", "Constraint", "Lattice", "hinge_energy", "end_angle",
-           "steering_angle", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernels"]
+           "steering_angle", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernel"]
