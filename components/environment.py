@@ -2,9 +2,10 @@
 
 One component, ``type = "stimuli"``, holds every stimulus of a scene as data (parallel lists, one
 entry per lamp, heat source or region; the counts are structural, every value a runtime parameter)
-and the body-frame *sites* where modules sit. Given the robot's pose (x, y, heading: inputs, from
-the planar gait; unconnected they are 0, a bench test in the world frame) it outputs, for each
-site k, what that site senses:
+and the body-frame *sites* where modules sit. Given the robot's pose (x, y, heading of the rear end:
+inputs, from the planar gait; unconnected they are 0, a bench test in the world frame) and the
+body's shape (its bending alpha and length L: the sites ride the body's arc, their normals turn with
+it; unconnected, a straight body) it outputs, for each site k, what that site senses:
 
 * ``irradiance_k`` [W/m^2]: the sum over the lamps that are on of
   E = I(theta) * max(0, n . u) / r^2 -- inverse-square falloff, the lamp's beam profile I(theta)
@@ -55,6 +56,21 @@ def body_to_world(x, y, heading, xb, yb):
     (x + xb cos psi - yb sin psi, y + xb sin psi + yb cos psi). Body frame x forward, y left."""
     c, s = E.cos(heading), E.sin(heading)
     return x + xb * c - yb * s, y + xb * s + yb * c
+
+
+def arc_point(length, bending, s, b):
+    """Point of a body bent into a circular arc (total turning alpha over its length L, curvature
+    alpha/L, DESIGN.md §3 "the body is an arc"): at arc length s from the rear end and offset b to the
+    left, in the rear end's frame, with the tangent's turn phi = alpha s / L there:
+    (s sin(phi)/phi - b sin(phi), s (1 - cos(phi))/phi + b cos(phi)), phi. For |phi| < 1e-4 the
+    ratios take their series (1 - phi^2/6, phi/2 - phi^3/24), exact to rounding; straight (alpha = 0)
+    it is the rigid frame (s, b)."""
+    phi = bending * s / length
+    small = E.lt(E.fabs(phi), 1e-4)
+    q = E.where(small, 1.0, phi)      # the divisor where the exact branch is taken (floats evaluate both)
+    along = E.where(small, 1.0 - phi * phi / 6.0, E.sin(q) / q)
+    across = E.where(small, phi / 2.0 - phi * phi * phi / 24.0, (1.0 - E.cos(q)) / q)
+    return s * along - b * E.sin(phi), s * across + b * E.cos(phi), phi
 
 
 def beam_exponent(half_angle):
@@ -166,10 +182,12 @@ class StimuliParams:
     solvent_off: tuple = _list("s", "time each solvent region is removed (omitted: never)", nonnegative=True)
     region_edge: float = param(0.005, unit="m", positive=True, doc="width of the regions' smooth rim",
                                source="Est. (a wetted margin of a few mm)")
-    site_x: tuple = _list(doc="sensing site x in the body frame (forward)", **_POSITION)
-    site_y: tuple = _list(doc="sensing site y in the body frame (+ = left)", **_POSITION)
+    site_x: tuple = _list(doc="sensing site: arc length from the body's rear end (forward; straight body: body "
+                                 "frame x)", **_POSITION)
+    site_y: tuple = _list(doc="sensing site: offset to the left of the body's centre line (straight body: body "
+                                 "frame y)", **_POSITION)
     site_z: tuple = _list(doc="sensing site height (default 0: level with the lamps' default height)", **_POSITION)
-    site_normal: tuple = _list("rad", "direction of the site's outward normal in the body frame "
+    site_normal: tuple = _list("rad", "direction of the site's outward normal relative to the body's local tangent "
                                "(+90 deg = facing left, -90 deg = right)", minimum=-10.0, maximum=10.0)
 
 
@@ -184,7 +202,12 @@ class Stimuli(Component):
     Params = StimuliParams
     inputs = (Input("x", "m", "robot position x (world frame; from the gait)", default=0.0),
               Input("y", "m", "robot position y (world frame; from the gait)", default=0.0),
-              Input("heading", "rad", "robot heading psi (+ = counter-clockwise; from the gait)", default=0.0))
+              Input("heading", "rad", "robot heading psi at the rear end (+ = counter-clockwise; from the gait)",
+                    default=0.0),
+              Input("bending", "rad", "total turning alpha of the body's arc (+ left; from the body): the sites "
+                    "ride the arc", default=0.0),
+              Input("length", "m", "body length L between the rear and front ends (from the actuator)",
+                    default=0.14))
 
     def __init__(self, name, params=None, environment=None):
         super().__init__(name, params, environment)
@@ -293,12 +316,13 @@ class Stimuli(Component):
 
     # -- equations ------------------------------------------------------------------------------
     def sensed(self, s, xb, yb, zb, normal_angle):
-        """What a site at body-frame (xb, yb, zb) facing ``normal_angle`` (body frame) senses, as
-        expressions: (irradiance, ambient temperature, water, solvent). The one place the sensing
-        geometry is written."""
+        """What a site at arc length xb from the rear end, offset yb to the left and height zb, facing
+        ``normal_angle`` relative to the body's local tangent, senses, as expressions: (irradiance,
+        ambient temperature, water, solvent). The one place the sensing geometry is written."""
         p = s.p
-        px, py = body_to_world(s.u.x, s.u.y, s.u.heading, xb, yb)
-        direction = s.u.heading + normal_angle
+        along, across, turn = arc_point(s.u.length, s.u.bending, xb, yb)
+        px, py = body_to_world(s.u.x, s.u.y, s.u.heading, along, across)
+        direction = s.u.heading + turn + normal_angle
         normal = (E.cos(direction), E.sin(direction))
 
         def on(family, k):

@@ -40,13 +40,14 @@ def world(**params) -> Stimuli:
 
 
 def sense(comp: Stimuli, pose=(0.0, 0.0, 0.0), modes=None) -> dict[str, float]:
-    """The component's outputs evaluated at a pose, with every entry switched as ``modes`` says
-    (default: all on)."""
+    """The component's outputs evaluated at a pose (x, y, heading[, bending, length]; default a straight
+    0.14 m body), with every entry switched as ``modes`` says (default: all on)."""
     alloc = Allocator()
     s = Symbols(comp, alloc)
     outputs = comp.equations(s).outputs
     leaves = alloc.leaves()
-    for name, value in zip(("x", "y", "heading"), pose):
+    for name, value in zip(("x", "y", "heading", "bending", "length"), (*pose, 0.0, 0.14)[:5] if len(pose) == 3
+                           else pose):
         leaves[("in", f"world.{name}")] = value
     for slot, _ in comp.mode_slots:
         leaves[("modevar", ("world", slot))] = float((modes or {}).get(slot, 1))
@@ -295,3 +296,31 @@ def test_a_scene_of_stimuli_alone_is_refused_before_solving():
     with pytest.raises(SceneError, match="components.world: the scene has nothing to solve"):
         _load('lamp_power = ["600 W"], lamp_x = [0.0], lamp_y = [0.3], site_x = [0.0], site_y = [0.0], '
               'site_normal = [0.0]')
+
+
+def test_sites_ride_the_bent_body_and_their_normals_turn_with_it():
+    from components.environment import arc_point
+    # a body of length 0.14 m bent by alpha: the circle of radius L/alpha through the rear end
+    L, alpha, s, b = 0.14, math.radians(15.0), 0.07, 0.02
+    kappa = alpha / L
+    x, y, phi = arc_point(L, alpha, s, b)
+    assert phi == pytest.approx(kappa * s, rel=1e-15)
+    assert x == pytest.approx(math.sin(kappa * s) / kappa - b * math.sin(kappa * s), rel=1e-14)
+    assert y == pytest.approx((1 - math.cos(kappa * s)) / kappa + b * math.cos(kappa * s), rel=1e-14)
+    # the series branch joins the exact one, and a straight body is the rigid frame
+    for a in (0.9e-4 * L / s, 1.1e-4 * L / s):
+        xs, ys, _ = arc_point(L, a, s, b)
+        k = a / L
+        assert xs == pytest.approx(math.sin(k * s) / k - b * math.sin(k * s), rel=1e-13)
+        assert ys == pytest.approx((1 - math.cos(k * s)) / k + b * math.cos(k * s), rel=1e-8)
+    assert arc_point(L, 0.0, s, b) == (s, b, 0.0)
+    # the lamp due left; a left-facing site at the middle of the body turns away from it by phi
+    comp = world(lamp_power=(P,), lamp_x=(0.07,), lamp_y=(1.0,), lamp_target_x=(0.07,), lamp_target_y=(0.0,),
+                 site_x=(s,), site_y=(0.0,), site_z=(0.0,), site_normal=(LEFT,))
+    px, py = math.sin(kappa * s) / kappa, (1 - math.cos(kappa * s)) / kappa
+    dx, dy = 0.07 - px, 1.0 - py
+    r = math.hypot(dx, dy)
+    n = (math.cos(LEFT + kappa * s), math.sin(LEFT + kappa * s))
+    cos_theta = dy / r                      # the beam points along -y
+    expected = PEAK * cos_theta ** M * (n[0] * dx + n[1] * dy) / r / r ** 2
+    assert sense(comp, pose=(0.0, 0.0, 0.0, alpha, L))["irradiance_0"] == pytest.approx(expected, rel=1e-13)
