@@ -567,7 +567,7 @@ int fmu_do_step(fmu_inst *m, double t, double h) {
     return FMU_ERROR;
   }
   if (fmu_n > 0) {
-    if (fmu_cs_step(m, m->t, h) != 0) return FMU_ERROR;
+    if (fmu_cs_step(m, t, h) != 0) return FMU_ERROR;   /* from the importer's communication point */
     return FMU_OK;
   }
   /* no continuous states: the inputs are held over the step, the indicators are checked at its end */
@@ -636,7 +636,7 @@ fmu_state *fmu_state_get(fmu_inst *m, fmu_state *s) {
 int fmu_state_set(fmu_inst *m, const fmu_state *s) {
   fmu_phase before = m->phase;
   m->phase = (fmu_phase)s->phase;
-  m->solved = 0;
+  m->solved = s->solved;   /* the saved z, z' are the solution at the saved point */
   m->t = s->t;
   m->n_events = s->n_events;
   m->last_event = s->last_event;

@@ -1,0 +1,454 @@
+"""FMU export (issue 10, part 4): every exported FMU validates, simulates in fmpy as Model Exchange
+(CVode) and Co-Simulation and in a small C host, and agrees with the native simulation of the same
+scene: bitwise for Co-Simulation (the FMU runs the simulator's own IDA driver), within 10 x rtol for
+Model Exchange (a different integrator on the same equations)."""
+
+from __future__ import annotations
+
+import ctypes
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+fmpy = pytest.importorskip("fmpy", reason="fmpy (the 'fmu' extra) is not installed: FMU export cannot be checked")
+from fmpy import read_model_description, simulate_fmu  # noqa: E402
+from fmpy.validation import validate_fmu  # noqa: E402
+
+import cosim  # noqa: E402
+from cosim import native_backend  # noqa: E402
+from cosim.errors import SceneError  # noqa: E402
+from cosim.fmu_export import export_fmu  # noqa: E402
+from cosim.scene import bundled, load, loads  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).parent))
+import scenes  # noqa: E402
+
+if native_backend.compiler() is None:
+    pytest.skip("no C compiler: FMUs cannot be built", allow_module_level=True)
+
+RAMP = 2.0   # valve test: 0 -> 30 kPa -> 0 gauge over 2 RAMP
+
+
+def _oscillator(fidelity):
+    over = {"components": {"valve": {"params": {"fidelity": fidelity}}}}
+    return load(bundled("default"), over)
+
+
+def _valve_scene():
+    return loads(scenes.valve_on_ramp(ramp_time=RAMP, fidelity="switch", rtol=1e-8))
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    """Every FMU of the tests, built once: (scene, path) by key."""
+    d = tmp_path_factory.mktemp("fmus")
+    out = {}
+    for key, scene, comps, version in [
+            ("osc-switch-3", _oscillator("switch"), None, 3), ("osc-switch-2", _oscillator("switch"), None, 2),
+            ("osc-membrane-3", _oscillator("membrane"), None, 3), ("osc-membrane-2", _oscillator("membrane"), None, 2),
+            ("valve-3", _valve_scene(), ["valve"], 3), ("valve-2", _valve_scene(), ["valve"], 2)]:
+        out[key] = (scene, export_fmu(scene, d / f"{key}.fmu", components=comps, fmi_version=version))
+    return out
+
+
+@pytest.fixture(scope="module")
+def native(built):
+    return {key: cosim.run(scene) for key, (scene, _) in built.items() if key.endswith("-3")}
+
+
+def _events(result):
+    le = result["cosim.last_event_time"]
+    return np.unique(le[np.isfinite(le)])
+
+
+def _sim(path, kind, scene, **kw):
+    e = scene.experiment
+    kw.setdefault("output", ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"])
+    return simulate_fmu(str(path), fmi_type=kind, stop_time=e.duration, output_interval=e.output_interval, **kw)
+
+
+@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2"])
+def test_fmpy_validate_finds_no_problem(built, key):
+    _, path = built[key]
+    assert validate_fmu(str(path)) == []
+    md = read_model_description(str(path))
+    assert md.modelExchange is not None and md.coSimulation is not None
+    with zipfile.ZipFile(path) as z:
+        names = z.namelist()
+    plat = "x86_64-linux" if key.endswith("-3") else "linux64"
+    ident = md.modelExchange.modelIdentifier
+    assert f"binaries/{plat}/{ident}.so" in names
+    assert any(n.startswith(f"binaries/{plat}/libsundials_ida") for n in names)
+    assert f"binaries/{plat}/SUNDIALS-LICENSE.txt" in names
+    for src in ("model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", "ida_driver.c", "cosim_model.h"):
+        assert f"sources/{src}" in names
+    units = {u.name for u in md.unitDefinitions}
+    assert {"Pa", "kg/s"} <= units
+
+
+def test_the_fmu_model_is_the_simulators_generated_c(built):
+    scene, path = built["osc-switch-3"]
+    with zipfile.ZipFile(path) as z:
+        model_c = z.read("sources/model.c").decode()
+        driver = z.read("sources/ida_driver.c").decode()
+    from cosim.simulate import build
+    assert model_c == build(scene).c_source
+    assert driver == native_backend.DRIVER_PATH.read_text()
+
+
+def test_binary_finds_its_sundials_through_origin(built, tmp_path):
+    _, path = built["osc-switch-3"]
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path)
+    so = next((tmp_path / "binaries" / "x86_64-linux").glob("osc*.so"), None) or \
+        next(p for p in (tmp_path / "binaries" / "x86_64-linux").glob("*.so") if "sundials" not in p.name)
+    dyn = subprocess.run(["readelf", "-d", str(so)], capture_output=True, text=True).stdout
+    assert "$ORIGIN" in dyn and "libsundials_ida" in dyn
+    ldd = subprocess.run(["ldd", str(so)], capture_output=True, text=True).stdout
+    assert "not found" not in ldd
+    for line in ldd.splitlines():
+        if "libsundials" in line:
+            assert str(so.parent) in line   # the bundled copy, not the wheel's
+
+
+@pytest.mark.parametrize("fidelity", ["switch", "membrane"])
+@pytest.mark.parametrize("version", [3, 2])
+def test_cosimulation_is_the_native_run(built, native, fidelity, version):
+    """Co-Simulation runs the simulator's IDA driver from the same start: identical to the bit."""
+    scene, path = built[f"osc-{fidelity}-{version}"]
+    ref = native[f"osc-{fidelity}-3"]
+    r = _sim(path, "CoSimulation", scene)
+    assert np.array_equal(r["time"], ref.time)
+    assert np.array_equal(r["actuator.pressure"], ref["actuator.pressure"])
+    assert np.array_equal(_events(r), ref.event_time)
+    assert r["cosim.event_count"][-1] == len(ref.event_time)
+
+
+def _periods(times):
+    return np.diff(times[::2])
+
+
+@pytest.mark.parametrize("fidelity,fmpy_rtol", [("switch", 1e-8), ("membrane", 1e-6)])
+def test_model_exchange_in_cvode_matches_native(built, native, fidelity, fmpy_rtol):
+    """fmpy's CVode on the FMU's explicit derivatives (Newton on the generated Jacobian) against the
+    native IDA run: event times, periods and the pressure trace within 10 x rtol."""
+    scene, path = built[f"osc-{fidelity}-3"]
+    ref = native[f"osc-{fidelity}-3"]
+    rtol = scene.solver.rtol
+    r = _sim(path, "ModelExchange", scene, relative_tolerance=fmpy_rtol)
+    ev = _events(r)
+    assert len(ev) == len(ref.event_time) and r["cosim.event_count"][-1] == len(ref.event_time)
+    assert np.all(np.abs(ev - ref.event_time) <= 10 * rtol * ref.event_time)
+    assert np.all(np.abs(_periods(ev) - _periods(ref.event_time)) <= 10 * rtol * _periods(ref.event_time))
+    # pressure at output times away from the events (a kink there makes interpolation meaningless)
+    t, p = r["time"], r["actuator.pressure"]
+    keep = np.ones(len(t), bool)
+    keep[:-1] &= np.diff(t) > 0
+    keep[1:] &= np.diff(t) > 0
+    far = np.min(np.abs(ref.time[:, None] - ref.event_time[None, :]), axis=1) > 0.02
+    pf = np.interp(ref.time, t[keep], p[keep])
+    pn = ref["actuator.pressure"]
+    err = np.abs(pf - pn)[far] / (rtol * np.abs(pn[far]) + rtol * 1e5)
+    assert err.max() < 10
+
+
+def test_fmi2_and_fmi3_give_the_same_trajectories(built):
+    for fidelity, fmpy_rtol in (("switch", 1e-8), ("membrane", 1e-6)):
+        s3, p3 = built[f"osc-{fidelity}-3"]
+        s2, p2 = built[f"osc-{fidelity}-2"]
+        for kind in ("ModelExchange", "CoSimulation"):
+            a = _sim(p3, kind, s3, relative_tolerance=fmpy_rtol)
+            b = _sim(p2, kind, s2, relative_tolerance=fmpy_rtol)
+            assert np.array_equal(a["time"], b["time"])
+            assert np.array_equal(a["actuator.pressure"], b["actuator.pressure"])
+
+
+def _ramp_input(names):
+    t = np.linspace(0.0, 2 * RAMP, 401)
+    p_in = 101325.0 + np.interp(t, [0.0, RAMP, 2 * RAMP], [0.0, 30e3, 0.0])
+    cols = {"valve.p_in": p_in, "valve.p_out": np.full_like(t, 101325.0)}
+    return np.array(list(zip(t, *(cols[n] for n in names))), dtype=[("time", float)] + [(n, float) for n in names])
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_valve_alone_with_pressures_as_inputs(built, native, version):
+    """The valve as an FMU: its connections to the rest of the scene become inputs (p_in, p_out)
+    and outputs (mass flow). Fed the same pressure ramp, it snaps at P_c = 25 kPa and P_r = 12 kPa
+    (closed form) and vents the native run's mass flow."""
+    scene, path = built[f"valve-{version}"]
+    ref = native["valve-3"]
+    md = read_model_description(str(path))
+    inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+    assert sorted(inputs) == ["valve.p_in", "valve.p_out"]
+    exact = np.array([25.0 / 30.0 * RAMP, RAMP + 18.0 / 30.0 * RAMP])
+    r = _sim(path, "ModelExchange", scene, input=_ramp_input(inputs), relative_tolerance=1e-8,
+             output=["valve.mass_flow", "cosim.event_count", "cosim.last_event_time"])
+    assert np.allclose(_events(r), exact, rtol=1e-12, atol=0)
+    mf = np.interp(ref.time, r["time"], r["valve.mass_flow"])
+    assert np.allclose(mf, ref["valve.mass_flow"], rtol=1e-9, atol=1e-12 * np.abs(ref["valve.mass_flow"]).max())
+    # Co-Simulation holds the inputs over each step (set at its start): the snap is found at the end
+    # of the step after the input crosses, never before the crossing
+    h = scene.experiment.output_interval
+    c = _sim(path, "CoSimulation", scene, input=_ramp_input(inputs), output=["valve.mass_flow", "cosim.last_event_time"])
+    ev = _events(c)
+    assert len(ev) == 2 and np.all(ev >= exact - 1e-12) and np.all(ev <= exact + 2 * h + 1e-9)
+
+
+def _instance(path, kind, name="t"):
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Model, FMU3Slave
+    md = read_model_description(str(path))
+    d = extract(str(path))
+    ident = (md.modelExchange if kind == "ME" else md.coSimulation).modelIdentifier
+    f = (FMU3Model if kind == "ME" else FMU3Slave)(guid=md.guid, unzipDirectory=d, modelIdentifier=ident,
+                                                   instanceName=name)
+    f.instantiate()
+    return md, f, d
+
+
+def test_directional_derivatives_are_exact(built):
+    """d der(x)/dx, d outputs/dx and d outputs/du from the generated Jacobian equal central differences."""
+    _, path = built["osc-membrane-3"]
+    md, f, d = _instance(path, "ME")
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        f.enterInitializationMode(startTime=0.0)
+        f.exitInitializationMode()
+        f.updateDiscreteStates()
+        f.enterContinuousTimeMode()
+        nx = len(md.derivatives)
+        states = [u.variable.derivative.valueReference for u in md.derivatives]
+        ders = [u.variable.valueReference for u in md.derivatives]
+        x0 = np.array(f.getFloat64(states))
+        x0[states.index(vr["valve.position"])] = -0.9
+        x0[states.index(vr["actuator.mass"])] *= 1.15
+        unknowns = ders + [vr["valve.mass_flow"], vr["actuator.pressure"]]
+
+        def values(x):
+            f.setContinuousStates((ctypes.c_double * nx)(*x), nx)
+            return np.array(f.getFloat64(unknowns))
+
+        f.setTime(1.0)
+        for j, s in enumerate(states):
+            v0 = values(x0)
+            got = np.array(f.getDirectionalDerivative(unknowns, [s], [1.0]))
+            h = 1e-4 * max(abs(x0[j]), float(md.modelVariables[s].nominal or 1.0))
+            xp, xm = x0.copy(), x0.copy()
+            xp[j] += h
+            xm[j] -= h
+            fd = (values(xp) - values(xm)) / (2 * h)
+            scale = np.abs(fd) + np.abs(got) + 1e-30
+            noise = 1e-10 * (np.abs(v0) + np.abs(v0).max() * 1e-3) / h   # round-off of the differences
+            assert np.all(np.abs(got - fd) <= 1e-5 * scale + noise), (md.modelVariables[s].name, got, fd)
+    finally:
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+    # inputs: the valve's mass flow against its upstream pressure
+    _, path = built["valve-3"]
+    md, f, d = _instance(path, "ME")
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        f.enterInitializationMode(startTime=0.0)
+        f.setFloat64([vr["valve.p_in"]], [101325.0 + 15e3])
+        f.exitInitializationMode()
+        f.updateDiscreteStates()
+        f.enterContinuousTimeMode()
+        f.enterEventMode()      # open the valve: p_in beyond P_c
+        f.setFloat64([vr["valve.p_in"]], [101325.0 + 26e3])
+        f.updateDiscreteStates()
+        f.enterContinuousTimeMode()
+        assert f.getFloat64([vr["valve.is_open"]]) == [1.0]
+        for p in (101325.0 + 20e3, 101325.0 + 5e3):
+            f.setFloat64([vr["valve.p_in"]], [p])
+            got = f.getDirectionalDerivative([vr["valve.mass_flow"]], [vr["valve.p_in"]], [1.0])[0]
+            h = 1.0
+            f.setFloat64([vr["valve.p_in"]], [p + h])
+            up = f.getFloat64([vr["valve.mass_flow"]])[0]
+            f.setFloat64([vr["valve.p_in"]], [p - h])
+            down = f.getFloat64([vr["valve.mass_flow"]])[0]
+            assert got > 0 and abs(got - (up - down) / (2 * h)) <= 1e-6 * abs(got)
+    finally:
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_fmu_state_get_set_and_serialise(built):
+    """Co-Simulation: a state saved at t1, serialised and restored, continues to the same results
+    (within the solver's tolerance: IDA restarts at the restored point); foreign bytes are refused."""
+    scene, path = built["osc-switch-3"]
+    md, f, d = _instance(path, "CS")
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        want = [vr["actuator.pressure"], vr["cosim.event_count"]]
+        f.enterInitializationMode(startTime=0.0, stopTime=10.0)
+        f.exitInitializationMode()
+        h, t = 0.005, 0.0
+        for k in range(600):
+            f.doStep(t, h)
+            t = (k + 1) * h
+        state = f.getFMUState()
+        blob = f.serializeFMUState(state)
+        f.freeFMUState(state)
+        first = []
+        for k in range(600, 1400):
+            f.doStep(t, h)
+            t = (k + 1) * h
+            first.append(f.getFloat64(want))
+        restored = f.deserializeFMUState(blob)
+        f.setFMUState(restored)
+        f.freeFMUState(restored)
+        t = 600 * h
+        assert f.getFloat64([vr["time"]])[0] == t
+        again = []
+        for k in range(600, 1400):
+            f.doStep(t, h)
+            t = (k + 1) * h
+            again.append(f.getFloat64(want))
+        first, again = np.array(first), np.array(again)
+        assert np.array_equal(first[:, 1], again[:, 1])          # the same events (2 more cycles)
+        assert first[-1, 1] > first[0, 1]
+        rtol = scene.solver.rtol
+        assert np.all(np.abs(first[:, 0] - again[:, 0]) <= 10 * rtol * np.abs(first[:, 0]))
+        bad = bytearray(blob)
+        bad[12] ^= 0xFF                                           # byte-order marker
+        with pytest.raises(Exception):
+            f.deserializeFMUState(bytes(bad))
+        with pytest.raises(Exception):
+            f.deserializeFMUState(blob[:-8])
+    finally:
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_model_exchange_state_restores_exactly(built):
+    _, path = built["osc-membrane-3"]
+    md, f, d = _instance(path, "ME")
+    try:
+        f.enterInitializationMode(startTime=0.0)
+        f.exitInitializationMode()
+        f.updateDiscreteStates()
+        f.enterContinuousTimeMode()
+        nx = len(md.derivatives)
+        buf = (ctypes.c_double * nx)()
+        f.getContinuousStates(buf, nx)
+        x = np.array(buf[:])
+        f.setTime(0.7)
+        f.setContinuousStates((ctypes.c_double * nx)(*(x * 1.01)), nx)
+        f.getContinuousStateDerivatives(buf, nx)
+        before = np.array(buf[:])
+        blob = f.serializeFMUState(f.getFMUState())
+        f.setTime(2.0)
+        f.setContinuousStates((ctypes.c_double * nx)(*x), nx)
+        s = f.deserializeFMUState(blob)
+        f.setFMUState(s)
+        f.getContinuousStateDerivatives(buf, nx)
+        assert np.array_equal(np.array(buf[:]), before)
+    finally:
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+
+
+def test_strict_mode_refuses_wrong_calls(built):
+    from fmpy.fmi1 import FMICallException
+    _, path = built["osc-switch-3"]
+    md, f, d = _instance(path, "CS")
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        with pytest.raises(FMICallException):
+            f.doStep(0.0, 0.01)                                   # before initialisation
+        f.enterInitializationMode(startTime=0.0, stopTime=1.0)
+        with pytest.raises(FMICallException):
+            f.setFloat64([vr["actuator.mass"] + 10_000], [1.0])   # unknown value reference
+        f.exitInitializationMode()
+        with pytest.raises(FMICallException):
+            f.setFloat64([vr["valve.snap_pressure"]], [20e3])     # a fixed parameter after initialisation
+        with pytest.raises(FMICallException):
+            f.setFloat64([vr["valve.mass_flow"]], [0.0])          # a calculated output
+        with pytest.raises(FMICallException):
+            f.doStep(0.5, 0.01)                                   # not the FMU's current time
+        with pytest.raises(FMICallException):
+            f.doStep(0.0, 2.0)                                    # past the stop time
+    finally:
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
+    # a wrong instantiation token is refused
+    from fmpy import extract
+    from fmpy.fmi3 import FMU3Model
+    d = extract(str(path))
+    try:
+        g = FMU3Model(guid="{00000000-0000-0000-0000-000000000000}", unzipDirectory=d,
+                      modelIdentifier=md.coSimulation.modelIdentifier)
+        with pytest.raises(Exception):
+            g.instantiate()
+    finally:
+        shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.fixture(scope="module")
+def host(tmp_path_factory):
+    from cosim.fmu_export.build import fmi_headers
+    exe = tmp_path_factory.mktemp("host") / "host"
+    src = Path(__file__).parent / "fmu_host" / "host.c"
+    cc = native_backend.compiler()
+    subprocess.run([cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", "-o", str(exe), str(src),
+                    "-ldl", "-lm"], check=True, capture_output=True, text=True)
+    return exe
+
+
+def _run_host(host, path, tmp, mode, stop, step, names, inp=None):
+    md = read_model_description(str(path))
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp)
+    so = tmp / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
+    cmd = [str(host), str(so), md.guid, mode, repr(stop), repr(step)] + [str(vr[n]) for n in names]
+    if inp:
+        name, table = inp
+        cmd += ["--input", str(vr[name])] + [repr(float(x)) for row in table for x in row]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return np.loadtxt(out.stdout.splitlines(), delimiter=",", ndmin=2)
+
+
+def test_c_host_without_python_matches_fmpy(built, host, tmp_path):
+    """The C host (dlopen, no Python) runs the FMU's binary: Co-Simulation equals fmpy's to the bit;
+    its own Runge-Kutta 4 Model Exchange loop gives the same event times within 10 x rtol."""
+    scene, path = built["osc-switch-3"]
+    names = ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"]
+    cs = _run_host(host, path, tmp_path / "cs", "cs", 30.0, 0.005, names)
+    ref = _sim(path, "CoSimulation", scene)
+    assert np.array_equal(cs[:, 0], ref["time"])
+    assert np.array_equal(cs[:, 1], ref["actuator.pressure"])
+    me = _run_host(host, path, tmp_path / "me", "me", 30.0, 0.005, names)
+    ev = np.unique(me[np.isfinite(me[:, 3]), 3])
+    ref_ev = _events(ref)
+    rtol = scene.solver.rtol
+    assert len(ev) == len(ref_ev) and np.all(np.abs(ev - ref_ev) <= 10 * rtol * ref_ev)
+    # the valve alone, its upstream pressure fed by the host
+    scene, path = built["valve-3"]
+    table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
+    me = _run_host(host, path, tmp_path / "valve", "me", 2 * RAMP, 0.01, ["valve.mass_flow", "cosim.last_event_time"],
+                   ("valve.p_in", table))
+    ev = np.unique(me[np.isfinite(me[:, 2]), 2])
+    assert np.allclose(ev, [25.0 / 30.0 * RAMP, RAMP + 18.0 / 30.0 * RAMP], rtol=0, atol=1e-11)
+
+
+def test_bad_requests_are_refused_before_building(tmp_path):
+    scene = _oscillator("switch")
+    with pytest.raises(SceneError, match="no component named 'pipe'"):
+        export_fmu(scene, tmp_path / "x.fmu", components=["pipe"])
+    with pytest.raises(SceneError, match="expected 2 or 3"):
+        export_fmu(scene, tmp_path / "x.fmu", fmi_version=1)
+    with pytest.raises(SceneError, match="ending in .fmu"):
+        export_fmu(scene, tmp_path / "x.zip")
+    with pytest.raises(SceneError, match="time events"):
+        export_fmu(_valve_scene(), tmp_path / "x.fmu", components=["source", "valve"])
+    assert not list(tmp_path.iterdir())
