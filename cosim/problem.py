@@ -100,7 +100,9 @@ def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int
     n = system.n
     if n <= DENSE_MAX:
         return "dense", mu, ml
-    if (mu + ml + 1) <= max(8, n // 20):
+    # band up to a quarter of n wide: the 4 x 14 kirigami lattice (n = 354, width 56) takes 93 us per
+    # step with band against about 2 ms with SuperLU_MT on this (shared, 2-core) machine
+    if (mu + ml + 1) <= max(8, n // 4):
         return "band", mu, ml
     return "sparse", mu, ml
 
