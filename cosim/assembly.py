@@ -239,7 +239,7 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
     root_events, time_events, event_exprs, resets = _events(components, built, slots, index, finish, leaf_map)
     outputs, out_exprs = _outputs(components, built, finish)
     kernels, element_tables = _kernels(components, symbols, index)
-    blocks = _blocks(components, index, resolver, problems)
+    blocks = _blocks(components, index, resolver, problems, params.values)
     if problems:
         raise SceneError(problems)
     n = len(variables)
@@ -521,7 +521,7 @@ def _element_table(c, es, n_local):
     return var.astype(np.int64), row.astype(np.int64), param
 
 
-def _blocks(components, index, resolver, problems):
+def _blocks(components, index, resolver, problems, values):
     """External blocks: their rows, dependencies and events (see cosim.blocks)."""
     out = []
     for c in components:
@@ -532,8 +532,9 @@ def _blocks(components, index, resolver, problems):
             deps.append(index[f"{c.name}.{v.name}"])
         for inp in c.inputs:
             e = resolver.input(f"{c.name}.{inp.name}")
-            if e.op == "num" and hasattr(c, "constant_input"):   # an unwired input the block holds itself
-                c.constant_input(inp.name, float(e.payload))
+            if hasattr(c, "constant_input") and all(sym.payload[0] == "p" for sym in symbols_of([e])):
+                # unwired, or wired to an output of parameters only (an atmosphere): the block holds it
+                c.constant_input(inp.name, evaluate_params(e, values))
                 continue
             if not (e.op == "sym" and e.payload[0] == "var"):
                 problems.append((f"components.{c.name}", f"input {inp.name} of an external block must be wired "

@@ -31,14 +31,14 @@ def export_valve(folder: Path, fmi_version: int) -> Path:
 
 
 def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30.0, rtol=1e-6) -> scenes.Scene:
-    """The default scene with its valve replaced by the FMU at ``path``. The FMU's p_out stays at its
-    start value (the atmosphere's pressure, as exported); the connections are renamed."""
+    """The default scene with its valve replaced by the FMU at ``path``, the connections renamed to the
+    FMU's variables (the atmosphere's pressure, an output of parameters only, is held by the block)."""
     text = scenes.bundled("default").read_text()
     extra = f', communication_step = "{step} s"' if step else ""
     text = re.sub(r'\[components\.valve\]\ntype = "bistable_valve"\nparams = \{[^\n]*\}\n',
                   FMU_VALVE.format(path=path, interface=interface, extra=extra), text)
     text = text.replace('to = "valve.p_in"', 'to = "valve.valve.p_in"')
-    text = text.replace('[[connections]]\nfrom = "atmosphere.pressure"\nto = "valve.p_out"\n', '')
+    text = text.replace('to = "valve.p_out"', 'to = "valve.valve.p_out"')
     text = text.replace('from = "valve.mass_flow"', 'from = "valve.valve.mass_flow"')
     return scenes.loads(text, overrides={"solver": {"rtol": rtol}, "experiment": {"duration": f"{duration} s"}})
 

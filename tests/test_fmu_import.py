@@ -256,3 +256,29 @@ def test_the_event_iteration_runs_to_a_fixed_point_and_its_cap_is_a_clear_error(
         run(capped, backend=backend)
     assert info.value.component == "stair" and info.value.time == pytest.approx(1.0)
     assert "did not reach a fixed point in 3 rounds" in str(info.value)
+
+
+class Outputs(Component):
+    """An output of parameters only (as an atmosphere's pressure) and one of a state."""
+    type_name = "outputs"
+    Params = ConstantParams
+    states = (Var("s", "1", "a decaying state", 1.0),)
+    outputs = (Var("held", "1", "the parameter", 1.0), Var("moving", "1", "twice the state", 1.0))
+
+    def initial(self):
+        return {"s": 1.0}
+
+    def equations(self, s):
+        return Equations(rows=[Row(s.dx.s + s.x.s, 1.0)], outputs={"held": s.p.value, "moving": 2.0 * s.x.s})
+
+
+def test_inputs_fed_by_parameter_outputs_are_held_and_by_variable_outputs_refused(fmus):
+    from cosim.errors import SceneError
+    held = run(scene([Outputs("src", ConstantParams(value=2.0)), fmu("osc", fmus["linear", 3])],
+                     [("src.held", "osc.u")], duration=4.0, interval=0.02))
+    const = run(scene([Constant("src", ConstantParams(value=2.0)), fmu("osc", fmus["linear", 3])],
+                      [("src.u", "osc.u")], duration=4.0, interval=0.02))
+    np.testing.assert_allclose(held["osc.x1"], const["osc.x1"], atol=1e-6)   # u = 2 in both
+    with pytest.raises(SceneError) as info:
+        run(scene([Outputs("src"), fmu("osc", fmus["linear", 3])], [("src.moving", "osc.u")]))
+    assert "components.osc" in str(info.value) and "input u" in str(info.value)
