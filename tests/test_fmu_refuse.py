@@ -181,3 +181,40 @@ def test_a_connection_between_mismatched_units_is_refused(good, tmp_path, marker
         loads(text)
     assert "other.y" in str(info.value) and "osc.u" in str(info.value)
     assert not marker.exists()
+
+
+@pytest.mark.parametrize("old, new", [
+    (b'valueReference="1"', b'valueReference="one"'),
+    (b'valueReference="2"', b''),
+    (b'derivative="1"', b'derivative="99"'),
+    (b'<ContinuousStateDerivative valueReference="2"', b'<ContinuousStateDerivative valueReference="x"'),
+    (b'start="4.0"', b'start="four"'),
+    (b'<ModelVariables>', b'<ModelVariables><Float64/>'),
+    (b'</fmiModelDescription>', b''),
+    (b'fmiVersion="3.0"', b''),
+    (b'factor="1000.0"', b'factor="lots"'),
+    (b'unit="kPa"', b'unit="furlong"'),
+])
+def test_a_damaged_model_description_is_a_scene_error_never_a_crash(good, tmp_path, marker, old, new):
+    def damage(d):
+        assert old in d
+        return d.replace(old, new, 1)
+    bad = rewrite(good, tmp_path / "damaged.fmu", replace={"modelDescription.xml": damage})
+    try:
+        sc = loads(scene_text(bad))
+    except SceneError as exc:
+        assert "components.osc" in str(exc)
+    else:   # a damage the importer tolerates must still run or fail cleanly
+        from cosim.errors import CosimError
+        from cosim.simulate import run
+        try:
+            run(sc)
+        except CosimError:
+            pass
+
+
+def test_scenes_with_an_fmu_pickle(good):
+    import pickle
+    sc = loads(scene_text(good))
+    again = pickle.loads(pickle.dumps(sc))
+    assert [v.name for v in again.components[0].states] == ["x1", "x2"]

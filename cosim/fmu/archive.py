@@ -274,7 +274,7 @@ def _variables(root, version: int, path: Path) -> list[Variable]:
                 initial=sv.get("initial"), start=_start(attrs.get("start"), type_), unit=unit,
                 description=sv.get("description", ""), derivative=derivative,
                 nominal=float(nominal) if nominal is not None else None))
-        except (TypeError, ValueError, IndexError) as exc:
+        except (TypeError, ValueError, IndexError, AttributeError) as exc:
             raise FmuError(f"{path}: variable {sv.get('name')!r}: unreadable attributes ({exc})") from None
     return out
 
@@ -403,7 +403,10 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
                 raise FmuError(f"{path}: refused: the binary {itf.binary} is missing"
                                + (" (a source-only FMU: compile it first, e.g. fmpy compile)" if sources else ""))
         variables = _variables(root, version, path)
-        states, outputs, deps, n_ev = _structure(root, version, variables, path)
+        try:
+            states, outputs, deps, n_ev = _structure(root, version, variables, path)
+        except (TypeError, ValueError, IndexError, KeyError, AttributeError) as exc:
+            raise FmuError(f"{path}: modelDescription.xml: unreadable <ModelStructure> ({type(exc).__name__}: {exc})") from None
         units: dict[str, BaseUnit | None] = {}
         ud = root.find("UnitDefinitions")
         for u in (ud.findall("Unit") if ud is not None else ()):
@@ -420,10 +423,14 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
                                f"does not define")
         de = root.find("DefaultExperiment")
         tol = de.get("tolerance") if de is not None else None
+        try:
+            tol = float(tol) if tol else None
+        except ValueError:
+            tol = None
         dae = _dae(zf, path)
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
-                       states, outputs, n_ev, deps, dae, float(tol) if tol else None)
+                       states, outputs, n_ev, deps, dae, tol)
     vrs = {v.vr for v in variables if v.is_real}
     for s, d in states:
         if s not in vrs or d not in vrs:
