@@ -12,10 +12,14 @@ Three fidelities (``fidelity``):
   U1 = V1 = U2 = 0 on the rear column's middle squares (Lagrange multipliers r); the front
   column's middle squares' mean x-displacement equals eps L0, with the reaction f (their total
   x-force) an algebraic unknown: ``force`` = f. Tangent rows J w = -dR/d eps (the hinge's Hessian
-  times w, a second kernel) give w = dq/d eps exactly, so ``bending_rate`` = grad alpha(q) . w
+  times w, rows of the same kernel) give w = dq/d eps exactly, so ``bending_rate`` = grad alpha(q) . w
   eps' -- never the derivative of an algebraic variable. alpha is the supplement's steering angle:
   the turning of the front column's normal from the x axis ([SM] Fig. S5A), the rear column's
-  middle squares being held along the y axis by the boundary condition.
+  middle squares being held along the y axis by the boundary condition. Layout: the reaction,
+  then the columns front to rear (each square's q then w), then the rear multipliers, so the
+  pattern is banded (half-widths 26/29 for 4 x 14, 354 unknowns) when the actuator precedes the
+  body in the scene and whatever reads ``bending`` comes just before the actuator or after it
+  without other large components in between.
 * ``"table"``: F(eps) and alpha(eps) from the same lattice's statics (cosim/statics.py),
   tabulated over eps by cosim/body_table.py (cached on disk by a hash of the lattice), as
   monotone cubics (PCHIP); bending_rate = d alpha/d eps (symbolic) * eps'.
