@@ -17,9 +17,9 @@ Three fidelities (``fidelity``):
   the turning of the front column's normal from the x axis ([SM] Fig. S5A), the rear column's
   middle squares being held along the y axis by the boundary condition. Layout: the reaction,
   then the columns front to rear (each square's q then w), then the rear multipliers, so the
-  pattern is banded (half-widths 26/29 for 4 x 14, 354 unknowns) when the actuator precedes the
-  body in the scene and whatever reads ``bending`` comes just before the actuator or after it
-  without other large components in between.
+  pattern is banded (half-widths 26/29 for 4 x 14, 354 unknowns) when the actuator comes just
+  before the body in the scene and a reader of ``bending``/``bending_rate`` (the gait) comes before
+  the body too: both depend on the front column, at the start of the body's block.
 * ``"table"``: F(eps) and alpha(eps) from the same lattice's statics (cosim/statics.py),
   tabulated over eps by cosim/body_table.py (cached on disk by a hash of the lattice), as
   monotone cubics (PCHIP); bending_rate = d alpha/d eps (symbolic) * eps'.
