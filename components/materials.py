@@ -12,9 +12,10 @@ floats too), and used by the components at the end of the file.
       rho c t dT/dt = eta tau_m E + h (T_amb - T) [- eps sigma (T^4 - T_amb^4) n_faces]
   i.e. m c dT/dt = eta A I_eff + h A (T_amb - T) (DESIGN.md §3) with m = rho A t and I_eff = tau_m E
   (E the irradiance on the module's side, tau_m a mask's transmittance). h is the combined
-  coefficient of both faces referred to A (convection and, by default, linearised radiation).
-  Closed form for constant E: T = T_amb + dT_ss (1 - exp(-t/tau)), tau = rho c t / h,
-  dT_ss = eta tau_m E / h.
+  coefficient of both faces referred to A: convection, with radiation explicit (the default), or
+  convection and linearised radiation (radiation = false).
+  Closed form for constant E and radiation = false: T = T_amb + dT_ss (1 - exp(-t/tau)),
+  tau = rho c t / h, dT_ss = eta tau_m E / h.
 * Nematic-isotropic transition fraction f(T) = (s(T) - s(T_ref))/(1 - s(T_ref)),
   s(T) = 1/(1 + exp(-(T - T_NI)/w)): 0 at the reference temperature (where the strip's length L is
   measured, [SM] Fig. S15: epsilon = (L - l)/L), 1 far above T_NI, smooth and saturating
@@ -137,15 +138,19 @@ class FilmParams:
                            source="FACTS.md Gaps 8 (Est., LCE elastomers 1000-1200)")
     heat_capacity: float = param(1500.0, unit="J/(kg*K)", positive=True, doc="specific heat c",
                                  source="FACTS.md Gaps 8 (Est.)")
-    heat_transfer: float = param(40.0, unit="W/(m^2*K)", positive=True,
-                                 doc="combined heat-transfer coefficient h of both faces per irradiated area",
-                                 source="calibrated to [SM] Fig. S18 (tau = rho c t / h = 41 s; FACTS.md Gaps 8: ~36)")
+    heat_transfer: float = param(25.0, unit="W/(m^2*K)", positive=True,
+                                 doc="heat-transfer coefficient h of both faces per irradiated area: convection "
+                                     "(with radiation = true, the default), or convection and linearised radiation",
+                                 source="calibrated to [SM] Fig. S18 (natural convection ~12 W/(m^2 K) a face); "
+                                        "with radiation, 25 + 21 (at 100 degC) ~ FACTS.md Gaps 8's combined 36")
     absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
                                       doc="absorptance eta of the irradiated face (default: the material's)",
                                       source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; README)")
-    radiation: bool = param(False, unit="", doc="explicit radiation eps sigma n (T^4 - T_amb^4) from both faces "
-                            "(structural); off, radiation is in h, linearised; on, give h as convection only",
-                            source="DESIGN.md §3 (radiation optional)")
+    radiation: bool = param(True, unit="", doc="explicit radiation eps sigma n (T^4 - T_amb^4) from both faces "
+                            "(structural); off, the linear law: give h as convection plus linearised radiation "
+                            "(40 W/(m^2 K) fits Fig. S18 as well)",
+                            source="DESIGN.md §3 (radiation optional); on by default: it bounds a film under a "
+                                   "near lamp (200 mm) where the linear law runs 60 K hotter")
     emissivity: float = param(0.9, unit="1", minimum=0.0, maximum=1.0, doc="emissivity (used with radiation = true)",
                               source="Lit. (L): polymers and CNT composites 0.85-0.95")
     initial_temperature: float | None = param(None, unit="K", positive=True,
@@ -309,8 +314,9 @@ class LceStrip(_LumpedFilm):
 class MaskParams(FilmParams):
     """Parameters of the polydomain-LCE mask (module 7)."""
 
-    absorptance: float = param(0.15, unit="1", minimum=0.0, maximum=1.0, doc="absorptance of the mask",
-                               source="Est.: pale polydomain LCE, as pristine LCE")
+    absorptance: float = param(0.05, unit="1", minimum=0.0, maximum=1.0, doc="absorptance of the mask",
+                               source="Est.: a scattering (white) polydomain film absorbs little; low enough that "
+                                      "light alone leaves it opaque at 200 mm ([SM] Fig. S35: light only -> straight)")
     transmittance_cold: float = param(0.05, unit="1", minimum=0.0, maximum=1.0,
                                       doc="transmittance when opaque (nematic)",
                                       source="Est. ([SM] Fig. S36: opaque at room temperature)")

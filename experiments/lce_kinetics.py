@@ -79,7 +79,12 @@ def main(argv=None) -> list[Kinetics]:
     rows = [kinetics(res, d) for d in DISTANCES_MM]
     print(f"Fig. S18A: CNT-LCE film, 600 W lamp on for {LIGHT_OFF:g} s ({res.attrs['backend']} backend, "
           f"{res.attrs['stats']['steps']} steps) -> {nc}")
+    print("default: convection h = 25 W/(m^2 K) and radiation (eps 0.9, both faces)")
     print(table(rows))
+    linear = {f"film_{d}": {"params": {"radiation": False, "heat_transfer": 40.0}} for d in DISTANCES_MM}
+    lin = cosim.run(load(bundled("lce_kinetics"), {"components": linear}))
+    print("alternative: the linear law, h = 40 W/(m^2 K) (radiation linearised into h; tau = rho c t / h = 41 s)")
+    print(table([kinetics(lin, d) for d in DISTANCES_MM]))
     print("[SM]: steady about 100 s after light on; back to 0 within 160 s after light off")
     strain = {f"{d} mm": (res.time, res[f"film_{d}.actuation_strain"]) for d in DISTANCES_MM}
     png = plot_traces(strain, out / "lce_kinetics.png", ylabel="actuation strain [%]", scale=100.0,

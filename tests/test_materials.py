@@ -67,7 +67,8 @@ to = "film.ambient_temperature"
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_step_response_is_the_first_order_closed_form_on_and_off(backend):
-    r = cosim.run(bench(), backend=backend)
+    # the linear law (radiation folded into h = 40 W/(m^2 K), the alternative calibration of Fig. S18)
+    r = cosim.run(bench('material = "cnt_lce", radiation = false, heat_transfer = 40.0'), backend=backend)
     e = float(r["world.irradiance_0"][0])
     tau = 1100.0 * 1500.0 * 1e-3 / 40.0                 # rho c t / h = 41.25 s
     dT = 0.9 * e / 40.0                                  # eta E / h
@@ -79,19 +80,20 @@ def test_step_response_is_the_first_order_closed_form_on_and_off(backend):
 
 
 def test_radiation_option_settles_where_the_full_balance_does():
-    # radiation on: the steady state solves eta E = h dT + eps sigma 2 (T^4 - T_a^4) (h then convection only)
-    r = cosim.run(bench('material = "cnt_lce", radiation = true, heat_transfer = 20.0', duration=900.0,
+    # radiation on (the default, h = 25 W/(m^2 K) convection): the steady state solves
+    # eta E = h dT + eps sigma 2 (T^4 - T_a^4)
+    r = cosim.run(bench('material = "cnt_lce"', duration=900.0,
                         world='lamp_power = ["600 W"], lamp_x = [0.0], lamp_y = ["320 mm"], site_x = [0.0], '
                               'site_y = [0.0], site_normal = ["90 deg"]'))
     e = float(r["world.irradiance_0"][0])
     lo, hi = T_ROOM, 600.0
     for _ in range(200):        # bisection on the monotone balance
         mid = 0.5 * (lo + hi)
-        net = 0.9 * e - 20.0 * (mid - T_ROOM) - 0.9 * STEFAN_BOLTZMANN * 2 * (mid ** 4 - T_ROOM ** 4)
+        net = 0.9 * e - 25.0 * (mid - T_ROOM) - 0.9 * STEFAN_BOLTZMANN * 2 * (mid ** 4 - T_ROOM ** 4)
         lo, hi = (mid, hi) if net > 0 else (lo, mid)
     assert r["film.temperature"][-1] == pytest.approx(lo, rel=1e-6)
     # and radiation cools: cooler than the same h without it
-    assert lo < T_ROOM + 0.9 * e / 20.0
+    assert lo < T_ROOM + 0.9 * e / 25.0
 
 
 # -- the transition, stiffness and tension laws ------------------------------------------------
@@ -230,7 +232,7 @@ to = "film.transmittance"
     assert r["mask.temperature"][-1] < 353.15
     tm = r["mask.transmittance"]
     assert tm[0] == pytest.approx(cold, rel=1e-12) and np.all(np.diff(tm) >= 0)
-    assert r["film.temperature"][-1] < T_ROOM + 0.9 * tm.max() * e / 40.0 + 1e-9
+    assert r["film.temperature"][-1] < T_ROOM + 0.9 * tm.max() * e / 25.0 + 1e-9
 
 
 # -- Fig. S18 ---------------------------------------------------------------------------------
@@ -243,9 +245,11 @@ def _experiment():
     return module
 
 
-def test_fig_s18_strain_is_steady_about_100_s_after_on_and_zero_within_160_s_after_off():
+@pytest.mark.parametrize("law", ["radiation", "linear"])
+def test_fig_s18_strain_is_steady_about_100_s_after_on_and_zero_within_160_s_after_off(law):
     exp = _experiment()
-    r = cosim.run(load(bundled("lce_kinetics")))
+    linear = {f"film_{d}": {"params": {"radiation": False, "heat_transfer": 40.0}} for d in exp.DISTANCES_MM}
+    r = cosim.run(load(bundled("lce_kinetics"), {"components": linear} if law == "linear" else None))
     rows = {d: exp.kinetics(r, d) for d in exp.DISTANCES_MM}
     # [SM] Fig. S18A: steady ~100 s after light on (the 320 mm reference distance within +-25 s; all
     # three between 40 and 150 s), back to zero (< 1 % of the plateau) within 160 s after light off
