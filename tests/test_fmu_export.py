@@ -39,8 +39,20 @@ def _oscillator(fidelity):
     return load(bundled("default"), over)
 
 
-def _valve_scene():
-    return loads(scenes.valve_on_ramp(ramp_time=RAMP, fidelity="switch", rtol=1e-8))
+def _valve_scene(fidelity="switch"):
+    return loads(scenes.valve_on_ramp(ramp_time=RAMP, fidelity=fidelity, rtol=1e-8))
+
+
+def _valve_step_scene(gauge=30e3):
+    """The membrane valve sensing a pressure held at ``gauge`` from t = 0 (it snaps open once)."""
+    return loads(scenes._head("valve_step", 0.05, 1e-3, 1e-8, "native")
+                 + scenes._component("source", "prescribed_pressure", times=[0.0, 1.0], gauge_pressures=[gauge, gauge])
+                 + scenes._component("valve", "bistable_valve", snap_pressure=25e3, reset_pressure=12e3,
+                                     fidelity="membrane")
+                 + scenes._component("atmosphere", "atmosphere")
+                 + scenes._connections([("source.pressure", "valve.p_in"), ("atmosphere.pressure", "valve.p_out"),
+                                        ("valve.mass_flow", "source.mass_flow_out"),
+                                        ("valve.mass_flow", "atmosphere.mass_flow_in")]))
 
 
 @pytest.fixture(scope="module")
@@ -51,7 +63,8 @@ def built(tmp_path_factory):
     for key, scene, comps, version in [
             ("osc-switch-3", _oscillator("switch"), None, 3), ("osc-switch-2", _oscillator("switch"), None, 2),
             ("osc-membrane-3", _oscillator("membrane"), None, 3), ("osc-membrane-2", _oscillator("membrane"), None, 2),
-            ("valve-3", _valve_scene(), ["valve"], 3), ("valve-2", _valve_scene(), ["valve"], 2)]:
+            ("valve-3", _valve_scene(), ["valve"], 3), ("valve-2", _valve_scene(), ["valve"], 2),
+            ("valve-membrane-3", _valve_scene("membrane"), ["valve"], 3)]:
         out[key] = (scene, export_fmu(scene, d / f"{key}.fmu", components=comps, fmi_version=version))
     return out
 
@@ -72,7 +85,8 @@ def _sim(path, kind, scene, **kw):
     return simulate_fmu(str(path), fmi_type=kind, stop_time=e.duration, output_interval=e.output_interval, **kw)
 
 
-@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2"])
+@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2",
+                                 "valve-membrane-3"])
 def test_fmpy_validate_finds_no_problem(built, key):
     _, path = built[key]
     assert validate_fmu(str(path)) == []
@@ -197,6 +211,40 @@ def test_valve_alone_with_pressures_as_inputs(built, native, version):
     c = _sim(path, "CoSimulation", scene, input=_ramp_input(inputs), output=["valve.mass_flow", "cosim.last_event_time"])
     ev = _events(c)
     assert len(ev) == 2 and np.all(ev >= exact - 1e-12) and np.all(ev <= exact + 2 * h + 1e-9)
+
+
+def test_membrane_valve_alone(built, native, tmp_path, host):
+    """The membrane valve as an FMU. fmpy's CVode evaluates derivatives without re-applying
+    time-varying inputs (only its event-indicator callback does), so it is fed a held pressure; the C
+    host, which sets the input before every evaluation, runs the 0 -> 30 -> 0 kPa ramp."""
+    scene, path = built["valve-membrane-3"]
+    step = _valve_step_scene()
+    with pytest.warns(RuntimeWarning, match="stuck open"):
+        ref = cosim.run(step)
+    assert len(ref.event_time) == 1
+    held = np.array([(0.0, 101325.0 + 30e3, 101325.0), (1.0, 101325.0 + 30e3, 101325.0)],
+                    dtype=[("time", float), ("valve.p_in", float), ("valve.p_out", float)])
+    r = _sim(path, "ModelExchange", step, input=held, relative_tolerance=1e-8,
+             output=["valve.position", "cosim.last_event_time"])
+    rtol = step.solver.rtol
+    assert np.all(np.abs(_events(r) - ref.event_time) <= 10 * rtol * ref.event_time)
+    pos = np.interp(ref.time, r["time"], r["valve.position"])
+    assert np.max(np.abs(pos - ref["valve.position"])) <= 10 * rtol * 1e2   # position nominal 1; fast snap
+    # the ramp in the C host (RK4, 0.2 ms) against the native run
+    ramp = native["valve-membrane-3"]
+    table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
+    me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4, ["valve.position", "cosim.last_event_time"],
+                   ("valve.p_in", table))
+    ev = np.unique(me[np.isfinite(me[:, 2]), 2])
+    snaps = ramp.event_time[np.array([n.startswith("snap") for n in ramp.event_name])]
+    assert len(ev) == 2 and np.all(np.abs(ev - snaps) <= 1e-6 * snaps)
+    # Co-Simulation in fmpy on the ramp: the inputs are held over each step, so the snaps lag by
+    # at most two communication steps
+    h = scene.experiment.output_interval
+    c = _sim(path, "CoSimulation", scene, input=_ramp_input(["valve.p_in", "valve.p_out"]),
+             output=["valve.position", "cosim.last_event_time"])
+    ev = _events(c)
+    assert len(ev) == 2 and np.all(ev >= snaps - 1e-9) and np.all(ev <= snaps + 2 * h)
 
 
 def _instance(path, kind, name="t"):
