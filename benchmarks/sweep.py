@@ -3,8 +3,8 @@ PERFORMANCE.md §1 oscillator, 20 s, snap pressure x supply pressure) in this pr
 after another, then on a LocalCluster of 1 and 2 worker processes.
 
 Throughput = cases / wall time of ``run_sweep`` (every case computed: ``resume=False``) on a warm
-cluster (one sweep run first, so the workers have imported cosim and built their model); the
-cluster's start-up is reported apart. Parallel efficiency(n) = throughput(n) / (n x throughput(1)).
+cluster (one sweep run first, so the workers have imported cosim and built their model), runs on
+the 1- and 2-worker clusters interleaved; the clusters' start-up is reported apart. Parallel efficiency(n) = throughput(n) / (n x throughput(1)).
 Per-case overhead outside the solve = a case's wall time on its worker minus its time inside the
 solver loop (load and check the case's scene, rebind, session, metrics), and the client's share per
 case (Dask messaging, the per-case store file, the Dataset) = (compute wall x workers - sum of
@@ -19,6 +19,7 @@ once): on a shared machine the sweep cannot scale beyond it.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
 import os
 import statistics
@@ -61,7 +62,7 @@ def capacity(n: int) -> float:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sweep", default="oscillator_benchmark", help="bundled sweep name or sweep file")
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--duration", help="override the simulated time of every case, e.g. \"300 s\"")
     args = ap.parse_args(argv)
@@ -78,37 +79,39 @@ def main(argv=None) -> int:
     print(f"sweep {sw.name}: {n} cases; median solve {1e3 * solve:.2f} ms, median overhead outside the "
           f"solve {1e3 * over:.2f} ms per case (in this process)")
     print()
-    print("| where | workers | cluster start s | sweep wall s (median) | cases/s | parallel efficiency | "
-          "worker overhead ms/case | client share ms/case |")
+    print("| where | workers | cluster start s | sweep wall s (median / best) | cases/s (median / best) | "
+          "parallel efficiency (median / best) | worker overhead ms/case | client share ms/case |")
     print("|---|---|---|---|---|---|---|---|")
     print(f"| this process, one by one | — | — | {wall:.3f} | {n / wall:.0f} | — | {1e3 * over:.2f} | — |")
-    base = None
-    with tempfile.TemporaryDirectory() as tmp:
+    runs: dict[int, list] = {w: [] for w in args.workers}
+    starts = {}
+    with tempfile.TemporaryDirectory() as tmp, contextlib.ExitStack() as stack:
+        clusters = {}
         for workers in args.workers:
             t0 = time.perf_counter()
-            with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                              silence_logs=logging.ERROR) as cluster:
-                start = time.perf_counter() - t0
-                runs = []
-                for k in range(args.repeats + 1):   # the first warms the workers
-                    done = sweep.run_sweep(sw, Path(tmp) / f"w{workers}_{k}.nc", scheduler=cluster.scheduler_address,
-                                           resume=False)
-                    assert done.count("ok") == n, f"{n - done.count('ok')} cases not ok"
-                    if k:
-                        runs.append(done)
-            walls = [r.wall_time for r in runs]
-            best = runs[walls.index(statistics.median(walls))] if len(walls) % 2 else runs[0]
-            w = statistics.median(walls)
-            rate = n / w
-            if workers == 1:
-                base = rate
-            eff = rate / (workers * base) if base else float("nan")
-            worker_over = statistics.median(r["wall_time"] - r["solve_time"] for r in best.records.values())
-            busy = sum(r["wall_time"] for r in best.records.values())
-            client = (best.timings["compute"] * workers - busy) / n
-            print(f"| LocalCluster | {workers} | {start:.2f} | {w:.3f} | {rate:.0f} | {100 * eff:.0f} % "
-                  f"({100 * eff * workers / cap[workers] if workers in cap else float('nan'):.0f} % of capacity) | "
-                  f"{1e3 * worker_over:.2f} | {1e3 * client:.2f} |")
+            clusters[workers] = stack.enter_context(LocalCluster(
+                n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                silence_logs=logging.ERROR))
+            starts[workers] = time.perf_counter() - t0
+        for k in range(args.repeats + 1):   # interleaved, so load from elsewhere hits both alike; the first warms up
+            for workers, cluster in clusters.items():
+                done = sweep.run_sweep(sw, Path(tmp) / f"w{workers}_{k}.nc", scheduler=cluster.scheduler_address,
+                                       resume=False)
+                assert done.count("ok") == n, f"{n - done.count('ok')} cases not ok"
+                if k:
+                    runs[workers].append(done)
+    rates = {w: (n / statistics.median(r.wall_time for r in rs), n / min(r.wall_time for r in rs))
+             for w, rs in runs.items()}
+    one = rates.get(1)
+    for workers, rs in runs.items():
+        walls = sorted(r.wall_time for r in rs)
+        mid = min(rs, key=lambda r: abs(r.wall_time - statistics.median(walls)))
+        worker_over = statistics.median(r["wall_time"] - r["solve_time"] for r in mid.records.values())
+        client = (mid.timings["compute"] * workers - sum(r["wall_time"] for r in mid.records.values())) / n
+        med, best = rates[workers]
+        eff = (f"{100 * med / (workers * one[0]):.0f} % / {100 * best / (workers * one[1]):.0f} %" if one else "—")
+        print(f"| LocalCluster | {workers} | {starts[workers]:.2f} | {statistics.median(walls):.3f} / {walls[0]:.3f} | "
+              f"{med:.0f} / {best:.0f} | {eff} | {1e3 * worker_over:.2f} | {1e3 * client:.2f} |")
     return 0
 
 

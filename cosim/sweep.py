@@ -57,6 +57,7 @@ import json
 import logging
 import math
 import os
+import re
 import time
 import tomllib
 import warnings
@@ -82,6 +83,7 @@ MAX_CASES = 1_000_000
 _SWEEP_KEYS = ("sweep", "set", "grid", "monte_carlo")
 _SWEEP_TABLE = ("name", "description", "scene", "metrics", "series", "imports")
 _DISTRIBUTIONS = {"normal": ("mean", "std"), "uniform": ("low", "high"), "lognormal": ("median", "sigma")}
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.-]{0,99}$")
 _RESERVED = {"sample", "case", "status", "error", "case_hash", "steps", "solve_time", "wall_time",
              "series_file", "time", "notes"}
 
@@ -203,9 +205,9 @@ def load(path: str | os.PathLike, overrides: dict | None = None) -> Sweep:
     except OSError as exc:
         raise SweepError([("sweep", f"cannot read {path}: {exc.strerror}")]) from None
     try:
-        text = raw.decode("utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise SweepError([("sweep", f"{path} is not UTF-8 text (byte {exc.start})")]) from None
+        text = scene_io._decode(raw, path)      # UTF-8 (a byte-order mark honoured), as scene files
+    except SceneError as exc:
+        raise SweepError([("sweep", exc.problems[0][1].replace("a TOML scene", "a TOML sweep file"))]) from None
     return loads(text, source=str(path), folder=path.parent, overrides=overrides)
 
 
@@ -626,7 +628,10 @@ def _check_names(problems, dims, draws, columns) -> None:
             names += [(a.name, f"zipped key {a.key}") for a in d.axes]
     names += [(d.axis.name, f"draw of {d.axis.key}") for d in draws] + [(c, f"metric {c}") for c in columns]
     for name, what in names:
-        if name in _RESERVED:
+        if not _NAME.match(name):
+            problems.append(("grid", f"{what}: {name!r} is not a usable name (letters, digits, '_', '.', '-'; "
+                             f"starting with a letter)"))
+        elif name in _RESERVED:
             problems.append(("grid", f"{what}: the name {name!r} is reserved; give the axis another name"))
         elif name in seen and seen[name] != what:
             problems.append(("grid", f"{what} and {seen[name]} have the same name {name!r}; set name = \"...\""))
@@ -888,6 +893,9 @@ def run_sweep(sw: Sweep, output: str | os.PathLike, *, scheduler: str | None = N
     timings = {"start": 0.0, "compute": 0.0}
     if todo:
         def keep(rec):
+            if rec.get("cosim") != cosim.__version__ and rec["status"] != "lost":   # a worker of another version
+                rec = {**rec, "status": "lost", "error": f"the worker runs cosim {rec.get('cosim')}, this client "
+                       f"{cosim.__version__}: install the same version on every worker"}
             records[rec["hash"]] = rec
             if rec["status"] != "lost":
                 store.put(rec)
@@ -941,8 +949,10 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
         n = workers or os.cpu_count() or 1
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise CosimError(f"--workers {workers!r}: expected a positive number of worker processes")
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+        import dask
+        with dask.config.set({"distributed.worker.profile.enabled": False}):   # its sampler takes the GIL every 10 ms
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   silence_logs=logging.ERROR)
         client = Client(cluster)
         text = f"LocalCluster ({n} worker process{'es' if n > 1 else ''})"
     t1 = time.perf_counter()

@@ -397,6 +397,10 @@ def test_a_scheduler_and_workers_started_as_separate_processes(tmp_path):
     ('[monte_carlo]\nsamples = 2\n[[monte_carlo.draw]]\nkey = "components.valve.params.fidelity"\n'
      'distribution = "normal"\nmean = 1\nstd = 1', "monte_carlo.draw[0].key", "needs a numeric value"),
     ('[gird]\nx = 1', "gird", "did you mean 'grid'"),
+    ('[[grid]]\nname = "a/b"\nkey = "components.valve.params.snap_pressure"\nvalues = [2e4]', "grid", "not a usable name"),
+    ('[[grid]]\nname = "status"\nkey = "components.valve.params.snap_pressure"\nvalues = [2e4]', "grid", "reserved"),
+    ('[[grid]]\nkey = "components.valve.params.snap_pressure"\nvalues = [2e4]\n[[grid]]\nname = "again"\n'
+     'key = "components.valve.params.snap_pressure"\nvalues = [3e4]', "grid", "swept twice"),
     ('[set]\ncomponents.valve.params.snap_pressure = "2 m"', "base scene", "expected a quantity in Pa"),
 ])
 def test_sweep_file_problems_are_refused_before_anything_runs(tmp_path, body, key, words):
@@ -474,3 +478,10 @@ def test_the_bundled_sweeps_load(path):
     assert len(sw.cases) == math.prod(sw.shape) > 1
     assert len({c.hash for c in sw.cases}) == len(sw.cases)
     assert sweep.sweep_path(path.stem) == path
+
+
+def test_a_sweep_file_that_is_not_utf8_text_is_refused(tmp_path):
+    path = tmp_path / "latin1.toml"
+    path.write_bytes('[sweep]\nname = "caf\xe9"\n'.encode("latin-1"))
+    with pytest.raises(sweep.SweepError, match="not UTF-8 text"):
+        sweep.load(path)
