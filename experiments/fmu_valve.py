@@ -1,7 +1,8 @@
-"""The Fig. 7 oscillator with its valve replaced by an FMU of the same valve: exported by cosim
-(``cosim.fmu_export``), then imported back (``type = "fmu"``), as Model Exchange inside the DAE
-(native and reference backends, FMI 3.0 and 2.0) and as Co-Simulation at several communication
-steps. Prints the period, the event times and the pressure trace against the built-in valve.
+"""The Fig. 7 oscillator with its valve replaced by an FMU of the same valve, and the whole oscillator
+as one FMU: exported by cosim (``cosim.fmu_export``), then imported back (``type = "fmu"``), as
+Model Exchange inside the DAE (native and reference backends, FMI 3.0 and 2.0) and as Co-Simulation
+at several communication steps. Prints the period, the event times and the pressure trace against
+the native components.
 
     python experiments/fmu_valve.py [--out DIR] [--duration 30] [--rtol 1e-6]
 """
@@ -43,15 +44,40 @@ def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30
     return scenes.loads(text, overrides={"solver": {"rtol": rtol}, "experiment": {"duration": f"{duration} s"}})
 
 
+def export_oscillator(folder: Path, fmi_version: int) -> Path:
+    from cosim.fmu_export import export_fmu
+    return export_fmu(scenes.bundled("default"), folder / f"oscillator{fmi_version}.fmu", fmi_version=fmi_version)
+
+
+def oscillator_fmu_scene(path: Path, interface="ModelExchange", step=None, duration=30.0, rtol=1e-6):
+    """The whole oscillator as one FMU (no inputs), its actuator's gauge pressure brought out."""
+    nominals = '"actuator.gauge_pressure" = 1e4'
+    if interface == "ModelExchange":   # the masses it integrates (their start values are 0)
+        nominals += ', "pump.mass_supplied" = 1e-5, "atmosphere.mass_received" = 1e-5'
+    extra = f', communication_step = "{step} s"' if step else ""
+    text = (f'[meta]\nname = "oscillator_fmu"\n[solver]\nrtol = {rtol!r}\n[experiment]\nduration = "{duration} s"\n'
+            f'output_interval = "5 ms"\n[components.osc]\ntype = "fmu"\nparams = {{ path = "{path}", '
+            f'interface = "{interface}", outputs = ["actuator.gauge_pressure"], nominals = {{ {nominals} }}{extra} }}\n')
+    return scenes.loads(text)
+
+
 def native_scene(duration=30.0, rtol=1e-6) -> scenes.Scene:
     return scenes.load(scenes.bundled("default"), overrides={"solver": {"rtol": rtol},
                                                             "experiment": {"duration": f"{duration} s"}})
 
 
+def pressure(result) -> np.ndarray:
+    """The actuator's absolute pressure, from the scene's actuator or from an oscillator FMU."""
+    names = [v.name for v in result.variables]
+    if "actuator.pressure" in names:
+        return np.asarray(result["actuator.pressure"])
+    return np.asarray(result["osc.actuator.gauge_pressure"]) + P_ATM
+
+
 def rising_crossings(result, level=17e3) -> np.ndarray:
     """Times at which the actuator's gauge pressure rises through ``level`` (interpolated)."""
     t = np.asarray(result.time)
-    g = np.asarray(result["actuator.pressure"]) - P_ATM
+    g = pressure(result) - P_ATM
     i = np.where((g[:-1] < level) & (g[1:] >= level))[0]
     return t[i] + (level - g[i]) / (g[i + 1] - g[i]) * (t[i + 1] - t[i])
 
@@ -68,7 +94,7 @@ def compare(fmu_result, ref, rtol) -> dict:
         out["period"] = float(np.diff(c).mean())
         out["period_error"] = abs(out["period"] - np.diff(cr).mean()) / np.diff(cr).mean()
     t = np.asarray(ref.time)
-    p, q = np.asarray(ref["actuator.pressure"]), np.asarray(fmu_result["actuator.pressure"])
+    p, q = pressure(ref), pressure(fmu_result)
     dp = np.gradient(p, t)
     out["pressure_error"] = float(np.max(np.abs(q - p) / (np.abs(p) + np.abs(dp) * t)))
     return out
@@ -83,6 +109,7 @@ def main(argv=None):
     folder = Path(args.out or tempfile.mkdtemp(prefix="fmu-valve-"))
     folder.mkdir(parents=True, exist_ok=True)
     fmus = {v: export_valve(folder, v) for v in (3, 2)}
+    whole = export_oscillator(folder, 3)
     ref = run(native_scene(args.duration, args.rtol))
     cr = rising_crossings(ref)
     print(f"built-in valve: period {np.diff(cr).mean():.6f} s, {len(ref.event_time)} events, "
@@ -92,9 +119,13 @@ def main(argv=None):
     rows = [(f"FMU ME, FMI {v}", b, dict(path=fmus[v])) for v in (3, 2) for b in ("native", "reference")]
     rows += [(f"FMU CS, FMI 3, h = {h * 1e3:g} ms", "native", dict(path=fmus[3], interface="CoSimulation", step=h))
              for h in (1e-2, 1e-3, 1e-4)]
+    rows += [("oscillator FMU ME, FMI 3", b, dict(path=whole, whole=True)) for b in ("native", "reference")]
+    rows += [("oscillator FMU CS, FMI 3, h = 1 ms", "native", dict(path=whole, interface="CoSimulation", step=1e-3,
+                                                                   whole=True))]
     for label, backend, kw in rows:
         t0 = time.perf_counter()
-        r = run(with_fmu_valve(duration=args.duration, rtol=args.rtol, **kw), backend=backend)
+        make = oscillator_fmu_scene if kw.pop("whole", False) else with_fmu_valve
+        r = run(make(duration=args.duration, rtol=args.rtol, **kw), backend=backend)
         wall = time.perf_counter() - t0
         m = compare(r, ref, args.rtol)
         print(f"| {label} | {backend} | {m.get('period', float('nan')):.6f} | {m.get('period_error', float('nan')):.1e} | "

@@ -47,3 +47,24 @@ def test_co_simulation_round_trip_converges_with_the_communication_step(exported
         errors.append(fmu_valve.compare(r, reference, RTOL)["period_error"])
     assert errors[1] < 1e-3 and errors[0] < 1e-2
     assert errors[1] < errors[0] / 4     # roughly first order in the step
+
+
+@pytest.fixture(scope="module")
+def oscillator(tmp_path_factory):
+    return fmu_valve.export_oscillator(tmp_path_factory.mktemp("oscillator"), 3)
+
+
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_the_whole_oscillator_as_one_fmu_reproduces_the_native_scene(oscillator, reference, backend):
+    r = run(fmu_valve.oscillator_fmu_scene(oscillator, duration=DURATION, rtol=RTOL), backend=backend)
+    assert len(r.event_time) == len(reference.event_time) and set(r.event_component) == {"osc"}
+    m = fmu_valve.compare(r, reference, RTOL)
+    assert max(m["event_error"], m["period_error"], m["pressure_error"]) < 10 * RTOL
+
+
+def test_the_whole_oscillator_as_a_co_simulation_fmu_keeps_its_period(oscillator, reference):
+    # no inputs: the communication step only samples the outputs (1 ms here), the period is the FMU's own
+    r = run(fmu_valve.oscillator_fmu_scene(oscillator, "CoSimulation", 1e-3, duration=DURATION, rtol=RTOL))
+    m = fmu_valve.compare(r, reference, RTOL)
+    assert m["period_error"] < 10 * RTOL
+    assert m["pressure_error"] < 1e-4
