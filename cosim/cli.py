@@ -52,6 +52,18 @@ def _parser() -> argparse.ArgumentParser:
                     help="change the base scene for every case, as the sweep file's [set] (VALUE is TOML), "
                          "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
+    fx = sub.add_parser("export-fmu", help="export a scene, or some of its components, as an FMU (FMI 3.0 or 2.0, "
+                        "Model Exchange and Co-Simulation)")
+    fx.add_argument("scene", nargs="?", default=None,
+                    help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
+    fx.add_argument("-o", "--output", help="FMU file (default: <identifier>.fmu in the current folder)")
+    fx.add_argument("--component", action="append", default=[], metavar="NAME",
+                    help="export only this component (repeat for a set); its connections to the rest of the "
+                         "scene become FMU inputs and outputs (default: the whole scene)")
+    fx.add_argument("--fmi-version", type=int, choices=(2, 3), default=3, help="FMI version (default 3)")
+    fx.add_argument("--identifier", help="model identifier (a C name; default from the scene or the components)")
+    fx.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scene value before exporting (VALUE is TOML)")
     return p
 
 
@@ -203,6 +215,18 @@ def _case_progress():
         bar.close()
 
 
+def _cmd_export_fmu(args) -> int:
+    from cosim import scene as scene_io
+    from cosim.fmu_export import export_fmu
+    from cosim.fmu_export.build import model_identifier
+    sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
+    ident = args.identifier or model_identifier(sc, args.component or None)
+    out = Path(args.output) if args.output else Path.cwd() / f"{ident}.fmu"
+    path = export_fmu(sc, out, components=args.component or None, fmi_version=args.fmi_version, identifier=ident)
+    print(f"wrote {path} (FMI {args.fmi_version}.0, Model Exchange and Co-Simulation, model identifier {ident})")
+    return 0
+
+
 def _cmd_plot(args) -> int:
     from cosim.plot import plot_dataset
     from cosim.results import read_dataset
@@ -267,6 +291,8 @@ def _dispatch(args) -> int:
             return _cmd_plot(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
+        if args.command == "export-fmu":
+            return _cmd_export_fmu(args)
         if args.command == "scenes":
             from cosim.scene import BUNDLED
             for p in sorted(BUNDLED.glob("*.toml")):
