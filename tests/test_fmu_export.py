@@ -515,3 +515,36 @@ def test_command_line_export(tmp_path):
                           str(tmp_path / "x.fmu")], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert bad.returncode == 2 and "no component named 'pipe'" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "x.fmu").exists()
+
+
+def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
+    """sources/ holds everything needed: compiled as sources/README.txt says (against this machine's
+    SUNDIALS 7), the rebuilt binary runs in the C host exactly as the shipped one."""
+    from cosim.fmu_export.build import fmi_headers
+    scene, path = built["osc-membrane-3"]
+    with zipfile.ZipFile(path) as z:
+        z.extractall(tmp_path / "fmu")
+    src = tmp_path / "fmu" / "sources"
+    readme = (src / "README.txt").read_text()
+    units = readme.split("Translation units:")[1].splitlines()[0].split()
+    assert "ida_driver.c" not in units and "model.c" in units
+    libs = native_backend.find_sundials()
+    rebuilt = tmp_path / "rebuilt" / "binaries" / "x86_64-linux"
+    rebuilt.mkdir(parents=True)
+    ident = read_model_description(str(path)).coSimulation.modelIdentifier
+    cmd = [native_backend.compiler(), "-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden",
+           f"-I{src}", f"-I{fmi_headers()}", "-o", str(rebuilt / f"{ident}.so"), *(str(src / u) for u in units),
+           *(libs[k] for k in ("ida", "sunlinsoldense", "sunlinsolband", "sunmatrixdense", "sunmatrixband",
+                               "sunmatrixsparse", "nvecserial", "core")), f"-Wl,-rpath,{libs['libdir']}", "-lm"]
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    shutil.copy(tmp_path / "fmu" / "modelDescription.xml", tmp_path / "rebuilt" / "modelDescription.xml")
+    md = read_model_description(str(path))
+    vr = str(next(v.valueReference for v in md.modelVariables if v.name == "actuator.pressure"))
+    runs = []
+    for root in (tmp_path / "fmu", tmp_path / "rebuilt"):
+        so = root / "binaries" / "x86_64-linux" / f"{ident}.so"
+        out = subprocess.run([str(host), str(so), md.guid, "cs", "3.0", "0.005", vr], capture_output=True, text=True,
+                             timeout=120)
+        assert out.returncode == 0, out.stderr
+        runs.append(out.stdout)
+    assert runs[0] == runs[1] and len(runs[0].splitlines()) == 601
