@@ -29,7 +29,7 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
   stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
   the only creep, is bounded by 2 v_st: 1e-6 m/s by default, 1 % of the regularised width); slip F = -/+ N mu - eta (v -/+ edge)
-  with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % force per cm/s). A
+  with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
   stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
   when its velocity re-enters the band. The law is continuous in v, so every switch is consistent:
   the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
@@ -41,12 +41,15 @@ Quasi-static balance (the body's inertia is negligible): the friction forces hav
 written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 for q = x, y, psi
 (force balance and moment balance about the rear end). These rows contain the pose rates only
 through the friction forces. The pose rates are algebraic variables (velocity_x, velocity_y,
-turn_rate; the pose rows are x' = velocity_x etc.), so that IDA's Newton iteration resolves them
-to their own tolerance, atol x VELOCITY_NOMINAL: with the rates only as y' of the pose the
-iteration stops once the pose has converged, which leaves the rates uncertain by ~atol/h, far
-more than the switched law's stick band its events test against. A stuck contact's force is its
-stick slope times its velocity, so it is known to ~ N mubar (rtol VELOCITY_NOMINAL / v_st): 1e-4
-relative at rtol 1e-6 with the defaults (the regularised law: rtol VELOCITY_NOMINAL / v_s).
+turn_rate; the pose rows are x' = velocity_x etc.): IDA solves them at every step from the
+balance, and they carry their own tolerance atol x rate_scale (turn rate: x 10 / m). As y' of the
+pose only, they would be known to ~(the pose's tolerance)/h only, far coarser than the switched
+law's stick band, against which its events test them. rate_scale trades two things: recorded
+stick forces (outputs, interpolated between steps) are uncertain by the stick slope times that
+tolerance, N mubar rtol rate_scale / v_st (1e-2 relative at rtol 1e-6 with the defaults, the
+regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
+IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
+change per second) (about rtol >= 1e-8 for strokes of ~0.3 m/s^2 with the default 0.01 m/s).
 
 Outputs. ``axial_force`` = -Q_L and ``bending_moment`` = -Q_alpha, the generalised forces of the
 ground on the body conjugate to the shape (positive: resisting extension / bending), so that the
@@ -67,7 +70,6 @@ from cosim.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
 from components.feet import STANDARD_GRAVITY
 
 SMOOTH_ABS = 0.05          # d of the regularised law's smoothed |tanh| (module docstring)
-VELOCITY_NOMINAL = 1e-4    # m/s: the pose rates' scale, hence their absolute tolerance (module docstring)
 SINC_SERIES_BELOW = 0.01   # |u| below which sinc uses 1 - u^2/6 + u^4/120 (error < u^6/5040 < 2e-16)
 
 
@@ -162,10 +164,13 @@ class PlanarGaitParams:
                                  source="PERFORMANCE.md §1 vs")
     stick_velocity: float = param(1e-6, unit="m/s", positive=True,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
-                                  source="numerical: far below any stroke rate, above round-off")
+                                  source="numerical: 1 % of the regularised width; well above the rates' tolerance (rate_scale)")
     viscous_velocity: float = param(10.0, unit="m/s", positive=True,
                                     doc="v_eta of the switched law's slip viscosity N mubar / v_eta",
-                                    source="numerical: +0.1 % of the Coulomb force per cm/s")
+                                    source="numerical: adds 0.1 % of N mubar per cm/s of sliding")
+    rate_scale: float = param(0.01, unit="m/s", positive=True,
+                              doc="scale of the pose rates: their absolute tolerance is atol x rate_scale",
+                              source="numerical (module docstring): stroke rates are ~1 cm/s")
     contact_positions: tuple = param((0.0, 1.0), unit="1",
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
@@ -202,9 +207,13 @@ class PlanarGait(Component):
     def switched(self) -> bool:
         return self.params.friction == "switched"
 
-    algebraics = (Var("velocity_x", "m/s", "rear end velocity x'", VELOCITY_NOMINAL),
-                  Var("velocity_y", "m/s", "rear end velocity y'", VELOCITY_NOMINAL),
-                  Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 10.0 * VELOCITY_NOMINAL))
+    algebraics = (Var("velocity_x", "m/s", "rear end velocity x'", 0.01),
+                  Var("velocity_y", "m/s", "rear end velocity y'", 0.01),
+                  Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 0.1))
+
+    def nominal(self, var):
+        scale = self.params.rate_scale
+        return {"velocity_x": scale, "velocity_y": scale, "turn_rate": 10.0 * scale}.get(var) or super().nominal(var)
 
     @cached_property
     def outputs(self):

@@ -1,0 +1,290 @@
+"""The planar gait (components/gait.py), driven by a stroke prescribed in closed form
+(tests/gait_models.py), so that nothing here depends on the actuator or body models.
+
+Closed forms (two point contacts at the ends, equal loads, backward friction >> forward):
+* straight crawl, switched friction: each cycle the rear anchors while the body extends and the
+  front anchors while it contracts, so every point advances by exactly the stroke L_max - L_min
+  per cycle, up to the stick band's creep (<= v_st mu / mubar);
+* the regularised law loses the creep of the anchoring contact, v_s atanh-like in the
+  transmitted force (components.gait.creep_velocity), at most |creep(mu_f N)| x T per cycle;
+* with a pinned rear and a front that slides only along its own tangent (lateral stick), the
+  chord heading theta = psi + alpha/2 turns at theta' = (c'/c) tan(alpha/2) (c = L sinc(alpha/2) the
+  chord) while extending, and at -(c'/c) tan(alpha/2) while contracting with the front pinned: per
+  cycle of an in-phase stroke Delta psi = 2 int tan(alpha/2) d ln c. For a constant bending angle
+  that is 2 tan(alpha/2) ln(L_max/L_min) and the path is a circle; for a constant curvature
+  (alpha proportional to L) it is exactly alpha_max - alpha_min (FACTS.md Gaps 7).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+
+import cosim
+from cosim.assembly import Connection
+from cosim.errors import SceneError
+from cosim.scene import Experiment, Scene, SolverSettings, loads
+from components.feet import STANDARD_GRAVITY
+from components.gait import PlanarGait, PlanarGaitParams, arc_point, creep_velocity, sinc
+from gait_models import PrescribedStroke, PrescribedStrokeParams, stroke_values
+
+SHAPE = ("length", "length_rate", "bending", "bending_rate")
+ANCHORED = dict(forward_friction=0.1, backward_friction=1.0, lateral_friction=1.0)   # mu_b >> mu_f
+N_EACH = 0.5 * 0.2 * STANDARD_GRAVITY          # half the 0.2 kg robot's weight on each contact
+
+
+def creep_per_cycle(period=1.0, **friction):
+    """Bound on how far a stuck contact of the switched law moves in one cycle: its stick velocity is
+    at most the band edge v_st mu / mubar (the larger coefficient), for at most the whole cycle."""
+    p = PlanarGaitParams(**{**ANCHORED, **friction})
+    mus = (p.forward_friction, p.backward_friction, p.lateral_friction)
+    mean = min(0.5 * (p.forward_friction + p.backward_friction), p.lateral_friction)
+    return p.stick_velocity * max(mus) / mean * period
+
+
+def gait_run(friction="switched", cycles=2, rtol=1e-8, stroke=None, gait=None, backend="native",
+             interval=0.05, solver=None):
+    st = PrescribedStroke("stroke", PrescribedStrokeParams(**(stroke or {})))
+    g = PlanarGait("gait", PlanarGaitParams(friction=friction, **(gait or {})))
+    scene = Scene("gait", "", [st, g], [Connection(f"stroke.{n}", f"gait.{n}") for n in SHAPE],
+                  SolverSettings(rtol=rtol, **(solver or {})),
+                  Experiment(duration=cycles * st.params.period, output_interval=interval))
+    return cosim.run(scene, backend=backend)
+
+
+def at_cycles(r, name, period=1.0):
+    """Values of ``name`` at the ends of whole cycles (output times k * period)."""
+    t = np.asarray(r.time)
+    idx = [int(np.argmin(abs(t - k * period))) for k in range(int(round(t[-1] / period)) + 1)]
+    assert np.allclose(t[idx], period * np.arange(len(idx)), atol=1e-12)
+    return np.asarray(r[name])[idx]
+
+
+# -- straight crawling ------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_switched_anchoring_moves_exactly_the_stroke_per_cycle(backend):
+    r = gait_run("switched", cycles=3, gait=ANCHORED, backend=backend)
+    stroke = 0.154 - 0.14
+    p = PlanarGaitParams(**ANCHORED)
+    # creep bound: a stuck contact moves at most at its band edge v_st mu / mubar (backward for the
+    # anchor: mu_b), for at most the whole cycle
+    mean = 0.5 * (p.forward_friction + p.backward_friction)
+    creep = p.stick_velocity * p.backward_friction / mean * 1.0
+    for name in ("gait.x", "gait.front_x", "gait.centre_x"):
+        advance = np.diff(at_cycles(r, name))
+        assert np.all(np.abs(advance - stroke) <= creep + 1e-9), (name, advance - stroke, creep)
+    assert np.abs(r["gait.y"]).max() < 1e-12 and np.abs(r["gait.heading"]).max() < 1e-12
+    # the anchors swap once per half cycle: front slips (extension), then the rear (contraction)
+    names = list(r.event_name)
+    assert names[:4] == ["axial_1_slip_positive", "axial_1_stick_positive", "axial_0_slip_positive",
+                         "axial_0_stick_positive"]
+    assert len(names) == 4 * 3
+    assert r.attrs["stats"]["reinits"] >= len(names)
+
+
+def test_regularised_crawl_loses_the_measured_creep_and_agrees_with_switched():
+    cycles = 3
+    reg = gait_run("regularised", cycles=cycles, gait=ANCHORED)
+    sw = gait_run("switched", cycles=cycles, gait=ANCHORED)
+    stroke = 0.154 - 0.14
+    p = PlanarGaitParams(**ANCHORED)
+    # the anchor transmits at most the slider's Coulomb force mu_f N (the law is monotone), so it
+    # creeps backward at most at |creep_velocity(mu_f N)|; it anchors for the whole cycle (rear while
+    # extending, front while contracting): the loss per cycle is at most that speed x T
+    bound = abs(creep_velocity(p.forward_friction * N_EACH, N_EACH, p.forward_friction, p.backward_friction,
+                               p.slip_velocity)) * 1.0
+    # ~ v_s atanh(F / (mu_b N)), 16 % more: the smoothed |tanh| lowers the law at small T
+    assert bound == pytest.approx(p.slip_velocity * math.atanh(0.1), rel=0.2)
+    loss = stroke - np.diff(at_cycles(reg, "gait.x"))
+    # measured: the slider runs at v >> v_s but near the turnarounds, so the loss is within 3 %
+    # of the bound, never above it
+    assert np.all(loss <= bound) and np.all(loss >= 0.97 * bound), (loss, bound)
+    # regularised and switched agree within the regularised model's creep (plus the switched stick band)
+    sw_creep = p.stick_velocity * p.backward_friction / (0.5 * (p.forward_friction + p.backward_friction))
+    gap = np.abs(np.asarray(reg["gait.x"]) - np.asarray(sw["gait.x"]))
+    t = np.asarray(reg.time)
+    assert np.all(gap <= (bound + sw_creep) * (t + 1.0))   # the bound accumulated up to the current cycle
+    loss_sw = stroke - np.diff(at_cycles(sw, "gait.x"))
+    assert gap[-1] == pytest.approx(cycles * (loss.mean() - loss_sw.mean()), rel=1e-3)
+
+
+def test_isotropic_friction_extends_about_the_middle():
+    # mu_f = mu_b: neither end anchors; the body stretches symmetrically, both axial contacts slide
+    # (fewer stuck components than pose freedoms: the slip viscosity decides) and the middle stays put
+    r = gait_run("switched", cycles=2, gait=dict(forward_friction=0.5, backward_friction=0.5))
+    centre = np.asarray(r["gait.x"]) + 0.5 * np.asarray(r["stroke.length"])
+    assert np.abs(centre - 0.07).max() < 1e-9
+    assert len(r.event_name) <= 4 * 2 * 2 + 2      # no chatter: a handful of switches per cycle
+
+
+# -- turning ------------------------------------------------------------------------------------------
+
+def chord(length, bending):
+    return length * sinc(0.5 * bending)
+
+
+def predicted_turn(l0, l1, a0, a1):
+    """Delta psi per cycle, 2 int tan(alpha/2) d ln c along the in-phase path (module docstring)."""
+    def integrand(s):
+        # d ln c / ds = L'/L + (alpha'/2) (cot u - 1/u), u = alpha/2: the log-derivative of sinc
+        length, bending = l0 + (l1 - l0) * s, a0 + (a1 - a0) * s
+        u = 0.5 * bending
+        dlog_sinc = -u / 3.0 - u ** 3 / 45.0 if abs(u) < 1e-3 else 1.0 / math.tan(u) - 1.0 / u
+        return math.tan(u) * ((l1 - l0) / length + 0.5 * (a1 - a0) * dlog_sinc)
+    return 2.0 * quad(integrand, 0.0, 1.0, epsabs=1e-14, epsrel=1e-12)[0]
+
+
+def test_constant_bending_gives_a_circle_of_the_predicted_radius():
+    alpha, l0, l1 = 0.2, 0.14, 0.154
+    cycles = 4
+    r = gait_run("switched", cycles=cycles, gait=ANCHORED,
+                 stroke=dict(min_bending=alpha, max_bending=alpha))
+    turn = 2.0 * math.tan(alpha / 2) * math.log(l1 / l0)
+    assert predicted_turn(l0, l1, alpha, alpha) == pytest.approx(turn, rel=1e-9)
+    psi = at_cycles(r, "gait.heading")
+    cmax, cmin = chord(l1, alpha), chord(l0, alpha)
+    creep = creep_per_cycle()
+    # tolerances: the stick band's creep (2 stuck lateral ends: an angle of at most 2 creep / chord)
+    np.testing.assert_allclose(np.diff(psi), turn, rtol=0, atol=2 * creep / cmin)
+    # per cycle the rear moves by c_max e(tau) - c_min e(2 tau) (tau = turn / 2) in the frame of the
+    # cycle's start: a rigid rotation by `turn` about a fixed centre at radius R
+    step = math.sqrt(cmax ** 2 + cmin ** 2 - 2 * cmax * cmin * math.cos(turn / 2))
+    radius = step / (2 * math.sin(turn / 2))
+    xs, ys = at_cycles(r, "gait.x"), at_cycles(r, "gait.y")
+    np.testing.assert_allclose(np.hypot(np.diff(xs), np.diff(ys)), step, rtol=0, atol=2 * creep)
+    # the centre: from the first three rear positions (circumcentre); every cycle end on the circle
+    (ax, ay), (bx, by), (cx, cy) = (xs[0], ys[0]), (xs[1], ys[1]), (xs[2], ys[2])
+    d = 2 * (ax * (by - cy) + bx * (cy - ay) + cx * (ay - by))
+    ux = ((ax ** 2 + ay ** 2) * (by - cy) + (bx ** 2 + by ** 2) * (cy - ay) + (cx ** 2 + cy ** 2) * (ay - by)) / d
+    uy = ((ax ** 2 + ay ** 2) * (cx - bx) + (bx ** 2 + by ** 2) * (ax - cx) + (cx ** 2 + cy ** 2) * (bx - ax)) / d
+    # the creep per cycle moves the centre of a 1.4 m circle by ~ radius x angle error
+    np.testing.assert_allclose(np.hypot(xs - ux, ys - uy), radius, rtol=0, atol=radius * 4 * creep / cmin)
+    # small angles: R ~ stroke / turn = 0.014 m / (2 tan(0.1) ln 1.1) = 0.73 m
+    assert radius == pytest.approx((l1 - l0) / turn, rel=0.02) and radius == pytest.approx(0.73, abs=0.01)
+    assert uy > 0                                   # + alpha turns left
+
+
+def test_constant_curvature_turns_by_the_bending_swing_per_cycle():
+    # FACTS.md Gaps 7: Delta psi = alpha_max - alpha_min per cycle; exact for an arc that grows
+    # along its own circle (alpha / L constant): the rear's heading holds while it anchors
+    kappa, l0, l1 = 0.8, 0.14, 0.154          # 1/m: alpha from 0.112 to 0.1232 rad
+    r = gait_run("switched", cycles=3, gait=ANCHORED,
+                 stroke=dict(min_bending=kappa * l0, max_bending=kappa * l1))
+    swing = kappa * (l1 - l0)
+    assert predicted_turn(l0, l1, kappa * l0, kappa * l1) == pytest.approx(swing, rel=1e-9)
+    bound = 2 * creep_per_cycle() / chord(l0, kappa * l0)     # two stuck lateral ends (see the circle)
+    for name in ("gait.heading", "gait.mean_heading", "gait.front_heading"):
+        np.testing.assert_allclose(np.diff(at_cycles(r, name)), swing, rtol=0, atol=bound)
+    assert bound < 3e-3 * swing
+    # while the rear anchors (first half cycle) its heading does not move
+    t = np.asarray(r.time)
+    assert np.abs(np.asarray(r["gait.heading"])[t <= 0.5]).max() < bound
+
+
+def test_in_phase_bending_turns_by_the_chord_integral_not_the_swing():
+    # a bending swing not proportional to the length: Delta psi = 2 int tan(alpha/2) d ln c, which
+    # for a sector-like law (bending grows faster than the length) is well below alpha_max - alpha_min
+    l0, l1, a0, a1 = 0.14, 0.154, 0.08, 0.16
+    r = gait_run("switched", cycles=2, gait=ANCHORED,
+                 stroke=dict(min_bending=a0, max_bending=a1))
+    turn = predicted_turn(l0, l1, a0, a1)
+    np.testing.assert_allclose(np.diff(at_cycles(r, "gait.heading")), turn, rtol=0,
+                               atol=2 * creep_per_cycle() / chord(l0, a0))
+    assert turn < 0.2 * (a1 - a0)
+
+
+# -- energy -------------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("friction", ["regularised", "switched"])
+def test_dissipation_is_the_shape_work_against_the_ground(friction):
+    # virtual power: with the pose's generalised forces balanced, the friction power equals
+    # axial_force L' + bending_moment alpha' (the body's work against the ground), at every output
+    r = gait_run(friction, cycles=2, gait=ANCHORED, stroke=dict(min_bending=0.05, max_bending=0.15),
+                 interval=0.01)
+    work = np.asarray(r["gait.axial_force"]) * r["stroke.length_rate"] + \
+        np.asarray(r["gait.bending_moment"]) * r["stroke.bending_rate"]
+    power = np.asarray(r["gait.dissipation"])
+    assert power.min() >= -1e-12
+    # at the output times the rates are interpolated between steps (error ~ their tolerance
+    # rtol x rate_scale), so the balance holds there only to the stiffest slope (stick: N mubar /
+    # v_st; tanh: N mu / v_s) times that error, times the sliding speed (x 10: interpolation constant)
+    p = PlanarGaitParams(friction=friction, **ANCHORED)
+    width = p.stick_velocity if friction == "switched" else p.slip_velocity
+    slope = N_EACH * max(p.backward_friction, p.lateral_friction) / width
+    defect = 10 * slope * 1e-8 * p.rate_scale * np.abs(r["stroke.length_rate"]).max()
+    np.testing.assert_allclose(power, work, rtol=0, atol=defect)
+    assert defect < 1e-2 * power.max()
+    # the dissipated energy is the integral of the power (trapezoid on a 10 ms grid: 1e-3)
+    t = np.asarray(r.time)
+    np.testing.assert_allclose(r["gait.dissipated"][-1], np.trapezoid(power, t), rtol=2e-3)
+
+
+def test_switched_crawl_dissipates_the_coulomb_work():
+    # per cycle: mu_f N over the stroke at the front (extending) and at the rear (contracting), plus
+    # the slip viscosity's eta int L'^2 dt; the stuck anchor adds < mu_f N x its creep
+    r = gait_run("switched", cycles=2, gait=ANCHORED)
+    p = PlanarGaitParams(**ANCHORED)
+    stroke = 0.154 - 0.14
+    eta = N_EACH * 0.5 * (p.forward_friction + p.backward_friction) / p.viscous_velocity
+    sp = PrescribedStrokeParams()
+    viscous = quad(lambda t: stroke_values(sp, t)["length_rate"] ** 2, 0.0, 1.0)[0]
+    expected = 2 * p.forward_friction * N_EACH * stroke + eta * viscous
+    per_cycle = np.diff(at_cycles(r, "gait.dissipated"))
+    np.testing.assert_allclose(per_cycle, expected, rtol=1e-4)
+    assert eta * viscous < 0.02 * expected      # the viscosity is a small correction (1.9 % here)
+    # axial_force while extending is the sliding front's Coulomb force (+ its viscosity)
+    k = int(np.argmin(abs(np.asarray(r.time) - 0.25)))
+    v = r["gait.axial_velocity_1"][k]
+    assert r["gait.axial_force"][k] == pytest.approx(p.forward_friction * N_EACH + eta * v, rel=1e-4)
+
+
+# -- kinematics and input checks ------------------------------------------------------------------------
+
+def test_arc_points_and_outputs_follow_the_arc():
+    x, y, h, length, alpha = 0.1, -0.2, 0.3, 0.15, 0.4
+    fx, fy, fh = arc_point(x, y, h, length, alpha, 1.0)
+    radius = length / alpha
+    # closed form of a circular arc: centre to the left of the rear at distance R
+    ox, oy = x - radius * math.sin(h), y + radius * math.cos(h)
+    assert math.hypot(fx - ox, fy - oy) == pytest.approx(radius, rel=1e-14)
+    assert fh == pytest.approx(h + alpha)
+    # small angles: the series branch agrees with sin(u)/u
+    assert sinc(0.0099999) == pytest.approx(math.sin(0.0099999) / 0.0099999, rel=1e-15)
+    assert sinc(0.01) == pytest.approx(math.sin(0.01) / 0.01, rel=1e-15)
+    r = gait_run("regularised", cycles=1, stroke=dict(min_bending=0.1, max_bending=0.3), interval=0.1)
+    for k in range(len(r.time)):
+        ex, ey, eh = arc_point(r["gait.x"][k], r["gait.y"][k], r["gait.heading"][k], r["stroke.length"][k],
+                               r["stroke.bending"][k], 1.0)
+        assert (r["gait.front_x"][k], r["gait.front_y"][k], r["gait.front_heading"][k]) == \
+            pytest.approx((ex, ey, eh), rel=1e-12, abs=1e-15)
+
+
+SCENE = """
+[meta]
+name = "gait"
+[experiment]
+duration = "1 s"
+output_interval = "10 ms"
+[components.gait]
+type = "planar_gait"
+params = {{ {params} }}
+"""
+
+
+@pytest.mark.parametrize("params, key, fragment", [
+    ("contact_positions = [0.0]", "contact_positions", "at least two contacts"),
+    ("contact_positions = [0.0, 0.5, 1.0]", "contact_offsets", "one offset and one load per contact"),
+    ("contact_positions = [0.0, 1.5]", "contact_positions", "between 0 (rear) and 1 (front)"),
+    ("contact_loads = [0.0, 1.0]", "contact_loads", "at least two distinct contact points"),
+    ("contact_loads = [-1.0, 1.0]", "contact_loads", "non-negative"),
+    ('friction = "regularised", forward_friction = 0.01, backward_friction = 1.0', "forward_friction", "below 39"),
+    ('friction = "sticky"', "friction", "sticky"),
+    ("mass = -0.2", "mass", "positive"),
+])
+def test_bad_gait_parameters_are_refused_naming_the_key(params, key, fragment):
+    with pytest.raises(SceneError) as info:
+        loads(SCENE.format(params=params))
+    text = str(info.value)
+    assert key in text and fragment in text, text
