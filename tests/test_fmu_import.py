@@ -171,8 +171,17 @@ def test_directional_derivatives_fill_the_jacobian_block_as_finite_differences_w
     nom, rnom = np.asarray(system.nominal), np.asarray(system.row_nominal)
     sys_dd, j_dd, _ = _jacobians(fmus["vanderpol", 3], 0.5, x / nom, xp / nom, 10.0)
     sys_fd, j_fd, _ = _jacobians(fmus["vanderpol_fd", 3], 0.5, x / nom, xp / nom, 10.0)
-    assert sys_dd.blocks[0]._struct.jacobian and not sys_fd.blocks[0]._struct.jacobian
+    assert sys_dd.blocks[0].python.L.has_dd and not sys_fd.blocks[0].python.L.has_dd
     np.testing.assert_allclose(j_dd, j_fd, rtol=1e-6, atol=1e-7)
+    # the finite differences cover the declared dependencies only (ModelStructure: der(x1) on x2, y on
+    # x1, der(x2) on x1, x2, u): undeclared entries are exact zeros
+    fd = np.zeros((3, 3))
+    fd[sys_fd.rowidx, np.repeat(np.arange(3), np.diff(sys_fd.colptr))] = j_fd
+    mask = np.asarray(sys_fd.blocks[0].python.L.mask).reshape(3, 3).T
+    np.testing.assert_array_equal(mask, [[1, 1, 0], [1, 1, 0], [1, 0, 1]])
+    assert fd[0, 2] == fd[1, 2] == fd[2, 1] == 0.0
+    J_fd = sys_fd.blocks[0].python.jacobian(0.5, x.copy(), xp.copy(), 10.0)   # the reference path's
+    np.testing.assert_allclose(J_fd, fd * rnom[:, None] / nom[None, :], rtol=1e-12, atol=1e-15)
     # analytic (physical): rows x1' - x2, x2' - f, y - x1; columns x1, x2, y
     mu, x1, x2, cj = 1.0, 1.3, -0.7, 10.0
     exact = np.array([[cj, -1.0, 0.0], [2 * mu * x1 * x2 + 1.0, cj - mu * (1 - x1 * x1), 0.0], [-1.0, 0.0, 1.0]])

@@ -90,14 +90,15 @@ class FmpyBlock:
         return res
 
     def jacobian(self, t, x, xp, cj):
-        """(n_rows, n_dep) from directional derivatives, or None (finite differences)."""
+        """(n_rows, n_dep): from directional derivatives, else finite differences over the declared
+        dependencies (as me_block.c)."""
         nr, nx, nout = self.nr, self.nx, self.nout
         J = np.zeros((nr, nr + self.nin))
         if self.L.cs:
             J[np.arange(nout), np.arange(nout)] = 1.0
             return J
         if not self.L.has_dd:
-            return None
+            return self._fd_jacobian(t, np.asarray(x, float), np.asarray(xp, float), cj, J)
         self._set_point(t, x)
         for d in range(nr + self.nin):
             if nx <= d < nx + nout:
@@ -115,6 +116,24 @@ class FmpyBlock:
             J[nx + nout:, d] = sens[nx + nout:] * inv
             if d < nx:
                 J[d, d] += cj
+        return J
+
+    def _fd_jacobian(self, t, x, xp, cj, J):
+        """me_block.c's fd_jacobian: finite differences over the declared dependencies only."""
+        nr, nd = self.nr, self.nr + self.nin
+        mask = np.asarray(self.L.mask, bool).reshape(nd, nr).T
+        typical = self.L.typical
+        f0 = self.residual(t, x, xp)
+        fx, fxp = x.copy(), xp.copy()
+        for d in range(nd):
+            if not mask[:, d].any():
+                continue
+            scale = abs(x[d]) if abs(x[d]) > typical[d] else typical[d]
+            step = math.sqrt(np.finfo(float).eps) * scale
+            fx[d], fxp[d] = x[d] + step, xp[d] + cj * step
+            col = self.residual(t, fx, fxp)
+            J[:, d] = np.where(mask[:, d], (col - f0) / step, 0.0)
+            fx[d], fxp[d] = x[d], xp[d]
         return J
 
     def events(self, t, x, xp):

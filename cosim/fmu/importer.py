@@ -88,6 +88,8 @@ class Layout:
     bools: list = field(default_factory=list)
     tolerance: float | None = None
     step: float = 0.0
+    mask: list = field(default_factory=list)      # n_rows x n_dep column-major: entries ModelStructure allows
+    typical: list = field(default_factory=list)   # per dependency: the scale of its FD perturbation (SI)
 
 
 def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
@@ -265,7 +267,9 @@ class FmuComponent(ExternalBlock):
         scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
         s = self._settings
         by_name = {v.name: v for v in self.input_vars}
+        mask, typical = self._dependency_mask(wired)
         return Layout(
+            mask=mask, typical=typical,
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
             vr_der=[d for st, d in info.states] if not self.cs else [],
             vr_out=[v.vr for v in self.output_vars], vr_alg=[v.vr for v in self.alg_vars],
@@ -278,6 +282,36 @@ class FmuComponent(ExternalBlock):
             int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
             bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]],
             tolerance=None, step=float(self.params.communication_step))
+
+    def _dependency_mask(self, wired):
+        """Which Jacobian entries may be nonzero (ModelStructure's dependencies; all for an fmi-ls-dae
+        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size."""
+        info = self.info
+        knowns = [v.vr for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
+        nx, nout = len(self.state_vars), len(self.output_vars)
+        nr = nx + nout + len(self.alg_vars)
+        rows = [d for _, d in info.states] if not self.cs else []
+        rows += [v.vr for v in self.output_vars]
+        mask = []
+        for d, known in enumerate(knowns):
+            for k in range(nr):
+                if k == d:                          # cj on a state, the identity on an output
+                    allowed = True
+                elif self.cs or nx <= d < nx + nout:   # an output unknown appears only in its own row
+                    allowed = False
+                elif info.dae is not None or k >= nx + nout:
+                    allowed = True
+                else:
+                    declared = info.dependencies.get(rows[k])
+                    allowed = declared is None or known in declared
+                mask.append(int(allowed))
+        typical = []
+        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
+            typical.append(float(self.nominal(v.name)))
+        for v in wired:
+            start = abs(v.start) if isinstance(v.start, float) else 0.0
+            typical.append(self._scale[v.name] * (v.nominal or start or 1.0))
+        return mask, typical
 
     def block_spec(self, rows, deps, number: int) -> BlockSpec:
         from cosim.blocks import BlockError

@@ -24,6 +24,7 @@
  * states, algebraic variables, inputs); otherwise the block has none and the driver takes finite
  * differences over the block's dependencies.
  */
+#include <float.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -54,6 +55,10 @@ typedef struct {
   int n_pint; const unsigned *vr_pint; const int *pint;
   int n_pbool; const unsigned *vr_pbool; const int *pbool;
   int tol_defined; double tol, h;
+  /* without directional derivatives: finite differences over the declared dependencies only --
+     mask (n_rows x n_dep, column-major) 1 where ModelStructure lets an entry be nonzero; typical[d]
+     the magnitude (SI) that scales dependency d's perturbation */
+  const int *mask; const double *typical;
 } fmu_config;
 
 typedef struct {
@@ -61,7 +66,8 @@ typedef struct {
   unsigned *vr;       /* all value reference arrays, one allocation */
   double *d;          /* all double buffers, one allocation */
   int *pint, *pbool;
-  double *xs, *dx, *u, *y, *r, *sens, *held, *pending;
+  double *xs, *dx, *u, *y, *r, *sens, *held, *pending, *fx, *fxp, *f0;
+  int *mask;
   unsigned *vr_unknown;
   double next_event;  /* absolute time of the FMU's next time event, INFINITY: none */
   double t0;
@@ -219,16 +225,18 @@ static int directional(fmu_block *B, const unsigned *known, int nu, double *sens
                                                           &one, sens);
 }
 
+static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp, double cj, double *J);
+
 static int jacobian(void *self, double t, const double *x, const double *xp, double cj, double *J) {
   fmu_block *B = (fmu_block *)self;
   const fmu_config *c = &B->c;
   int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k, s;
-  (void)xp;
   memset(J, 0, sizeof(double) * (size_t)nr * (size_t)nd);
   if (c->cs) {
     for (k = 0; k < c->nout; k++) J[k + nr * k] = 1.0;
     return 0;
   }
+  if (!c->has_dd) return fd_jacobian(B, t, x, xp, cj, J);
   if (set_point(B, t, x)) return -1;
   for (d = 0; d < nd; d++) {
     const unsigned *known;
@@ -243,6 +251,34 @@ static int jacobian(void *self, double t, const double *x, const double *xp, dou
     for (k = 0; k < c->nout; k++) col[c->nx + k] = -c->scale[c->nx + k] * B->sens[c->nx + k] * inv;
     for (k = 0; k < c->nalg; k++) col[c->nx + c->nout + k] = B->sens[c->nx + c->nout + k] * inv;
     if (d < c->nx) col[d] += cj;
+  }
+  return 0;
+}
+
+/* finite differences over the declared dependencies: perturbing x_d by dx and xp_d by cj dx gives
+   dF/dx_d + cj dF/dxp_d in one residual per column; undeclared entries are exact zeros and a column
+   no row depends on costs nothing */
+static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp, double cj, double *J) {
+  const fmu_config *c = &B->c;
+  int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k;
+  memcpy(B->fx, x, sizeof(double) * (size_t)nd);
+  memcpy(B->fxp, xp, sizeof(double) * (size_t)nd);
+  if (residual(B, t, x, xp, B->f0)) return -1;
+  for (d = 0; d < nd; d++) {
+    double *col = J + (size_t)nr * d;
+    const int *m = B->mask + (size_t)nr * d;
+    double scale, step;
+    int any = 0;
+    for (k = 0; k < nr; k++) any |= m[k];
+    if (!any) { memset(col, 0, sizeof(double) * (size_t)nr); continue; }
+    scale = fabs(x[d]) > c->typical[d] ? fabs(x[d]) : c->typical[d];
+    step = sqrt(DBL_EPSILON) * scale;
+    B->fx[d] = x[d] + step;
+    B->fxp[d] = xp[d] + cj * step;
+    if (residual(B, t, B->fx, B->fxp, col)) return -1;
+    for (k = 0; k < nr; k++) col[k] = m[k] ? (col[k] - B->f0[k]) / step : 0.0;
+    B->fx[d] = x[d];
+    B->fxp[d] = xp[d];
   }
   return 0;
 }
@@ -387,7 +423,7 @@ static int start(void *self, double t0, double *x, int *changed) {
 static void destroy(void *self) {
   fmu_block *B = (fmu_block *)self;
   if (!B) return;
-  free(B->vr); free(B->d); free(B->pint); free(B->pbool);
+  free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask);
   free(B);
 }
 
@@ -438,7 +474,7 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   c = &B->c;
   nr = c->nx + c->nout + c->nalg;
   nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
-  nd = 2 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
+  nd = 5 * (nr + c->nin) + 2 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
   B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
   B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
   B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
@@ -475,6 +511,16 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   B->sens = take_d(&dcur, NULL, nr + 1);
   B->held = take_d(&dcur, NULL, c->nout);
   B->pending = take_d(&dcur, NULL, c->nout);
+  B->fx = take_d(&dcur, NULL, nr + c->nin);
+  B->fxp = take_d(&dcur, NULL, nr + c->nin);
+  B->f0 = take_d(&dcur, NULL, nr);
+  c->typical = take_d(&dcur, cfg->typical, nr + c->nin);
+  B->mask = (int *)calloc((size_t)nr * (size_t)(nr + c->nin) + 1, sizeof(int));
+  if (!B->mask) { destroy(B); free(blk); return NULL; }
+  if (cfg->mask) memcpy(B->mask, cfg->mask, sizeof(int) * (size_t)nr * (size_t)(nr + c->nin));
+  else for (i = 0; i < nr * (nr + c->nin); i++) B->mask[i] = 1;
+  c->mask = B->mask;
+  for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) { destroy(B); free(blk); return NULL; }
   for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) { destroy(B); free(blk); return NULL; }
   B->next_event = INFINITY;
   blk->self = B;
@@ -482,7 +528,7 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   blk->n_dep = nr + c->nin;
   blk->n_ev = c->nz + 1;
   blk->residual = residual;
-  blk->jacobian = (c->cs || c->has_dd) ? jacobian : NULL;
+  blk->jacobian = jacobian;
   blk->events = events;
   blk->event_update = event_update;
   blk->free = destroy;

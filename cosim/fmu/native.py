@@ -43,7 +43,8 @@ class Config(ctypes.Structure):
                 ("n_preal", _I), ("vr_preal", _P), ("preal", _P),
                 ("n_pint", _I), ("vr_pint", _P), ("pint", _P),
                 ("n_pbool", _I), ("vr_pbool", _P), ("pbool", _P),
-                ("tol_defined", _I), ("tol", ctypes.c_double), ("h", ctypes.c_double)]
+                ("tol_defined", _I), ("tol", ctypes.c_double), ("h", ctypes.c_double),
+                ("mask", _P), ("typical", _P)]
 
 
 def fmi_include_dir() -> Path:
@@ -133,6 +134,7 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     cfg.n_pint, cfg.vr_pint, cfg.pint = len(L.int_vr), u32("vpi", L.int_vr), i32("pi", L.ints)
     cfg.n_pbool, cfg.vr_pbool, cfg.pbool = len(L.bool_vr), u32("vpb", L.bool_vr), i32("pb", L.bools)
     cfg.tol_defined, cfg.tol, cfg.h = int(L.tolerance is not None), L.tolerance or 0.0, L.step
+    cfg.mask, cfg.typical = i32("mask", L.mask), f64("typical", L.typical)
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
         raise FmuError("the native FMU adapter refused the FMU's layout (a missing FMI function?)")
