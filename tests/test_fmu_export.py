@@ -548,3 +548,43 @@ def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
         assert out.returncode == 0, out.stderr
         runs.append(out.stdout)
     assert runs[0] == runs[1] and len(runs[0].splitlines()) == 601
+
+
+def _declared(path):
+    """{unknown vr: set of known vrs} from the FMI 3 model structure (derivatives and outputs)."""
+    import xml.etree.ElementTree as ET
+    with zipfile.ZipFile(path) as z:
+        root = ET.fromstring(z.read("modelDescription.xml"))
+    out = {}
+    for el in root.find("ModelStructure"):
+        if el.tag in ("Output", "ContinuousStateDerivative") and "dependencies" in el.attrib:
+            out[int(el.attrib["valueReference"])] = {int(x) for x in el.attrib["dependencies"].split()}
+    return out
+
+
+@pytest.mark.parametrize("key", ["osc-membrane-3", "valve-3"])
+def test_declared_dependencies_cover_every_nonzero_derivative(built, key):
+    _, path = built[key]
+    declared = _declared(path)
+    assert declared
+    md, f, d = _instance(path, "ME")
+    try:
+        f.enterInitializationMode(startTime=0.0)
+        f.exitInitializationMode()
+        f.updateDiscreteStates()
+        f.enterContinuousTimeMode()
+        knowns = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        knowns += [u.variable.derivative.valueReference for u in md.derivatives]
+        unknowns = sorted(declared)
+        for k in knowns:
+            sens = f.getDirectionalDerivative(unknowns, [k], [1.0])
+            for u, s in zip(unknowns, sens):
+                if s != 0.0:
+                    assert k in declared[u], (u, k, s)
+        # and the structure is not trivially "everything": the pump's flow reads no state
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        if "pump.mass_flow" in vr:
+            assert declared[vr["pump.mass_flow"]] == set()
+    finally:
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)

@@ -17,6 +17,7 @@ from cosim import native_backend, scene as scene_io
 from cosim.errors import CosimError, SceneError
 from cosim.files import atomic_write, check_target
 from cosim.fmu_export import csource, description, subsystem
+from cosim.fmu_export.dependencies import dependencies
 from cosim.fmu_export.variables import build_variables
 
 RUNTIME = Path(__file__).resolve().parent / "runtime"
@@ -104,6 +105,7 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
                             .encode()).hexdigest()
     token = "{" + str(uuid.UUID(digest[:32])) + "}"
     data_c = csource.data_source(sub, variables, token, scene.solver)
+    deps = dependencies(sub, variables)
     api = "fmi3_api.c" if fmi_version == 3 else "fmi2_api.c"
     compiled = ["model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", api]
 
@@ -123,9 +125,9 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
         if fmi_version == 3:
             (src / "buildDescription.xml").write_text(description.build_description_3(
                 ident, compiled, [f"sundials_{k}" for k in BUNDLED]))
-            md = description.model_description_3(scene, sub, variables, ident, token)
+            md = description.model_description_3(scene, sub, variables, ident, token, deps)
         else:
-            md = description.model_description_2(scene, sub, variables, ident, token, compiled)
+            md = description.model_description_2(scene, sub, variables, ident, token, compiled, deps)
         (root / "modelDescription.xml").write_text(md)
         bindir = root / "binaries" / PLATFORM[fmi_version]
         bindir.mkdir(parents=True)

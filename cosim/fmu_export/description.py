@@ -76,8 +76,13 @@ def _describe(scene, sub) -> str:
             f"step")
 
 
-def model_description_3(scene, sub, variables, ident: str, token: str) -> str:
-    states = [v for v in variables if v.kind == V.STATE]
+def _deps3(deps, vr):
+    if deps is None or vr not in deps:
+        return {}
+    return {"dependencies": " ".join(map(str, deps[vr])), "dependenciesKind": " ".join("dependent" for _ in deps[vr])}
+
+
+def model_description_3(scene, sub, variables, ident: str, token: str, deps=None) -> str:
     caps = dict(canGetAndSetFMUState="true", canSerializeFMUState="true")
     lines = ['<?xml version="1.0" encoding="UTF-8"?>',
              f"<fmiModelDescription{_attrs(fmiVersion='3.0', modelName=ident, description=_describe(scene, sub), instantiationToken=token, generationTool=f'cosim {__version__}', generationDateAndTime=_now(), variableNamingConvention='flat')}>",
@@ -93,10 +98,10 @@ def model_description_3(scene, sub, variables, ident: str, token: str) -> str:
     lines.append("  <ModelStructure>")
     for v in variables:
         if v.causality == "output":
-            lines.append(f"    <Output{_attrs(valueReference=v.vr)}/>")
+            lines.append(f"    <Output{_attrs(valueReference=v.vr, **_deps3(deps, v.vr))}/>")
     for v in variables:
         if v.kind == V.DER:
-            lines.append(f"    <ContinuousStateDerivative{_attrs(valueReference=v.vr)}/>")
+            lines.append(f"    <ContinuousStateDerivative{_attrs(valueReference=v.vr, **_deps3(deps, v.vr))}/>")
     for v in variables:
         if (v.causality == "output" and v.initial != "exact") or v.kind == V.DER or v.causality == "calculatedParameter":
             lines.append(f"    <InitialUnknown{_attrs(valueReference=v.vr)}/>")
@@ -105,11 +110,10 @@ def model_description_3(scene, sub, variables, ident: str, token: str) -> str:
             lines.append(f"    <EventIndicator{_attrs(valueReference=v.vr)}/>")
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
-    del states
     return "\n".join(line for line in lines if line) + "\n"
 
 
-def model_description_2(scene, sub, variables, ident: str, token: str, sources: list[str]) -> str:
+def model_description_2(scene, sub, variables, ident: str, token: str, sources: list[str], deps=None) -> str:
     listed = [v for v in variables if v.kind != V.TIME]   # FMI 2: no independent variable needed
     index = {v.vr: k + 1 for k, v in enumerate(listed)}
     n_ev = sum(1 for v in variables if v.kind == V.INDICATOR)
@@ -135,10 +139,20 @@ def model_description_2(scene, sub, variables, ident: str, token: str, sources: 
     ders = [v for v in listed if v.kind == V.DER]
     initial = sorted({index[v.vr] for v in listed if (v.causality == "output" and v.initial != "exact")
                       or v.kind == V.DER or v.causality == "calculatedParameter"})
-    for tag, group in (("Outputs", [index[v.vr] for v in outputs]), ("Derivatives", [index[v.vr] for v in ders]),
-                       ("InitialUnknowns", initial)):
+    vr_of = {k + 1: v.vr for k, v in enumerate(listed)}
+
+    def unknown(i, with_deps):
+        vr = vr_of[i]
+        if not with_deps or deps is None or vr not in deps:
+            return f"<Unknown{_attrs(index=i)}/>"
+        d = [index[k] for k in deps[vr]]
+        return f"<Unknown{_attrs(index=i, dependencies=' '.join(map(str, d)), dependenciesKind=' '.join('dependent' for _ in d))}/>"
+
+    for tag, group, with_deps in (("Outputs", [index[v.vr] for v in outputs], True),
+                                  ("Derivatives", [index[v.vr] for v in ders], True),
+                                  ("InitialUnknowns", initial, False)):
         if group:
-            lines.append(f"    <{tag}>" + "".join(f"<Unknown{_attrs(index=i)}/>" for i in group) + f"</{tag}>")
+            lines.append(f"    <{tag}>" + "".join(unknown(i, with_deps) for i in group) + f"</{tag}>")
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
     return "\n".join(line for line in lines if line) + "\n"
