@@ -942,9 +942,14 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
             raise CosimError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
         n = sum(client.nthreads().values())
         if n == 0:
-            client.wait_for_workers(1, timeout=timeout)
+            try:
+                client.wait_for_workers(1, timeout=timeout)
+            except (OSError, TimeoutError) as exc:
+                client.close(timeout=timeout)
+                raise CosimError(f"the Dask scheduler at {scheduler} has no workers ({exc}); start some with "
+                                 f"'dask worker {scheduler} --nthreads 1'") from None
             n = sum(client.nthreads().values())
-        text = f"scheduler {scheduler} ({n} worker threads)"
+        text = f"scheduler {scheduler} ({n} worker thread{'s' if n > 1 else ''})"
     else:
         n = workers or os.cpu_count() or 1
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
