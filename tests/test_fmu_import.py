@@ -90,6 +90,7 @@ def test_state_event_with_state_reset_matches_the_closed_form_and_fmpy(fmus, bac
     r = run(scene([fmu("ball", fmus["bouncing", version])], duration=2.0), backend=backend)
     expected = bounce_times(4)
     assert len(r.event_time) == 4 and set(r.event_component) == {"ball"}
+    assert set(r.event_name) == {"h" if version == 3 else "indicator0"}   # FMI 3 names its indicators
     np.testing.assert_allclose(r.event_time, expected, rtol=1e-6)
     h = np.asarray(r["ball.h"])
     assert h.min() >= -1e-6                      # the reset keeps the ball above the floor

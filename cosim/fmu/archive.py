@@ -103,6 +103,7 @@ class FmuInfo:
     dependencies: dict[int, tuple[int, ...] | None]   # unknown vr -> declared known vrs (None: all)
     dae: Dae | None = None
     default_tolerance: float | None = None
+    indicator_vrs: list[int] = field(default_factory=list)   # FMI 3: the EventIndicator variables
     by_vr: dict[int, Variable] = field(default_factory=dict)
     by_name: dict[str, Variable] = field(default_factory=dict)
 
@@ -288,9 +289,9 @@ def _dependencies(elem) -> tuple[int, ...] | None:
 
 def _structure(root, version: int, variables: list[Variable], path: Path):
     ms = root.find("ModelStructure")
-    states, outputs, deps = [], [], {}
+    states, outputs, deps, indicators = [], [], {}, []
     if ms is None:
-        return states, outputs, deps, 0
+        return states, outputs, deps, 0, indicators
     n_ev = 0
     if version == 2:
         vrs = [v.vr for v in variables]
@@ -332,7 +333,8 @@ def _structure(root, version: int, variables: list[Variable], path: Path):
                 deps[vr] = _dependencies(u)
             elif u.tag == "EventIndicator":
                 n_ev += 1
-    return states, outputs, deps, n_ev
+                indicators.append(vr)
+    return states, outputs, deps, n_ev, indicators
 
 
 def _dae(zf, path: Path) -> Dae | None:
@@ -404,7 +406,7 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
                                + (" (a source-only FMU: compile it first, e.g. fmpy compile)" if sources else ""))
         variables = _variables(root, version, path)
         try:
-            states, outputs, deps, n_ev = _structure(root, version, variables, path)
+            states, outputs, deps, n_ev, indicators = _structure(root, version, variables, path)
         except (TypeError, ValueError, IndexError, KeyError, AttributeError) as exc:
             raise FmuError(f"{path}: modelDescription.xml: unreadable <ModelStructure> ({type(exc).__name__}: {exc})") from None
         units: dict[str, BaseUnit | None] = {}
@@ -430,7 +432,7 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         dae = _dae(zf, path)
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
-                       states, outputs, n_ev, deps, dae, tol)
+                       states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators)
     vrs = {v.vr for v in variables if v.is_real}
     for s, d in states:
         if s not in vrs or d not in vrs:

@@ -362,7 +362,10 @@ class FmuComponent(ExternalBlock):
         return spec
 
     def _indicator_names(self) -> list[str]:
-        return [f"indicator{i}" for i in range(self.info.n_event_indicators)]
+        """FMI 3 names its event indicators (variables); FMI 2 only counts them."""
+        names = [self.info.real(vr).name if vr in self.info.by_vr else "" for vr in self.info.indicator_vrs]
+        return [names[i] if i < len(names) and names[i] else f"indicator{i}"
+                for i in range(self.info.n_event_indicators)]
 
     def summary(self, result) -> list[str]:
         return []
