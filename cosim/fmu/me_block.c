@@ -72,7 +72,7 @@ typedef struct {
   double next_event;  /* absolute time of the FMU's next time event, INFINITY: none */
   double t0;
   long k;             /* CS: communication points passed */
-  int has_time_events;
+  cosim_block *blk;   /* the struct handed to the driver, freed with the block */
   char message[256];
 } fmu_block;
 
@@ -424,6 +424,7 @@ static void destroy(void *self) {
   fmu_block *B = (fmu_block *)self;
   if (!B) return;
   free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask);
+  free(B->blk);
   free(B);
 }
 
@@ -523,6 +524,7 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) { destroy(B); free(blk); return NULL; }
   for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) { destroy(B); free(blk); return NULL; }
   B->next_event = INFINITY;
+  B->blk = blk;
   blk->self = B;
   blk->n_rows = nr;
   blk->n_dep = nr + c->nin;
