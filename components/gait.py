@@ -65,6 +65,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 from functools import cached_property
 
+import numpy as np
+
 from cosim.component import Component, Equations, Event, Input, Row, Var, param
 from cosim.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
 from components.feet import STANDARD_GRAVITY
@@ -281,6 +283,41 @@ class PlanarGait(Component):
             return [("contact_loads", f"{list(load)} on contacts {list(zip(pos, off))}: at least two distinct "
                      f"contact points must carry load, or the body can spin on one point freely")]
         return []
+
+    def normal_loads(self) -> list[float]:
+        """Normal load N_k [N] on each contact (floats)."""
+        p = self.params
+        total = sum(p.contact_loads)
+        return [p.mass * p.gravity * f / total for f in p.contact_loads]
+
+    def diagnose(self, time, values):
+        """Switched friction: every recorded mode must match its contact's motion. A stuck contact
+        sliding at more than 100 x its stick band, or a sliding one moving against its mode's
+        direction by as much, means a switch was missed (tolerances too loose for the stick band:
+        tighten rtol, or widen stick_velocity); a stuck contact's force beyond 1.1 x its limit
+        means the same. Interpolation between steps (outputs) stays far inside these margins."""
+        if not self.switched:
+            return []
+        p = self.params
+        found = []
+        for k, normal in enumerate(self.normal_loads()):
+            for axis, mu_pos, mu_neg in (("axial", p.forward_friction, p.backward_friction),
+                                         ("lateral", p.lateral_friction, p.lateral_friction)):
+                mode = np.asarray(values[f"{axis}_{k}"])
+                v = np.asarray(values[f"{axis}_velocity_{k}"])
+                force = np.asarray(values[f"{axis}_friction_{k}"])
+                margin = 100.0 * p.stick_velocity
+                stick = mode == FrictionMode.STICK
+                bad = ((stick & (np.abs(v) > margin))
+                       | (stick & ((force < -1.1 * mu_pos * normal) | (force > 1.1 * mu_neg * normal)))
+                       | ((mode == FrictionMode.SLIP_POSITIVE) & (v < -margin))
+                       | ((mode == FrictionMode.SLIP_NEGATIVE) & (v > margin)))
+                if bad.any():
+                    i = int(np.argmax(bad))
+                    found.append(f"switched friction lost track of contact {k} ({axis}) at t = {time[i]:.6g} s: mode "
+                                 f"{FrictionMode(int(mode[i])).name.lower()} with velocity {v[i]:.3g} m/s and force "
+                                 f"{force[i]:.3g} N (a missed switch: tighten rtol or widen stick_velocity)")
+        return found
 
     def initial(self):
         p = self.params

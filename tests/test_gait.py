@@ -288,3 +288,95 @@ def test_bad_gait_parameters_are_refused_naming_the_key(params, key, fragment):
         loads(SCENE.format(params=params))
     text = str(info.value)
     assert key in text and fragment in text, text
+
+
+# -- robustness of the switched law -------------------------------------------------------------------
+
+def test_a_heavy_front_anchors_both_ways_and_nothing_advances():
+    # loads 1 : 8 (rear : front), mu_f 0.3, mu_b 1: extending, the rear's backward limit (1 x 1)
+    # is below the front's forward one (0.3 x 8), so the rear slides back; contracting, the front
+    # holds again (1 x 8 > 0.3 x 1): the front never moves, the rear only oscillates
+    gait = dict(forward_friction=0.3, backward_friction=1.0, contact_loads=(1.0, 8.0))
+    rear_n, front_n = 2 * N_EACH / 9, 2 * N_EACH * 8 / 9
+    # regularised: the front creeps forward while it holds the rear's backward slip force mu_b N_r,
+    # backward while it holds the rear's forward one mu_f N_r
+    creeps = [creep_velocity(-1.0 * rear_n, front_n, 0.3, 1.0, 1e-4), creep_velocity(0.3 * rear_n, front_n, 0.3, 1.0, 1e-4)]
+    for friction in ("switched", "regularised"):
+        r = gait_run(friction, cycles=2, gait=gait)
+        front = np.asarray(r["gait.front_x"])
+        drift = creep_per_cycle(**gait) * 2 if friction == "switched" else max(abs(c) for c in creeps) * 2
+        assert np.abs(front - 0.14).max() <= drift
+        np.testing.assert_allclose(at_cycles(r, "gait.x"), 0.0, atol=drift)
+
+
+@pytest.mark.parametrize("case", ["three-contacts", "four-feet", "low-lateral", "anti-phase", "offset-loads"])
+def test_switched_gait_stays_consistent_on_awkward_layouts(case):
+    # statically indeterminate anchoring (more stuck contacts than freedoms), lateral slip, bending
+    # against the extension: every run completes, its modes match the motion (diagnose() would warn,
+    # and warnings fail this suite), switches stay few (no chatter), and the switched and regularised
+    # laws agree on the advance to within their creep
+    gait, stroke = dict(ANCHORED), dict(min_bending=0.05, max_bending=0.25)
+    if case == "three-contacts":
+        gait.update(contact_positions=(0.0, 0.5, 1.0), contact_offsets=(0.0, 0.0, 0.0), contact_loads=(1.0, 1.0, 1.0))
+    elif case == "four-feet":
+        gait.update(contact_positions=(0.0, 0.0, 1.0, 1.0), contact_offsets=(0.02, -0.02, 0.02, -0.02),
+                    contact_loads=(1.0, 1.0, 1.0, 1.0))
+    elif case == "low-lateral":
+        gait.update(lateral_friction=0.05)
+    elif case == "anti-phase":
+        stroke = dict(min_bending=0.25, max_bending=0.05)
+    else:
+        gait.update(contact_loads=(1.0, 2.0))
+    sw = gait_run("switched", cycles=2, gait=gait, stroke=stroke)
+    reg = gait_run("regularised", cycles=2, gait=gait, stroke=stroke)
+    n = len(gait.get("contact_positions", (0, 1)))
+    assert len(sw.event_name) <= 2 * 8 * n          # a handful of switches per contact and cycle
+    assert sw.attrs["stats"]["steps"] < 5000
+    advance_sw = np.hypot(*(np.diff(at_cycles(sw, f"gait.{c}")) for c in "xy"))
+    advance_reg = np.hypot(*(np.diff(at_cycles(reg, f"gait.{c}")) for c in "xy"))
+    assert np.all(advance_sw > 0.5 * 0.014)         # it crawls
+    # regularised creep: at most |creep(mu N)| per anchored contact for the cycle, v_s atanh(...)
+    # regularised creep: anchored contacts hold at most the weight times the sliding coefficient;
+    # a generous per-cycle bound is the creep of a contact at half its limit, for two anchored ends
+    bound = 2 * abs(creep_velocity(0.5 * N_EACH, N_EACH, 1.0, 1.0, 1e-4))
+    np.testing.assert_allclose(advance_reg, advance_sw, rtol=0, atol=bound)
+
+
+def test_diagnose_reports_a_missed_switch():
+    g = PlanarGait("gait", PlanarGaitParams(friction="switched"))
+    t = np.linspace(0.0, 1.0, 5)
+    values = {}
+    for k in range(2):
+        for axis in ("axial", "lateral"):
+            values[f"{axis}_{k}"] = np.zeros(5, dtype=np.int32)
+            values[f"{axis}_velocity_{k}"] = np.zeros(5)
+            values[f"{axis}_friction_{k}"] = np.zeros(5)
+    assert g.diagnose(t, values) == []
+    values["axial_1"][3] = 2                     # sliding backward ...
+    values["axial_velocity_1"][3] = 0.01          # ... while moving forward
+    (finding,) = g.diagnose(t, values)
+    assert "contact 1 (axial)" in finding and "t = 0.75" in finding and "slip_negative" in finding
+    values["axial_1"][3] = 0
+    values["axial_velocity_1"][3] = 0.0
+    values["lateral_friction_0"][1] = 2.0        # stuck beyond its Coulomb limit (0.98 N)
+    (finding,) = g.diagnose(t, values)
+    assert "contact 0 (lateral)" in finding and "stick" in finding
+
+
+def test_a_stick_band_below_the_rates_tolerance_ends_cleanly():
+    # hostile: a stick band (1e-12 m/s) far below what the rates are resolved to (rtol 1e-4 x 0.01
+    # m/s): the run must end, with a clear message naming the gait or a diagnosis, never hang
+    # (what happens: a slip_negative switch is taken on noise, the body runs off at m/s, and
+    # diagnose() names the contact, the time and the remedy)
+    import warnings
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        try:
+            r = gait_run("switched", cycles=2, rtol=1e-4, gait=dict(ANCHORED, stick_velocity=1e-12))
+        except cosim.errors.SolverError as exc:
+            assert "gait" in str(exc)
+        else:
+            assert r.attrs["stats"]["steps"] < 100000
+            messages = [str(w.message) for w in caught]
+            assert any("component 'gait': switched friction lost track of contact" in m and "stick_velocity" in m
+                       for m in messages), messages
