@@ -27,9 +27,11 @@ BUNDLED = ("core", "ida", "nvecserial", "sunmatrixdense", "sunlinsoldense", "sun
            "sunmatrixsparse")
 PLATFORM = {3: "x86_64-linux", 2: "linux64"}
 MAX_UNKNOWNS = 200
-CFLAGS = ("-O2", "-fPIC", "-shared", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
-          "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable", "-Wl,-z,defs",
-          "-Wl,-Bsymbolic", "-static-libgcc")
+CFLAGS = ("-O2", "-fPIC", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra",
+          "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable")
+LDFLAGS = ("-shared", "-Wl,-z,defs", "-Wl,-Bsymbolic", "-static-libgcc")
+#: the translation units that do not depend on the scene: compiled once, cached as object files
+FIXED = ("fmu_model.c", "fmu_cs.c", "fmi3_api.c", "fmi2_api.c")
 
 
 class ExportError(CosimError):
@@ -148,20 +150,61 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
         return atomic_write(output, write)
 
 
-def _compile(src: Path, files: list[str], out: Path, libs: list[Path]) -> None:
-    cc = native_backend.compiler()
-    if cc is None:
-        raise ExportError("no C compiler found (gcc or $COSIM_CC)")
-    cmd = [cc, *CFLAGS, f"-I{src}", f"-I{fmi_headers()}", "-o", str(out), *(str(src / f) for f in files),
-           *(str(lib) for lib in libs), "-Wl,-rpath,$ORIGIN", "-lm"]
+def _run(cmd: list[str], what: str) -> None:
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
     except (OSError, subprocess.TimeoutExpired) as exc:
         raise ExportError(f"the compiler failed to run: {exc}") from None
-    if proc.returncode != 0 or not out.is_file():
-        raise ExportError("compiling the FMU failed:\n" + " ".join(cmd) + "\n" + proc.stderr + proc.stdout)
+    if proc.returncode != 0:
+        raise ExportError(f"{what} failed:\n" + " ".join(cmd) + "\n" + proc.stderr + proc.stdout)
     if proc.stderr.strip():
-        raise ExportError("compiling the FMU gave warnings (they are errors for an export):\n" + proc.stderr)
+        raise ExportError(f"{what} gave warnings (they are errors for an export):\n" + proc.stderr)
+
+
+def _object(cc: str, src: Path, name: str, headers: Path, tmp: Path) -> Path:
+    """The object file of a scene-independent unit, from the cache (keyed by every input of the
+    compilation), compiled into it when missing."""
+    h = hashlib.sha256()
+    for part in (cc, " ".join(CFLAGS), name):
+        h.update(part.encode() + b"\0")
+    for f in sorted(src.glob("*.[ch]")) + sorted(headers.glob("*.h")):
+        if f.name in ("model.c", "fmu_data.c"):
+            continue
+        h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
+    cdir = native_backend.cache_dir() / "fmu-objects"
+    obj = cdir / f"{Path(name).stem}-{h.hexdigest()[:24]}.o"
+    if obj.is_file():
+        return obj
+    out = tmp / f"{Path(name).stem}.o"
+    _run([cc, *CFLAGS, f"-I{src}", f"-I{headers}", "-c", "-o", str(out), str(src / name)], f"compiling {name}")
+    try:
+        cdir.mkdir(parents=True, exist_ok=True)
+        staged = cdir / f".{obj.name}.{uuid.uuid4().hex}.tmp"
+        shutil.copy(out, staged)
+        staged.replace(obj)   # atomic: concurrent builders never see a partial object
+        return obj
+    except OSError:           # an unwritable cache: use the private copy
+        return out
+
+
+def _compile(src: Path, files: list[str], out: Path, libs: list[Path]) -> None:
+    cc = native_backend.compiler()
+    if cc is None:
+        raise ExportError("no C compiler found (gcc or $COSIM_CC)")
+    headers = fmi_headers()
+    with tempfile.TemporaryDirectory(prefix="cosim-fmu-obj-") as tmp:
+        objects = []
+        for f in files:
+            if f in FIXED:
+                objects.append(_object(cc, src, f, headers, Path(tmp)))
+            else:
+                obj = Path(tmp) / f"{Path(f).stem}.o"
+                _run([cc, *CFLAGS, f"-I{src}", f"-I{headers}", "-c", "-o", str(obj), str(src / f)], f"compiling {f}")
+                objects.append(obj)
+        _run([cc, *LDFLAGS, "-o", str(out), *map(str, objects), *map(str, libs), "-Wl,-rpath,$ORIGIN", "-lm"],
+             "linking the FMU")
+    if not out.is_file():
+        raise ExportError(f"linking the FMU produced no {out.name}")
 
 
 def _licence_text() -> str:
