@@ -292,3 +292,15 @@ def test_inputs_fed_by_parameter_outputs_are_held_and_by_variable_outputs_refuse
     with pytest.raises(SceneError) as info:
         run(scene([Outputs("src"), fmu("osc", fmus["linear", 3])], [("src.moving", "osc.u")]))
     assert "components.osc" in str(info.value) and "input u" in str(info.value)
+
+
+def test_two_instances_of_one_fmu_in_a_scene_are_independent(fmus):
+    comps = [Constant("src", ConstantParams(value=2.0)), fmu("a", fmus["linear", 3]),
+             fmu("b", fmus["linear", 3], params={"parameters": (("k", 9.0), ("c", 1.2))})]
+    r = run(scene(comps, [("src.u", "a.u"), ("src.u", "b.u")], duration=4.0, interval=0.02))
+    t = r.time
+    for name, k, c in (("a", 4.0, 0.4), ("b", 9.0, 1.2)):
+        s = c / 2
+        w = math.sqrt(k - s * s)
+        exact = 2.0 / k * (1 - np.exp(-s * t) * (np.cos(w * t) + s / w * np.sin(w * t)))
+        np.testing.assert_allclose(r[f"{name}.x1"], exact, atol=2e-6)
