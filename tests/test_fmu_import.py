@@ -304,3 +304,27 @@ def test_two_instances_of_one_fmu_in_a_scene_are_independent(fmus):
         w = math.sqrt(k - s * s)
         exact = 2.0 / k * (1 - np.exp(-s * t) * (np.cos(w * t) + s / w * np.sin(w * t)))
         np.testing.assert_allclose(r[f"{name}.x1"], exact, atol=2e-6)
+
+
+@pytest.mark.parametrize("unit, base, expected", [
+    ("Pa", None, ("Pa", 1.0)), ("bar", None, ("kilogram/meter/second^2", 1e5)),
+    ("kPa", (("kg", 1), ("m", -1), ("s", -2)), ("kg*m^-1*s^-2", 1e3)), ("", None, ("1", 1.0)),
+])
+def test_fmu_units_map_to_si_with_their_factor(unit, base, expected):
+    from cosim.fmu.archive import BaseUnit, FmuInfo, Variable
+    from cosim.fmu.importer import si_unit
+    from cosim.units import same_dimension
+    units = {unit: BaseUnit(base, 1e3) if base else None}
+    info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
+    got = si_unit(info, Variable("v", 1, "Float64", "output", "continuous", None, None, unit))
+    assert got[0] == expected[0] and got[1] == pytest.approx(expected[1], rel=1e-15)
+    assert same_dimension(got[0], expected[0])
+
+
+def test_fmu_units_with_an_offset_are_refused_at_the_boundary():
+    from cosim.fmu.archive import BaseUnit, FmuError, FmuInfo, Variable
+    from cosim.fmu.importer import si_unit
+    for units in ({"degC": BaseUnit((("K", 1),), 1.0, 273.15)}, {"degC": None}):
+        info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
+        with pytest.raises(FmuError, match="offset"):
+            si_unit(info, Variable("T", 1, "Float64", "output", "continuous", None, None, "degC"))

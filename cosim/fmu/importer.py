@@ -113,14 +113,14 @@ def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
     try:
         ureg = units.registry()
         q = ureg.Quantity(1.0, name)
-        if not q.unit_is_multiplicative if hasattr(q, "unit_is_multiplicative") else False:
+        if not q._is_multiplicative:   # degC and the like
             raise FmuError(f"{info.path}: variable {var.name!r} has unit {name!r} with an offset; "
                            f"only units without offset can cross the FMU's boundary")
         b = q.to_base_units()
         factor = float(b.magnitude)
         if factor == 1.0:
             return name, 1.0
-        return f"{b.units:~}".replace(" ", "") or "1", factor
+        return str(b.units).replace(" ** ", "^").replace(" ", "") or "1", factor
     except FmuError:
         raise
     except Exception:
