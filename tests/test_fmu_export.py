@@ -247,6 +247,14 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     assert len(ev) == 2 and np.all(ev >= snaps - 1e-9) and np.all(ev <= snaps + 2 * h)
 
 
+def _continuous_time(f):
+    """Initialise an FMI 3 Model Exchange instance and bring it into Continuous-Time Mode."""
+    f.enterInitializationMode(startTime=0.0)
+    f.exitInitializationMode()
+    f.updateDiscreteStates()
+    f.enterContinuousTimeMode()
+
+
 def _instance(path, kind, name="t"):
     from fmpy import extract
     from fmpy.fmi3 import FMU3Model, FMU3Slave
@@ -265,10 +273,7 @@ def test_directional_derivatives_are_exact(built):
     md, f, d = _instance(path, "ME")
     try:
         vr = {v.name: v.valueReference for v in md.modelVariables}
-        f.enterInitializationMode(startTime=0.0)
-        f.exitInitializationMode()
-        f.updateDiscreteStates()
-        f.enterContinuousTimeMode()
+        _continuous_time(f)
         nx = len(md.derivatives)
         states = [u.variable.derivative.valueReference for u in md.derivatives]
         ders = [u.variable.valueReference for u in md.derivatives]
@@ -380,10 +385,7 @@ def test_model_exchange_state_restores_exactly(built):
     _, path = built["osc-membrane-3"]
     md, f, d = _instance(path, "ME")
     try:
-        f.enterInitializationMode(startTime=0.0)
-        f.exitInitializationMode()
-        f.updateDiscreteStates()
-        f.enterContinuousTimeMode()
+        _continuous_time(f)
         nx = len(md.derivatives)
         buf = (ctypes.c_double * nx)()
         f.getContinuousStates(buf, nx)
@@ -569,10 +571,7 @@ def test_declared_dependencies_cover_every_nonzero_derivative(built, key):
     assert declared
     md, f, d = _instance(path, "ME")
     try:
-        f.enterInitializationMode(startTime=0.0)
-        f.exitInitializationMode()
-        f.updateDiscreteStates()
-        f.enterContinuousTimeMode()
+        _continuous_time(f)
         knowns = [v.valueReference for v in md.modelVariables if v.causality == "input"]
         knowns += [u.variable.derivative.valueReference for u in md.derivatives]
         unknowns = sorted(declared)

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from cosim import codegen
 from cosim.expr import as_expr, derivative, symbol, symbols_of
-from cosim.problem import choose_linear_solver
+from cosim.problem import make_problem
 
 _SIG = "const cosim_ctx *c, double t, const double *y, const double *yp"
 
@@ -43,19 +43,9 @@ def data_source(sub, variables, token: str, settings) -> str:
     system = sub.system
     fns = system.functions
     n, no, ni = system.n, len(system.outputs), len(sub.ports)
-    events = system.events[:system.n_root_events]
-    from cosim.problem import _chatter_groups
-    groups = _chatter_groups(system.events, len(system.mode0))
-    linsol, mu, ml = choose_linear_solver(system, getattr(settings, "linear_solver", "auto"))
-    linsol_code = {"dense": 0, "band": 1}.get(linsol, 0)
-    frm, to, start, count, slot, reset = [], [], [], [], [], []
-    for ev in events:
-        slot.append(ev.mode_slot)
-        start.append(len(frm))
-        count.append(len(ev.transitions))
-        frm += [int(a) for a, _ in ev.transitions]
-        to += [int(b) for _, b in ev.transitions]
-        reset.append(ev.reset)
+    # the event table, tolerances and linear solver exactly as the simulator's sessions get them
+    pb = make_problem(system, settings, 1.0, 1.0)
+    linsol_code = {"dense": 0, "band": 1}.get(pb.linear_solver, 0)   # sparse is not bundled: dense
     vr_kind = [v.kind for v in variables]
     vr_index = [v.index for v in variables]
     states = [i for i, v in enumerate(system.variables) if v.kind == "state"]
@@ -64,22 +54,20 @@ def data_source(sub, variables, token: str, settings) -> str:
              "#include <string.h>", "#include <math.h>", '#include "fmu_model.h"', "",
              f"const char fmu_token[] = {_c_string(token)};",
              f"const int fmu_n = {n}, fmu_n_states = {len(states)}, fmu_n_params = {len(system.params)};",
-             f"const int fmu_n_modes = {len(system.mode0)}, fmu_n_events = {len(events)};",
+             f"const int fmu_n_modes = {len(system.mode0)}, fmu_n_events = {pb.n_root_events};",
              f"const int fmu_n_outputs = {no}, fmu_nnz = {system.nnz}, fmu_n_inputs = {ni};",
-             f"const int fmu_n_vr = {len(variables)}, fmu_linsol = {linsol_code}, fmu_mu = {mu}, fmu_ml = {ml};",
+             f"const int fmu_n_vr = {len(variables)}, fmu_linsol = {linsol_code}, fmu_mu = {pb.mu}, fmu_ml = {pb.ml};",
              _array("double", "fmu_p0", system.params), _array("double", "fmu_nominal", system.nominal),
              _array("double", "fmu_row_nominal", system.row_nominal), _array("double", "fmu_id", system.id),
              _array("double", "fmu_z0", system.z0), _array("int", "fmu_mode0", system.mode0),
              _array("int", "fmu_colptr", system.colptr), _array("int", "fmu_rowidx", system.rowidx),
              _array("int", "fmu_state_index", states),
-             _array("int", "fmu_ev_direction", [ev.direction for ev in events]),
-             _array("int", "fmu_ev_action", range(len(events))),
-             _array("int", "fmu_act_slot", slot), _array("int", "fmu_act_trans_start", start),
-             _array("int", "fmu_act_trans_count", count), _array("int", "fmu_trans_from", frm),
-             _array("int", "fmu_trans_to", to), _array("int", "fmu_act_reset", reset),
-             _array("int", "fmu_act_block", [-1] * len(events)),
-             _array("int", "fmu_act_chatter", groups[:len(events)]),
-             f"const int fmu_n_chatter = {max([len(system.mode0) - 1] + groups) + 1};",
+             _array("int", "fmu_ev_direction", pb.ev_direction), _array("int", "fmu_ev_action", pb.ev_action),
+             _array("int", "fmu_act_slot", pb.act_slot), _array("int", "fmu_act_trans_start", pb.act_trans_start),
+             _array("int", "fmu_act_trans_count", pb.act_trans_count), _array("int", "fmu_trans_from", pb.trans_from),
+             _array("int", "fmu_trans_to", pb.trans_to), _array("int", "fmu_act_reset", pb.act_reset),
+             _array("int", "fmu_act_block", pb.act_block), _array("int", "fmu_act_chatter", pb.chatter_groups),
+             f"const int fmu_n_chatter = {pb.n_chatter};",
              _array("int", "fmu_input_slot", sub.input_slots),
              _array("int", "fmu_vr_kind", vr_kind), _array("int", "fmu_vr_index", vr_index),
              f"const double fmu_rtol = {settings.rtol!r}, fmu_atol_fraction = {settings.atol_fraction!r};",

@@ -29,27 +29,13 @@ static void logger2(void *inst, int status, const char *category, const char *me
   a->cb.logger(a->cb.componentEnvironment, m->name, (fmi2Status)status, category, buf);
 }
 
-#define B(ph) (1u << (ph))
-#define ANY_BUT_ERROR (B(PH_INSTANTIATED) | B(PH_INIT) | B(PH_EVENT) | B(PH_CONT) | B(PH_STEP) | B(PH_TERMINATED))
-static const char *PHASES[] = {"Instantiated", "Initialization Mode", "Event Mode", "Continuous-Time Mode",
-                               "Step Mode", "Terminated", "an error state"};
-
-static int allowed(fmu_inst *m, const char *f, unsigned mask) {
-  if (!m) return 0;
-  if (mask & B(m->phase)) return 1;
-  fmu_logf(m, FMU_ERROR, "logStatusError", "%s may not be called in %s", f, PHASES[m->phase]);
-  return 0;
-}
-
+#define B(ph) FMU_PHASE_BIT(ph)
+#define ANY_BUT_ERROR FMU_ANY_BUT_ERROR
 #define CHECK(f, mask) \
   fmu_inst *m = (fmu_inst *)c; \
-  if (!allowed(m, f, mask)) return fmi2Error;
+  if (!fmu_allowed(m, f, mask)) return fmi2Error;
 #define ONLY(kind_, f) \
-  if (m->kind != (kind_)) { \
-    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: not available for %s", f, \
-             m->kind == FMU_ME ? "Model Exchange" : "Co-Simulation"); \
-    return fmi2Error; \
-  }
+  if (!fmu_kind_is(m, (kind_), f)) return fmi2Error;
 
 static fmi2Status st(int s) { return (fmi2Status)s; }
 

@@ -38,6 +38,23 @@ void fmu_logf(fmu_inst *m, int status, const char *category, const char *fmt, ..
   m->log(m, status, category, buf);
 }
 
+static const char *PHASES[] = {"Instantiated", "Initialization Mode", "Event Mode", "Continuous-Time Mode",
+                               "Step Mode", "Terminated", "an error state"};
+
+int fmu_allowed(fmu_inst *m, const char *f, unsigned mask) {
+  if (!m) return 0;
+  if (mask & FMU_PHASE_BIT(m->phase)) return 1;
+  fmu_logf(m, FMU_ERROR, "logStatusError", "%s may not be called in %s", f, PHASES[m->phase]);
+  return 0;
+}
+
+int fmu_kind_is(fmu_inst *m, fmu_kind kind, const char *what) {
+  if (m->kind == kind) return 1;
+  fmu_logf(m, FMU_ERROR, "logStatusError", "%s: not available for %s", what,
+           m->kind == FMU_ME ? "Model Exchange" : "Co-Simulation");
+  return 0;
+}
+
 static void load_starts(fmu_inst *m) {
   memcpy(m->p, fmu_p0, sizeof(double) * at_least1(fmu_n_params));
   memcpy(m->z, fmu_z0, sizeof(double) * at_least1(fmu_n));

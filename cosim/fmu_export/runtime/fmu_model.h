@@ -75,6 +75,14 @@ typedef struct fmu_inst {
   double *cs_atol;
 } fmu_inst;
 
+#define FMU_PHASE_BIT(ph) (1u << (ph))
+#define FMU_ANY_BUT_ERROR (FMU_PHASE_BIT(PH_INSTANTIATED) | FMU_PHASE_BIT(PH_INIT) | FMU_PHASE_BIT(PH_EVENT) | \
+                           FMU_PHASE_BIT(PH_CONT) | FMU_PHASE_BIT(PH_STEP) | FMU_PHASE_BIT(PH_TERMINATED))
+/* strict mode: 1 if m is an instance and its phase is in mask, else logs "f may not be called in ..." */
+int fmu_allowed(fmu_inst *m, const char *f, unsigned mask);
+/* logs "what: not available for <kind>" and returns 0 unless m is of that kind */
+int fmu_kind_is(fmu_inst *m, fmu_kind kind, const char *what);
+
 fmu_inst *fmu_new(fmu_kind kind, const char *name);
 void fmu_free(fmu_inst *m);
 void fmu_reset(fmu_inst *m);
