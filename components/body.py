@@ -123,8 +123,9 @@ class KirigamiBody(Component):
 
     type_name = "kirigami_body"
     Params = KirigamiBodyParams
-    inputs = (Input("extension", "1", "axial strain of the body (= the actuator's)"),
-              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)"))
+    # unconnected: a body at rest (connect both, from the actuator's extension and extension_rate)
+    inputs = (Input("extension", "1", "axial strain of the body (= the actuator's)", default=0.0),
+              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)", default=0.0))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
                Var("bending_rate", "rad/s", "rate of the bending", 0.1))
@@ -184,10 +185,14 @@ class KirigamiBody(Component):
 
     # -- equations -------------------------------------------------------------------------
     def _stiffness(self, p):
-        return physical_stiffness(p.c10, p.layer_thickness, p.hinge_thickness, p.hinge_length)
+        """(K_l, K_s, K_theta): runtime in c10 and layer thickness (``p``: runtime parameters), the
+        hinge's geometry structural (this component's values)."""
+        q = self.params
+        return physical_stiffness(p.c10, p.layer_thickness, q.hinge_thickness, q.hinge_length)
 
     def _arm(self, p):
-        return arm_of(p.square_side, math.pi / 4 - 0.5 * p.opening_angle)
+        q = self.params
+        return arm_of(q.square_side, math.pi / 4 - 0.5 * q.opening_angle)
 
     def equations(self, s):
         if self.lattice_mode:
@@ -200,14 +205,14 @@ class KirigamiBody(Component):
         table = self._solved(lambda: body_table(self.lattice_key()))
         eps = s.u.extension
         k_l = self._stiffness(s.p)[0]
-        force = k_l * s.p.square_side * table_expression(table.extension, table.force, eps)
+        force = k_l * p.square_side * table_expression(table.extension, table.force, eps)
         if p.fidelity == "table":
             alpha = table_expression(table.extension, table.bending, eps)
         elif p.constraint_side == "none":
             alpha = 0.0 * eps
         else:
             sign = 1.0 if p.constraint_side == "left" else -1.0
-            alpha = sign * sector_bending(1.0 + eps, 1.0, s.p.constraint_count, s.p.n_width)
+            alpha = sign * sector_bending(1.0 + eps, 1.0, p.constraint_count, p.n_width)
         rate = derivative(alpha, eps) * s.u.extension_rate if not isinstance(alpha, float) else 0.0
         return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate})
 
@@ -225,7 +230,7 @@ class KirigamiBody(Component):
         rows: list = [None] * len(names)
         for k in range(lat.n_squares):
             for j in range(3):
-                nom = force_nom * (s.p.square_side if j == 2 else 1.0)
+                nom = force_nom * (self.params.square_side if j == 2 else 1.0)
                 rows[dof[3 * k + j]] = Row(0.0, nom)
                 rows[tangent[3 * k + j]] = Row(0.0, 10.0 * nom)
         f, w_f = z[index["f"]], z[index["w_f"]]

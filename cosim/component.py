@@ -39,8 +39,8 @@ def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
     ``positive``/``nonnegative``/``minimum``/``maximum``/``choices`` are checked by the scene
     loader before any solving, with a message naming the key, the value and what is expected.
     A parameter without default is required in every scene. ``structural``: a number that shapes
-    the equations (a count, or a value baked into a precomputed table), which
-    :meth:`System.bind` refuses like a choice.
+    the equations (a count, or a value baked into a precomputed table): it gets no runtime slot
+    (not in ``s.p``; use the component's own value) and :meth:`System.bind` refuses it like a choice.
     """
     meta = {"unit": unit, "doc": doc, "source": source, "positive": positive,
             "nonnegative": nonnegative, "choices": choices, "minimum": minimum,
@@ -237,6 +237,8 @@ class Symbols:
         self.u = _Namespace(name, "input", {v.name: symbol("in", f"{name}.{v.name}") for v in component.inputs})
         numeric = {}
         for f in param_fields(type(component.params)):
+            if f.metadata.get("structural"):
+                continue      # baked into the equations: no runtime slot (System.bind refuses it)
             value = getattr(component.params, f.name)
             if _is_number(value):
                 numeric[f.name] = allocate(f"{name}.{f.name}", float(value))

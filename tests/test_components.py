@@ -151,7 +151,7 @@ def _perturbed(params, factor=1.001):
     changes = {}
     for f in param_fields(type(params)):
         value, meta = getattr(params, f.name), f.metadata
-        if isinstance(value, (bool, str)) or value is None:
+        if isinstance(value, (bool, str)) or value is None or meta.get("structural"):
             continue
 
         def move(x, zero):
