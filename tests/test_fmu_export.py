@@ -64,7 +64,8 @@ def built(tmp_path_factory):
             ("osc-switch-3", _oscillator("switch"), None, 3), ("osc-switch-2", _oscillator("switch"), None, 2),
             ("osc-membrane-3", _oscillator("membrane"), None, 3), ("osc-membrane-2", _oscillator("membrane"), None, 2),
             ("valve-3", _valve_scene(), ["valve"], 3), ("valve-2", _valve_scene(), ["valve"], 2),
-            ("valve-membrane-3", _valve_scene("membrane"), ["valve"], 3)]:
+            ("valve-membrane-3", _valve_scene("membrane"), ["valve"], 3),
+            ("lce-film-3", load(bundled("lce_kinetics")), ["film_270"], 3)]:
         out[key] = (scene, export_fmu(scene, d / f"{key}.fmu", components=comps, fmi_version=version))
     return out
 
@@ -86,7 +87,7 @@ def _sim(path, kind, scene, **kw):
 
 
 @pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2",
-                                 "valve-membrane-3"])
+                                 "valve-membrane-3", "lce-film-3"])
 def test_fmpy_validate_finds_no_problem(built, key):
     _, path = built[key]
     assert validate_fmu(str(path)) == []
@@ -102,7 +103,7 @@ def test_fmpy_validate_finds_no_problem(built, key):
     for src in ("model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", "ida_driver.c", "cosim_model.h"):
         assert f"sources/{src}" in names
     units = {u.name for u in md.unitDefinitions}
-    assert {"Pa", "kg/s"} <= units
+    assert ({"Pa", "kg/s"} if not key.startswith("lce") else {"K", "W/m^2"}) <= units
 
 
 def test_the_fmu_model_is_the_simulators_generated_c(built):
@@ -587,3 +588,30 @@ def test_declared_dependencies_cover_every_nonzero_derivative(built, key):
     finally:
         f.freeInstance()
         shutil.rmtree(d, ignore_errors=True)
+
+
+@pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
+def test_responsive_material_film_alone(built, kind):
+    """A responsive-material module (the CNT-LCE film of Fig. S18) as an FMU: the lamp's irradiance and
+    the ambient temperature become inputs; fed the lamp's 240 s on/off step, the film's temperature
+    follows the native run of the whole bench within 10 x rtol."""
+    scene, path = built["lce-film-3"]
+    ref = cosim.run(scene)
+    on, ambient = ref["bench_270.irradiance_0"][0], ref["bench_270.temperature_0"][0]
+    assert on > 1e3 and ref["bench_270.irradiance_0"][-1] == 0.0
+    names = ["film_270.irradiance", "film_270.ambient_temperature"]
+    inputs = {v.name for v in read_model_description(str(path)).modelVariables if v.causality == "input"}
+    assert inputs == set(names)
+    table = np.array([(0.0, on, ambient), (240.0, on, ambient), (240.0, 0.0, ambient), (600.0, 0.0, ambient)],
+                     dtype=[("time", float)] + [(n, float) for n in names])
+    r = _sim(path, kind, scene, input=table, relative_tolerance=1e-8,
+             output=["film_270.temperature", "film_270.actuation_strain"])
+    t = ref.time
+    far = np.abs(t - 240.0) > 1.0
+    temp = np.interp(t, r["time"], r["film_270.temperature"])
+    native_temp = ref["film_270.temperature"]
+    rtol = scene.solver.rtol
+    assert np.all(np.abs(temp - native_temp)[far] <= 10 * rtol * native_temp[far])
+    assert native_temp.max() - native_temp[0] > 50.0          # the film heated up: a real test
+    strain = np.interp(t, r["time"], r["film_270.actuation_strain"])
+    assert np.max(np.abs(strain - ref["film_270.actuation_strain"])[far]) <= 1e-4 * ref["film_270.actuation_strain"].max()
