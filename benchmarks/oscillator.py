@@ -1,9 +1,9 @@
-"""Benchmark: the oscillator of PERFORMANCE.md §1 (without the feet) on both backends.
+"""Benchmark: the oscillator of PERFORMANCE.md §1 (the 7-state model with the two lumped feet) on both backends.
 
 100 valve cycles (141 s simulated, 0.05 s outputs) at rtol 1e-6 with the switch and the
 membrane valve. Prints, per backend: wall time of the integration (median of 5; the model is
-built and cached first), IDA steps, residual calls, us per step and per residual call, and
-the time to a first result in a fresh Python process with a cold and a warm compile cache.
+built and cached first), IDA steps, residual calls, us per step and per residual call, the
+period and the crawl per cycle ((xf(end) - xf(0)) / complete cycles, as PERFORMANCE.md §1), and the time to a first result in a fresh Python process with a cold and a warm compile cache.
 
     python benchmarks/oscillator.py [--repeats 5] [--skip-cold]
 """
@@ -48,7 +48,7 @@ def measure(fidelity: str, backend: str, repeats: int) -> dict:
     return {"fidelity": fidelity, "backend": res.attrs["backend"], "wall": wall, "steps": st["steps"],
             "res": calls, "jac": st["jac_evals"], "events": st["n_events"], "reinits": st["reinits"],
             "us_step": 1e6 * wall / st["steps"], "us_res": 1e6 * wall / calls, "period": m.period,
-            "cycles": m.cycles}
+            "cycles": m.cycles, "crawl": (res["feet.front_position"][-1] - res["feet.front_position"][0]) / m.cycles}
 
 
 def first_result(cache_dir: str) -> float:
@@ -69,13 +69,14 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--skip-cold", action="store_true", help="skip the fresh-process timings")
     args = ap.parse_args(argv)
     rows = [measure(f, b, args.repeats) for f in ("switch", "membrane") for b in ("native", "reference")]
-    print(f"Oscillator of PERFORMANCE.md §1 without feet, {DURATION:g} s simulated, rtol 1e-6, "
+    print(f"Oscillator of PERFORMANCE.md §1 with the lumped feet, {DURATION:g} s simulated, rtol 1e-6, "
           f"median of {args.repeats} (integration only)\n")
-    print("| valve | backend | wall s | steps | residual calls | Jacobians | events | us/step | us/residual | period s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    print("| valve | backend | wall s | steps | residual calls | Jacobians | events | us/step | us/residual | period s "
+          "| crawl mm/cycle |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['fidelity']} | {r['backend']} | {r['wall']:.4f} | {r['steps']} | {r['res']} | {r['jac']} | "
-              f"{r['events']} | {r['us_step']:.2f} | {r['us_res']:.2f} | {r['period']:.5f} |")
+              f"{r['events']} | {r['us_step']:.2f} | {r['us_res']:.2f} | {r['period']:.5f} | {1e3 * r['crawl']:.3f} |")
     for f in ("switch", "membrane"):
         nat, ref = (next(r for r in rows if r["fidelity"] == f and r["backend"] == b) for b in ("native", "reference"))
         print(f"\n{f}: reference / native wall = {ref['wall'] / nat['wall']:.1f}x; "

@@ -98,9 +98,9 @@ def test_regularised_crawl_loses_the_measured_creep_and_agrees_with_switched():
     # ~ v_s atanh(F / (mu_b N)), 16 % more: the smoothed |tanh| lowers the law at small T
     assert bound == pytest.approx(p.slip_velocity * math.atanh(0.1), rel=0.2)
     loss = stroke - np.diff(at_cycles(reg, "gait.x"))
-    # measured: the slider runs at v >> v_s but near the turnarounds, so the loss is within 3 %
-    # of the bound, never above it
-    assert np.all(loss <= bound) and np.all(loss >= 0.97 * bound), (loss, bound)
+    # measured: the slider runs at v >> v_s except near the turnarounds, so the loss is 0.9992 of
+    # the bound (1.1653e-5 of 1.1662e-5 m per cycle), never above it
+    assert np.all(loss <= bound) and np.all(loss >= 0.99 * bound), (loss, bound)
     # regularised and switched agree within the regularised model's creep (plus the switched stick band)
     sw_creep = p.stick_velocity * p.backward_friction / (0.5 * (p.forward_friction + p.backward_friction))
     gap = np.abs(np.asarray(reg["gait.x"]) - np.asarray(sw["gait.x"]))
