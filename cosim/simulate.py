@@ -242,7 +242,8 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
                  assembly_time=t_assembled - wall0, solve_time=t_integrate, record_time=t_record,
                  build_time=info.get("build_time", 0.0),
                  compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
-                 backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver)
+                 backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver,
+                 unknowns=system.n)
     final = {"stats": {k: v for k, v in stats.items() if k != "message"},
              "status": "ok" if finished else "failed", "message": stats["message"]}
     if isinstance(sink, FileSink):
