@@ -163,7 +163,7 @@ def _perturbed(params, factor=1.001):
             return x / factor if meta["maximum"] is not None and up > meta["maximum"] else up
         if isinstance(value, tuple):
             if value:
-                changes[f.name] = tuple(move(x, 1e-3 * max(abs(v) for v in value)) for x in value)
+                changes[f.name] = tuple(move(x, 1e-3 * max(abs(v) for v in value) or 1e-12) for x in value)
         else:
             changes[f.name] = move(value, 1e-12)
     return dataclasses.replace(params, **changes)
