@@ -173,7 +173,7 @@ class PlanarGaitParams:
     rate_scale: float = param(0.01, unit="m/s", positive=True,
                               doc="scale of the pose rates: their absolute tolerance is atol x rate_scale",
                               source="numerical (module docstring): stroke rates are ~1 cm/s")
-    contact_positions: tuple = param((0.0, 1.0), unit="1",
+    contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
     contact_offsets: tuple = param((0.0, 0.0), unit="m", doc="lateral offset of each contact (+ left of the arc)",

@@ -276,7 +276,7 @@ params = {{ {params} }}
 @pytest.mark.parametrize("params, key, fragment", [
     ("contact_positions = [0.0]", "contact_positions", "at least two contacts"),
     ("contact_positions = [0.0, 0.5, 1.0]", "contact_offsets", "one offset and one load per contact"),
-    ("contact_positions = [0.0, 1.5]", "contact_positions", "between 0 (rear) and 1 (front)"),
+    ("contact_positions = [0.0, 1.5]", "contact_positions[1]", "must be at most 1"),
     ("contact_loads = [0.0, 1.0]", "contact_loads", "at least two distinct contact points"),
     ("contact_loads = [-1.0, 1.0]", "contact_loads", "non-negative"),
     ('friction = "regularised", forward_friction = 0.01, backward_friction = 1.0', "forward_friction", "below 39"),
