@@ -328,3 +328,16 @@ def test_fmu_units_with_an_offset_are_refused_at_the_boundary():
         info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
         with pytest.raises(FmuError, match="offset"):
             si_unit(info, Variable("T", 1, "Float64", "output", "continuous", None, None, "degC"))
+
+
+def test_fmu_settings_are_structural_for_bind(fmus):
+    # the block holds them (communication step, iteration cap): a rebind could not reach it, so it is refused
+    from cosim.errors import SceneError
+    s = scene([Constant("src"), fmu("osc", fmus["linear", 3], params={"interface": "CoSimulation",
+                                                                      "communication_step": 0.01})],
+              [("src.u", "osc.u")])
+    system = assemble(s.components, s.connections)
+    for key, value in (("osc.communication_step", 0.02), ("osc.parameters", (("k", 9.0),))):
+        with pytest.raises(SceneError) as info:
+            system.bind({key: value})
+        assert "structural" in str(info.value)

@@ -54,12 +54,12 @@ SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
 class FmuParams:
     path: str = param("", unit="", doc="path of the .fmu archive (relative to the working folder)")
     interface: str = param("auto", unit="", doc="FMI interface to use", choices=INTERFACES)
-    communication_step: float = param(0.0, unit="s", nonnegative=True,
+    communication_step: float = param(0.0, unit="s", nonnegative=True, structural=True,
                                       doc="communication step of a Co-Simulation FMU (required for it)")
-    parameters: tuple = param((), unit="", doc="(name, value in the FMU's own unit) pairs set before initialisation")
-    nominals: tuple = param((), unit="", doc="(variable, typical magnitude in SI) pairs")
-    outputs: tuple = param((), unit="", doc="the real outputs to bring into the DAE (empty: all)")
-    max_event_iterations: int = param(100, unit="1", positive=True,
+    parameters: tuple = param((), unit="", structural=True, doc="(name, value in the FMU's own unit) pairs set before initialisation")
+    nominals: tuple = param((), unit="", structural=True, doc="(variable, typical magnitude in SI) pairs")
+    outputs: tuple = param((), unit="", structural=True, doc="the real outputs to bring into the DAE (empty: all)")
+    max_event_iterations: int = param(100, unit="1", positive=True, structural=True,
                                       doc="cap on the rounds of the event iteration after an event")
 
 
