@@ -80,9 +80,9 @@ class KirigamiBodyParams:
     opening_angle: float = param(math.radians(5.0), structural=True, unit="rad", minimum=0.0, maximum=math.pi / 2 - 1e-3,
                                  doc="opening phi0 between neighbouring squares as moulded",
                                  source="[SM] 'Kirigami design considerations' (5 deg); FACTS.md Gaps 1")
-    hinge_thickness: float = param(1.0e-3, structural=True, unit="m", positive=True, doc="in-plane thickness h of a hinge",
+    hinge_thickness: float = param(1.0e-3, structural=True, unit="m", minimum=1e-5, maximum=0.1, doc="in-plane thickness h of a hinge",
                                    source="[SM] Fig. S10 (1.0 mm used)")
-    hinge_length: float = param(1.0e-3, structural=True, unit="m", positive=True, doc="length L_h of a hinge",
+    hinge_length: float = param(1.0e-3, structural=True, unit="m", minimum=1e-5, maximum=0.1, doc="length L_h of a hinge",
                                 source="Est.: K1 = 0.25, within [SM] Fig. S4's realistic 0.1-0.5 (module docstring)")
     layer_thickness: float = param(8e-3, unit="m", positive=True,
                                    doc="out-of-plane thickness b of the hinges (both layers together)",

@@ -117,9 +117,13 @@ def newton(residual, jacobian, y0, *, tol=1e-10, max_iter=30, scale=None):
                 break
             t *= 0.5
         y, r, norm = y_new, r_new, new_norm
-        if norm <= tol * scale and float(np.max(np.abs(t * step), initial=0.0)) <= 1e-8 * (1.0 + float(np.max(np.abs(y)))):
+        size = 1.0 + float(np.max(np.abs(y), initial=0.0))
+        moved = float(np.max(np.abs(t * step), initial=0.0))
+        if norm <= tol * scale and moved <= 1e-8 * size:
             return y, it
         if norm <= 1e-3 * tol * scale:
+            return y, it
+        if moved <= 1e-13 * size and norm <= 1e-6 * scale:   # round-off bound (stiff springs): cannot improve
             return y, it
     raise StaticsError(f"Newton-Raphson did not converge (max |R| = {norm:.3g} after {max_iter} iterations)")
 
