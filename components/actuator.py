@@ -327,7 +327,10 @@ class ActuatorChamber(ChamberBase):
         return {**self.initial_gas(volume), "extension": eps}
 
     def diagnose(self, time, values):
-        """Pressures past the buckling limit: the straight-tube model no longer holds there."""
+        """Pressures past the buckling limit: the straight-tube model (force_balance) no longer holds
+        there (the law mode's eps(p) is the user's own curve, buckled or not)."""
+        if not self.force_balance:
+            return []
         gauge = values.get("gauge_pressure")
         limit = self.params.buckling_pressure
         if gauge is None or len(gauge) == 0 or not np.nanmax(gauge) > limit:
