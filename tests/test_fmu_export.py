@@ -65,7 +65,9 @@ def built(tmp_path_factory):
             ("osc-membrane-3", _oscillator("membrane"), None, 3), ("osc-membrane-2", _oscillator("membrane"), None, 2),
             ("valve-3", _valve_scene(), ["valve"], 3), ("valve-2", _valve_scene(), ["valve"], 2),
             ("valve-membrane-3", _valve_scene("membrane"), ["valve"], 3),
-            ("lce-film-3", load(bundled("lce_kinetics")), ["film_270"], 3)]:
+            ("lce-film-3", load(bundled("lce_kinetics")), ["film_270"], 3),
+            ("lce-bench-3", load(bundled("lce_kinetics")), None, 3), ("lce-bench-2", load(bundled("lce_kinetics")), None, 2),
+            ("ramp-3", _valve_scene("membrane"), None, 3)]:
         out[key] = (scene, export_fmu(scene, d / f"{key}.fmu", components=comps, fmi_version=version))
     return out
 
@@ -87,7 +89,7 @@ def _sim(path, kind, scene, **kw):
 
 
 @pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2",
-                                 "valve-membrane-3", "lce-film-3"])
+                                 "valve-membrane-3", "lce-film-3", "lce-bench-3", "lce-bench-2", "ramp-3"])
 def test_fmpy_validate_finds_no_problem(built, key):
     _, path = built[key]
     assert validate_fmu(str(path)) == []
@@ -500,8 +502,6 @@ def test_bad_requests_are_refused_before_building(tmp_path):
         export_fmu(scene, tmp_path / "x.fmu", fmi_version=1)
     with pytest.raises(SceneError, match="ending in .fmu"):
         export_fmu(scene, tmp_path / "x.zip")
-    with pytest.raises(SceneError, match="time events"):
-        export_fmu(_valve_scene(), tmp_path / "x.fmu", components=["source", "valve"])
     assert not list(tmp_path.iterdir())
 
 
@@ -615,3 +615,29 @@ def test_responsive_material_film_alone(built, kind):
     assert native_temp.max() - native_temp[0] > 50.0          # the film heated up: a real test
     strain = np.interp(t, r["time"], r["film_270.actuation_strain"])
     assert np.max(np.abs(strain - ref["film_270.actuation_strain"])[far]) <= 1e-4 * ref["film_270.actuation_strain"].max()
+
+
+@pytest.mark.parametrize("key,var,fmpy_rtol", [("lce-bench-3", "film_270.temperature", 1e-8),
+                                               ("lce-bench-2", "film_420.temperature", 1e-8),
+                                               ("ramp-3", "valve.position", 1e-6)])
+def test_whole_scenes_with_time_events(built, key, var, fmpy_rtol):
+    """Scheduled events travel with the FMU: the lamps switched off at 240 s (three benches of Fig. S18)
+    and a pressure table's breakpoints. Co-Simulation is the native run to the bit (the driver stops at
+    each); Model Exchange reports them as nextEventTime (the one at the stop time is not applied, as
+    in the simulator) and stays within 10 x rtol."""
+    scene, path = built[key]
+    ref = cosim.run(scene)
+    timed = [e for e in ref.event_name if e.startswith(("lamp", "breakpoint"))]
+    assert timed
+    out = [var, "cosim.event_count", "cosim.last_event_time"]
+    c = _sim(path, "CoSimulation", scene, output=out)
+    assert np.array_equal(c["time"], ref.time) and np.array_equal(c[var], ref[var])
+    assert c["cosim.event_count"][-1] == len(ref.event_time)
+    m = _sim(path, "ModelExchange", scene, output=out, relative_tolerance=fmpy_rtol)
+    assert m["cosim.event_count"][-1] == len(ref.event_time)
+    ev, ref_ev = _events(m), np.unique(ref.event_time)
+    rtol = max(scene.solver.rtol, fmpy_rtol)   # the looser of the two integrators' tolerances
+    assert len(ev) == len(ref_ev) and np.all(np.abs(ev - ref_ev) <= 10 * rtol * ref_ev)
+    if var.endswith("temperature"):
+        x = np.interp(ref.time, m["time"], m[var])
+        assert np.all(np.abs(x - ref[var]) <= 10 * rtol * ref[var])

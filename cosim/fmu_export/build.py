@@ -67,10 +67,6 @@ def _check(sub) -> None:
     if system.elements:
         problems.append(("components", "components with element kernels cannot be exported into an FMU yet: "
                          + ", ".join(sorted({t.component for t in system.elements}))))
-    if system.time_events:
-        problems.append(("components", "scheduled time events cannot be exported into an FMU yet (from "
-                         + ", ".join(sorted({e.component for e in system.time_events}))
-                         + "); leave that component outside the selection and feed its output as an FMU input"))
     if system.n > MAX_UNKNOWNS:
         problems.append(("components", f"{system.n} unknowns: the FMU runtime uses dense linear algebra, "
                          f"expected at most {MAX_UNKNOWNS}"))

@@ -68,6 +68,8 @@ def data_source(sub, variables, token: str, settings) -> str:
              _array("int", "fmu_trans_to", pb.trans_to), _array("int", "fmu_act_reset", pb.act_reset),
              _array("int", "fmu_act_block", pb.act_block), _array("int", "fmu_act_chatter", pb.chatter_groups),
              f"const int fmu_n_chatter = {pb.n_chatter};",
+             f"const int fmu_n_time_events = {len(pb.te_time)};",
+             _array("double", "fmu_te_time", pb.te_time), _array("int", "fmu_te_action", pb.te_action),
              _array("int", "fmu_input_slot", sub.input_slots),
              _array("int", "fmu_vr_kind", vr_kind), _array("int", "fmu_vr_index", vr_index),
              f"const double fmu_rtol = {settings.rtol!r}, fmu_atol_fraction = {settings.atol_fraction!r};",

@@ -230,17 +230,18 @@ fmi2Status fmi2EnterEventMode(fmi2Component c) {
 }
 
 fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
-  int changed = 0, rc;
+  int changed = 0, rc, next_defined = 0;
+  double next_time = 0.0;
   CHECK("fmi2NewDiscreteStates", B(PH_EVENT));
   ONLY(FMU_ME, "fmi2NewDiscreteStates");
   if (!info) return fmi2Error;
-  rc = fmu_update_discrete(m, &changed);
+  rc = fmu_update_discrete(m, &changed, &next_defined, &next_time);
   info->newDiscreteStatesNeeded = fmi2False;
   info->terminateSimulation = fmi2False;
   info->nominalsOfContinuousStatesChanged = fmi2False;
   info->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
-  info->nextEventTimeDefined = fmi2False;
-  info->nextEventTime = 0.0;
+  info->nextEventTimeDefined = next_defined ? fmi2True : fmi2False;
+  info->nextEventTime = next_time;
   return st(rc);
 }
 

@@ -386,16 +386,17 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
                                     fmi3Boolean *terminateSimulation, fmi3Boolean *nominalsOfContinuousStatesChanged,
                                     fmi3Boolean *valuesOfContinuousStatesChanged, fmi3Boolean *nextEventTimeDefined,
                                     fmi3Float64 *nextEventTime) {
-  int changed = 0, rc;
+  int changed = 0, rc, next_defined = 0;
+  double next_time = 0.0;
   CHECK("fmi3UpdateDiscreteStates", B(PH_EVENT));
   ONLY(FMU_ME, "fmi3UpdateDiscreteStates");
-  rc = fmu_update_discrete(m, &changed);
+  rc = fmu_update_discrete(m, &changed, &next_defined, &next_time);
   if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
   if (terminateSimulation) *terminateSimulation = fmi3False;
   if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
   if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = changed ? fmi3True : fmi3False;
-  if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
-  if (nextEventTime) *nextEventTime = 0.0;
+  if (nextEventTimeDefined) *nextEventTimeDefined = next_defined ? fmi3True : fmi3False;
+  if (nextEventTime) *nextEventTime = next_time;
   return st(rc);
 }
 

@@ -98,7 +98,9 @@ int fmu_cs_start(fmu_inst *m) {
   pb.rowidx = fmu_rowidx;
   pb.ev_direction = fmu_ev_direction;
   pb.ev_action = fmu_ev_action;
-  pb.n_time_events = 0;
+  pb.n_time_events = fmu_n_time_events;
+  pb.te_time = fmu_te_time;
+  pb.te_action = fmu_te_action;
   pb.act_slot = fmu_act_slot;
   pb.act_trans_start = fmu_act_trans_start;
   pb.act_trans_count = fmu_act_trans_count;
@@ -120,8 +122,12 @@ int fmu_cs_start(fmu_inst *m) {
     fmu_logf(m, FMU_ERROR, "logStatusError", "cannot create the IDA instance: %s", st.message);
     return -1;
   }
+  if (m->te_next > 0) d->h->pb.n_time_events = 0;   /* a restored state: its time events are behind it */
   rc = cosim_start(d->h, m->z, m->zp, m->mode);
+  d->h->pb.n_time_events = fmu_n_time_events;
+  if (m->te_next > 0) d->h->te_next = m->te_next;
   if (rc < 0) return cs_fail(m, "IDA start (consistent initial conditions)");
+  m->te_next = d->h->te_next;   /* time events at or before the start are applied by cosim_start (not logged) */
   cosim_get_state(d->h, &t, m->z, m->zp, m->mode);
   m->solved = 1;
   m->inputs_changed = 0;
@@ -140,6 +146,7 @@ int fmu_cs_restart(fmu_inst *m) {
   if (fmu_n_modes > 0) memcpy(h->mode, m->mode, sizeof(int) * (size_t)fmu_n_modes);
   h->finished = 0;
   h->st.status = 0;
+  h->te_next = m->te_next;
   if (reinit(h, m->t) < 0) return cs_fail(m, "IDA restart (consistent initial conditions)");
   h->st.t = m->t;
   cosim_get_state(h, &m->t, m->z, m->zp, m->mode);
@@ -174,6 +181,7 @@ int fmu_cs_step(fmu_inst *m, double t, double hstep) {
   memcpy(m->z, d->yrow, sizeof(double) * (size_t)fmu_n);
   memcpy(m->zp, d->yprow, sizeof(double) * (size_t)fmu_n);
   if (fmu_n_modes > 0) memcpy(m->mode, d->mrow, sizeof(int) * (size_t)fmu_n_modes);
+  m->te_next = h->te_next;
   m->t = d->trow[0];
   m->solved = 1;
   return 0;

@@ -63,6 +63,7 @@ static void load_starts(fmu_inst *m) {
   m->solved = 0;
   m->inputs_changed = 0;
   m->n_events = 0;
+  m->te_next = 0;
   m->last_event = NAN;
   m->t = m->t_start = 0.0;
   m->stop_defined = 0;
@@ -369,30 +370,9 @@ static int fired(const fmu_inst *m, int e) {
   return (before < 0.0 && now >= -eps) || (before > 0.0 && now <= eps);
 }
 
-int fmu_exit_init(fmu_inst *m) {
-  fmu_derived(m->p);
-  m->solved = 0;
-  if (m->kind == FMU_CS && fmu_n > 0) {
-    /* IDA starts from the start values and guesses, z' = 0, exactly as the simulator does */
-    memcpy(m->dz, m->z, sizeof(double) * (size_t)fmu_n);   /* dz: scratch, solve() uses rhs */
-    if (indicators(m) != 0) return FMU_ERROR;
-    track_magnitudes(m, 1);
-    memcpy(m->z, m->dz, sizeof(double) * (size_t)fmu_n);
-    memset(m->zp, 0, sizeof(double) * (size_t)fmu_n);
-    if (fmu_cs_start(m) != 0) return FMU_ERROR;
-  } else {
-    if (indicators(m) != 0) return FMU_ERROR;
-    track_magnitudes(m, 1);
-  }
-  m->inputs_changed = 0;
-  m->phase = m->kind == FMU_ME ? PH_EVENT : PH_STEP;
-  return FMU_OK;
-}
-
-
-/* the action of event e (the simulator's event table): 1 changed, 0 logged only, -1 spurious */
-static int apply_action(fmu_inst *m, int e) {
-  int a = fmu_ev_action[e], slot = fmu_act_slot[a], changed = 0, j;
+/* action a of the simulator's event table: 1 changed, 0 logged only, -1 spurious */
+static int apply_action(fmu_inst *m, int a) {
+  int slot = fmu_act_slot[a], changed = 0, j;
   if (slot >= 0) {
     int found = -1;
     for (j = fmu_act_trans_start[a]; j < fmu_act_trans_start[a] + fmu_act_trans_count[a]; j++)
@@ -408,15 +388,61 @@ static int apply_action(fmu_inst *m, int e) {
   return changed;
 }
 
-int fmu_update_discrete(fmu_inst *m, int *values_changed) {
+/* like the driver, a time event at (or past) the stop time is not applied */
+static int at_stop(const fmu_inst *m, int k) { return m->stop_defined && fmu_te_time[k] >= m->t_stop; }
+
+/* the time events due at the current time (all up to it), as the driver applies them: each a restart;
+   returns 1 if any was applied */
+static int time_events_due(fmu_inst *m, int logged) {
+  int any = 0;
+  double t = m->t, slack = 1e-12 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
+  while (m->te_next < fmu_n_time_events && fmu_te_time[m->te_next] <= t + slack && !at_stop(m, m->te_next)) {
+    int c = apply_action(m, fmu_te_action[m->te_next]);
+    m->te_next++;
+    if (c < 0) continue;
+    any = 1;
+    if (!logged) continue;   /* at the start: acting on the initial state, not logged (as cosim_start) */
+    m->n_events++;
+    m->last_event = t;
+    fmu_logf(m, FMU_OK, "logEvents", "time event %d at t=%.17g", m->te_next - 1, t);
+  }
+  if (any) m->solved = 0;
+  return any;
+}
+
+int fmu_exit_init(fmu_inst *m) {
+  fmu_derived(m->p);
+  m->solved = 0;
+  if (m->kind == FMU_CS && fmu_n > 0) {
+    /* IDA starts from the start values and guesses, z' = 0, exactly as the simulator does */
+    memcpy(m->dz, m->z, sizeof(double) * (size_t)fmu_n);   /* dz: scratch, solve() uses rhs */
+    if (indicators(m) != 0) return FMU_ERROR;
+    track_magnitudes(m, 1);
+    memcpy(m->z, m->dz, sizeof(double) * (size_t)fmu_n);
+    memset(m->zp, 0, sizeof(double) * (size_t)fmu_n);
+    if (fmu_cs_start(m) != 0) return FMU_ERROR;
+  } else {
+    time_events_due(m, 0);   /* those at or before the start act on the initial state (cosim_start) */
+    if (indicators(m) != 0) return FMU_ERROR;
+    track_magnitudes(m, 1);
+  }
+  m->inputs_changed = 0;
+  m->phase = m->kind == FMU_ME ? PH_EVENT : PH_STEP;
+  return FMU_OK;
+}
+
+
+int fmu_update_discrete(fmu_inst *m, int *values_changed, int *next_defined, double *next_time) {
   int e, changed = 0;
   *values_changed = 0;
+  *next_defined = 0;
+  *next_time = 0.0;
   if (indicators(m) != 0) return FMU_ERROR;
   for (e = 0; e < fmu_n_events; e++) {
     int c;
     m->hit[e] = 0;
     if (!fired(m, e)) continue;
-    c = apply_action(m, e);
+    c = apply_action(m, fmu_ev_action[e]);
     if (c < 0) continue;
     m->hit[e] = 1;
     m->n_events++;
@@ -424,9 +450,14 @@ int fmu_update_discrete(fmu_inst *m, int *values_changed) {
     fmu_logf(m, FMU_OK, "logEvents", "event %d at t=%.17g%s", e, m->t, c ? " (mode or state changed)" : "");
     changed |= c;
   }
+  if (time_events_due(m, 1)) changed = 1;   /* a scheduled time is a restart (the driver's rule) */
   if (changed) {
     m->solved = 0;
     if (indicators(m) != 0) return FMU_ERROR;
+  }
+  if (m->te_next < fmu_n_time_events && !at_stop(m, m->te_next)) {
+    *next_defined = 1;
+    *next_time = fmu_te_time[m->te_next];
   }
   for (e = 0; e < fmu_n_events; e++) {
     int dir = fmu_ev_direction[e];
@@ -570,7 +601,8 @@ int fmu_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsig
 
 /* ---------------- Co-Simulation step ---------------- */
 int fmu_do_step(fmu_inst *m, double t, double h) {
-  int changed;
+  int changed, next_defined;
+  double next_time;
   if (!(h >= 0.0) || !isfinite(h) || !isfinite(t)) {
     fmu_logf(m, FMU_ERROR, "logStatusError", "doStep: step size %g at %g is not a finite non-negative number", h, t);
     return FMU_ERROR;
@@ -587,15 +619,16 @@ int fmu_do_step(fmu_inst *m, double t, double h) {
     if (fmu_cs_step(m, t, h) != 0) return FMU_ERROR;   /* from the importer's communication point */
     return FMU_OK;
   }
-  /* no continuous states: the inputs are held over the step, the indicators are checked at its end */
+  /* no continuous states: the inputs are held over the step, the indicators are checked (and the
+     time events applied) at its end */
   m->t = t + h;
   m->solved = 0;
-  return fmu_update_discrete(m, &changed);
+  return fmu_update_discrete(m, &changed, &next_defined, &next_time);
 }
 
 /* ---------------- FMU state ---------------- */
 struct fmu_state {
-  int phase, solved;
+  int phase, solved, te_next;
   double t;
   long n_events;
   double last_event;
@@ -604,7 +637,7 @@ struct fmu_state {
 };
 
 static const char STATE_MAGIC[8] = {'C', 'O', 'S', 'I', 'M', 'F', 'M', 'U'};
-#define STATE_VERSION 1u
+#define STATE_VERSION 2u
 #define STATE_ENDIAN 0x01020304u
 
 static uint64_t token_hash(void) {
@@ -640,6 +673,7 @@ fmu_state *fmu_state_get(fmu_inst *m, fmu_state *s) {
   s->solved = m->solved;
   s->t = m->t;
   s->n_events = m->n_events;
+  s->te_next = m->te_next;
   s->last_event = m->last_event;
   memcpy(s->p, m->p, sizeof(double) * at_least1(fmu_n_params));
   memcpy(s->z, m->z, sizeof(double) * at_least1(fmu_n));
@@ -656,6 +690,7 @@ int fmu_state_set(fmu_inst *m, const fmu_state *s) {
   m->solved = s->solved;   /* the saved z, z' are the solution at the saved point */
   m->t = s->t;
   m->n_events = s->n_events;
+  m->te_next = s->te_next;
   m->last_event = s->last_event;
   memcpy(m->p, s->p, sizeof(double) * at_least1(fmu_n_params));
   memcpy(m->z, s->z, sizeof(double) * at_least1(fmu_n));
@@ -672,7 +707,7 @@ int fmu_state_set(fmu_inst *m, const fmu_state *s) {
 }
 
 size_t fmu_state_size(void) {
-  return 8 + 4 * 4 + 8 + 4 * 6 + 8 + 8 + 8 +
+  return 8 + 4 * 4 + 8 + 4 * 7 + 8 + 8 + 8 +
          sizeof(double) * (size_t)(fmu_n_params + 2 * fmu_n + 2 * fmu_n_events) + 4 * (size_t)fmu_n_modes;
 }
 
@@ -682,7 +717,7 @@ size_t fmu_state_size(void) {
 int fmu_state_serialize(const fmu_state *s, char *buf, size_t size) {
   size_t off = 0;
   uint32_t u;
-  int32_t i32[6];
+  int32_t i32[7];
   int64_t ev = s->n_events;
   uint64_t h = token_hash();
   int k;
@@ -694,7 +729,7 @@ int fmu_state_serialize(const fmu_state *s, char *buf, size_t size) {
   u = 0; PUT(&u, 4);
   PUT(&h, 8);
   i32[0] = fmu_n; i32[1] = fmu_n_params; i32[2] = fmu_n_modes; i32[3] = fmu_n_events;
-  i32[4] = s->phase; i32[5] = s->solved;
+  i32[4] = s->phase; i32[5] = s->solved; i32[6] = s->te_next;
   PUT(i32, sizeof(i32));
   PUT(&s->t, 8);
   PUT(&ev, 8);
@@ -713,7 +748,7 @@ fmu_state *fmu_state_deserialize(fmu_inst *m, const char *buf, size_t size) {
   char magic[8];
   uint32_t version, endian, dsize, pad;
   uint64_t h;
-  int32_t i32[6];
+  int32_t i32[7];
   int64_t ev;
   int k;
   fmu_state *s;
@@ -731,7 +766,8 @@ fmu_state *fmu_state_deserialize(fmu_inst *m, const char *buf, size_t size) {
   GET(i32, sizeof(i32));
   if (memcmp(magic, STATE_MAGIC, 8) != 0 || version != STATE_VERSION || endian != STATE_ENDIAN ||
       dsize != sizeof(double) || h != token_hash() || i32[0] != fmu_n || i32[1] != fmu_n_params ||
-      i32[2] != fmu_n_modes || i32[3] != fmu_n_events || i32[4] < PH_INSTANTIATED || i32[4] > PH_TERMINATED) {
+      i32[2] != fmu_n_modes || i32[3] != fmu_n_events || i32[4] < PH_INSTANTIATED || i32[4] > PH_TERMINATED ||
+      i32[6] < 0 || i32[6] > fmu_n_time_events) {
     fmu_logf(m, FMU_ERROR, "logStatusError",
              "serialized FMU state does not belong to this FMU (layout version, byte order or model differ)");
     return NULL;
@@ -740,6 +776,7 @@ fmu_state *fmu_state_deserialize(fmu_inst *m, const char *buf, size_t size) {
   if (!s) return NULL;
   s->phase = i32[4];
   s->solved = i32[5];
+  s->te_next = i32[6];
   GET(&s->t, 8);
   GET(&ev, 8);
   GET(&s->last_event, 8);

@@ -27,6 +27,8 @@ extern const int fmu_mode0[], fmu_colptr[], fmu_rowidx[], fmu_state_index[];
 extern const int fmu_ev_direction[], fmu_ev_action[], fmu_act_slot[], fmu_act_trans_start[];
 extern const int fmu_act_trans_count[], fmu_trans_from[], fmu_trans_to[], fmu_act_reset[];
 extern const int fmu_act_block[], fmu_act_chatter[], fmu_n_chatter;
+extern const int fmu_n_time_events, fmu_te_action[];   /* scheduled events: time order */
+extern const double fmu_te_time[];
 extern const int fmu_input_slot[];
 extern const int fmu_vr_kind[], fmu_vr_index[];
 extern const double fmu_rtol, fmu_atol_fraction, fmu_first_step, fmu_min_step, fmu_max_step;
@@ -69,6 +71,7 @@ typedef struct fmu_inst {
   int solved;               /* z, zp consistent with t, states, inputs, modes */
   int inputs_changed;       /* CS: an input moved since the last step */
   long n_events;
+  int te_next;              /* next scheduled (time) event */
   double last_event;        /* time of the latest event that acted or was logged (NaN: none) */
   cosim_ctx ctx;
   void *cs;                 /* CS: the IDA driver's handle (fmu_cs.c) */
@@ -92,7 +95,8 @@ int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value);
 int fmu_set_real(fmu_inst *m, const unsigned *vr, size_t nvr, const double *value);
 int fmu_enter_init(fmu_inst *m, double t_start, int stop_defined, double t_stop);
 int fmu_exit_init(fmu_inst *m);
-int fmu_update_discrete(fmu_inst *m, int *values_changed);
+/* the event iteration: indicator crossings, then the time events due; the next time event, if any */
+int fmu_update_discrete(fmu_inst *m, int *values_changed, int *next_defined, double *next_time);
 int fmu_set_time(fmu_inst *m, double t);
 int fmu_set_states(fmu_inst *m, const double *x, size_t nx);
 int fmu_get_states(fmu_inst *m, double *x, size_t nx);
