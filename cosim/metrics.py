@@ -54,11 +54,25 @@ class Metric:
     compute: Callable[[MetricContext], float]
     unit: str | None              # SI unit; None: the unit of the variable named by the argument
     doc: str
-    arg: str | None = None        # None | "valve" (a component; default: the only one) | "variable" (required)
+    arg: str | None = None        # None | "variable" (required) | a kind of ARGUMENTS (a component; default: the only one)
     needs: Callable | None = None   # (scene, resolved arg) -> variable names to record
 
 
 METRICS: dict[str, Metric] = {}
+
+
+def variable_names(component) -> set[str]:
+    """The names of a component's states, algebraics and outputs."""
+    return {v.name for group in ("states", "algebraics", "outputs") for v in getattr(component, group, ())}
+
+
+#: argument kinds: a metric's ``arg`` names one; (test on a component, what it is called)
+ARGUMENTS: dict[str, tuple[Callable, str]] = {
+    "valve": (lambda c: c.type_name == "bistable_valve", "bistable valve"),
+    "body": (lambda c: bool({"centre_position", "centre_x"} & variable_names(c)), "body (a component with a centre "
+             "position)"),
+    "heading": (lambda c: "mean_heading" in variable_names(c), "body with a heading"),
+}
 
 
 def register(name: str, *, unit: str | None, doc: str, arg: str | None = None, needs: Callable | None = None):
@@ -86,16 +100,16 @@ def parse(spec: str, scene) -> tuple[Metric, str | None, str]:
         raise ValueError(f"{spec!r}: metric {name!r} takes no argument")
     if metric.arg == "variable" and arg is None:
         raise ValueError(f"{spec!r}: metric {name!r} needs a variable, e.g. \"{name}:actuator.pressure\"")
-    if metric.arg == "valve":
-        valves = [c.name for c in scene.components if c.type_name == "bistable_valve"]
+    if metric.arg in ARGUMENTS:
+        test, what = ARGUMENTS[metric.arg]
+        found = [c.name for c in scene.components if test(c)]
         if arg is None:
-            if len(valves) != 1:
-                raise ValueError(f"{spec!r}: the scene has {len(valves)} bistable valves "
-                                 f"({', '.join(valves) or 'none'}); name one, e.g. \"{name}:VALVE\"")
-            arg = valves[0]
-        elif arg not in valves:
-            raise ValueError(f"{spec!r}: {arg!r} is not a bistable valve of the scene "
-                             f"(valves: {', '.join(valves) or 'none'})")
+            if len(found) != 1:
+                raise ValueError(f"{spec!r}: the scene has {len(found)} {what}s ({', '.join(found) or 'none'}); "
+                                 f"name one, e.g. \"{name}:NAME\"")
+            arg = found[0]
+        elif arg not in found:
+            raise ValueError(f"{spec!r}: {arg!r} is not a {what} of the scene ({what}s: {', '.join(found) or 'none'})")
     explicit = ":" in spec
     return metric, arg, (f"{name}.{arg}" if explicit else name)
 
@@ -194,3 +208,39 @@ register("maximum", unit=None, doc="maximum of a variable over the run", arg="va
     lambda ctx: _series(ctx).max())
 register("mean", unit=None, doc="time average of a variable over the run (trapezoidal)", arg="variable")(
     _time_mean)
+
+
+# -- locomotion of a body (components with a centre position: lumped_feet, planar_gait) ------------
+
+def _centre(scene, body) -> list[str]:
+    comp = next(c for c in scene.components if c.name == body)
+    names = variable_names(comp)
+    return [f"{body}.centre_position"] if "centre_position" in names else [f"{body}.centre_x", f"{body}.centre_y"]
+
+
+def _speed(ctx: MetricContext) -> float:
+    """Displacement of the body's centre over whole oscillation cycles (first to last opening of the
+    scene's only bistable valve; the whole run without one) / their duration; signed along x for a
+    one-dimensional body, the straight-line distance for a planar one."""
+    r = ctx.result
+    t = np.asarray(r.time, dtype=float)
+    t0, t1 = (t[0], t[-1]) if t.size else (0.0, 0.0)
+    valves = [c.name for c in ctx.scene.components if c.type_name == "bistable_valve"]
+    if len(valves) == 1:
+        comp, names = np.asarray(r.event_component), np.asarray(r.event_name)
+        opens = np.asarray(r.event_time)[(comp == valves[0]) & (names == "snap_open")]
+        if len(opens) >= 2:
+            t0, t1 = opens[0], opens[-1]
+    if not t1 > t0:
+        raise MetricUnavailable("the run is too short to measure a speed")
+    ends = [np.interp([t0, t1], t, np.asarray(r[name], dtype=float)) for name in _centre(ctx.scene, ctx.arg)]
+    if len(ends) == 1:
+        return (ends[0][1] - ends[0][0]) / (t1 - t0)
+    return math.hypot(*(e[1] - e[0] for e in ends)) / (t1 - t0)
+
+
+register("speed", unit="m/s", arg="body", needs=lambda scene, body: _centre(scene, body),
+         doc="mean speed of the body's centre over whole valve cycles")(_speed)
+register("final_heading", unit="rad", arg="heading", needs=lambda scene, body: [f"{body}.mean_heading"],
+         doc="heading of the body's midpoint at the end of the run")(
+    lambda ctx: float(np.asarray(ctx.result[f"{ctx.arg}.mean_heading"])[-1]))

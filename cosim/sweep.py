@@ -11,6 +11,11 @@ A sweep file (TOML)::
 
     [set]                             # fixed changes to the base scene (any scene key)
     experiment.duration = "20 s"
+    components.feet = { type = "lumped_feet" }    # components can be added ...
+
+    [[connect]]                       # ... and connections added to the scene's own
+    from = "actuator.extension"
+    to = "feet.extension"
 
     [[grid]]                          # one dimension per [[grid]]; several [[grid]]s are crossed
     key = "components.valve.params.snap_pressure"
@@ -80,7 +85,7 @@ __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to
 BUNDLED = scene_io.BUNDLED / "sweeps"
 STATUS = ("ok", "failed", "refused", "lost")      # lost: the worker died or the task failed (not stored)
 MAX_CASES = 1_000_000
-_SWEEP_KEYS = ("sweep", "set", "grid", "monte_carlo")
+_SWEEP_KEYS = ("sweep", "set", "connect", "grid", "monte_carlo")
 _SWEEP_TABLE = ("name", "description", "scene", "metrics", "series", "imports")
 _DISTRIBUTIONS = {"normal": ("mean", "std"), "uniform": ("low", "high"), "lognormal": ("median", "sigma")}
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_.-]{0,99}$")
@@ -234,7 +239,7 @@ def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".",
     fixed = data.get("set", {})
     if overrides and isinstance(fixed, dict):
         fixed = scene_io._merge(fixed, overrides)
-    base_scene, scene_path, scene_text = _base_scene(problems, table, fixed, folder)
+    base_scene, scene_path, scene_text = _base_scene(problems, table, fixed, folder, data.get("connect"))
     if base_scene is None:
         raise SweepError(problems)
     base = _canonical(base_scene)
@@ -290,8 +295,8 @@ def _strings(problems, key, value) -> list[str]:
     return [v.strip() for v in value]
 
 
-def _base_scene(problems, table, overrides, folder):
-    """The base scene with [set] merged in, loaded (so checked) once."""
+def _base_scene(problems, table, overrides, folder, connect=None):
+    """The base scene with [set] merged in and the [[connect]] connections added, loaded (so checked)."""
     name = table.get("scene", "default")
     if not isinstance(name, str) or not name.strip():
         problems.append(("sweep.scene", f"{name!r}: expected a bundled scene name or a scene file"))
@@ -311,6 +316,12 @@ def _base_scene(problems, table, overrides, folder):
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")     # the cases report their own warnings
+            if connect is not None:     # added to the scene's own connections (after [set])
+                if not isinstance(connect, list):
+                    problems.append(("connect", "expected [[connect]] tables (from = ..., to = ...)"))
+                    return None, "", ""
+                own = scene_io.load(path, copy.deepcopy(overrides)).data.get("connections", [])
+                overrides = {**overrides, "connections": [*own, *connect]}
             sc = scene_io.load(path, copy.deepcopy(overrides))
     except SceneError as exc:
         problems += [(f"base scene {path.name}: {key}" if key != "scene" else "sweep.scene", msg)

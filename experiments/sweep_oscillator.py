@@ -1,11 +1,11 @@
 """The oscillator over its design space: period, rise (filling) and fall (venting) times of the
 Fig. 7 oscillator (bundled scene ``default``) over the valve's snap pressure x the pump's supply
-flow, as one sweep on Dask (bundled sweep ``oscillator``: 7 x 6 cases), and the crawling speed
-when a body model has registered a ``speed`` metric and the scene has a body.
+flow, as one sweep on Dask (bundled sweep ``oscillator``: 7 x 6 cases), and the crawling speed of
+two lumped feet driven by the actuator (``speed``, cosim.metrics).
 
 Writes ``sweep_oscillator.nc`` (the labelled dataset; finished cases in ``sweep_oscillator.cases/``,
 so a second run only reads them) and ``sweep_oscillator.png`` (heat maps), in the current folder
-or --out DIR, and prints the period table.
+or --out DIR, and prints the period and speed tables.
 
     python experiments/sweep_oscillator.py [--out DIR] [--workers N | --scheduler tcp://host:8786]
 """
@@ -17,19 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import metrics, sweep
+from cosim import sweep
 from cosim.files import atomic_write
-
-
-def load_sweep() -> sweep.Sweep:
-    path = sweep.bundled("oscillator")
-    text = path.read_text()
-    if "speed" in metrics.METRICS:       # the body model registers it
-        try:
-            return sweep.loads(text.replace("metrics = [", 'metrics = ["speed", ', 1), str(path), path.parent)
-        except sweep.SweepError as exc:
-            print(f"no crawling speed: {exc.problems[0][1]}")
-    return sweep.loads(text, str(path), path.parent)
 
 
 def main(argv=None):
@@ -40,7 +29,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    sw = load_sweep()
+    sw = sweep.load(sweep.bundled("oscillator"))
     done = sweep.run_sweep(sw, out / "sweep_oscillator.nc", workers=args.workers, scheduler=args.scheduler)
     ds = done.dataset
     print(f"{len(sw.cases)} cases ({done.computed} computed on {done.cluster}, {done.reused} from the store) "
@@ -51,6 +40,10 @@ def main(argv=None):
     print("period [s]      " + " ".join(f"{q:7.2f}" for q in flow) + "   <- supply flow [mL/s]")
     for i, p in enumerate(snap):
         print(f"  P_c {p:5.1f} kPa  " + " ".join(f"{v:7.3f}" for v in ds["period"].values[i]))
+    if "speed" in ds:
+        print("speed [mm/s]    " + " ".join(f"{q:7.2f}" for q in flow))
+        for i, p in enumerate(snap):
+            print(f"  P_c {p:5.1f} kPa  " + " ".join(f"{1e3 * v:7.2f}" for v in ds["speed"].values[i]))
     png = plot(ds, out / "sweep_oscillator.png")
     print(f"wrote {out / 'sweep_oscillator.nc'} and {png}")
     return ds
@@ -73,6 +66,8 @@ def plot(ds, path: Path) -> Path:
                 if np.isfinite(values[j, i]):
                     ax.text(p, q, f"{values[j, i]:.2f}", ha="center", va="center", fontsize=6, color="w")
         ax.set_yscale("log")
+        ax.set_yticks(flow, [f"{q:.2f}" for q in flow])
+        ax.minorticks_off()
         ax.set_xlabel("snap pressure P_c [kPa]")
         ax.set_ylabel("supply flow [mL/s]")
         ax.set_title(label)

@@ -485,3 +485,38 @@ def test_a_sweep_file_that_is_not_utf8_text_is_refused(tmp_path):
     path.write_bytes('[sweep]\nname = "caf\xe9"\n'.encode("latin-1"))
     with pytest.raises(sweep.SweepError, match="not UTF-8 text"):
         sweep.load(path)
+
+
+def test_the_speed_metric_is_the_crawl_per_cycle_over_the_period(tmp_path):
+    """speed (cosim.metrics) over whole cycles, against the feet's crawl between two later openings
+    divided by the time between them, read from the case's own time series (periodic gait)."""
+    path = _write(tmp_path, f"""
+[sweep]
+scene = "{BENCH}"
+metrics = ["speed", "period"]
+series = ["feet.centre_position"]
+[set]
+experiment.duration = "12 s"
+experiment.output_interval = "1 ms"
+components.feet = {{ type = "lumped_feet" }}
+[[connect]]
+from = "actuator.extension"
+to = "feet.extension"
+[[grid]]
+key = "components.valve.params.snap_pressure"
+values = ["20 kPa", "24 kPa"]
+""")
+    sw = sweep.load(path)
+    series = tmp_path / "series"
+    series.mkdir()
+    payload = sweep._payloads(sw, sw.cases, 10, series)[0]
+    for rec in sweep.run_cases(payload):
+        assert rec["status"] == "ok", rec["error"]
+        with xr.open_dataset(series / rec["series"]) as ds:
+            opens = ds["event_time"].values[(ds["event_component"].values.astype(str) == "valve")
+                                            & (ds["event_name"].values.astype(str) == "snap_open")]
+            x = np.interp(opens[-3:-1], ds["time"].values, ds["feet.centre_position"].values)
+        one_cycle = (x[1] - x[0]) / (opens[-2] - opens[-3])
+        assert rec["units"]["speed"] == "m/s" and rec["metrics"]["speed"] > 0
+        assert rec["metrics"]["speed"] == pytest.approx(one_cycle, rel=1e-4)   # periodic to ~1e-6
+        assert rec["metrics"]["period"] == pytest.approx(opens[-2] - opens[-3], rel=1e-2)
