@@ -218,6 +218,9 @@ def evaluate_params(expr, values) -> float:
 def assemble(components: list[Component], connections: list[Connection]) -> System:
     """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem."""
     problems = _duplicate_names(components)
+    if any(c.external for c in components):   # blocks read variables: outputs feeding them get copies
+        from cosim.blocks import copy_inputs
+        components, connections = copy_inputs(components, connections)
     params = _Params()
     built, symbols = _build_equations(components, params, problems)
     wiring, wired, declared_vars, declared_inputs = check_wiring(components, connections)

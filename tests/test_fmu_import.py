@@ -282,16 +282,21 @@ class Outputs(Component):
         return Equations(rows=[Row(s.dx.s + s.x.s, 1.0)], outputs={"held": s.p.value, "moving": 2.0 * s.x.s})
 
 
-def test_inputs_fed_by_parameter_outputs_are_held_and_by_variable_outputs_refused(fmus):
-    from cosim.errors import SceneError
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_inputs_fed_by_output_expressions_read_an_algebraic_copy(fmus, backend):
+    # an output of parameters only (as an atmosphere's pressure) and one of a state (as an orifice's flow)
     held = run(scene([Outputs("src", ConstantParams(value=2.0)), fmu("osc", fmus["linear", 3])],
-                     [("src.held", "osc.u")], duration=4.0, interval=0.02))
+                     [("src.held", "osc.u")], duration=4.0, interval=0.02), backend=backend)
     const = run(scene([Constant("src", ConstantParams(value=2.0)), fmu("osc", fmus["linear", 3])],
-                      [("src.u", "osc.u")], duration=4.0, interval=0.02))
+                      [("src.u", "osc.u")], duration=4.0, interval=0.02), backend=backend)
     np.testing.assert_allclose(held["osc.x1"], const["osc.x1"], atol=1e-6)   # u = 2 in both
-    with pytest.raises(SceneError) as info:
-        run(scene([Outputs("src"), fmu("osc", fmus["linear", 3])], [("src.moving", "osc.u")]))
-    assert "components.osc" in str(info.value) and "input u" in str(info.value)
+    assert "osc__inputs.u" in [v.name for v in held.variables]
+    moving = run(scene([Outputs("src"), fmu("osc", fmus["linear", 3])], [("src.moving", "osc.u")],
+                       duration=4.0, interval=0.02), backend=backend)
+    twin = run(scene([Outputs("src"), OscillatorNative("osc")], [("src.moving", "osc.u")],
+                     duration=4.0, interval=0.02), backend=backend)
+    np.testing.assert_allclose(moving["osc.x1"], twin["osc.x1"], atol=1e-6)   # driven by 2 exp(-t)
+    assert np.ptp(moving["osc__inputs.u"]) > 1.9     # the copy follows 2 exp(-t)
 
 
 def test_two_instances_of_one_fmu_in_a_scene_are_independent(fmus):
