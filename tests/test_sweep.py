@@ -408,9 +408,23 @@ def test_sweep_file_problems_are_refused_before_anything_runs(tmp_path, body, ke
     with pytest.raises(sweep.SweepError) as err:
         sweep.load(path)
     assert any(k.startswith(key) and words in msg for k, msg in err.value.problems), err.value.problems
+
+
+def test_the_cli_refuses_a_bad_sweep_file_with_every_problem_and_runs_nothing(tmp_path):
+    path = _write(tmp_path, f'''[sweep]\nscene = "{BENCH}"\nmetrics = ["period", "perod"]\n[set]\n
+components.valve.params.reset_pressure = "1 s"\n[[grid]]\nkey = "components.valve.params.snap_pressure"\n
+values = ["20 kPa", "3 mL"]\n''')
     cli = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "-o", str(tmp_path / "x.nc")],
                          cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT)
-    assert cli.returncode == 2 and key in cli.stderr and "Traceback" not in cli.stderr
+    assert cli.returncode == 2 and "Traceback" not in cli.stderr, cli.stderr
+    assert "components.valve.params.reset_pressure" in cli.stderr        # the base scene's problem ...
+    assert not (tmp_path / "x.nc").exists() and not (tmp_path / "x.cases").exists()
+    path.write_text(f'[sweep]\nscene = "{BENCH}"\nmetrics = ["period", "perod"]\n[[grid]]\n'
+                    f'key = "components.valve.params.snap_pressure"\nvalues = ["20 kPa", "3 mL"]\n')
+    cli = subprocess.run([sys.executable, "-m", "cosim", "sweep", str(path), "-o", str(tmp_path / "x.nc")],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=TIMEOUT)
+    assert cli.returncode == 2 and "Traceback" not in cli.stderr, cli.stderr
+    assert "2 problems" in cli.stderr and "sweep.metrics[1]" in cli.stderr and "grid[0].values[1]" in cli.stderr
     assert not (tmp_path / "x.nc").exists() and not (tmp_path / "x.cases").exists()
 
 
