@@ -85,7 +85,8 @@ def _events(result):
 def _sim(path, kind, scene, **kw):
     e = scene.experiment
     kw.setdefault("output", ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"])
-    return simulate_fmu(str(path), fmi_type=kind, stop_time=e.duration, output_interval=e.output_interval, **kw)
+    kw.setdefault("stop_time", e.duration)
+    return simulate_fmu(str(path), fmi_type=kind, output_interval=e.output_interval, **kw)
 
 
 @pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2",
@@ -119,6 +120,8 @@ def test_the_fmu_model_is_the_simulators_generated_c(built):
 
 
 def test_binary_finds_its_sundials_through_origin(built, tmp_path):
+    if shutil.which("readelf") is None or shutil.which("ldd") is None:
+        pytest.skip("readelf/ldd (binutils, libc-bin) are not installed: the binary's links cannot be listed")
     _, path = built["osc-switch-3"]
     with zipfile.ZipFile(path) as z:
         z.extractall(tmp_path)
@@ -641,3 +644,36 @@ def test_whole_scenes_with_time_events(built, key, var, fmpy_rtol):
     if var.endswith("temperature"):
         x = np.interp(ref.time, m["time"], m[var])
         assert np.all(np.abs(x - ref[var]) <= 10 * rtol * ref[var])
+
+
+def test_two_instances_do_not_share_state(built):
+    """Instances keep all their data to themselves: two Co-Simulation instances stepped alternately,
+    one of them with another snap pressure, give each the results of a run alone."""
+    scene, path = built["osc-switch-3"]
+    runs = []
+    md, a, d1 = _instance(path, "CS", "a")
+    _, b, d2 = _instance(path, "CS", "b")
+    try:
+        vr = {v.name: v.valueReference for v in md.modelVariables}
+        for f, snap in ((a, 22e3), (b, 18e3)):
+            f.enterInitializationMode(startTime=0.0, stopTime=6.0)
+            f.setFloat64([vr["valve.snap_pressure"]], [snap])
+            f.exitInitializationMode()
+        t, h, rows = 0.0, 0.005, ([], [])
+        for k in range(1200):
+            step = (k + 1) * h - t          # communication points k * h, as fmpy's
+            for f, out in zip((a, b), rows):
+                f.doStep(t, step)
+                out.append(f.getFloat64([vr["actuator.pressure"], vr["cosim.event_count"]]))
+            t = (k + 1) * h
+        runs = [np.array(r) for r in rows]
+    finally:
+        for f in (a, b):
+            f.terminate()
+            f.freeInstance()
+        shutil.rmtree(d1, ignore_errors=True)
+        shutil.rmtree(d2, ignore_errors=True)
+    alone = _sim(path, "CoSimulation", scene, stop_time=6.0)
+    assert np.array_equal(runs[0][:, 0], alone["actuator.pressure"][1:])
+    assert runs[1][-1, 1] > runs[0][-1, 1]          # the lower snap pressure cycles faster
+    assert runs[1][:, 0].max() < runs[0][:, 0].max()
