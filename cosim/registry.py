@@ -17,6 +17,10 @@ from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
-    BistableValve, FmuComponent, LumpedFeet, PlanarGait, KirigamiBody,
+    BistableValve, LumpedFeet, PlanarGait, KirigamiBody,
     Stimuli, LceStrip, LceMask, SwellingStrip,
 )}
+
+#: types whose declarations come from a file (an FMU), not from physics written here: scenes use them
+#: like components, the physics contract of tests/test_components.py does not apply to them
+ADAPTERS = {cls.type_name: cls for cls in (FmuComponent,)}

@@ -30,7 +30,7 @@ from cosim import units
 from cosim.assembly import Connection, check_wiring
 from cosim.component import Component, Environment, param_fields, range_problem
 from cosim.errors import SceneError
-from cosim.registry import COMPONENTS
+from cosim.registry import ADAPTERS, COMPONENTS
 
 BUNDLED = Path(__file__).parent / "scenes"
 
@@ -388,15 +388,16 @@ def _components(problems, table, environment: Environment | None = None) -> list
             continue
         _unknown(problems, key, spec, ("type", "params"))
         type_name = spec.get("type")
-        cls = COMPONENTS.get(type_name) if isinstance(type_name, str) else None
+        types = {**COMPONENTS, **ADAPTERS}
+        cls = types.get(type_name) if isinstance(type_name, str) else None
         if type_name is None:
-            problems.append((f"{key}.type", f"required: the component type (one of: {', '.join(sorted(COMPONENTS))})"))
+            problems.append((f"{key}.type", f"required: the component type (one of: {', '.join(sorted(types))})"))
             continue
         if cls is None:
-            near = difflib.get_close_matches(str(type_name), COMPONENTS, n=1)
+            near = difflib.get_close_matches(str(type_name), types, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
             problems.append((f"{key}.type", f"{type_name!r} is not a component type ({hint}known: "
-                             f"{', '.join(sorted(COMPONENTS))})"))
+                             f"{', '.join(sorted(types))})"))
             continue
         loader = getattr(cls, "from_scene", None)
         if loader is not None:   # a component that reads its own table (an FMU: its variables come from its file)
