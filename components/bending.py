@@ -58,3 +58,10 @@ def sector_bending(stretch_ratio, local_stretch, n_constrained, n_width):
     """alpha = (N_d - 1)/(N_w - 1) (lambda - lambda_loc)/lambda [rad]: the turning of the body's arc
     when N_d edge squares open only to ``local_stretch`` while the body opens to ``stretch_ratio``."""
     return (n_constrained - 1.0) / (n_width - 1.0) * (stretch_ratio - local_stretch) / stretch_ratio
+
+
+def module_bending(shortening, stretch_ratio, n_width):
+    """alpha = Delta/((N_w - 1) lambda) [rad] for an edge shorter than the free squares by ``shortening``
+    Delta = (N_d - 1)(lambda - lambda_loc) rest pitches (summed over the edge's constraints; left minus
+    right for the signed turning): :func:`sector_bending` written for partial constraints."""
+    return shortening / ((n_width - 1.0) * stretch_ratio)

@@ -57,7 +57,7 @@ import numpy as np
 
 from cosim.component import Component, ElementSet, Equations, Input, Row, Var, param
 from cosim.expr import derivative
-from components.bending import sector_bending
+from components.bending import module_bending, sector_bending
 from components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
                                  physical_stiffness)
 
@@ -125,7 +125,13 @@ class KirigamiBody(Component):
     Params = KirigamiBodyParams
     # unconnected: a body at rest (connect both, from the actuator's extension and extension_rate)
     inputs = (Input("extension", "1", "axial strain of the body (= the actuator's)", default=0.0),
-              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)", default=0.0))
+              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)", default=0.0),
+              Input("shortening_left", "1", "partial constraints on the left edge: sum of (N_d - 1)(lambda - "
+                    "lambda_loc) over its control modules (control_module.shortening)", summed=True, default=0.0),
+              Input("shortening_right", "1", "the same for the right edge", summed=True, default=0.0),
+              Input("shortening_rate_left", "1/s", "rate of shortening_left (control_module.shortening_rate)",
+                    summed=True, default=0.0),
+              Input("shortening_rate_right", "1/s", "rate of shortening_right", summed=True, default=0.0))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
                Var("bending_rate", "rad/s", "rate of the bending", 0.1))
@@ -204,8 +210,7 @@ class KirigamiBody(Component):
         p = self.params
         table = self._solved(lambda: body_table(self.lattice_key()))
         eps = s.u.extension
-        k_l = self._stiffness(s.p)[0]
-        force = k_l * p.square_side * table_expression(table.extension, table.force, eps)
+        force = self.force_of(s.p, eps)
         if p.fidelity == "table":
             alpha = table_expression(table.extension, table.bending, eps)
         elif p.constraint_side == "none":
@@ -214,7 +219,29 @@ class KirigamiBody(Component):
             sign = 1.0 if p.constraint_side == "left" else -1.0
             alpha = sign * sector_bending(1.0 + eps, 1.0, p.constraint_count, p.n_width)
         rate = derivative(alpha, eps) * s.u.extension_rate if not isinstance(alpha, float) else 0.0
+        alpha, rate = self._with_modules(s, alpha, rate)
         return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate})
+
+    def _with_modules(self, s, alpha, rate):
+        """Add the control modules' partial constraints (components/modules.py): each edge shorter by
+        its summed shortening Delta = sum (N_d - 1)(lambda - lambda_loc) rest pitches, the annular
+        sector of components/bending.py gives alpha_m = (Delta_left - Delta_right)/((N_w - 1) lambda)
+        (+ left), in every fidelity; its rate is exact from the shortenings' rates."""
+        n_w = float(self.params.n_width)
+        lam = 1.0 + s.u.extension
+        net = s.u.shortening_left - s.u.shortening_right
+        net_rate = s.u.shortening_rate_left - s.u.shortening_rate_right
+        extra = module_bending(net, lam, n_w)
+        extra_rate = derivative(extra, net) * net_rate + derivative(extra, lam) * s.u.extension_rate
+        return alpha + extra, rate + extra_rate
+
+    def force_of(self, p, eps):
+        """F_body(eps) = K_l a F_bar(eps) [N] from the cached statics table (``p``: runtime parameters
+        with ``c10`` and ``layer_thickness``; ``eps`` a float or an expression): the body's force, and a
+        control module's squares' resistance (components/modules.py)."""
+        from cosim.body_table import body_table, table_expression
+        table = self._solved(lambda: body_table(self.lattice_key()))
+        return self._stiffness(p)[0] * self.params.square_side * table_expression(table.extension, table.force, eps)
 
     def _lattice_equations(self, s):
         lat = self.lattice
@@ -253,8 +280,8 @@ class KirigamiBody(Component):
         grad_dot_w = 0.0
         for d in sorted({d for d in dof if self._angle_depends(d)}):
             grad_dot_w = grad_dot_w + derivative(alpha, z[dof[d]]) * z[tangent[d]]
-        return Equations(rows=rows, outputs={"force": f, "bending": alpha,
-                                             "bending_rate": grad_dot_w * s.u.extension_rate})
+        alpha, rate = self._with_modules(s, alpha, grad_dot_w * s.u.extension_rate)
+        return Equations(rows=rows, outputs={"force": f, "bending": alpha, "bending_rate": rate})
 
     def _angle(self, dof_value, spacing):
         lat = self.lattice

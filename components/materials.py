@@ -46,6 +46,7 @@ from dataclasses import dataclass
 
 from cosim import expr as E
 from cosim.component import Component, Equations, Input, Row, Var, param
+from cosim.expr import derivative
 from components.ambient import UsesEnvironment
 
 STEFAN_BOLTZMANN = 5.670374419e-8   # W/(m^2 K^4), CODATA 2018 (exact in the 2019 SI)
@@ -270,7 +271,9 @@ class LceStrip(_LumpedFilm):
                Var("stiffness_scale", "1", "stiffness relative to the reference temperature", 1.0),
                Var("max_force", "N", "maximum-force scale of the 45x15x1 mm film at this temperature", 10.0),
                Var("stiffness", "N/m", "axial stiffness E(T) A / L_r", 1e3),
-               Var("tension", "N", "tension across the span (0 when slack)", 1.0))
+               Var("tension", "N", "tension across the span (0 when slack)", 1.0),
+               Var("tension_slope", "N/m", "d tension/d span at the present temperature (a module's balance)", 1e3),
+               Var("tension_rate", "N/s", "d tension/dt at a fixed span (temperature and uptake changing)", 0.1))
 
     def check(self):
         if self.material is None:
@@ -304,10 +307,17 @@ class LceStrip(_LumpedFilm):
         rest = p.length * (1.0 - strain)
         stiffness = p.modulus * scale * p.width * p.thickness / rest
         span = E.where(E.gt(s.u.span, 0.0), s.u.span, p.length)
+        tension = stiffness * taut(span - rest)
+        # exact partial derivatives (a control module's algebraic balance needs its rate without
+        # differentiating an algebraic variable): d/d span, and d/dt at a fixed span
+        slope = E.where(E.gt(s.u.span, 0.0), derivative(tension, s.u.span), 0.0)
+        rate = derivative(tension, s.x.temperature) * s.dx.temperature
+        if self.material.solvent:
+            rate = rate + derivative(tension, uptake) * s.dx.solvent_uptake
         return Equations(rows=rows, outputs={
             "actuation_strain": strain, "rest_length": rest, "stiffness_scale": scale,
             "max_force": self.material.cold_force * scale, "stiffness": stiffness,
-            "tension": stiffness * taut(span - rest)})
+            "tension": tension, "tension_slope": slope, "tension_rate": rate})
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,0 +1,205 @@
+r"""Control modules: strips pinned across N_d squares of one edge that limit those squares' opening.
+
+He et al. 2023 ([SM] Figs. S46-S52, FACTS.md §7): a module is a short kirigami layer pinned over N_d
+squares of one side of the robot (8 pins, Fig. S52) carrying rods between which a responsive strip is
+stretched. When the strip's rest length falls below the span between its rods (an LCE strip heated by
+light or heat contracts) it pulls those squares shut, that edge stays short and the body bends toward
+it (DESIGN.md §3). One ``control_module`` component is one strip's constraint on one edge.
+
+The partial constraint (DESIGN.md §3: lambda_loc where the strip force balances the opening drive,
+smooth, not a hard min). The constrained squares open to lambda_loc = 1 + e (e the algebraic
+``local_extension``) while the body opens to lambda = 1 + eps. The squares of an edge carry half the
+body's axial force (two edges); the constrained ones take it with their own hinges and the strip:
+
+    R(e) = F_r(e) + T(S(e)) - F_r(eps) = 0,
+    F_r(e) = F_body(e)/2 - K_c ramp(-e),            S(e) = (N_d - 1) p0 (1 + e) + s_0,
+
+with F_body the body's own force-extension curve (the same cached statics table as the body's
+``table`` fidelity, components/body.py), K_c the stiff resistance of squares pulled shut past their
+moulded opening (contact; Est.), T the strip's tension across the span S (components/materials.py,
+``lce_strip.tension``, smooth ramp when taut), p0 the rest pitch a (cos phi0/2 + sin phi0/2) of
+components/bending.py and s_0 the rods' offset beyond the end squares' centres. R is increasing in e
+(F_r increasing, T increasing in S): one root, e = eps exactly when the strip is slack (T = 0).
+The edge is shorter than the free squares by Delta = (N_d - 1)(eps - e) rest pitches (output
+``shortening`` -> the body's summed ``shortening_left``/``_right``), and the body's annular sector
+gives alpha = (Delta_left - Delta_right)/((N_w - 1) lambda) (components/bending.py), exactly the
+supplement's Eq. 20 for a rigid constraint (e = 0).
+
+Rates (the gait needs bending_rate, and IDA's consistent initialisation forbids differentiating an
+algebraic variable): from dR/dt = 0 with the strip's exact partial derivatives (``tension_slope``
+dT/dS and ``tension_rate`` dT/dt at a fixed span, both lce_strip outputs),
+
+    e' = (F_r'(eps) eps' - T_t) / (F_r'(e) + T_S (N_d - 1) p0),   Delta' = (N_d - 1)(eps' - e').
+
+Kinds ([SM] Figs. S46-S51; the scene shorthand of cosim/robot.py builds them with their strips,
+masks and sensing sites):
+
+* 1 -- one CNT-LCE strip on ``side``: light or heat on that side -> bends toward it (OR).
+* 2 -- one pristine-LCE strip (heat, toluene) -> steers *away* from the stimulus. Fig. S47 gives
+  the make-up (4 printed beams, 2 rods) and the function, not the mechanism; modelled by its effect
+  (Est.): the strip senses on ``side`` and the beams carry its constraint to the opposite edge
+  (:func:`constrained_edge`).
+* 3 -- two CNT-LCE strips, one per edge at the same squares, their faces turned forward-outward
+  (site normals +-45 deg, Est.: 16 beams hold them): the lit side is held short, the robot turns
+  until both see the lamp alike -- phototaxis. Two components (one per strip), kind 3 each.
+* 6 -- the "mechanical lock": a rigid printed constraint, e = 0 always (no strip, no algebraic).
+* 7 -- the polydomain-LCE mask fitted over module 1 (its strip's transmittance from an lce_mask).
+* 4, 5 (hydrogel / PDMS woven strips, Figs. S26-S30, S49) are not built: their woven strip's
+  tension law is not known (swelling_strip has no tension); the shorthand refuses them by name.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from functools import cached_property
+
+from cosim import expr as E
+from cosim.component import Component, Equations, Input, Row, Var, param
+from cosim.expr import derivative
+from components.bending import pitch
+from components.body import KirigamiBody, KirigamiBodyParams
+from components.materials import taut
+
+KINDS = (1, 2, 3, 6, 7)
+STRIP_KINDS = (1, 2, 3, 7)
+SIDES = ("left", "right")
+_BODY = {f.name: f for f in fields(KirigamiBodyParams)}
+_COPIED = ("n_width", "n_length", "square_side", "opening_angle", "hinge_thickness", "hinge_length",
+           "layer_thickness", "c10")
+
+
+def constrained_edge(kind: int, side: str) -> str:
+    """The edge a module of ``kind`` mounted (and sensing) on ``side`` holds short: its own, except
+    module 2, which steers away from its stimulus (module docstring)."""
+    if int(kind) == 2:
+        return "right" if side == "left" else "left"
+    return side
+
+
+def _body_param(name):
+    """A body geometry parameter with the body's own default, unit, bounds and source (the
+    module's squares are the body's: cosim/robot.py copies the body's values)."""
+    f = _BODY[name]
+    m = dict(f.metadata)
+    return param(f.default, unit=m["unit"], doc=f"{m['doc']} (the body's; copied by the module shorthand)",
+                 source=m["source"], positive=m["positive"], nonnegative=m["nonnegative"],
+                 minimum=m["minimum"], maximum=m["maximum"], structural=m["structural"])
+
+
+@dataclass(frozen=True, kw_only=True)
+class ControlModuleParams:
+    kind: float = param(1, structural=True, unit="1", choices=KINDS,
+                        doc="module kind of [SM] Figs. S46-S51 (1 CNT-LCE, 2 pristine LCE steering away, 3 one of "
+                            "the two phototaxis strips, 6 rigid lock, 7 masked CNT-LCE)",
+                        source="[SM] Figs. S46-S51, FACTS.md §7")
+    side: str = param("left", unit="", choices=SIDES, doc="edge the module is mounted on",
+                      source="[SM] Figs. S32-S39")
+    first: float = param(5, structural=True, unit="1", minimum=0, doc="first square under the module "
+                         "(0 = rearmost column)", source="Est. (centred on the 14 columns)")
+    squares: float = param(4, structural=True, unit="1", minimum=2, doc="squares N_d the strip spans",
+                           source="FACTS.md Gaps 2 (rods about 3 pitches apart), Gaps 7")
+    anchor_offset: float = param(0.0, unit="m", minimum=-0.02, maximum=0.02,
+                                 doc="rods' distance beyond the end squares' centres (span = (N_d - 1) p0 lambda_loc "
+                                     "+ offset)", source="Est.: rods through the end squares' centres")
+    closing_stiffness: float = param(100.0, unit="N", positive=True,
+                                     doc="resistance K_c of squares pulled shut past their moulded opening "
+                                         "(per unit strain)",
+                                     source="Est.: contact of the squares (1 % closing costs 1 N, against the "
+                                            "strip's ~1 N)")
+    n_width: float = _body_param("n_width")
+    n_length: float = _body_param("n_length")
+    square_side: float = _body_param("square_side")
+    opening_angle: float = _body_param("opening_angle")
+    hinge_thickness: float = _body_param("hinge_thickness")
+    hinge_length: float = _body_param("hinge_length")
+    layer_thickness: float = _body_param("layer_thickness")
+    c10: float = _body_param("c10")
+
+
+class ControlModule(Component):
+    """One strip's partial constraint on one edge (module docstring)."""
+
+    type_name = "control_module"
+    Params = ControlModuleParams
+
+    @property
+    def locked(self) -> bool:
+        return int(self.params.kind) == 6
+
+    @property
+    def algebraics(self):
+        if self.locked:
+            return ()
+        return (Var("local_extension", "1", "extension lambda_loc - 1 of the constrained squares", 0.1),)
+
+    @property
+    def inputs(self):
+        out = (Input("extension", "1", "the body's extension eps (actuator.extension)", default=0.0),
+               Input("extension_rate", "1/s", "its rate (actuator.extension_rate)", default=0.0))
+        if not self.locked:
+            out += (Input("tension", "N", "the strip's tension across the span (lce_strip.tension)", default=0.0),
+                    Input("tension_slope", "N/m", "d tension/d span (lce_strip.tension_slope)", default=0.0),
+                    Input("tension_rate", "N/s", "d tension/dt at a fixed span (lce_strip.tension_rate)",
+                          default=0.0))
+        return out
+
+    @property
+    def outputs(self):
+        out = (Var("shortening", "1", "edge shortening (N_d - 1)(lambda - lambda_loc) in rest pitches "
+                   "(-> body.shortening_<edge>)", 0.1),
+               Var("shortening_rate", "1/s", "its rate (-> body.shortening_rate_<edge>)", 0.1))
+        if not self.locked:
+            out += (Var("span", "m", "distance between the strip's rods (-> lce_strip.span)", 0.04),
+                    Var("constraint", "1", "(eps - e)/eps: 0 free, 1 as a rigid lock", 1.0))
+        return out
+
+    @cached_property
+    def squares_body(self) -> KirigamiBody:
+        """The free body whose force curve the module's squares share (its table, cached)."""
+        p = self.params
+        return KirigamiBody(f"{self.name}.squares", KirigamiBodyParams(
+            fidelity="table", **{k: getattr(p, k) for k in _COPIED}))
+
+    def check(self):
+        p = self.params
+        out = []
+        for name in ("first", "squares", "n_width", "n_length"):
+            v = getattr(p, name)
+            if v != int(v):
+                out.append((name, f"{v!r}: expected a whole number"))
+        if not out and p.first + p.squares > p.n_length:
+            out.append(("squares", f"{int(p.squares)} squares from square {int(p.first)} run past the body's "
+                        f"{int(p.n_length)} columns (expected first + squares <= n_length)"))
+        return out
+
+    def rest_pitch(self, p=None) -> float:
+        q = self.params
+        return pitch(q.opening_angle, q.square_side)
+
+    def resistance(self, p, e):
+        """F_r(e) = F_body(e)/2 - K_c ramp(-e): what one edge's squares resist opening to 1 + e with."""
+        return 0.5 * self.squares_body.force_of(p, e) - p.closing_stiffness * taut(-e, 1e-3)
+
+    def span_of(self, p, e):
+        return (self.params.squares - 1.0) * self.rest_pitch() * (1.0 + e) + p.anchor_offset
+
+    def initial(self):
+        return {} if self.locked else {"local_extension": 0.0}
+
+    def equations(self, s):
+        p, n = s.p, self.params.squares - 1.0
+        eps, eps_rate = s.u.extension, s.u.extension_rate
+        if self.locked:
+            return Equations(rows=[], outputs={"shortening": n * eps, "shortening_rate": n * eps_rate})
+        e = s.z.local_extension
+        drive = self.resistance(p, eps)
+        own = self.resistance(p, e)
+        row = Row(own + s.u.tension - drive, 0.01)
+        dspan = n * self.rest_pitch()
+        e_rate = (derivative(drive, eps) * eps_rate - s.u.tension_rate) / \
+            (derivative(own, e) + s.u.tension_slope * dspan)
+        gap = eps - e
+        return Equations(rows=[row], outputs={
+            "shortening": n * gap, "shortening_rate": n * (eps_rate - e_rate), "span": self.span_of(p, e),
+            "constraint": gap / E.where(E.gt(eps, 1e-6), eps, 1e-6)})
