@@ -14,6 +14,8 @@ Layout::
     [experiment]  duration, output_interval
     [components.NAME]  type = "...", params = { key = value, ... }
     [[connections]]    from = "component.variable", to = "component.input"
+    [modules.NAME]     kind, side, first, squares, ...: control modules, expanded into components and
+                       connections by cosim/robot.py
 """
 
 from __future__ import annotations
@@ -151,7 +153,11 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
     if overrides:
         data = _merge(data, overrides)
     problems: list[tuple[str, str]] = []
-    _unknown(problems, "", data, ("meta", "environment", "solver", "experiment", "components", "connections"))
+    _unknown(problems, "", data, ("meta", "environment", "solver", "experiment", "components", "connections",
+                                  "modules"))
+    if "modules" in data:   # the control modules' shorthand (cosim/robot.py)
+        from cosim.robot import expand
+        data = expand(problems, data)
     meta = data.get("meta", {})
     _unknown(problems, "meta", meta, ("name", "description"))
     solver = _solver(problems, data.get("solver", {}))
