@@ -317,8 +317,8 @@ def outline_indices(track: RobotTrack, max_outlines: int = MAX_OUTLINES) -> tupl
             cycles = [int(a + np.argmin(L[a:b])) for a, b in zip(ups[:-1], ups[1:])]
             k = math.ceil(len(cycles) / max_outlines)
             chosen = cycles[::k]
-            return chosen, (f"outline at the contracted pose of every {'' if k == 1 else f'{k}th '}stroke cycle "
-                            f"({len(cycles)} cycles)").replace("every  ", "every ")
+            every = "each" if k == 1 else f"every {k}th"
+            return chosen, f"outline at the shortest length between {every} pair of the {len(ups)} stroke starts"
     span = float(t[-1] - t[0])
     if span <= 0.0:
         return [0], "one sample"
@@ -380,7 +380,8 @@ def _stimulus_artists(ax, s: Stimulus, on: bool, span: float):
         if s.direction is not None:
             r = CM * min(s.reach, 0.5 * span) if s.reach else CM * 0.5 * span
             w = Wedge((x, y), max(r, 1.0), math.degrees(s.direction - s.half_angle),
-                      math.degrees(s.direction + s.half_angle), facecolor=colour, edgecolor=colour, lw=0.8, zorder=1)
+                      math.degrees(s.direction + s.half_angle), facecolor=colour, edgecolor="darkgoldenrod", lw=0.8,
+                      zorder=1)
             ax.add_patch(w)
             arts.append(("wedge", w))
         (m,) = ax.plot([x], [y], marker="*", ms=16, mec="0.2", mew=0.8, ls="none", zorder=6)
@@ -481,11 +482,11 @@ def trajectory_figure(ds, png, *, source: str | None = None, title: str | None =
     ax.set_title(f"centre moved {moved * CM:.3g} cm in {duration:.4g} s"
                  + (f" ({moved / duration * 1e3:.3g} mm/s)" if duration > 0 else "")
                  + f", heading turned {heading:+.3g} deg", fontsize="small")
-    notes = [caption, f"width {track.width_from}", f"length from {track.length_from}",
-             f"bending from {track.bending_from}"] + track.notes
+    notes = [f"{caption}; width {track.width_from}",
+             f"length from {track.length_from}; bending from {track.bending_from}"] + track.notes
     if far:
         notes.append(f"not in view: {_far_note(far)}")
-    fig.text(0.01, 0.005, "; ".join(notes), fontsize="x-small", color="0.35", ha="left", va="bottom", wrap=True)
+    fig.supxlabel("\n".join(notes), fontsize="x-small", color="0.35")   # inside the constrained layout
     try:
         return atomic_write(Path(png), lambda tmp: fig.savefig(tmp, format="png", dpi=TRAJECTORY_DPI))
     finally:
@@ -543,7 +544,7 @@ def animate(ds, gif, fps: float = 20.0, speed: float = 1.0, *, source: str | Non
     _finish_axes(ax, xlim, ylim)
     fig.suptitle(track.scene or track.source, fontsize=10)
     if far:
-        fig.text(0.01, 0.005, f"not in view: {_far_note(far)}", fontsize="x-small", color="0.35")
+        fig.supxlabel(f"not in view: {_far_note(far)}", fontsize="x-small", color="0.35")
     fig.canvas.draw()
     fig.set_layout_engine("none")     # the layout of the first frame for all: no jitter between frames
     writer = _GifWriter(fps=fps)
