@@ -1,4 +1,5 @@
-"""The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim sweep SWEEP.toml``."""
+"""The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim animate OUT.nc``,
+``cosim sweep SWEEP.toml``."""
 
 from __future__ import annotations
 
@@ -39,6 +40,13 @@ def _parser() -> argparse.ArgumentParser:
     pl = sub.add_parser("plot", help="draw a results file")
     pl.add_argument("netcdf", help="a file written by 'cosim run'")
     pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
+    an = sub.add_parser("animate", help="draw the robot's crawl (a planar_gait scene) as a GIF")
+    an.add_argument("netcdf", help="a file written by 'cosim run'")
+    an.add_argument("-o", "--output", help="GIF file (default: next to the netCDF file, .gif)")
+    an.add_argument("--fps", type=float, default=20.0, help="frames per second of the GIF (1-50, default 20)")
+    an.add_argument("--speed", type=float, default=1.0,
+                    help="simulated seconds per second of GIF (default 1; at most 300 frames: a longer run plays "
+                         "faster)")
     sub.add_parser("scenes", help="list the bundled scenes")
     sw = sub.add_parser("sweep", help="run a design sweep (grids, Monte Carlo) on Dask: one results dataset")
     sw.add_argument("sweep", help="sweep TOML file, or the name of a bundled sweep (cosim/scenes/sweeps/)")
@@ -115,6 +123,7 @@ def _cmd_run(args) -> int:
     check_target(out, "netCDF file")     # before anything is solved
     if png is not None:
         check_target(png, "plot")
+    trajectory = _trajectory_path(sc, png, out)
     caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:
@@ -138,6 +147,8 @@ def _cmd_run(args) -> int:
         ds = read_dataset(out)
         if png is not None:
             print(f"wrote {plot_dataset(ds, png, title=sc.name)}")
+        if trajectory is not None:
+            _write_trajectory(ds, trajectory, sc.name, out)
         _print_summaries(sc, from_dataset(ds))
     else:
         print(f"{rows} rows: no plot or summary drawn from the file (use 'cosim plot')")
@@ -148,6 +159,27 @@ def _cmd_run(args) -> int:
 
 #: above this many output rows `cosim run` does not read its file back for the plot and summaries
 READ_BACK_ROWS = 2_000_000
+
+
+def _trajectory_path(sc, png, out) -> Path | None:
+    """A scene with a planar_gait gets a trajectory figure beside its plot: OUT.trajectory.png (the
+    plot's name with .trajectory.png); none with --no-plot."""
+    if png is None or not any(c.type_name == "planar_gait" for c in sc.components):
+        return None
+    path = png.with_suffix(".trajectory.png")
+    if same_file(path, out):
+        raise CosimError(f"the trajectory figure and the netCDF file would be the same file ({out}); "
+                         f"give -o or --png another name")
+    return check_target(path, "trajectory figure")
+
+
+def _write_trajectory(ds, path, title, nc) -> None:
+    """The run succeeded and its file is written: a figure that cannot be drawn is a warning."""
+    from cosim.robot_view import trajectory_figure
+    try:
+        print(f"wrote {trajectory_figure(ds, path, title=title, source=str(nc))}")
+    except (CosimError, OSError, ValueError, KeyError) as exc:
+        print(f"warning: no trajectory figure: {exc}", file=sys.stderr)
 
 
 @contextlib.contextmanager
@@ -251,6 +283,31 @@ def _cmd_plot(args) -> int:
     return 0
 
 
+def _cmd_animate(args) -> int:
+    from cosim.results import read_dataset
+    from cosim.robot_view import animate
+    nc = Path(args.netcdf)
+    if not nc.is_file():
+        raise CosimError(f"cannot animate {nc}: no such file")
+    gif = nc.with_suffix(".gif") if args.output is None else Path(args.output)
+    if same_file(gif, nc):
+        raise CosimError(f"cannot animate {nc} onto itself; give -o another name")
+    try:
+        ds = read_dataset(nc)
+    except (OSError, ValueError) as exc:
+        raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
+    check_target(gif, "animation")
+    try:
+        info = animate(ds, gif, fps=args.fps, speed=args.speed, source=str(nc))
+    except OSError as exc:
+        raise CosimError(f"cannot write {gif}: {exc}") from None
+    except (ValueError, KeyError) as exc:
+        raise CosimError(f"cannot animate {nc}: {exc} (expected a results file written by 'cosim run')") from None
+    print(f"wrote {info.path} ({info.frames} frames of {info.size[0]} x {info.size[1]} at {info.fps:g} fps, "
+          f"{info.speed:.3g} simulated s per s)")
+    return 0
+
+
 def _exiting() -> None:
     """After an interrupt the results are safe and the process is leaving: further Ctrl-C or SIGTERM
     (a user pressing again) must not kill it half-way through printing or interpreter shutdown."""
@@ -289,6 +346,8 @@ def _dispatch(args) -> int:
             return _cmd_run(args)
         if args.command == "plot":
             return _cmd_plot(args)
+        if args.command == "animate":
+            return _cmd_animate(args)
         if args.command == "sweep":
             return _cmd_sweep(args)
         if args.command == "export-fmu":
