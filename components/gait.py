@@ -18,13 +18,18 @@ Friction. Each contact carries the normal load N_k = m g f_k / sum(f) (load shar
 axis, a Coulomb law with direction-dependent coefficients: forward mu_f / backward mu_b axially,
 mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Either
 
-* ``friction = "regularised"``: F = -N (mubar T + dmu A(T)), T = tanh(v / v_s), mubar and dmu the
-  mean and half difference of the two coefficients, A(T) = (sqrt(T^2 + d^2) - d)/(sqrt(1 + d^2) - d)
-  a smoothed |T| (d = 0.05): smooth, reaching mu_f N and mu_b N for |v| >> v_s, and monotone while
-  mu_b / mu_f < 39 (checked). (mu(sign v) tanh(v/v_s) has a kink at v = 0 that stalls Newton's
-  iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T is not monotone beyond
-  mu_b = 3 mu_f.) A contact that Coulomb friction would hold still creeps while transmitting F,
-  at v with F(v) = F, about v_s atanh(F / (mu N)) (``creep_velocity``);
+* ``friction = "regularised"``: F = -N (mubar T + dmu A(T)), T = S(v / v_s) a sigmoid of width v_s,
+  mubar and dmu the mean and half difference of the two coefficients,
+  A(T) = (sqrt(T^2 + d^2) - d)/(sqrt(1 + d^2) - d) a smoothed |T| (d = 0.05): smooth, reaching mu_f N
+  and mu_b N for |v| >> v_s, and monotone while mu_b / mu_f < 39 (checked). (mu(sign v) S has a kink
+  at v = 0 that stalls Newton's iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T
+  is not monotone beyond mu_b = 3 mu_f.) ``sigmoid``: "algebraic" S(x) = x / sqrt(1 + x^2) (default)
+  or "tanh". Under a force drive (the actuator pushing), a contact breaking away must be found by
+  Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes more
+  than IDA's 4 iterations there (the crawler scene stops at t = 0.33 s with "corrector convergence
+  failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does not. A contact that
+  Coulomb friction would hold still creeps while transmitting F, at v with F(v) = F: about
+  v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N) (``creep_velocity``);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
   stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
@@ -102,20 +107,31 @@ def arc_point(x, y, heading, length, bending, sigma, offset=0.0):
     return px - offset * sin(h), py + offset * cos(h), h
 
 
-def regularised_coulomb(v, normal, mu_positive, mu_negative, width):
+def sigmoid(x, kind: str):
+    """The regularised law's S(x): x / sqrt(1 + x^2) ("algebraic") or tanh(x) (floats or expressions)."""
+    if kind == "tanh":
+        return math.tanh(x) if isinstance(x, float) else tanh(x)
+    return x / (math.sqrt(1.0 + x * x) if isinstance(x, float) else sqrt(1.0 + x * x))
+
+
+def inverse_sigmoid(t: float, kind: str) -> float:
+    return math.atanh(t) if kind == "tanh" else t / math.sqrt(1.0 - t * t)
+
+
+def regularised_coulomb(v, normal, mu_positive, mu_negative, width, kind="algebraic"):
     """Friction force on the body [N] of the regularised law (module docstring; floats or
-    expressions): -N (mubar T + dmu A(T)), T = tanh(v / width)."""
-    t = tanh(v / width)
+    expressions): -N (mubar T + dmu A(T)), T = S(v / width)."""
+    t = sigmoid(v / width, kind)
     mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
     d = SMOOTH_ABS
     smooth_abs = (sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
     return -normal * (mean * t + half * smooth_abs)
 
 
-def creep_velocity(force, normal, mu_positive, mu_negative, width):
+def creep_velocity(force, normal, mu_positive, mu_negative, width, kind="algebraic"):
     """The velocity [m/s] at which the regularised law puts the friction force ``force`` [N] on the
     body (strictly between -mu_positive N and mu_negative N): the creep of a contact that Coulomb
-    friction would hold still. Floats (bisection on the monotone law in T = tanh(v / width), to
+    friction would hold still. Floats (bisection on the monotone law in T = S(v / width), to
     round-off)."""
     lo, hi = -1.0, 1.0
     target = -force / normal
@@ -128,7 +144,7 @@ def creep_velocity(force, normal, mu_positive, mu_negative, width):
         t = 0.5 * (lo + hi)
         value = mean * t + half * (math.sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
         lo, hi = (t, hi) if value < target else (lo, t)
-    return width * math.atanh(0.5 * (lo + hi))
+    return width * inverse_sigmoid(0.5 * (lo + hi), kind)
 
 
 def switched_coulomb(v, mode, normal, mu_positive, mu_negative, stick_velocity, viscous_velocity):
@@ -150,6 +166,9 @@ class PlanarGaitParams:
     friction: str = param("regularised", unit="", choices=("regularised", "switched"),
                           doc="'regularised' (tanh, width slip_velocity) or 'switched' (stick/slip modes and events)",
                           source="DESIGN.md §3")
+    sigmoid: str = param("algebraic", unit="", choices=("algebraic", "tanh"),
+                         doc="the regularised law's sigmoid: x/sqrt(1+x^2) (robust under a force drive) or tanh",
+                         source="module docstring (measured: tanh stalls IDA's Newton at a force-driven breakaway)")
     mass: float = param(0.2, unit="kg", positive=True, doc="robot mass m (the contacts share its weight)",
                         source="FACTS.md Gaps 2 (Est. 0.15-0.24 kg)")
     gravity: float = param(STANDARD_GRAVITY, unit="m/s^2", positive=True, doc="gravitational acceleration g",
@@ -162,7 +181,7 @@ class PlanarGaitParams:
     lateral_friction: float = param(1.0, unit="1", positive=True, doc="Coulomb coefficient mu_l against sideways sliding",
                                     source="Est.: silicone on a lab surface, as backward (FACTS.md Gaps 6)")
     slip_velocity: float = param(1e-4, unit="m/s", positive=True,
-                                 doc="width v_s of the regularised (tanh) law; creep v_s atanh(F/(mu N))",
+                                 doc="width v_s of the regularised law; creep ~ v_s F/(mu N) for F << mu N",
                                  source="PERFORMANCE.md §1 vs")
     stick_velocity: float = param(1e-6, unit="m/s", positive=True,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
@@ -365,8 +384,9 @@ class PlanarGait(Component):
                     events[f"{axis}_{k}_stick_negative"] = where(
                         eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - minus, -p.stick_velocity)
             else:
-                f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity)
-                f_lat = regularised_coulomb(v_lat, normal, p.lateral_friction, p.lateral_friction, p.slip_velocity)
+                kind = self.params.sigmoid
+                f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)
+                f_lat = regularised_coulomb(v_lat, normal, p.lateral_friction, p.lateral_friction, p.slip_velocity, kind)
             fx = f_ax * ch - f_lat * sh
             fy = f_ax * sh + f_lat * ch
             for j in range(5):

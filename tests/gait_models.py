@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.component import Component, Equations, Var, param
+from cosim.component import Component, Equations, Input, Row, Var, param
 from cosim.expr import cos, sin
 
 
@@ -62,3 +62,33 @@ def stroke_values(params: PrescribedStrokeParams, t: float) -> dict:
     return {"length": params.min_length + dl * c, "length_rate": dl * dc,
             "bending": params.min_bending + da * c, "bending_rate": da * dc}
 
+
+
+@dataclass(frozen=True, kw_only=True)
+class ForceDriveParams:
+    damping: float = param(20.0, unit="N*s/m", positive=True, doc="damping c of the drive", source="test input")
+    amplitude: float = param(1.0, unit="N", doc="amplitude of the driving force", source="test input")
+    frequency: float = param(1.0, unit="Hz", positive=True, doc="frequency of the driving force", source="test input")
+    initial_length: float = param(0.14, unit="m", positive=True, doc="body length at t = 0", source="test input")
+
+
+class ForceDrive(Component):
+    """A body length driven by a force, as the actuator drives it: c L' + load = F sin(2 pi f t), with
+    the rate L' an algebraic variable (so that it is solved, not differentiated; see test_gait)."""
+
+    type_name = "force_drive"
+    Params = ForceDriveParams
+    states = (Var("length", "m", "body length L", 0.1),)
+    algebraics = (Var("length_rate", "m/s", "dL/dt", 0.01),)
+    inputs = (Input("load", "N", "force resisting the extension", summed=True, default=0.0),)
+    outputs = (Var("force", "N", "driving force", 1.0),)
+
+    def initial(self):
+        return {"length": self.params.initial_length, "length_rate": 0.0}
+
+    def equations(self, s):
+        p = s.p
+        force = p.amplitude * sin(2.0 * math.pi * p.frequency * s.t)
+        return Equations(rows=[Row(s.dx.length - s.z.length_rate, 0.01),
+                               Row(p.damping * s.z.length_rate + s.u.load - force, 1.0)],
+                         outputs={"force": force})
