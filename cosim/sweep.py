@@ -84,7 +84,7 @@ __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to
 
 BUNDLED = scene_io.BUNDLED / "sweeps"
 STATUS = ("ok", "failed", "refused", "lost")      # lost: the worker died or the task failed (not stored)
-MAX_CASES = 1_000_000
+MAX_CASES = 200_000    # cases are generated up front (~6 kB and 80 µs each on the client)
 _SWEEP_KEYS = ("sweep", "set", "connect", "grid", "monte_carlo")
 _SWEEP_TABLE = ("name", "description", "scene", "metrics", "series", "imports")
 _DISTRIBUTIONS = {"normal": ("mean", "std"), "uniform": ("low", "high"), "lognormal": ("median", "sigma")}
