@@ -26,8 +26,9 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   is not monotone beyond mu_b = 3 mu_f.) ``sigmoid``: "algebraic" S(x) = x / sqrt(1 + x^2) (default)
   or "tanh". Under a force drive (the actuator pushing), a contact breaking away must be found by
   Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes more
-  than IDA's 4 iterations there (the crawler scene stops at t = 0.33 s with "corrector convergence
-  failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does not. A contact that
+  than IDA's 4 iterations there (measured: a damped force drive stops at the breakaway with
+  "corrector convergence failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does
+  not. A contact that
   Coulomb friction would hold still creeps while transmitting F, at v with F(v) = F: about
   v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N) (``creep_velocity``);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
@@ -55,6 +56,16 @@ tolerance, N mubar rtol rate_scale / v_st (1e-2 relative at rtol 1e-6 with the d
 regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
 IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
 change per second) (about rtol >= 1e-8 for strokes of ~0.3 m/s^2 with the default 0.01 m/s).
+
+Driving it. The shape rates are inputs, and every contact velocity is a sum of a pose rate and a
+shape rate (the front: x' + L'), which nearly cancel at an anchored contact. So the shape rates must
+be solved values, to their own tolerance: a component that drives the body by a force (the
+actuator's force balance) must make its rate an algebraic variable (rows eps' = r and the balance
+in r), not pass on the y' of its state. A y' is known only to ~(its state's tolerance)/h: measured
+with a damped force drive (tests/gait_models.py), the y' version stops the regularised law with
+"corrector convergence failed" at the first breakaway (the Newton floor of a y' at small h is
+eps_machine |y| / h) and lets the switched law take a spurious slip and run away; with the rate
+algebraic both laws run and agree (test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree).
 
 Outputs. ``axial_force`` = -Q_L and ``bending_moment`` = -Q_alpha, the generalised forces of the
 ground on the body conjugate to the shape (positive: resisting extension / bending), so that the
