@@ -1057,8 +1057,9 @@ def to_dataset(sw: Sweep, records: dict, run: SweepRun | None = None):
             error[i] = "not run"
             continue
         status[i] = STATUS.index(rec["status"]) if rec["status"] in STATUS else STATUS.index("failed")
-        notes = "; ".join(f"{k}: {v}" for k, v in rec.get("notes", {}).items())
-        error[i] = rec.get("error") or notes
+        notes = [f"{k}: {v}" for k, v in rec.get("notes", {}).items()] + \
+            [f"warning: {w}" for w in rec.get("warnings", [])]
+        error[i] = rec.get("error") or "; ".join(notes)
         steps[i] = rec.get("steps", -1)
         solve[i], wall[i] = rec.get("solve_time", np.nan), rec.get("wall_time", np.nan)
         files[i] = rec.get("series", "")
@@ -1071,7 +1072,8 @@ def to_dataset(sw: Sweep, records: dict, run: SweepRun | None = None):
     data = {c: (dims, values[c], {"units": col_units.get(c, ""), "long_name": docs[c]}) for c in columns}
     data["status"] = (dims, status, {"long_name": "case status", "flag_values": np.arange(len(STATUS), dtype=np.int8),
                                      "flag_meanings": " ".join(STATUS)})
-    data["error"] = (dims, error, {"long_name": "why a case failed or was refused; metric notes"})
+    data["error"] = (dims, error, {"long_name": "why a case failed or was refused; else why a metric is NaN, "
+                                                "and the run's warnings"})
     data["case_hash"] = (dims, hashes, {"long_name": "key of the case's results (merged scene and version)"})
     data["steps"] = (dims, steps, {"long_name": "IDA steps", "units": "1"})
     data["solve_time"] = (dims, solve, {"long_name": "wall time inside the solver loop", "units": "s"})
