@@ -55,7 +55,8 @@ stick forces (outputs, interpolated between steps) are uncertain by the stick sl
 tolerance, N mubar rtol rate_scale / v_st (1e-2 relative at rtol 1e-6 with the defaults, the
 regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
 IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
-change per second) (about rtol >= 1e-8 for strokes of ~0.3 m/s^2 with the default 0.01 m/s).
+change per second): from rest at rtol 1e-10 IDA's own first step is too long ([solver] first_step
+= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of ~0.3 m/s^2 and 0.01 m/s.
 
 Driving it. The shape rates are inputs, and every contact velocity is a sum of a pose rate and a
 shape rate (the front: x' + L'), which nearly cancel at an anchored contact. So the shape rates must

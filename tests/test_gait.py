@@ -411,3 +411,17 @@ def test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree():
     # v_s r / sqrt(1 - r^2)); the switched front holds until the limit
     assert abs(reg["gait.x"][-1] - sw["gait.x"][-1]) < 5e-3 * sw["gait.x"][-1]
     assert len(sw.event_name) <= 4 * 3 + 2
+
+
+def test_switched_anchor_creeps_by_its_stick_band_only():
+    # From rest at rtol 1e-10 (IDA's first step given: see gait.py on restarts of the algebraic rates).
+    # The anchor holds the slider's force mu_f N (+ eta v) through its stick slope K = N mubar / v_st,
+    # so it creeps at v_st mu_f / mubar while anchoring, all cycle long (rear, then front): the loss
+    # per cycle is v_st (mu_f / mubar) T (+ v_st / v_eta x 2 stroke), 1.82e-7 m here; measured 1.85e-7
+    # (the turnarounds, where both anchor, add 1.4 %)
+    r = gait_run("switched", cycles=2, gait=ANCHORED, rtol=1e-10, solver={"first_step": 1e-12})
+    p = PlanarGaitParams(**ANCHORED)
+    mean = 0.5 * (p.forward_friction + p.backward_friction)
+    predicted = p.stick_velocity * p.forward_friction / mean * 1.0 + p.stick_velocity / p.viscous_velocity * 2 * 0.014
+    loss = 0.014 - np.diff(at_cycles(r, "gait.x"))
+    np.testing.assert_allclose(loss, predicted, rtol=0.03)
