@@ -284,7 +284,7 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_animate(args) -> int:
-    from cosim.results import read_dataset
+    from cosim.results import open_results
     from cosim.robot_view import animate
     nc = Path(args.netcdf)
     if not nc.is_file():
@@ -293,12 +293,13 @@ def _cmd_animate(args) -> int:
     if same_file(gif, nc):
         raise CosimError(f"cannot animate {nc} onto itself; give -o another name")
     try:
-        ds = read_dataset(nc)
+        ds = open_results(nc)      # lazily: only the pose and shape variables are read
     except (OSError, ValueError) as exc:
         raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
     check_target(gif, "animation")
     try:
-        info = animate(ds, gif, fps=args.fps, speed=args.speed, source=str(nc))
+        with ds:
+            info = animate(ds, gif, fps=args.fps, speed=args.speed, source=str(nc))
     except OSError as exc:
         raise CosimError(f"cannot write {gif}: {exc}") from None
     except (ValueError, KeyError) as exc:

@@ -1,6 +1,7 @@
 """Quick-look plots of a results dataset (PNG, Agg backend, no screen).
 
-This is the only module of :mod:`cosim` that imports matplotlib.  It uses
+This and :mod:`cosim.robot_view` (the robot from above) are the modules of :mod:`cosim` that import
+matplotlib.  It uses
 the Agg canvas directly (no pyplot), so it never touches a display and
 leaves no global figure state behind.
 """

@@ -197,11 +197,12 @@ def _width(components, parameters, bending_from, source):
     p = (parameters or {}).get(body)
     if not isinstance(p, dict) or "n_width" not in p or "square_side" not in p:
         return DEFAULT_WIDTH, f"default {DEFAULT_WIDTH * CM:g} cm (parameters of '{body}' not recorded)"
-    width = _number(p["n_width"], f"{body}.n_width", source) * _number(p["square_side"], f"{body}.square_side",
-                                                                      source)
-    if not width > 0.0:
-        raise ViewError(f"{source}: body '{body}' has width {width:g} m (n_width x square_side), expected > 0")
-    return width, f"{body}: {p['n_width']:g} x {_number(p['square_side'], '', source) * 1e3:g} mm"
+    count = _number(p["n_width"], f"{body}.n_width", source)
+    side = _number(p["square_side"], f"{body}.square_side", source)
+    if not (count > 0.0 and side > 0.0):
+        raise ViewError(f"{source}: body '{body}' has n_width {count:g} and square_side {side:g} m; expected "
+                        f"positive values (the width is their product)")
+    return count * side, f"{body}: {count:g} x {side * 1e3:g} mm"
 
 
 def _stimuli(ds, components, parameters, time, source, notes):

@@ -24,8 +24,8 @@ from PIL import Image
 import cosim
 from cosim import cli, registry
 from cosim.results import read_dataset
-from cosim.robot_view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, ViewError, animate, centreline,
-                              frame_times, outline, outline_indices, robot_track, trajectory_figure)
+from cosim.robot_view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, ViewError, _view, animate,
+                              centreline, frame_times, outline, outline_indices, robot_track, trajectory_figure)
 from cosim.scene import bundled, load
 from gait_models import PrescribedStroke
 
@@ -173,6 +173,23 @@ def test_gif_has_the_expected_frames_and_size(ds, tmp_path):
             im.seek(k)
             frames.append(np.asarray(im.convert("RGB"), dtype=int))
     assert np.abs(frames[0] - frames[1]).sum(axis=2).astype(bool).mean() > 0.005   # the scene changed
+
+
+def test_animate_command(runs, tmp_path, capsys):
+    assert cli.main(["animate", str(runs / "turning.nc"), "-o", str(tmp_path / "c.gif"), "--fps", "5",
+                     "--speed", "4"]) == 0
+    assert "6 frames of 640 x 480 at 5 fps, 4 simulated s per s" in capsys.readouterr().out   # 1 s of GIF
+    with Image.open(tmp_path / "c.gif") as im:
+        assert im.n_frames == 6 and im.info["duration"] == 200
+
+
+def test_far_stimuli_are_left_out_of_the_view_and_named(ds, tmp_path):
+    far = ds.assign_attrs(parameters=ds.attrs["parameters"].replace('"lamp_x": [0.3, -0.1]', '"lamp_x": [30.0, -0.1]'))
+    track = robot_track(far)
+    xlim, ylim, near, out, _ = _view(track, [0, len(track.time) - 1])
+    assert [s.label for s in out] == ["lamp 0"] and "lamp 1" in [s.label for s in near]
+    assert xlim[1] < 1.0 and xlim[0] < -0.1 < xlim[1]         # the near lamp in view, the far one not
+    assert trajectory_figure(far, tmp_path / "far.png").is_file()
 
 
 def test_long_runs_are_subsampled_to_the_maximum(ds, tmp_path):
