@@ -28,14 +28,14 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes more
   than IDA's 4 iterations there (measured: a damped force drive stops at the breakaway with
   "corrector convergence failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does
-  not. A contact that
-  Coulomb friction would hold still creeps while transmitting F, at v with F(v) = F: about
+  not. A contact that Coulomb friction would hold still creeps while transmitting F, at v with
+  F(v) = F: about
   v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N) (``creep_velocity``);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
   stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
-  the only creep, is bounded by 2 v_st: 1e-6 m/s by default, 1 % of the regularised width); slip F = -/+ N mu - eta (v -/+ edge)
-  with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
+  the only creep, is bounded by 2 v_st: 1e-6 m/s by default, 1 % of the regularised width);
+  slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
   stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
   when its velocity re-enters the band. The law is continuous in v, so every switch is consistent:
   the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
@@ -197,7 +197,7 @@ class PlanarGaitParams:
                                  source="PERFORMANCE.md §1 vs")
     stick_velocity: float = param(1e-6, unit="m/s", positive=True,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
-                                  source="numerical: 1 % of the regularised width; well above the rates' tolerance (rate_scale)")
+                                  source="numerical: 1 % of the regularised width, above the rates' tolerance")
     viscous_velocity: float = param(10.0, unit="m/s", positive=True,
                                     doc="v_eta of the switched law's slip viscosity N mubar / v_eta",
                                     source="numerical: adds 0.1 % of N mubar per cm/s of sliding")
