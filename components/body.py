@@ -232,7 +232,7 @@ class KirigamiBody(Component):
         net = s.u.shortening_left - s.u.shortening_right
         net_rate = s.u.shortening_rate_left - s.u.shortening_rate_right
         extra = module_bending(net, lam, n_w)
-        extra_rate = derivative(extra, net) * net_rate + derivative(extra, lam) * s.u.extension_rate
+        extra_rate = module_bending(net_rate, lam, n_w) - extra * s.u.extension_rate / lam   # quotient rule
         return alpha + extra, rate + extra_rate
 
     def force_of(self, p, eps):
