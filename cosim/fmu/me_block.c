@@ -66,8 +66,13 @@ typedef struct {
   unsigned *vr;       /* all value reference arrays, one allocation */
   double *d;          /* all double buffers, one allocation */
   int *pint, *pbool;
-  double *xs, *dx, *u, *y, *r, *sens, *held, *pending, *fx, *fxp, *f0;
+  double *xs, *dx, *y, *r, *sens, *held, *pending, *fx, *fxp, *f0;
   int *mask;
+  /* what the FMU holds already: its time and inputs are set only when they change (IDA's Newton
+     iterations repeat t; an atmosphere's pressure never changes) */
+  double t_set, *u_set, *u_new;
+  unsigned *vr_new;
+  int u_known;
   unsigned *vr_unknown;
   double next_event;  /* absolute time of the FMU's next time event, INFINITY: none */
   double t0;
@@ -126,12 +131,21 @@ static int get_derivatives(fmu_block *B, double *dx) {
   return ((fmi2GetDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
 }
 
-/* the FMU's inputs from the block's dependency values x (physical, SI) */
+/* the FMU's inputs from the block's dependency values x (physical, SI); only those that changed */
 static int set_inputs(fmu_block *B, const double *x) {
   const fmu_config *c = &B->c;
-  int i, off = c->nx + c->nout + c->nalg;
-  for (i = 0; i < c->nin; i++) B->u[i] = x[off + i] / c->scale[off + i];
-  return set_real(B, c->vr_in, c->nin, B->u);
+  int i, n = 0, s, off = c->nx + c->nout + c->nalg;
+  for (i = 0; i < c->nin; i++) {
+    double u = x[off + i] / c->scale[off + i];
+    if (!B->u_known || u != B->u_set[i] || u != u) {
+      B->vr_new[n] = c->vr_in[i];
+      B->u_new[n++] = u;
+      B->u_set[i] = u;
+    }
+  }
+  s = set_real(B, B->vr_new, n, B->u_new);
+  B->u_known = !BAD(s);
+  return s;
 }
 
 static int set_algebraics(fmu_block *B, const double *x) {
@@ -144,7 +158,10 @@ static int set_algebraics(fmu_block *B, const double *x) {
 /* time, inputs, states and algebraic variables of a point */
 static int set_point(fmu_block *B, double t, const double *x) {
   int s;
-  if (BAD(s = set_time(B, t))) return fail(B, "setTime", s);
+  if (t != B->t_set) {
+    if (BAD(s = set_time(B, t))) { B->t_set = NAN; return fail(B, "setTime", s); }
+    B->t_set = t;
+  }
   if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
   if (BAD(s = set_states(B, x))) return fail(B, "setContinuousStates", s);
   if (BAD(s = set_algebraics(B, x))) return fail(B, "setting the algebraic variables", s);
@@ -387,6 +404,8 @@ static int start(void *self, double t0, double *x, int *changed) {
   B->t0 = t0;
   B->k = 0;
   B->next_event = INFINITY;
+  B->t_set = NAN;      /* reset: the FMU holds nothing we set */
+  B->u_known = 0;
   if (c->version == 3) s = ((fmi3ResetTYPE *)c->fn[F_RESET])(c->inst);
   else s = ((fmi2ResetTYPE *)c->fn[F_RESET])(c->inst);
   if (BAD(s)) return fail(B, "reset", s);
@@ -423,7 +442,7 @@ static int start(void *self, double t0, double *x, int *changed) {
 static void destroy(void *self) {
   fmu_block *B = (fmu_block *)self;
   if (!B) return;
-  free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask);
+  free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask); free(B->vr_new);
   free(B->blk);
   free(B);
 }
@@ -475,7 +494,7 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   c = &B->c;
   nr = c->nx + c->nout + c->nalg;
   nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
-  nd = 5 * (nr + c->nin) + 2 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
+  nd = 5 * (nr + c->nin) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
   B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
   B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
   B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
@@ -504,7 +523,6 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   if (c->n_pbool) memcpy(B->pbool, cfg->pbool, sizeof(int) * (size_t)c->n_pbool);
   c->pint = B->pint;
   c->pbool = B->pbool;
-  B->u = take_d(&dcur, NULL, c->nin);
   B->xs = take_d(&dcur, NULL, c->nx);
   B->dx = take_d(&dcur, NULL, c->nx);
   B->y = take_d(&dcur, NULL, c->nout);
@@ -515,6 +533,11 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   B->fx = take_d(&dcur, NULL, nr + c->nin);
   B->fxp = take_d(&dcur, NULL, nr + c->nin);
   B->f0 = take_d(&dcur, NULL, nr);
+  B->u_set = take_d(&dcur, NULL, c->nin);
+  B->u_new = take_d(&dcur, NULL, c->nin);
+  B->vr_new = (unsigned *)calloc((size_t)c->nin + 1, sizeof(unsigned));
+  if (!B->vr_new) { destroy(B); free(blk); return NULL; }
+  B->t_set = NAN;
   c->typical = take_d(&dcur, cfg->typical, nr + c->nin);
   B->mask = (int *)calloc((size_t)nr * (size_t)(nr + c->nin) + 1, sizeof(int));
   if (!B->mask) { destroy(B); free(blk); return NULL; }
