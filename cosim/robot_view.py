@@ -509,7 +509,7 @@ class _GifWriter(PillowWriter):
 
     def grab_frame(self, **savefig_kwargs):
         super().grab_frame(**savefig_kwargs)
-        self._frames[-1] = self._frames[-1].convert("RGB").convert("P", palette=Image.Palette.ADAPTIVE)
+        self._frames[-1] = self._frames[-1].convert("RGB").quantize(256, method=Image.Quantize.FASTOCTREE)
 
     def finish(self):
         self._frames[0].save(self.outfile, format="GIF", save_all=True, append_images=self._frames[1:],
@@ -547,7 +547,7 @@ def animate(ds, gif, fps: float = 20.0, speed: float = 1.0, *, source: str | Non
     if far:
         fig.supxlabel(f"not in view: {_far_note(far)}", fontsize="x-small", color="0.35")
     fig.canvas.draw()
-    fig.set_layout_engine("none")     # the layout of the first frame for all: no jitter between frames
+    fig.set_layout_engine(None)   # the first frame's layout for all (no jitter), and no layout pass per frame
     writer = _GifWriter(fps=fps)
 
     def write(tmp):
