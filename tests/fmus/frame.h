@@ -108,6 +108,47 @@ static int update(Model *m, int *values_changed) {
   return again;
 }
 
+/* the Model Exchange accessors both APIs share */
+static void set_states(Model *m, const double *x, size_t n) {
+  size_t k;
+  for (k = 0; k < n && k < NX; k++) m->r[X_VR[k]] = x[k];
+}
+
+static void get_states(Model *m, double *x, size_t n) {
+  size_t k;
+  for (k = 0; k < n && k < NX; k++) x[k] = m->r[X_VR[k]];
+}
+
+static void get_derivatives(Model *m, double *dx, size_t n) {
+  size_t k;
+  model_calc(m);
+  for (k = 0; k < n && k < NX; k++) dx[k] = m->r[DX_VR[k]];
+}
+
+static void get_indicators(Model *m, double *z) {
+  model_calc(m);
+  model_z(m, z);
+}
+
+static void unit_nominals(double *x, size_t n) {
+  size_t k;
+  for (k = 0; k < n; k++) x[k] = 1.0;
+}
+
+static void reset(Model *m) {
+  int cs = m->cs;
+  memset(m, 0, sizeof(*m));
+  m->cs = cs;
+  model_start(m);
+  model_calc(m);
+}
+
+static void exit_init(Model *m) {
+  model_calc(m);
+  store_z(m);
+  m->mode = m->cs ? 4 : 2;
+}
+
 static int dd(Model *m, const unsigned *unk, size_t nu, const unsigned *kn, size_t nk, const double *seed,
               double *sens) {
 #if HAS_DD
@@ -204,21 +245,13 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance c, fmi3Boolean td, fmi3Float
   return fmi3OK;
 }
 fmi3Status fmi3ExitInitializationMode(fmi3Instance c) {
-  Model *m = (Model *)c;
-  model_calc(m);
-  store_z(m);
-  m->mode = m->cs ? 4 : 2;
+  exit_init((Model *)c);
   return fmi3OK;
 }
 fmi3Status fmi3EnterEventMode(fmi3Instance c) { ((Model *)c)->mode = 2; return fmi3OK; }
 fmi3Status fmi3Terminate(fmi3Instance c) { (void)c; return fmi3OK; }
 fmi3Status fmi3Reset(fmi3Instance c) {
-  Model *m = (Model *)c;
-  int cs = m->cs;
-  memset(m, 0, sizeof(*m));
-  m->cs = cs;
-  model_start(m);
-  model_calc(m);
+  reset((Model *)c);
   return fmi3OK;
 }
 fmi3Status fmi3GetFloat64(fmi3Instance c, const fmi3ValueReference vr[], size_t n, fmi3Float64 v[], size_t nv) {
@@ -279,35 +312,25 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance c, fmi3Boolean np, fmi3Boole
 }
 fmi3Status fmi3SetTime(fmi3Instance c, fmi3Float64 t) { ((Model *)c)->r[0] = t; return fmi3OK; }
 fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n && k < NX; k++) m->r[X_VR[k]] = x[k];
+  set_states((Model *)c, x, n);
   return fmi3OK;
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  model_calc(m);
-  for (k = 0; k < n && k < NX; k++) dx[k] = m->r[DX_VR[k]];
+  get_derivatives((Model *)c, dx, n);
   return fmi3OK;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
-  Model *m = (Model *)c;
   (void)n;
-  model_calc(m);
-  model_z(m, z);
+  get_indicators((Model *)c, z);
   return fmi3OK;
 }
 fmi3Status fmi3GetContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n && k < NX; k++) x[k] = m->r[X_VR[k]];
+  get_states((Model *)c, x, n);
   return fmi3OK;
 }
 fmi3Status fmi3GetNominalsOfContinuousStates(fmi3Instance c, fmi3Float64 x[], size_t n) {
-  size_t k;
   (void)c;
-  for (k = 0; k < n; k++) x[k] = 1.0;
+  unit_nominals(x, n);
   return fmi3OK;
 }
 fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance c, size_t *n) { (void)c; *n = NZ; return fmi3OK; }
@@ -346,20 +369,12 @@ fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean td, fmi2Real tol, fm
 }
 fmi2Status fmi2EnterInitializationMode(fmi2Component c) { ((Model *)c)->mode = 1; return fmi2OK; }
 fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-  Model *m = (Model *)c;
-  model_calc(m);
-  store_z(m);
-  m->mode = m->cs ? 4 : 2;
+  exit_init((Model *)c);
   return fmi2OK;
 }
 fmi2Status fmi2Terminate(fmi2Component c) { (void)c; return fmi2OK; }
 fmi2Status fmi2Reset(fmi2Component c) {
-  Model *m = (Model *)c;
-  int cs = m->cs;
-  memset(m, 0, sizeof(*m));
-  m->cs = cs;
-  model_start(m);
-  model_calc(m);
+  reset((Model *)c);
   return fmi2OK;
 }
 fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t n, fmi2Real v[]) {
@@ -416,35 +431,25 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean np, fmi2Bool
 }
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real t) { ((Model *)c)->r[0] = t; return fmi2OK; }
 fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n && k < NX; k++) m->r[X_VR[k]] = x[k];
+  set_states((Model *)c, x, n);
   return fmi2OK;
 }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  model_calc(m);
-  for (k = 0; k < n && k < NX; k++) dx[k] = m->r[DX_VR[k]];
+  get_derivatives((Model *)c, dx, n);
   return fmi2OK;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
-  Model *m = (Model *)c;
   (void)n;
-  model_calc(m);
-  model_z(m, z);
+  get_indicators((Model *)c, z);
   return fmi2OK;
 }
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
-  Model *m = (Model *)c;
-  size_t k;
-  for (k = 0; k < n && k < NX; k++) x[k] = m->r[X_VR[k]];
+  get_states((Model *)c, x, n);
   return fmi2OK;
 }
 fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size_t n) {
-  size_t k;
   (void)c;
-  for (k = 0; k < n; k++) x[k] = 1.0;
+  unit_nominals(x, n);
   return fmi2OK;
 }
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean np) {
