@@ -34,7 +34,7 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
   stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
-  the only creep, is bounded by 2 v_st: 1e-6 m/s by default, 1 % of the regularised width);
+  the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width);
   slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
   stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
   when its velocity re-enters the band. The law is continuous in v, so every switch is consistent:
@@ -52,11 +52,13 @@ balance, and they carry their own tolerance atol x rate_scale (turn rate: x 10 /
 pose only, they would be known to ~(the pose's tolerance)/h only, far coarser than the switched
 law's stick band, against which its events test them. rate_scale trades two things: recorded
 stick forces (outputs, interpolated between steps) are uncertain by the stick slope times that
-tolerance, N mubar rtol rate_scale / v_st (1e-2 relative at rtol 1e-6 with the defaults, the
+tolerance, N mubar rtol rate_scale / v_st (2e-2 relative at rtol 1e-6 with the defaults, the
 regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
 IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
 change per second): from rest at rtol 1e-10 IDA's own first step is too long ([solver] first_step
-= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of ~0.3 m/s^2 and 0.01 m/s.
+= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of
+~0.3 m/s^2. The default 0.1 m/s is what the actuator-driven crawler needs (measured: 0.01 m/s
+stops it at a valve event with a failed consistent initialisation).
 
 Driving it. The shape rates are inputs, and every contact velocity is a sum of a pose rate and a
 shape rate (the front: x' + L'), which nearly cancel at an anchored contact. So the shape rates must
@@ -195,15 +197,15 @@ class PlanarGaitParams:
     slip_velocity: float = param(1e-4, unit="m/s", positive=True,
                                  doc="width v_s of the regularised law; creep ~ v_s F/(mu N) for F << mu N",
                                  source="PERFORMANCE.md §1 vs")
-    stick_velocity: float = param(1e-6, unit="m/s", positive=True,
+    stick_velocity: float = param(1e-5, unit="m/s", positive=True,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
-                                  source="numerical: 1 % of the regularised width, above the rates' tolerance")
+                                  source="numerical: 10 % of the regularised width, 100 x the rates' tolerance at rtol 1e-6")
     viscous_velocity: float = param(10.0, unit="m/s", positive=True,
                                     doc="v_eta of the switched law's slip viscosity N mubar / v_eta",
                                     source="numerical: adds 0.1 % of N mubar per cm/s of sliding")
-    rate_scale: float = param(0.01, unit="m/s", positive=True,
+    rate_scale: float = param(0.1, unit="m/s", positive=True,
                               doc="scale of the pose rates: their absolute tolerance is atol x rate_scale",
-                              source="numerical (module docstring): stroke rates are ~1 cm/s")
+                              source="numerical (module docstring): robust under the actuator's force drive")
     contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")

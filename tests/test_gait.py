@@ -115,7 +115,8 @@ def test_isotropic_friction_extends_about_the_middle():
     # (fewer stuck components than pose freedoms: the slip viscosity decides) and the middle stays put
     r = gait_run("switched", cycles=2, gait=dict(forward_friction=0.5, backward_friction=0.5))
     centre = np.asarray(r["gait.x"]) + 0.5 * np.asarray(r["stroke.length"])
-    assert np.abs(centre - 0.07).max() < 1e-9
+    p = PlanarGaitParams()
+    assert np.abs(centre - 0.07).max() < 10 * 1e-8 * p.rate_scale * 2.0    # the rates' tolerance x duration
     assert len(r.event_name) <= 4 * 2 * 2 + 2      # no chatter: a handful of switches per cycle
 
 
@@ -177,7 +178,7 @@ def test_constant_curvature_turns_by_the_bending_swing_per_cycle():
     bound = 2 * creep_per_cycle() / chord(l0, kappa * l0)     # two stuck lateral ends (see the circle)
     for name in ("gait.heading", "gait.mean_heading", "gait.front_heading"):
         np.testing.assert_allclose(np.diff(at_cycles(r, name)), swing, rtol=0, atol=bound)
-    assert bound < 3e-3 * swing
+    assert bound < 3e-2 * swing
     # while the rear anchors (first half cycle) its heading does not move
     t = np.asarray(r.time)
     assert np.abs(np.asarray(r["gait.heading"])[t <= 0.5]).max() < bound
@@ -417,11 +418,11 @@ def test_switched_anchor_creeps_by_its_stick_band_only():
     # From rest at rtol 1e-10 (IDA's first step given: see gait.py on restarts of the algebraic rates).
     # The anchor holds the slider's force mu_f N (+ eta v) through its stick slope K = N mubar / v_st,
     # so it creeps at v_st mu_f / mubar while anchoring, all cycle long (rear, then front): the loss
-    # per cycle is v_st (mu_f / mubar) T (+ v_st / v_eta x 2 stroke), 1.82e-7 m here; measured 1.85e-7
-    # (the turnarounds, where both anchor, add 1.4 %)
+    # per cycle is v_st (mu_f / mubar) T (+ v_st / v_eta x 2 stroke): 1.84618e-6 m predicted,
+    # 1.84615e-6 measured
     r = gait_run("switched", cycles=2, gait=ANCHORED, rtol=1e-10, solver={"first_step": 1e-12})
     p = PlanarGaitParams(**ANCHORED)
     mean = 0.5 * (p.forward_friction + p.backward_friction)
     predicted = p.stick_velocity * p.forward_friction / mean * 1.0 + p.stick_velocity / p.viscous_velocity * 2 * 0.014
     loss = 0.014 - np.diff(at_cycles(r, "gait.x"))
-    np.testing.assert_allclose(loss, predicted, rtol=0.03)
+    np.testing.assert_allclose(loss, predicted, rtol=1e-3)
