@@ -218,3 +218,13 @@ def test_scenes_with_an_fmu_pickle(good):
     sc = loads(scene_text(good))
     again = pickle.loads(pickle.dumps(sc))
     assert [v.name for v in again.components[0].states] == ["x1", "x2"]
+
+
+@pytest.mark.parametrize("step, needle", [(None, "needs communication_step"), ('"1 ns"', "at least 1e-06 s"),
+                                          ('"2 kg"', "communication_step"), ('"inf s"', "communication_step")])
+def test_a_co_simulation_fmu_without_a_usable_communication_step_is_refused(good, marker, step, needle):
+    extra = f', interface = "CoSimulation"' + (f", communication_step = {step}" if step else "")
+    with pytest.raises(SceneError) as info:
+        loads(scene_text(good).replace(f'path = "{good}"', f'path = "{good}"{extra}'))
+    assert needle in str(info.value) and "components.osc" in str(info.value)
+    assert not marker.exists()

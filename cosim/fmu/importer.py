@@ -47,6 +47,7 @@ from cosim.fmu import INSTALL_HINT, fmpy_available
 from cosim.fmu.archive import FmuError, FmuInfo, Variable, inspect
 
 INTERFACES = ("auto", "ModelExchange", "CoSimulation")
+MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
 
 
@@ -145,9 +146,9 @@ class FmuComponent(ExternalBlock):
             kind = "ModelExchange" if "ModelExchange" in self.info.interfaces else "CoSimulation"
         self.itf = self.info.interface(kind)
         self.cs = kind == "CoSimulation"
-        if self.cs and not p.communication_step > 0:
-            raise FmuError(f"component '{name}': a Co-Simulation FMU needs communication_step > 0 "
-                           f"(got {p.communication_step!r})")
+        if self.cs and not (MIN_STEP <= p.communication_step < math.inf):
+            raise FmuError(f"component '{name}': a Co-Simulation FMU needs communication_step of at least "
+                           f"{MIN_STEP:g} s (got {p.communication_step!r})")
         self._held: dict[str, float] = {}
         self._declare()
         if self.itf.needs_completed_integrator_step and not self.cs:
@@ -433,8 +434,9 @@ def from_scene(name: str, table, key: str, problems: list, environment) -> FmuCo
     if "communication_step" in table:
         try:
             h = units.to_si(table["communication_step"], "s")
-            if not (h > 0 and math.isfinite(h)):
-                raise units.UnitProblem(f"{table['communication_step']!r} must be a positive time")
+            if not (h >= MIN_STEP and math.isfinite(h)):
+                raise units.UnitProblem(f"{table['communication_step']!r} must be a finite time of at least "
+                                        f"{MIN_STEP:g} s (every communication point restarts the solver)")
             values["communication_step"] = h
         except units.UnitProblem as exc:
             problems.append((f"{key}.communication_step", str(exc)))
