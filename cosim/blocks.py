@@ -15,6 +15,7 @@ driver takes finite differences over the declared dependencies.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
 from dataclasses import dataclass, field
@@ -44,7 +45,26 @@ class _Block(ctypes.Structure):
 
 
 class BlockError(Exception):
-    pass
+    """A block that cannot be built, or failed while the reference backend evaluated it
+    (``block``: its index in the system, -1 when not known)."""
+
+    def __init__(self, message: str = "", block: int = -1):
+        super().__init__(message)
+        self.block = block
+
+
+@contextlib.contextmanager
+def _evaluating(b: int, spec):
+    """Any failure inside block b's evaluation becomes a BlockError naming it (the reference
+    backend stops the run with it, as the driver does on a nonzero return)."""
+    try:
+        yield
+    except BlockError as exc:
+        exc.block = b
+        raise
+    except Exception as exc:
+        spec.error = f"{type(exc).__name__}: {exc}"
+        raise BlockError(spec.error, b) from None
 
 
 @dataclass(eq=False)
@@ -220,50 +240,56 @@ class PythonHooks:
         return np.ascontiguousarray(y[d] * self.nom[d]), np.ascontiguousarray(yp[d] * self.nom[d])
 
     def residual(self, t, y, yp, res):
-        for spec in self.pb.blocks:
+        for b, spec in enumerate(self.pb.blocks):
             x, xp = self._gather(spec, y, yp)
-            r = _call_residual(spec, t, x, xp)
+            with _evaluating(b, spec):
+                r = _call_residual(spec, t, x, xp)
             for k, row in enumerate(spec.rows):
                 res[row] = r[k] / self.rnom[row]
 
     def jacobian(self, t, y, yp, cj, jv):
-        for spec in self.pb.blocks:
-            s = spec._struct
-            x, xp = self._gather(spec, y, yp)
-            nr, nd = s.n_rows, s.n_dep
-            J = np.empty(nr * nd)
-            pj = spec.python.jacobian(t, x, xp, cj) if spec.python is not None else None
-            if pj is not None:
-                J[:] = np.asarray(pj, float).ravel(order="F")
-            elif spec.python is None and s.jacobian:
-                if _JAC(s.jacobian)(s.self, t, _ptr(x), _ptr(xp), cj, _ptr(J)) != 0:
-                    raise BlockError(spec.component)
-            else:   # as the C driver: perturb x by dx and xp by cj dx together
-                base = _call_residual(spec, t, x, xp)
-                for d in range(nd):
-                    x0, xp0 = x[d], xp[d]
-                    scale = abs(x0) if abs(x0) > self.nom[spec.deps[d]] else self.nom[spec.deps[d]]
-                    dx = math.sqrt(np.finfo(float).eps) * scale
-                    x[d], xp[d] = x0 + dx, xp0 + cj * dx
-                    col = _call_residual(spec, t, x, xp)
-                    J[nr * d:nr * (d + 1)] = (col - base) / dx
-                    x[d], xp[d] = x0, xp0
+        for b, spec in enumerate(self.pb.blocks):
+            with _evaluating(b, spec):
+                self._block_jacobian(spec, t, y, yp, cj, jv)
+
+    def _block_jacobian(self, spec, t, y, yp, cj, jv):
+        s = spec._struct
+        x, xp = self._gather(spec, y, yp)
+        nr, nd = s.n_rows, s.n_dep
+        J = np.empty(nr * nd)
+        pj = spec.python.jacobian(t, x, xp, cj) if spec.python is not None else None
+        if pj is not None:
+            J[:] = np.asarray(pj, float).ravel(order="F")
+        elif spec.python is None and s.jacobian:
+            if _JAC(s.jacobian)(s.self, t, _ptr(x), _ptr(xp), cj, _ptr(J)) != 0:
+                raise BlockError(spec.component)
+        else:   # as the C driver: perturb x by dx and xp by cj dx together
+            base = _call_residual(spec, t, x, xp)
             for d in range(nd):
-                for k in range(nr):
-                    jv[spec.jac_slots[k + nr * d]] += J[k + nr * d] * self.nom[spec.deps[d]] / self.rnom[spec.rows[k]]
+                x0, xp0 = x[d], xp[d]
+                scale = abs(x0) if abs(x0) > self.nom[spec.deps[d]] else self.nom[spec.deps[d]]
+                dx = math.sqrt(np.finfo(float).eps) * scale
+                x[d], xp[d] = x0 + dx, xp0 + cj * dx
+                col = _call_residual(spec, t, x, xp)
+                J[nr * d:nr * (d + 1)] = (col - base) / dx
+                x[d], xp[d] = x0, xp0
+        for d in range(nd):
+            for k in range(nr):
+                jv[spec.jac_slots[k + nr * d]] += J[k + nr * d] * self.nom[spec.deps[d]] / self.rnom[spec.rows[k]]
 
     def events(self, t, y, yp, g):
         off = self.pb.n_root_events - sum(b.n_ev for b in self.pb.blocks)
-        for spec in self.pb.blocks:
+        for b, spec in enumerate(self.pb.blocks):
             s = spec._struct
             if not s.n_ev:
                 continue
             x, xp = self._gather(spec, y, yp)
             out = np.empty(s.n_ev)
-            if spec.python is not None:
-                out[:] = spec.python.events(t, x, xp)
-            elif _EV(s.events)(s.self, t, _ptr(x), _ptr(xp), _ptr(out)) != 0:
-                raise BlockError(spec.component)
+            with _evaluating(b, spec):
+                if spec.python is not None:
+                    out[:] = spec.python.events(t, x, xp)
+                elif _EV(s.events)(s.self, t, _ptr(x), _ptr(xp), _ptr(out)) != 0:
+                    raise BlockError(spec.component)
             g[off:off + s.n_ev] = out
             off += s.n_ev
 

@@ -20,6 +20,7 @@ import numpy as np
 from sksundae.ida import IDA
 
 from cosim import codegen
+from cosim.blocks import BlockError
 
 
 _ROOT_RETURN = 2
@@ -148,6 +149,9 @@ class ReferenceSession:
             r = self.solver.init_step(t, y, yp)
         except RuntimeError as exc:   # sksundae raises when IDACalcIC fails
             return None, str(exc)
+        except BlockError as exc:     # a block failed while evaluated (cosim.blocks.PythonHooks)
+            self.counters["fail_block"] = exc.block
+            return None, f"external block {exc.block} failed: {exc}"
         if not r.success:
             return r, r.message
         self.probe = _IdaCounters(self.solver)
@@ -227,6 +231,10 @@ class ReferenceSession:
             except (KeyError, RuntimeError) as exc:  # sksundae has no message for some IDA flags
                 self._add_counters()
                 return out(self._fail(-99, self.t, f"IDASolve failed ({exc})"))
+            except BlockError as exc:                # as the driver on a block's nonzero return
+                self._add_counters()
+                self.counters["fail_block"] = exc.block
+                return out(self._fail(BLOCK_FAILED, self.t, f"external block {exc.block} failed: {exc}"))
             self.t = float(r.t)
             if r.status < 0:
                 self._add_counters()

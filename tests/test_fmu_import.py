@@ -346,3 +346,16 @@ def test_fmu_settings_are_structural_for_bind(fmus):
         with pytest.raises(SceneError) as info:
             system.bind({key: value})
         assert "structural" in str(info.value)
+
+
+@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_fmu_that_fails_stops_the_run_with_a_message_naming_it(fmus, backend, version):
+    from cosim.errors import SolverError
+    s = scene([fmu("stair", fmus["stair", version], params={"parameters": (("fail_after", 1.5),)})],
+              duration=3.0, interval=0.1)
+    with pytest.raises(SolverError) as info:
+        run(s, backend=backend)
+    assert info.value.component == "stair"
+    assert info.value.time == pytest.approx(1.5, abs=0.2)
+    assert info.value.partial is not None and info.value.partial.time[-1] <= 1.5 + 1e-9

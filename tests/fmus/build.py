@@ -36,9 +36,10 @@ MODELS = {
                    ("x", 1, "Real", "local", "continuous", "exact", 0.0, "", None),
                    ("der(x)", 2, "Real", "local", "continuous", None, None, "", 1),
                    ("y", 3, "Real", "output", "discrete", None, None, "", None),
-                   ("extra_rounds", 4, "Integer", "parameter", "fixed", "exact", 0, "", None),
-                   ("pending", 5, "Integer", "local", "discrete", "exact", 0, "", None)],
-        units={}),
+                   ("fail_after", 4, "Real", "parameter", "fixed", "exact", 0.0, "s", None),
+                   ("extra_rounds", 5, "Integer", "parameter", "fixed", "exact", 0, "", None),
+                   ("pending", 6, "Integer", "local", "discrete", "exact", 0, "", None)],
+        units={"s": ({"s": 1}, 1.0)}),
     "linear": dict(
         token="{cosim-test-linear}", states=[(1, 2), (3, 4)], indicators=[], outputs=[6], dd=True,
         variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),

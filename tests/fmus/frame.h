@@ -51,9 +51,14 @@ static Model *create(int cs) {
   return m;
 }
 
+#ifndef MODEL_FAILS
+#define MODEL_FAILS(m) 0   /* a model may declare a condition under which its getters return Error */
+#endif
+
 static int get_reals(Model *m, const unsigned *vr, size_t n, double *v) {
   size_t k;
   model_calc(m);
+  if (MODEL_FAILS(m)) return 3;
   for (k = 0; k < n; k++) {
     if (vr[k] >= NR) return 3;
     v[k] = m->r[vr[k]];
@@ -317,7 +322,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n) {
   get_derivatives((Model *)c, dx, n);
-  return fmi3OK;
+  return MODEL_FAILS((Model *)c) ? fmi3Error : fmi3OK;
 }
 fmi3Status fmi3GetEventIndicators(fmi3Instance c, fmi3Float64 z[], size_t n) {
   (void)n;
@@ -436,7 +441,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
 }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
   get_derivatives((Model *)c, dx, n);
-  return fmi2OK;
+  return MODEL_FAILS((Model *)c) ? fmi2Error : fmi2OK;
 }
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real z[], size_t n) {
   (void)n;

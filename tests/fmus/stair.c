@@ -1,7 +1,8 @@
 /* A time-event staircase: y steps by 1 at t = 1, 2, 3, ... (nextEventTime), x' = y.
    Closed form on [k, k+1): y = k, x = k (k - 1) / 2 + k (t - k). The integer parameter
-   extra_rounds makes every event ask for that many more rounds of the event iteration. */
-#define NR 4
+   extra_rounds makes every event ask for that many more rounds of the event iteration; after
+   t = fail_after (when positive) its getters return Error (a failing FMU). */
+#define NR 5
 #define NI 2
 #define NB 0
 #define NX 1
@@ -9,6 +10,7 @@
 #define HAS_DD 0
 #define TOKEN "{cosim-test-stair}"
 static const unsigned X_VR[NX] = {1}, DX_VR[NX] = {2};
+#define MODEL_FAILS(m) ((m)->r[4] > 0.0 && (m)->r[0] > (m)->r[4])
 #include "frame.h"
 #include "marker.h"
 
