@@ -37,7 +37,9 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width);
   slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
   stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
-  when its velocity re-enters the band. The law is continuous in v, so every switch is consistent:
+  when its velocity re-enters the band; a second root a band width further on (``rescue_*``)
+  takes a switch whose first root IDA did not report (a root at zero on a restart that grazes
+  back), with a jump of the force, rather than leave a slip law running the wrong way. The law is continuous in v, so every switch is consistent:
   the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
   more stuck contacts than the pose has freedoms (statically indeterminate anchoring: the load
   sharing of a stiff contact penalty), the slip viscosity the case of fewer (the Coulomb forces
@@ -285,7 +287,14 @@ class PlanarGait(Component):
             out += [Event(f"{name}_slip_positive", +1, ((S, P),), slot=name),
                     Event(f"{name}_stick_positive", -1, ((P, S),), slot=name),
                     Event(f"{name}_slip_negative", -1, ((S, N),), slot=name),
-                    Event(f"{name}_stick_negative", +1, ((N, S),), slot=name)]
+                    Event(f"{name}_stick_negative", +1, ((N, S),), slot=name),
+                    # rescues, a band width further on: a switch whose root IDA did not report (one
+                    # that started at zero on a restart and grazed back) is taken there instead of
+                    # leaving a slip law to run away
+                    Event(f"{name}_rescue_slip_positive", +1, ((S, P),), slot=name),
+                    Event(f"{name}_rescue_stick_positive", -1, ((P, S),), slot=name),
+                    Event(f"{name}_rescue_slip_negative", -1, ((S, N),), slot=name),
+                    Event(f"{name}_rescue_stick_negative", +1, ((N, S),), slot=name)]
         return tuple(out)
 
     def check(self):
@@ -397,6 +406,13 @@ class PlanarGait(Component):
                     events[f"{axis}_{k}_slip_negative"] = where(stick, v - minus, p.stick_velocity)
                     events[f"{axis}_{k}_stick_negative"] = where(
                         eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - minus, -p.stick_velocity)
+                    width = plus - minus
+                    events[f"{axis}_{k}_rescue_slip_positive"] = where(stick, v - plus - width, -p.stick_velocity)
+                    events[f"{axis}_{k}_rescue_stick_positive"] = where(
+                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), v - minus, p.stick_velocity)
+                    events[f"{axis}_{k}_rescue_slip_negative"] = where(stick, v - minus + width, p.stick_velocity)
+                    events[f"{axis}_{k}_rescue_stick_negative"] = where(
+                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - plus, -p.stick_velocity)
             else:
                 kind = self.params.sigmoid
                 f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)

@@ -385,23 +385,24 @@ def test_a_stick_band_below_the_rates_tolerance_ends_cleanly():
 
 # -- driven by a force (as the actuator drives it) ----------------------------------------------------
 
-def force_run(friction, gait=None, cycles=3):
+def force_run(friction, gait=None, cycles=3, rtol=1e-6):
     from gait_models import ForceDrive
     drive, g = ForceDrive("drive"), PlanarGait("gait", PlanarGaitParams(friction=friction, **(gait or {})))
     scene = Scene("force", "", [drive, g], [Connection("drive.length", "gait.length"),
                                             Connection("drive.length_rate", "gait.length_rate"),
                                             Connection("gait.axial_force", "drive.load")],
-                  SolverSettings(rtol=1e-6), Experiment(duration=float(cycles), output_interval=0.01))
+                  SolverSettings(rtol=rtol), Experiment(duration=float(cycles), output_interval=0.01))
     return cosim.run(scene)
 
 
-def test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree():
+@pytest.mark.parametrize("rtol", [1e-6, 1e-8])
+def test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree(rtol):
     # A force F sin(2 pi t) of 1 N against the ground and a damper (20 N s/m): each half cycle one
     # contact anchors and the other breaks away when |F| exceeds its Coulomb limit (mu_f N = 0.29 N),
     # the case that defeats a quasi-static contact law numerically. Both laws complete (no warning:
     # the switched modes stay consistent), advance by the same amount up to the regularised creep,
     # and the drive's power goes into the damper and the friction: F L' = c L'^2 + dissipation.
-    reg, sw = force_run("regularised", ANCHORED), force_run("switched", ANCHORED)
+    reg, sw = force_run("regularised", ANCHORED, rtol=rtol), force_run("switched", ANCHORED, rtol=rtol)
     for r in (reg, sw):
         rate = np.asarray(r["drive.length_rate"])
         power = np.asarray(r["drive.force"]) * rate - 20.0 * rate ** 2
@@ -411,7 +412,7 @@ def test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree():
     # regularised front pre-slides while the force ramps towards its limit (r = F / mu_f N -> 1, creep
     # v_s r / sqrt(1 - r^2)); the switched front holds until the limit
     assert abs(reg["gait.x"][-1] - sw["gait.x"][-1]) < 5e-3 * sw["gait.x"][-1]
-    assert len(sw.event_name) <= 4 * 3 + 2
+    assert len(sw.event_name) <= 4 * 3 + 2 + 4      # four switches a cycle (+ a rescued one or two)
 
 
 def test_switched_anchor_creeps_by_its_stick_band_only():
