@@ -63,6 +63,7 @@ import logging
 import math
 import os
 import re
+import threading
 import time
 import tomllib
 import warnings
@@ -979,9 +980,11 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
         token = _digest([time.time_ns(), os.getpid()])[:8]
         futures = {client.submit(run_cases, p, key=f"cosim-sweep-{token}-{k}", pure=False): (p, 0)
                    for k, p in enumerate(payloads)}
+        _stop.clear()
+        _running.set()
         try:
             pending = as_completed(list(futures))
-            for fut in pending:
+            for fut in _arrivals(pending):
                 payload, attempt = futures.pop(fut)
                 try:
                     recs = fut.result()
@@ -998,6 +1001,7 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
                 for rec in recs:
                     keep(rec)
         finally:
+            _running.clear()
             if futures:
                 client.cancel(list(futures))
             timings["compute"] = time.perf_counter() - t1
@@ -1008,6 +1012,33 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
             if cluster is not None:
                 cluster.close(timeout=timeout)
     return n, text
+
+
+_stop = threading.Event()       # set by request_stop(): the sweep stops after the results in hand
+_running = threading.Event()
+
+
+def request_stop() -> bool:
+    """Ask the sweep in progress to stop, as Ctrl-C would, between two results (what the CLI's signal
+    handlers call: no KeyboardInterrupt lands inside Dask's own event-loop calls). False if none runs."""
+    if not _running.is_set():
+        return False
+    _stop.set()
+    return True
+
+
+def _arrivals(pending):
+    """The futures of ``pending`` (distributed.as_completed) as they finish, polling so that a stop
+    request is seen within 10 ms; a stop raises KeyboardInterrupt here, in this module's code."""
+    while not pending.is_empty():
+        if _stop.is_set():
+            raise KeyboardInterrupt
+        ready = pending.next_batch(block=False)
+        if not ready:
+            time.sleep(0.005)
+        yield from ready
+    if _stop.is_set():
+        raise KeyboardInterrupt
 
 
 _RETRIES = 2   # resubmissions of a task whose result did not arrive (beyond Dask's own reruns after a lost worker)
