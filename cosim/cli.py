@@ -318,10 +318,11 @@ def _exiting() -> None:
 
 
 def _on_signal(signum, frame):
-    """Ctrl-C and SIGTERM: a running solve stops after its chunk (partial results kept, exit 130);
-    before or after it, the command stops at once."""
+    """Ctrl-C and SIGTERM: a running solve stops after its chunk (partial results kept, exit 130), a
+    running sweep after the results in hand are stored; before or after them, the command stops at once."""
     from cosim.simulate import request_stop
-    if not request_stop():
+    sweep_stop = getattr(sys.modules.get("cosim.sweep"), "request_stop", None)   # only if a sweep was imported
+    if not request_stop() and not (sweep_stop is not None and sweep_stop()):
         raise KeyboardInterrupt
 
 
