@@ -25,6 +25,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.component import Component, Equations, Input, Row, Var, param
 from cosim.expr import tanh
 
@@ -114,6 +116,19 @@ class LumpedFeet(Component):
             return [("backward_friction", "both friction coefficients are 0: the feet have nothing to push "
                      "against (expected mu_f or mu_b > 0)")]
         return []
+
+    def summary(self, result):
+        """How far the feet crawled, for the command line."""
+        try:
+            t = np.asarray(result.time)
+            front = np.asarray(result[f"{self.name}.front_position"])
+            rear = np.asarray(result[f"{self.name}.rear_position"])
+        except KeyError:
+            return []
+        if len(t) < 2:
+            return []
+        return [f"front foot moved {1e3 * (front[-1] - front[0]):.3f} mm, rear foot {1e3 * (rear[-1] - rear[0]):.3f} mm "
+                f"in {t[-1] - t[0]:.4g} s"]
 
     def initial(self):
         # at rest, the link at its rest length (eps = 0 at t = 0; PERFORMANCE.md §1)

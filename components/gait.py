@@ -361,6 +361,23 @@ class PlanarGait(Component):
                                  f"{force[i]:.3g} N (a missed switch: tighten rtol or widen stick_velocity)")
         return found
 
+    def summary(self, result):
+        """The distance the arc's midpoint travelled (net and along its path), the heading change and
+        the friction energy, for the command line."""
+        try:
+            t = np.asarray(result.time)
+            cx, cy = (np.asarray(result[f"{self.name}.centre_{c}"]) for c in "xy")
+            heading = np.asarray(result[f"{self.name}.mean_heading"])
+            energy = np.asarray(result[f"{self.name}.dissipated"])
+        except KeyError:
+            return []
+        if len(t) < 2:
+            return []
+        net = math.hypot(cx[-1] - cx[0], cy[-1] - cy[0])
+        path = float(np.sum(np.hypot(np.diff(cx), np.diff(cy))))
+        return [f"centre moved {1e3 * net:.2f} mm net ({1e3 * path:.2f} mm along its path) in {t[-1] - t[0]:.4g} s, "
+                f"heading {math.degrees(heading[-1] - heading[0]):+.3f} deg, friction dissipated {energy[-1]:.4g} J"]
+
     def initial(self):
         p = self.params
         return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
