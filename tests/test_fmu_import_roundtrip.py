@@ -68,3 +68,16 @@ def test_the_whole_oscillator_as_a_co_simulation_fmu_keeps_its_period(oscillator
     m = fmu_valve.compare(r, reference, RTOL)
     assert m["period_error"] < 10 * RTOL
     assert m["pressure_error"] < 1e-4
+
+
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_an_output_that_is_not_a_number_is_named(exported, backend):
+    # the exported valve's cosim.last_event_time is NaN before its first event: brought into the DAE
+    # with every other output (the default), it stops the run with its name, not IDA's line search
+    from cosim.errors import SolverError
+    from cosim.scene import loads
+    sc = loads(f'[experiment]\nduration = "1 s"\n[components.v]\ntype = "fmu"\n'
+               f'params = {{ path = "{exported[3]}" }}\n')
+    with pytest.raises(SolverError) as info:
+        run(sc, backend=backend)
+    assert info.value.component == "v" and "'cosim.last_event_time' is nan" in str(info.value)

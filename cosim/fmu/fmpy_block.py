@@ -67,10 +67,18 @@ class FmpyBlock:
                 return
         raise RuntimeError(f"the event iteration did not reach a fixed point in {self.L.max_iter} rounds")
 
+    def _outputs(self) -> np.ndarray:
+        y = self._get_real(self.L.vr_out)
+        bad = np.flatnonzero(~np.isfinite(y))
+        if len(bad):
+            raise RuntimeError(f"FMU output {self.L.out_names[bad[0]]!r} is {y[bad[0]]:g}: leave it out of the "
+                               f"DAE with outputs = [...]")
+        return y
+
     def _read_back(self, x):
         nx = self.nx
         x[:nx] = self.scale[:nx] * self._states()
-        x[nx:nx + self.nout] = self.scale[nx:nx + self.nout] * self._get_real(self.L.vr_out)
+        x[nx:nx + self.nout] = self.scale[nx:nx + self.nout] * self._outputs()
 
     # -- the block functions ------------------------------------------------------------------
     def residual(self, t, x, xp):
@@ -81,7 +89,7 @@ class FmpyBlock:
         dx = (ctypes.c_double * max(nx, 1))()
         if nx:
             (self.fmu.getContinuousStateDerivatives if self.v == 3 else self.fmu.getDerivatives)(dx, nx)
-        y = self._get_real(self.L.vr_out)
+        y = self._outputs()
         r = self._get_real(self.L.vr_res)
         res = np.empty(self.nr)
         res[:nx] = np.asarray(xp[:nx]) - self.scale[:nx] * np.array(dx[:nx])
@@ -152,7 +160,7 @@ class FmpyBlock:
         if self.v == 3 and out is not None and (out[1] or out[2]):
             raise RuntimeError(f"doStep at t={t!r} " + ("asked to terminate the simulation" if out[1]
                                                         else "returned early (not supported)"))
-        self.pending = self.scale[:self.nout] * self._get_real(self.L.vr_out)
+        self.pending = self.scale[:self.nout] * self._outputs()
 
     def event_update(self, t, x) -> bool:
         if self.L.cs:
@@ -192,7 +200,7 @@ class FmpyBlock:
             self._set_real(L.vr_alg, np.asarray(x[a:a + self.nalg]) / self.scale[a:a + self.nalg])
         f.exitInitializationMode()
         if L.cs:
-            self.held = self.scale[:self.nout] * self._get_real(L.vr_out)
+            self.held = self.scale[:self.nout] * self._outputs()
             x[:self.nout] = self.held
             self._cs_step(t0, x)
         else:

@@ -91,6 +91,7 @@ class Layout:
     step: float = 0.0
     mask: list = field(default_factory=list)      # n_rows x n_dep column-major: entries ModelStructure allows
     typical: list = field(default_factory=list)   # per dependency: the scale of its FD perturbation (SI)
+    out_names: list = field(default_factory=list)
 
 
 def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
@@ -270,7 +271,7 @@ class FmuComponent(ExternalBlock):
         by_name = {v.name: v for v in self.input_vars}
         mask, typical = self._dependency_mask(wired)
         return Layout(
-            mask=mask, typical=typical,
+            mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
             vr_der=[d for st, d in info.states] if not self.cs else [],
             vr_out=[v.vr for v in self.output_vars], vr_alg=[v.vr for v in self.alg_vars],

@@ -59,6 +59,7 @@ typedef struct {
      mask (n_rows x n_dep, column-major) 1 where ModelStructure lets an entry be nonzero; typical[d]
      the magnitude (SI) that scales dependency d's perturbation */
   const int *mask; const double *typical;
+  const char *const *out_names;   /* the outputs' names, for messages */
 } fmu_config;
 
 typedef struct {
@@ -202,6 +203,19 @@ static int event_iteration(fmu_block *B) {
   return -1;
 }
 
+/* an output that is not a number cannot be an unknown of the DAE */
+static int check_outputs(fmu_block *B, const double *y) {
+  const fmu_config *c = &B->c;
+  int j;
+  for (j = 0; j < c->nout; j++)
+    if (!isfinite(y[j])) {
+      snprintf(B->message, sizeof(B->message), "FMU output '%.80s' is %g: leave it out of the DAE with "
+               "outputs = [...]", c->out_names && c->out_names[j] ? c->out_names[j] : "?", y[j]);
+      return -1;
+    }
+  return 0;
+}
+
 /* states and outputs into the block's unknowns after initialisation or an event */
 static int read_back(fmu_block *B, double *x) {
   const fmu_config *c = &B->c;
@@ -209,6 +223,7 @@ static int read_back(fmu_block *B, double *x) {
   if (BAD(s = get_states(B, B->xs))) return fail(B, "getContinuousStates", s);
   for (j = 0; j < c->nx; j++) x[j] = c->scale[j] * B->xs[j];
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->y))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->y)) return -1;
   for (j = 0; j < c->nout; j++) x[c->nx + j] = c->scale[c->nx + j] * B->y[j];
   return 0;
 }
@@ -225,6 +240,7 @@ static int residual(void *self, double t, const double *x, const double *xp, dou
   if (set_point(B, t, x)) return -1;
   if (BAD(s = get_derivatives(B, B->dx))) return fail(B, "getDerivatives", s);
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->y))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->y)) return -1;
   if (BAD(s = get_real(B, c->vr_res, c->nalg, B->r))) return fail(B, "getting the residuals", s);
   for (i = 0; i < c->nx; i++) res[i] = xp[i] - c->scale[i] * B->dx[i];
   for (i = 0; i < c->nout; i++) res[c->nx + i] = x[c->nx + i] - c->scale[c->nx + i] * B->y[i];
@@ -333,6 +349,7 @@ static int cs_step(fmu_block *B, double t, const double *x) {
   }
   if (BAD(s)) return fail(B, "doStep", s);
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->pending))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->pending)) return -1;
   for (j = 0; j < c->nout; j++) B->pending[j] *= c->scale[j];
   return 0;
 }
@@ -429,6 +446,7 @@ static int start(void *self, double t0, double *x, int *changed) {
   if (BAD(s)) return fail(B, "exitInitializationMode", s);
   if (c->cs) {
     if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
+    if (check_outputs(B, B->held)) return -1;
     for (j = 0; j < c->nout; j++) x[j] = B->held[j] *= c->scale[j];
     if (cs_step(B, t0, x)) return -1;
   } else {

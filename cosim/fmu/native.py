@@ -44,7 +44,7 @@ class Config(ctypes.Structure):
                 ("n_pint", _I), ("vr_pint", _P), ("pint", _P),
                 ("n_pbool", _I), ("vr_pbool", _P), ("pbool", _P),
                 ("tol_defined", _I), ("tol", ctypes.c_double), ("h", ctypes.c_double),
-                ("mask", _P), ("typical", _P)]
+                ("mask", _P), ("typical", _P), ("out_names", _P)]
 
 
 def fmi_include_dir() -> Path:
@@ -135,6 +135,8 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     cfg.n_pbool, cfg.vr_pbool, cfg.pbool = len(L.bool_vr), u32("vpb", L.bool_vr), i32("pb", L.bools)
     cfg.tol_defined, cfg.tol, cfg.h = int(L.tolerance is not None), L.tolerance or 0.0, L.step
     cfg.mask, cfg.typical = i32("mask", L.mask), f64("typical", L.typical)
+    keep["names"] = (ctypes.c_char_p * max(len(L.out_names), 1))(*[n.encode() for n in L.out_names])
+    cfg.out_names = ctypes.addressof(keep["names"])
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
         raise FmuError("the native FMU adapter refused the FMU's layout (a missing FMI function?)")
