@@ -167,8 +167,9 @@ class FmuComponent(ExternalBlock):
             unit, factor = si_unit(info, v)
             self._scale[v.name] = factor
             nom = nominals.get(v.name)
-            if nom is None:
-                nom = factor * (v.nominal if v.nominal else (abs(v.start) if isinstance(v.start, float) and v.start else 1.0))
+            if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
+                nom = next((abs(float(x)) for x in (v.nominal, v.start)
+                            if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
             return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
 
         state_vrs = [s for s, _ in info.states] if not self.cs else []
