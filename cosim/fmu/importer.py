@@ -312,8 +312,8 @@ class FmuComponent(ExternalBlock):
         for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
             typical.append(float(self.nominal(v.name)))
         for v in wired:
-            start = abs(v.start) if isinstance(v.start, float) else 0.0
-            typical.append(self._scale[v.name] * (v.nominal or start or 1.0))
+            typical.append(self._scale[v.name] * next((abs(float(x)) for x in (v.nominal, v.start)
+                                                       if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0))
         return mask, typical
 
     def block_spec(self, rows, deps, number: int) -> BlockSpec:

@@ -139,5 +139,8 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     cfg.out_names = ctypes.addressof(keep["names"])
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
-        raise FmuError("the native FMU adapter refused the FMU's layout (a missing FMI function?)")
+        missing = [n3 if version == 3 else n2 for n3, n2 in FUNCTIONS if (n3 if version == 3 else n2)
+                   and not function_address(fmu.dll, n3 if version == 3 else n2)]
+        raise FmuError("the native FMU adapter refused the FMU's layout"
+                       + (f" (missing FMI functions: {', '.join(missing)})" if missing else ""))
     return ptr
