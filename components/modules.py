@@ -12,11 +12,11 @@ smooth, not a hard min). The constrained squares open to lambda_loc = 1 + e (e t
 body's axial force (two edges); the constrained ones take it with their own hinges and the strip:
 
     R(e) = F_r(e) + T(S(e)) - F_r(eps) = 0,
-    F_r(e) = F_body(e)/2 - K_c ramp(-e),            S(e) = (N_d - 1) p0 (1 + e) + s_0,
+    F_r(e) = F_body(e)/2 - K_c c(-e),               S(e) = (N_d - 1) p0 (1 + e) + s_0,
 
 with F_body the body's own force-extension curve (the same cached statics table as the body's
 ``table`` fidelity, components/body.py), K_c the stiff resistance of squares pulled shut past their
-moulded opening (contact; Est.), T the strip's tension across the span S (components/materials.py,
+moulded opening (contact, a C1 ramp zero for e >= 0; Est.), T the strip's tension across the span S (components/materials.py,
 ``lce_strip.tension``, smooth ramp when taut), p0 the rest pitch a (cos phi0/2 + sin phi0/2) of
 components/bending.py and s_0 the rods' offset beyond the end squares' centres. R is increasing in e
 (F_r increasing, T increasing in S): one root, e = eps exactly when the strip is slack (T = 0).
@@ -59,14 +59,20 @@ from cosim.component import Component, Equations, Input, Row, Var, param
 from cosim.expr import derivative
 from components.bending import pitch
 from components.body import KirigamiBody, KirigamiBodyParams
-from components.materials import taut
 
 KINDS = (1, 2, 3, 6, 7)
 STRIP_KINDS = (1, 2, 3, 7)
 SIDES = ("left", "right")
+_CONTACT_WIDTH = 2e-3      # strain over which the squares' contact stiffens (smooth start)
 _BODY = {f.name: f for f in fields(KirigamiBodyParams)}
 _COPIED = ("n_width", "n_length", "square_side", "opening_angle", "hinge_thickness", "hinge_length",
            "layer_thickness", "c10")
+
+
+def contact(x, width=_CONTACT_WIDTH):
+    """C1 ramp: 0 for x <= 0, x^2/(2 w) up to w, x - w/2 beyond (the squares closing past their
+    moulded opening press on each other)."""
+    return E.where(E.le(x, 0.0), 0.0, E.where(E.lt(x, width), 0.5 * x * x / width, x - 0.5 * width))
 
 
 def constrained_edge(kind: int, side: str) -> str:
@@ -178,8 +184,9 @@ class ControlModule(Component):
         return pitch(q.opening_angle, q.square_side)
 
     def resistance(self, p, e):
-        """F_r(e) = F_body(e)/2 - K_c ramp(-e): what one edge's squares resist opening to 1 + e with."""
-        return 0.5 * self.squares_body.force_of(p, e) - p.closing_stiffness * taut(-e, 1e-3)
+        """F_r(e) = F_body(e)/2 - K_c c(-e): what one edge's squares resist opening to 1 + e with; c the
+        C1 contact ramp (0 for e >= 0, so that the free squares' Newton solve never sees it)."""
+        return 0.5 * self.squares_body.force_of(p, e) - p.closing_stiffness * contact(-e)
 
     def span_of(self, p, e):
         return (self.params.squares - 1.0) * self.rest_pitch() * (1.0 + e) + p.anchor_offset
