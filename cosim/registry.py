@@ -13,13 +13,14 @@ from components.materials import LceMask, LceStrip, SwellingStrip
 from components.modules import ControlModule
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
+from components.stroke import StrokeDrive
 from components.valve import BistableValve
 from cosim.fmu.importer import FmuComponent
 
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
     BistableValve, LumpedFeet, PlanarGait, KirigamiBody,
-    Stimuli, LceStrip, LceMask, SwellingStrip, ControlModule,
+    Stimuli, LceStrip, LceMask, SwellingStrip, ControlModule, StrokeDrive,
 )}
 
 #: types whose declarations come from a file (an FMU), not from physics written here: scenes use them
