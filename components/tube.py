@@ -13,9 +13,12 @@ C10 = 14 kPa, k1 = 350 kPa, k2 = 0.01) with two fibre families at +-beta from th
     I_1 = \lambda_z^2 + \lambda_\theta^2 + \lambda_z^{-2}\lambda_\theta^{-2},\quad
     I_4 = \lambda_z^2 \cos^2\beta + \lambda_\theta^2 \sin^2\beta
 
-(fibres carry tension only, the usual HGO switch, taken at I4 >= 1 so that the tube at rest is on
-the loaded branch and a pressure rise never crosses it; the fibre term's first derivative is zero at
-I4 = 1, so the stresses are continuous). The equilibrium is the stationarity of the potential
+(fibres carry tension only, the usual HGO switch, here made smooth: I4 - 1 enters through
+r = (x + sqrt(x^2 + delta^2) - delta)/2, x = I4 - 1, delta = 1e-7 (``FIBRE_SMOOTHING``): r = 0 at rest
+(stress-free), r ~ x - delta/2 in tension, r -> -delta/2 (no stress) in compression; within |x| of a
+few delta the fibres have half their stiffness. A hard switch at I4 = 1 puts a kink in the hoop
+stiffness exactly at the rest state, which round-off crosses and Newton's iteration then trips on.)
+The equilibrium is the stationarity of the potential
 
 .. math:: \Pi(\lambda_z, \lambda_\theta) = A_w L_0\, W - p_g\, V(\lambda_z, \lambda_\theta) + \ldots,
           \qquad V = A_0 L_0\, \lambda_\theta^2 \lambda_z
@@ -43,7 +46,9 @@ from __future__ import annotations
 
 import math
 
-from cosim.expr import cos, exp, sin, where
+from cosim.expr import cos, exp, sin, sqrt
+
+FIBRE_SMOOTHING = 1e-7   # delta of the fibres' smooth tension-only switch in I4 (module docstring)
 
 
 def hgo_energy(axial, hoop, c10, k1, k2, fibre_angle):
@@ -52,14 +57,14 @@ def hgo_energy(axial, hoop, c10, k1, k2, fibre_angle):
     i1 = axial * axial + hoop * hoop + 1.0 / (axial * axial * hoop * hoop)
     c, s = cos(fibre_angle), sin(fibre_angle)
     i4 = axial * axial * c * c + hoop * hoop * s * s
-    stretch = i4 - 1.0
-    fibres = where(i4 >= 1.0, k1 / k2 * (exp(k2 * stretch * stretch) - 1.0), 0.0)
+    x = i4 - 1.0
+    stretch = 0.5 * (x + sqrt(x * x + FIBRE_SMOOTHING * FIBRE_SMOOTHING) - FIBRE_SMOOTHING)
+    fibres = k1 / k2 * (exp(k2 * stretch * stretch) - 1.0)
     return c10 * (i1 - 3.0) + fibres
 
 
 def wall_area(inner_area, wall_thickness):
     """Reference cross-section of the wall [m^2]: pi ((r_i + T)^2 - r_i^2), r_i = sqrt(A0/pi)."""
-    from cosim.expr import sqrt
     r_i = sqrt(inner_area / math.pi)
     return math.pi * wall_thickness * (2.0 * r_i + wall_thickness)
 

@@ -43,12 +43,12 @@ def test_small_strain_closed_form():
     # Hoop fibres (beta = 90 deg), small strain e, h of W: W ~ C10 (4e^2 + 4h^2 + 4eh) + 4 k1 h^2, so
     # p A0 = A_w C10 (8e + 4h) and 2 p A0 = A_w (C10 (8h + 4e) + 8 k1 h): a 2x2 linear system.
     wall = tube.wall_area(A0, T)
-    p = 50.0   # Pa: second-order terms are ~ (p / C10)^2 ~ 1e-5 relative
+    p = 200.0   # Pa: second-order terms are ~ e ~ 1e-3 relative; the fibres' smoothing (1e-7 in I4) ~ 3e-4
     a = np.array([[8 * C10, 4 * C10], [4 * C10, 8 * C10 + 8 * K1]]) * wall
     e, h = np.linalg.solve(a, [p * A0, 2 * p * A0])
     strain, hoop = tube.free_stretches(p, A0, T, C10, K1, K2, math.pi / 2)
-    assert strain == pytest.approx(e, rel=1e-3)
-    assert hoop - 1.0 == pytest.approx(h, rel=1e-3)
+    assert strain == pytest.approx(e, rel=3e-3)
+    assert hoop - 1.0 == pytest.approx(h, rel=3e-3)
 
 
 @pytest.mark.parametrize("backend", ["native", "reference"])
