@@ -78,7 +78,8 @@ from cosim import scene as scene_io
 from cosim import units
 from cosim.component import param_fields
 from cosim.errors import CosimError, SceneError
-from cosim.files import atomic_write, check_target, discard, publish, temporary_path
+from cosim import files as files_io
+from cosim.files import atomic_write, check_target, discard, temporary_path
 
 __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to_dataset", "open_series",
            "bundled", "store_dir", "series_dir", "STATUS"]
@@ -755,7 +756,7 @@ def run_case(case: dict, payload: dict) -> dict:
     t0 = time.perf_counter()
     rec = {"hash": case["hash"], "status": "ok", "error": "", "metrics": {}, "units": {}, "notes": {},
            "warnings": [], "steps": -1, "solve_time": math.nan, "series": "", "cosim": cosim.__version__,
-           "host": os.uname().nodename, "pid": os.getpid()}
+           "host": os.uname().nodename, "pid": os.getpid(), "started": time.time()}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -826,18 +827,26 @@ class Store:
 
 
 def _publish(path: Path, data: bytes | None = None, write=None) -> None:
-    """Atomic write of one small file of a folder holding thousands (temporary file beside it, then
-    rename: cosim.files without its per-write scan of the folder for stale temporaries)."""
+    """Atomic write of one small file of a folder holding thousands (a temporary file beside it, then
+    rename, as cosim.files, without its per-write scan of the folder for stale temporaries and with
+    the process's umask read once)."""
+    global _MODE
+    if _MODE is None:
+        _MODE = 0o666 & ~files_io._umask()
     tmp = temporary_path(path)
     try:
         if write is not None:
             write(tmp)
         else:
             tmp.write_bytes(data)
-        publish(tmp, path)
+        os.chmod(tmp, _MODE)
+        os.replace(tmp, path)
     except BaseException:
         discard(tmp)
         raise
+
+
+_MODE: int | None = None
 
 
 def _json_default(value):
