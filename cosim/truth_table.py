@@ -6,7 +6,7 @@ A *stimulus* is a name (``"A"``) bound to entries of the scene's stimuli compone
 entries of its active stimuli as they are and switches the others on only after the run's end (their
 ``*_on`` time past the duration), so each row is the same scene with other inputs -- nothing else
 changes. Each row is classified from the heading change of the body's midpoint tangent
-(``gait.mean_heading``, end minus start, + = left):
+(``gait.mean_heading``, end minus its value at the settling time ``settle``, + = left):
 
     left      if  delta psi >  threshold
     right     if  delta psi < -threshold
@@ -95,10 +95,14 @@ def overrides_for(inputs: dict[str, int], stimuli: dict, component: str, duratio
 
 
 def run(text: str, stimuli: dict[str, list[tuple[str, int]]], *, expected: dict | None = None,
-        threshold: float = DEFAULT_THRESHOLD, component: str | None = None, runner=None) -> list[Row]:
+        threshold: float = DEFAULT_THRESHOLD, settle: float = 0.0, off: dict | None = None,
+        component: str | None = None, runner=None) -> list[Row]:
     """Run the scene ``text`` for every combination of ``stimuli`` (name -> [(family, index), ...]) and
     classify each trajectory. ``expected``: {inputs tuple (0/1 per stimulus, in the order given):
-    class}. ``runner``: how a scene is solved (default :func:`cosim.run`)."""
+    class}. ``settle`` [s]: the heading change is taken from this time to the end (the strips' thermal
+    response first: FACTS.md §8, steady about 100 s after a step). ``off``: more stimuli of the scene
+    (same form) kept off in every row (not inputs of this table). ``runner``: how a scene is solved
+    (default :func:`cosim.run`)."""
     import tomllib
     import cosim
     from cosim.errors import SceneError
@@ -112,7 +116,8 @@ def run(text: str, stimuli: dict[str, list[tuple[str, int]]], *, expected: dict 
         raise SceneError([("stimuli", f"expected one stimuli component in the scene (found {names or 'none'}); "
                            f"name it with component=")])
     given = comps[component].get("params", {})
-    for name, entries in stimuli.items():
+    off = dict(off or {})
+    for name, entries in (*stimuli.items(), *off.items()):
         for family, k in entries:
             count = len(given.get(f"{family}_x", []))
             if not 0 <= k < count:
@@ -123,11 +128,14 @@ def run(text: str, stimuli: dict[str, list[tuple[str, int]]], *, expected: dict 
     order = list(stimuli)
     rows = []
     for inputs in combinations(order):
-        scene = loads(text, overrides_for(inputs, stimuli, component, duration, given))
+        scene = loads(text, overrides_for({**inputs, **{n: 0 for n in off}}, {**stimuli, **off}, component,
+                                          duration, given))
         res = runner(scene)
         t = np.asarray(res.time)
         psi = np.asarray(res["gait.mean_heading"])
-        change = float(psi[-1] - psi[0])
+        if not 0.0 <= settle < t[-1]:
+            raise ValueError(f"settle = {settle:g} s: expected a time within the run (0 ... {t[-1]:g} s)")
+        change = float(psi[-1] - np.interp(settle, t, psi))
         want = None if expected is None else expected.get(tuple(inputs[n] for n in order))
         rows.append(Row(inputs, change, classify(change, threshold), want, t, np.asarray(res["gait.centre_x"]),
                         np.asarray(res["gait.centre_y"]), psi))
