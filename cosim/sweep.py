@@ -62,6 +62,7 @@ import json
 import logging
 import math
 import os
+import pickle
 import re
 import threading
 import time
@@ -739,6 +740,12 @@ def run_cases(payload: dict) -> list[dict]:
     return [run_case(case, payload) for case in payload["cases"]]
 
 
+def _run_packed(packed: bytes) -> list[dict]:
+    """run_cases on a pickled payload: Dask hands bytes over as they are, where it would walk every
+    element of a nested payload looking for task references (11 000 calls for 200 cases)."""
+    return run_cases(pickle.loads(packed))
+
+
 _PARSED: dict = {}   # per process: the parsed metrics per (specs, components)
 
 
@@ -987,7 +994,7 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
         size = batch or max(1, min(25, math.ceil(len(cases) / (8 * max(n, 1)))))
         payloads = _payloads(sw, cases, size, series)
         token = _digest([time.time_ns(), os.getpid()])[:8]
-        futures = {client.submit(run_cases, p, key=f"cosim-sweep-{token}-{k}", pure=False): (p, 0)
+        futures = {client.submit(_run_packed, pickle.dumps(p), key=f"cosim-sweep-{token}-{k}", pure=False): (p, 0)
                    for k, p in enumerate(payloads)}
         _stop.clear()
         _running.set()
@@ -1000,7 +1007,7 @@ def _execute(sw, cases, keep, scheduler, workers, batch, series, timeout, timing
                 except Exception as exc:   # the task was lost (its worker died too often) or its transfer failed
                     fut.release()
                     if attempt < _RETRIES:    # nothing of it was stored: run it again
-                        again = client.submit(run_cases, payload, key=f"cosim-sweep-{token}-r{attempt + 1}-"
+                        again = client.submit(_run_packed, pickle.dumps(payload), key=f"cosim-sweep-{token}-r{attempt + 1}-"
                                               f"{_digest([c['hash'] for c in payload['cases']])[:8]}", pure=False)
                         futures[again] = (payload, attempt + 1)
                         pending.add(again)
