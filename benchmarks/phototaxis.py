@@ -1,0 +1,53 @@
+"""The bundled phototaxis scene (module 3, lamp switched left -> right, 300 s): wall time, steps and
+unknowns with the body as a table and as the 4 x 14 lattice in the DAE (native backend).
+
+    python benchmarks/phototaxis.py [--repeat 3]
+
+Prints, per fidelity: unknowns (differential + algebraic), IDA steps, Jacobians, solve time and us per
+step (best of --repeat warm runs), the whole run's wall time (load, assembly, build or cache hit,
+solve, recording) and the final heading.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import cosim  # noqa: E402
+from cosim.scene import bundled, load  # noqa: E402
+from cosim.simulate import build  # noqa: E402
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    print("fidelity | unknowns (diff + alg) | steps | jacobians | solve s | us/step | wall s (load+assemble+solve) | "
+          "final heading deg")
+    for fidelity in ("table", "lattice"):
+        overrides = {"components": {"body": {"params": {"fidelity": fidelity}}}}
+        system = build(load(bundled("phototaxis"), overrides))
+        n_diff = int(np.sum(system.id == 1))
+        best, walls = None, []
+        for _ in range(max(1, args.repeat)):
+            t0 = time.perf_counter()
+            res = cosim.run(load(bundled("phototaxis"), overrides))
+            walls.append(time.perf_counter() - t0)
+            stats = res.attrs["stats"]
+            if best is None or stats["solve_time"] < best["solve_time"]:
+                best = stats
+        print(f"{fidelity:8s} | {len(system.variables):5d} ({n_diff} + {len(system.variables) - n_diff}) | "
+              f"{best['steps']:6d} | {best['jac_evals']:5d} | {best['solve_time']:.3f} | "
+              f"{1e6 * best['solve_time'] / best['steps']:.1f} | {min(walls):.2f} | "
+              f"{math.degrees(float(res['gait.mean_heading'][-1])):+.2f}")
+
+
+if __name__ == "__main__":
+    main()
