@@ -1,0 +1,165 @@
+"""Trajectories of the robot with control modules ([SM] Figs. S24-S30): toward light or heat, away from
+heat or toluene, toward a switching lamp.
+
+The robot of the bundled ``phototaxis`` scene (stroke_drive 7 -> 17 % every 3 s, 4 x 14 table body,
+planar gait) with, per case, its modules (cosim/robot.py, squares 5-8) and stimuli beside the path (as in
+experiments/truth_tables.py: a row of four 600 W lamps 200 mm to the left, a 150 degC heat field
+centred 200 mm to the left, or a toluene region (a 50 m disc) whose edge runs 8 mm left of the centre
+line, so that only the left module is immersed; 300 s for toluene, taken up with tau 120 s):
+
+* ``toward_light``   module 1 (CNT-LCE) left, lamps left           -> turns left  ([SM] Figs. S24, S32)
+* ``toward_heat``    module 1 left, heat left                       -> turns left  (Fig. S33)
+* ``away_heat``      module 2 (pristine LCE) left, heat left        -> turns right (Fig. S23, Movie S4)
+* ``away_toluene``   module 2 left, toluene on the left             -> turns right (Fig. S23D)
+* ``switching_lamp`` the bundled phototaxis scene (module 3; lamp ahead-left 0-150 s, then ahead-right)
+                      -> left, then right (Fig. S25)
+* ``none``           the same robot and lamps without modules       -> straight
+
+Not run: the water and toluene regions of Figs. S26-S30 with the hydrogel and PDMS modules (4, 5): their
+woven strips are not built (components/modules.py). Writes ``trajectories.nc`` (a group per case:
+time, centre x/y, heading, the strips' temperatures) and ``trajectories.png``, and prints per case the
+heading change (from 0 and from 50 s), the distance crawled and the largest strip temperature, and
+checks the turn's direction (beyond 5 deg from 50 s on; 2 deg for toluene, which the robot leaves as it
+turns away: self-limiting).
+
+    python experiments/trajectories.py [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import cosim  # noqa: E402
+from cosim.files import atomic_write  # noqa: E402
+from cosim.scene import bundled, loads  # noqa: E402
+import truth_tables as tt  # noqa: E402
+
+DURATION = 150.0
+TOLUENE = '[components.world]\ntype = "stimuli"\nparams = { solvent_x = ["0.4 m"], solvent_y = ["50.008 m"], ' \
+          'solvent_radius = ["50 m"] }\n'
+CASES = {   # name: (world, modules, expected sign of the turn, what it shows)
+    "toward_light": ("light", tt.LEFT.format(kind=1), +1, "module 1, lamps left"),
+    "toward_heat": ("heat", tt.LEFT.format(kind=1), +1, "module 1, heat left"),
+    "away_heat": ("heat", tt.LEFT.format(kind=2), -1, "module 2, heat left"),
+    "away_toluene": ("toluene", tt.LEFT.format(kind=2), -1, "module 2, toluene left"),
+    "none": ("light", "", 0, "no module, lamps left"),
+}
+
+
+def case_text(world: str, modules: str) -> str:
+    text = bundled("phototaxis").read_text()
+    head, rest = text.split("[components.world]", 1)
+    tail = rest[rest.index("[[connections]]"):]
+    # toluene is slow: pristine LCE takes it up with tau 120 s (components/materials.py)
+    duration = 300.0 if world == "toluene" else DURATION
+    head = head.replace('duration = "300 s"', f'duration = "{duration:g} s"')
+    body = TOLUENE if world == "toluene" else tt._world()
+    return head + body + "\n" + modules + "\n" + tail
+
+
+def _overrides(world: str, text: str) -> dict:
+    """Leave only this case's stimulus on (the lamps or the heat)."""
+    if world == "toluene":
+        return {}
+    import tomllib
+    from cosim import truth_table
+    given = tomllib.loads(text)["components"]["world"]["params"]
+    inputs = {"A": int(world == "heat"), "B": int(world == "light"), "C": 0}
+    return truth_table.overrides_for(inputs, tt.STIMULI, "world", DURATION, given)
+
+
+def run_case(text: str, overrides: dict | None = None):
+    res = cosim.run(loads(text, overrides or {}))
+    t = np.asarray(res.time)
+    strips = [v.name for v in res.variables if v.name.endswith("_strip.temperature")]
+    data = {"x": np.asarray(res["gait.centre_x"]), "y": np.asarray(res["gait.centre_y"]),
+            "heading": np.asarray(res["gait.mean_heading"])}
+    for name in strips:
+        data[name.replace(".", "_")] = np.asarray(res[name])
+    return t, data
+
+
+def summary(t, d) -> dict:
+    psi = d["heading"]
+    temps = [v for k, v in d.items() if k.endswith("_temperature")]
+    return {"turn": math.degrees(psi[-1] - psi[0]), "turn_late": math.degrees(psi[-1] - np.interp(50.0, t, psi)),
+            "distance_cm": 100.0 * float(np.sum(np.hypot(np.diff(d["x"]), np.diff(d["y"])))),
+            "t_max_c": max((float(np.max(v)) - 273.15 for v in temps), default=float("nan"))}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=".", help="output folder")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = {}
+    for name, (world, modules, _, _) in CASES.items():
+        text = case_text(world, modules)
+        runs[name] = run_case(text, _overrides(world, text))
+    runs["switching_lamp"] = run_case(bundled("phototaxis").read_text())
+    nc = out / "trajectories.nc"
+    for k, (name, (t, d)) in enumerate(runs.items()):
+        ds = xr.Dataset({key: (("time",), v, {"units": "rad" if key == "heading" else ("K" if "temperature" in key
+                                                                                       else "m")})
+                         for key, v in d.items()}, coords={"time": ("time", t, {"units": "s"})},
+                        attrs={"case": name, "source": "experiments/trajectories.py"})
+        mode = "w" if k == 0 else "a"
+        atomic_write(nc, lambda tmp, ds=ds, mode=mode, name=name: (
+            shutil.copyfile(nc, tmp) if mode == "a" else None,
+            ds.to_netcdf(tmp, mode=mode, group=name, engine="netcdf4")))
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(11, 4.2), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax1, ax2 = fig.subplots(1, 2)
+    print("case           | what                     | turn 0-end | turn 50 s-end | crawled | strip T max | expected")
+    ok = True
+    for k, (name, (t, d)) in enumerate(runs.items()):
+        s = summary(t, d)
+        sign = CASES[name][2] if name in CASES else None
+        what = CASES[name][3] if name in CASES else "module 3, lamp left then right"
+        if sign is None:
+            half = np.searchsorted(t, 150.0)
+            first, second = (math.degrees(d["heading"][half] - d["heading"][0]),
+                             math.degrees(d["heading"][-1] - d["heading"][half]))
+            verdict = first > 0 > second
+            expect = f"left then right ({first:+.1f}, {second:+.1f} deg)"
+        else:
+            # a robot steering away from toluene leaves the region and stops turning: 2 deg suffices there
+            least = 2.0 if name == "away_toluene" else 5.0
+            verdict = (abs(s["turn_late"]) < 1.0) if sign == 0 else (sign * s["turn_late"] > least)
+            expect = {1: "left", -1: "right", 0: "straight"}[sign]
+        ok &= verdict
+        print(f"{name:14s} | {what:24s} | {s['turn']:+8.1f}   | {s['turn_late']:+9.1f}     | {s['distance_cm']:5.1f} cm"
+              f" | {s['t_max_c']:7.0f} C  | {expect}: {'yes' if verdict else 'NO'}")
+        ax1.plot(100 * d["x"], 100 * d["y"], color=f"C{k}", label=name)
+        ax2.plot(t, np.degrees(d["heading"]), color=f"C{k}", label=name)
+    ax1.set_xlabel("x [cm]")
+    ax1.set_ylabel("y [cm]")
+    ax1.set_aspect("equal", adjustable="datalim")
+    ax1.grid(alpha=0.3)
+    ax1.legend(fontsize=7)
+    ax1.set_title("body midpoint (start at the origin, heading +x)", fontsize=9)
+    ax2.set_xlabel("time [s]")
+    ax2.set_ylabel("heading [deg] (+ left)")
+    ax2.grid(alpha=0.3)
+    png = atomic_write(out / "trajectories.png", lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+    print(f"wrote {nc} and {png}")
+    if not ok:
+        raise SystemExit(1)
+    return runs
+
+
+if __name__ == "__main__":
+    main()
