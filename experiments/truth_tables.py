@@ -60,16 +60,17 @@ ROW_X = (0.1, 0.3, 0.5, 0.7)     # m: the lamps beside the path (the robot cover
 STIMULI = {"A": [("heat", 0)], "B": [("lamp", k) for k in range(4)], "C": [("lamp", 4 + k) for k in range(4)]}
 
 
-def _world() -> str:
+def _world(offset: float = 0.2) -> str:
+    """The stimuli: lamps and heat ``offset`` [m] beside the path (200 mm: [SM] Fig. S31)."""
     def listed(values):
         return "[" + ", ".join(values) + "]"
     xs = [f'"{x:g} m"' for x in ROW_X] * 2
-    ys = ['"0.2 m"'] * 4 + ['"-0.2 m"'] * 4
+    ys = [f'"{offset:g} m"'] * 4 + [f'"{-offset:g} m"'] * 4
     power = ['"600 W"'] * 8
     return ('[components.world]\ntype = "stimuli"\nparams = { '
             f"lamp_power = {listed(power)}, lamp_x = {listed(xs)}, lamp_y = {listed(ys)}, "
             f"lamp_target_x = {listed(xs)}, lamp_target_y = {listed(['0.0'] * 8)}, "
-            'heat_temperature = ["150 degC"], heat_x = ["0.35 m"], heat_y = ["0.2 m"], heat_radius = ["1 m"] }\n')
+            f'heat_temperature = ["150 degC"], heat_x = ["0.35 m"], heat_y = ["{offset:g} m"], heat_radius = ["1 m"] }}\n')
 
 
 def scene_text(gate: str, duration: float = DURATION) -> str:
