@@ -26,6 +26,14 @@ Three fidelities (``fidelity``):
 * ``"sector"``: alpha from the annular-sector formula (components/bending.py) with the rigid
   constraint's squares closed (lambda_loc = 1), lambda = 1 + eps; force from the same table.
 
+Control modules (components/modules.py): the summed inputs ``shortening_left``/``_right`` (and their
+rates) carry each edge's partial constraints, Delta = sum (N_d - 1)(lambda - lambda_loc) rest pitches;
+every fidelity adds the annular sector's alpha_m = (Delta_left - Delta_right)/((N_w - 1) lambda)
+(components/bending.py, [SM] Eq. 20 for partial constraints) to its own alpha, with the exact rate
+(quotient rule). In the lattice fidelity this is the same sector law, not a strip element between the
+edge squares (not built: the lattice's alpha falls below the sector's above ~20 % strain,
+/work/notes/issue7-lattice.md). Unconnected, they are 0: no module.
+
 Binding (System.bind): c10, layer_thickness and initial_extension are runtime values in every
 fidelity (the table is normalised by K_l a); the counts, the geometry and the constraint shape the
 equations, the element data or the precomputed table and are structural (re-assemble for them).
