@@ -37,9 +37,13 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width);
   slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
   stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
-  when its velocity re-enters the band; a second root a band width further on (``rescue_*``)
-  takes a switch whose first root IDA did not report (a root at zero on a restart that grazes
-  back), with a jump of the force, rather than leave a slip law running the wrong way. The law is continuous in v, so every switch is consistent:
+  when its velocity re-enters the band. Rescue roots (``rescue_*``) a quarter band width beyond
+  each switch take a switch whose root IDA did not report (a root at zero on a restart that grazes
+  back, or a re-initialisation that jumped a velocity across it); they hold a consistent sign until
+  check_delay (1 us) after every switch and the start (the state ``since_switch``, reset by every
+  friction event), so a mode that a re-initialisation left inconsistent is switched then, rather than
+  left to run a slip law the wrong way. (Measured: the bundled crawler at rtol 1e-8 needs 10 rescues
+  in 30 s and then matches its rtol 1e-6 run to 1e-6.) The law is continuous in v, so every switch is consistent:
   the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
   more stuck contacts than the pose has freedoms (statically indeterminate anchoring: the load
   sharing of a stiff contact penalty), the slip viscosity the case of fewer (the Coulomb forces
@@ -205,6 +209,9 @@ class PlanarGaitParams:
     viscous_velocity: float = param(10.0, unit="m/s", positive=True,
                                     doc="v_eta of the switched law's slip viscosity N mubar / v_eta",
                                     source="numerical: adds 0.1 % of N mubar per cm/s of sliding")
+    check_delay: float = param(1e-6, unit="s", positive=True,
+                               doc="switched: delay after a switch at which every mode is checked against its motion",
+                               source="numerical: a re-initialisation that left a mode inconsistent runs that long")
     rate_scale: float = param(0.1, unit="m/s", positive=True,
                               doc="scale of the pose rates: their absolute tolerance is atol x rate_scale",
                               source="numerical (module docstring): robust under the actuator's force drive")
@@ -232,9 +239,12 @@ class PlanarGait(Component):
               Input("length_rate", "m/s", "dL/dt", default=0.0),
               Input("bending", "rad", "total turning alpha of the body arc (+ left)", default=0.0),
               Input("bending_rate", "rad/s", "d alpha/dt", default=0.0))
-    states = (Var("x", "m", "rear end x", 0.05), Var("y", "m", "rear end y", 0.05),
-              Var("heading", "rad", "rear tangent heading psi", 1.0),
-              Var("dissipated", "J", "friction energy dissipated since t = 0", 0.01))
+    @property
+    def states(self):
+        base = (Var("x", "m", "rear end x", 0.05), Var("y", "m", "rear end y", 0.05),
+                Var("heading", "rad", "rear tangent heading psi", 1.0),
+                Var("dissipated", "J", "friction energy dissipated since t = 0", 0.01))
+        return base + ((Var("since_switch", "s", "time since the last friction switch", 1.0),) if self.switched else ())
 
     @property
     def count(self) -> int:
@@ -381,7 +391,8 @@ class PlanarGait(Component):
     def initial(self):
         p = self.params
         return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
-                "velocity_x": 0.0, "velocity_y": 0.0, "turn_rate": 0.0}
+                "velocity_x": 0.0, "velocity_y": 0.0, "turn_rate": 0.0,
+                **({"since_switch": 0.0} if self.switched else {})}
 
     def equations(self, s):
         p, u, x, dx, z = s.p, s.u, s.x, s.dx, s.z
@@ -423,13 +434,22 @@ class PlanarGait(Component):
                     events[f"{axis}_{k}_slip_negative"] = where(stick, v - minus, p.stick_velocity)
                     events[f"{axis}_{k}_stick_negative"] = where(
                         eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - minus, -p.stick_velocity)
-                    width = plus - minus
-                    events[f"{axis}_{k}_rescue_slip_positive"] = where(stick, v - plus - width, -p.stick_velocity)
+                    # rescues: a quarter band width beyond each switch, and checked once check_delay after every
+                    # switch (before it they hold the sign of a consistent mode, so a mode that the
+                    # re-initialisation left inconsistent changes sign there and is switched)
+                    width = 0.25 * (plus - minus)
+                    settled = x.since_switch >= p.check_delay
+                    up, down = where(settled, 1.0, 0.0), where(settled, 0.0, 1.0)
+                    events[f"{axis}_{k}_rescue_slip_positive"] = where(
+                        stick, up * (v - plus - width) - down * p.stick_velocity, -p.stick_velocity)
                     events[f"{axis}_{k}_rescue_stick_positive"] = where(
-                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), v - minus, p.stick_velocity)
-                    events[f"{axis}_{k}_rescue_slip_negative"] = where(stick, v - minus + width, p.stick_velocity)
+                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), up * (v - plus + width) + down * p.stick_velocity,
+                        p.stick_velocity)
+                    events[f"{axis}_{k}_rescue_slip_negative"] = where(
+                        stick, up * (v - minus + width) + down * p.stick_velocity, p.stick_velocity)
                     events[f"{axis}_{k}_rescue_stick_negative"] = where(
-                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - plus, -p.stick_velocity)
+                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), up * (v - minus - width) - down * p.stick_velocity,
+                        -p.stick_velocity)
             else:
                 kind = self.params.sigmoid
                 f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)
@@ -444,10 +464,12 @@ class PlanarGait(Component):
         moment_nominal = weight * 0.1
         rows = [Row(dx.x - z.velocity_x, 0.01), Row(dx.y - z.velocity_y, 0.01), Row(dx.heading - z.turn_rate, 0.1),
                 Row(dx.dissipated + power, 1e-3),
+                *([Row(dx.since_switch - 1.0, 1.0)] if self.switched else []),
                 Row(q_gen[0], weight), Row(q_gen[1], weight), Row(q_gen[2], moment_nominal)]
         fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
         mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
         outputs.update({"front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
                         "mean_heading": x.heading + 0.5 * bending,
                         "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power})
-        return Equations(rows=rows, outputs=outputs, events=events)
+        resets = {e.name: {"since_switch": 0.0} for e in self.events}
+        return Equations(rows=rows, outputs=outputs, events=events, resets=resets)
