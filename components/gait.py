@@ -29,22 +29,22 @@ mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward)
   than IDA's 4 iterations there (measured: a damped force drive stops at the breakaway with
   "corrector convergence failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does
   not. A contact that Coulomb friction would hold still creeps while transmitting F, at v with
-  F(v) = F: about
-  v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N) (``creep_velocity``);
+  F(v) = F: about v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N)
+  (``creep_velocity``);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
   stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
   the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width);
-  slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A
-  stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
+  slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta
+  (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
   when its velocity re-enters the band. Rescue roots (``rescue_*``) a quarter band width beyond
   each switch take a switch whose root IDA did not report (a root at zero on a restart that grazes
   back, or a re-initialisation that jumped a velocity across it); they hold a consistent sign until
   check_delay (1 us) after every switch and the start (the state ``since_switch``, reset by every
   friction event), so a mode that a re-initialisation left inconsistent is switched then, rather than
   left to run a slip law the wrong way. (Measured: the bundled crawler at rtol 1e-8 needs 10 rescues
-  in 30 s and then matches its rtol 1e-6 run to 1e-6.) The law is continuous in v, so every switch is consistent:
-  the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
+  in 30 s and then matches its rtol 1e-6 run to 1e-6.) The law is continuous in v, so a switch
+  taken at its root is consistent: the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
   more stuck contacts than the pose has freedoms (statically indeterminate anchoring: the load
   sharing of a stiff contact penalty), the slip viscosity the case of fewer (the Coulomb forces
   alone then cannot balance: the motion accelerates until a sliding contact sticks).
@@ -62,8 +62,8 @@ tolerance, N mubar rtol rate_scale / v_st (2e-2 relative at rtol 1e-6 with the d
 regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
 IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
 change per second): from rest at rtol 1e-10 IDA's own first step is too long ([solver] first_step
-= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of
-~0.3 m/s^2. The default 0.1 m/s is what the actuator-driven crawler needs (measured: 0.01 m/s
+= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of ~0.3 m/s^2 (the crawler with
+the lattice body needs first_step = 1e-9 at rtol 1e-6). The default 0.1 m/s is what the actuator-driven crawler needs (measured: 0.01 m/s
 stops it at a valve event with a failed consistent initialisation).
 
 Driving it. The shape rates are inputs, and every contact velocity is a sum of a pose rate and a
