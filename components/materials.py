@@ -377,6 +377,9 @@ class SwellingParams:
     swelling_ratio: float | None = param(None, unit="1", minimum=1.0, maximum=5.0,
                                          doc="linear swelling ratio at saturation",
                                          source="FACTS.md Gaps 10: PDMS in toluene ~1.3 (Lit.); hydrogel 1.2 (Est., L)")
+    initial_uptake: float = param(0.0, unit="1", minimum=0.0, maximum=1.0,
+                                  doc="uptake phi at t = 0 (1: soaked before the run, as [SM] Fig. S27's 2 h in water)",
+                                  source="[SM] Figs. S27-S28 (soaked, then attached)")
 
 
 class SwellingStrip(Component):
@@ -388,7 +391,8 @@ class SwellingStrip(Component):
     Params = SwellingParams
     states = (Var("uptake", "1", "liquid uptake phi (0 dry .. 1 saturated)", 1.0),)
     outputs = (Var("swelling_strain", "1", "linear swelling strain (lambda_s - 1) phi", 0.1),
-               Var("swollen_length", "m", "strip length L (1 + strain)", 0.05))
+               Var("swollen_length", "m", "strip length L (1 + strain)", 0.05),
+               Var("swelling_strain_rate", "1/s", "d swelling_strain/dt", 1e-3))
 
     def __init__(self, name, params=None, environment=None):
         super().__init__(name, params, environment)
@@ -407,7 +411,7 @@ class SwellingStrip(Component):
                       f"(stimuli.{getattr(self, 'liquid', 'water')}_k)", default=0.0),)
 
     def initial(self):
-        return {"uptake": 0.0}
+        return {"uptake": float(self.params.initial_uptake)}
 
     def equations(self, s):
         p = s.p
@@ -415,4 +419,49 @@ class SwellingStrip(Component):
         strain = (p.swelling_ratio - 1.0) * phi
         return Equations(rows=[Row(s.dx.uptake - uptake_rate(s.u.exposure, phi, p.time_constant,
                                                              p.release_time_constant), 1e-3)],
-                         outputs={"swelling_strain": strain, "swollen_length": p.length * (1.0 + strain)})
+                         outputs={"swelling_strain": strain, "swollen_length": p.length * (1.0 + strain),
+                                  "swelling_strain_rate": (p.swelling_ratio - 1.0) * s.dx.uptake})
+
+
+@dataclass(frozen=True, kw_only=True)
+class WovenStripParams:
+    """Parameters of a woven strip carrying a swelling material (modules 4 and 5)."""
+
+    length: float = param(0.045, unit="m", positive=True, doc="strip length L between its rods, dry",
+                          source="as the LCE strips (Est.; [SM] Fig. S49 gives no length)")
+    contraction: float = param(1.0, unit="1", minimum=0.0, maximum=3.0,
+                               doc="axial contraction of the weave per unit linear swelling strain of its filler",
+                               source="Est.: a braid shortens as its filler swells ([SM] Figs. S26-S30: swelling "
+                                      "tensions the strip)")
+    stiffness: float = param(1000.0, unit="N/m", positive=True, doc="axial stiffness of the taut strip",
+                             source="Est.: as the CNT-LCE strip at room temperature (E A/L = 3 MPa 15 mm^2/45 mm)")
+
+
+class WovenStrip(Component):
+    """A woven strip tensioned by the swelling of the material it carries (modules 4 and 5, [SM] Figs.
+    S26-S30, S49): rest length L_r = L (1 - kappa s) with s the filler's linear swelling strain
+    (``swelling_strip.swelling_strain``), tension F = k ramp(S - L_r) across the span S (the same smooth
+    ramp as the LCE strip), and its exact partial derivatives for a module's balance (``tension_slope``
+    dF/dS, ``tension_rate`` dF/dt at a fixed span)."""
+
+    type_name = "woven_strip"
+    Params = WovenStripParams
+    inputs = (Input("swelling_strain", "1", "linear swelling strain of the filler (swelling_strip.swelling_strain)",
+                    default=0.0),
+              Input("swelling_strain_rate", "1/s", "its rate (swelling_strip.swelling_strain_rate)", default=0.0),
+              Input("span", "m", "distance between the strip's rods (control_module.span; 0: clamped at L)",
+                    default=0.0))
+    outputs = (Var("rest_length", "m", "rest length L (1 - kappa s)", 0.04),
+               Var("tension", "N", "tension across the span (0 when slack)", 1.0),
+               Var("tension_slope", "N/m", "d tension/d span", 1e3),
+               Var("tension_rate", "N/s", "d tension/dt at a fixed span", 0.1))
+
+    def equations(self, s):
+        p = s.p
+        rest = p.length * (1.0 - p.contraction * s.u.swelling_strain)
+        span = E.where(E.gt(s.u.span, 0.0), s.u.span, p.length)
+        tension = p.stiffness * taut(span - rest)
+        slope = E.where(E.gt(s.u.span, 0.0), derivative(tension, s.u.span), 0.0)
+        rate = derivative(tension, s.u.swelling_strain) * s.u.swelling_strain_rate
+        return Equations(rows=[], outputs={"rest_length": rest, "tension": tension, "tension_slope": slope,
+                                           "tension_rate": rate})

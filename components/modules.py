@@ -44,8 +44,9 @@ masks and sensing sites):
   until both see the lamp alike -- phototaxis. Two components (one per strip), kind 3 each.
 * 6 -- the "mechanical lock": a rigid printed constraint, e = 0 always (no strip, no algebraic).
 * 7 -- the polydomain-LCE mask fitted over module 1 (its strip's transmittance from an lce_mask).
-* 4, 5 (hydrogel / PDMS woven strips, Figs. S26-S30, S49) are not built: their woven strip's
-  tension law is not known (swelling_strip has no tension); the shorthand refuses them by name.
+* 4, 5 -- a woven strip carrying hydrogel (4, water) or PDMS (5, toluene) ([SM] Figs. S26-S30, S49):
+  the filler swells (swelling_strip), the weave shortens (woven_strip, components/materials.py; its
+  contraction per unit swelling and stiffness are estimates) and holds the squares: bends toward it.
 """
 
 from __future__ import annotations
@@ -60,8 +61,9 @@ from cosim.expr import derivative
 from components.bending import pitch
 from components.body import KirigamiBody, KirigamiBodyParams
 
-KINDS = (1, 2, 3, 6, 7)
-STRIP_KINDS = (1, 2, 3, 7)
+KINDS = (1, 2, 3, 4, 5, 6, 7)
+STRIP_KINDS = (1, 2, 3, 4, 5, 7)
+SWELLING_KINDS = {4: ("hydrogel", "water"), 5: ("pdms", "solvent")}
 SIDES = ("left", "right")
 _CONTACT_WIDTH = 2e-3      # strain over which the squares' contact stiffens (smooth start)
 _BODY = {f.name: f for f in fields(KirigamiBodyParams)}
@@ -97,7 +99,7 @@ def _body_param(name):
 class ControlModuleParams:
     kind: float = param(1, structural=True, unit="1", choices=KINDS,
                         doc="module kind of [SM] Figs. S46-S51 (1 CNT-LCE, 2 pristine LCE steering away, 3 one of "
-                            "the two phototaxis strips, 6 rigid lock, 7 masked CNT-LCE)",
+                            "the two phototaxis strips, 4 hydrogel, 5 PDMS, 6 rigid lock, 7 masked CNT-LCE)",
                         source="[SM] Figs. S46-S51, FACTS.md §7")
     side: str = param("left", unit="", choices=SIDES, doc="edge the module is mounted on",
                       source="[SM] Figs. S32-S39")
@@ -144,9 +146,10 @@ class ControlModule(Component):
         out = (Input("extension", "1", "the body's extension eps (actuator.extension)", default=0.0),
                Input("extension_rate", "1/s", "its rate (actuator.extension_rate)", default=0.0))
         if not self.locked:
-            out += (Input("tension", "N", "the strip's tension across the span (lce_strip.tension)", default=0.0),
-                    Input("tension_slope", "N/m", "d tension/d span (lce_strip.tension_slope)", default=0.0),
-                    Input("tension_rate", "N/s", "d tension/dt at a fixed span (lce_strip.tension_rate)",
+            out += (Input("tension", "N", "the strip's tension across the span (lce_strip/woven_strip.tension)",
+                          default=0.0),
+                    Input("tension_slope", "N/m", "d tension/d span (the strip's tension_slope)", default=0.0),
+                    Input("tension_rate", "N/s", "d tension/dt at a fixed span (the strip's tension_rate)",
                           default=0.0))
         return out
 

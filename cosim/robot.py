@@ -2,19 +2,21 @@
 connections, in one place (used by cosim/scene.py before the components are read).
 
     [modules.left]
-    kind = 1            # 1, 2, 3, 6 or 7 (components/modules.py); 3 = the two-strip phototaxis module
+    kind = 1            # 1-7 (components/modules.py); 3 = the two-strip phototaxis module
     side = "left"       # edge it is mounted on (kind 3: ignored, one strip per edge)
     first = 5           # first square under it (0 = rearmost column)
     squares = 4         # squares N_d it spans
-    length = "45 mm"    # strip length (kinds 1, 2, 3, 7; default 45 mm, [SM] Fig. S21)
+    length = "45 mm"    # strip length (every kind but the lock; default 45 mm, [SM] Fig. S21)
     site_normal = "90 deg"   # optional: the strip's face relative to the body's tangent (default +-90, kind 3 +-45)
     strip = { ... }     # optional extra lce_strip parameters
     mask = { ... }      # optional extra lce_mask parameters (kind 7)
+    filler = { ... }    # optional extra swelling_strip parameters (kinds 4, 5: initial_uptake = 1 for soaked)
     module = { ... }    # optional extra control_module parameters (anchor_offset, closing_stiffness)
 
 For each module (NAME; kind 3 gives NAME_left and NAME_right) it adds a ``control_module`` NAME with the
-body's geometry copied, an ``lce_strip`` NAME_strip (CNT-LCE; pristine LCE for kind 2), an ``lce_mask``
-NAME_mask (kind 7), a sensing site on the stimuli component (created as ``stimuli`` if the scene has
+body's geometry copied, an ``lce_strip`` NAME_strip (CNT-LCE; pristine LCE for kind 2) or, for kinds 4
+and 5, a ``woven_strip`` NAME_strip with its ``swelling_strip`` NAME_filler (hydrogel in water, PDMS in
+toluene: the site's water_k / solvent_k), an ``lce_mask`` NAME_mask (kind 7), a sensing site on the stimuli component (created as ``stimuli`` if the scene has
 none) at the module's squares and side, and the connections: the body's extension (from what feeds
 ``body.extension``) into the module, span -> strip -> tension (slope, rate) -> module, shortening
 (rate) -> the body's summed input of the constrained edge, the site's irradiance and ambient
@@ -33,9 +35,9 @@ import math
 from cosim import units
 from components.bending import pitch
 from components.body import KirigamiBodyParams
-from components.modules import KINDS, SIDES, STRIP_KINDS, constrained_edge
+from components.modules import KINDS, SIDES, STRIP_KINDS, SWELLING_KINDS, constrained_edge
 
-_KEYS = ("kind", "side", "first", "squares", "length", "site_normal", "strip", "mask", "module")
+_KEYS = ("kind", "side", "first", "squares", "length", "site_normal", "strip", "mask", "filler", "module")
 _COPIED = ("n_width", "n_length", "square_side", "opening_angle", "hinge_thickness", "hinge_length",
            "layer_thickness", "c10")
 _DEFAULT_BODY = KirigamiBodyParams()
@@ -120,10 +122,6 @@ def expand(problems: list, data: dict) -> dict:
                 hint = f" (did you mean {near[0]!r}?)" if near else f" (allowed: {', '.join(_KEYS)})"
                 problems.append((f"{key}.{k}", f"unknown key{hint}"))
         kind = spec.get("kind")
-        if kind in (4, 5):
-            problems.append((f"{key}.kind", f"{kind}: the hydrogel/PDMS woven-strip modules (Figs. S26-S30) are not "
-                             f"built (their strip's tension law is unknown); expected one of {KINDS}"))
-            continue
         if isinstance(kind, bool) or kind not in KINDS:
             problems.append((f"{key}.kind", f"{kind!r}: expected one of {', '.join(map(str, KINDS))} "
                              f"([SM] Figs. S46-S51)"))
@@ -140,7 +138,7 @@ def expand(problems: list, data: dict) -> dict:
                 problems.append((f"{key}.{k}", f"{v!r}: expected a whole number "
                                  f"{'>= 0' if k == 'first' else '>= 2'}"))
                 bad = True
-        for k in ("strip", "mask", "module"):
+        for k in ("strip", "mask", "filler", "module"):
             if k in spec and not isinstance(spec[k], dict):
                 problems.append((f"{key}.{k}", f"{spec[k]!r}: expected a table of parameters"))
                 bad = True
@@ -155,7 +153,7 @@ def expand(problems: list, data: dict) -> dict:
                 continue
         strips = (("left", f"{name}_left"), ("right", f"{name}_right")) if kind == 3 else ((side, name),)
         for mount, mod in strips:
-            taken = [n for n in (mod, f"{mod}_strip", f"{mod}_mask") if n in comps or n in new]
+            taken = [n for n in (mod, f"{mod}_strip", f"{mod}_mask", f"{mod}_filler") if n in comps or n in new]
             if taken:
                 problems.append((key, f"the expanded component name {taken[0]!r} is already used in the scene"))
                 continue
@@ -169,10 +167,17 @@ def expand(problems: list, data: dict) -> dict:
             if kind not in STRIP_KINDS:
                 continue
             strip = f"{mod}_strip"
-            sparams = {"material": "lce" if kind == 2 else "cnt_lce", **({"length": spec["length"]}
-                                                                          if "length" in spec else {}),
-                       **spec.get("strip", {})}
-            new[strip] = {"type": "lce_strip", "params": sparams}
+            length = {"length": spec["length"]} if "length" in spec else {}
+            if kind in SWELLING_KINDS:
+                new[strip] = {"type": "woven_strip", "params": {**length, **spec.get("strip", {})}}
+                filler = f"{mod}_filler"
+                new[filler] = {"type": "swelling_strip", "params": {"material": SWELLING_KINDS[kind][0],
+                                                                    **spec.get("filler", {})}}
+                for out in ("swelling_strain", "swelling_strain_rate"):
+                    link(f"{filler}.{out}", f"{strip}.{out}")
+            else:
+                sparams = {"material": "lce" if kind == 2 else "cnt_lce", **length, **spec.get("strip", {})}
+                new[strip] = {"type": "lce_strip", "params": sparams}
             link(f"{mod}.span", f"{strip}.span")
             for out in ("tension", "tension_slope", "tension_rate"):
                 link(f"{strip}.{out}", f"{mod}.{out}")
@@ -181,7 +186,9 @@ def expand(problems: list, data: dict) -> dict:
             k = len(sites)
             sites.append(((first + 0.5 * squares) * p0, sign * 0.5 * (n_width - 1.0) * p0, sign * abs(face)))
             site = f"{{stimuli}}.%s_{k}"
-            if kind == 7:
+            if kind in SWELLING_KINDS:
+                link(site % SWELLING_KINDS[kind][1], f"{mod}_filler.exposure")
+            elif kind == 7:
                 mask = f"{mod}_mask"
                 new[mask] = {"type": "lce_mask", "params": dict(spec.get("mask", {}))}
                 link(site % "irradiance", f"{mask}.irradiance")

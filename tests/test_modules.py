@@ -116,7 +116,8 @@ def test_scene_without_modules_has_no_thermal_states():
 
 
 @pytest.mark.parametrize("module, key, words", [
-    ('kind = 4\nside = "left"', "modules.m.kind", "not built"),
+    ('kind = 8\nside = "left"', "modules.m.kind", "expected one of"),
+    ('kind = 4\nfiller = 3', "modules.m.filler", "expected a table"),
     ('kind = 9', "modules.m.kind", "expected one of"),
     ('kind = 1\nside = "up"', "modules.m.side", "'left' or 'right'"),
     ('kind = 1\nsqares = 4', "modules.m.sqares", "did you mean 'squares'"),
@@ -128,3 +129,29 @@ def test_bad_modules_are_refused_by_key(module, key, words):
         loads(_module_scene(f"[modules.m]\n{module}\n"))
     text = str(err.value)
     assert key in text and words in text
+
+
+@pytest.mark.parametrize("kind, region", [(4, "water"), (5, "solvent")])
+def test_swelling_modules_bend_toward_their_side(kind, region):
+    """Module 4 (hydrogel, soaked) / 5 (PDMS) on the left in their liquid: the weave shortens and holds
+    the left squares (bending > 0), and the woven strip's rest length is L (1 - kappa s)."""
+    world = (f'[components.stimuli]\ntype = "stimuli"\nparams = {{ {region}_x = [0.07], {region}_y = [0.0], '
+             f'{region}_radius = ["1 m"] }}\n')
+    text = _module_scene(f'[modules.m]\nkind = {kind}\nside = "left"\nfirst = 5\nsquares = 4\n'
+                         'filler = { initial_uptake = 1.0 }\n')
+    head, _, rest = text.partition("[components.stimuli]")
+    text = head + world + rest[rest.index("[modules.m]"):]
+    res = cosim.run(loads(text))
+    strain = np.asarray(res["m_filler.swelling_strain"])
+    assert strain[-1] == pytest.approx(0.2 if kind == 4 else 0.3, rel=1e-3)
+    assert np.allclose(res["m_strip.rest_length"], 0.045 * (1.0 - strain), rtol=1e-12)
+    # hydrogel (1.2 swelling: rest 36 mm) is taut only above ~16 % strain, PDMS (1.3: 31.5 mm) from the start
+    assert float(res["body.bending"][-1]) > math.radians(0.5 if kind == 4 else 5.0)
+    # the rate, away from the squares' contact band |e| < 2e-3 (its C1 ramp bends the rate within a few
+    # hundredths of a second, finer than the 0.1 s output the numerical derivative sees)
+    t, a, r = res.time, np.asarray(res["body.bending"]), np.asarray(res["body.bending_rate"])
+    e = np.asarray(res["m.local_extension"])
+    far = np.convolve(np.abs(e) > 2e-3, np.ones(5), "same") == 5
+    far[:2] = far[-2:] = False
+    assert far.sum() > 20
+    assert np.max(np.abs(np.gradient(a, t)[far] - r[far])) < 1e-3 * np.max(np.abs(r)) + 1e-5
