@@ -9,7 +9,7 @@ from components.environment import Stimuli
 from components.feet import LumpedFeet
 from components.gait import PlanarGait
 from components.leak import Leak
-from components.materials import LceMask, LceStrip, SwellingStrip
+from components.materials import LceMask, LceStrip, SwellingStrip, WovenStrip
 from components.modules import ControlModule
 from components.orifice import Orifice
 from components.sources import Atmosphere, PressureSource, PrescribedPressure, Pump
@@ -20,7 +20,7 @@ from cosim.fmu.importer import FmuComponent
 COMPONENTS = {cls.type_name: cls for cls in (
     Atmosphere, PressureSource, PrescribedPressure, Pump, Orifice, Leak, Chamber, ActuatorChamber,
     BistableValve, LumpedFeet, PlanarGait, KirigamiBody,
-    Stimuli, LceStrip, LceMask, SwellingStrip, ControlModule, StrokeDrive,
+    Stimuli, LceStrip, LceMask, SwellingStrip, ControlModule, StrokeDrive, WovenStrip,
 )}
 
 #: types whose declarations come from a file (an FMU), not from physics written here: scenes use them
