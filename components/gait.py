@@ -1,12 +1,13 @@
-"""The planar gait: a quasi-static body on anisotropic frictional contacts (DESIGN.md §3, "Feet
-and planar gait"; FACTS.md Gaps 6-7).
+"""The planar gait: a quasi-static body on anisotropic frictional contacts (DESIGN.md §3, "Feet and
+planar gait"; FACTS.md Gaps 6-7).
 
-Kinematics. The body is a circular arc of length L and total turning (bending) alpha from its
-rear end to its front end; L, alpha and their exact rates are inputs (actuator and body). The pose
-states are the rear end's position (x, y) and its tangent heading psi. The point at arc fraction
-sigma (0 rear, 1 front) is
+Kinematics. The body is a circular arc of length L and total turning (bending) alpha from its rear
+end to its front end; L, alpha and their exact rates are inputs (actuator and body). The pose states
+are the rear end's position (x, y) and its tangent heading psi. The point at arc fraction sigma (0
+rear, 1 front) is
 
-    p(sigma) = (x, y) + sigma L sinc(sigma alpha / 2) e(psi + sigma alpha / 2),   heading psi + sigma alpha,
+    p(sigma) = (x, y) + sigma L sinc(sigma alpha / 2) e(psi + sigma alpha / 2),
+    heading psi + sigma alpha,
 
 e(a) = (cos a, sin a), sinc(u) = sin(u)/u (a series below |u| = 0.01). Contact k sits at arc
 fraction sigma_k with a lateral offset w_k (+ to the left, a foot beside the spine). Its velocity
@@ -14,74 +15,76 @@ v_k = sum_q (d c_k / d q) q' over q = (x, y, psi, L, alpha) follows from the pos
 shape rates, resolved in the contact's own frame: axial (forward along the local tangent) and
 lateral (to the left).
 
-Friction. Each contact carries the normal load N_k = m g f_k / sum(f) (load shares f) and, per
-axis, a Coulomb law with direction-dependent coefficients: forward mu_f / backward mu_b axially,
-mu_l laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Either
+Friction. Each contact carries the normal load N_k = m g f_k / sum(f) (load shares f) and, per axis,
+a Coulomb law with direction-dependent coefficients: forward mu_f / backward mu_b axially, mu_l
+laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Either
 
-* ``friction = "regularised"``: F = -N (mubar T + dmu A(T)), T = S(v / v_s) a sigmoid of width v_s,
-  mubar and dmu the mean and half difference of the two coefficients,
-  A(T) = (sqrt(T^2 + d^2) - d)/(sqrt(1 + d^2) - d) a smoothed |T| (d = 0.05): smooth, reaching mu_f N
-  and mu_b N for |v| >> v_s, and monotone while mu_b / mu_f < 39 (checked). (mu(sign v) S has a kink
-  at v = 0 that stalls Newton's iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T
-  is not monotone beyond mu_b = 3 mu_f.) ``sigmoid``: "algebraic" S(x) = x / sqrt(1 + x^2) (default)
-  or "tanh". Under a force drive (the actuator pushing), a contact breaking away must be found by
-  Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes more
-  than IDA's 4 iterations there (measured: a damped force drive stops at the breakaway with
+* ``friction = "regularised"``: F = -N (mubar T + dmu A(T)), T = S(v / v_s) a sigmoid of width
+  v_s, mubar and dmu the mean and half difference of the two coefficients, A(T) = (sqrt(T^2 + d^2)
+  - d)/(sqrt(1 + d^2) - d) a smoothed |T| (d = 0.05): smooth, reaching mu_f N and mu_b N for |v|
+  >> v_s, and monotone while mu_b / mu_f < 39 (checked). (mu(sign v) S has a kink at v = 0 that
+  stalls Newton's iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T is not
+  monotone beyond mu_b = 3 mu_f.) ``sigmoid``: "algebraic" S(x) = x / sqrt(1 + x^2) (default) or
+  "tanh". Under a force drive (the actuator pushing), a contact breaking away must be found by
+  Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes
+  more than IDA's 4 iterations there (measured: a damped force drive stops at the breakaway with
   "corrector convergence failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does
   not. A contact that Coulomb friction would hold still creeps while transmitting F, at v with
   F(v) = F: about v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N)
   (``creep_velocity``);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
-  ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events:
-  stick F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
-  the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width);
-  slip F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta
-  (v_eta = 10 m/s: +0.1 % of N mubar per cm/s). A stick contact slips when its force reaches the limit (v leaves the band), a slipping one sticks
-  when its velocity re-enters the band. Rescue roots (``rescue_*``) a quarter band width beyond
-  each switch take a switch whose root IDA did not report (a root at zero on a restart that grazes
-  back, or a re-initialisation that jumped a velocity across it); they hold a consistent sign until
-  check_delay (1 us) after every switch and the start (the state ``since_switch``, reset by every
-  friction event), so a mode that a re-initialisation left inconsistent is switched then, rather than
-  left to run a slip law the wrong way. (Measured: the bundled crawler at rtol 1e-8 needs 10 rescues
-  in 30 s and then matches its rtol 1e-6 run to 1e-6.) The law is continuous in v, so a switch
-  taken at its root is consistent: the re-initialisation after it changes no velocity. The stick slope resolves the redundancy of
-  more stuck contacts than the pose has freedoms (statically indeterminate anchoring: the load
-  sharing of a stiff contact penalty), the slip viscosity the case of fewer (the Coulomb forces
-  alone then cannot balance: the motion accelerates until a sliding contact sticks).
+  ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events: stick
+  F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
+  the only creep, is bounded by 2 v_st: 1e-5 m/s by default, 10 % of the regularised width); slip
+  F = -/+ N mu - eta (v -/+ edge) with a small slip viscosity eta = N mubar / v_eta (v_eta = 10
+  m/s: +0.1 % of N mubar per cm/s). A stick contact slips when its force reaches the limit (v
+  leaves the band), a slipping one sticks when its velocity re-enters the band. Rescue roots
+  (``rescue_*``) a quarter band width beyond each switch take a switch whose root IDA did not
+  report (a root at zero on a restart that grazes back, or a re-initialisation that jumped a
+  velocity across it); they hold a consistent sign until check_delay (1 us) after every switch and
+  the start (the state ``since_switch``, reset by every friction event), so a mode that a
+  re-initialisation left inconsistent is switched then, rather than left to run a slip law the
+  wrong way. (Measured: the bundled crawler at rtol 1e-8 needs 10 rescues in 30 s and then matches
+  its rtol 1e-6 run to 1e-6.) The law is continuous in v, so a switch taken at its root is
+  consistent: the re-initialisation after it changes no velocity. The stick slope resolves the
+  redundancy of more stuck contacts than the pose has freedoms (statically indeterminate
+  anchoring: the load sharing of a stiff contact penalty), the slip viscosity the case of fewer
+  (the Coulomb forces alone then cannot balance: the motion accelerates until a sliding contact
+  sticks).
 
 Quasi-static balance (the body's inertia is negligible): the friction forces have no resultant,
 written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 for q = x, y, psi
 (force balance and moment balance about the rear end). These rows contain the pose rates only
 through the friction forces. The pose rates are algebraic variables (velocity_x, velocity_y,
-turn_rate; the pose rows are x' = velocity_x etc.): IDA solves them at every step from the
-balance, and they carry their own tolerance atol x rate_scale (turn rate: x 10 / m). As y' of the
-pose only, they would be known to ~(the pose's tolerance)/h only, far coarser than the switched
-law's stick band, against which its events test them. rate_scale trades two things: recorded
-stick forces (outputs, interpolated between steps) are uncertain by the stick slope times that
-tolerance, N mubar rtol rate_scale / v_st (2e-2 relative at rtol 1e-6 with the defaults, the
-regularised law: / v_s); and after every kink of the rates (the start from rest, each switch)
-IDA restarts with a zero slope for them, which needs a first step below ~tolerance / (rate
-change per second): from rest at rtol 1e-10 IDA's own first step is too long ([solver] first_step
-= 1e-12 fixes it; tested), at rtol >= 1e-8 it is not, for strokes of ~0.3 m/s^2 (the crawler with
-the lattice body needs first_step = 1e-9 at rtol 1e-6). The default 0.1 m/s is what the actuator-driven crawler needs (measured: 0.01 m/s
+turn_rate; the pose rows are x' = velocity_x etc.): IDA solves them at every step from the balance,
+and they carry their own tolerance atol x rate_scale (turn rate: x 10 / m). As y' of the pose only,
+they would be known to ~(the pose's tolerance)/h only, far coarser than the switched law's stick
+band, against which its events test them. rate_scale trades two things: recorded stick forces
+(outputs, interpolated between steps) are uncertain by the stick slope times that tolerance, N mubar
+rtol rate_scale / v_st (2e-2 relative at rtol 1e-6 with the defaults, the regularised law: / v_s);
+and after every kink of the rates (the start from rest, each switch) IDA restarts with a zero slope
+for them, which needs a first step below ~tolerance / (rate change per second): from rest at rtol
+1e-10 IDA's own first step is too long ([solver] first_step = 1e-12 fixes it; tested), at rtol >=
+1e-8 it is not, for strokes of ~0.3 m/s^2 (the crawler with the lattice body needs first_step = 1e-9
+at rtol 1e-6). The default 0.1 m/s is what the actuator-driven crawler needs (measured: 0.01 m/s
 stops it at a valve event with a failed consistent initialisation).
 
 Driving it. The shape rates are inputs, and every contact velocity is a sum of a pose rate and a
 shape rate (the front: x' + L'), which nearly cancel at an anchored contact. So the shape rates must
 be solved values, to their own tolerance: a component that drives the body by a force (the
-actuator's force balance) must make its rate an algebraic variable (rows eps' = r and the balance
-in r), not pass on the y' of its state. A y' is known only to ~(its state's tolerance)/h: measured
-with a damped force drive (tests/gait_models.py), the y' version stops the regularised law with
+actuator's force balance) must make its rate an algebraic variable (rows eps' = r and the balance in
+r), not pass on the y' of its state. A y' is known only to ~(its state's tolerance)/h: measured with
+a damped force drive (tests/gait_models.py), the y' version stops the regularised law with
 "corrector convergence failed" at the first breakaway (the Newton floor of a y' at small h is
 eps_machine |y| / h) and lets the switched law take a spurious slip and run away; with the rate
-algebraic both laws run and agree (test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree).
+algebraic both laws run and agree
+(test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree).
 
 Outputs. ``axial_force`` = -Q_L and ``bending_moment`` = -Q_alpha, the generalised forces of the
 ground on the body conjugate to the shape (positive: resisting extension / bending), so that the
 friction power (``dissipation`` = -sum F . v >= 0) equals axial_force L' + bending_moment alpha'
 (virtual power: the pose terms vanish by the balance). ``axial_force`` is the load the ground puts
-on the actuator's force balance. The state ``dissipated`` integrates the dissipation.
-"""
+on the actuator's force balance. The state ``dissipated`` integrates the dissipation."""
 
 from __future__ import annotations
 
