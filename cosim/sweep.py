@@ -79,8 +79,7 @@ from cosim import scene as scene_io
 from cosim import units
 from cosim.component import param_fields
 from cosim.errors import CosimError, SceneError
-from cosim import files as files_io
-from cosim.files import atomic_write, check_target, discard, temporary_path
+from cosim.files import TEMP_SUFFIX, atomic_write, check_target, discard, publish, temporary_path
 
 __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to_dataset", "open_series",
            "bundled", "store_dir", "series_dir", "STATUS"]
@@ -834,26 +833,32 @@ class Store:
 
 
 def _publish(path: Path, data: bytes | None = None, write=None) -> None:
-    """Atomic write of one small file of a folder holding thousands (a temporary file beside it, then
-    rename, as cosim.files, without its per-write scan of the folder for stale temporaries and with
-    the process's umask read once)."""
-    global _MODE
-    if _MODE is None:
-        _MODE = 0o666 & ~files_io._umask()
-    tmp = temporary_path(path)
-    try:
-        if write is not None:
+    """Atomic write of one small file of a folder holding thousands: a temporary file beside it
+    (``.<name>.<pid>.cosim-tmp``, cosim.files' pattern, so stale ones are recognised), then a rename.
+    Bytes go through four system calls (created with the umask's permissions, no chmod, no scan of
+    the folder); ``write(tmp)`` is for files written by a library (cosim.files.temporary_path)."""
+    if write is not None:
+        tmp = temporary_path(path)
+        try:
             write(tmp)
-        else:
-            tmp.write_bytes(data)
-        os.chmod(tmp, _MODE)
+            publish(tmp, path)
+        except BaseException:
+            discard(tmp)
+            raise
+        return
+    tmp = path.with_name(f".{path.name}.{os.getpid()}{TEMP_SUFFIX}")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_NOFOLLOW", 0), 0o666)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view):]
+        finally:
+            os.close(fd)
         os.replace(tmp, path)
     except BaseException:
         discard(tmp)
         raise
-
-
-_MODE: int | None = None
 
 
 def _json_default(value):
