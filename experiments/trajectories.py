@@ -4,8 +4,7 @@ heat or toluene, toward a switching lamp.
 The robot of the bundled ``phototaxis`` scene (stroke_drive 7 -> 17 % every 3 s, 4 x 14 table body,
 planar gait) with, per case, its modules (cosim/robot.py, squares 5-8) and stimuli beside the path (as in
 experiments/truth_tables.py: a row of four 600 W lamps 200 mm to the left, a 150 degC heat field
-centred 200 mm to the left, or a toluene region (a 50 m disc) whose edge runs 8 mm left of the centre
-line, so that only the left module is immersed; 300 s for toluene, taken up with tau 120 s):
+centred 200 mm to the left, or a liquid on the left, below):
 
 * ``toward_light``   module 1 (CNT-LCE) left, lamps left           -> turns left  ([SM] Figs. S24, S32)
 * ``toward_heat``    module 1 left, heat left                       -> turns left  (Fig. S33)
@@ -13,14 +12,19 @@ line, so that only the left module is immersed; 300 s for toluene, taken up with
 * ``away_toluene``   module 2 left, toluene on the left             -> turns right (Fig. S23D)
 * ``switching_lamp`` the bundled phototaxis scene (module 3; lamp ahead-left 0-150 s, then ahead-right)
                       -> left, then right (Fig. S25)
+* ``toward_water``   module 4 (hydrogel, soaked 2 h before: uptake 1) left, water on the left
+                                                                    -> turns left  (Figs. S27, S29)
+* ``toward_toluene`` module 5 (PDMS, soaked 15 min before: uptake 1) left, toluene on the left
+                                                                    -> turns left  (Figs. S28, S30)
 * ``none``           the same robot and lamps without modules       -> straight
 
-Not run: the water and toluene regions of Figs. S26-S30 with the hydrogel and PDMS modules (4, 5): their
-woven strips are not built (components/modules.py). Writes ``trajectories.nc`` (a group per case:
-time, centre x/y, heading, the strips' temperatures) and ``trajectories.png``, and prints per case the
+The liquid regions are 50 m discs whose edge runs 8 mm left of the centre line (only the left module
+is immersed); they run 300 s (PDMS takes toluene up with tau 4 min, pristine LCE with 2 min). Writes
+``trajectories.nc`` (a group per case: time, centre x/y, heading, the strips' temperatures) and
+``trajectories.png``, and prints per case the
 heading change (from 0 and from 50 s), the distance crawled and the largest strip temperature, and
-checks the turn's direction (beyond 5 deg from 50 s on; 2 deg for toluene, which the robot leaves as it
-turns away: self-limiting).
+checks the turn's direction (beyond 5 deg from 50 s on; 2 deg in the liquids, whose edge the robot
+crosses as it turns: self-limiting).
 
     python experiments/trajectories.py [--out DIR]
 """
@@ -52,6 +56,10 @@ CASES = {   # name: (world, modules, expected sign of the turn, what it shows)
     "toward_heat": ("heat", tt.LEFT.format(kind=1), +1, "module 1, heat left"),
     "away_heat": ("heat", tt.LEFT.format(kind=2), -1, "module 2, heat left"),
     "away_toluene": ("toluene", tt.LEFT.format(kind=2), -1, "module 2, toluene left"),
+    "toward_water": ("water", tt.LEFT.format(kind=4) + "filler = { initial_uptake = 1.0 }\n", +1,
+                     "module 4 soaked, water left"),
+    "toward_toluene": ("toluene", tt.LEFT.format(kind=5) + "filler = { initial_uptake = 1.0 }\n", +1,
+                       "module 5 soaked, toluene left"),
     "none": ("light", "", 0, "no module, lamps left"),
 }
 
@@ -61,15 +69,16 @@ def case_text(world: str, modules: str) -> str:
     head, rest = text.split("[components.world]", 1)
     tail = rest[rest.index("[[connections]]"):]
     # toluene is slow: pristine LCE takes it up with tau 120 s (components/materials.py)
-    duration = 300.0 if world == "toluene" else DURATION
+    duration = 300.0 if world in ("toluene", "water") else DURATION
     head = head.replace('duration = "300 s"', f'duration = "{duration:g} s"')
-    body = TOLUENE if world == "toluene" else tt._world()
+    body = TOLUENE if world == "toluene" else (TOLUENE.replace("solvent", "water") if world == "water"
+                                                else tt._world())
     return head + body + "\n" + modules + "\n" + tail
 
 
 def _overrides(world: str, text: str) -> dict:
     """Leave only this case's stimulus on (the lamps or the heat)."""
-    if world == "toluene":
+    if world in ("toluene", "water"):
         return {}
     import tomllib
     from cosim import truth_table
@@ -137,7 +146,7 @@ def main(argv=None) -> dict:
             expect = f"left then right ({first:+.1f}, {second:+.1f} deg)"
         else:
             # a robot steering away from toluene leaves the region and stops turning: 2 deg suffices there
-            least = 2.0 if name == "away_toluene" else 5.0
+            least = 2.0 if name in ("away_toluene", "toward_water", "toward_toluene") else 5.0
             verdict = (abs(s["turn_late"]) < 1.0) if sign == 0 else (sign * s["turn_late"] > least)
             expect = {1: "left", -1: "right", 0: "straight"}[sign]
         ok &= verdict
