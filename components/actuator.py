@@ -167,8 +167,9 @@ EXTENSION = Var("extension", "1", "axial extension (strain) of the actuator", 0.
 HOOP = Var("hoop_stretch", "1", "hoop stretch of the tube wall (force_balance, hgo)", 1.0)
 LOAD = Input("load", "N", "axial forces resisting the extension (the body's force, the feet's axial force)",
              summed=True, default=0.0)
+RATE = Var("extension_rate", "1/s", "rate of the axial extension (force_balance: an algebraic variable with "
+           "its own tolerance, atol x 1 /s)", 1.0)
 FORCE_OUTPUTS = (
-    Var("extension_rate", "1/s", "rate of the axial extension", 1.0),
     Var("length_rate", "m/s", "rate of the actuator's length", 0.1),
     Var("tube_force", "N", "axial force of the tube's wall at its stretches", 1.0),
     Var("damping_force", "N", "viscous axial force of the wall", 1.0),
@@ -200,7 +201,7 @@ class ActuatorChamber(ChamberBase):
     def extra_algebraics(self):
         if not self.force_balance:
             return (EXTENSION,)
-        return (HOOP,) if self.hgo else ()
+        return ((HOOP,) if self.hgo else ()) + (RATE,)
 
     @property
     def extra_inputs(self):
@@ -321,7 +322,8 @@ class ActuatorChamber(ChamberBase):
         if self.force_balance:
             eps, hoop = self.initial_stretches()
             volume = p.dead_volume + p.rest_volume * hoop * hoop * (1.0 + eps)
-            return {**self.initial_gas(volume), "extension": eps, **({"hoop_stretch": hoop} if self.hgo else {})}
+            return {**self.initial_gas(volume), "extension": eps, "extension_rate": 0.0,
+                    **({"hoop_stretch": hoop} if self.hgo else {})}
         eps = self.initial_extension()
         volume = p.dead_volume + p.rest_volume * (1.0 + eps)
         return {**self.initial_gas(volume), "extension": eps}
@@ -345,7 +347,10 @@ class ActuatorChamber(ChamberBase):
         p = s.p
         pressure = self.pressure(s)
         gauge = pressure - p.ambient_pressure
-        eps, rate = s.x.extension, s.dx.extension
+        # the rate is an algebraic variable tied to the state's derivative by its own row: as y' alone it
+        # is known to ~(the extension's tolerance)/h only, too coarse for the feet, whose contact
+        # velocities nearly cancel at an anchored foot (the gait's pose rates are algebraic likewise)
+        eps, rate = s.x.extension, s.z.extension_rate
         area0 = self.inner_area(s)
         wall = tube.wall_area(area0, p.wall_thickness)
         damping = 4.0 * p.wall_viscosity * wall * rate
@@ -373,11 +378,13 @@ class ActuatorChamber(ChamberBase):
                     / derivative(hoop_row, hoop)
             volume_rate = p.rest_volume * (2.0 * hoop * (1.0 + eps) * hoop_rate + hoop * hoop * rate)
         rows, gas_outputs = self.gas_rows(s, volume, volume_rate)
-        rows.append(rows_axial)
+        # rows in the order of the variables: states (mass, [pressure], extension), then algebraics
+        rows.insert(2 if self.energy else 1, Row(s.dx.extension - rate, 1.0))
         if hoop_row is not None:
             rows.append(Row(hoop_row, 1.0))
+        rows.append(rows_axial)
         outputs.update(gas_outputs)
-        outputs.update(length=p.rest_length * (1.0 + eps), extension_rate=rate, length_rate=p.rest_length * rate,
+        outputs.update(length=p.rest_length * (1.0 + eps), length_rate=p.rest_length * rate,
                        tube_force=tube_force, damping_force=damping, cap_force=gauge * area0 * hoop * hoop)
         return Equations(rows=rows, outputs=outputs)
 

@@ -418,7 +418,11 @@ def _failure(system, stats, partial, settings) -> SolverError:
     # wrapper hides it): the variable changing fastest relative to its tolerance
     detail = f" (most suspect variable: {system.variables[var].name})" if comp else ""
     msg = stats.get("message") or f"IDA returned {status}"
-    return SolverError(f"{msg}{detail}", component=comp, time=t_fail, partial=partial)
+    hint = ""
+    if t_fail is not None and int(stats.get("steps", 0)) < 20 and settings.first_step == 0.0:
+        # IDA's own first step ignores how stiff the start is (stuck feet, an actuator starting from rest)
+        hint = "; it failed in the first steps: try a small first step, e.g. [solver] first_step = \"1 ns\""
+    return SolverError(f"{msg}{detail}{hint}", component=comp, time=t_fail, partial=partial)
 
 
 def save(result: RunResult, path: str | Path, png: str | Path | None = None) -> tuple[Path, Path | None]:

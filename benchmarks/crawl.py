@@ -1,0 +1,93 @@
+"""Benchmark: 100 valve cycles of the straight crawl (scene ``crawler``) with the table body and with
+the full 4 x 14 lattice in the DAE, against the feet-only oscillator (``oscillator_benchmark``).
+
+Prints per case: wall time of the integration (median of --repeats; the model is built first),
+IDA steps, µs per step, unknowns, the linear solver, and the cold compile time (a fresh cache
+folder: code generation + gcc), next to the issue's targets (table body within 2x the feet-only
+oscillator's cost; the lattice under 3 s for 100 cycles and under 3 s cold compile).
+
+    python benchmarks/crawl.py [--repeats 3] [--cycles 100] [--friction switched]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import tempfile
+import time
+
+import cosim
+from cosim.scene import bundled, load
+from cosim.simulate import build
+
+
+def crawler(fidelity: str, cycles: int, friction: str):
+    return load(bundled("crawler"), {
+        "experiment": {"duration": 1.6 * (cycles + 1), "output_interval": 0.05},
+        "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": {"friction": friction}}}})
+
+
+def oscillator(cycles: int):
+    return load(bundled("oscillator_benchmark"), {"experiment": {"duration": 1.41 * (cycles + 1),
+                                                                  "output_interval": 0.05}})
+
+
+def cold_compile(scene) -> float:
+    """Seconds to assemble, generate and compile the scene's model into an empty cache."""
+    old = os.environ.get("COSIM_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["COSIM_CACHE_DIR"] = tmp
+        try:
+            from cosim import native_backend
+            t0 = time.perf_counter()
+            system = build(scene)
+            native_backend.build(system.c_source)   # the cache key includes the folder: a real compile
+            return time.perf_counter() - t0
+        finally:
+            if old is None:
+                os.environ.pop("COSIM_CACHE_DIR", None)
+            else:
+                os.environ["COSIM_CACHE_DIR"] = old
+
+
+def measure(label: str, scene, repeats: int) -> dict:
+    cold = cold_compile(scene)
+    system = build(scene)
+    res = cosim.run(scene, system=system)
+    walls = []
+    for _ in range(repeats):
+        res = cosim.run(scene, system=system)
+        walls.append(res.attrs["stats"]["solve_time"])
+    st = res.attrs["stats"]
+    wall = statistics.median(walls)
+    return {"case": label, "wall": wall, "steps": int(st["steps"]), "us_step": 1e6 * wall / max(1, st["steps"]),
+            "unknowns": int(st["unknowns"]), "solver": st["linear_solver"], "cold": cold,
+            "events": int(st["n_events"])}
+
+
+def main(argv=None) -> list[dict]:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--cycles", type=int, default=100)
+    ap.add_argument("--friction", default="switched", choices=("switched", "regularised"))
+    args = ap.parse_args(argv)
+    rows = [measure("feet-only oscillator (oscillator_benchmark)", oscillator(args.cycles), args.repeats),
+            measure(f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction), args.repeats),
+            measure(f"crawl, 4x14 lattice in the DAE ({args.friction})", crawler("lattice", args.cycles, args.friction),
+                    args.repeats)]
+    print(f"{args.cycles} valve cycles, native backend, rtol 1e-6")
+    print(f"{'case':<46} {'wall [s]':>9} {'steps':>8} {'us/step':>8} {'unknowns':>8} {'solver':>7} {'events':>7} "
+          f"{'cold compile [s]':>16}")
+    for r in rows:
+        print(f"{r['case']:<46} {r['wall']:9.3f} {r['steps']:8d} {r['us_step']:8.2f} {r['unknowns']:8d} "
+              f"{r['solver']:>7} {r['events']:7d} {r['cold']:16.2f}")
+    base, table, lattice = rows
+    print(f"table body / feet-only oscillator: {table['wall'] / base['wall']:.2f}x (target <= 2x)")
+    print(f"lattice: {lattice['wall']:.2f} s for {args.cycles} cycles (target < 3 s), cold compile "
+          f"{lattice['cold']:.2f} s (target < 3 s)")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

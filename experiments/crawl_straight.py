@@ -1,0 +1,83 @@
+"""The robot crawling straight ([SM] Fig. S2: about 1 cm per actuation cycle), no modules.
+
+The bundled ``crawler`` scene: the pump and bistable valve of the default scene drive the
+force-balance actuator (HGO tube), which stretches the 4 x 14 kirigami body on two anisotropic
+frictional contacts (planar gait). Runs the body as a table and as the lattice in the DAE, side by
+side, writes ``crawl_straight_<fidelity>.nc`` and ``crawl_straight.png`` and prints, per fidelity,
+the valve period, the distance per cycle (cm), the speed (cm/min), the heading change and the
+difference between the two fidelities, next to FACTS.md's estimates (about 1 cm per cycle, 10-30
+cm/min, Gaps 6).
+
+    python experiments/crawl_straight.py [--out DIR] [--cycles 20] [--friction switched|regularised]
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+import cosim
+from cosim.analysis import cycle_metrics
+from cosim.plot import plot_traces
+from cosim.scene import bundled, load
+from cosim.simulate import save
+
+
+def crawl_metrics(res, period: float) -> dict:
+    """Distance per cycle and speed from whole cycles after the first (the start-up), heading drift."""
+    t, x, y = res.time, res["gait.centre_x"], res["gait.centre_y"]
+    opens = [e for e, comp, name in zip(res.event_time, res.event_component, res.event_name)
+             if comp == "valve" and name == "snap_open"]
+    if len(opens) < 3:
+        raise RuntimeError(f"only {len(opens)} valve openings: run longer")
+    t0, t1 = opens[1], opens[-1]
+    x0, x1 = np.interp(t0, t, x), np.interp(t1, t, x)
+    y0, y1 = np.interp(t0, t, y), np.interp(t1, t, y)
+    cycles = len(opens) - 2
+    step = float(np.hypot(x1 - x0, y1 - y0)) / cycles
+    heading = res["gait.mean_heading"]
+    return {"cycles": cycles, "period": period, "cm_per_cycle": 100.0 * step,
+            "cm_per_min": 100.0 * step / period * 60.0,
+            "heading_change_deg": float(np.degrees(heading[-1] - heading[0])),
+            "distance_cm": 100.0 * float(np.hypot(x[-1] - x[0], y[-1] - y[0]))}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--out", default=".", help="output folder")
+    ap.add_argument("--cycles", type=int, default=20, help="valve cycles to simulate (about)")
+    ap.add_argument("--friction", default="switched", choices=("switched", "regularised"))
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    results, metrics = {}, {}
+    for fidelity in ("table", "lattice"):
+        scene = load(bundled("crawler"), {
+            "experiment": {"duration": 1.6 * (args.cycles + 1), "output_interval": "5 ms"},
+            "components": {"body": {"params": {"fidelity": fidelity}},
+                           "gait": {"params": {"friction": args.friction}}}})
+        res = cosim.run(scene)
+        nc, _ = save(res, out / f"crawl_straight_{fidelity}.nc")
+        cyc = cycle_metrics(res, "valve", "actuator.gauge_pressure")
+        m = crawl_metrics(res, cyc.period)
+        st = res.attrs["stats"]
+        m.update(steps=int(st["steps"]), solve_time=float(st["solve_time"]), unknowns=int(st["unknowns"]))
+        results[fidelity], metrics[fidelity] = res, m
+        print(f"{fidelity} body: {m['cycles']} cycles of {m['period']:.4f} s: {m['cm_per_cycle']:.3f} cm/cycle, "
+              f"{m['cm_per_min']:.1f} cm/min, heading change {m['heading_change_deg']:+.3g} deg "
+              f"({m['steps']} steps, {m['solve_time']:.3f} s in IDA) -> {nc}")
+    tb, lt = metrics["table"], metrics["lattice"]
+    print(f"table - lattice: {tb['cm_per_cycle'] - lt['cm_per_cycle']:+.4f} cm/cycle "
+          f"({100 * (tb['cm_per_cycle'] / lt['cm_per_cycle'] - 1):+.3f} %), period {tb['period'] - lt['period']:+.2e} s")
+    print("FACTS.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
+    png = plot_traces({f"{k} body": (r.time, r["gait.centre_x"]) for k, r in results.items()},
+                      out / "crawl_straight.png", ylabel="body centre x [cm]", scale=100.0,
+                      title="Straight crawl: pump + valve + HGO actuator + 4 x 14 kirigami body on two feet")
+    print(f"wrote {png}")
+    return metrics
+
+
+if __name__ == "__main__":
+    main()
