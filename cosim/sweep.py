@@ -79,6 +79,7 @@ from cosim import scene as scene_io
 from cosim import units
 from cosim.component import param_fields
 from cosim.errors import CosimError, SceneError
+from cosim import files as files_io
 from cosim.files import TEMP_SUFFIX, atomic_write, check_target, discard, publish, temporary_path
 
 __all__ = ["SweepError", "Sweep", "load", "loads", "run_sweep", "run_cases", "to_dataset", "open_series",
@@ -812,6 +813,15 @@ def series_dir(output: str | os.PathLike) -> Path:
     return output.with_name(output.stem + ".series")
 
 
+def _remove_stale(folder: Path) -> None:
+    """Temporary files of processes that no longer run (killed mid-write), once per sweep."""
+    for tmp in folder.glob(f".*{TEMP_SUFFIX}"):
+        parts = tmp.name[1:].split(".")      # HASH.json.PID.cosim-tmp or HASH.nc.PID.RANDOM.cosim-tmp
+        pid = parts[2] if len(parts) >= 4 else ""
+        if pid.isdigit() and not files_io._alive(int(pid)):
+            tmp.unlink(missing_ok=True)
+
+
 class Store:
     """One JSON record per finished case, named by its hash, written atomically."""
 
@@ -911,6 +921,7 @@ def run_sweep(sw: Sweep, output: str | os.PathLike, *, scheduler: str | None = N
             if folder.exists() and not folder.is_dir():
                 raise CosimError(f"cannot keep the sweep's cases in {folder}: it exists and is not a folder")
             folder.mkdir(parents=True, exist_ok=True)
+            _remove_stale(folder)
     records: dict[str, dict] = {}
     todo: dict[str, Case] = {}
     for case in sw.cases:

@@ -318,12 +318,15 @@ values = ["36 kPa", "40 kPa", "44 kPa", "48 kPa", "52 kPa"]
     assert "Traceback" not in stderr and not out.exists()
     kept = {p.name: p.stat().st_mtime_ns for p in store.glob("*.json")}
     assert 4 <= len(kept) < 60
-    assert not list(store.glob("*.cosim-tmp"))
+    assert not list(store.glob(".*.cosim-tmp"))
+    stale = store / f".{'0' * 24}.json.999999999.cosim-tmp"      # left by a process killed mid-write
+    stale.write_text("{")
     sw = sweep.load(path)
     done = sweep.run_sweep(sw, out, scheduler=lc.scheduler_address)
     assert (done.reused, done.computed) == (len(kept), 60 - len(kept))
     assert done.count("ok") == 60
     assert {p.name: p.stat().st_mtime_ns for p in store.glob("*.json") if p.name in kept} == kept
+    assert not stale.exists()
     again = sweep.run_sweep(sw, out, scheduler=lc.scheduler_address)       # nothing left to do
     assert (again.reused, again.computed) == (60, 0)
     ds = xr.open_dataset(out)
