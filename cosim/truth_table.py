@@ -198,3 +198,17 @@ def figure(title: str, rows: list[Row], path: Path, lamps=()) -> Path:
         ax.tick_params(labelsize=6)
     fig.suptitle(title, fontsize=9)
     return atomic_write(Path(path), lambda tmp: fig.savefig(tmp, format="png", dpi=100))
+
+
+def save_group(path: Path, ds, group: str, append: bool) -> Path:
+    """Write ``ds`` as netCDF group ``group`` of ``path`` atomically (a copy of the file so far plus the
+    group, then renamed), creating the file unless ``append``."""
+    import shutil
+    from cosim.files import atomic_write
+    path = Path(path)
+
+    def write(tmp):
+        if append:
+            shutil.copyfile(path, tmp)
+        ds.to_netcdf(tmp, mode="a" if append else "w", group=group, engine="netcdf4")
+    return atomic_write(path, write)

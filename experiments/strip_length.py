@@ -32,36 +32,21 @@ import cosim  # noqa: E402
 from cosim.files import atomic_write  # noqa: E402
 from cosim.scene import loads  # noqa: E402
 from components.materials import taut  # noqa: E402
+from experiments.bending_vs_pressure import RAMP, scene as bending_scene  # noqa: E402
 
 LENGTHS_MM = (35.0, 45.0, 55.0)
 TEMPERATURES_C = (24.0, 60.0, 100.0, 145.0)
 THRESHOLD = 1.8          # N, [SM] Fig. S23C: the module's force at 25 % kirigami strain (24 degC)
 BENCH_STRAIN = 0.25
 PRESSURES = np.linspace(0.0, 24e3, 49)
-RAMP = 20.0
 
 
 def scene(length_mm: float, temperature_c: float, duration: float = RAMP) -> str:
-    return f"""
-[meta]
-name = "strip_length_{length_mm:g}mm_{temperature_c:g}C"
-[solver]
-rtol = 1e-6
-[experiment]
-duration = {duration}
-output_interval = "0.1 s"
-[components.source]
-type = "prescribed_pressure"
-params = {{ times = [0, {RAMP}], gauge_pressures = [0, "25 kPa"] }}
-[components.inlet]
-type = "orifice"
-params = {{ conductance = "1e-9 m^3/(s*Pa)" }}
-[components.actuator]
-type = "actuator_chamber"
-params = {{ rest_volume = "10 mL", rest_length = "14 cm", mechanics = "force_balance" }}
-[components.body]
-type = "kirigami_body"
-params = {{ fidelity = "table" }}
+    """The robot of experiments/bending_vs_pressure.py (4 x 14 table body, no rigid constraint) with a
+    heat source over it and module 1 on the left."""
+    text = bending_scene(4, 14, 4, "table").replace('constraint_side = "left"', 'constraint_side = "none"')
+    text = text.replace(f"duration = {RAMP}", f"duration = {duration}", 1)
+    return text + f"""
 [components.stimuli]
 type = "stimuli"
 params = {{ heat_temperature = ["{temperature_c:g} degC"], heat_x = [0.07], heat_y = [0.0], heat_radius = ["10 m"] }}
@@ -72,24 +57,6 @@ first = 5
 squares = 4
 length = "{length_mm:g} mm"
 strip = {{ initial_temperature = "{temperature_c:g} degC", reference_temperature = "24 degC" }}
-[[connections]]
-from = "source.pressure"
-to = "inlet.p_a"
-[[connections]]
-from = "actuator.pressure"
-to = "inlet.p_b"
-[[connections]]
-from = "inlet.mass_flow"
-to = "actuator.mass_flow_in"
-[[connections]]
-from = "actuator.extension"
-to = "body.extension"
-[[connections]]
-from = "actuator.extension_rate"
-to = "body.extension_rate"
-[[connections]]
-from = "body.force"
-to = "actuator.load"
 """
 
 

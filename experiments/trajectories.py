@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import shutil
 import sys
 from pathlib import Path
 
@@ -45,6 +44,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import cosim  # noqa: E402
 from cosim.files import atomic_write  # noqa: E402
+from cosim import truth_table  # noqa: E402
 from cosim.scene import bundled, loads  # noqa: E402
 import truth_tables as tt  # noqa: E402
 
@@ -81,7 +81,6 @@ def _overrides(world: str, text: str) -> dict:
     if world in ("toluene", "water"):
         return {}
     import tomllib
-    from cosim import truth_table
     given = tomllib.loads(text)["components"]["world"]["params"]
     inputs = {"A": int(world == "heat"), "B": int(world == "light"), "C": 0}
     return truth_table.overrides_for(inputs, tt.STIMULI, "world", DURATION, given)
@@ -123,10 +122,7 @@ def main(argv=None) -> dict:
                                                                                        else "m")})
                          for key, v in d.items()}, coords={"time": ("time", t, {"units": "s"})},
                         attrs={"case": name, "source": "experiments/trajectories.py"})
-        mode = "w" if k == 0 else "a"
-        atomic_write(nc, lambda tmp, ds=ds, mode=mode, name=name: (
-            shutil.copyfile(nc, tmp) if mode == "a" else None,
-            ds.to_netcdf(tmp, mode=mode, group=name, engine="netcdf4")))
+        truth_table.save_group(nc, ds, name, append=k > 0)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=(11, 4.2), constrained_layout=True)

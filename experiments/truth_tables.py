@@ -109,10 +109,7 @@ def main(argv=None) -> dict:
         print()
         ok &= all(r.matches for r in rows)
         ds = truth_table.to_dataset(gate, rows, THRESHOLD)
-        mode = "w" if first else "a"
-        atomic_write(nc, lambda tmp, ds=ds, mode=mode: (
-            __import__("shutil").copyfile(nc, tmp) if mode == "a" else None,
-            ds.to_netcdf(tmp, mode=mode, group=gate, engine="netcdf4")))
+        truth_table.save_group(nc, ds, gate, append=not first)
         first = False
         truth_table.figure(f"{gate}: trajectories per row", rows, out / f"truth_tables_{gate}.png")
     total = sum(len(r) for r in results.values())

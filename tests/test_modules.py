@@ -21,12 +21,10 @@ from experiments.strip_length import scene as bench_scene
 
 
 def _module_scene(modules: str, fidelity="table", heat="145 degC", duration=20.0, extra="") -> str:
-    base = bench_scene(45.0, 24.0, duration)
-    head, _, _ = base.partition("[modules.m]")
-    tail = base[base.index("[[connections]]"):]
+    head, _, _ = bench_scene(45.0, 24.0, duration).partition("[modules.m]")
     head = head.replace('fidelity = "table"', f'fidelity = "{fidelity}"')
     head = head.replace('heat_temperature = ["24 degC"]', f'heat_temperature = ["{heat}"]')
-    return head + modules + extra + tail
+    return head + modules + extra
 
 
 @pytest.fixture(scope="module")
@@ -85,8 +83,8 @@ def test_lock_equals_the_bodys_rigid_constraint():
     res = cosim.run(lock)
     eps = np.asarray(res["actuator.extension"])
     assert np.allclose(res["body.bending"], -sector_bending(1.0 + eps, 1.0, 4, 4), rtol=1e-12, atol=1e-15)
-    rigid = cosim.run(loads(_module_scene("", "sector").replace(
-        'fidelity = "sector"', 'fidelity = "sector", constraint_side = "right"')))
+    rigid = cosim.run(loads(_module_scene("", "sector").replace('constraint_side = "none"',
+                                                                 'constraint_side = "right"')))
     # the rigid body's force comes from the constrained lattice's table (a stiffer body): compare at equal eps
     eps_rigid = np.asarray(rigid["actuator.extension"])
     inside = eps < eps_rigid[-1]
