@@ -70,7 +70,7 @@ def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--cycles", type=int, default=100)
-    ap.add_argument("--friction", default="switched", choices=("switched", "regularised"))
+    ap.add_argument("--friction", default="regularised", choices=("switched", "regularised"))
     args = ap.parse_args(argv)
     rows = [measure("feet-only oscillator (oscillator_benchmark)", oscillator(args.cycles), args.repeats),
             measure(f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction), args.repeats),

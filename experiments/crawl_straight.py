@@ -8,6 +8,11 @@ the valve period, the distance per cycle (cm), the speed (cm/min), the heading c
 difference between the two fidelities, next to FACTS.md's estimates (about 1 cm per cycle, 10-30
 cm/min, Gaps 6).
 
+Then the same robot with a rigid 1 x N_d constraint on its left edge (N_d = 2 ... 5, table body,
+centred): the heading change per cycle and the turning radius, next to FACTS.md Gaps 7's estimate
+(alpha(P_c) - alpha(P_min) from the annular-sector formula: about 1.5 deg per cycle for N_d = 2 and
+4.4 for N_d = 4).
+
     python experiments/crawl_straight.py [--out DIR] [--cycles 20] [--friction switched|regularised]
 """
 
@@ -48,7 +53,7 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=".", help="output folder")
     ap.add_argument("--cycles", type=int, default=20, help="valve cycles to simulate (about)")
-    ap.add_argument("--friction", default="switched", choices=("switched", "regularised"))
+    ap.add_argument("--friction", default="regularised", choices=("switched", "regularised"))
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -72,6 +77,28 @@ def main(argv=None) -> dict:
     print(f"table - lattice: {tb['cm_per_cycle'] - lt['cm_per_cycle']:+.4f} cm/cycle "
           f"({100 * (tb['cm_per_cycle'] / lt['cm_per_cycle'] - 1):+.3f} %), period {tb['period'] - lt['period']:+.2e} s")
     print("FACTS.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
+    turning = {}
+    for n_d in (2, 3, 4, 5):
+        scene = load(bundled("crawler"), {
+            "experiment": {"duration": 1.6 * 11, "output_interval": "10 ms"},
+            "components": {"body": {"params": {"fidelity": "table", "constraint_side": "left",
+                                               "constraint_first": (14 - n_d) // 2, "constraint_count": n_d}},
+                           "gait": {"params": {"friction": args.friction}}}})
+        res = cosim.run(scene)
+        cyc = cycle_metrics(res, "valve", "actuator.gauge_pressure")
+        opens = [t for t, c, n in zip(res.event_time, res.event_component, res.event_name)
+                 if c == "valve" and n == "snap_open"]
+        psi = np.interp([opens[1], opens[-1]], res.time, res["gait.mean_heading"])
+        per_cycle = float(np.degrees(psi[1] - psi[0])) / (len(opens) - 2)
+        m = crawl_metrics(res, cyc.period)
+        alpha = np.degrees(res["body.bending"])
+        radius = m["cm_per_cycle"] / np.radians(per_cycle) if per_cycle else float("inf")   # cm
+        turning[n_d] = {"deg_per_cycle": per_cycle, "radius_cm": radius, "cm_per_cycle": m["cm_per_cycle"],
+                        "alpha_range_deg": (float(alpha[len(alpha) // 2:].min()), float(alpha[len(alpha) // 2:].max()))}
+        print(f"N_d = {n_d}: heading {per_cycle:+.3f} deg/cycle, {m['cm_per_cycle']:.3f} cm/cycle, turning radius "
+              f"{radius:.0f} cm, bending {turning[n_d]['alpha_range_deg'][0]:.2f}..{turning[n_d]['alpha_range_deg'][1]:.2f} deg")
+    metrics["turning"] = turning
+    print("FACTS.md Gaps 7 (Est.): about 1.5 deg/cycle for N_d = 2, 4.4 deg/cycle for N_d = 4 (rigid 1 x 4)")
     png = plot_traces({f"{k} body": (r.time, r["gait.centre_x"]) for k, r in results.items()},
                       out / "crawl_straight.png", ylabel="body centre x [cm]", scale=100.0,
                       title="Straight crawl: pump + valve + HGO actuator + 4 x 14 kirigami body on two feet")
