@@ -134,9 +134,10 @@ def expand(problems: list, data: dict) -> dict:
         first, squares = spec.get("first", 5), spec.get("squares", 4)
         bad = False
         for k, v in (("first", first), ("squares", squares)):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < (0 if k == "first" else 2):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v != int(v) \
+                    or v < (0 if k == "first" else 2) or v > 10_000:
                 problems.append((f"{key}.{k}", f"{v!r}: expected a whole number "
-                                 f"{'>= 0' if k == 'first' else '>= 2'}"))
+                                 f"{'>= 0' if k == 'first' else '>= 2'} (a square of the body)"))
                 bad = True
         for k in ("strip", "mask", "filler", "module"):
             if k in spec and not isinstance(spec[k], dict):

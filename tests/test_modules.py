@@ -119,6 +119,9 @@ def test_scene_without_modules_has_no_thermal_states():
     ('kind = 9', "modules.m.kind", "expected one of"),
     ('kind = 1\nside = "up"', "modules.m.side", "'left' or 'right'"),
     ('kind = 1\nsqares = 4', "modules.m.sqares", "did you mean 'squares'"),
+    ('kind = 1\nfirst = nan', "modules.m.first", "whole number"),
+    ('kind = 1\nsquares = inf', "modules.m.squares", "whole number"),
+    ('kind = 1\nsite_normal = "x"', "modules.m.site_normal", "cannot read"),
     ('kind = 1\nfirst = 12\nsquares = 4', "components.m.params.squares", "run past"),
     ('kind = 1\nstrip = { length = "-3 mm" }', "components.m_strip.params.length", ""),
 ])
