@@ -13,6 +13,10 @@ from the lattice.
     python experiments/bending_vs_pressure.py [--out DIR] [--quick]
 
 ``--quick``: the 4 x 14 body only, N_d = 2, 4, 6.
+
+Then Fig. S13: the 1 x 4 constraint moved along the 4 x 14 body (first square 0 ... 10), alpha at
+24 kPa from the table and the lattice (the sector formula does not see the position), printed and
+stored as ``bending_position`` in the same file.
 """
 
 from __future__ import annotations
@@ -35,8 +39,8 @@ BODIES = {"4x10": (4, 10), "4x14": (4, 14), "6x14": (6, 14)}
 FIDELITIES = ("sector", "table", "lattice")
 
 
-def scene(n_width: int, n_length: int, n_d: int, fidelity: str) -> str:
-    first = (n_length - n_d) // 2
+def scene(n_width: int, n_length: int, n_d: int, fidelity: str, first: int | None = None) -> str:
+    first = (n_length - n_d) // 2 if first is None else first
     return f"""
 [meta]
 name = "bending_{n_width}x{n_length}_nd{n_d}_{fidelity}"
@@ -78,9 +82,9 @@ to = "actuator.load"
 """
 
 
-def run_case(n_width, n_length, n_d, fidelity):
+def run_case(n_width, n_length, n_d, fidelity, first=None):
     t0 = time.perf_counter()
-    res = cosim.run(loads(scene(n_width, n_length, n_d, fidelity)))
+    res = cosim.run(loads(scene(n_width, n_length, n_d, fidelity, first)))
     g, alpha, eps = res["actuator.gauge_pressure"], res["body.bending"], res["actuator.extension"]
     return (np.interp(PRESSURES, g, np.degrees(alpha)), np.interp(PRESSURES, g, eps),
             time.perf_counter() - t0, int(res.attrs["stats"]["steps"]))
@@ -129,12 +133,21 @@ def main(argv=None) -> xr.Dataset:
                 a, e, wall, steps = run_case(nw, nl, n_d, fid)
                 bending[i, j, k], extension[i, j, k] = a, e
                 cost[(label, n_d, fid)] = (wall, steps)
+    firsts = list(range(0, 11, 2)) if args.quick else list(range(0, 11))
+    position = np.full((len(firsts), 2), np.nan)
+    for i, first in enumerate(firsts):
+        for k, fid in enumerate(("table", "lattice")):
+            position[i, k] = run_case(4, 14, 4, fid, first)[0][-1]
     ds = xr.Dataset(
-        {"bending": (("body", "n_d", "fidelity", "pressure"), bending,
+        {"bending_position": (("first_square", "position_fidelity"), position,
+                              {"units": "degree", "long_name": f"bending at {PRESSURES[-1] / 1e3:.0f} kPa of the 4 x 14 "
+                                                                "body with a 1 x 4 constraint starting at first_square"}),
+         "bending": (("body", "n_d", "fidelity", "pressure"), bending,
                      {"units": "degree", "long_name": "bending angle alpha of the body (+ left)"}),
          "extension": (("body", "n_d", "fidelity", "pressure"), extension,
                        {"units": "1", "long_name": "axial extension of the actuator and body"})},
-        coords={"body": list(bodies), "n_d": counts, "fidelity": list(FIDELITIES),
+        coords={"body": list(bodies), "n_d": counts, "fidelity": list(FIDELITIES), "first_square": firsts,
+                "position_fidelity": ["table", "lattice"],
                 "pressure": ("pressure", PRESSURES, {"units": "Pa", "long_name": "actuator gauge pressure"})},
         attrs={"title": "bending angle vs pressure with rigid constraints ([SM] Figs. S7, S8, S11-S13)",
                "source": "experiments/bending_vs_pressure.py", "cosim_version": cosim.__version__})
@@ -150,6 +163,11 @@ def main(argv=None) -> xr.Dataset:
             print(f"  {label} N_d={n_d}: {cells}")
     diff = np.nanmax(np.abs(ds.bending.sel(fidelity="table") - ds.bending.sel(fidelity="lattice")).values)
     print(f"largest |table - lattice| = {diff:.3g} deg over all bodies, N_d and pressures")
+    print(f"Fig. S13, 4 x 14, 1 x 4 constraint along the body, alpha [deg] at {PRESSURES[-1] / 1e3:.0f} kPa "
+          f"(table / lattice; the sector formula gives {ds.bending.sel(body='4x14', n_d=4, fidelity='sector').values[-1]:.2f} "
+          f"wherever it sits):" if "4x14" in bodies and 4 in counts else "Fig. S13 (alpha [deg], table / lattice):")
+    for first, (a_t, a_l) in zip(firsts, position):
+        print(f"  first square {first:2d}: {a_t:6.2f} / {a_l:6.2f}")
     walls = {f: sum(w for (_, _, ff), (w, _) in cost.items() if ff == f) for f in FIDELITIES}
     print("wall time per fidelity (s, incl. compile): " + ", ".join(f"{f} {w:.1f}" for f, w in walls.items()))
     print(f"wrote {nc} and {png}")
