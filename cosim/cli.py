@@ -109,7 +109,7 @@ def _cmd_run(args) -> int:
     from cosim import scene as scene_io
     from cosim.results import from_dataset, partial_path, read_dataset
     from cosim.plot import plot_dataset
-    from cosim.simulate import run
+    from cosim.simulate import diagnose, run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
     with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol, an ambient mismatch
@@ -149,7 +149,12 @@ def _cmd_run(args) -> int:
             print(f"wrote {plot_dataset(ds, png, title=sc.name)}")
         if trajectory is not None:
             _write_trajectory(ds, trajectory, sc.name, out)
-        _print_summaries(sc, from_dataset(ds))
+        finished = from_dataset(ds)
+        with warnings.catch_warnings(record=True) as found:   # components' findings (a stall, a lost mode)
+            warnings.simplefilter("always")
+            diagnose(sc.components, finished)
+        _print_warnings(found)
+        _print_summaries(sc, finished)
     else:
         print(f"{rows} rows: no plot or summary drawn from the file (use 'cosim plot')")
     if args.stats:

@@ -385,9 +385,15 @@ def _plain(value):
 
 def _diagnose(system, result) -> None:
     """Warn about what each component finds in the finished run (RuntimeWarning)."""
+    diagnose(system.components, result)
+
+
+def diagnose(components, result) -> None:
+    """Warn (RuntimeWarning) about what each of ``components`` finds in the finished run ``result``
+    (a RunResult, e.g. read back from a streamed file: ``cosim run`` calls this after reading)."""
     if len(result.time) < 3:
         return
-    for comp in system.components:
+    for comp in components:
         prefix = f"{comp.name}."
         values = {v.name[len(prefix):]: v.data for v in result.variables if v.name.startswith(prefix)}
         try:
