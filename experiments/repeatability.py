@@ -49,7 +49,7 @@ NOMINAL = {"strip_length": 0.045, "transition_temperature": 353.15, "heat_transf
 
 
 def scene_text(lamp_offset: float) -> str:
-    text = bundled("phototaxis").read_text()
+    text = bundled("phototaxis_stroke").read_text()
     head, rest = text.split("[components.world]", 1)
     tail = rest[rest.index("[[connections]]"):]
     head = head.replace('duration = "300 s"', f'duration = "{DURATION:g} s"')

@@ -65,7 +65,7 @@ CASES = {   # name: (world, modules, expected sign of the turn, what it shows)
 
 
 def case_text(world: str, modules: str) -> str:
-    text = bundled("phototaxis").read_text()
+    text = bundled("phototaxis_stroke").read_text()
     head, rest = text.split("[components.world]", 1)
     tail = rest[rest.index("[[connections]]"):]
     # toluene is slow: pristine LCE takes it up with tau 120 s (components/materials.py)
@@ -115,7 +115,7 @@ def main(argv=None) -> dict:
     for name, (world, modules, _, _) in CASES.items():
         text = case_text(world, modules)
         runs[name] = run_case(text, _overrides(world, text))
-    runs["switching_lamp"] = run_case(bundled("phototaxis").read_text())
+    runs["switching_lamp"] = run_case(bundled("phototaxis_stroke").read_text())
     nc = out / "trajectories.nc"
     for k, (name, (t, d)) in enumerate(runs.items()):
         ds = xr.Dataset({key: (("time",), v, {"units": "rad" if key == "heading" else ("K" if "temperature" in key

@@ -75,7 +75,7 @@ def _world(offset: float = 0.2) -> str:
 
 def scene_text(gate: str, duration: float = DURATION) -> str:
     """The phototaxis robot with the gate's modules and the truth-table world."""
-    text = bundled("phototaxis").read_text()
+    text = bundled("phototaxis_stroke").read_text()
     head, world = text.split("[components.world]", 1)
     tail = world[world.index("[[connections]]"):]
     head = head.replace('duration = "300 s"', f'duration = "{duration:g} s"')

@@ -52,16 +52,20 @@ def test_classification_thresholds():
                                                    {"A": 1, "B": 1}]
 
 
-def _lamp_distance(text):
-    res = cosim.run(loads(text, {"experiment": {"duration": "100 s", "output_interval": "1 s"}}))
+def _lamp_distance(text, lamp):
+    res = cosim.run(loads(text, {"experiment": {"duration": "150 s", "output_interval": "1 s"}}))
     x, y = float(res["gait.centre_x"][-1]), float(res["gait.centre_y"][-1])
-    return math.hypot(x - 0.6, y - 0.4), float(res["gait.mean_heading"][-1])
+    return math.hypot(x - lamp[0], y - lamp[1]), float(res["gait.mean_heading"][-1])
 
 
-def test_closed_loop_module_3_ends_closer_to_the_lamp():
-    text = bundled("phototaxis").read_text()
-    with_module, turned = _lamp_distance(text)
+@pytest.mark.parametrize("name, lamp, closer", [("phototaxis", (0.45, 0.3), 0.002),
+                                                ("phototaxis_stroke", (0.6, 0.4), 0.005)])
+def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
+    """The whole pneumatic robot (bundled default phototaxis) and the prescribed-stroke one: with the
+    left lamp on for 150 s, the robot with module 3 turns toward it and ends closer than without."""
+    text = bundled(name).read_text()
+    with_module, turned = _lamp_distance(text, lamp)
     head, rest = text.split("\n[modules.eyes]\n", 1)
-    without, straight = _lamp_distance(head + "\n" + rest[rest.index("[[connections]]"):])
+    without, straight = _lamp_distance(head + "\n" + rest[rest.index("[[connections]]"):], lamp)
     assert turned > math.radians(2.0) and abs(straight) < math.radians(0.1)
-    assert with_module < without - 0.005
+    assert with_module < without - closer
