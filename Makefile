@@ -1,4 +1,4 @@
-# Quick start: `make run` solves the bundled default scene, `make test` runs the test suite.
+# Quick start: `make run` solves the bundled phototaxis scene (the robot turning toward a lamp), `make test` runs the test suite.
 # Both create the local virtual environment (.venv) on first use.
 PYTHON ?= python3
 VENV := .venv
@@ -14,7 +14,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/cosim run --stats
+	$(BIN)/cosim run phototaxis --stats
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
