@@ -51,7 +51,6 @@ masks and sensing sites):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, fields
 from functools import cached_property
 
@@ -182,7 +181,7 @@ class ControlModule(Component):
                         f"{int(p.n_length)} columns (expected first + squares <= n_length)"))
         return out
 
-    def rest_pitch(self, p=None) -> float:
+    def rest_pitch(self) -> float:
         q = self.params
         return pitch(q.opening_angle, q.square_side)
 

@@ -35,7 +35,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from cosim import truth_table  # noqa: E402
-from cosim.files import atomic_write  # noqa: E402
 from cosim.scene import bundled  # noqa: E402
 
 THRESHOLD = math.radians(5.0)
