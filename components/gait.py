@@ -221,7 +221,7 @@ class PlanarGaitParams:
     contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
-    contact_offsets: tuple = param((0.0, 0.0), unit="m", doc="lateral offset of each contact (+ left of the arc)",
+    contact_offsets: tuple = param((0.0, 0.0), unit="m", minimum=-1.0, maximum=1.0, doc="lateral offset of each contact (+ left of the arc)",
                                    source="point feet on the spine")
     contact_loads: tuple = param((1.0, 1.0), unit="1", doc="share of the weight on each contact (normalised)",
                                  source="Est.: equal shares")
