@@ -17,26 +17,14 @@ import statistics
 import sys
 import tempfile
 import time
+from pathlib import Path
 
-from cosim import native_backend
-from cosim.scene import bundled, loads
-from cosim.simulate import build, run
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-BODY = """
-[components.body]
-type = "kirigami_body"
-params = {{ fidelity = "{fidelity}", constraint_side = "left" }}
-[[connections]]
-from = "actuator.extension"
-to = "body.extension"
-[[connections]]
-from = "actuator.extension_rate"
-to = "body.extension_rate"
-[[connections]]
-from = "body.force"
-to = "actuator.load"
-"""
-
+from cosim import native_backend  # noqa: E402
+from cosim.scene import bundled, loads  # noqa: E402
+from cosim.simulate import build, run  # noqa: E402
+from experiments.ramp_scenes import body_block  # noqa: E402
 
 def crawl_scene(fidelity: str, duration: float) -> str:
     text = bundled("oscillator_benchmark").read_text()
@@ -44,7 +32,7 @@ def crawl_scene(fidelity: str, duration: float) -> str:
     text = text.replace('duration = "20 s"', f'duration = "{duration} s"')
     if 'mechanics = "force_balance"' not in text or f'duration = "{duration} s"' not in text:
         raise SystemExit("the bundled oscillator_benchmark scene changed: update benchmarks/kirigami_body.py")
-    return text + BODY.format(fidelity=fidelity)
+    return text + body_block(f'fidelity = "{fidelity}", constraint_side = "left"')
 
 
 def main(argv=None) -> int:

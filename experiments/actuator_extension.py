@@ -13,63 +13,22 @@ estimate eps ~ p / 130 kPa and its < 10 % at 12 kPa.
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 import numpy as np
 
-import cosim
-from cosim.plot import plot_traces
-from cosim.scene import loads
-from cosim.simulate import save
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-RAMP = 20.0       # s
-PEAK = 25e3       # Pa
-
+import cosim  # noqa: E402
+from cosim.plot import plot_traces  # noqa: E402
+from cosim.scene import loads  # noqa: E402
+from cosim.simulate import save  # noqa: E402
+from experiments.ramp_scenes import ramp_scene  # noqa: E402
 
 def scene(with_body: bool) -> str:
-    text = f"""
-[meta]
-name = "actuator_extension"
-[solver]
-rtol = 1e-8
-[experiment]
-duration = {RAMP}
-output_interval = "20 ms"
-[components.source]
-type = "prescribed_pressure"
-params = {{ times = [0, {RAMP}], gauge_pressures = [0, {PEAK}] }}
-[components.inlet]
-type = "orifice"
-params = {{ conductance = "1e-9 m^3/(s*Pa)" }}
-[components.actuator]
-type = "actuator_chamber"
-params = {{ rest_volume = "10 mL", rest_length = "14 cm", mechanics = "force_balance" }}
-[[connections]]
-from = "source.pressure"
-to = "inlet.p_a"
-[[connections]]
-from = "actuator.pressure"
-to = "inlet.p_b"
-[[connections]]
-from = "inlet.mass_flow"
-to = "actuator.mass_flow_in"
-"""
-    if with_body:
-        text += """
-[components.body]
-type = "kirigami_body"
-params = { fidelity = "table" }
-[[connections]]
-from = "actuator.extension"
-to = "body.extension"
-[[connections]]
-from = "actuator.extension_rate"
-to = "body.extension_rate"
-[[connections]]
-from = "body.force"
-to = "actuator.load"
-"""
-    return text
+    return ramp_scene("actuator_extension", rtol=1e-8, interval="20 ms",
+                      body='fidelity = "table"' if with_body else None)
 
 
 def main(argv=None) -> dict:

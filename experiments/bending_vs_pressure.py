@@ -22,18 +22,20 @@ stored as ``bending_position`` in the same file.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-import cosim
-from cosim.files import atomic_write
-from cosim.scene import loads
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-RAMP = 20.0
-PEAK = 25e3
+import cosim  # noqa: E402
+from cosim.files import atomic_write  # noqa: E402
+from cosim.scene import loads  # noqa: E402
+from experiments.ramp_scenes import PEAK, RAMP, ramp_scene  # noqa: E402,F401 (RAMP: strip_length's)
+
 PRESSURES = np.linspace(0.0, 24e3, 49)       # grid the runs are sampled on [Pa]
 BODIES = {"4x10": (4, 10), "4x14": (4, 14), "6x14": (6, 14)}
 FIDELITIES = ("sector", "table", "lattice")
@@ -41,45 +43,9 @@ FIDELITIES = ("sector", "table", "lattice")
 
 def scene(n_width: int, n_length: int, n_d: int, fidelity: str, first: int | None = None) -> str:
     first = (n_length - n_d) // 2 if first is None else first
-    return f"""
-[meta]
-name = "bending_{n_width}x{n_length}_nd{n_d}_{fidelity}"
-[solver]
-rtol = 1e-6
-[experiment]
-duration = {RAMP}
-output_interval = "0.1 s"
-[components.source]
-type = "prescribed_pressure"
-params = {{ times = [0, {RAMP}], gauge_pressures = [0, {PEAK}] }}
-[components.inlet]
-type = "orifice"
-params = {{ conductance = "1e-9 m^3/(s*Pa)" }}
-[components.actuator]
-type = "actuator_chamber"
-params = {{ rest_volume = "10 mL", rest_length = "14 cm", mechanics = "force_balance" }}
-[components.body]
-type = "kirigami_body"
-params = {{ fidelity = "{fidelity}", n_width = {n_width}, n_length = {n_length}, constraint_side = "left", constraint_first = {first}, constraint_count = {n_d} }}
-[[connections]]
-from = "source.pressure"
-to = "inlet.p_a"
-[[connections]]
-from = "actuator.pressure"
-to = "inlet.p_b"
-[[connections]]
-from = "inlet.mass_flow"
-to = "actuator.mass_flow_in"
-[[connections]]
-from = "actuator.extension"
-to = "body.extension"
-[[connections]]
-from = "actuator.extension_rate"
-to = "body.extension_rate"
-[[connections]]
-from = "body.force"
-to = "actuator.load"
-"""
+    return ramp_scene(f"bending_{n_width}x{n_length}_nd{n_d}_{fidelity}", rtol=1e-6, interval="0.1 s",
+                      body=f'fidelity = "{fidelity}", n_width = {n_width}, n_length = {n_length}, '
+                           f'constraint_side = "left", constraint_first = {first}, constraint_count = {n_d}')
 
 
 def run_case(n_width, n_length, n_d, fidelity, first=None):
