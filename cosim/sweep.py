@@ -1189,3 +1189,23 @@ def open_series(path: str | os.PathLike, **kwargs):
     kwargs.setdefault("concat_dim", spec.get("concat_dim", "case"))
     kwargs.setdefault("engine", "netcdf4")
     return xr.open_mfdataset(files, **kwargs)
+
+
+def run_bundled_script(doc: str, name: str, stem: str, noun: str = "cases", argv=None):
+    """What the sweep experiments share: parse ``--out DIR``, ``--workers N``, ``--scheduler ADDR``, run
+    the bundled sweep ``name`` into ``DIR/stem.nc`` (resuming from its store) and print the count line.
+    Returns (sweep, SweepRun, output folder)."""
+    import argparse
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--out", default=".", help="output folder")
+    ap.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
+    ap.add_argument("--scheduler", help="an existing Dask scheduler address")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    sw = load(bundled(name))
+    done = run_sweep(sw, out / f"{stem}.nc", workers=args.workers, scheduler=args.scheduler)
+    print(f"{len(sw.cases)} {noun} ({done.computed} computed on {done.cluster}, {done.reused} from the store) "
+          f"in {done.wall_time:.1f} s: {done.count('ok')} ok, {done.count('failed')} failed, "
+          f"{done.count('refused')} refused")
+    return sw, done, out

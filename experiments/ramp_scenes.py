@@ -27,19 +27,21 @@ def body_block(params: str) -> str:
     return f'[components.body]\ntype = "kirigami_body"\nparams = {{ {params} }}\n' + BODY_WIRING
 
 
-def ramp_scene(name: str, *, rtol: float, interval: str, body: str | None = None) -> str:
-    """The ramp scene's TOML text; ``body``: the body's params (None: the free actuator)."""
+def ramp_scene(name: str, *, rtol: float, interval: str, body: str | None = None, peak: float = PEAK,
+               duration: float = RAMP) -> str:
+    """The ramp scene's TOML text (0 -> ``peak`` Pa gauge in ``duration`` s); ``body``: the body's params
+    (None: the free actuator)."""
     text = f"""
 [meta]
 name = "{name}"
 [solver]
 rtol = {rtol!r}
 [experiment]
-duration = {RAMP}
+duration = {duration}
 output_interval = "{interval}"
 [components.source]
 type = "prescribed_pressure"
-params = {{ times = [0, {RAMP}], gauge_pressures = [0, {PEAK}] }}
+params = {{ times = [0, {duration}], gauge_pressures = [0, {peak}] }}
 [components.inlet]
 type = "orifice"
 params = {{ conductance = "1e-9 m^3/(s*Pa)" }}

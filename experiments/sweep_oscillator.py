@@ -12,7 +12,6 @@ or --out DIR, and prints the period and speed tables.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -22,19 +21,8 @@ from cosim.files import atomic_write
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=".", help="output folder")
-    ap.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
-    ap.add_argument("--scheduler", help="an existing Dask scheduler address")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    sw = sweep.load(sweep.bundled("oscillator"))
-    done = sweep.run_sweep(sw, out / "sweep_oscillator.nc", workers=args.workers, scheduler=args.scheduler)
+    sw, done, out = sweep.run_bundled_script(__doc__, "oscillator", "sweep_oscillator", "cases", argv)
     ds = done.dataset
-    print(f"{len(sw.cases)} cases ({done.computed} computed on {done.cluster}, {done.reused} from the store) "
-          f"in {done.wall_time:.1f} s: {done.count('ok')} ok, {done.count('failed')} failed, "
-          f"{done.count('refused')} refused")
     snap = ds["snap_pressure"].values / 1e3
     flow = ds["flow_rate"].values * 1e6
     print("period [s]      " + " ".join(f"{q:7.2f}" for q in flow) + "   <- supply flow [mL/s]")

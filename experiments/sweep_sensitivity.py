@@ -12,7 +12,6 @@ spread and each parameter's share of its variance (linear regression on the draw
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -26,19 +25,8 @@ DRAWN = (("snap_pressure", "snap pressure [kPa]", 1e-3), ("reset_pressure", "res
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=".", help="output folder")
-    ap.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
-    ap.add_argument("--scheduler", help="an existing Dask scheduler address")
-    args = ap.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    sw = sweep.load(sweep.bundled("sensitivity"))
-    done = sweep.run_sweep(sw, out / "sweep_sensitivity.nc", workers=args.workers, scheduler=args.scheduler)
+    sw, done, out = sweep.run_bundled_script(__doc__, "sensitivity", "sweep_sensitivity", "samples", argv)
     ds = done.dataset
-    print(f"{len(sw.cases)} samples ({done.computed} computed on {done.cluster}, {done.reused} from the store) "
-          f"in {done.wall_time:.1f} s: {done.count('ok')} ok, {done.count('failed')} failed, "
-          f"{done.count('refused')} refused")
     ok = (ds["status"].values == 0) & np.isfinite(ds["period"].values)
     period = ds["period"].values[ok]
     print(f"period: mean {period.mean():.4f} s, std {period.std(ddof=1):.4f} s "

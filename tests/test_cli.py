@@ -6,6 +6,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -127,29 +128,9 @@ def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
 def test_run_prints_the_components_findings(env, tmp_path):
     # a streamed run is read back for its plot: the components' diagnoses (here the actuator past its
     # buckling pressure) reach the terminal as warnings, as they do from the Python API
-    text = """
-[experiment]
-duration = "6 s"
-output_interval = "0.1 s"
-[components.source]
-type = "prescribed_pressure"
-params = { times = [0, 6], gauge_pressures = [0, "29 kPa"] }
-[components.inlet]
-type = "orifice"
-params = { conductance = "1e-9 m^3/(s*Pa)" }
-[components.actuator]
-type = "actuator_chamber"
-params = { mechanics = "force_balance" }
-[[connections]]
-from = "source.pressure"
-to = "inlet.p_a"
-[[connections]]
-from = "actuator.pressure"
-to = "inlet.p_b"
-[[connections]]
-from = "inlet.mass_flow"
-to = "actuator.mass_flow_in"
-"""
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    from experiments.ramp_scenes import ramp_scene
+    text = ramp_scene("ramp", rtol=1e-6, interval="0.1 s", peak=29e3, duration=6.0)
     (tmp_path / "ramp.toml").write_text(text)
     proc = cosim(env, tmp_path, "run", "ramp.toml", "--no-plot")
     assert proc.returncode == 0, proc.stderr
