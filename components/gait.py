@@ -203,10 +203,10 @@ class PlanarGaitParams:
                                      source="FACTS.md Gaps 6 (Est.: 1.0)")
     lateral_friction: float = param(1.0, unit="1", positive=True, doc="Coulomb coefficient mu_l against sideways sliding",
                                     source="Est.: silicone on a lab surface, as backward (FACTS.md Gaps 6)")
-    slip_velocity: float = param(1e-4, unit="m/s", positive=True,
+    slip_velocity: float = param(1e-4, unit="m/s", minimum=1e-9, maximum=1.0,
                                  doc="width v_s of the regularised law; creep ~ v_s F/(mu N) for F << mu N",
                                  source="PERFORMANCE.md §1 vs")
-    stick_velocity: float = param(1e-5, unit="m/s", positive=True,
+    stick_velocity: float = param(1e-5, unit="m/s", minimum=1e-10, maximum=1.0,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
                                   source="numerical: 10 % of the regularised width, 100 x the rates' tolerance at rtol 1e-6")
     viscous_velocity: float = param(10.0, unit="m/s", positive=True,
