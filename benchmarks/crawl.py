@@ -6,7 +6,12 @@ IDA steps, µs per step, unknowns, the linear solver, and the cold compile time 
 folder: code generation + gcc), next to the issue's targets (table body within 2x the feet-only
 oscillator's cost; the lattice under 3 s for 100 cycles and under 3 s cold compile).
 
-    python benchmarks/crawl.py [--repeats 3] [--cycles 100] [--friction switched]
+The feet-only oscillator and the table body run alternately (one of each per repeat) and their ratio
+is the median of the per-repeat ratios: this VM's speed changes between processes and within seconds
+(the same build takes 0.085 s or 0.12 s for the table crawl), so cases measured one after the other can
+differ by 1.5x for no reason in the code. The load average is printed with the table.
+
+    python benchmarks/crawl.py [--repeats 5] [--cycles 100] [--friction switched] [--no-lattice]
 """
 
 from __future__ import annotations
@@ -51,41 +56,61 @@ def cold_compile(scene) -> float:
                 os.environ["COSIM_CACHE_DIR"] = old
 
 
-def measure(label: str, scene, repeats: int) -> dict:
-    cold = cold_compile(scene)
-    system = build(scene)
-    res = cosim.run(scene, system=system)
-    walls = []
+def measure_together(cases: list[tuple[str, object]], repeats: int) -> list[dict]:
+    """Cold compile of each case, then ``repeats`` rounds that run every case once (after a warm-up run
+    each), so that the machine's changing speed reaches all cases alike."""
+    colds = [cold_compile(scene) for _, scene in cases]
+    systems = [build(scene) for _, scene in cases]
+    last = [cosim.run(scene, system=system) for (_, scene), system in zip(cases, systems)]
+    walls = [[] for _ in cases]
     for _ in range(repeats):
-        res = cosim.run(scene, system=system)
-        walls.append(res.attrs["stats"]["solve_time"])
-    st = res.attrs["stats"]
-    wall = statistics.median(walls)
-    return {"case": label, "wall": wall, "steps": int(st["steps"]), "us_step": 1e6 * wall / max(1, st["steps"]),
-            "unknowns": int(st["unknowns"]), "solver": st["linear_solver"], "cold": cold,
-            "events": int(st["n_events"])}
+        for i, ((_, scene), system) in enumerate(zip(cases, systems)):
+            last[i] = cosim.run(scene, system=system)
+            walls[i].append(last[i].attrs["stats"]["solve_time"])
+    rows = []
+    for (label, _), cold, res, w in zip(cases, colds, last, walls):
+        st = res.attrs["stats"]
+        wall = statistics.median(w)
+        rows.append({"case": label, "wall": wall, "walls": w, "steps": int(st["steps"]),
+                     "us_step": 1e6 * wall / max(1, st["steps"]), "unknowns": int(st["unknowns"]),
+                     "solver": st["linear_solver"], "cold": cold, "events": int(st["n_events"])})
+    return rows
+
+
+def measure(label: str, scene, repeats: int) -> dict:
+    return measure_together([(label, scene)], repeats)[0]
 
 
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--friction", default="regularised", choices=("switched", "regularised"))
+    ap.add_argument("--no-lattice", action="store_true", help="only the feet-only oscillator and the table body")
     args = ap.parse_args(argv)
-    rows = [measure("feet-only oscillator (oscillator_benchmark)", oscillator(args.cycles), args.repeats),
-            measure(f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction), args.repeats),
-            measure(f"crawl, 4x14 lattice in the DAE ({args.friction})", crawler("lattice", args.cycles, args.friction),
-                    args.repeats)]
-    print(f"{args.cycles} valve cycles, native backend, rtol 1e-6")
+    if args.repeats < 1 or args.cycles < 1:
+        ap.error("--repeats and --cycles must be at least 1")
+    rows = measure_together([("feet-only oscillator (oscillator_benchmark)", oscillator(args.cycles)),
+                             (f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction))],
+                            args.repeats)
+    if not args.no_lattice:
+        rows.append(measure(f"crawl, 4x14 lattice in the DAE ({args.friction})",
+                            crawler("lattice", args.cycles, args.friction), args.repeats))
+    load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    print(f"{args.cycles} valve cycles, native backend, rtol 1e-6, median of {args.repeats}; load average {load}")
     print(f"{'case':<46} {'wall [s]':>9} {'steps':>8} {'us/step':>8} {'unknowns':>8} {'solver':>7} {'events':>7} "
           f"{'cold compile [s]':>16}")
     for r in rows:
         print(f"{r['case']:<46} {r['wall']:9.3f} {r['steps']:8d} {r['us_step']:8.2f} {r['unknowns']:8d} "
               f"{r['solver']:>7} {r['events']:7d} {r['cold']:16.2f}")
-    base, table, lattice = rows
-    print(f"table body / feet-only oscillator: {table['wall'] / base['wall']:.2f}x (target <= 2x)")
-    print(f"lattice: {lattice['wall']:.2f} s for {args.cycles} cycles (target < 3 s), cold compile "
-          f"{lattice['cold']:.2f} s (target < 3 s)")
+    base, table = rows[:2]
+    ratios = sorted(t / b for t, b in zip(table["walls"], base["walls"]))
+    print(f"table body / feet-only oscillator: {statistics.median(ratios):.2f}x, median of the per-repeat ratios "
+          f"(range {ratios[0]:.2f}-{ratios[-1]:.2f}; target <= 2x)")
+    if not args.no_lattice:
+        lattice = rows[2]
+        print(f"lattice: {lattice['wall']:.2f} s for {args.cycles} cycles (target < 3 s), cold compile "
+              f"{lattice['cold']:.2f} s (target < 3 s)")
     return rows
 
 
