@@ -131,15 +131,18 @@ class KirigamiBody(Component):
 
     type_name = "kirigami_body"
     Params = KirigamiBodyParams
-    # unconnected: a body at rest (connect both, from the actuator's extension and extension_rate)
+    # unconnected: a body at rest; each rate is wired exactly when its value is (wired_with: checked
+    # before solving, a missing rate would read 0 and make bending_rate wrong)
     inputs = (Input("extension", "1", "axial strain of the body (= the actuator's)", default=0.0),
-              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)", default=0.0),
+              Input("extension_rate", "1/s", "rate of the axial strain (the actuator's extension_rate)", default=0.0,
+                    wired_with="extension"),
               Input("shortening_left", "1", "partial constraints on the left edge: sum of (N_d - 1)(lambda - "
                     "lambda_loc) over its control modules (control_module.shortening)", summed=True, default=0.0),
               Input("shortening_right", "1", "the same for the right edge", summed=True, default=0.0),
               Input("shortening_rate_left", "1/s", "rate of shortening_left (control_module.shortening_rate)",
-                    summed=True, default=0.0),
-              Input("shortening_rate_right", "1/s", "rate of shortening_right", summed=True, default=0.0))
+                    summed=True, default=0.0, wired_with="shortening_left"),
+              Input("shortening_rate_right", "1/s", "rate of shortening_right", summed=True, default=0.0,
+                    wired_with="shortening_right"))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
                Var("bending_rate", "rad/s", "rate of the bending", 0.1))

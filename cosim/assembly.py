@@ -14,6 +14,7 @@ This is the one place that knows the global layout. It
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -641,7 +642,52 @@ def check_wiring(components: list[Component], connections: list[Connection], ski
         if not wired.get(target) and inp.default is None and target not in unjudged:
             problems.append(("connections", f"input {target} ({inp.description}) is not connected; "
                              f"add a [[connections]] entry with to = \"{target}\""))
+    problems += _pair_problems(declared_inputs, declared_vars, wired, unjudged)
     return problems, wired, declared_vars, declared_inputs
+
+
+def _pair_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tuple[str, str]]:
+    """Inputs declared ``wired_with`` each other (a rate and its value) wired one without the other,
+    or with different numbers of connections: name the missing input and what to connect to it."""
+    problems = []
+    for target, (comp, inp) in declared_inputs.items():
+        if not inp.wired_with:
+            continue
+        partner = f"{comp.name}.{inp.wired_with}"
+        if partner not in declared_inputs:
+            problems.append((f"components.{comp.name}", f"{type(comp).__name__} declares input {inp.name} "
+                             f"wired with {inp.wired_with!r}, which is not one of its inputs"))
+            continue
+        if target in unjudged or partner in unjudged:
+            continue
+        for a, b in ((target, partner), (partner, target)):
+            have, missing = wired.get(a, []), wired.get(b, [])
+            if len(have) <= len(missing):
+                continue
+            fed = {m.split(".")[0] for m in missing}
+            hints = [h for h in (_partner_source(src, declared_inputs[a][1].name, declared_inputs[b][1].name,
+                                                 declared_inputs[b][1].unit, declared_vars)
+                                 for src in have if src.split(".")[0] not in fed) if h]
+            what = (f"connect {' and '.join(hints)} to it" if hints else
+                    f"connect the variable [{declared_inputs[b][1].unit}] that goes with {', '.join(have)} to it")
+            state = (f"has {len(missing)} connection{'s' if len(missing) != 1 else ''} but {a} has {len(have)}"
+                     if missing else f"is not connected but {a} is")
+            entry = (f"from = \"{hints[0]}\", to = \"{b}\"" if len(hints) == 1 else f"to = \"{b}\"")
+            problems.append(("connections", f"input {b} {state} (from {', '.join(have)}); the two go together "
+                             f"(a missing one reads its default, e.g. a zero rate): {what} "
+                             f"([[connections]] {entry})"))
+    return problems
+
+
+def _partner_source(source: str, name: str, partner: str, unit: str, declared_vars) -> str | None:
+    """The variable of ``source``'s component that most likely goes to input ``partner``, given that
+    ``source`` goes to input ``name`` (``actuator.extension`` -> ``actuator.extension_rate``)."""
+    comp, var = source.split(".", 1)
+    guess = var.replace(name, partner) if name in var else partner
+    fits = [v.split(".", 1)[1] for v, (c, _, decl) in declared_vars.items()
+            if c.name == comp and units.same_dimension(decl.unit, unit)]
+    best = difflib.get_close_matches(guess, fits, n=1, cutoff=0.5)
+    return f"{comp}.{best[0]}" if best else None
 
 
 def _jacobian(rows: list, n: int) -> list[tuple[int, int, Expr]]:

@@ -107,7 +107,13 @@ class Input:
     ``env_default`` names a field of :class:`Environment` ("pressure", "temperature"): an
     unconnected input then takes ``s.env.<env_default>``, the scene's runtime environment value,
     instead of ``default`` (which must still be given, as the Environment's default value, so that
-    the input counts as optional)."""
+    the input counts as optional).
+
+    ``wired_with`` names another input of the same component that must be wired exactly when this
+    one is, with as many connections (a rate and its value: ``extension_rate`` with ``extension``).
+    Both may stay unconnected (their defaults describe a consistent rest state); one without the
+    other is a scene error before solving, because the default of the missing one (a zero rate)
+    would silently contradict the connected one."""
 
     name: str
     unit: str
@@ -115,6 +121,7 @@ class Input:
     summed: bool = False
     default: float | None = None
     env_default: str | None = None
+    wired_with: str = ""
 
 
 @dataclass(frozen=True)
