@@ -78,8 +78,17 @@ def native(built):
 
 
 def _events(result):
-    le = result["cosim.last_event_time"]
-    return np.unique(le[np.isfinite(le)])
+    """The distinct event times from cosim.last_event_time, which holds the start time until the first
+    event (never NaN): rows with cosim.event_count = 0 precede every event."""
+    le, n = result["cosim.last_event_time"], result["cosim.event_count"]
+    assert np.all(np.isfinite(le))
+    return np.unique(le[n > 0])
+
+
+def _host_events(rows, count, last):
+    """The same from the C host's columns (event count, last event time)."""
+    assert np.all(np.isfinite(rows[:, last]))
+    return np.unique(rows[rows[:, count] > 0, last])
 
 
 def _sim(path, kind, scene, **kw):
@@ -107,6 +116,47 @@ def test_fmpy_validate_finds_no_problem(built, key):
         assert f"sources/{src}" in names
     units = {u.name for u in md.unitDefinitions}
     assert ({"Pa", "kg/s"} if not key.startswith("lce") else {"K", "W/m^2"}) <= units
+
+
+@pytest.mark.parametrize("key,comps", [("osc-membrane-3", None), ("osc-switch-2", None), ("valve-2", ["valve"]),
+                                       ("lce-film-3", ["film_270"])])
+def test_nominals_are_the_components_on_continuous_variables_only(built, key, comps):
+    """Every continuous Real the simulator scales (states, algebraics, outputs, inputs) carries the
+    component's nominal, > 0 as FMI requires; derivatives, parameters, indicators and the discrete
+    event outputs carry none."""
+    from cosim.fmu_export.subsystem import select
+    scene, path = built[key]
+    sub = select(scene, comps)
+    system = sub.system
+    expected = {v.name: float(system.nominal[i]) for i, v in enumerate(system.variables)}
+    expected.update({v.name: float(v.nominal) for v in system.outputs if not v.integer})
+    expected.update({p.target: float(p.outputs[0].nominal) for p in sub.ports})
+    md = read_model_description(str(path))
+    seen = 0
+    for v in md.modelVariables:
+        nominal = None if v.nominal is None else float(v.nominal)
+        if v.variability == "continuous" and v.name in expected and not v.name.startswith("der("):
+            assert nominal == expected[v.name] and nominal > 0, v.name
+            seen += 1
+        else:
+            assert nominal is None, v.name
+    assert seen >= len(system.variables)
+    assert any(v.causality == "output" and v.nominal is not None and float(v.nominal) != 1.0
+               for v in md.modelVariables)   # e.g. a mass flow's 1e-5 or a temperature's 300
+
+
+@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2"])
+@pytest.mark.parametrize("kind", ["ModelExchange", "CoSimulation"])
+def test_last_event_time_is_the_start_time_before_the_first_event(built, key, kind):
+    """cosim.last_event_time is never NaN: it holds the start time until the first event, then the
+    event's time (cosim.event_count counts them)."""
+    scene, path = built[key]
+    r = _sim(path, kind, scene, start_time=0.25, stop_time=6.0)
+    le, n = r["cosim.last_event_time"], r["cosim.event_count"]
+    assert np.all(np.isfinite(le))
+    assert n[0] == 0 and le[0] == 0.25
+    first = np.argmax(n > 0)
+    assert first > 0 and np.all(le[:first] == 0.25) and np.all(le[first:] > 0.25)
 
 
 def test_the_fmu_model_is_the_simulators_generated_c(built):
@@ -214,7 +264,8 @@ def test_valve_alone_with_pressures_as_inputs(built, native, version):
     # Co-Simulation holds the inputs over each step (set at its start): the snap is found at the end
     # of the step after the input crosses, never before the crossing
     h = scene.experiment.output_interval
-    c = _sim(path, "CoSimulation", scene, input=_ramp_input(inputs), output=["valve.mass_flow", "cosim.last_event_time"])
+    c = _sim(path, "CoSimulation", scene, input=_ramp_input(inputs),
+             output=["valve.mass_flow", "cosim.event_count", "cosim.last_event_time"])
     ev = _events(c)
     assert len(ev) == 2 and np.all(ev >= exact - 1e-12) and np.all(ev <= exact + 2 * h + 1e-9)
 
@@ -231,7 +282,7 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     held = np.array([(0.0, 101325.0 + 30e3, 101325.0), (1.0, 101325.0 + 30e3, 101325.0)],
                     dtype=[("time", float), ("valve.p_in", float), ("valve.p_out", float)])
     r = _sim(path, "ModelExchange", step, input=held, relative_tolerance=1e-8,
-             output=["valve.position", "cosim.last_event_time"])
+             output=["valve.position", "cosim.event_count", "cosim.last_event_time"])
     rtol = step.solver.rtol
     assert np.all(np.abs(_events(r) - ref.event_time) <= 10 * rtol * ref.event_time)
     pos = np.interp(ref.time, r["time"], r["valve.position"])
@@ -239,16 +290,16 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     # the ramp in the C host (RK4, 0.2 ms) against the native run
     ramp = native["valve-membrane-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
-    me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4, ["valve.position", "cosim.last_event_time"],
-                   ("valve.p_in", table))
-    ev = np.unique(me[np.isfinite(me[:, 2]), 2])
+    me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4,
+                   ["valve.position", "cosim.event_count", "cosim.last_event_time"], ("valve.p_in", table))
+    ev = _host_events(me, 2, 3)
     snaps = ramp.event_time[np.array([n.startswith("snap") for n in ramp.event_name])]
     assert len(ev) == 2 and np.all(np.abs(ev - snaps) <= 1e-6 * snaps)
     # Co-Simulation in fmpy on the ramp: the inputs are held over each step, so the snaps lag by
     # at most two communication steps
     h = scene.experiment.output_interval
     c = _sim(path, "CoSimulation", scene, input=_ramp_input(["valve.p_in", "valve.p_out"]),
-             output=["valve.position", "cosim.last_event_time"])
+             output=["valve.position", "cosim.event_count", "cosim.last_event_time"])
     ev = _events(c)
     assert len(ev) == 2 and np.all(ev >= snaps - 1e-9) and np.all(ev <= snaps + 2 * h)
 
@@ -484,16 +535,16 @@ def test_c_host_without_python_matches_fmpy(built, host, tmp_path):
     assert np.array_equal(cs[:, 0], ref["time"])
     assert np.array_equal(cs[:, 1], ref["actuator.pressure"])
     me = _run_host(host, path, tmp_path / "me", "me", 30.0, 0.005, names)
-    ev = np.unique(me[np.isfinite(me[:, 3]), 3])
+    ev = _host_events(me, 2, 3)
     ref_ev = _events(ref)
     rtol = scene.solver.rtol
     assert len(ev) == len(ref_ev) and np.all(np.abs(ev - ref_ev) <= 10 * rtol * ref_ev)
     # the valve alone, its upstream pressure fed by the host
     scene, path = built["valve-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
-    me = _run_host(host, path, tmp_path / "valve", "me", 2 * RAMP, 0.01, ["valve.mass_flow", "cosim.last_event_time"],
-                   ("valve.p_in", table))
-    ev = np.unique(me[np.isfinite(me[:, 2]), 2])
+    me = _run_host(host, path, tmp_path / "valve", "me", 2 * RAMP, 0.01,
+                   ["valve.mass_flow", "cosim.event_count", "cosim.last_event_time"], ("valve.p_in", table))
+    ev = _host_events(me, 2, 3)
     assert np.allclose(ev, [25.0 / 30.0 * RAMP, RAMP + 18.0 / 30.0 * RAMP], rtol=0, atol=1e-11)
 
 

@@ -3,6 +3,7 @@ place (experiments/fmu_valve.py) reproduces the native oscillation -- pressure t
 and period within 10 x rtol -- as Model Exchange on both backends (FMI 3.0 and 2.0), and as
 Co-Simulation with an error that falls with the communication step (0.1 ms: period within 1e-3)."""
 
+import re
 import sys
 from pathlib import Path
 
@@ -71,13 +72,29 @@ def test_the_whole_oscillator_as_a_co_simulation_fmu_keeps_its_period(oscillator
 
 
 @pytest.mark.parametrize("backend", ["native", "reference"])
-def test_an_output_that_is_not_a_number_is_named(exported, backend):
-    # the exported valve's cosim.last_event_time is NaN before its first event: brought into the DAE
-    # with every other output (the default), it stops the run with its name, not IDA's line search
+def test_an_output_that_is_not_a_number_is_named(tmp_path, backend):
+    # an FMU output that is NaN (tests/fmus/nanout.c: sqrt of a negative number), brought into the
+    # DAE with every other output (the default), stops the run with its name, not IDA's line search
     from cosim.errors import SolverError
     from cosim.scene import loads
+    sys.path.insert(0, str(Path(__file__).parent / "fmus"))
+    import build as fmu_build
+    path = fmu_build.build("nanout", 3, tmp_path)
     sc = loads(f'[experiment]\nduration = "1 s"\n[components.v]\ntype = "fmu"\n'
-               f'params = {{ path = "{exported[3]}" }}\n')
+               f'params = {{ path = "{path}" }}\n')
     with pytest.raises(SolverError) as info:
         run(sc, backend=backend)
-    assert info.value.component == "v" and "'cosim.last_event_time' is nan" in str(info.value)
+    assert info.value.component == "v" and re.search(r"'y' is -?nan", str(info.value))   # C prints sqrt's -nan
+
+
+@pytest.mark.parametrize("version", [3, 2])
+def test_the_exported_valve_imports_with_every_output(exported, version):
+    # the exported valve's outputs are all defined numbers (cosim.last_event_time holds the start
+    # time until the first event, never NaN), so it imports with every output in the DAE (the default)
+    from cosim.scene import loads
+    sc = loads(f'[experiment]\nduration = "1 s"\n[components.v]\ntype = "fmu"\n'
+               f'params = {{ path = "{exported[version]}" }}\n')
+    r = run(sc)
+    assert r.attrs["status"] == "ok"
+    last = r["v.cosim.last_event_time"]
+    assert len(last) > 2 and all(x == 0.0 for x in last)     # unwired pressures: no event in 1 s

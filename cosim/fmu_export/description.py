@@ -29,6 +29,22 @@ def _num(x: float) -> str:
     return repr(x)
 
 
+_NOMINAL_KINDS = (V.STATE, V.ALG, V.OUTPUT, V.INPUT)
+
+
+def _nominal(v) -> str | None:
+    """The ``nominal`` attribute of a variable: the component's declared typical magnitude (the scale
+    of its tolerance in the simulator), on the continuous Real variables that have one -- states,
+    algebraics, outputs and inputs; FMI 2.0 and 3.0 require nominal > 0, and a value outside a
+    finite positive range is left out (the importer's default, 1). Derivatives get none (their scale
+    would need a time scale the model does not declare), nor do parameters, event indicators and
+    the discrete cosim.event_count / cosim.last_event_time."""
+    if v.kind not in _NOMINAL_KINDS or v.variability != "continuous" or v.nominal is None:
+        return None
+    x = float(v.nominal)
+    return _num(x) if 0.0 < x < float("inf") else None
+
+
 def base_units(unit: str) -> dict[str, str]:
     """SI base-unit exponents (and factor) of ``unit`` for a <BaseUnit> element."""
     ureg = units.registry()
@@ -93,7 +109,7 @@ def model_description_3(scene, sub, variables, ident: str, token: str, deps=None
         extra = {}
         if v.kind == V.DER:
             extra["derivative"] = v.state_vr
-        lines.append(f"    <Float64{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=v.initial, unit=v.unit or None, nominal=_num(v.nominal) if v.nominal and v.kind in (V.STATE, V.INPUT) else None, start=_num(v.start) if v.start is not None else None, **extra)}/>")
+        lines.append(f"    <Float64{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=v.initial, unit=v.unit or None, nominal=_nominal(v), start=_num(v.start) if v.start is not None else None, **extra)}/>")
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
     for v in variables:
@@ -126,7 +142,7 @@ def model_description_2(scene, sub, variables, ident: str, token: str, sources: 
              _unit_definitions(listed), _log_categories(), _experiment(scene), "  <ModelVariables>"]
     for v in listed:
         real = dict(unit=v.unit or None,
-                    nominal=_num(v.nominal) if v.nominal and v.kind in (V.STATE, V.INPUT) else None,
+                    nominal=_nominal(v),
                     start=_num(v.start) if v.start is not None else None,
                     derivative=index[v.state_vr] if v.kind == V.DER else None)
         initial = v.initial if v.causality not in ("input",) else None

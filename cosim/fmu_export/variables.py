@@ -107,7 +107,8 @@ def build_variables(sub) -> list[FmuVar]:
         if v.component in port_names:
             continue
         add(v.name, kind=OUTPUT, index=k, causality="output", variability="continuous", initial="calculated",
-            start=None, unit=_unit(v.unit), description=v.description)
+            start=None, unit=_unit(v.unit), description=v.description,
+            nominal=None if v.integer else float(v.nominal))   # a mode indicator has no scale
     for q, (port, slot) in enumerate(zip(sub.ports, sub.input_slots)):
         add(port.target, kind=INPUT, index=q, causality="input", variability="continuous", initial=None,
             start=float(system.params[slot]), unit=_unit(port.outputs[0].unit), description=port.outputs[0].description,
@@ -129,5 +130,5 @@ def build_variables(sub) -> list[FmuVar]:
         initial="calculated", start=None, unit="", description="number of events so far (mode switches, resets and "
         "logged crossings, as in the simulator's event log)")
     add("cosim.last_event_time", kind=LAST_EVENT, index=0, causality="output", variability="discrete",
-        initial="calculated", start=None, unit="s", description="time of the latest event (NaN before the first)")
+        initial="calculated", start=None, unit="s", description="time of the latest event (the start time before the first; cosim.event_count tells them apart)")
     return out

@@ -73,6 +73,14 @@ MODELS = {
                    ("k", 5, "Real", "parameter", "fixed", "exact", 2.0, "", None),
                    ("dae", 6, "Boolean", "structuralParameter", "tunable", None, False, "", None)],
         dae=dict(enable=6, algebraic=[3], residual=[4]), units={}),
+    "nanout": dict(
+        token="{cosim-test-nanout}", states=[(1, 2)], indicators=[], outputs=[3],
+        variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
+                   ("x", 1, "Real", "local", "continuous", "exact", 1.0, "", None),
+                   ("der(x)", 2, "Real", "local", "continuous", None, None, "", 1),
+                   ("y", 3, "Real", "output", "continuous", None, None, "", None),
+                   ("c", 4, "Real", "parameter", "fixed", "exact", 2.0, "", None)],
+        units={}),
 }
 
 

@@ -64,7 +64,7 @@ static void load_starts(fmu_inst *m) {
   m->inputs_changed = 0;
   m->n_events = 0;
   m->te_next = 0;
-  m->last_event = NAN;
+  m->last_event = 0.0;   /* the start time until the first event (set again by fmu_enter_init) */
   m->t = m->t_start = 0.0;
   m->stop_defined = 0;
   m->t_stop = 0.0;
@@ -337,6 +337,7 @@ int fmu_enter_init(fmu_inst *m, double t_start, int stop_defined, double t_stop)
     return FMU_ERROR;
   }
   m->t = m->t_start = t_start;
+  m->last_event = t_start;   /* defined before the first event: never NaN */
   m->stop_defined = stop_defined;
   m->t_stop = t_stop;
   m->solved = 0;

@@ -72,7 +72,7 @@ typedef struct fmu_inst {
   int inputs_changed;       /* CS: an input moved since the last step */
   long n_events;
   int te_next;              /* next scheduled (time) event */
-  double last_event;        /* time of the latest event that acted or was logged (NaN: none) */
+  double last_event;        /* time of the latest event that acted or was logged (none yet: the start time) */
   cosim_ctx ctx;
   void *cs;                 /* CS: the IDA driver's handle (fmu_cs.c) */
   double *cs_atol;
