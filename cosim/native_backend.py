@@ -42,6 +42,9 @@ __all__ = [
 ]
 
 DRIVER_PATH = Path(__file__).resolve().parent / "native" / "ida_driver.c"
+#: the driver's other sources and headers (beside it; all of them key the build cache)
+DRIVER_EXTRA_C = ("block_solver.c",)
+DRIVER_HEADERS = ("cosim_model.h", "sundials_decls.h", "block_solver.h")
 
 #: Code-generation flags.  No -ffast-math and no FMA contraction: the Python
 #: reference evaluates the same expressions and must get bitwise-identical
@@ -158,7 +161,17 @@ class _Problem(ctypes.Structure):
         ("n_kinds", _c_int), ("elements", _c_void_p),
         ("n_blocks", _c_int), ("blocks", _c_void_p), ("block_jac", _c_void_p),
         ("act_chatter", _c_void_p), ("n_chatter", _c_int),
+        ("bplan", _c_void_p),
     ]
+
+
+class _BlockPlan(ctypes.Structure):
+    _fields_ = [(f, _c_int) for f in ("n", "n_int", "n_blocks", "band_size", "n_diag", "n_low", "n_e",
+                                     "n_ecols", "n_f", "n_g")] + [
+        (f, _c_void_p) for f in ("row_perm", "col_perm", "block_start", "block_mu", "block_ml", "block_off",
+                                 "diag_q", "diag_off", "low_ptr", "low_col", "low_q", "e_row", "e_col", "e_q",
+                                 "e_cols", "f_ptr", "f_col", "f_q", "g_row", "g_col", "g_q", "block_twin",
+                                 "twin_sr", "twin_sc", "twin_ptr", "twin_off", "twin_ref", "twin_scale")]
 
 
 class _Elements(ctypes.Structure):
@@ -182,7 +195,7 @@ class _Stats(ctypes.Structure):
 
 
 _STAT_FIELDS = [f for f, _ in _Stats._fields_ if f != "message"]
-LINEAR_SOLVERS = {"dense": 0, "band": 1, "sparse": 2}
+LINEAR_SOLVERS = {"dense": 0, "band": 1, "sparse": 2, "block": 3}
 
 
 def _load(path: Path) -> ctypes.CDLL:
@@ -240,6 +253,16 @@ def _arr(a, dtype) -> np.ndarray:
 # ---------------------------------------------------------------------------
 # compiled model
 # ---------------------------------------------------------------------------
+def _block_plan_struct(bp, buf) -> _BlockPlan:
+    """The ctypes mirror of a :class:`cosim.block_plan.BlockPlan` (its arrays kept alive by ``buf``)."""
+    floats = ("twin_sr", "twin_sc", "twin_scale")
+    arrays = {f: buf(f"bp_{f}", getattr(bp, f), np.float64 if f in floats else np.int32)
+              for f, t in _BlockPlan._fields_ if t is _c_void_p}
+    return _BlockPlan(n=bp.n, n_int=bp.n_interior, n_blocks=bp.n_blocks, band_size=bp.band_size,
+                      n_diag=len(bp.diag_q), n_low=len(bp.low_q), n_e=len(bp.e_q), n_ecols=len(bp.e_cols),
+                      n_f=len(bp.f_q), n_g=len(bp.g_q), **arrays)
+
+
 class NativeModel:
     """A loaded driver+model shared library."""
 
@@ -259,6 +282,26 @@ class NativeModel:
 
     def session(self, problem) -> "NativeSession":
         return NativeSession(self, problem)
+
+    def block_solve(self, plan, values, b) -> np.ndarray:
+        """x = A^-1 b by the driver's bordered block solver (one setup, one solve, outside IDA), for
+        the matrix of the plan's pattern with CSC values ``values``; raises ValueError if singular."""
+        keep = {}
+
+        def buf(name, a, dtype):
+            keep[name] = _arr(a, dtype)
+            return keep[name].ctypes.data
+
+        st = _block_plan_struct(plan, buf)
+        vals, rhs = _arr(values, np.float64), _arr(b, np.float64)
+        x = np.zeros(plan.n)
+        fn = self._lib.cosim_block_check
+        fn.restype = _c_int
+        flag = fn(ctypes.byref(st), _c_int(len(vals)), vals.ctypes.data_as(_c_void_p),
+                  rhs.ctypes.data_as(_c_void_p), x.ctypes.data_as(_c_void_p))
+        if flag != 0:
+            raise ValueError(f"block solver: setup or solve failed (flag {flag}; 808 = singular block)")
+        return x
 
 
 class NativeSession:
@@ -295,6 +338,9 @@ class NativeSession:
         k["elements"] = elements
         blocks = (_c_void_p * max(len(pb.blocks), 1))(*[b.pointer() for b in pb.blocks])
         k["blocks"] = blocks
+        bplan = None
+        if pb.block_plan is not None:
+            bplan = k["bplan"] = _block_plan_struct(pb.block_plan, buf)
         self._pb = _Problem(
             n=pb.n, n_events=pb.n_root_events, n_modes=pb.n_modes, n_outputs=pb.n_outputs,
             n_params=len(pb.params), n_out=pb.n_out,
@@ -321,7 +367,8 @@ class NativeSession:
             n_blocks=len(pb.blocks), blocks=ctypes.addressof(blocks),
             block_jac=buf("bjac", np.concatenate([b.jac_slots for b in pb.blocks]) if pb.blocks else [],
                           np.int32),
-            act_chatter=buf("ach", pb.chatter_groups, np.int32), n_chatter=pb.n_chatter)
+            act_chatter=buf("ach", pb.chatter_groups, np.int32), n_chatter=pb.n_chatter,
+            bplan=ctypes.addressof(bplan) if bplan is not None else None)
         st = _Stats()
         handle = self.lib.cosim_create(ctypes.byref(self._pb), ctypes.byref(st))
         if not handle:
@@ -421,7 +468,8 @@ _lock = threading.Lock()
 
 
 def compile_command(cc: str, libs: dict, output: str, model_path: str) -> list[str]:
-    return ([cc, *CFLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-o", output, str(DRIVER_PATH), model_path]
+    return ([cc, *CFLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-o", output, str(DRIVER_PATH),
+             *(str(DRIVER_PATH.parent / c) for c in DRIVER_EXTRA_C), model_path]
             + [libs[k] for k in _LINK_ORDER]
             + [f"-Wl,-rpath,{libs['libdir']}", "-lm"])
 
@@ -451,7 +499,8 @@ def _build(model_c_source: str, t_start: float) -> NativeModel:
         raise NativeUnavailable("no C compiler found (gcc or $COSIM_CC)")
     libs = find_sundials()
     try:
-        driver_src = DRIVER_PATH.read_text() + (DRIVER_PATH.parent / "cosim_model.h").read_text()
+        driver_src = "".join((DRIVER_PATH.parent / f).read_text() for f in (DRIVER_PATH.name, *DRIVER_EXTRA_C,
+                                                                             *DRIVER_HEADERS))
     except OSError as exc:
         raise NativeUnavailable(f"driver source missing: {exc}") from exc
 

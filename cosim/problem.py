@@ -13,9 +13,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim import block_plan
+
 #: below this many unknowns a dense matrix is cheapest whatever the pattern
 DENSE_MAX = 40
-LINEAR_SOLVERS = ("auto", "dense", "band", "sparse")
+LINEAR_SOLVERS = ("auto", "dense", "band", "sparse", "block")
 
 
 @dataclass
@@ -67,6 +69,7 @@ class Problem:
     blocks: tuple
     act_chatter: np.ndarray | None = None   # chatter group per action; None: the mode slots
     n_chatter_groups: int | None = None
+    block_plan: object = None               # cosim.block_plan.BlockPlan for linear_solver "block"
 
     @property
     def nnz(self) -> int:
@@ -93,13 +96,18 @@ def output_count(duration: float, interval: float) -> int:
 
 def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int]:
     """(solver, upper, lower bandwidth). ``auto``: dense for small systems, band when the
-    pattern is narrow, else sparse (SuperLU_MT with its COLAMD fill-reducing ordering)."""
+    pattern is narrow, else sparse (SuperLU_MT with its COLAMD fill-reducing ordering); the
+    bordered block-triangular solver instead when the pattern has its structure and its
+    factorisation costs less than half the band LU's (:mod:`cosim.block_plan`)."""
     mu, ml = system.bandwidths()
     if requested != "auto":
         return requested, mu, ml
     n = system.n
     if n <= DENSE_MAX:
         return "dense", mu, ml
+    bp = block_plan.for_system(system)
+    if bp is not None and block_plan.cost(bp) < 0.5 * block_plan.band_cost(n, mu, ml):
+        return "block", mu, ml
     # band up to a quarter of n wide: the 4 x 14 kirigami lattice (n = 354, width 56) takes 93 us per
     # step with band against about 2 ms with SuperLU_MT on this (shared, 2-core) machine
     if (mu + ml + 1) <= max(8, n // 4):
@@ -141,7 +149,18 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         params=system.params, nominal=system.nominal, row_nominal=system.row_nominal,
         element_tables=system.elements, blocks=system.blocks,
         act_chatter=np.asarray(groups, dtype=np.int32),
-        n_chatter_groups=max([len(system.mode0) - 1] + groups) + 1)
+        n_chatter_groups=max([len(system.mode0) - 1] + groups) + 1,
+        block_plan=_block_plan(system) if solver == "block" else None)
+
+
+def _block_plan(system):
+    bp = block_plan.for_system(system)
+    if bp is None:
+        from cosim.errors import SceneError
+        raise SceneError([("solver.linear_solver", "'block': this system has no bordered block-triangular "
+                           "structure (no component large enough to form the interior, or one strongly "
+                           "connected interior); expected 'auto', 'dense', 'band' or 'sparse'")])
+    return bp
 
 
 def _chatter_groups(events, n_modes: int) -> list[int]:

@@ -46,6 +46,9 @@ class ReferenceSession:
     def __init__(self, system, problem):
         self.system, self.pb = system, problem
         pb = problem
+        # the bordered block solver is the native driver's; here the same (exact) Newton systems are
+        # solved by a band LU of the same pattern
+        self._solver = "band" if pb.linear_solver == "block" else pb.linear_solver
         self.n, self.n_modes, self.n_outputs = pb.n, pb.n_modes, pb.n_outputs
         hooks = {}
         if pb.blocks:
@@ -53,7 +56,7 @@ class ReferenceSession:
             hooks = PythonHooks(pb).hooks()
         self.fns = codegen.bind_python(system.python_source(), params=pb.params, nominal=pb.nominal,
                                        row_nominal=pb.row_nominal, colptr=pb.colptr, rowidx=pb.rowidx,
-                                       element_tables=pb.element_tables, linear_solver=pb.linear_solver, **hooks)
+                                       element_tables=pb.element_tables, linear_solver=self._solver, **hooks)
         self.modes = [0] * pb.n_modes   # the userdata: mutated in place at events
         ev = self.fns["events"]
         n_ev = pb.n_root_events
@@ -64,12 +67,12 @@ class ReferenceSession:
             userdata=self.modes, calc_initcond="yp0", calc_init_dt=pb.calc_init_dt,
             algebraic_idx=[i for i in range(pb.n) if pb.id[i] == 0.0] or None, first_step=pb.first_step,
             min_step=pb.min_step, max_step=pb.max_step, rtol=pb.rtol, atol=np.asarray(pb.atol),
-            linsolver=pb.linear_solver, max_order=pb.max_order, max_num_steps=pb.max_num_steps,
+            linsolver=self._solver, max_order=pb.max_order, max_num_steps=pb.max_num_steps,
             max_nonlin_iters=pb.max_nonlin_iters, max_conv_fails=pb.max_conv_fails,
             jacfn=self.fns["jacobian"])
-        if pb.linear_solver == "band":
+        if self._solver == "band":
             options.update(lband=pb.ml, uband=pb.mu)
-        elif pb.linear_solver == "sparse":
+        elif self._solver == "sparse":
             from scipy import sparse
             options.update(sparsity=sparse.csc_matrix(
                 (np.ones(pb.nnz), pb.rowidx, pb.colptr), shape=(pb.n, pb.n)))

@@ -57,7 +57,7 @@ class SolverSettings:
     chatter_warn: int = 10              # mode changes of one component within the window: warn
     chatter_max: int = 50               # ... stop with an error
     max_events: int = 200_000           # capacity of the event log
-    linear_solver: str = "auto"         # "auto" (from the Jacobian pattern), "dense", "band", "sparse"
+    linear_solver: str = "auto"         # "auto" (from the Jacobian pattern), "dense", "band", "sparse", "block"
 
     @property
     def atol_fraction(self) -> float:
@@ -76,7 +76,7 @@ _INT_LIMITS = {"max_num_steps": 2 ** 62,     # a C long
 _SOLVER_RANGES = {"rtol": (1e-14, 0.1, ""),
                   "atol": (1e-16, 1.0, " (a fraction of each variable's nominal value)"),
                   "calc_init_dt": (1e-9, 1e6, " s (IDACalcIC's look-ahead)")}
-LINEAR_SOLVERS = ("auto", "dense", "band", "sparse")
+LINEAR_SOLVERS = ("auto", "dense", "band", "sparse", "block")
 
 
 @dataclass(frozen=True)

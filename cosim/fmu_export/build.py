@@ -115,7 +115,7 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
         (src / "fmu_data.c").write_text(data_c)
         for f in ("fmu_model.h", "fmu_model.c", "fmu_cs.c", api):
             shutil.copy(RUNTIME / f, src / f)
-        for f in ("cosim_model.h", "ida_driver.c"):
+        for f in native_backend.DRIVER_HEADERS + (native_backend.DRIVER_PATH.name,) + native_backend.DRIVER_EXTRA_C:
             shutil.copy(NATIVE / f, src / f)
         libs = native_backend.find_sundials()
         lib_files = [Path(libs[k]) for k in BUNDLED]
@@ -228,8 +228,10 @@ Translation units: {' '.join(compiled)}
   model.c      the scene's generated model (cosim.codegen; the same code the cosim simulator compiles)
   fmu_data.c   generated tables, parameters, and derivatives with respect to inputs / of outputs
   fmu_model.c  runtime: Newton for Model Exchange derivatives, events, value access, FMU state
-  fmu_cs.c     Co-Simulation: includes ida_driver.c (cosim's IDA driver; do not compile it separately)
-Headers: cosim_model.h, fmu_model.h, and the FMI {fmi_version}.0 headers (provided by the importer).
+  fmu_cs.c     Co-Simulation: includes ida_driver.c and block_solver.c (cosim's IDA driver and its bordered
+               block linear solver; do not compile them separately)
+Headers: cosim_model.h, sundials_decls.h, block_solver.h, fmu_model.h, and the FMI {fmi_version}.0 headers
+(provided by the importer).
 
 Rebuild (Linux, gcc; any C99 compiler elsewhere) against SUNDIALS 7.x (IDA, NVECTOR_SERIAL, SUNMATRIX_DENSE/BAND/
 SPARSE, SUNLINSOL_DENSE/BAND), double precision, 32-bit sunindextype:

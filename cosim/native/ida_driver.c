@@ -28,109 +28,8 @@
 
 #include "cosim_model.h"
 
-/* ------------------------------------------------------------------ */
-/* Hand-written SUNDIALS 7.x declarations                              */
-/* ------------------------------------------------------------------ */
-typedef double sunrealtype;
-typedef int sunindextype;
-typedef int sunbooleantype;
-typedef int SUNComm;
-typedef int SUNErrCode;
-#define SUN_COMM_NULL 0
-
-typedef struct _SUNContext *SUNContext;
-typedef struct _generic_N_Vector *N_Vector;
-typedef struct _generic_SUNMatrix *SUNMatrix;
-typedef struct _generic_SUNLinearSolver *SUNLinearSolver;
-
-typedef void (*SUNErrHandlerFn)(int line, const char *func, const char *file,
-                                const char *msg, SUNErrCode err_code,
-                                void *err_user_data, SUNContext sunctx);
-
-SUNErrCode SUNContext_Create(SUNComm comm, SUNContext *sunctx);
-SUNErrCode SUNContext_Free(SUNContext *sunctx);
-SUNErrCode SUNContext_ClearErrHandlers(SUNContext sunctx);
-SUNErrCode SUNContext_PushErrHandler(SUNContext sunctx, SUNErrHandlerFn err_fn,
-                                     void *err_user_data);
-
-N_Vector N_VNew_Serial(sunindextype vec_length, SUNContext sunctx);
-sunrealtype *N_VGetArrayPointer(N_Vector v);
-void N_VDestroy(N_Vector v);
-
-SUNMatrix SUNDenseMatrix(sunindextype M, sunindextype N, SUNContext sunctx);
-sunrealtype *SUNDenseMatrix_Data(SUNMatrix A);
-void SUNMatDestroy(SUNMatrix A);
-
-SUNLinearSolver SUNLinSol_Dense(N_Vector y, SUNMatrix A, SUNContext sunctx);
-SUNErrCode SUNLinSolFree(SUNLinearSolver S);
-SUNMatrix SUNBandMatrix(sunindextype N, sunindextype mu, sunindextype ml, SUNContext sunctx);
-sunrealtype *SUNBandMatrix_Column(SUNMatrix A, sunindextype j);
-SUNLinearSolver SUNLinSol_Band(N_Vector y, SUNMatrix A, SUNContext sunctx);
-SUNMatrix SUNSparseMatrix(sunindextype M, sunindextype N, sunindextype NNZ, int sparsetype,
-                          SUNContext sunctx);
-sunrealtype *SUNSparseMatrix_Data(SUNMatrix A);
-sunindextype *SUNSparseMatrix_IndexValues(SUNMatrix A);
-sunindextype *SUNSparseMatrix_IndexPointers(SUNMatrix A);
-SUNLinearSolver SUNLinSol_SuperLUMT(N_Vector y, SUNMatrix A, int num_threads, SUNContext sunctx);
-SUNErrCode SUNLinSol_SuperLUMTSetOrdering(SUNLinearSolver S, int ordering_choice);
-SUNErrCode SUNMatZero(SUNMatrix A);
-#define CSC_MAT 0
-
-
-typedef int (*IDAResFn)(sunrealtype tt, N_Vector yy, N_Vector yp, N_Vector rr,
-                        void *user_data);
-typedef int (*IDARootFn)(sunrealtype t, N_Vector y, N_Vector yp,
-                         sunrealtype *gout, void *user_data);
-typedef int (*IDALsJacFn)(sunrealtype tt, sunrealtype c_j, N_Vector y,
-                          N_Vector yp, N_Vector r, SUNMatrix Jac,
-                          void *user_data, N_Vector tmp1, N_Vector tmp2,
-                          N_Vector tmp3);
-
-#define IDA_NORMAL 1
-#define IDA_YA_YDP_INIT 1
-#define IDA_SUCCESS 0
-#define IDA_TSTOP_RETURN 1
-#define IDA_ROOT_RETURN 2
-#define IDA_MEM_FAIL (-21)
-
-void *IDACreate(SUNContext sunctx);
-int IDAInit(void *ida_mem, IDAResFn res, sunrealtype t0, N_Vector yy0,
-            N_Vector yp0);
-int IDAReInit(void *ida_mem, sunrealtype t0, N_Vector yy0, N_Vector yp0);
-int IDASVtolerances(void *ida_mem, sunrealtype reltol, N_Vector abstol);
-int IDASetLinearSolver(void *ida_mem, SUNLinearSolver LS, SUNMatrix A);
-int IDASetJacFn(void *ida_mem, IDALsJacFn jac);
-int IDASetUserData(void *ida_mem, void *user_data);
-int IDASetMaxNonlinIters(void *ida_mem, int maxcor);
-int IDASetMaxConvFails(void *ida_mem, int maxncf);
-int IDARootInit(void *ida_mem, int nrtfn, IDARootFn g);
-int IDASetRootDirection(void *ida_mem, int *rootdir);
-int IDASetId(void *ida_mem, N_Vector id);
-int IDASetInitStep(void *ida_mem, sunrealtype hin);
-int IDASetMinStep(void *ida_mem, sunrealtype hmin);
-int IDASetMaxStep(void *ida_mem, sunrealtype hmax);
-int IDASetMaxOrd(void *ida_mem, int maxord);
-int IDASetMaxNumSteps(void *ida_mem, long int mxsteps);
-int IDACalcIC(void *ida_mem, int icopt, sunrealtype tout1);
-int IDAGetConsistentIC(void *ida_mem, N_Vector yy0_mod, N_Vector yp0_mod);
-int IDASetStopTime(void *ida_mem, sunrealtype tstop);
-int IDAClearStopTime(void *ida_mem);
-int IDASolve(void *ida_mem, sunrealtype tout, sunrealtype *tret, N_Vector yret,
-             N_Vector ypret, int itask);
-int IDAGetRootInfo(void *ida_mem, int *rootsfound);
-int IDAGetNumSteps(void *ida_mem, long int *nsteps);
-int IDAGetNumResEvals(void *ida_mem, long int *nrevals);
-int IDAGetNumJacEvals(void *ida_mem, long int *njevals);
-int IDAGetNumLinResEvals(void *ida_mem, long int *nrevalsLS);
-int IDAGetNumNonlinSolvIters(void *ida_mem, long int *nniters);
-int IDAGetNumNonlinSolvConvFails(void *ida_mem, long int *nnfails);
-int IDAGetNumErrTestFails(void *ida_mem, long int *netfails);
-int IDAGetNumGEvals(void *ida_mem, long int *ngevals);
-int IDAGetErrWeights(void *ida_mem, N_Vector eweight);
-int IDAGetEstLocalErrors(void *ida_mem, N_Vector ele);
-int IDAGetCurrentTime(void *ida_mem, sunrealtype *tcur);
-void IDAFree(void **ida_mem);
-
+#include "sundials_decls.h"
+#include "block_solver.h"
 
 /* ------------------------------------------------------------------ */
 /* Problem and statistics (mirrored by ctypes in cosim/native_backend) */
@@ -141,7 +40,8 @@ typedef struct {
   int max_order, max_nonlin_iters, max_conv_fails;
   long max_num_steps;
   const double *atol, *id;
-  /* linear solver: 0 dense, 1 band (mu, ml), 2 sparse (SuperLU_MT, ordering) */
+  /* linear solver: 0 dense, 1 band (mu, ml), 2 sparse (SuperLU_MT, ordering), 3 bordered
+     block-triangular (bplan; block_solver.c) */
   int linsol, mu, ml, ordering, nthreads, nnz;
   const int *colptr, *rowidx;      /* CSC pattern of dF/dz + cj dF/dz' */
   /* events: root events 0..n_events-1 (generated ones, then the blocks'), then time events */
@@ -164,6 +64,7 @@ typedef struct {
   /* chatter guard: the group each action counts in (-1: none), n_chatter groups */
   const int *act_chatter;
   int n_chatter;
+  const cosim_blockplan *bplan;    /* linsol 3 only */
 } cosim_problem;
 
 typedef struct {
@@ -304,6 +205,10 @@ static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, 
   int j, q;
   (void)rr; (void)t1; (void)t2; (void)t3;
   if (model_jacobian(h, t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), cj) != 0) return -1;
+  if (pb->linsol == 3) {   /* the block solver reads the values in pattern order */
+    memcpy(SUNSparseMatrix_Data(J), h->jv, sizeof(double) * (size_t)pb->nnz);
+    return 0;
+  }
   if (pb->linsol == 2) {
     sunindextype *cp = SUNSparseMatrix_IndexPointers(J), *ri = SUNSparseMatrix_IndexValues(J);
     for (j = 0; j <= pb->n; j++) cp[j] = pb->colptr[j];
@@ -511,7 +416,7 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
   int n = pb->n, b, flag, nev = pb->n_events > 0 ? pb->n_events : 1;
   memset(st, 0, sizeof(*st));
   if (n <= 0 || pb->n_out < 1 || pb->n_events < 0 || pb->n_modes < 0 || pb->nnz < 0 ||
-      pb->linsol < 0 || pb->linsol > 2 || pb->n_blocks < 0) {
+      pb->linsol < 0 || pb->linsol > 3 || pb->n_blocks < 0) {
     snprintf(st->message, sizeof(st->message), "invalid problem dimensions");
     st->status = COSIM_BAD_INPUT;
     return NULL;
@@ -578,6 +483,21 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
   if (pb->linsol == 1) {
     NEED(h->A = SUNBandMatrix(n, pb->mu, pb->ml, h->sctx));
     NEED(h->LS = SUNLinSol_Band(h->yy, h->A, h->sctx));
+  } else if (pb->linsol == 3) {
+    if (!pb->bplan || pb->bplan->n != n) {
+      snprintf(st->message, sizeof(st->message), "block solver: no plan for %d unknowns", n);
+      st->status = COSIM_BAD_INPUT;
+      cosim_free(h);
+      return NULL;
+    }
+    NEED(h->A = SUNSparseMatrix(n, n, pb->nnz > 0 ? pb->nnz : 1, CSC_MAT, h->sctx));
+    {
+      sunindextype *cp = SUNSparseMatrix_IndexPointers(h->A), *ri = SUNSparseMatrix_IndexValues(h->A);
+      int j;
+      for (j = 0; j <= n; j++) cp[j] = pb->colptr[j];
+      for (j = 0; j < pb->nnz; j++) ri[j] = pb->rowidx[j];
+    }
+    NEED(h->LS = cosim_block_solver(pb->bplan, h->sctx));
   } else if (pb->linsol == 2) {
     NEED(h->A = SUNSparseMatrix(n, n, pb->nnz > 0 ? pb->nnz : 1, CSC_MAT, h->sctx));
     NEED(h->LS = SUNLinSol_SuperLUMT(h->yy, h->A, pb->nthreads > 0 ? pb->nthreads : 1, h->sctx));

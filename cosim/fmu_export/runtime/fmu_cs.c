@@ -11,6 +11,7 @@
 #include <limits.h>
 
 #include "ida_driver.c"
+#include "block_solver.c"   /* the driver's bordered block solver (cosim/native) */
 #include "fmu_model.h"
 
 /* The exported FMU always takes the dense or band linear solver (small systems): SuperLU_MT and its
