@@ -45,7 +45,8 @@ def data_source(sub, variables, token: str, settings) -> str:
     n, no, ni = system.n, len(system.outputs), len(sub.ports)
     # the event table, tolerances and linear solver exactly as the simulator's sessions get them
     pb = make_problem(system, settings, 1.0, 1.0)
-    linsol_code = {"dense": 0, "band": 1}.get(pb.linear_solver, 0)   # sparse is not bundled: dense
+    # sparse is not bundled (dense instead); the block solver's plan is not exported (its band instead)
+    linsol_code = {"dense": 0, "band": 1, "block": 1}.get(pb.linear_solver, 0)
     vr_kind = [v.kind for v in variables]
     vr_index = [v.index for v in variables]
     states = [i for i, v in enumerate(system.variables) if v.kind == "state"]
