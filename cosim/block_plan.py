@@ -17,8 +17,14 @@ iteration): the Newton iterates are those of a band LU up to round-off.
 The interior is the union of every component with at least ``max(INTERIOR_MIN, n / 8)`` unknowns
 (and as many rows); the border is everything else. Inside the interior a perfect row-variable
 matching (scipy's maximum bipartite matching) and the strongly connected components of the matched
-graph give the block triangular form (Duff and Reid's BTF, as in KLU); each diagonal block keeps
-the assembly's order or its reverse Cuthill-McKee order, whichever is narrower.
+graph give the block triangular form (Duff and Reid's BTF, as in KLU). Inside a diagonal block the
+rows and columns take whichever order gives the cheapest band: the assembly's own (components list
+their rows like their unknowns), rows as matched to the columns, or reverse Cuthill-McKee.
+
+A diagonal block with the pattern of an earlier one is its *twin* candidate: the lattice's tangent
+rows have the Jacobian of its equilibrium rows, the same stiffness H in other units (variable and
+row nominals). The solver checks that on the values at every setup (to 1e-12 relative) and then
+factors H once and solves the twin with the scalings; otherwise it factors both.
 
 :func:`plan` returns ``None`` when there is no such structure (no large component, no perfect
 matching, one strongly connected interior); ``auto`` chooses this solver when its estimated
