@@ -52,6 +52,41 @@ laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Eit
   (the Coulomb forces alone then cannot balance: the motion accelerates until a sliding contact
   sticks).
 
+Coupling of the axes (``coupling``, regularised law only). ``"axes"`` (default): each axis has its
+own sigmoid, so a contact sliding forward resists a sideways drift with nearly the full mu_l N as
+soon as the drift exceeds v_s. ``"velocity"``: Coulomb friction whose direction follows the
+contact's velocity (the anisotropic law of Hu, Nirody, Scott and Shelley, PNAS 106, 10081 (2009),
+Lit.): T_a = v_a / s, T_l = v_l / s with the regularised speed s = sqrt(v_s^2 + v_a^2 + v_l^2),
+F_a = -N (mubar T_a + dmu A(T_a)), F_l = -N mu_l T_l (``coupled_coulomb``; along one axis it is the
+algebraic-sigmoid law above). A sliding foot then drags sideways only in proportion to v_l / |v|.
+
+Wide feet and the heading per cycle. A point contact that anchors pivots freely, and the heading
+changes by Delta psi = 2 int tan(alpha/2) d ln c per cycle (c the chord), far below FACTS.md Gaps
+7's alpha_max - alpha_min, which assumes the anchored end keeps its orientation. A foot as wide as
+the body (two contacts at +-w per end, ``contact_offsets``) resists turning with the friction
+moment of its pair, ~ (mu_b + mu_f) N w / 2, against the sliding end's sideways drag times the body
+length. With the independent axes that drag is ~ mu_l N L (the pair pivots unless w is a large
+fraction of L: measured, w = 2 cm keeps 10 % more than point feet); with the coupled law it is ~
+mu_l N L v_l / v_a, and the pair holds: w = 5 cm keeps the swing to within v_s T / w per cycle
+(the anchored pair's creep; tested), w = 2 cm and mu_l = mu_f = 0.1 keeps ~80 % of it in the
+crawler (experiments/crawl_straight.py).
+
+Bending against the ground (``body_bending``). ``"imposed"`` (default): the arc bends exactly as the
+input alpha, and the ground's generalised force on the bending (``bending_moment``) acts on nothing.
+With wide anchored feet it is no longer small, and an actuator that takes only ``axial_force`` as its
+load then meets a balance that is not symmetric: the algebraic rows of the pose rates and the
+actuator's extension rate became singular in the pneumatic phototaxis robot (measured: the smallest
+singular value of the iteration matrix fell from 1.2 to 0.06 before the corrector failed; rtol,
+friction law and sigmoid did not matter). ``"compliant"``: the arc bends by alpha + beta, beta (state
+``bending_deflection``, its rate the algebraic ``deflection_rate``) from the body's elastic moment
+K_b beta = Q_alpha, the ground's generalised force on the bending. The bending rate is then solved
+with the pose rates, the iteration matrix is the symmetric friction matrix again, and the ground's
+moment is balanced in the body rather than dropped. K_b (``bending_stiffness``) defaults to 1 N m/rad,
+stiff: beta stays below ~0.3 deg in the crawl and the heading departs from the imposed bending by
+O(1/K_b) (tested). A physical K_b is not known: the actuator tube alone (EI/L with E 84 kPa, radii
+5 / 8 mm) gives ~2e-3 N m/rad, which would let the ground straighten the body; the kirigami layers,
+module beams and rods stiffen it by an unknown amount.
+
 Quasi-static balance (the body's inertia is negligible): the friction forces have no resultant,
 written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 for q = x, y, psi
 (force balance and moment balance about the rear end). These rows contain the pose rates only
@@ -141,14 +176,30 @@ def inverse_sigmoid(t: float, kind: str) -> float:
     return math.atanh(t) if kind == "tanh" else t / math.sqrt(1.0 - t * t)
 
 
-def regularised_coulomb(v, normal, mu_positive, mu_negative, width, kind="algebraic"):
-    """Friction force on the body [N] of the regularised law (module docstring; floats or
-    expressions): -N (mubar T + dmu A(T)), T = S(v / width)."""
-    t = sigmoid(v / width, kind)
+def _axial_law(t, normal, mu_positive, mu_negative):
+    """-N (mubar T + dmu A(T)) for a normalised velocity T in [-1, 1] (module docstring)."""
     mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
     d = SMOOTH_ABS
     smooth_abs = (sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
     return -normal * (mean * t + half * smooth_abs)
+
+
+def regularised_coulomb(v, normal, mu_positive, mu_negative, width, kind="algebraic"):
+    """Friction force on the body [N] of the regularised law (module docstring; floats or
+    expressions): -N (mubar T + dmu A(T)), T = S(v / width)."""
+    return _axial_law(sigmoid(v / width, kind), normal, mu_positive, mu_negative)
+
+
+def coupled_coulomb(v_axial, v_lateral, normal, mu_forward, mu_backward, mu_lateral, width):
+    """Axial and lateral friction forces on the body [N] of the coupled regularised law (``coupling =
+    "velocity"``, module docstring; floats or expressions): the direction of the contact's velocity
+    splits the Coulomb force between the axes, T_a = v_a / s, T_l = v_l / s with the regularised
+    speed s = sqrt(v_s^2 + v_a^2 + v_l^2); F_a = -N (mubar T_a + dmu A(T_a)), F_l = -N mu_l T_l.
+    Along one axis (v_l = 0) it is the algebraic-sigmoid law of ``regularised_coulomb``."""
+    sq = math.sqrt if isinstance(v_axial, float) and isinstance(v_lateral, float) else sqrt
+    speed = sq(width * width + v_axial * v_axial + v_lateral * v_lateral)
+    return (_axial_law(v_axial / speed, normal, mu_forward, mu_backward),
+            -normal * mu_lateral * v_lateral / speed)
 
 
 def creep_velocity(force, normal, mu_positive, mu_negative, width, kind="algebraic"):
@@ -189,6 +240,10 @@ class PlanarGaitParams:
     friction: str = param("regularised", unit="", choices=("regularised", "switched"),
                           doc="'regularised' (tanh, width slip_velocity) or 'switched' (stick/slip modes and events)",
                           source="DESIGN.md §3")
+    coupling: str = param("axes", unit="", choices=("axes", "velocity"),
+                          doc="regularised law: 'axes' (each axis its own sigmoid) or 'velocity' (the velocity's "
+                              "direction splits the Coulomb force between the axes)",
+                          source="module docstring; 'velocity': Hu et al., PNAS 106, 10081 (2009), Lit.")
     sigmoid: str = param("algebraic", unit="", choices=("algebraic", "tanh"),
                          doc="the regularised law's sigmoid: x/sqrt(1+x^2) (robust under a force drive) or tanh",
                          source="module docstring (measured: tanh stalls IDA's Newton at a force-driven breakaway)")
@@ -218,6 +273,14 @@ class PlanarGaitParams:
     rate_scale: float = param(0.1, unit="m/s", positive=True,
                               doc="scale of the pose rates: their absolute tolerance is atol x rate_scale",
                               source="numerical (module docstring): robust under the actuator's force drive")
+    body_bending: str = param("imposed", unit="", choices=("imposed", "compliant"),
+                              doc="'imposed': the arc bends exactly as the body's bending input; 'compliant': "
+                                  "the ground's bending moment deflects it by beta = bending_moment / K_b",
+                              source="module docstring ('Bending against the ground')")
+    bending_stiffness: float = param(1.0, unit="N*m/rad", positive=True,
+                                     doc="compliant: the body's in-plane bending stiffness K_b against the ground",
+                                     source="numerical (module docstring): stiff, the ground bends the arc by "
+                                            "< 0.2 deg in the crawl; a physical value is not known")
     contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
@@ -247,7 +310,13 @@ class PlanarGait(Component):
         base = (Var("x", "m", "rear end x", 0.05), Var("y", "m", "rear end y", 0.05),
                 Var("heading", "rad", "rear tangent heading psi", 1.0),
                 Var("dissipated", "J", "friction energy dissipated since t = 0", 0.01))
+        if self.compliant:
+            base += (Var("bending_deflection", "rad", "arc bending beyond the body's input (ground moment / K_b)", 0.01),)
         return base + ((Var("since_switch", "s", "time since the last friction switch", 1.0),) if self.switched else ())
+
+    @property
+    def compliant(self) -> bool:
+        return self.params.body_bending == "compliant"
 
     @property
     def count(self) -> int:
@@ -257,13 +326,17 @@ class PlanarGait(Component):
     def switched(self) -> bool:
         return self.params.friction == "switched"
 
-    algebraics = (Var("velocity_x", "m/s", "rear end velocity x'", 0.01),
-                  Var("velocity_y", "m/s", "rear end velocity y'", 0.01),
-                  Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 0.1))
+    @property
+    def algebraics(self):
+        base = (Var("velocity_x", "m/s", "rear end velocity x'", 0.01),
+                Var("velocity_y", "m/s", "rear end velocity y'", 0.01),
+                Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 0.1))
+        return base + ((Var("deflection_rate", "rad/s", "rate of bending_deflection", 0.1),) if self.compliant else ())
 
     def nominal(self, var):
         scale = self.params.rate_scale
-        return {"velocity_x": scale, "velocity_y": scale, "turn_rate": 10.0 * scale}.get(var) or super().nominal(var)
+        return ({"velocity_x": scale, "velocity_y": scale, "turn_rate": 10.0 * scale, "deflection_rate": 10.0 * scale}
+                .get(var) or super().nominal(var))
 
     @cached_property
     def outputs(self):
@@ -273,7 +346,8 @@ class PlanarGait(Component):
                Var("mean_heading", "rad", "heading of the arc midpoint psi + alpha/2", 1.0),
                Var("axial_force", "N", "ground force resisting the body's extension (-Q_L)", 0.5),
                Var("bending_moment", "N*m", "ground moment resisting the body's bending (-Q_alpha)", 0.05),
-               Var("dissipation", "W", "friction power -sum F.v over the contacts (>= 0)", 1e-3)]
+               Var("dissipation", "W", "friction power -sum F.v over the contacts (>= 0)", 1e-3),
+               Var("arc_bending", "rad", "the arc's bending alpha (+ bending_deflection when compliant)", 0.1)]
         for k in range(self.count):
             out += [Var(f"axial_velocity_{k}", "m/s", f"forward sliding velocity of contact {k}", 0.01),
                     Var(f"lateral_velocity_{k}", "m/s", f"leftward sliding velocity of contact {k}", 0.01),
@@ -324,6 +398,10 @@ class PlanarGait(Component):
             return [("contact_offsets", f"{list(off)}: expected lateral offsets within 1 m of the body")]
         if any(f < 0.0 for f in load) or sum(load) <= 0.0:
             return [("contact_loads", f"{list(load)}: expected non-negative shares with a positive sum")]
+        if p.coupling == "velocity" and (p.friction != "regularised" or p.sigmoid != "algebraic"):
+            return [("coupling", f"'velocity' with friction = {p.friction!r} and sigmoid = {p.sigmoid!r}: the coupled "
+                     f"law is the regularised law with the algebraic sigmoid; expected friction = 'regularised', "
+                     f"sigmoid = 'algebraic' (or coupling = 'axes')")]
         if p.friction == "regularised":
             d = SMOOTH_ABS
             for mu_key in ("forward_friction", "backward_friction"):
@@ -395,13 +473,18 @@ class PlanarGait(Component):
         p = self.params
         return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
                 "velocity_x": 0.0, "velocity_y": 0.0, "turn_rate": 0.0,
+                **({"bending_deflection": 0.0, "deflection_rate": 0.0} if self.compliant else {}),
                 **({"since_switch": 0.0} if self.switched else {})}
 
     def equations(self, s):
         p, u, x, dx, z = s.p, s.u, s.x, s.dx, s.z
-        length, bending = u.length, u.bending
-        coords = (x.x, x.y, x.heading, length, bending)
-        rates = (z.velocity_x, z.velocity_y, z.turn_rate, u.length_rate, u.bending_rate)
+        length = u.length
+        # the arc's bending: the body's input, plus the ground's deflection when compliant; derivatives
+        # are taken with respect to the input symbol (d/d alpha of the arc, the chain factor is 1)
+        bending = u.bending + x.bending_deflection if self.compliant else u.bending
+        bending_rate = u.bending_rate + z.deflection_rate if self.compliant else u.bending_rate
+        coords = (x.x, x.y, x.heading, length, u.bending)
+        rates = (z.velocity_x, z.velocity_y, z.turn_rate, u.length_rate, bending_rate)
         weight = p.mass * p.gravity
         total = p.contact_loads[0]
         for f in p.contact_loads[1:]:
@@ -453,6 +536,9 @@ class PlanarGait(Component):
                     events[f"{axis}_{k}_rescue_stick_negative"] = where(
                         eq(mode, float(FrictionMode.SLIP_NEGATIVE)), up * (v - minus - width) - down * p.stick_velocity,
                         -p.stick_velocity)
+            elif self.params.coupling == "velocity":
+                f_ax, f_lat = coupled_coulomb(v_ax, v_lat, normal, p.forward_friction, p.backward_friction,
+                                              p.lateral_friction, p.slip_velocity)
             else:
                 kind = self.params.sigmoid
                 f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)
@@ -469,10 +555,15 @@ class PlanarGait(Component):
                 Row(dx.dissipated + power, 1e-3),
                 *([Row(dx.since_switch - 1.0, 1.0)] if self.switched else []),
                 Row(q_gen[0], weight), Row(q_gen[1], weight), Row(q_gen[2], moment_nominal)]
+        if self.compliant:
+            # the body's elastic moment K_b beta balances the ground's generalised force on the bending
+            rows += [Row(dx.bending_deflection - z.deflection_rate, 0.1),
+                     Row(p.bending_stiffness * x.bending_deflection - q_gen[4], moment_nominal)]
         fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
         mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
         outputs.update({"front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
                         "mean_heading": x.heading + 0.5 * bending,
-                        "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power})
+                        "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power,
+                        "arc_bending": bending})
         resets = {e.name: {"since_switch": 0.0} for e in self.events}
         return Equations(rows=rows, outputs=outputs, events=events, resets=resets)

@@ -26,7 +26,8 @@ from cosim.assembly import Connection
 from cosim.errors import SceneError
 from cosim.scene import Experiment, Scene, SolverSettings, loads
 from components.feet import STANDARD_GRAVITY
-from components.gait import PlanarGait, PlanarGaitParams, arc_point, creep_velocity, sinc
+from components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, creep_velocity,
+                             regularised_coulomb, sinc)
 from gait_models import PrescribedStroke, PrescribedStrokeParams, stroke_values
 
 SHAPE = ("length", "length_rate", "bending", "bending_rate")
@@ -196,6 +197,97 @@ def test_in_phase_bending_turns_by_the_chord_integral_not_the_swing():
     assert turn < 0.2 * (a1 - a0)
 
 
+
+# -- wide feet and the coupled law ---------------------------------------------------------------------
+
+def wide_feet(half_width, **friction):
+    """Two feet per end at +-half_width (a foot the body's width across), equal loads, coupled law."""
+    return dict(coupling="velocity", contact_positions=(0.0, 0.0, 1.0, 1.0),
+                contact_offsets=(half_width, -half_width, half_width, -half_width),
+                contact_loads=(1.0, 1.0, 1.0, 1.0), **friction)
+
+
+def test_the_coupled_law_is_the_axial_law_along_an_axis_and_dissipates():
+    n, mf, mb, ml, vs = 0.49, 0.1, 0.8, 0.3, 1e-4
+    rng = np.random.default_rng(7)
+    for v in rng.normal(0.0, 5e-4, 50):
+        fa, fl = coupled_coulomb(float(v), 0.0, n, mf, mb, ml, vs)
+        assert fa == pytest.approx(regularised_coulomb(float(v), n, mf, mb, vs), rel=1e-14) and fl == 0.0
+    for va, vl in rng.normal(0.0, 5e-4, (200, 2)):
+        fa, fl = coupled_coulomb(float(va), float(vl), n, mf, mb, ml, vs)
+        assert fa * va + fl * vl <= 0.0                               # friction never feeds the body
+        assert -mb * n * 1.0001 <= fa <= mb * n * 1.0001 and abs(fl) <= ml * n
+    # a contact sliding fast forward resists a small sideways drift only in proportion to it (the
+    # force follows the velocity's direction), where the independent axes resist with nearly mu_l N
+    fa, fl = coupled_coulomb(1e-2, 1e-3, n, mf, mb, ml, vs)
+    assert fl == pytest.approx(-ml * n * 1e-3 / math.hypot(1e-2, 1e-3, vs), rel=1e-12)
+    assert abs(regularised_coulomb(1e-3, n, ml, ml, vs)) > 8 * abs(fl)
+
+
+@pytest.mark.parametrize("stroke", [dict(min_bending=0.08, max_bending=0.16), dict(min_bending=0.0, max_bending=0.1)],
+                         ids=["sector-like", "from-straight"])
+def test_a_wide_anchored_foot_turns_by_the_bending_swing(stroke):
+    # FACTS.md Gaps 7: an anchored end that keeps its orientation turns the robot by alpha_max -
+    # alpha_min per cycle, whatever alpha(L) (here alpha grows much faster than L, where point
+    # contacts pivot and give the far smaller chord integral). Two feet 10 cm apart per end, coupled
+    # law: turning the anchored pair takes (mu_b + mu_f) N w of friction moment, more than the
+    # sliding end's sideways drag can put on it, so the anchored end only creeps: its pair turns at
+    # (v_left - v_right) / 2w with each creep below v_s (forces below 1/sqrt(2) of the limit), which
+    # bounds the error per cycle by v_s T / w, and the error falls with v_s
+    swing = stroke["max_bending"] - stroke["min_bending"]
+    errors = {}
+    for vs in (1e-4, 1e-5):
+        r = gait_run("regularised", cycles=2, rtol=1e-8, stroke=stroke,
+                     gait=wide_feet(0.05, forward_friction=0.1, backward_friction=1.0, lateral_friction=0.1,
+                                    slip_velocity=vs))
+        turn = np.diff(at_cycles(r, "gait.heading"))
+        errors[vs] = np.abs(turn - swing).max()
+        assert errors[vs] <= vs * 1.0 / 0.05
+    assert errors[1e-5] < errors[1e-4] / 5
+    # the same law on point feet pivots: far below the swing
+    r = gait_run("regularised", cycles=1, rtol=1e-8, stroke=stroke,
+                 gait=dict(coupling="velocity", forward_friction=0.1, backward_friction=1.0, lateral_friction=1.0))
+    assert abs(at_cycles(r, "gait.heading")[-1]) < 0.3 * swing
+
+
+def test_a_narrower_foot_or_more_lateral_drag_keeps_less_of_the_swing():
+    # between the pivot and the rigid anchor: the share of the swing kept grows with the foot's width
+    # and falls as the sliding end's lateral friction grows (its drag turns the anchored pair)
+    stroke = dict(min_bending=0.08, max_bending=0.16)
+    kept = {}
+    for half, ml in ((0.0, 0.3), (0.01, 0.3), (0.02, 0.3), (0.02, 1.0), (0.05, 0.3)):
+        gait = wide_feet(half, forward_friction=0.3, backward_friction=1.0, lateral_friction=ml)
+        if half == 0.0:
+            gait.update(contact_positions=(0.0, 1.0), contact_offsets=(0.0, 0.0), contact_loads=(1.0, 1.0))
+        r = gait_run("regularised", cycles=1, rtol=1e-7, stroke=stroke, gait=gait)
+        kept[half, ml] = at_cycles(r, "gait.heading")[-1] / 0.08
+    assert kept[0.0, 0.3] < kept[0.01, 0.3] < kept[0.02, 0.3] < kept[0.05, 0.3] < 1.0
+    assert kept[0.02, 1.0] < kept[0.02, 0.3]
+
+
+def test_compliant_bending_balances_the_ground_moment_and_tends_to_the_imposed_bending():
+    # body_bending = "compliant": the arc bends by alpha + beta with K_b beta = the ground's generalised
+    # force on the bending (= -bending_moment). Virtual power with the arc's own bending rate; the
+    # deflection is linear in 1/K_b once small, so the heading's departure from the imposed run falls
+    # ~10x for a 10x stiffer body (measured 11.0x from 0.5 to 5 N m/rad, 12.6x from 5 to 50)
+    stroke = dict(min_bending=0.08, max_bending=0.16)
+    feet = wide_feet(0.02, forward_friction=0.3, backward_friction=1.0, lateral_friction=0.3)
+    imposed = gait_run("regularised", cycles=1, rtol=1e-8, stroke=stroke, gait=feet, interval=0.01)
+    departure = {}
+    for kb in (0.5, 5.0):
+        r = gait_run("regularised", cycles=1, rtol=1e-8, stroke=stroke, interval=0.01,
+                     gait=dict(feet, body_bending="compliant", bending_stiffness=kb))
+        beta = np.asarray(r["gait.bending_deflection"])
+        np.testing.assert_allclose(kb * beta, -np.asarray(r["gait.bending_moment"]), rtol=0, atol=1e-6 * kb)
+        np.testing.assert_allclose(r["gait.arc_bending"], np.asarray(r["stroke.bending"]) + beta, rtol=0, atol=1e-15)
+        work = np.asarray(r["gait.axial_force"]) * r["stroke.length_rate"] + np.asarray(r["gait.bending_moment"]) * (
+            np.asarray(r["stroke.bending_rate"]) + r["gait.deflection_rate"])
+        power = np.asarray(r["gait.dissipation"])
+        np.testing.assert_allclose(power, work, rtol=0, atol=2e-3 * power.max())
+        departure[kb] = np.abs(np.asarray(r["gait.heading"]) - imposed["gait.heading"]).max()
+        assert np.abs(beta).max() > 0.0
+    assert departure[5.0] == pytest.approx(departure[0.5] / 10, rel=0.2)
+
 # -- energy -------------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("friction", ["regularised", "switched"])
@@ -283,6 +375,9 @@ params = {{ {params} }}
     ('friction = "regularised", forward_friction = 0.01, backward_friction = 1.0', "forward_friction", "below 39"),
     ('friction = "sticky"', "friction", "sticky"),
     ("mass = -0.2", "mass", "positive"),
+    ('friction = "switched", coupling = "velocity"', "coupling", "friction = 'regularised'"),
+    ('sigmoid = "tanh", coupling = "velocity"', "coupling", "sigmoid = 'algebraic'"),
+    ('body_bending = "compliant", bending_stiffness = 0', "bending_stiffness", "positive"),
 ])
 def test_bad_gait_parameters_are_refused_naming_the_key(params, key, fragment):
     with pytest.raises(SceneError) as info:
