@@ -8,6 +8,7 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -57,14 +58,45 @@ def _lamp_distance(text, lamp):
     return math.hypot(x - lamp[0], y - lamp[1]), float(res["gait.mean_heading"][-1])
 
 
-@pytest.mark.parametrize("name, lamp, closer", [("phototaxis", (0.45, 0.3), 0.002),
-                                                ("phototaxis_stroke", (0.6, 0.4), 0.005)])
+def _without_module(text):
+    head, rest = text.split("\n[modules.eyes]\n", 1)
+    return head + "\n" + rest[rest.index("[[connections]]"):]
+
+
+def _track(text):
+    res = cosim.run(loads(text, {"experiment": {"output_interval": "1 s"}}))
+    return (np.asarray(res.time), np.asarray(res["gait.centre_x"]), np.asarray(res["gait.centre_y"]),
+            np.asarray(res["gait.mean_heading"]))
+
+
+def test_phototaxis_finds_the_left_lamp_then_turns_right_to_the_other():
+    """The bundled default scene (make run), Fig. S25: the left lamp (0.5, 0.25) m on until 90 s, then
+    the right one (0.75, 0.5) m. With module 3 the robot turns left and reaches the first lamp, then
+    turns right toward the second and ends near it; the same robot without the module crawls
+    straight past both."""
+    text = bundled("phototaxis").read_text()
+    (t, x, y, h), (t0, x0, y0, h0) = _track(text), _track(_without_module(text))
+    first, second, switch = (0.5, 0.25), (0.75, 0.5), 90.0
+    on = t <= switch
+    near_first = np.hypot(x - first[0], y - first[1])[on].min()
+    near_first_without = np.hypot(x0 - first[0], y0 - first[1])[on].min()
+    at_switch = h[np.argmin(abs(t - switch))]
+    end_second, end_second_without = math.hypot(x[-1] - second[0], y[-1] - second[1]), \
+        math.hypot(x0[-1] - second[0], y0[-1] - second[1])
+    assert near_first < 0.12 and near_first < near_first_without - 0.1      # it reaches the left lamp
+    assert at_switch > math.radians(45.0)                                    # having turned left
+    assert h[-1] < h[t > switch].max() - math.radians(30.0)                   # then it turns right
+    assert np.hypot(x - second[0], y - second[1])[~on].min() < 0.12          # and reaches the other lamp
+    assert end_second < end_second_without - 0.3
+    assert np.abs(h0).max() < math.radians(0.1)                             # without it: straight
+
+
+@pytest.mark.parametrize("name, lamp, closer", [("phototaxis_stroke", (0.6, 0.4), 0.005)])
 def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
-    """The whole pneumatic robot (bundled default phototaxis) and the prescribed-stroke one: with the
-    left lamp on for 150 s, the robot with module 3 turns toward it and ends closer than without."""
+    """The prescribed-stroke robot: with the left lamp on for 150 s, the robot with module 3 turns
+    toward it and ends closer than without."""
     text = bundled(name).read_text()
     with_module, turned = _lamp_distance(text, lamp)
-    head, rest = text.split("\n[modules.eyes]\n", 1)
-    without, straight = _lamp_distance(head + "\n" + rest[rest.index("[[connections]]"):], lamp)
+    without, straight = _lamp_distance(_without_module(text), lamp)
     assert turned > math.radians(2.0) and abs(straight) < math.radians(0.1)
     assert with_module < without - closer
