@@ -161,7 +161,7 @@ class _Problem(ctypes.Structure):
         ("n_kinds", _c_int), ("elements", _c_void_p),
         ("n_blocks", _c_int), ("blocks", _c_void_p), ("block_jac", _c_void_p),
         ("act_chatter", _c_void_p), ("n_chatter", _c_int),
-        ("bplan", _c_void_p),
+        ("bplan", _c_void_p), ("max_recoveries", _c_int),
     ]
 
 
@@ -186,10 +186,10 @@ class _Stats(ctypes.Structure):
         ("lin_res_evals", _c_long), ("nonlin_iters", _c_long),
         ("nonlin_conv_fails", _c_long), ("err_test_fails", _c_long), ("root_evals", _c_long),
         ("reinits", _c_long), ("n_events", _c_long), ("spurious_roots", _c_long),
-        ("time_events", _c_long),
+        ("time_events", _c_long), ("recoveries", _c_long),
         ("status", _c_int), ("fail_var", _c_int), ("fail_event", _c_int), ("warn_event", _c_int),
         ("fail_block", _c_int), ("n_done", _c_long),
-        ("t_fail", _c_double), ("warn_time", _c_double), ("t", _c_double),
+        ("t_fail", _c_double), ("warn_time", _c_double), ("t", _c_double), ("recovery_time", _c_double),
         ("message", ctypes.c_char * 512),
     ]
 
@@ -368,7 +368,7 @@ class NativeSession:
             block_jac=buf("bjac", np.concatenate([b.jac_slots for b in pb.blocks]) if pb.blocks else [],
                           np.int32),
             act_chatter=buf("ach", pb.chatter_groups, np.int32), n_chatter=pb.n_chatter,
-            bplan=ctypes.addressof(bplan) if bplan is not None else None)
+            bplan=ctypes.addressof(bplan) if bplan is not None else None, max_recoveries=pb.max_recoveries)
         st = _Stats()
         handle = self.lib.cosim_create(ctypes.byref(self._pb), ctypes.byref(st))
         if not handle:

@@ -70,6 +70,7 @@ class Problem:
     act_chatter: np.ndarray | None = None   # chatter group per action; None: the mode slots
     n_chatter_groups: int | None = None
     block_plan: object = None               # cosim.block_plan.BlockPlan for linear_solver "block"
+    max_recoveries: int = 0                 # recovery restarts allowed (SolverSettings.max_recoveries)
 
     @property
     def nnz(self) -> int:
@@ -150,7 +151,8 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         element_tables=system.elements, blocks=system.blocks,
         act_chatter=np.asarray(groups, dtype=np.int32),
         n_chatter_groups=max([len(system.mode0) - 1] + groups) + 1,
-        block_plan=_block_plan(system) if solver == "block" else None)
+        block_plan=_block_plan(system) if solver == "block" else None,
+        max_recoveries=getattr(settings, "max_recoveries", 0))
 
 
 def _block_plan(system):

@@ -25,6 +25,7 @@ from cosim.blocks import BlockError
 
 _ROOT_RETURN = 2
 _TSTOP_RETURN = 1
+_ERR_FAIL, _CONV_FAIL = -3, -4   # IDA: error test / corrector failed repeatedly (a recovery restart may follow)
 # status codes as in cosim_model.h (the native module reads them from the C side; the
 # backend-agreement tests check that both agree)
 RUNNING, FINISHED, CHATTER, EVENT_LOG_FULL, BLOCK_FAILED = 0, 1, 2, 3, 4
@@ -88,7 +89,8 @@ class ReferenceSession:
     # -- the event table, as the C driver interprets it -----------------------------------------
     def _reset_stats(self):
         self.counters = {name: 0 for name in self._STAT_NAMES}
-        self.counters.update(reinits=0, n_events=0, spurious_roots=0, time_events=0, status=0, fail_var=-1,
+        self.counters.update(reinits=0, n_events=0, spurious_roots=0, time_events=0, recoveries=0,
+                             recovery_time=float("nan"), status=0, fail_var=-1,
                              fail_event=-1, warn_event=-1, fail_block=-1, t_fail=float("nan"),
                              warn_time=float("nan"), message="")
         cap = max(self.pb.chatter_max, self.pb.chatter_warn) + 1
@@ -174,6 +176,7 @@ class ReferenceSession:
         self._reset_stats()
         self.modes[:] = [int(m) for m in np.asarray(mode0).ravel()[:pb.n_modes]]
         self.k, self.te_next, self.finished = 0, 0, False
+        self.t_recovered = pb.t0
         y, yp = np.array(y0, dtype=float), np.array(yp0, dtype=float)
         if pb.blocks:
             from cosim.blocks import start
@@ -239,6 +242,18 @@ class ReferenceSession:
                 self.counters["fail_block"] = exc.block
                 return out(self._fail(BLOCK_FAILED, self.t, f"external block {exc.block} failed: {exc}"))
             self.t = float(r.t)
+            if r.status in (_ERR_FAIL, _CONV_FAIL) and c["recoveries"] < pb.max_recoveries and self.t > self.t_recovered:
+                # the driver's recovery restart: consistent re-initialisation at IDA's last step
+                self.t_recovered = self.t
+                self._add_counters()
+                c["reinits"] += 1
+                r2, err = self._init(self.t, np.array(r.y), np.array(r.yp))
+                if not err:
+                    if c["recoveries"] == 0:
+                        c["recovery_time"] = self.t
+                    c["recoveries"] += 1
+                    self.y, self.yp = r2.y, r2.yp
+                    continue
             if r.status < 0:
                 self._add_counters()
                 return out(self._fail(int(r.status), float(r.t), r.message, r))

@@ -52,6 +52,9 @@ class SolverSettings:
     max_num_steps: int = 100_000        # per output interval
     max_nonlin_iters: int = 4
     max_conv_fails: int = 10
+    # restarts after a failed step: consistent re-initialisation at the last good step, as after an
+    # event (cosim/native/ida_driver.c), each at a later time than the last; 0 = fail at once
+    max_recoveries: int = 100
     calc_init_dt: float = 0.01          # s, IDACalcIC's tout1 - t0 (as scikit-sundae)
     chatter_window: float = 1e-3        # s
     chatter_warn: int = 10              # mode changes of one component within the window: warn
@@ -67,7 +70,7 @@ class SolverSettings:
 _SOLVER_UNITS = {"rtol": "1", "atol": "1", "max_step": "s", "first_step": "s", "min_step": "s",
                  "calc_init_dt": "s", "chatter_window": "s"}
 _SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fails", "chatter_warn",
-                "chatter_max", "max_events")
+                "chatter_max", "max_events", "max_recoveries")
 BACKENDS = ("native", "reference")
 _C_INT_MAX = 2 ** 31 - 1                    # the C driver's int
 _INT_LIMITS = {"max_num_steps": 2 ** 62,     # a C long
@@ -264,7 +267,7 @@ def _solver(problems, table) -> SolverSettings:
             else:
                 values[key] = value
         elif key in _SOLVER_INTS:
-            lowest = 0 if key == "chatter_warn" else 1
+            lowest = 0 if key in ("chatter_warn", "max_recoveries") else 1
             if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
                 what = "a non-negative" if lowest == 0 else "a positive"
                 problems.append((k, f"{value!r}: expected {what} integer"))

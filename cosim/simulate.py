@@ -270,9 +270,20 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
                       f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=2)
     if not finished:
         raise _failure(system, stats, result, settings)
+    recoveries = int(stats.get("recoveries", 0) or 0)
+    if recoveries:
+        warnings.warn(recovery_note(stats), RuntimeWarning, stacklevel=2)
     if output is None:
         _diagnose(system, result)
     return result
+
+
+def recovery_note(stats) -> str:
+    """The line that reports a run's recovery restarts (solver.max_recoveries)."""
+    return (f"solver: {int(stats['recoveries'])} recovery restart(s) after failed steps (the first at "
+            f"t = {float(stats['recovery_time']):.9g} s): each went on from a consistent re-initialisation "
+            f"at IDA's last good step, as after an event; a tighter rtol may avoid them "
+            f"([solver] max_recoveries = 0 stops at the first failure instead)")
 
 
 STOP_WALL, STOP_INTERRUPT, STOP_WRITE = -200, -201, -202
@@ -428,6 +439,9 @@ def _failure(system, stats, partial, settings) -> SolverError:
     if t_fail is not None and int(stats.get("steps", 0)) < 20 and settings.first_step == 0.0:
         # IDA's own first step ignores how stiff the start is (stuck feet, an actuator starting from rest)
         hint = "; it failed in the first steps: try a small first step, e.g. [solver] first_step = \"1 ns\""
+    recoveries = int(stats.get("recoveries", 0) or 0)
+    if recoveries:
+        hint += f" (after {recoveries} recovery restart(s), the first at t = {float(stats['recovery_time']):.9g} s)"
     return SolverError(f"{msg}{detail}{hint}", component=comp, time=t_fail, partial=partial)
 
 

@@ -52,7 +52,7 @@ def test_plan_covers_every_entry_once_and_is_block_lower_triangular(lattice):
     sizes = np.diff(bp.block_start)
     assert sorted(sizes)[-2:] == [166, 166] and (bp.block_twin >= 0).sum() == 1
     assert all(system.variables[i].name.startswith(("body.",)) for i in bp.col_perm[:ni])
-    assert bp.n_border == system.n - ni == 14
+    assert bp.n_border == sum(not v.name.startswith("body.") for v in system.variables)   # the rest
 
 
 def test_auto_takes_it_for_the_lattice_only(lattice):

@@ -65,15 +65,18 @@ typedef struct {
   const int *act_chatter;
   int n_chatter;
   const cosim_blockplan *bplan;    /* linsol 3 only */
+  /* recovery restarts: after a convergence or error-test failure at a later time than the last
+     one, re-initialise consistently at IDA's last step and go on, at most max_recoveries times */
+  int max_recoveries;
 } cosim_problem;
 
 typedef struct {
   long steps, res_evals, jac_evals, lin_res_evals, nonlin_iters,
       nonlin_conv_fails, err_test_fails, root_evals;
-  long reinits, n_events, spurious_roots, time_events;
+  long reinits, n_events, spurious_roots, time_events, recoveries;
   int status, fail_var, fail_event, warn_event, fail_block;
   long n_done;
-  double t_fail, warn_time, t;
+  double t_fail, warn_time, t, recovery_time;   /* recovery_time: the first recovery (NaN: none) */
   char message[512];
 } cosim_stats;
 
@@ -94,6 +97,7 @@ typedef struct cosim_handle {
   long k;        /* next output row */
   int te_next;   /* next time event */
   int started, finished;
+  double t_recovered;   /* time of the last recovery restart (or t0) */
 } cosim_handle;
 
 /* ------------------------------------------------------------------ */
@@ -541,7 +545,8 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
   int flag, n = pb->n;
   memset(&h->st, 0, sizeof(h->st));
   h->st.fail_var = h->st.fail_event = h->st.warn_event = h->st.fail_block = -1;
-  h->st.t_fail = h->st.warn_time = NAN;
+  h->st.t_fail = h->st.warn_time = h->st.recovery_time = NAN;
+  h->t_recovered = pb->t0;   /* a failure at the start itself is not recovered (no progress) */
   memset(h->chat_count, 0, sizeof(int) * (size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1));
   memset(h->chat_head, 0, sizeof(int) * (size_t)(pb->n_chatter > 0 ? pb->n_chatter : 1));
   h->k = 0;
@@ -671,6 +676,20 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
     flag = IDASolve(h->mem, tout, &tret, h->yy, h->yp, IDA_NORMAL);
     IDAClearStopTime(h->mem);
     h->st.t = tret;
+    if ((flag == IDA_CONV_FAIL || flag == IDA_ERR_FAIL) && h->st.recoveries < pb->max_recoveries &&
+        tret > h->t_recovered) {
+      /* yy, yp hold IDA's last successful step at tret: a consistent restart there (as after an
+         event) often passes what the corrector could not (a contact breaking away) */
+      h->t_recovered = tret;
+      if (reinit(h, tret) >= 0) {
+        if (h->st.recoveries == 0) h->st.recovery_time = tret;
+        h->st.recoveries++;
+        h->st.message[0] = 0;
+        continue;
+      }
+      /* the restart failed too: report the original failure at tret */
+      flag = IDA_CONV_FAIL;
+    }
     if (flag < 0) {
       sunrealtype tc = tret;
       IDAGetCurrentTime(h->mem, &tc);

@@ -70,6 +70,8 @@ typedef int (*IDALsJacFn)(sunrealtype tt, sunrealtype c_j, N_Vector y,
 #define IDA_TSTOP_RETURN 1
 #define IDA_ROOT_RETURN 2
 #define IDA_MEM_FAIL (-21)
+#define IDA_ERR_FAIL (-3)
+#define IDA_CONV_FAIL (-4)
 
 void *IDACreate(SUNContext sunctx);
 int IDAInit(void *ida_mem, IDAResFn res, sunrealtype t0, N_Vector yy0,
