@@ -54,11 +54,19 @@ laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Eit
 
 Coupling of the axes (``coupling``, regularised law only). ``"axes"`` (default): each axis has its
 own sigmoid, so a contact sliding forward resists a sideways drift with nearly the full mu_l N as
-soon as the drift exceeds v_s. ``"velocity"``: Coulomb friction whose direction follows the
-contact's velocity (the anisotropic law of Hu, Nirody, Scott and Shelley, PNAS 106, 10081 (2009),
-Lit.): T_a = v_a / s, T_l = v_l / s with the regularised speed s = sqrt(v_s^2 + v_a^2 + v_l^2),
-F_a = -N (mubar T_a + dmu A(T_a)), F_l = -N mu_l T_l (``coupled_coulomb``; along one axis it is the
-algebraic-sigmoid law above). A sliding foot then drags sideways only in proportion to v_l / |v|.
+soon as the drift exceeds v_s. ``"velocity"``: a rubber foot's isotropic Coulomb friction, whose
+force follows the contact's velocity, plus the directional features along the foot's axis
+(``coupled_coulomb``): F = -N [mu_0 v / sqrt(v_s^2 + |v|^2) + Delta_b g(S(v_a / v_s)) e_a +
+Delta_l S(v_l / v_s) e_l], g(T) = (T - sqrt(T^2 + d^2) + d) / 2 a smoothed min(T, 0) (a ratchet
+that resists backward sliding only), S the algebraic sigmoid. mu_0, Delta_b and Delta_l are set so
+that the saturated law gives mu_f forward, mu_b backward and mu_l sideways (``coupled_parts``: mu_0 =
+mu_f - 0.025 Delta_b, Delta_b = (mu_b - mu_f) / 0.951, Delta_l = mu_l - mu_0 >= 0, checked). Each
+part is the gradient of a convex potential, so the law is monotone with a symmetric Jacobian: the
+quasi-static balance has one solution and a well-conditioned iteration matrix. (The direction-split
+law of Hu et al., PNAS 106, 10081 (2009), F_i = -N mu_i v_i / |v| with per-axis coefficients, is not
+a gradient: its Jacobian is not symmetric, and with it the lattice crawler failed at the valve's
+events.) A foot sliding forward then drags sideways only ~ N mu_0 v_l / v_a + N Delta_l S(v_l / v_s):
+with mu_l = mu_0 (Delta_l = 0), in proportion to its drift.
 
 Wide feet and the heading per cycle. A point contact that anchors pivots freely, and the heading
 changes by Delta psi = 2 int tan(alpha/2) d ln c per cycle (c the chord), far below FACTS.md Gaps
@@ -66,10 +74,10 @@ changes by Delta psi = 2 int tan(alpha/2) d ln c per cycle (c the chord), far be
 the body (two contacts at +-w per end, ``contact_offsets``) resists turning with the friction
 moment of its pair, ~ (mu_b + mu_f) N w / 2, against the sliding end's sideways drag times the body
 length. With the independent axes that drag is ~ mu_l N L (the pair pivots unless w is a large
-fraction of L: measured, w = 2 cm keeps 10 % more than point feet); with the coupled law it is ~
-mu_l N L v_l / v_a, and the pair holds: w = 5 cm keeps the swing to within v_s T / w per cycle
-(the anchored pair's creep; tested), w = 2 cm and mu_l = mu_f = 0.1 keeps ~80 % of it in the
-crawler (experiments/crawl_straight.py).
+fraction of L: measured, w = 2 cm keeps 10 % more than point feet); with the coupled law and mu_l =
+mu_0 it is ~ mu_0 N L v_l / v_a, and the pair holds: w = 5 cm keeps the swing to within v_s T / w
+per cycle (the anchored pair's creep; tested; mu_l = 1, a saturated sideways drag, keeps under a
+third), w = 2 cm keeps ~80 % of it in the crawler (experiments/crawl_straight.py).
 
 Bending against the ground (``body_bending``). ``"imposed"`` (default): the arc bends exactly as the
 input alpha, and the ground's generalised force on the bending (``bending_moment``) acts on nothing.
@@ -79,10 +87,14 @@ actuator's extension rate became singular in the pneumatic phototaxis robot (mea
 singular value of the iteration matrix fell from 1.2 to 0.06 before the corrector failed; rtol,
 friction law and sigmoid did not matter). ``"compliant"``: the arc bends by alpha + beta, beta (state
 ``bending_deflection``, its rate the algebraic ``deflection_rate``) from the body's elastic moment
-K_b beta = Q_alpha, the ground's generalised force on the bending. The bending rate is then solved
+K_b beta + c_b beta' = Q_alpha, the ground's generalised force on the bending (c_b, ``bending_damping``,
+a small viscosity of the body: it keeps the bending rate determined while every foot slides, where
+the friction's grip on it is weak; without it the lattice crawler failed a consistent
+re-initialisation at a valve event; and with K_b = 1 N m/rad the pneumatic phototaxis robot failed
+one at some output intervals, with K_b = 3 and 10 at none of 20 ms to 2 s). The bending rate is then solved
 with the pose rates, the iteration matrix is the symmetric friction matrix again, and the ground's
-moment is balanced in the body rather than dropped. K_b (``bending_stiffness``) defaults to 1 N m/rad,
-stiff: beta stays below ~0.3 deg in the crawl and the heading departs from the imposed bending by
+moment is balanced in the body rather than dropped. K_b (``bending_stiffness``) defaults to 10 N m/rad,
+stiff: beta stays below 0.012 deg in the crawl and the phototaxis scene and the heading departs from the imposed bending by
 O(1/K_b) (tested). A physical K_b is not known: the actuator tube alone (EI/L with E 84 kPa, radii
 5 / 8 mm) gives ~2e-3 N m/rad, which would let the ground straighten the body; the kirigami layers,
 module beams and rods stiffen it by an unknown amount.
@@ -190,16 +202,35 @@ def regularised_coulomb(v, normal, mu_positive, mu_negative, width, kind="algebr
     return _axial_law(sigmoid(v / width, kind), normal, mu_positive, mu_negative)
 
 
+RATCHET_HIGH = 0.5 * (1.0 + SMOOTH_ABS - math.sqrt(1.0 + SMOOTH_ABS ** 2))    # g(1) of the ratchet (~0.024)
+RATCHET_LOW = 0.5 * (-1.0 + SMOOTH_ABS - math.sqrt(1.0 + SMOOTH_ABS ** 2))   # g(-1) (~ -0.976)
+
+
+def coupled_parts(mu_forward, mu_backward, mu_lateral):
+    """The coupled law's coefficients (floats): isotropic mu_0, backward ratchet Delta_b and extra
+    lateral Delta_l, so that the saturated law gives mu_forward, mu_backward and mu_lateral along the
+    axes (module docstring)."""
+    ratchet = (mu_backward - mu_forward) / (-RATCHET_LOW - RATCHET_HIGH)
+    iso = mu_forward - ratchet * RATCHET_HIGH
+    return iso, ratchet, mu_lateral - iso
+
+
 def coupled_coulomb(v_axial, v_lateral, normal, mu_forward, mu_backward, mu_lateral, width):
     """Axial and lateral friction forces on the body [N] of the coupled regularised law (``coupling =
-    "velocity"``, module docstring; floats or expressions): the direction of the contact's velocity
-    splits the Coulomb force between the axes, T_a = v_a / s, T_l = v_l / s with the regularised
-    speed s = sqrt(v_s^2 + v_a^2 + v_l^2); F_a = -N (mubar T_a + dmu A(T_a)), F_l = -N mu_l T_l.
-    Along one axis (v_l = 0) it is the algebraic-sigmoid law of ``regularised_coulomb``."""
-    sq = math.sqrt if isinstance(v_axial, float) and isinstance(v_lateral, float) else sqrt
+    "velocity"``, module docstring; floats or expressions): isotropic Coulomb friction whose force
+    follows the velocity's direction, -N mu_0 v / sqrt(v_s^2 + |v|^2), plus a backward ratchet
+    -N Delta_b g(S(v_a / v_s)) along the foot's axis (g(T) = (T - sqrt(T^2 + d^2) + d) / 2, a smoothed
+    min(T, 0)) and an extra lateral -N Delta_l S(v_l / v_s); the three are gradients of convex
+    potentials, so the law is monotone and its Jacobian symmetric."""
+    floats = isinstance(v_axial, float) and isinstance(v_lateral, float)
+    sq = math.sqrt if floats else sqrt
+    iso, ratchet, lateral = coupled_parts(mu_forward, mu_backward, mu_lateral)
     speed = sq(width * width + v_axial * v_axial + v_lateral * v_lateral)
-    return (_axial_law(v_axial / speed, normal, mu_forward, mu_backward),
-            -normal * mu_lateral * v_lateral / speed)
+    t = sigmoid(v_axial / width, "algebraic")
+    d = SMOOTH_ABS
+    g = 0.5 * (t - sq(t * t + d * d) + d)
+    return (-normal * (iso * v_axial / speed + ratchet * g),
+            -normal * (iso * v_lateral / speed + lateral * sigmoid(v_lateral / width, "algebraic")))
 
 
 def creep_velocity(force, normal, mu_positive, mu_negative, width, kind="algebraic"):
@@ -241,9 +272,9 @@ class PlanarGaitParams:
                           doc="'regularised' (tanh, width slip_velocity) or 'switched' (stick/slip modes and events)",
                           source="DESIGN.md §3")
     coupling: str = param("axes", unit="", choices=("axes", "velocity"),
-                          doc="regularised law: 'axes' (each axis its own sigmoid) or 'velocity' (the velocity's "
-                              "direction splits the Coulomb force between the axes)",
-                          source="module docstring; 'velocity': Hu et al., PNAS 106, 10081 (2009), Lit.")
+                          doc="regularised law: 'axes' (each axis its own sigmoid) or 'velocity' (isotropic Coulomb friction "
+                              "following the velocity, plus a backward ratchet and extra lateral friction)",
+                          source="module docstring (a monotone law: gradients of convex potentials)")
     sigmoid: str = param("algebraic", unit="", choices=("algebraic", "tanh"),
                          doc="the regularised law's sigmoid: x/sqrt(1+x^2) (robust under a force drive) or tanh",
                          source="module docstring (measured: tanh stalls IDA's Newton at a force-driven breakaway)")
@@ -277,10 +308,13 @@ class PlanarGaitParams:
                               doc="'imposed': the arc bends exactly as the body's bending input; 'compliant': "
                                   "the ground's bending moment deflects it by beta = bending_moment / K_b",
                               source="module docstring ('Bending against the ground')")
-    bending_stiffness: float = param(1.0, unit="N*m/rad", positive=True,
+    bending_stiffness: float = param(10.0, unit="N*m/rad", positive=True,
                                      doc="compliant: the body's in-plane bending stiffness K_b against the ground",
                                      source="numerical (module docstring): stiff, the ground bends the arc by "
-                                            "< 0.2 deg in the crawl; a physical value is not known")
+                                            "0.012 deg in the crawl; a physical value is not known")
+    bending_damping: float = param(0.01, unit="N*m*s/rad", minimum=0.0, maximum=1e3,
+                                   doc="compliant: the body's bending viscosity c_b (moment c_b x deflection_rate)",
+                                   source="numerical (module docstring): c_b / K_b = 1 ms, well below a stroke")
     contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
@@ -402,6 +436,16 @@ class PlanarGait(Component):
             return [("coupling", f"'velocity' with friction = {p.friction!r} and sigmoid = {p.sigmoid!r}: the coupled "
                      f"law is the regularised law with the algebraic sigmoid; expected friction = 'regularised', "
                      f"sigmoid = 'algebraic' (or coupling = 'axes')")]
+        if p.coupling == "velocity":
+            iso, ratchet, lateral = coupled_parts(p.forward_friction, p.backward_friction, p.lateral_friction)
+            if ratchet < 0.0 or iso <= 0.0:
+                return [("backward_friction", f"{p.backward_friction:g} against forward_friction {p.forward_friction:g}: "
+                         f"the coupled law's ratchet needs backward >= forward friction, and forward > "
+                         f"{RATCHET_HIGH / -RATCHET_LOW:.3g} x backward (an isotropic part left)")]
+            if lateral < 0.0:
+                return [("lateral_friction", f"{p.lateral_friction:g}: the coupled law's lateral friction must be at "
+                         f"least its isotropic part mu_0 = {iso:.4g} (forward {p.forward_friction:g}, backward "
+                         f"{p.backward_friction:g}); expected a larger lateral friction")]
         if p.friction == "regularised":
             d = SMOOTH_ABS
             for mu_key in ("forward_friction", "backward_friction"):
@@ -558,7 +602,8 @@ class PlanarGait(Component):
         if self.compliant:
             # the body's elastic moment K_b beta balances the ground's generalised force on the bending
             rows += [Row(dx.bending_deflection - z.deflection_rate, 0.1),
-                     Row(p.bending_stiffness * x.bending_deflection - q_gen[4], moment_nominal)]
+                     Row(p.bending_stiffness * x.bending_deflection + p.bending_damping * z.deflection_rate - q_gen[4],
+                         moment_nominal)]
         fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
         mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
         outputs.update({"front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,

@@ -26,7 +26,7 @@ from cosim.assembly import Connection
 from cosim.errors import SceneError
 from cosim.scene import Experiment, Scene, SolverSettings, loads
 from components.feet import STANDARD_GRAVITY
-from components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, creep_velocity,
+from components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, coupled_parts, creep_velocity,
                              regularised_coulomb, sinc)
 from gait_models import PrescribedStroke, PrescribedStrokeParams, stroke_values
 
@@ -207,22 +207,40 @@ def wide_feet(half_width, **friction):
                 contact_loads=(1.0, 1.0, 1.0, 1.0), **friction)
 
 
-def test_the_coupled_law_is_the_axial_law_along_an_axis_and_dissipates():
+def test_the_coupled_law_is_the_axial_law_along_an_axis_monotone_and_symmetric():
     n, mf, mb, ml, vs = 0.49, 0.1, 0.8, 0.3, 1e-4
+    iso, ratchet, extra = coupled_parts(mf, mb, ml)
     rng = np.random.default_rng(7)
     for v in rng.normal(0.0, 5e-4, 50):
         fa, fl = coupled_coulomb(float(v), 0.0, n, mf, mb, ml, vs)
-        assert fa == pytest.approx(regularised_coulomb(float(v), n, mf, mb, vs), rel=1e-14) and fl == 0.0
+        assert fa == pytest.approx(regularised_coulomb(float(v), n, mf, mb, vs), rel=1e-12, abs=1e-15)
+        fa, fl = coupled_coulomb(0.0, float(v), n, mf, mb, ml, vs)
+        assert fl == pytest.approx(regularised_coulomb(float(v), n, ml, ml, vs), rel=1e-12, abs=1e-15)
+    h = 1e-9
     for va, vl in rng.normal(0.0, 5e-4, (200, 2)):
         fa, fl = coupled_coulomb(float(va), float(vl), n, mf, mb, ml, vs)
         assert fa * va + fl * vl <= 0.0                               # friction never feeds the body
-        assert -mb * n * 1.0001 <= fa <= mb * n * 1.0001 and abs(fl) <= ml * n
-    # a contact sliding fast forward resists a small sideways drift only in proportion to it (the
-    # force follows the velocity's direction), where the independent axes resist with nearly mu_l N
-    fa, fl = coupled_coulomb(1e-2, 1e-3, n, mf, mb, ml, vs)
-    assert fl == pytest.approx(-ml * n * 1e-3 / math.hypot(1e-2, 1e-3, vs), rel=1e-12)
-    assert abs(regularised_coulomb(1e-3, n, ml, ml, vs)) > 8 * abs(fl)
-
+        assert -mb * n * (1 + 1e-12) <= fa <= mb * n * (1 + 1e-12) and abs(fl) <= ml * n * (1 + 1e-12)
+        # the Jacobian dF/dv (central differences) is symmetric and negative definite: the law is the
+        # gradient of a concave potential, so the quasi-static balance is well posed
+        jac = np.empty((2, 2))
+        for k, dv in enumerate(((h, 0.0), (0.0, h))):
+            plus = coupled_coulomb(float(va) + dv[0], float(vl) + dv[1], n, mf, mb, ml, vs)
+            minus = coupled_coulomb(float(va) - dv[0], float(vl) - dv[1], n, mf, mb, ml, vs)
+            jac[:, k] = (np.subtract(plus, minus)) / (2 * h)
+        assert jac[0, 1] == pytest.approx(jac[1, 0], rel=1e-5, abs=1e-6 * np.abs(jac).max())
+        assert np.linalg.eigvalsh(0.5 * (jac + jac.T)).max() < 0.0
+    # a contact sliding fast forward drags sideways only by the isotropic part's share of its drift
+    # (plus the extra lateral friction, zero when mu_l = mu_0), where the independent axes drag with
+    # nearly mu_l N as soon as the drift exceeds v_s
+    fa, fl = coupled_coulomb(1e-2, 1e-3, n, mf, mb, iso, vs)
+    assert fl == pytest.approx(-iso * n * 1e-3 / math.hypot(1e-2, 1e-3, vs), rel=1e-12)
+    assert abs(regularised_coulomb(1e-3, n, iso, iso, vs)) > 8 * abs(fl)
+    # saturated: mu_f forward, mu_b backward (ratchet g(1) = (1 + d - sqrt(1 + d^2)) / 2, g(-1) = g(1) - 1)
+    d = 0.05
+    high = 0.5 * (1 + d - math.sqrt(1 + d * d))
+    assert (iso, ratchet, extra) == pytest.approx((mf - high * ratchet, (mb - mf) / (1 - 2 * high), ml - iso),
+                                                  rel=1e-14)
 
 @pytest.mark.parametrize("stroke", [dict(min_bending=0.08, max_bending=0.16), dict(min_bending=0.0, max_bending=0.1)],
                          ids=["sector-like", "from-straight"])
@@ -234,11 +252,15 @@ def test_a_wide_anchored_foot_turns_by_the_bending_swing(stroke):
     # sliding end's sideways drag can put on it, so the anchored end only creeps: its pair turns at
     # (v_left - v_right) / 2w with each creep below v_s (forces below 1/sqrt(2) of the limit), which
     # bounds the error per cycle by v_s T / w, and the error falls with v_s
+    # (sideways the feet are the isotropic rubber mu_0 alone: a sliding foot's drag is then in
+    # proportion to its drift; an extra saturated lateral friction drags with Delta_l N at once and
+    # turns the anchored pair: mu_l = 1 keeps under a third of the swing)
     swing = stroke["max_bending"] - stroke["min_bending"]
     errors = {}
+    iso = coupled_parts(0.1, 1.0, 1.0)[0]
     for vs in (1e-4, 1e-5):
         r = gait_run("regularised", cycles=2, rtol=1e-8, stroke=stroke,
-                     gait=wide_feet(0.05, forward_friction=0.1, backward_friction=1.0, lateral_friction=0.1,
+                     gait=wide_feet(0.05, forward_friction=0.1, backward_friction=1.0, lateral_friction=iso,
                                     slip_velocity=vs))
         turn = np.diff(at_cycles(r, "gait.heading"))
         errors[vs] = np.abs(turn - swing).max()
@@ -266,8 +288,8 @@ def test_a_narrower_foot_or_more_lateral_drag_keeps_less_of_the_swing():
 
 
 def test_compliant_bending_balances_the_ground_moment_and_tends_to_the_imposed_bending():
-    # body_bending = "compliant": the arc bends by alpha + beta with K_b beta = the ground's generalised
-    # force on the bending (= -bending_moment). Virtual power with the arc's own bending rate; the
+    # body_bending = "compliant": the arc bends by alpha + beta with K_b beta + c_b beta' = the ground's
+    # generalised force on the bending (= -bending_moment). Virtual power with the arc's own bending rate; the
     # deflection is linear in 1/K_b once small, so the heading's departure from the imposed run falls
     # ~10x for a 10x stiffer body (measured 11.0x from 0.5 to 5 N m/rad, 12.6x from 5 to 50)
     stroke = dict(min_bending=0.08, max_bending=0.16)
@@ -278,7 +300,9 @@ def test_compliant_bending_balances_the_ground_moment_and_tends_to_the_imposed_b
         r = gait_run("regularised", cycles=1, rtol=1e-8, stroke=stroke, interval=0.01,
                      gait=dict(feet, body_bending="compliant", bending_stiffness=kb))
         beta = np.asarray(r["gait.bending_deflection"])
-        np.testing.assert_allclose(kb * beta, -np.asarray(r["gait.bending_moment"]), rtol=0, atol=1e-6 * kb)
+        cb = PlanarGaitParams().bending_damping
+        np.testing.assert_allclose(kb * beta + cb * np.asarray(r["gait.deflection_rate"]),
+                                   -np.asarray(r["gait.bending_moment"]), rtol=0, atol=1e-6 * kb)
         np.testing.assert_allclose(r["gait.arc_bending"], np.asarray(r["stroke.bending"]) + beta, rtol=0, atol=1e-15)
         work = np.asarray(r["gait.axial_force"]) * r["stroke.length_rate"] + np.asarray(r["gait.bending_moment"]) * (
             np.asarray(r["stroke.bending_rate"]) + r["gait.deflection_rate"])
@@ -378,6 +402,9 @@ params = {{ {params} }}
     ('friction = "switched", coupling = "velocity"', "coupling", "friction = 'regularised'"),
     ('sigmoid = "tanh", coupling = "velocity"', "coupling", "sigmoid = 'algebraic'"),
     ('body_bending = "compliant", bending_stiffness = 0', "bending_stiffness", "positive"),
+    ('coupling = "velocity", forward_friction = 0.1, backward_friction = 0.8, lateral_friction = 0.05',
+     "lateral_friction", "isotropic part"),
+    ('coupling = "velocity", forward_friction = 0.5, backward_friction = 0.3', "backward_friction", "ratchet"),
 ])
 def test_bad_gait_parameters_are_refused_naming_the_key(params, key, fragment):
     with pytest.raises(SceneError) as info:
