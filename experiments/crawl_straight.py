@@ -9,9 +9,12 @@ difference between the two fidelities, next to FACTS.md's estimates (about 1 cm 
 cm/min, Gaps 6).
 
 Then the same robot with a rigid 1 x N_d constraint on its left edge (N_d = 2 ... 5, table body,
-centred): the heading change per cycle and the turning radius, next to FACTS.md Gaps 7's estimate
-(alpha(P_c) - alpha(P_min) from the annular-sector formula: about 1.5 deg per cycle for N_d = 2 and
-4.4 for N_d = 4).
+centred): the heading change per cycle and the turning radius on the scene's body-wide feet (a rear
+and a front pair at +-2 cm, coupled friction law), on point feet at the ends of the spine (the
+gait's defaults: independent axes, imposed bending, as the crawler had before), and the body's
+bending swing alpha_max - alpha_min over a cycle (what an anchored end that keeps its orientation
+turns by), next to FACTS.md Gaps 7's estimate (alpha(P_c) - alpha(P_min) from the annular-sector
+formula with lambda 1.09 -> 1.19: about 1.5 deg per cycle for N_d = 2 and 4.4 for N_d = 4).
 
     python experiments/crawl_straight.py [--out DIR] [--cycles 20] [--friction switched|regularised]
 """
@@ -78,12 +81,19 @@ def main(argv=None) -> dict:
           f"({100 * (tb['cm_per_cycle'] / lt['cm_per_cycle'] - 1):+.3f} %), period {tb['period'] - lt['period']:+.2e} s")
     print("FACTS.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
     turning = {}
-    for n_d in (2, 3, 4, 5):
+    point_feet = {"contact_positions": [0.0, 1.0], "contact_offsets": [0.0, 0.0], "contact_loads": [1.0, 1.0],
+                  "coupling": "axes", "body_bending": "imposed", "lateral_friction": 1.0}
+    for n_d, feet in [(n, f) for n in (2, 3, 4, 5) for f in ("wide", "point")]:
+        if feet == "point" and args.friction == "switched":
+            continue
+        gait = {"friction": args.friction}
+        if args.friction == "switched":     # the coupled law is the regularised one's
+            gait.update(coupling="axes")
         scene = load(bundled("crawler"), {
             "experiment": {"duration": 1.6 * 11, "output_interval": "10 ms"},
             "components": {"body": {"params": {"fidelity": "table", "constraint_side": "left",
                                                "constraint_first": (14 - n_d) // 2, "constraint_count": n_d}},
-                           "gait": {"params": {"friction": args.friction}}}})
+                           "gait": {"params": {**gait, **(point_feet if feet == "point" else {})}}}})
         res = cosim.run(scene)
         cyc = cycle_metrics(res, "valve", "actuator.gauge_pressure")
         opens = [t for t, c, n in zip(res.event_time, res.event_component, res.event_name)
@@ -93,12 +103,15 @@ def main(argv=None) -> dict:
         m = crawl_metrics(res, cyc.period)
         alpha = np.degrees(res["body.bending"])
         radius = m["cm_per_cycle"] / np.radians(per_cycle) if per_cycle else float("inf")   # cm
-        turning[n_d] = {"deg_per_cycle": per_cycle, "radius_cm": radius, "cm_per_cycle": m["cm_per_cycle"],
-                        "alpha_range_deg": (float(alpha[len(alpha) // 2:].min()), float(alpha[len(alpha) // 2:].max()))}
-        print(f"N_d = {n_d}: heading {per_cycle:+.3f} deg/cycle, {m['cm_per_cycle']:.3f} cm/cycle, turning radius "
-              f"{radius:.0f} cm, bending {turning[n_d]['alpha_range_deg'][0]:.2f}..{turning[n_d]['alpha_range_deg'][1]:.2f} deg")
+        lo, hi = float(alpha[len(alpha) // 2:].min()), float(alpha[len(alpha) // 2:].max())
+        turning[n_d, feet] = {"deg_per_cycle": per_cycle, "radius_cm": radius, "cm_per_cycle": m["cm_per_cycle"],
+                              "alpha_range_deg": (lo, hi), "swing_deg": hi - lo}
+        print(f"N_d = {n_d}, {feet} feet: heading {per_cycle:+.3f} deg/cycle ({per_cycle / (hi - lo):.0%} of the "
+              f"bending swing {hi - lo:.2f} deg, alpha {lo:.2f}..{hi:.2f} deg), {m['cm_per_cycle']:.3f} cm/cycle, "
+              f"turning radius {radius:.0f} cm")
     metrics["turning"] = turning
-    print("FACTS.md Gaps 7 (Est.): about 1.5 deg/cycle for N_d = 2, 4.4 deg/cycle for N_d = 4 (rigid 1 x 4)")
+    print("FACTS.md Gaps 7 (Est.): about 1.5 deg/cycle for N_d = 2, 4.4 deg/cycle for N_d = 4 (rigid 1 x 4, "
+          "the sector formula's alpha between lambda 1.09 and 1.19)")
     png = plot_traces({f"{k} body": (r.time, r["gait.centre_x"]) for k, r in results.items()},
                       out / "crawl_straight.png", ylabel="body centre x [cm]", scale=100.0,
                       title="Straight crawl: pump + valve + HGO actuator + 4 x 14 kirigami body on two feet")
