@@ -10,8 +10,10 @@ centred 200 mm to the left, or a liquid on the left, below):
 * ``toward_heat``    module 1 left, heat left                       -> turns left  (Fig. S33)
 * ``away_heat``      module 2 (pristine LCE) left, heat left        -> turns right (Fig. S23, Movie S4)
 * ``away_toluene``   module 2 left, toluene on the left             -> turns right (Fig. S23D)
-* ``switching_lamp`` the bundled phototaxis scene (module 3; lamp ahead-left 0-150 s, then ahead-right)
-                      -> left, then right (Fig. S25)
+* ``switching_lamp`` the bundled phototaxis_stroke scene (module 3; lamp ahead-left 0-150 s, then
+                      ahead-right) -> left, then right (Fig. S25)
+* ``switching_lamp_pneumatic`` the bundled phototaxis scene (`make run`: the pneumatic robot on
+                      body-wide feet; left lamp 0-90 s, then the right one) -> left, then right
 * ``toward_water``   module 4 (hydrogel, soaked 2 h before: uptake 1) left, water on the left
                                                                     -> turns left  (Figs. S27, S29)
 * ``toward_toluene`` module 5 (PDMS, soaked 15 min before: uptake 1) left, toluene on the left
@@ -86,6 +88,13 @@ def _overrides(world: str, text: str) -> dict:
     return truth_table.overrides_for(inputs, tt.STIMULI, "world", DURATION, given)
 
 
+def _switch_time(text: str) -> float:
+    """When a switching-lamp scene turns its first lamp off [s]."""
+    import tomllib
+    from cosim import units
+    return float(units.to_si(tomllib.loads(text)["components"]["world"]["params"]["lamp_off"][0], "s"))
+
+
 def run_case(text: str, overrides: dict | None = None):
     res = cosim.run(loads(text, overrides or {}))
     t = np.asarray(res.time)
@@ -116,6 +125,9 @@ def main(argv=None) -> dict:
         text = case_text(world, modules)
         runs[name] = run_case(text, _overrides(world, text))
     runs["switching_lamp"] = run_case(bundled("phototaxis_stroke").read_text())
+    runs["switching_lamp_pneumatic"] = run_case(bundled("phototaxis").read_text())
+    switch = {name: _switch_time(bundled(scene).read_text())
+              for name, scene in (("switching_lamp", "phototaxis_stroke"), ("switching_lamp_pneumatic", "phototaxis"))}
     nc = out / "trajectories.nc"
     for k, (name, (t, d)) in enumerate(runs.items()):
         ds = xr.Dataset({key: (("time",), v, {"units": "rad" if key == "heading" else ("K" if "temperature" in key
@@ -133,9 +145,10 @@ def main(argv=None) -> dict:
     for k, (name, (t, d)) in enumerate(runs.items()):
         s = summary(t, d)
         sign = CASES[name][2] if name in CASES else None
-        what = CASES[name][3] if name in CASES else "module 3, lamp left then right"
+        what = CASES[name][3] if name in CASES else (
+            "module 3, lamp left then right" + (" (pneumatic)" if name.endswith("pneumatic") else ""))
         if sign is None:
-            half = np.searchsorted(t, 150.0)
+            half = np.searchsorted(t, switch[name])
             first, second = (math.degrees(d["heading"][half] - d["heading"][0]),
                              math.degrees(d["heading"][-1] - d["heading"][half]))
             verdict = first > 0 > second
