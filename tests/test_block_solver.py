@@ -19,9 +19,16 @@ from cosim.scene import bundled, load
 from cosim.simulate import build
 
 
+# the bundled crawler with the lattice body on two point feet (the gait's simplest form: this file
+# tests the linear algebra, not the gait)
+POINT_FEET = {"coupling": "axes", "body_bending": "imposed", "contact_positions": [0.0, 1.0],
+              "contact_offsets": ["0 m", "0 m"], "contact_loads": [1.0, 1.0], "lateral_friction": 1.0}
+
+
 def lattice_scene(duration="2 s", **solver):
     return load(bundled("crawler"), {"experiment": {"duration": duration, "output_interval": "50 ms"},
-                                     "components": {"body": {"params": {"fidelity": "lattice"}}},
+                                     "components": {"body": {"params": {"fidelity": "lattice"}},
+                                                    "gait": {"params": POINT_FEET}},
                                      "solver": solver})
 
 
@@ -59,7 +66,7 @@ def test_auto_takes_it_for_the_lattice_only(lattice):
     system, bp, _ = lattice
     assert choose_linear_solver(system)[0] == "block"
     assert block_plan.cost(bp) < 0.25 * block_plan.band_cost(system.n, *system.bandwidths())
-    table = build(load(bundled("crawler")))
+    table = build(load(bundled("crawler"), {"components": {"gait": {"params": POINT_FEET}}}))
     assert block_plan.for_system(table) is None and choose_linear_solver(table)[0] == "dense"
     with pytest.raises(SceneError, match="solver.linear_solver.*'block'"):
         cosim.run(load(bundled("default"), {"solver": {"linear_solver": "block"}}))
