@@ -167,6 +167,10 @@ EXTENSION = Var("extension", "1", "axial extension (strain) of the actuator", 0.
 HOOP = Var("hoop_stretch", "1", "hoop stretch of the tube wall (force_balance, hgo)", 1.0)
 LOAD = Input("load", "N", "axial forces resisting the extension (the body's force, the feet's axial force)",
              summed=True, default=0.0)
+STRAIN_LOAD = Input("strain_load", "J", "generalised forces conjugate to the extension that are not axial forces "
+                    "(a body whose bending follows its extension: the ground's bending moment times d alpha/d eps, "
+                    "kirigami_body.strain_load); enters the balance as strain_load / rest_length",
+                    summed=True, default=0.0)
 RATE = Var("extension_rate", "1/s", "rate of the axial extension (force_balance: an algebraic variable with "
            "its own tolerance, atol x 1 /s)", 1.0)
 FORCE_OUTPUTS = (
@@ -205,7 +209,7 @@ class ActuatorChamber(ChamberBase):
 
     @property
     def extra_inputs(self):
-        return (LOAD,) if self.force_balance else ()
+        return (LOAD, STRAIN_LOAD) if self.force_balance else ()
 
     @property
     def extra_outputs(self):
@@ -367,7 +371,7 @@ class ActuatorChamber(ChamberBase):
             axial_row = gauge * area0 - tube_force
             hoop_row = None
             volume = p.dead_volume + p.rest_volume * (1.0 + eps)
-        rows_axial = Row(axial_row - damping - s.u.load, 1.0)
+        rows_axial = Row(axial_row - damping - s.u.load - s.u.strain_load / p.rest_length, 1.0)
         volume_rate = 0.0
         if self.energy:
             # V' = V0 (2 lambda_t lambda_z lambda_t' + lambda_t^2 eps'), lambda_t' from the hoop row

@@ -142,10 +142,19 @@ class KirigamiBody(Component):
               Input("shortening_rate_left", "1/s", "rate of shortening_left (control_module.shortening_rate)",
                     summed=True, default=0.0, wired_with="shortening_left"),
               Input("shortening_rate_right", "1/s", "rate of shortening_right", summed=True, default=0.0,
-                    wired_with="shortening_right"))
+                    wired_with="shortening_right"),
+              Input("shortening_gain_left", "1", "d shortening_left/d eps (control_module.shortening_gain)",
+                    summed=True, default=0.0, wired_with="shortening_left"),
+              Input("shortening_gain_right", "1", "d shortening_right/d eps", summed=True, default=0.0,
+                    wired_with="shortening_right"),
+              Input("bending_moment", "N*m", "the ground's moment resisting the bending (planar_gait.bending_moment)",
+                    default=0.0))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
-               Var("bending_rate", "rad/s", "rate of the bending", 0.1))
+               Var("bending_rate", "rad/s", "rate of the bending", 0.1),
+               Var("bending_gain", "rad", "d bending/d eps at the present state (the modules' strips held)", 1.0),
+               Var("strain_load", "J", "the ground's moment times d bending/d eps: its generalised force on "
+                   "the extension (-> actuator.strain_load)", 0.01))
 
     # -- structure -------------------------------------------------------------------------
     @cached_property
@@ -229,22 +238,33 @@ class KirigamiBody(Component):
         else:
             sign = 1.0 if p.constraint_side == "left" else -1.0
             alpha = sign * sector_bending(1.0 + eps, 1.0, p.constraint_count, p.n_width)
-        rate = derivative(alpha, eps) * s.u.extension_rate if not isinstance(alpha, float) else 0.0
-        alpha, rate = self._with_modules(s, alpha, rate)
-        return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate})
+        gain = derivative(alpha, eps) if not isinstance(alpha, float) else 0.0
+        alpha, rate, gain = self._with_modules(s, alpha, gain * s.u.extension_rate, gain)
+        return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate,
+                                           **self._work_outputs(s, gain)})
 
-    def _with_modules(self, s, alpha, rate):
+    def _work_outputs(self, s, gain):
+        """``bending_gain`` d alpha/d eps and ``strain_load`` = M d alpha/d eps: the ground's bending
+        moment M does work M alpha' on a body whose bending follows its extension; its part through
+        the extension, M (d alpha/d eps) eps', is a load on the actuator's extension (the rest, the
+        modules' strips changing, is the strips' own work)."""
+        return {"bending_gain": gain + 0.0 * s.u.extension, "strain_load": s.u.bending_moment * gain}
+
+    def _with_modules(self, s, alpha, rate, gain):
         """Add the control modules' partial constraints (components/modules.py): each edge shorter by
         its summed shortening Delta = sum (N_d - 1)(lambda - lambda_loc) rest pitches, the annular
         sector of components/bending.py gives alpha_m = (Delta_left - Delta_right)/((N_w - 1) lambda)
-        (+ left), in every fidelity; its rate is exact from the shortenings' rates."""
+        (+ left), in every fidelity; its rate is exact from the shortenings' rates, its gain d alpha_m/
+        d eps from their gains."""
         n_w = float(self.params.n_width)
         lam = 1.0 + s.u.extension
         net = s.u.shortening_left - s.u.shortening_right
         net_rate = s.u.shortening_rate_left - s.u.shortening_rate_right
+        net_gain = s.u.shortening_gain_left - s.u.shortening_gain_right
         extra = module_bending(net, lam, n_w)
         extra_rate = module_bending(net_rate, lam, n_w) - extra * s.u.extension_rate / lam   # quotient rule
-        return alpha + extra, rate + extra_rate
+        extra_gain = module_bending(net_gain, lam, n_w) - extra / lam
+        return alpha + extra, rate + extra_rate, gain + extra_gain
 
     def force_of(self, p, eps):
         """F_body(eps) = K_l a F_bar(eps) [N] from the cached statics table (``p``: runtime parameters
@@ -291,8 +311,9 @@ class KirigamiBody(Component):
         grad_dot_w = 0.0
         for d in sorted({d for d in dof if self._angle_depends(d)}):
             grad_dot_w = grad_dot_w + derivative(alpha, z[dof[d]]) * z[tangent[d]]
-        alpha, rate = self._with_modules(s, alpha, grad_dot_w * s.u.extension_rate)
-        return Equations(rows=rows, outputs={"force": f, "bending": alpha, "bending_rate": rate})
+        alpha, rate, gain = self._with_modules(s, alpha, grad_dot_w * s.u.extension_rate, grad_dot_w)
+        return Equations(rows=rows, outputs={"force": f, "bending": alpha, "bending_rate": rate,
+                                             **self._work_outputs(s, gain)})
 
     def _angle(self, dof_value, spacing):
         lat = self.lattice

@@ -31,6 +31,11 @@ dT/dS and ``tension_rate`` dT/dt at a fixed span, both lce_strip outputs),
 
     e' = (F_r'(eps) eps' - T_t) / (F_r'(e) + T_S (N_d - 1) p0),   Delta' = (N_d - 1)(eps' - e').
 
+Its part through the extension, ``shortening_gain`` d Delta/d eps = (N_d - 1)(1 - F_r'(eps)/(F_r'(e) +
+T_S (N_d - 1) p0)), lets the body pass the work of the ground's bending moment through its
+extension on to the actuator (components/body.py, ``strain_load``); the rest of Delta' (T_t) is the
+strip's own work.
+
 Kinds ([SM] Figs. S46-S51; the scene shorthand of cosim/robot.py builds them with their strips,
 masks and sensing sites):
 
@@ -156,7 +161,10 @@ class ControlModule(Component):
     def outputs(self):
         out = (Var("shortening", "1", "edge shortening (N_d - 1)(lambda - lambda_loc) in rest pitches "
                    "(-> body.shortening_<edge>)", 0.1),
-               Var("shortening_rate", "1/s", "its rate (-> body.shortening_rate_<edge>)", 0.1))
+               Var("shortening_rate", "1/s", "its rate (-> body.shortening_rate_<edge>)", 0.1),
+               Var("shortening_gain", "1", "d shortening/d eps at the strip's present state (-> "
+                   "body.shortening_gain_<edge>: the work of the ground's bending moment through the extension)",
+                   1.0))
         if not self.locked:
             out += (Var("span", "m", "distance between the strip's rods (-> lce_strip.span)", 0.04),
                     Var("constraint", "1", "(eps - e)/eps: 0 free, 1 as a rigid lock", 1.0))
@@ -200,15 +208,17 @@ class ControlModule(Component):
         p, n = s.p, self.params.squares - 1.0
         eps, eps_rate = s.u.extension, s.u.extension_rate
         if self.locked:
-            return Equations(rows=[], outputs={"shortening": n * eps, "shortening_rate": n * eps_rate})
+            return Equations(rows=[], outputs={"shortening": n * eps, "shortening_rate": n * eps_rate,
+                                               "shortening_gain": n + 0.0 * eps})
         e = s.z.local_extension
         drive = self.resistance(p, eps)
         own = self.resistance(p, e)
         row = Row(own + s.u.tension - drive, 0.01)
         dspan = n * self.rest_pitch()
-        e_rate = (derivative(drive, eps) * eps_rate - s.u.tension_rate) / \
-            (derivative(own, e) + s.u.tension_slope * dspan)
+        stiffness = derivative(own, e) + s.u.tension_slope * dspan
+        e_rate = (derivative(drive, eps) * eps_rate - s.u.tension_rate) / stiffness
         gap = eps - e
         return Equations(rows=[row], outputs={
-            "shortening": n * gap, "shortening_rate": n * (eps_rate - e_rate), "span": self.span_of(p, e),
+            "shortening": n * gap, "shortening_rate": n * (eps_rate - e_rate),
+            "shortening_gain": n * (1.0 - derivative(drive, eps) / stiffness), "span": self.span_of(p, e),
             "constraint": gap / E.where(E.gt(eps, 1e-6), eps, 1e-6)})

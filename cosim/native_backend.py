@@ -186,7 +186,7 @@ class _Stats(ctypes.Structure):
         ("lin_res_evals", _c_long), ("nonlin_iters", _c_long),
         ("nonlin_conv_fails", _c_long), ("err_test_fails", _c_long), ("root_evals", _c_long),
         ("reinits", _c_long), ("n_events", _c_long), ("spurious_roots", _c_long),
-        ("time_events", _c_long), ("recoveries", _c_long),
+        ("time_events", _c_long), ("recoveries", _c_long), ("ic_retries", _c_long),
         ("status", _c_int), ("fail_var", _c_int), ("fail_event", _c_int), ("warn_event", _c_int),
         ("fail_block", _c_int), ("n_done", _c_long),
         ("t_fail", _c_double), ("warn_time", _c_double), ("t", _c_double), ("recovery_time", _c_double),

@@ -25,6 +25,7 @@ from cosim.blocks import BlockError
 
 _ROOT_RETURN = 2
 _TSTOP_RETURN = 1
+IC_STEP_SCALES = (1.0, 100.0, 0.01)   # as ida_driver.c: IDACalcIC's step, retried longer, then shorter
 _ERR_FAIL, _CONV_FAIL = -3, -4   # IDA: error test / corrector failed repeatedly (a recovery restart may follow)
 # status codes as in cosim_model.h (the native module reads them from the C side; the
 # backend-agreement tests check that both agree)
@@ -79,9 +80,9 @@ class ReferenceSession:
                 (np.ones(pb.nnz), pb.rowidx, pb.colptr), shape=(pb.n, pb.n)))
         if n_ev:
             options.update(eventsfn=ev, num_events=n_ev)
-        with warnings.catch_warnings():   # sksundae notes that our analytic Jacobian replaces its own
-            warnings.filterwarnings("ignore", message="Custom sparse Jacobian approximation")
-            self.solver = IDA(self.fns["residual"], **options)
+        self._options = options
+        self._ic_solvers = {}             # IC step scale -> an IDA of that calc_init_dt (consistent_ic)
+        self.solver = self._ida(1.0)
         self.probe = None
         self.counters: dict = {}
         self.finished = False
@@ -89,7 +90,7 @@ class ReferenceSession:
     # -- the event table, as the C driver interprets it -----------------------------------------
     def _reset_stats(self):
         self.counters = {name: 0 for name in self._STAT_NAMES}
-        self.counters.update(reinits=0, n_events=0, spurious_roots=0, time_events=0, recoveries=0,
+        self.counters.update(reinits=0, n_events=0, spurious_roots=0, time_events=0, recoveries=0, ic_retries=0,
                              recovery_time=float("nan"), status=0, fail_var=-1,
                              fail_event=-1, warn_event=-1, fail_block=-1, t_fail=float("nan"),
                              warn_time=float("nan"), message="")
@@ -149,18 +150,40 @@ class ReferenceSession:
         if self.probe is not None:
             self.probe.add(self.counters)
 
+    def _ida(self, scale: float):
+        """The IDA instance whose IDACalcIC takes the fictitious step calc_init_dt x scale (the
+        driver's IC_STEP_SCALES; sksundae fixes it per instance, so each scale has its own)."""
+        solver = self._ic_solvers.get(scale)
+        if solver is None:
+            with warnings.catch_warnings():   # sksundae notes that our analytic Jacobian replaces its own
+                warnings.filterwarnings("ignore", message="Custom sparse Jacobian approximation")
+                solver = IDA(self.fns["residual"], **{**self._options,
+                                                      "calc_init_dt": self.pb.calc_init_dt * scale})
+            self._ic_solvers[scale] = solver
+        return solver
+
     def _init(self, t, y, yp):
-        try:
-            r = self.solver.init_step(t, y, yp)
-        except RuntimeError as exc:   # sksundae raises when IDACalcIC fails
-            return None, str(exc)
-        except BlockError as exc:     # a block failed while evaluated (cosim.blocks.PythonHooks)
-            self.counters["fail_block"] = exc.block
-            return None, f"external block {exc.block} failed: {exc}"
-        if not r.success:
-            return r, r.message
-        self.probe = _IdaCounters(self.solver)
-        return r, None
+        """A consistent (re)initialisation at t, as the driver's consistent_ic: the default IC step,
+        then 100 times longer, then 100 times shorter."""
+        r, err = None, None
+        for i, scale in enumerate(IC_STEP_SCALES):
+            solver = self._ida(scale)
+            try:
+                r, err = solver.init_step(t, y, yp), None
+            except RuntimeError as exc:   # sksundae raises when IDACalcIC fails
+                r, err = None, str(exc)
+            except BlockError as exc:     # a block failed while evaluated (cosim.blocks.PythonHooks)
+                self.counters["fail_block"] = exc.block
+                return None, f"external block {exc.block} failed: {exc}"
+            if err is None and not r.success:
+                err = r.message
+            if err is None:
+                self.solver = solver
+                self.probe = _IdaCounters(solver)
+                return r, None
+            if i < len(IC_STEP_SCALES) - 1:
+                self.counters["ic_retries"] += 1
+        return r, err
 
     def _fail(self, status, t, message, r=None):
         c = self.counters

@@ -165,6 +165,7 @@ def expand(problems: list, data: dict) -> dict:
             edge = constrained_edge(kind, mount)
             link(f"{mod}.shortening", f"{body}.shortening_{edge}")
             link(f"{mod}.shortening_rate", f"{body}.shortening_rate_{edge}")
+            link(f"{mod}.shortening_gain", f"{body}.shortening_gain_{edge}")
             if kind not in STRIP_KINDS:
                 continue
             strip = f"{mod}_strip"

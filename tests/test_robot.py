@@ -48,6 +48,32 @@ def test_energy_balance_of_the_crawler(table_run):
     assert r["gait.dissipated"][-1] > 0.0
 
 
+def test_energy_balance_of_a_bending_crawler():
+    # A rigid 1 x 4 constraint on the left: the body bends with its extension (6 deg), the wide feet
+    # resist it with the ground's moment M, and M alpha' is work that must come from the pressure. The
+    # body passes M d alpha/d eps to the actuator (strain_load): p_g dV = d(wall) + body + damping +
+    # int axial_force dL + int strain_load d eps, and the feet dissipate axial_force L' + M (alpha +
+    # beta)' (beta the compliant arc's deflection), so the strain term is int M d alpha. Without the
+    # strain load (before) 6.5 % of the feet's work had no source. Trapezoid on 1 ms samples: ~1e-4.
+    scene = load(bundled("crawler"), {"experiment": {"duration": "8 s", "output_interval": "1 ms"},
+                                      "components": {"body": {"params": {"constraint_side": "left",
+                                                                         "constraint_count": 4}}}})
+    r = cosim.run(scene)
+    assert np.degrees(np.abs(r["body.bending"]).max()) > 5.0
+    length = r["actuator.length"]
+    work_in = integral(r["actuator.gauge_pressure"], r["actuator.volume"])
+    stored = r["actuator.wall_energy"][-1] - r["actuator.wall_energy"][0]
+    body, damping = integral(r["body.force"], length), integral(r["actuator.damping_force"], length)
+    feet = integral(r["gait.axial_force"], length)
+    strain = integral(r["body.strain_load"], r["actuator.extension"])
+    moment = r["gait.bending_moment"]
+    assert strain > 0.03 * feet                                  # not negligible
+    assert work_in == pytest.approx(stored + body + damping + feet + strain, rel=2e-4)
+    assert strain == pytest.approx(integral(moment, r["body.bending"]), rel=2e-3)
+    assert feet + strain == pytest.approx(r["gait.dissipated"][-1] - integral(moment, r["gait.bending_deflection"]),
+                                          rel=2e-4)
+
+
 def test_straight_crawl_keeps_its_heading_and_moves_forward(table_run):
     r = table_run
     assert np.abs(r["body.bending"]).max() < 1e-9

@@ -73,7 +73,7 @@ typedef struct {
 typedef struct {
   long steps, res_evals, jac_evals, lin_res_evals, nonlin_iters,
       nonlin_conv_fails, err_test_fails, root_evals;
-  long reinits, n_events, spurious_roots, time_events, recoveries;
+  long reinits, n_events, spurious_roots, time_events, recoveries, ic_retries;
   int status, fail_var, fail_event, warn_event, fail_block;
   long n_done;
   double t_fail, warn_time, t, recovery_time;   /* recovery_time: the first recovery (NaN: none) */
@@ -370,15 +370,32 @@ static int apply_event(cosim_handle *h, int ev, int action, double t, int *stop)
   return changed;
 }
 
-static int reinit(cosim_handle *h, double t) {
-  int flag;
-  add_counters(h);
-  flag = IDAReInit(h->mem, t, h->yy, h->yp);
-  h->counted = 0;
-  if (flag >= 0) flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, t + h->pb.calc_init_dt);
-  if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
-  h->st.reinits++;
+/* IDAReInit + IDACalcIC at t from yy, yp. IDACalcIC's Newton iteration (with a line search) uses the
+   fictitious step tout1 - t; where it fails (a valve event jumping the feet's rates), the same
+   initialisation is tried with that step 100 times longer, then 100 times shorter: the iteration
+   matrix differs, the consistent values it seeks do not (the reference backend does the same). */
+static const double IC_STEP_SCALES[] = {1.0, 100.0, 0.01};
+
+static int consistent_ic(cosim_handle *h, double t) {
+  int flag = -1, i;
+  for (i = 0; i < 3; i++) {
+    flag = IDAReInit(h->mem, t, h->yy, h->yp);
+    h->counted = 0;
+    if (flag >= 0) flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, t + h->pb.calc_init_dt * IC_STEP_SCALES[i]);
+    if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
+    if (flag >= 0) {
+      if (i > 0) h->st.message[0] = 0;   /* the failed attempt's message */
+      return flag;
+    }
+    if (i < 2) h->st.ic_retries++;
+  }
   return flag;
+}
+
+static int reinit(cosim_handle *h, double t) {
+  add_counters(h);
+  h->st.reinits++;
+  return consistent_ic(h, t);
 }
 
 /* ------------------------------------------------------------------ */
@@ -609,13 +626,9 @@ int cosim_start(cosim_handle *h, const double *y0, const double *yp0, const int 
     CHECK(IDASetMaxNumSteps(h->mem, pb->max_num_steps));
 #undef CHECK
     h->started = 1;
-  } else {
-    flag = IDAReInit(h->mem, pb->t0, h->yy, h->yp);
-    if (flag < 0) return fail(h, flag, pb->t0, "IDAReInit failed");
   }
   h->counted = 0;
-  flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, pb->t0 + pb->calc_init_dt);
-  if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
+  flag = consistent_ic(h, pb->t0);
   if (flag < 0) return fail(h, COSIM_INIT_FAILED, pb->t0, "consistent initialisation failed");
   h->st.t = pb->t0;
   return 0;
