@@ -1,6 +1,6 @@
-"""The bundled phototaxis scenes (module 3, lamp switched left -> right, 300 s; the pneumatic robot and
-the prescribed-stroke one): wall time, steps and unknowns with the body as a table and as the 4 x 14
-lattice in the DAE (native backend); a run the solver stops is reported as such.
+"""The bundled phototaxis scenes (module 3, lamp switched left -> right; the pneumatic robot, 210 s,
+and the prescribed-stroke one, 300 s): wall time, steps and unknowns with the body as a table and as
+the 4 x 14 lattice in the DAE (native backend); a run the solver stops is reported as such.
 
     python benchmarks/phototaxis.py [--repeat 3]
 
