@@ -17,6 +17,7 @@ Only numpy, ctypes and the standard library are used here.
 
 from __future__ import annotations
 
+import concurrent.futures
 import ctypes
 import hashlib
 import importlib.util
@@ -467,11 +468,53 @@ _built: dict[tuple, "NativeModel"] = {}           # (source, cache dir, override
 _lock = threading.Lock()
 
 
-def compile_command(cc: str, libs: dict, output: str, model_path: str) -> list[str]:
-    return ([cc, *CFLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-o", output, str(DRIVER_PATH),
-             *(str(DRIVER_PATH.parent / c) for c in DRIVER_EXTRA_C), model_path]
+def compile_command(cc: str, libs: dict, output: str, model_path: str, driver_objects=None) -> list[str]:
+    """gcc's command for one model's shared library: the model's source (or object), and the
+    driver's sources or (``driver_objects``) their objects compiled once (:func:`driver_objects`)."""
+    driver = driver_objects or [str(DRIVER_PATH), *(str(DRIVER_PATH.parent / c) for c in DRIVER_EXTRA_C)]
+    return ([cc, *CFLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-o", output, *map(str, driver), model_path]
             + [libs[k] for k in _LINK_ORDER]
             + [f"-Wl,-rpath,{libs['libdir']}", "-lm"])
+
+
+#: flags of an object compiled for the model's shared library (CFLAGS without the linking ones)
+_OBJECT_FLAGS = tuple(f for f in CFLAGS if f != "-shared" and not f.startswith("-Wl,"))
+
+
+def _run_compiler(cmd) -> subprocess.CompletedProcess:
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise NativeUnavailable(f"compiler failed to run: {exc}") from exc
+
+
+def driver_objects(cc: str, cdir: Path) -> list[Path] | None:
+    """The driver's C files compiled once into objects in the cache folder (keyed by their sources,
+    the headers, the flags and the compiler), so that a new model compiles only its own source:
+    about half a second of every cold compile. None if they cannot be built (the caller compiles the
+    sources with the model then)."""
+    flags = list(_OBJECT_FLAGS)
+    out = []
+    try:
+        headers = "".join((DRIVER_PATH.parent / f).read_text() for f in DRIVER_HEADERS)
+        for src in (DRIVER_PATH, *(DRIVER_PATH.parent / c for c in DRIVER_EXTRA_C)):
+            key = hashlib.sha256("\0".join([src.read_text(), headers, " ".join(flags + list(DIAG_FLAGS)), cc])
+                                 .encode()).hexdigest()[:24]
+            obj = cdir / f"driver_{src.stem}_{key}.o"
+            if not obj.exists():
+                tmp = Path(tempfile.mkdtemp(prefix=".build-", dir=cdir))
+                try:
+                    proc = subprocess.run([cc, *flags, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-c", str(src),
+                                           "-o", str(tmp / "o.o")], capture_output=True, text=True, timeout=600)
+                    if proc.returncode != 0:
+                        return None
+                    os.replace(tmp / "o.o", obj)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
+            out.append(obj)
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    return out
 
 
 def build(model_c_source: str) -> NativeModel:
@@ -568,12 +611,21 @@ def _compile(cc, libs, model_c_source: str, cdir: Path, key: str) -> float:
         with open(model_path, "w") as f:
             f.write(model_c_source)
         tmp_so = os.path.join(tmpdir, "out.so")
-        cmd = compile_command(cc, libs, tmp_so, model_path)
         t_c = time.perf_counter()
-        try:
-            proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-        except (OSError, subprocess.TimeoutExpired) as exc:
-            raise NativeUnavailable(f"compiler failed to run: {exc}") from exc
+        # the model's object and (once per cache folder) the driver's, side by side on two cores; then
+        # one link. If the objects cannot be made, one command compiles everything as before.
+        model_obj = os.path.join(tmpdir, "model.o")
+        with concurrent.futures.ThreadPoolExecutor(1) as pool:
+            objects = pool.submit(driver_objects, cc, cdir)
+            cmd = [cc, *_OBJECT_FLAGS, *DIAG_FLAGS, f"-I{DRIVER_PATH.parent}", "-c", model_path, "-o", model_obj]
+            proc = _run_compiler(cmd)
+            drivers = objects.result()
+        if proc.returncode == 0 and drivers:
+            cmd = compile_command(cc, libs, tmp_so, model_obj, drivers)
+        else:
+            cmd = compile_command(cc, libs, tmp_so, model_path)
+        if proc.returncode == 0:
+            proc = _run_compiler(cmd)
         seconds = time.perf_counter() - t_c
         if proc.returncode != 0 or not os.path.exists(tmp_so):
             raise NativeUnavailable("compile error:\n" + " ".join(cmd) + "\n" + proc.stderr + proc.stdout)

@@ -613,10 +613,12 @@ def test_c_source_shape():
     ctx = r"const cosim_ctx \*c, double t, const double \*y, const double \*yp"
     for name, tail in (("cosim_residual", r", double \*res\)"), ("cosim_jacobian", r", double cj, double \*jv\)"),
                        ("cosim_events", r", double \*g\)"), ("cosim_outputs", r", const int \*want, double \*out\)")):
-        assert re.search(rf"^void {name}\({ctx}{tail}", src, re.M), name
+        assert re.search(rf"^(COSIM_BULKY )?void {name}\({ctx}{tail}", src, re.M), name
     assert re.search(r"^void cosim_reset\(const cosim_ctx \*c, int k, double t, double \*y, const double \*yp\)",
                      src, re.M)
     assert src.count("{") == src.count("}")
+    # the long straight-line functions at -O1 under gcc (same IEEE results), nothing elsewhere
+    assert re.search(r"^COSIM_BULKY void cosim_jacobian\(", src, re.M) and "#define COSIM_BULKY\n" in src
     assert "pow(y[2], p[2])" in src                 # a runtime exponent stays pow()
     assert re.search(r"\(t\d+ \* t\d+\) \* t\d+", src)   # ** 3 with a constant exponent: products
     for s, _ in FNS.jacobian:                       # Jacobian values by slot
