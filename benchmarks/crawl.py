@@ -27,10 +27,17 @@ from cosim.scene import bundled, load
 from cosim.simulate import build
 
 
-def crawler(fidelity: str, cycles: int, friction: str):
+#: the gait's simplest form: two point feet on the spine's ends, independent axes, imposed bending (the
+#: crawler before the body-wide feet; experiments/crawl_straight.py's "point feet")
+POINT_FEET = {"coupling": "axes", "body_bending": "imposed", "contact_positions": [0.0, 1.0],
+              "contact_offsets": ["0 m", "0 m"], "contact_loads": [1.0, 1.0], "lateral_friction": 1.0}
+
+
+def crawler(fidelity: str, cycles: int, friction: str, point_feet: bool = False):
+    gait = {"friction": friction, **(POINT_FEET if point_feet else {})}
     return load(bundled("crawler"), {
         "experiment": {"duration": 1.6 * (cycles + 1), "output_interval": 0.05},
-        "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": {"friction": friction}}}})
+        "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": gait}}})
 
 
 def oscillator(cycles: int):
@@ -91,7 +98,8 @@ def main(argv=None) -> list[dict]:
     if args.repeats < 1 or args.cycles < 1:
         ap.error("--repeats and --cycles must be at least 1")
     rows = measure_together([("feet-only oscillator (oscillator_benchmark)", oscillator(args.cycles)),
-                             (f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction))],
+                             (f"crawl, table body ({args.friction})", crawler("table", args.cycles, args.friction)),
+                             ("  the same on two point feet", crawler("table", args.cycles, args.friction, True))],
                             args.repeats)
     if not args.no_lattice:
         rows.append(measure(f"crawl, 4x14 lattice in the DAE ({args.friction})",
@@ -103,12 +111,13 @@ def main(argv=None) -> list[dict]:
     for r in rows:
         print(f"{r['case']:<46} {r['wall']:9.3f} {r['steps']:8d} {r['us_step']:8.2f} {r['unknowns']:8d} "
               f"{r['solver']:>7} {r['events']:7d} {r['cold']:16.2f}")
-    base, table = rows[:2]
-    ratios = sorted(t / b for t, b in zip(table["walls"], base["walls"]))
-    print(f"table body / feet-only oscillator: {statistics.median(ratios):.2f}x, median of the per-repeat ratios "
-          f"(range {ratios[0]:.2f}-{ratios[-1]:.2f}; target <= 2x)")
+    base, table, point = rows[:3]
+    for what, case in (("body-wide feet (the scene's)", table), ("two point feet", point)):
+        ratios = sorted(t / b for t, b in zip(case["walls"], base["walls"]))
+        print(f"table body / feet-only oscillator, {what}: {statistics.median(ratios):.2f}x, median of the "
+              f"per-repeat ratios (range {ratios[0]:.2f}-{ratios[-1]:.2f}; target <= 2x)")
     if not args.no_lattice:
-        lattice = rows[2]
+        lattice = rows[3]
         print(f"lattice: {lattice['wall']:.2f} s for {args.cycles} cycles (target < 3 s), cold compile "
               f"{lattice['cold']:.2f} s (target < 3 s)")
     return rows
