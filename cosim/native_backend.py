@@ -626,6 +626,15 @@ def _compile(cc, libs, model_c_source: str, cdir: Path, key: str) -> float:
             cmd = compile_command(cc, libs, tmp_so, model_path)
         if proc.returncode == 0:
             proc = _run_compiler(cmd)
+            if proc.returncode != 0 and drivers:
+                # a damaged cached driver object (truncated, foreign): drop them, compile the sources
+                for obj in drivers:
+                    try:
+                        obj.unlink()
+                    except OSError:
+                        pass
+                cmd = compile_command(cc, libs, tmp_so, model_path)
+                proc = _run_compiler(cmd)
         seconds = time.perf_counter() - t_c
         if proc.returncode != 0 or not os.path.exists(tmp_so):
             raise NativeUnavailable("compile error:\n" + " ".join(cmd) + "\n" + proc.stderr + proc.stdout)

@@ -963,3 +963,27 @@ def test_model_without_every_abi_function_is_native_unavailable():
     with pytest.raises(nb.NativeUnavailable) as ei:
         nb.build(src)
     assert "cosim_reset" in ei.value.reason
+
+
+def test_a_damaged_cached_driver_object_is_rebuilt(tmp_path, monkeypatch):
+    """The driver's C files are compiled once per cache folder into objects (native_backend.driver_objects);
+    a truncated object must not break every later build: the link fails, the objects are dropped and the
+    sources compiled with the model instead, and the model runs natively."""
+    import cosim
+    from cosim import native_backend
+    from cosim.scene import bundled, load
+    monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
+    scene = load(bundled("default"), {"experiment": {"duration": "1 s"}})
+    first = cosim.run(scene)
+    assert first.attrs["stats"]["backend"] == "native"
+    objects = sorted(tmp_path.rglob("driver_*.o"))
+    assert len(objects) == 2
+    for obj in objects:
+        obj.write_bytes(b"not an object file")
+    native_backend._built.clear()
+    native_backend._loaded.clear()
+    # another model (new C source): a compile that links the cached objects
+    again = cosim.run(load(bundled("oscillator_benchmark"), {"experiment": {"duration": "1 s"}}))
+    assert again.attrs["stats"]["backend"] == "native" and not again.attrs["stats"]["fallback"]
+    assert again.attrs["stats"]["compile_time"] > 0
+    assert all(not obj.exists() or obj.read_bytes() != b"not an object file" for obj in objects)
