@@ -728,3 +728,30 @@ def test_two_instances_do_not_share_state(built):
     assert np.array_equal(runs[0][:, 0], alone["actuator.pressure"][1:])
     assert runs[1][-1, 1] > runs[0][-1, 1]          # the lower snap pressure cycles faster
     assert runs[1][:, 0].max() < runs[0][:, 0].max()
+
+
+def test_the_whole_crawler_passes_its_first_breakaway_as_model_exchange(tmp_path):
+    """The crawler (pump, valve, HGO actuator, table body, planar gait on body-wide feet) as one ME FMU in
+    fmpy's CVode: at each derivative call the FMU solves the algebraic balance (extension rate, pose
+    rates) by Newton. At the front feet's first breakaway (t = 0.093 s) a full Newton step overshoots
+    onto the friction law's flat tail; an undamped Newton stopped the run there. With the halved steps
+    it runs on: until the first valve opening (2.6 s) the crawl equals the native run's to 2e-8 m
+    (CVode at rtol 1e-8 against IDA at 1e-9). fmpy's ME loop then locates the valve's events and steps to
+    its output grid in its own way, which shifts the slide after each opening by under a micrometre
+    (measured 0.7 um of the 9 cm at 0.05 s outputs, 4 um at 0.1 s): 1e-4 of the distance overall. The CS FMU
+    is the native run itself (bitwise)."""
+    scene = load(bundled("crawler"), {"experiment": {"duration": "5 s", "output_interval": "0.05 s"}})
+    path = export_fmu(scene, tmp_path / "crawler.fmu")
+    # the native reference on a 1 ms grid: fmpy adds rows at the events' own times, between the 0.05 s ones
+    tight = cosim.run(load(bundled("crawler"), {"experiment": {"duration": "5 s", "output_interval": "1 ms"},
+                                                "solver": {"rtol": 1e-9}}))
+    me = simulate_fmu(str(path), fmi_type="ModelExchange", stop_time=5.0, output_interval=0.05, relative_tolerance=1e-8,
+                      output=["gait.centre_x"])
+    x_native = np.interp(me["time"], tight.time, tight["gait.centre_x"])
+    before = me["time"] < 2.5
+    assert np.abs(me["gait.centre_x"][before] - x_native[before]).max() < 2e-8
+    crawled = tight["gait.centre_x"][-1]
+    assert crawled > 0.05
+    assert np.abs(me["gait.centre_x"] - x_native).max() < 1e-4 * crawled
+    cs = simulate_fmu(str(path), fmi_type="CoSimulation", stop_time=5.0, output_interval=0.05, output=["gait.centre_x"])
+    np.testing.assert_array_equal(cs["gait.centre_x"][-1], cosim.run(scene)["gait.centre_x"][-1])

@@ -92,6 +92,7 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   ALLOC(m->J0, double, n * n);
   ALLOC(m->M, double, n * n);
   ALLOC(m->rhs, double, n);
+  ALLOC(m->w_old, double, n);
   ALLOC(m->seed_z, double, n);
   ALLOC(m->dz, double, n);
   ALLOC(m->dzp, double, n);
@@ -122,7 +123,7 @@ void fmu_free(fmu_inst *m) {
   if (!m) return;
   fmu_cs_free(m);
   free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->hit); free(m->g); free(m->out); free(m->res);
-  free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->seed_z); free(m->dz); free(m->dzp);
+  free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->w_old); free(m->seed_z); free(m->dz); free(m->dzp);
   free(m->dres_du); free(m->dy); free(m->dyp); free(m->du); free(m->u_seed); free(m->mode);
   free(m->piv); free(m->want); free(m->cs_atol);
   free(m);
@@ -197,33 +198,50 @@ static int newton_matrix(fmu_inst *m) {
   return lu_factor(m->M, n, m->piv);
 }
 
-/* z' of the differential and z of the algebraic variables from F = 0 */
+/* the unknown i of the Newton iteration: z' of a differential variable, z of an algebraic one */
+static double *unknown(fmu_inst *m, int i) { return fmu_id[i] != 0.0 ? &m->zp[i] : &m->z[i]; }
+
+static double residual_norm(const double *res, int n) {
+  double worst = 0.0;
+  int i;
+  for (i = 0; i < n; i++)
+    if (!(fabs(res[i]) <= worst)) worst = fabs(res[i]);   /* NaN propagates */
+  return worst;
+}
+
+/* z' of the differential and z of the algebraic variables from F = 0. A step that does not lower the
+   residual (a friction law saturating where a foot breaks away: a full Newton step overshoots onto
+   the flat tail) is halved, up to 8 times, and the matrix is refreshed at the next iteration. */
 static int solve(fmu_inst *m) {
-  int n = fmu_n, i, it;
+  int n = fmu_n, i, it, refresh = 1;
   double last = INFINITY;
   if (m->solved) return 0;
   for (i = 0; i < n; i++)
     if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
+  cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
   for (it = 0; it < NEWTON_MAX_ITERS; it++) {
     double worst = 0.0, loose = 0.0;   /* max_i |step_i| / (rtol |w_i| + atol), per unknown (scaled) */
-    int stalled;
-    cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
+    double norm0, lambda;
+    int stalled, ls;
     for (i = 0; i < n; i++)
       if (!isfinite(m->res[i])) {
         fmu_logf(m, FMU_ERROR, "logStatusError", "residual row %d is not finite at t=%.17g", i, m->t);
         return -1;
       }
+    norm0 = residual_norm(m->res, n);
     /* the matrix is refreshed every few iterations (a chord step in between) */
-    if (it % 4 == 0 && newton_matrix(m) != 0) {
+    if ((refresh || it % 4 == 0) && newton_matrix(m) != 0) {
       fmu_logf(m, FMU_ERROR, "logStatusError",
                "singular Newton matrix at t=%.17g (the DAE is not index 1 at this point)", m->t);
       return -1;
     }
+    refresh = 0;
     for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
     lu_solve(m->M, n, m->piv, m->rhs);
     for (i = 0; i < n; i++) {
-      double *w = fmu_id[i] != 0.0 ? &m->zp[i] : &m->z[i];
+      double *w = unknown(m, i);
       double r;
+      m->w_old[i] = *w;
       *w += m->rhs[i];
       r = fabs(m->rhs[i]) / (NEWTON_TOL * fabs(*w) + NEWTON_ATOL);
       if (!(r <= worst)) worst = r;   /* NaN propagates */
@@ -239,6 +257,14 @@ static int solve(fmu_inst *m) {
       return 0;
     }
     last = worst;
+    /* the full step's residual; halve the step while it does not decrease */
+    cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
+    for (ls = 0, lambda = 1.0; ls < 8 && !(residual_norm(m->res, n) < norm0); ls++) {
+      lambda *= 0.5;
+      for (i = 0; i < n; i++) *unknown(m, i) = m->w_old[i] + lambda * m->rhs[i];
+      cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
+    }
+    if (ls > 0) refresh = 1;
   }
   fmu_logf(m, FMU_ERROR, "logStatusError",
            "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g (step %g "

@@ -66,7 +66,7 @@ typedef struct fmu_inst {
   double t, t_start, t_stop;
   int stop_defined;
   double *p, *z, *zp, *g_ref, *g_max, *g, *out, *res, *jv, *J0, *M, *rhs, *seed_z, *dz, *dzp, *dres_du, *dy,
-      *dyp, *du, *u_seed;
+      *dyp, *du, *u_seed, *w_old;
   int *mode, *piv, *want, *hit;
   int solved;               /* z, zp consistent with t, states, inputs, modes */
   int inputs_changed;       /* CS: an input moved since the last step */
