@@ -1,5 +1,5 @@
 """The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim animate OUT.nc``,
-``cosim sweep SWEEP.toml``."""
+``cosim sweep SWEEP.toml``, ``cosim bench [SCENE]``, ``cosim export-fmu``."""
 
 from __future__ import annotations
 
@@ -60,6 +60,16 @@ def _parser() -> argparse.ArgumentParser:
                     help="change the base scene for every case, as the sweep file's [set] (VALUE is TOML), "
                          "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
+    bn = sub.add_parser("bench", help="work-precision of a scene: run time against error over a tolerance sweep")
+    bn.add_argument("scene", nargs="?", default=None,
+                    help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
+    bn.add_argument("--rtol", action="append", type=float, metavar="RTOL",
+                    help="a tolerance to run (repeat; default 1e-4 ... 1e-8 by decades)")
+    bn.add_argument("--reference-rtol", type=float, default=None, help="the reference's tolerance (default 1e-10)")
+    bn.add_argument("--repeats", type=int, default=3, help="runs per tolerance; the wall is their median (default 3)")
+    bn.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
+    bn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scene value (VALUE is TOML), e.g. --set experiment.duration='\"30 s\"'")
     fx = sub.add_parser("export-fmu", help="export a scene, or some of its components, as an FMU (FMI 3.0 or 2.0, "
                         "Model Exchange and Co-Simulation)")
     fx.add_argument("scene", nargs="?", default=None,
@@ -252,6 +262,23 @@ def _case_progress():
         bar.close()
 
 
+def _cmd_bench(args) -> int:
+    from dataclasses import replace
+    from cosim import bench
+    from cosim import scene as scene_io
+    sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
+    if args.backend:
+        sc = replace(sc, solver=replace(sc.solver, backend=args.backend))
+    reference = bench.REFERENCE_RTOL if args.reference_rtol is None else args.reference_rtol
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rows = bench.work_precision(sc, args.rtol or bench.RTOLS, reference, args.repeats)
+    _print_warnings(caught)
+    print(f"{sc.name}: {sc.experiment.duration:g} s simulated, {sc.solver.backend} backend")
+    print(bench.table(rows, reference))
+    return 0
+
+
 def _cmd_export_fmu(args) -> int:
     from cosim import scene as scene_io
     from cosim.fmu_export import export_fmu
@@ -359,6 +386,8 @@ def _dispatch(args) -> int:
             return _cmd_sweep(args)
         if args.command == "export-fmu":
             return _cmd_export_fmu(args)
+        if args.command == "bench":
+            return _cmd_bench(args)
         if args.command == "scenes":
             from cosim.scene import BUNDLED
             for p in sorted(BUNDLED.glob("*.toml")):
