@@ -22,19 +22,15 @@ import statistics
 import tempfile
 import time
 
+import components.gait
 import cosim
 from cosim.scene import bundled, load
 from cosim.simulate import build
 
 
-#: the gait's simplest form: two point feet on the spine's ends, independent axes, imposed bending (the
-#: crawler before the body-wide feet; experiments/crawl_straight.py's "point feet")
-POINT_FEET = {"coupling": "axes", "body_bending": "imposed", "contact_positions": [0.0, 1.0],
-              "contact_offsets": ["0 m", "0 m"], "contact_loads": [1.0, 1.0], "lateral_friction": 1.0}
-
-
 def crawler(fidelity: str, cycles: int, friction: str, point_feet: bool = False):
-    gait = {"friction": friction, **(POINT_FEET if point_feet else {})}
+    # point feet: the gait's simplest form (the crawler before the body-wide feet)
+    gait = {"friction": friction, **(components.gait.point_feet() if point_feet else {})}
     return load(bundled("crawler"), {
         "experiment": {"duration": 1.6 * (cycles + 1), "output_interval": 0.05},
         "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": gait}}})

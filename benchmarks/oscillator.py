@@ -26,10 +26,10 @@ from cosim.simulate import build
 DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (PERFORMANCE.md §1)
 
 
-def scene(fidelity: str, backend: str, rtol: float = 1e-6):
+def scene(fidelity: str, backend: str, rtol: float = 1e-6, duration: float = DURATION):
     return load(bundled("oscillator_benchmark"), {
         "solver": {"rtol": rtol, "backend": backend},
-        "experiment": {"duration": DURATION, "output_interval": 0.05},
+        "experiment": {"duration": duration, "output_interval": 0.05},
         "components": {"valve": {"params": {"fidelity": fidelity}}}})
 
 

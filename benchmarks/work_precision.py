@@ -25,16 +25,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import statistics
 from pathlib import Path
 
 import numpy as np
 
-import cosim
+import oscillator   # benchmarks/oscillator.py: the same scene
+from cosim import bench
 from cosim.analysis import cycle_metrics
 from cosim.errors import CosimError
-from cosim.scene import bundled, load
-from cosim.simulate import build
 
 DURATION = {"switch": 141.0, "membrane": 156.0}     # PERFORMANCE.md §1: 101 openings = 100 cycles
 RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -43,22 +41,9 @@ ANCHOR = {"switch": ((1.9, 0.0331), (3.2e-2, 0.0696), (2.2e-4, 0.124)),
           "membrane": ((1.1, 0.0567), (2.5e-2, 0.112), (3.8e-4, 0.223))}
 
 
-def scene(fidelity: str, rtol: float, backend: str = "native"):
-    return load(bundled("oscillator_benchmark"), {
-        "solver": {"rtol": rtol, "backend": backend},
-        "experiment": {"duration": DURATION[fidelity], "output_interval": 0.05},
-        "components": {"valve": {"params": {"fidelity": fidelity}}}})
-
-
 def solve(fidelity: str, rtol: float, backend: str, repeats: int):
-    sc = scene(fidelity, rtol, backend)
-    system = build(sc)
-    res = cosim.run(sc, system=system)       # warm-up: compile and imports
-    walls = []
-    for _ in range(repeats):
-        res = cosim.run(sc, system=system)
-        walls.append(res.attrs["stats"]["solve_time"])
-    return res, statistics.median(walls)
+    _, res, wall = bench.solve(oscillator.scene(fidelity, backend, rtol, DURATION[fidelity]), repeats)
+    return res, wall
 
 
 def errors(res, ref) -> dict:

@@ -330,6 +330,20 @@ class PlanarGaitParams:
                                    doc="rear tangent heading at t = 0 (0 = +x, counter-clockwise)", source="+x")
 
 
+#: the parameters of the gait's simplest form, two point feet on the spine's ends with independent axes
+#: and imposed bending (see "Wide feet"); :func:`point_feet` gives their defaults
+POINT_FEET_FIELDS = ("coupling", "body_bending", "contact_positions", "contact_offsets", "contact_loads",
+                     "lateral_friction")
+
+
+def point_feet() -> dict:
+    """Scene overrides that put a gait back on its default point feet (a scene's body-wide feet replaced):
+    the defaults of :data:`POINT_FEET_FIELDS`, as the scene loader takes them."""
+    defaults = PlanarGaitParams()
+    return {name: list(v) if isinstance(v, tuple) else v
+            for name, v in ((name, getattr(defaults, name)) for name in POINT_FEET_FIELDS)}
+
+
 class PlanarGait(Component):
     """A quasi-static arc-shaped body on frictional contacts: pose rates from the friction balance."""
 

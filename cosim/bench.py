@@ -58,7 +58,8 @@ def _with_rtol(scene, rtol: float):
     return replace(scene, solver=replace(scene.solver, rtol=rtol, atol=None))
 
 
-def _solve(scene, repeats: int):
+def solve(scene, repeats: int = 1):
+    """(system, the last result, the median integration time of ``repeats`` runs of one built system)."""
     import cosim
     from cosim.simulate import build
     system = build(scene)
@@ -96,11 +97,11 @@ def work_precision(scene, rtols=RTOLS, reference_rtol: float = REFERENCE_RTOL, r
         problems.append(("repeats", f"{repeats!r}: expected at least 1"))
     if problems:
         raise SceneError(problems)
-    _, ref, _ = _solve(_with_rtol(scene, float(reference_rtol)), 1)
+    _, ref, _ = solve(_with_rtol(scene, float(reference_rtol)), 1)
     rows = []
     for rtol in rtols:
         try:
-            system, res, wall = _solve(_with_rtol(scene, rtol), repeats)
+            system, res, wall = solve(_with_rtol(scene, rtol), repeats)
         except CosimError as exc:
             rows.append(Row(rtol=rtol, failure=str(exc).splitlines()[0]))
             continue

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from components.gait import point_feet as gait_point_feet
 import cosim
 from cosim.analysis import cycle_metrics
 from cosim.plot import plot_traces
@@ -81,8 +82,7 @@ def main(argv=None) -> dict:
           f"({100 * (tb['cm_per_cycle'] / lt['cm_per_cycle'] - 1):+.3f} %), period {tb['period'] - lt['period']:+.2e} s")
     print("FACTS.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
     turning = {}
-    point_feet = {"contact_positions": [0.0, 1.0], "contact_offsets": [0.0, 0.0], "contact_loads": [1.0, 1.0],
-                  "coupling": "axes", "body_bending": "imposed", "lateral_friction": 1.0}
+    point_feet = gait_point_feet()
     for n_d, feet in [(n, f) for n in (2, 3, 4, 5) for f in ("wide", "point")]:
         if feet == "point" and args.friction == "switched":
             continue

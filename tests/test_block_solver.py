@@ -12,6 +12,7 @@ import pytest
 import scipy.sparse as sp
 
 import cosim
+from components.gait import point_feet
 from cosim import block_plan, native_backend
 from cosim.errors import SceneError
 from cosim.problem import choose_linear_solver
@@ -21,8 +22,7 @@ from cosim.simulate import build
 
 # the bundled crawler with the lattice body on two point feet (the gait's simplest form: this file
 # tests the linear algebra, not the gait)
-POINT_FEET = {"coupling": "axes", "body_bending": "imposed", "contact_positions": [0.0, 1.0],
-              "contact_offsets": ["0 m", "0 m"], "contact_loads": [1.0, 1.0], "lateral_friction": 1.0}
+POINT_FEET = point_feet()
 
 
 def lattice_scene(duration="2 s", **solver):
