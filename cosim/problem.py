@@ -106,7 +106,7 @@ def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int
     n = system.n
     if n <= DENSE_MAX:
         return "dense", mu, ml
-    bp = block_plan.for_system(system)
+    bp = _plan_of(system)
     if bp is not None and block_plan.cost(bp) < 0.5 * block_plan.band_cost(n, mu, ml):
         return "block", mu, ml
     # band up to a quarter of n wide: the 4 x 14 kirigami lattice (n = 354, width 56) takes 93 us per
@@ -155,8 +155,17 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         max_recoveries=getattr(settings, "max_recoveries", 0))
 
 
+def _plan_of(system):
+    """The system's bordered block plan (None: no such structure), made once per system: the choice of
+    the solver and every run and rerun of the same system share it."""
+    cache = system.__dict__
+    if "_block_plan" not in cache:
+        cache["_block_plan"] = block_plan.for_system(system)
+    return cache["_block_plan"]
+
+
 def _block_plan(system):
-    bp = block_plan.for_system(system)
+    bp = _plan_of(system)
     if bp is None:
         from cosim.errors import SceneError
         raise SceneError([("solver.linear_solver", "'block': this system has no bordered block-triangular "
