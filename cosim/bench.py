@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.errors import CosimError, SceneError
+from cosim.errors import CosimError, Interrupted, SceneError
 
 #: the tolerances swept by default, and the reference's
 RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -102,6 +102,8 @@ def work_precision(scene, rtols=RTOLS, reference_rtol: float = REFERENCE_RTOL, r
     for rtol in rtols:
         try:
             system, res, wall = solve(_with_rtol(scene, rtol), repeats)
+        except Interrupted:          # Ctrl-C, SIGTERM: stop the whole bench, not just this row
+            raise
         except CosimError as exc:
             rows.append(Row(rtol=rtol, failure=str(exc).splitlines()[0]))
             continue

@@ -55,3 +55,21 @@ def test_the_command_prints_the_table():
     bad = subprocess.run([sys.executable, "-m", "cosim", "bench", "--repeats", "0"], capture_output=True, text=True,
                          timeout=300)
     assert bad.returncode == 2 and "repeats: 0: expected at least 1" in bad.stderr
+
+
+def test_an_interrupt_stops_the_whole_bench(monkeypatch):
+    """Ctrl-C during one tolerance's run ends the bench (not a failed row and on to the next one)."""
+    from cosim.errors import Interrupted
+    calls = []
+
+    def interrupted(scene, repeats=1):
+        calls.append(scene.solver.rtol)
+        if len(calls) > 1:          # the reference runs, then the first swept rtol is interrupted
+            raise Interrupted("interrupted at t = 1 s", time=1.0, partial=None, by_signal=True)
+        return real(scene, repeats)
+
+    real = bench.solve
+    monkeypatch.setattr(bench, "solve", interrupted)
+    with pytest.raises(Interrupted):
+        bench.work_precision(oscillator(), rtols=(1e-4, 1e-6))
+    assert calls == [bench.REFERENCE_RTOL, 1e-4]
