@@ -28,17 +28,29 @@ from cosim.scene import bundled, load
 from cosim.simulate import build
 
 
+def exact_cycles(make, cycles: int):
+    """``make(duration)``'s scene cut at the valve's (cycles + 1)-th opening: the first fill, then exactly
+    ``cycles`` whole valve cycles, whatever the case's period (the crawl's 1.31 s, the oscillator's
+    1.39 s), so that every case is timed over the same number of cycles (one trial run finds the time)."""
+    res = cosim.run(make(2.0 * (cycles + 2)))     # periods here are 1.2-1.6 s
+    opens = [t for t, comp, name in zip(res.event_time, res.event_component, res.event_name)
+             if comp == "valve" and name == "snap_open"]
+    if len(opens) < cycles + 1:
+        raise RuntimeError(f"only {len(opens)} valve openings in the trial run, need {cycles + 1}")
+    return make(float(opens[cycles]))
+
+
 def crawler(fidelity: str, cycles: int, friction: str, point_feet: bool = False):
     # point feet: the gait's simplest form (the crawler before the body-wide feet)
     gait = {"friction": friction, **(components.gait.point_feet() if point_feet else {})}
-    return load(bundled("crawler"), {
-        "experiment": {"duration": 1.6 * (cycles + 1), "output_interval": 0.05},
-        "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": gait}}})
+    return exact_cycles(lambda duration: load(bundled("crawler"), {
+        "experiment": {"duration": duration, "output_interval": 0.05},
+        "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": gait}}}), cycles)
 
 
 def oscillator(cycles: int):
-    return load(bundled("oscillator_benchmark"), {"experiment": {"duration": 1.41 * (cycles + 1),
-                                                                  "output_interval": 0.05}})
+    return exact_cycles(lambda duration: load(bundled("oscillator_benchmark"), {
+        "experiment": {"duration": duration, "output_interval": 0.05}}), cycles)
 
 
 def cold_compile(scene) -> float:
@@ -101,7 +113,7 @@ def main(argv=None) -> list[dict]:
         rows.append(measure(f"crawl, 4x14 lattice in the DAE ({args.friction})",
                             crawler("lattice", args.cycles, args.friction), args.repeats))
     load = " / ".join(f"{x:.2f}" for x in os.getloadavg())
-    print(f"{args.cycles} valve cycles, native backend, rtol 1e-6, median of {args.repeats}; load average {load}")
+    print(f"{args.cycles} valve cycles after the first fill (each case cut at its own 101st opening), native backend, rtol 1e-6, median of {args.repeats}; load average {load}")
     print(f"{'case':<46} {'wall [s]':>9} {'steps':>8} {'us/step':>8} {'unknowns':>8} {'solver':>7} {'events':>7} "
           f"{'cold compile [s]':>16}")
     for r in rows:
