@@ -156,25 +156,41 @@ class FrictionMode(IntEnum):
     SLIP_NEGATIVE = 2
 
 
-def sinc(u):
-    """sin(u)/u, with its Taylor series near 0 (floats or expressions)."""
+def sinc(u, sin_u=None):
+    """sin(u)/u, with its Taylor series near 0 (floats or expressions); ``sin_u``: sin(u) if the caller
+    has it (an expression then shares it)."""
     if isinstance(u, float):
         return 1.0 - u * u / 6.0 + u ** 4 / 120.0 if abs(u) < SINC_SERIES_BELOW else math.sin(u) / u
-    return where(fabs(u) < SINC_SERIES_BELOW, 1.0 - u * u / 6.0 + u * u * u * u / 120.0, sin(u) / u)
+    return where(fabs(u) < SINC_SERIES_BELOW, 1.0 - u * u / 6.0 + u * u * u * u / 120.0,
+                 (sin(u) if sin_u is None else sin_u) / u)
+
+
+def body_point(length, bending, sigma, offset=0.0):
+    """The point at arc fraction ``sigma`` of the body arc, shifted by ``offset`` to the left of it, in
+    the rear end's frame (x along the rear tangent, y to its left): (px, py, cos(sigma alpha),
+    sin(sigma alpha)), the last two the turn of the arc's tangent there (floats or expressions). One
+    sine and cosine of the half turn give them all: p = sigma L sinc(h) e(h) + offset (-sin 2h, cos 2h),
+    h = sigma alpha / 2."""
+    half = 0.5 * sigma * bending
+    if isinstance(half, float):
+        sh, ch = math.sin(half), math.cos(half)
+    else:
+        sh, ch = sin(half), cos(half)
+    chord = sigma * length * sinc(half, sh)
+    turn_sin, turn_cos = 2.0 * sh * ch, 1.0 - 2.0 * sh * sh
+    if isinstance(offset, float) and offset == 0.0:
+        return chord * ch, chord * sh, turn_cos, turn_sin
+    return chord * ch - offset * turn_sin, chord * sh + offset * turn_cos, turn_cos, turn_sin
 
 
 def arc_point(x, y, heading, length, bending, sigma, offset=0.0):
     """Position (px, py) and tangent heading of the point at arc fraction ``sigma`` of the body arc
     (rear end at (x, y) with tangent ``heading``), shifted by ``offset`` to the left of the arc
-    (floats or expressions)."""
-    half = 0.5 * sigma * bending
-    chord = sigma * length * sinc(half)
-    h = heading + sigma * bending
-    px = x + chord * cos(heading + half)
-    py = y + chord * sin(heading + half)
-    if isinstance(offset, float) and offset == 0.0:
-        return px, py, h
-    return px - offset * sin(h), py + offset * cos(h), h
+    (floats or expressions): :func:`body_point` turned by the heading."""
+    bx, by, _, _ = body_point(length, bending, sigma, offset)
+    floats = all(isinstance(v, float) for v in (heading, bx, by))
+    c, s = (math.cos(heading), math.sin(heading)) if floats else (cos(heading), sin(heading))
+    return x + bx * c - by * s, y + bx * s + by * c, heading + sigma * bending
 
 
 def sigmoid(x, kind: str):
@@ -376,19 +392,20 @@ class PlanarGait(Component):
 
     @property
     def algebraics(self):
-        base = (Var("velocity_x", "m/s", "rear end velocity x'", 0.01),
-                Var("velocity_y", "m/s", "rear end velocity y'", 0.01),
+        base = (Var("velocity_forward", "m/s", "rear end velocity along its tangent (the rear end's frame)", 0.01),
+                Var("velocity_left", "m/s", "rear end velocity to the left of its tangent (the rear end's frame)", 0.01),
                 Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 0.1))
         return base + ((Var("deflection_rate", "rad/s", "rate of bending_deflection", 0.1),) if self.compliant else ())
 
     def nominal(self, var):
         scale = self.params.rate_scale
-        return ({"velocity_x": scale, "velocity_y": scale, "turn_rate": 10.0 * scale, "deflection_rate": 10.0 * scale}
+        return ({"velocity_forward": scale, "velocity_left": scale, "turn_rate": 10.0 * scale, "deflection_rate": 10.0 * scale}
                 .get(var) or super().nominal(var))
 
     @cached_property
     def outputs(self):
-        out = [Var("front_x", "m", "front end x", 0.05), Var("front_y", "m", "front end y", 0.05),
+        out = [Var("velocity_x", "m/s", "rear end velocity x'", 0.01), Var("velocity_y", "m/s", "rear end velocity y'", 0.01),
+               Var("front_x", "m", "front end x", 0.05), Var("front_y", "m", "front end y", 0.05),
                Var("front_heading", "rad", "front tangent heading psi + alpha", 1.0),
                Var("centre_x", "m", "arc midpoint x", 0.05), Var("centre_y", "m", "arc midpoint y", 0.05),
                Var("mean_heading", "rad", "heading of the arc midpoint psi + alpha/2", 1.0),
@@ -530,7 +547,7 @@ class PlanarGait(Component):
     def initial(self):
         p = self.params
         return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
-                "velocity_x": 0.0, "velocity_y": 0.0, "turn_rate": 0.0,
+                "velocity_forward": 0.0, "velocity_left": 0.0, "turn_rate": 0.0,
                 **({"bending_deflection": 0.0, "deflection_rate": 0.0} if self.compliant else {}),
                 **({"since_switch": 0.0} if self.switched else {})}
 
@@ -541,25 +558,26 @@ class PlanarGait(Component):
         # are taken with respect to the input symbol (d/d alpha of the arc, the chain factor is 1)
         bending = u.bending + x.bending_deflection if self.compliant else u.bending
         bending_rate = u.bending_rate + z.deflection_rate if self.compliant else u.bending_rate
-        coords = (x.x, x.y, x.heading, length, u.bending)
-        rates = (z.velocity_x, z.velocity_y, z.turn_rate, u.length_rate, bending_rate)
+        # rotation invariance: the balance is written in the rear end's frame (the pose rates as the rear
+        # end's forward and leftward velocity and the turn rate), so the heading enters only x' and y'
+        forward, left, turn = z.velocity_forward, z.velocity_left, z.turn_rate
         weight = p.mass * p.gravity
         total = p.contact_loads[0]
         for f in p.contact_loads[1:]:
             total = total + f
         share = s.derived(weight / total, "weight_per_share")
-        q_gen = [0.0] * 5
+        q_gen = [0.0] * 5     # generalised forces on (forward, left, heading, L, alpha)
         power = 0.0
         outputs, events = {}, {}
         for k in range(self.count):
-            cx, cy, h = arc_point(x.x, x.y, x.heading, length, bending, p.contact_positions[k], p.contact_offsets[k])
-            dcx = [derivative(cx, q) for q in coords]
-            dcy = [derivative(cy, q) for q in coords]
-            vx = sum((d * r for d, r in zip(dcx, rates)), start=0.0)
-            vy = sum((d * r for d, r in zip(dcy, rates)), start=0.0)
-            ch, sh = cos(h), sin(h)
-            v_ax = vx * ch + vy * sh
-            v_lat = -vx * sh + vy * ch
+            px, py, tc, ts = body_point(length, bending, p.contact_positions[k], p.contact_offsets[k])
+            # d/d alpha with respect to the input symbol: the chain factor of the deflection is 1
+            px_l, py_l = derivative(px, length), derivative(py, length)
+            px_a, py_a = derivative(px, u.bending), derivative(py, u.bending)
+            vx = forward - turn * py + px_l * u.length_rate + px_a * bending_rate
+            vy = left + turn * px + py_l * u.length_rate + py_a * bending_rate
+            v_ax = vx * tc + vy * ts
+            v_lat = -vx * ts + vy * tc
             normal = share * p.contact_loads[k]
             if self.switched:
                 f_ax, ax_plus, ax_minus = switched_coulomb(
@@ -601,15 +619,17 @@ class PlanarGait(Component):
                 kind = self.params.sigmoid
                 f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)
                 f_lat = regularised_coulomb(v_lat, normal, p.lateral_friction, p.lateral_friction, p.slip_velocity, kind)
-            fx = f_ax * ch - f_lat * sh
-            fy = f_ax * sh + f_lat * ch
-            for j in range(5):
-                q_gen[j] = q_gen[j] + fx * dcx[j] + fy * dcy[j]
+            fx = f_ax * tc - f_lat * ts
+            fy = f_ax * ts + f_lat * tc
+            for j, g in enumerate((fx, fy, px * fy - py * fx, fx * px_l + fy * py_l, fx * px_a + fy * py_a)):
+                q_gen[j] = q_gen[j] + g
             power = power + f_ax * v_ax + f_lat * v_lat
             outputs.update({f"axial_velocity_{k}": v_ax, f"lateral_velocity_{k}": v_lat,
                             f"axial_friction_{k}": f_ax, f"lateral_friction_{k}": f_lat})
         moment_nominal = weight * 0.1
-        rows = [Row(dx.x - z.velocity_x, 0.01), Row(dx.y - z.velocity_y, 0.01), Row(dx.heading - z.turn_rate, 0.1),
+        ch, sh = cos(x.heading), sin(x.heading)
+        velocity_x, velocity_y = forward * ch - left * sh, forward * sh + left * ch
+        rows = [Row(dx.x - velocity_x, 0.01), Row(dx.y - velocity_y, 0.01), Row(dx.heading - turn, 0.1),
                 Row(dx.dissipated + power, 1e-3),
                 *([Row(dx.since_switch - 1.0, 1.0)] if self.switched else []),
                 Row(q_gen[0], weight), Row(q_gen[1], weight), Row(q_gen[2], moment_nominal)]
@@ -620,7 +640,7 @@ class PlanarGait(Component):
                          moment_nominal)]
         fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
         mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
-        outputs.update({"front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
+        outputs.update({"velocity_x": velocity_x, "velocity_y": velocity_y, "front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
                         "mean_heading": x.heading + 0.5 * bending,
                         "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power,
                         "arc_bending": bending})

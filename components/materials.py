@@ -179,12 +179,24 @@ class _LumpedFilm(UsesEnvironment, Component):
                 Input("ambient_temperature", "K", "local ambient temperature (stimuli.temperature_k)",
                       default=293.15, env_default="temperature"))
 
-    def heat_row(self, s, transmittance=1.0) -> Row:
+    def _heat_flux(self, s, transmittance):
         p = s.p
         emissivity = p.emissivity if self.params.radiation else 0.0   # structural: the radiation term or not
-        rate = film_heat_rate(p.absorptance, s.u.irradiance, transmittance, p.heat_transfer,
+        return film_heat_rate(p.absorptance, s.u.irradiance, transmittance, p.heat_transfer,
                               s.u.ambient_temperature, s.x.temperature, emissivity)
-        return Row(p.density * p.heat_capacity * p.thickness * s.dx.temperature - rate, _FLUX_NOMINAL)
+
+    def heat_row(self, s, transmittance=1.0) -> Row:
+        p = s.p
+        return Row(p.density * p.heat_capacity * p.thickness * s.dx.temperature - self._heat_flux(s, transmittance),
+                   _FLUX_NOMINAL)
+
+    def temperature_rate(self, s, transmittance=1.0):
+        """dT/dt from the heat balance's right-hand side (not the state's y'), for rates that other
+        components' algebraic rows read: a y' would put IDA's cj into their rows of the iteration matrix
+        (measured: it made the phototaxis robot's matrix so ill-conditioned at small steps that its
+        Newton iteration stalled at 0.05 of the tolerance, x 20 the convergence test allows)."""
+        p = s.p
+        return self._heat_flux(s, transmittance) / (p.density * p.heat_capacity * p.thickness)
 
     def transition(self, s):
         p = s.p
@@ -295,11 +307,11 @@ class LceStrip(_LumpedFilm):
     def equations(self, s):
         p = s.p
         rows = [self.heat_row(s, s.u.transmittance)]
-        uptake = 0.0
+        uptake = uptake_now = 0.0
         if self.material.solvent:
             uptake = s.x.solvent_uptake
-            rows.append(Row(s.dx.solvent_uptake - uptake_rate(s.u.solvent, uptake, p.solvent_time_constant,
-                                                              p.solvent_time_constant), 1e-2))
+            uptake_now = uptake_rate(s.u.solvent, uptake, p.solvent_time_constant, p.solvent_time_constant)
+            rows.append(Row(s.dx.solvent_uptake - uptake_now, 1e-2))
         strain = actuation_strain(s.x.temperature, p.max_strain, p.transition_temperature, p.transition_width,
                                   p.reference_temperature, uptake)
         scale = stiffness_scale(s.x.temperature, p.hot_force_ratio, p.hot_temperature, p.transition_temperature,
@@ -311,9 +323,10 @@ class LceStrip(_LumpedFilm):
         # exact partial derivatives (a control module's algebraic balance needs its rate without
         # differentiating an algebraic variable): d/d span, and d/dt at a fixed span
         slope = E.where(E.gt(s.u.span, 0.0), derivative(tension, s.u.span), 0.0)
-        rate = derivative(tension, s.x.temperature) * s.dx.temperature
+        # the states' rates from their right-hand sides (temperature_rate)
+        rate = derivative(tension, s.x.temperature) * self.temperature_rate(s, s.u.transmittance)
         if self.material.solvent:
-            rate = rate + derivative(tension, uptake) * s.dx.solvent_uptake
+            rate = rate + derivative(tension, uptake) * uptake_now
         return Equations(rows=rows, outputs={
             "actuation_strain": strain, "rest_length": rest, "stiffness_scale": scale,
             "max_force": self.material.cold_force * scale, "stiffness": stiffness,
@@ -417,10 +430,11 @@ class SwellingStrip(Component):
         p = s.p
         phi = s.x.uptake
         strain = (p.swelling_ratio - 1.0) * phi
-        return Equations(rows=[Row(s.dx.uptake - uptake_rate(s.u.exposure, phi, p.time_constant,
-                                                             p.release_time_constant), 1e-3)],
+        rate = uptake_rate(s.u.exposure, phi, p.time_constant, p.release_time_constant)
+        # the strain's rate from the right-hand side, not y' (_LumpedFilm.temperature_rate)
+        return Equations(rows=[Row(s.dx.uptake - rate, 1e-3)],
                          outputs={"swelling_strain": strain, "swollen_length": p.length * (1.0 + strain),
-                                  "swelling_strain_rate": (p.swelling_ratio - 1.0) * s.dx.uptake})
+                                  "swelling_strain_rate": (p.swelling_ratio - 1.0) * rate})
 
 
 @dataclass(frozen=True, kw_only=True)
