@@ -96,18 +96,29 @@ def pchip_coefficients(xs, ys) -> np.ndarray:
 
 
 def piecewise_cubic(x, knots, coefficients, slope_left, slope_right):
-    """Evaluate a piecewise cubic (knots and coefficient symbols or numbers) with linear
-    extrapolation outside [knots[0], knots[-1]]."""
+    """Evaluate a piecewise cubic (knots, non-decreasing, and coefficient symbols or numbers) with
+    linear extrapolation outside [knots[0], knots[-1]]. The segment is found by bisection (a balanced
+    tree of comparisons, log2 of the knots deep): the segment a chain of ``x < knots[i + 1]`` tests
+    would take, in a handful of comparisons rather than one per knot."""
     m = len(knots) - 1
     y_end = coefficients[m - 1][3] + (knots[m] - knots[m - 1]) * (
         coefficients[m - 1][2] + (knots[m] - knots[m - 1]) * (
             coefficients[m - 1][1] + (knots[m] - knots[m - 1]) * coefficients[m - 1][0]))
-    out = y_end + slope_right * (x - knots[m])
-    for i in range(m - 1, -1, -1):
+
+    def region(i):      # segment i on [knots[i], knots[i + 1]); region m: beyond the last knot
+        if i == m:
+            return y_end + slope_right * (x - knots[m])
         c0, c1, c2, c3 = coefficients[i]
         d = x - knots[i]
-        out = where(x < knots[i + 1], c3 + d * (c2 + d * (c1 + d * c0)), out)
-    return where(x < knots[0], coefficients[0][3] + slope_left * (x - knots[0]), out)
+        return c3 + d * (c2 + d * (c1 + d * c0))
+
+    def tree(lo, hi):   # regions lo .. hi - 1
+        if hi - lo == 1:
+            return region(lo)
+        mid = (lo + hi) // 2
+        return where(x < knots[mid], tree(lo, mid), tree(mid, hi))
+
+    return where(x < knots[0], coefficients[0][3] + slope_left * (x - knots[0]), tree(0, m + 1))
 
 
 @dataclass(frozen=True, kw_only=True)
