@@ -44,8 +44,8 @@ __all__ = [
 
 DRIVER_PATH = Path(__file__).resolve().parent / "native" / "ida_driver.c"
 #: the driver's other sources and headers (beside it; all of them key the build cache)
-DRIVER_EXTRA_C = ("block_solver.c",)
-DRIVER_HEADERS = ("cosim_model.h", "sundials_decls.h", "block_solver.h")
+DRIVER_EXTRA_C = ("block_solver.c", "dense_solver.c", "ls_ops.c")
+DRIVER_HEADERS = ("cosim_model.h", "sundials_decls.h", "block_solver.h", "dense_solver.h", "ls_ops.h")
 
 #: Code-generation flags.  No -ffast-math and no FMA contraction: the Python
 #: reference evaluates the same expressions and must get bitwise-identical
@@ -283,6 +283,24 @@ class NativeModel:
 
     def session(self, problem) -> "NativeSession":
         return NativeSession(self, problem)
+
+    def dense_solve(self, a, b) -> tuple[np.ndarray, np.ndarray]:
+        """x = A^-1 b by the driver's dense solver (SUNDIALS' LU, solved over its nonzeros), and the
+        same by SUNDlsMat_denseGETRS on the same factors (one factorization outside IDA); raises
+        ValueError if A is singular."""
+        a = np.asarray(a, dtype=np.float64)
+        n = a.shape[0]
+        if a.shape != (n, n) or np.shape(b) != (n,):
+            raise ValueError(f"expected an n x n matrix and n values, got {a.shape} and {np.shape(b)}")
+        cols, rhs = _arr(a.T.copy(), np.float64), _arr(b, np.float64)   # column-major
+        x, x_ref = np.zeros(n), np.zeros(n)
+        fn = self._lib.cosim_dense_check
+        fn.restype = _c_int
+        flag = fn(_c_int(n), cols.ctypes.data_as(_c_void_p), rhs.ctypes.data_as(_c_void_p),
+                  x.ctypes.data_as(_c_void_p), x_ref.ctypes.data_as(_c_void_p))
+        if flag != 0:
+            raise ValueError(f"dense solver: factorization failed (flag {flag}; 808 = singular)")
+        return x, x_ref
 
     def block_solve(self, plan, values, b) -> np.ndarray:
         """x = A^-1 b by the driver's bordered block solver (one setup, one solve, outside IDA), for

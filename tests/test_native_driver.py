@@ -977,7 +977,7 @@ def test_a_damaged_cached_driver_object_is_rebuilt(tmp_path, monkeypatch):
     first = cosim.run(scene)
     assert first.attrs["stats"]["backend"] == "native"
     objects = sorted(tmp_path.rglob("driver_*.o"))
-    assert len(objects) == 2
+    assert len(objects) == 1 + len(native_backend.DRIVER_EXTRA_C)     # ida_driver.c and its linear solvers
     for obj in objects:
         obj.write_bytes(b"not an object file")
     native_backend._built.clear()

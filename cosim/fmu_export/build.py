@@ -228,9 +228,9 @@ Translation units: {' '.join(compiled)}
   model.c      the scene's generated model (cosim.codegen; the same code the cosim simulator compiles)
   fmu_data.c   generated tables, parameters, and derivatives with respect to inputs / of outputs
   fmu_model.c  runtime: Newton for Model Exchange derivatives, events, value access, FMU state
-  fmu_cs.c     Co-Simulation: includes ida_driver.c and block_solver.c (cosim's IDA driver and its bordered
-               block linear solver; do not compile them separately)
-Headers: cosim_model.h, sundials_decls.h, block_solver.h, fmu_model.h, and the FMI {fmi_version}.0 headers
+  fmu_cs.c     Co-Simulation: includes ida_driver.c, ls_ops.c, block_solver.c and dense_solver.c (cosim's IDA
+               driver and its linear solvers; do not compile them separately)
+Headers: cosim_model.h, sundials_decls.h, ls_ops.h, block_solver.h, dense_solver.h, fmu_model.h, and the FMI {fmi_version}.0 headers
 (provided by the importer).
 
 Rebuild (Linux, gcc; any C99 compiler elsewhere) against SUNDIALS 7.x (IDA, NVECTOR_SERIAL, SUNMATRIX_DENSE/BAND/

@@ -1,17 +1,14 @@
 /*
  * block_solver.c -- the bordered block-triangular direct linear solver (see block_solver.h).
  *
- * A custom SUNLinearSolver: an empty one from SUNLinSolNewEmpty with our operations in its table.
- * Layouts differ between SUNDIALS 7 builds (the wheel's object has a field between `content` and
- * `ops` that the v7.5 header lacks; 7.5 added `setoptions` to the table), so nothing is assumed
- * but `content` first: a band solver is made once, its `ops` found as the field before its
- * `sunctx`, and the table's slots by the addresses of the SUNLinSol*_Band functions in it.
+ * A custom SUNLinearSolver (ls_ops.h): an empty one with our operations in its table.
  */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "block_solver.h"
+#include "ls_ops.h"
 
 /* the band sweeps are short axpy loops: vectorised (element-wise, so the same values as -O2) */
 #if defined(__GNUC__) && !defined(__clang__)
@@ -35,12 +32,7 @@ typedef struct {
   sunindextype last_flag;
 } block_content;
 
-struct slots { int ops, gettype, initialize, setup, solve, lastflag, space, free; };
-static struct slots sl;
-
-/* the generic object starts with its content; its operations table is field sl.ops */
-typedef struct { void *content; } generic_ls;
-#define OPS(S) (((void ***)(S))[sl.ops])
+#define CONTENT(S) ((block_content *)cosim_ls_content(S))
 
 /* Solve with one factored block (SUNDlsMat_bandGBTRF's storage: multipliers below the diagonal,
    negated; U above), like SUNDlsMat_bandGBTRS but multiplying by reciprocal pivots and skipping
@@ -109,11 +101,11 @@ static int twin_of(const block_content *c, int k) {
 }
 
 static int ls_gettype(SUNLinearSolver S) { (void)S; return SUNLINEARSOLVER_DIRECT; }
-static SUNErrCode ls_initialize(SUNLinearSolver S) { ((block_content *)((generic_ls *)S)->content)->last_flag = 0; return 0; }
-static sunindextype ls_lastflag(SUNLinearSolver S) { return ((block_content *)((generic_ls *)S)->content)->last_flag; }
+static SUNErrCode ls_initialize(SUNLinearSolver S) { CONTENT(S)->last_flag = 0; return 0; }
+static sunindextype ls_lastflag(SUNLinearSolver S) { return CONTENT(S)->last_flag; }
 
 static SUNErrCode ls_space(SUNLinearSolver S, long int *lrw, long int *liw) {
-  block_content *c = (block_content *)((generic_ls *)S)->content;
+  block_content *c = CONTENT(S);
   const cosim_blockplan *bp = c->bp;
   *lrw = (long)bp->band_size + bp->n_low + bp->n_f + (long)bp->n_ecols * bp->n_int + (long)c->m * c->m + bp->n;
   *liw = (long)bp->n_int + c->m;
@@ -121,7 +113,7 @@ static SUNErrCode ls_space(SUNLinearSolver S, long int *lrw, long int *liw) {
 }
 
 static int ls_setup(SUNLinearSolver S, SUNMatrix A) {
-  block_content *c = (block_content *)((generic_ls *)S)->content;
+  block_content *c = CONTENT(S);
   const cosim_blockplan *bp = c->bp;
   const double *v = SUNSparseMatrix_Data(A);
   int k, e, j, i, ni = bp->n_int, m = c->m;
@@ -172,7 +164,7 @@ static int ls_setup(SUNLinearSolver S, SUNMatrix A) {
 }
 
 static int ls_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, sunrealtype tol) {
-  block_content *c = (block_content *)((generic_ls *)S)->content;
+  block_content *c = CONTENT(S);
   const cosim_blockplan *bp = c->bp;
   const double *bb = N_VGetArrayPointer(b);
   double *xx = N_VGetArrayPointer(x), *w = c->w, *wb = c->w + bp->n_int;
@@ -206,49 +198,17 @@ static void content_free(block_content *c) {
 
 static SUNErrCode ls_free(SUNLinearSolver S) {
   if (!S) return 0;
-  content_free((block_content *)((generic_ls *)S)->content);
-  ((generic_ls *)S)->content = NULL;
+  content_free(CONTENT(S));
+  cosim_ls_set_content(S, NULL);
   SUNLinSolFreeEmpty(S);
   return 0;
 }
 
-/* the slots of the operations we provide, found in a band solver's table */
-static int find_slots(SUNContext sunctx, struct slots *sl) {
-  N_Vector y = N_VNew_Serial(1, sunctx);
-  SUNMatrix A = y ? SUNBandMatrix(1, 0, 0, sunctx) : NULL;
-  SUNLinearSolver B = A ? SUNLinSol_Band(y, A, sunctx) : NULL;
-  int i, ok = 0;
-  memset(sl, 0xff, sizeof(*sl));   /* -1 */
-  if (B) {
-    void **obj = (void **)B, **ops;
-    for (i = 2; i < 6; i++)
-      if (obj[i] == (void *)sunctx) { sl->ops = i - 1; break; }
-    ops = sl->ops > 0 ? (void **)obj[sl->ops] : NULL;
-    for (i = 0; ops && i < 32; i++) {       /* `free` is the table's last slot in every SUNDIALS 7 */
-      void *f = ops[i];
-      if (f == (void *)SUNLinSolGetType_Band) sl->gettype = i;
-      else if (f == (void *)SUNLinSolInitialize_Band) sl->initialize = i;
-      else if (f == (void *)SUNLinSolSetup_Band) sl->setup = i;
-      else if (f == (void *)SUNLinSolSolve_Band) sl->solve = i;
-      else if (f == (void *)SUNLinSolLastFlag_Band) sl->lastflag = i;
-      else if (f == (void *)SUNLinSolSpace_Band) sl->space = i;
-      else if (f == (void *)SUNLinSolFree_Band) { sl->free = i; break; }
-    }
-    ok = sl->gettype >= 0 && sl->initialize >= 0 && sl->setup >= 0 && sl->solve >= 0 &&
-         sl->lastflag >= 0 && sl->space >= 0 && sl->free >= 0;
-    SUNLinSolFree(B);
-  }
-  if (A) SUNMatDestroy(A);
-  if (y) N_VDestroy(y);
-  return ok;
-}
-
 SUNLinearSolver cosim_block_solver(const cosim_blockplan *bp, SUNContext sunctx) {
-  static int have = 0;
+  static const cosim_ls_ops ops = {ls_gettype, ls_initialize, ls_setup, ls_solve, ls_lastflag, ls_space, ls_free};
   SUNLinearSolver S;
   block_content *c;
   int k, j, m = bp->n - bp->n_int, ni = bp->n_int;
-  if (!have) { if (!find_slots(sunctx, &sl)) return NULL; have = 1; }
   if (m < 1 || ni < 1) return NULL;
   c = (block_content *)calloc(1, sizeof(*c));
   if (!c) return NULL;
@@ -276,19 +236,8 @@ SUNLinearSolver cosim_block_solver(const cosim_blockplan *bp, SUNContext sunctx)
     for (j = s; j < bp->block_start[k + 1]; j++) c->col[j] = c->band + bp->block_off[k] + (size_t)(j - s) * ld;
   }
   for (j = 0; j < m; j++) c->Scol[j] = c->S + (size_t)j * m;
-  S = SUNLinSolNewEmpty(sunctx);
-  if (!S) { content_free(c); return NULL; }
-  {
-    void **ops = OPS(S);
-    ops[sl.gettype] = (void *)ls_gettype;
-    ops[sl.initialize] = (void *)ls_initialize;
-    ops[sl.setup] = (void *)ls_setup;
-    ops[sl.solve] = (void *)ls_solve;
-    ops[sl.lastflag] = (void *)ls_lastflag;
-    ops[sl.space] = (void *)ls_space;
-    ops[sl.free] = (void *)ls_free;
-  }
-  ((generic_ls *)S)->content = c;
+  S = cosim_ls_make(sunctx, c, &ops);
+  if (!S) content_free(c);
   return S;
 }
 

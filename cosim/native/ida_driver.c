@@ -30,6 +30,7 @@
 
 #include "sundials_decls.h"
 #include "block_solver.h"
+#include "dense_solver.h"
 
 /* ------------------------------------------------------------------ */
 /* Problem and statistics (mirrored by ctypes in cosim/native_backend) */
@@ -525,7 +526,10 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
     SUNLinSol_SuperLUMTSetOrdering(h->LS, pb->ordering);
   } else {
     NEED(h->A = SUNDenseMatrix(n, n, h->sctx));
-    NEED(h->LS = SUNLinSol_Dense(h->yy, h->A, h->sctx));
+    /* SUNDIALS' own LU, solved over its nonzeros (dense_solver.h); its dense solver if this build's
+       operations table could not be located */
+    h->LS = cosim_dense_solver(n, h->sctx);
+    if (!h->LS) NEED(h->LS = SUNLinSol_Dense(h->yy, h->A, h->sctx));
   }
   NEED(h->mem = IDACreate(h->sctx));
   memcpy(st, &h->st, sizeof(*st));

@@ -37,6 +37,7 @@ void N_VDestroy(N_Vector v);
 
 SUNMatrix SUNDenseMatrix(sunindextype M, sunindextype N, SUNContext sunctx);
 sunrealtype *SUNDenseMatrix_Data(SUNMatrix A);
+sunrealtype **SUNDenseMatrix_Cols(SUNMatrix A);
 void SUNMatDestroy(SUNMatrix A);
 
 SUNLinearSolver SUNLinSol_Dense(N_Vector y, SUNMatrix A, SUNContext sunctx);
@@ -113,7 +114,7 @@ void IDAFree(void **ida_mem);
 
 
 
-/* linear-solver objects (a custom solver fills an empty one; see block_solver.c) */
+/* linear-solver objects (a custom solver fills an empty one; see ls_ops.c) */
 SUNLinearSolver SUNLinSolNewEmpty(SUNContext sunctx);
 void SUNLinSolFreeEmpty(SUNLinearSolver S);
 int SUNLinSolGetType_Band(SUNLinearSolver S);

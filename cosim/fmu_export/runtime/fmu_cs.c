@@ -11,7 +11,9 @@
 #include <limits.h>
 
 #include "ida_driver.c"
-#include "block_solver.c"   /* the driver's bordered block solver (cosim/native) */
+#include "ls_ops.c"         /* the driver's custom linear solvers (cosim/native) */
+#include "block_solver.c"
+#include "dense_solver.c"
 #include "fmu_model.h"
 
 /* The exported FMU always takes the dense or band linear solver (small systems): SuperLU_MT and its
