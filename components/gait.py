@@ -331,10 +331,10 @@ class PlanarGaitParams:
     bending_damping: float = param(0.01, unit="N*m*s/rad", minimum=0.0, maximum=1e3,
                                    doc="compliant: the body's bending viscosity c_b (moment c_b x deflection_rate)",
                                    source="numerical (module docstring): c_b / K_b = 1 ms, well below a stroke")
-    contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0,
+    contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0, structural=True,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
                                      source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
-    contact_offsets: tuple = param((0.0, 0.0), unit="m", minimum=-1.0, maximum=1.0, doc="lateral offset of each contact (+ left of the arc)",
+    contact_offsets: tuple = param((0.0, 0.0), unit="m", minimum=-1.0, maximum=1.0, structural=True, doc="lateral offset of each contact (+ left of the arc)",
                                    source="point feet on the spine")
     contact_loads: tuple = param((1.0, 1.0), unit="1", doc="share of the weight on each contact (normalised)",
                                  source="Est.: equal shares")
@@ -570,7 +570,10 @@ class PlanarGait(Component):
         power = 0.0
         outputs, events = {}, {}
         for k in range(self.count):
-            px, py, tc, ts = body_point(length, bending, p.contact_positions[k], p.contact_offsets[k])
+            # the contacts' geometry is structural: numbers in the equations, so a contact on an end of the
+            # arc (sigma = 0 or 1) or on the spine (offset 0) folds to its few terms
+            px, py, tc, ts = body_point(length, bending, float(self.params.contact_positions[k]),
+                                        float(self.params.contact_offsets[k]))
             # d/d alpha with respect to the input symbol: the chain factor of the deflection is 1
             px_l, py_l = derivative(px, length), derivative(py, length)
             px_a, py_a = derivative(px, u.bending), derivative(py, u.bending)

@@ -359,6 +359,28 @@ def test_switched_crawl_dissipates_the_coulomb_work():
 
 # -- kinematics and input checks ------------------------------------------------------------------------
 
+def test_body_point_is_the_arc_in_the_rear_frame_and_the_contact_geometry_is_structural():
+    """body_point: the closed-form arc (radius L / alpha) in the rear end's frame, offsets along the
+    local normal; and the contacts' geometry is structural (numbers in the equations): bind refuses it,
+    naming the key, while a parameter of the law still binds."""
+    from components.gait import body_point
+    from cosim.assembly import assemble
+    from cosim.scene import bundled, load
+    length, alpha, sigma, w = 0.14, 0.3, 0.7, 0.02
+    radius, turn = length / alpha, sigma * alpha
+    px, py, tc, ts = body_point(length, alpha, sigma, w)
+    assert px == pytest.approx(radius * math.sin(turn) - w * math.sin(turn), rel=1e-13)
+    assert py == pytest.approx(radius * (1.0 - math.cos(turn)) + w * math.cos(turn), rel=1e-13)
+    assert (tc, ts) == pytest.approx((math.cos(turn), math.sin(turn)), rel=1e-14)
+    assert body_point(length, 0.0, sigma, w) == pytest.approx((sigma * length, w, 1.0, 0.0), abs=1e-16)
+    scene = load(bundled("crawler"))
+    system = assemble(scene.components, scene.connections)
+    with pytest.raises(SceneError) as info:
+        system.bind({"gait.contact_offsets": (0.03, -0.03, 0.03, -0.03)})
+    assert "components.gait.params.contact_offsets" in str(info.value) and "structural" in str(info.value)
+    assert system.bind({"gait.backward_friction": 0.9}).params is not None
+
+
 def test_arc_points_and_outputs_follow_the_arc():
     x, y, h, length, alpha = 0.1, -0.2, 0.3, 0.15, 0.4
     fx, fy, fh = arc_point(x, y, h, length, alpha, 1.0)
