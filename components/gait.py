@@ -100,10 +100,17 @@ O(1/K_b) (tested). A physical K_b is not known: the actuator tube alone (EI/L wi
 module beams and rods stiffen it by an unknown amount.
 
 Quasi-static balance (the body's inertia is negligible): the friction forces have no resultant,
-written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 for q = x, y, psi
-(force balance and moment balance about the rear end). These rows contain the pose rates only
-through the friction forces. The pose rates are algebraic variables (velocity_x, velocity_y,
-turn_rate; the pose rows are x' = velocity_x etc.): IDA solves them at every step from the balance,
+written as the generalised forces of the pose, Q_q = sum_k F_k . d c_k / d q = 0 (force balance and
+moment balance about the rear end). The balance is rotation invariant, so it is written in the rear
+end's frame: contact k at p_k(L, alpha) (``body_point``: the arc in that frame), its velocity
+(u - omega p_ky, w + omega p_kx) + dp_k/dL L' + dp_k/d alpha alpha' from the rear end's forward and
+leftward velocity (u, w) and the turn rate omega, and the rows sum F_k, p_k x F_k and F_k . dp_k/dq
+for the shape. The heading then enters only x' = u cos psi - w sin psi and y' = u sin psi + w cos psi
+(one sine and cosine of psi, and of each contact's half turn, per evaluation). The contacts' geometry
+(``contact_positions``, ``contact_offsets``) is structural, numbers in the equations: a contact on an
+end of the arc or on the spine folds to a few terms. These rows contain the pose rates only through
+the friction forces. The pose rates are algebraic variables (velocity_forward, velocity_left,
+turn_rate; outputs velocity_x, velocity_y): IDA solves them at every step from the balance,
 and they carry their own tolerance atol x rate_scale (turn rate: x 10 / m). As y' of the pose only,
 they would be known to ~(the pose's tolerance)/h only, far coarser than the switched law's stick
 band, against which its events test them. rate_scale trades two things: recorded stick forces
@@ -125,7 +132,11 @@ a damped force drive (tests/gait_models.py), the y' version stops the regularise
 "corrector convergence failed" at the first breakaway (the Newton floor of a y' at small h is
 eps_machine |y| / h) and lets the switched law take a spurious slip and run away; with the rate
 algebraic both laws run and agree
-(test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree).
+(test_a_force_driven_gait_breaks_away_both_ways_and_the_laws_agree). A rate that a state's own ODE
+gives (a module strip's heating) must come from that ODE's right-hand side, not from its y': a y' puts
+IDA's cj into the balance rows of the iteration matrix, whose condition then grows as 1/h (measured:
+the phototaxis robot's Newton iteration stalled at 0.05 of its tolerance, 20 x what the convergence
+test allows, at every step size down to 1e-15 s; ``components.materials``' tension_rate).
 
 Outputs. ``axial_force`` = -Q_L and ``bending_moment`` = -Q_alpha, the generalised forces of the
 ground on the body conjugate to the shape (positive: resisting extension / bending), so that the
