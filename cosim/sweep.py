@@ -379,7 +379,8 @@ def _key_info(sc, key: str) -> tuple[str, str, bool]:
             return "", "bool", False
         if isinstance(default, tuple):
             return meta["unit"], "list", False
-        return meta["unit"], "number", True
+        # a structural number (a count, a value baked into the equations) takes re-assembly, not bind
+        return meta["unit"], "number", not meta.get("structural", False)
     if len(parts) == 2 and parts[0] == "solver":
         names = [f.name for f in dataclasses.fields(scene_io.SolverSettings)]
         if parts[1] not in names:

@@ -499,6 +499,33 @@ def test_the_bundled_sweeps_load(path):
     assert sweep.sweep_path(path.stem) == path
 
 
+def test_a_structural_parameter_is_swept_by_reassembly_not_by_bind():
+    """A structural number (here the body's constraint size, and the gait's contact geometry, a list)
+    shapes the equations: each value is its own model group, and only ordinary numbers are rebound
+    (System.bind refuses structural ones, so binding them would fail every case but the first)."""
+    sw = sweep.loads('''
+[sweep]
+name = "structural"
+scene = "crawler"
+metrics = ["period"]
+[[grid]]
+name = "nd"
+key = "components.body.params.constraint_count"
+values = [2, 3]
+[[grid]]
+name = "mu"
+key = "components.gait.params.backward_friction"
+values = [0.8, 0.9]
+''')
+    cases = sw.cases
+    assert len(cases) == 4
+    assert all(c.bind == ("gait.backward_friction",) for c in cases)
+    groups = {}
+    for c in cases:
+        groups.setdefault(c.coords["nd"], set()).add(c.group)
+    assert all(len(g) == 1 for g in groups.values()) and groups[2] != groups[3]
+
+
 def test_a_sweep_file_that_is_not_utf8_text_is_refused(tmp_path):
     path = tmp_path / "latin1.toml"
     path.write_bytes('[sweep]\nname = "caf\xe9"\n'.encode("latin-1"))
