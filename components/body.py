@@ -148,7 +148,7 @@ class KirigamiBody(Component):
               Input("shortening_gain_right", "1", "d shortening_right/d eps", summed=True, default=0.0,
                     wired_with="shortening_right"),
               Input("bending_moment", "N*m", "the ground's moment resisting the bending (planar_gait.bending_moment)",
-                    default=0.0))
+                    default=0.0, returned_by="strain_load"))
     outputs = (Var("force", "N", "axial force the body resists its extension with", 1.0),
                Var("bending", "rad", "turning of the body's arc (+ left)", 0.1),
                Var("bending_rate", "rad/s", "rate of the bending", 0.1),

@@ -643,7 +643,34 @@ def check_wiring(components: list[Component], connections: list[Connection], ski
             problems.append(("connections", f"input {target} ({inp.description}) is not connected; "
                              f"add a [[connections]] entry with to = \"{target}\""))
     problems += _pair_problems(declared_inputs, declared_vars, wired, unjudged)
+    problems += _return_problems(declared_inputs, declared_vars, wired, unjudged)
     return problems, wired, declared_vars, declared_inputs
+
+
+def _return_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tuple[str, str]]:
+    """Inputs declared ``returned_by`` an output, wired while that output feeds nothing: name the
+    output and the inputs of its name and unit it could go to."""
+    problems = []
+    sources = {src for srcs in wired.values() for src in srcs}
+    for target, (comp, inp) in declared_inputs.items():
+        if not inp.returned_by or not wired.get(target) or target in unjudged:
+            continue
+        out = f"{comp.name}.{inp.returned_by}"
+        if out not in declared_vars:
+            problems.append((f"components.{comp.name}", f"{type(comp).__name__} declares input {inp.name} "
+                             f"returned by {inp.returned_by!r}, which is not one of its variables"))
+            continue
+        if out in sources:
+            continue
+        unit = declared_vars[out][2].unit
+        fits = [t for t, (c, i) in declared_inputs.items()
+                if c is not comp and i.name == inp.returned_by and units.same_dimension(i.unit, unit)]
+        hint = (f"([[connections]] from = \"{out}\", to = \"{fits[0]}\")" if len(fits) == 1 else
+                f"to one of {', '.join(fits)}" if fits else f"to the input [{unit}] that takes it")
+        problems.append(("connections", f"input {target} is connected (from {', '.join(wired[target])}) but "
+                         f"{out} ({declared_vars[out][2].description}) feeds nothing: what the first brings in "
+                         f"would be lost; connect {out} {hint}"))
+    return problems
 
 
 def _pair_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tuple[str, str]]:

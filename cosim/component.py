@@ -113,7 +113,12 @@ class Input:
     one is, with as many connections (a rate and its value: ``extension_rate`` with ``extension``).
     Both may stay unconnected (their defaults describe a consistent rest state); one without the
     other is a scene error before solving, because the default of the missing one (a zero rate)
-    would silently contradict the connected one."""
+    would silently contradict the connected one.
+
+    ``returned_by`` names an output of the same component that must feed some input whenever this
+    input is wired: the output hands on what the input brings in (the body's ``strain_load``, the
+    work of the ground's ``bending_moment`` through the extension, to the actuator). Wired without
+    it, that work would come from nowhere: a scene error before solving."""
 
     name: str
     unit: str
@@ -122,6 +127,7 @@ class Input:
     default: float | None = None
     env_default: str | None = None
     wired_with: str = ""
+    returned_by: str = ""
 
 
 @dataclass(frozen=True)

@@ -113,3 +113,22 @@ def test_a_pair_naming_no_input_is_reported():
     (key, message), = _problems([_Faulty("f")], [])
     assert key == "components.f"
     assert "wired with 'valu', which is not one of its inputs" in message
+
+
+STRAIN_LINK = r'\[\[connections\]\]\s*from = "body.strain_load"\s*to = "actuator.strain_load"\s*'
+
+
+def test_the_grounds_bending_moment_without_its_strain_load_is_refused():
+    """body.bending_moment wired but body.strain_load feeding nothing: the ground's bending work through
+    the extension would reach no actuator (the energy balance would not close); refused before solving,
+    naming the output and where it goes."""
+    with pytest.raises(SceneError) as info:
+        loads(_without(STRAIN_LINK))
+    (key, message), = info.value.problems
+    assert key == "connections"
+    assert "input body.bending_moment is connected (from gait.bending_moment)" in message
+    assert 'from = "body.strain_load", to = "actuator.strain_load"' in message
+    # neither wired: a body on its own, no bending work to hand on
+    text = re.sub(r'\[\[connections\]\]\s*from = "gait.bending_moment"\s*to = "body.bending_moment"\s*', "",
+                  _without(STRAIN_LINK))
+    loads(text)
