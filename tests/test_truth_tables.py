@@ -91,6 +91,23 @@ def test_phototaxis_finds_the_left_lamp_then_turns_right_to_the_other():
     assert np.abs(h0).max() < math.radians(0.1)                             # without it: straight
 
 
+def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_the_table():
+    """The same robot with the full 4 x 14 lattice in the DAE (fidelity = "lattice", the block solver),
+    at the scene's own settings (rtol 2e-7, 50 ms output): no recovery restart (a stalled step at a
+    front-foot breakaway would need one, README), and the heading track of the table body's run within
+    0.1 deg (the two fidelities' bodies agree to 0.03 deg in bending; tests/test_robot.py)."""
+    import warnings
+    text = bundled("phototaxis").read_text()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")      # a recovery restart warns
+        table = cosim.run(loads(text))
+        lattice = cosim.run(loads(text, {"components": {"body": {"params": {"fidelity": "lattice"}}}}))
+    assert lattice.attrs["stats"]["recoveries"] == 0 and lattice.attrs["stats"]["linear_solver"] == "block"
+    assert np.array_equal(table.time, lattice.time)
+    gap = np.abs(np.asarray(table["gait.mean_heading"]) - np.asarray(lattice["gait.mean_heading"])).max()
+    assert math.degrees(gap) < 0.1
+
+
 @pytest.mark.parametrize("name, lamp, closer", [("phototaxis_stroke", (0.6, 0.4), 0.005)])
 def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
     """The prescribed-stroke robot: with the left lamp on for 150 s, the robot with module 3 turns
