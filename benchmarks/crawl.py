@@ -36,7 +36,8 @@ def exact_cycles(make, cycles: int):
     opens = [t for t, comp, name in zip(res.event_time, res.event_component, res.event_name)
              if comp == "valve" and name == "snap_open"]
     if len(opens) < cycles + 1:
-        raise RuntimeError(f"only {len(opens)} valve openings in the trial run, need {cycles + 1}")
+        raise RuntimeError(f"only {len(opens)} valve openings in the trial run of {2.0 * (cycles + 2):g} s, need "
+                           f"{cycles + 1} (a period above 2 s?)")
     return make(float(opens[cycles]))
 
 
@@ -132,4 +133,8 @@ def main(argv=None) -> list[dict]:
 
 
 if __name__ == "__main__":
-    main()
+    from cosim.errors import CosimError
+    try:
+        main()
+    except (CosimError, RuntimeError) as exc:   # a case that cannot run: say which, no traceback
+        raise SystemExit(f"benchmarks/crawl.py: {exc}")
