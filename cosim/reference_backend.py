@@ -267,16 +267,26 @@ class ReferenceSession:
             self.t = float(r.t)
             if r.status in (_ERR_FAIL, _CONV_FAIL) and c["recoveries"] < pb.max_recoveries and self.t > self.t_recovered:
                 # the driver's recovery restart: consistent re-initialisation at IDA's last step
+                t_failed = self.t
                 self.t_recovered = self.t
                 self._add_counters()
                 c["reinits"] += 1
                 r2, err = self._init(self.t, np.array(r.y), np.array(r.yp))
+                if err and not pb.blocks and t_before < t_failed:
+                    # as the driver: no consistent state at the last step, so back to the state IDA last
+                    # returned (self.y, self.yp at t_before; nothing stored or applied since)
+                    self._add_counters()
+                    c["reinits"] += 1
+                    r2, err = self._init(t_before, np.array(self.y), np.array(self.yp))
+                    if not err:
+                        self.t = t_before
                 if not err:
                     if c["recoveries"] == 0:
-                        c["recovery_time"] = self.t
+                        c["recovery_time"] = t_failed
                     c["recoveries"] += 1
                     self.y, self.yp = r2.y, r2.yp
                     continue
+                self.t = t_failed
             if r.status < 0:
                 self._add_counters()
                 return out(self._fail(int(r.status), float(r.t), r.message, r))

@@ -282,7 +282,8 @@ def recovery_note(stats) -> str:
     """The line that reports a run's recovery restarts (solver.max_recoveries)."""
     return (f"solver: {int(stats['recoveries'])} recovery restart(s) after failed steps (the first at "
             f"t = {float(stats['recovery_time']):.9g} s): each went on from a consistent re-initialisation "
-            f"at IDA's last good step, as after an event; a tighter rtol may avoid them "
+            f"at IDA's last good step (or, where none was found there, at the last output or event before "
+            f"it), as after an event; a tighter rtol may avoid them "
             f"([solver] max_recoveries = 0 stops at the first failure instead)")
 
 

@@ -6,7 +6,9 @@ stops with "corrector convergence failed" at the first breakaway (t = 0.516 s). 
 re-initialises consistently at IDA's last good step, as after an event, and the run goes on. It must
 give the solution, not just any continuation: it agrees with the same run where more Newton
 iterations let IDA pass the breakaway without a restart, the two backends recover at the same times,
-the drive's power still balances its damper and the friction, and a restart is reported.
+the drive's power still balances its damper and the friction, and a restart is reported. Where the
+re-initialisation at the failed step itself fails, the restart goes back to the state IDA last returned
+(the last output row or event) and must again give the solution.
 """
 
 import numpy as np
@@ -68,11 +70,35 @@ def test_both_backends_recover_alike(recovered):
     np.testing.assert_allclose(recovered["gait.x"], ref["gait.x"], rtol=1e-9, atol=1e-12)
 
 
+def test_a_restart_that_cannot_reinitialise_at_the_failed_step_goes_back_to_the_last_output():
+    """Past t = 2.016 s the restart's own initialisation at IDA's last step fails (the flat tail again:
+    that step's state is no consistent one): the restart then goes back to the state IDA last returned
+    (the output row at 2.01 s; nothing was stored or applied after it) and the run finishes. It gives
+    the solution: the drive's power balances over the whole run, both backends take the same steps and
+    restarts, and the run with 10 Newton iterations (which restarts elsewhere) agrees to 2e-5 of the
+    crawl."""
+    with pytest.warns(RuntimeWarning, match=r"2 recovery restart\(s\)"):
+        run = force_run(duration=2.5)
+    st = run.attrs["stats"]
+    assert st["recoveries"] == 2 and st["reinits"] == 3      # one re-initialisation failed, then went back
+    rate = np.asarray(run["drive.length_rate"])
+    power = np.asarray(run["drive.force"]) * rate - DAMPING * rate ** 2
+    np.testing.assert_allclose(power, run["gait.dissipation"], rtol=0, atol=2e-3 * np.abs(power).max())
+    with pytest.warns(RuntimeWarning, match="recovery restart"):
+        ref = force_run(duration=2.5, backend="reference")
+    assert (ref.attrs["stats"]["steps"], ref.attrs["stats"]["reinits"]) == (st["steps"], st["reinits"])
+    np.testing.assert_allclose(run["gait.x"], ref["gait.x"], rtol=1e-9, atol=1e-12)
+    with pytest.warns(RuntimeWarning, match="recovery restart"):
+        other = force_run(duration=2.5, max_nonlin_iters=10)
+    x, x0 = np.asarray(run["gait.x"]), np.asarray(other["gait.x"])
+    assert np.abs(x - x0).max() <= 2e-5 * np.ptp(x0)
+
+
 def test_a_failure_after_restarts_names_them():
-    # past t = 2.016 s the restart's own initialisation fails (the flat tail again): the error says
-    # how many restarts came before it
-    with pytest.raises(SolverError, match=r"after \d+ recovery restart\(s\), the first at t = 0.51") as info:
-        force_run(duration=2.5)
+    # one restart allowed: the second failure (t = 2.016 s) stops the run, and the error says how many
+    # restarts came before it
+    with pytest.raises(SolverError, match=r"after 1 recovery restart\(s\), the first at t = 0.51") as info:
+        force_run(duration=2.5, max_recoveries=1)
     assert info.value.time == pytest.approx(2.0156, abs=1e-3)
 
 

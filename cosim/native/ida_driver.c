@@ -99,6 +99,8 @@ typedef struct cosim_handle {
   int te_next;   /* next time event */
   int started, finished;
   double t_recovered;   /* time of the last recovery restart (or t0) */
+  double *ck_y, *ck_yp; /* the state IDA last returned (an output row, an event, a restart): a recovery
+                           that cannot re-initialise at the failed step's start goes back there */
 } cosim_handle;
 
 /* ------------------------------------------------------------------ */
@@ -416,7 +418,7 @@ void cosim_free(cosim_handle *h) {
   free(h->p); free(h->nominal); free(h->row_nominal); free(h->jv);
   free(h->bx); free(h->bxp); free(h->br); free(h->bJ); free(h->bg);
   free(h->mode); free(h->rootsfound); free(h->chat_count); free(h->chat_head);
-  free(h->chat_times); free(h->block_jac_off);
+  free(h->chat_times); free(h->block_jac_off); free(h->ck_y); free(h->ck_yp);
   if (h->sctx) SUNContext_Free(&h->sctx);
   free(h);
 }
@@ -479,6 +481,8 @@ cosim_handle *cosim_create(const cosim_problem *pb, cosim_stats *st) {
     if (B->n_rows > h->bmax_rows) h->bmax_rows = B->n_rows;
     if (B->n_dep > h->bmax_dep) h->bmax_dep = B->n_dep;
   }
+  NEED(h->ck_y = (double *)malloc(sizeof(double) * (size_t)(n > 0 ? n : 1)));
+  NEED(h->ck_yp = (double *)malloc(sizeof(double) * (size_t)(n > 0 ? n : 1)));
   NEED(h->bx = (double *)malloc(sizeof(double) * (size_t)h->bmax_dep));
   NEED(h->bxp = (double *)malloc(sizeof(double) * (size_t)h->bmax_dep));
   NEED(h->br = (double *)malloc(sizeof(double) * (size_t)h->bmax_rows));
@@ -682,6 +686,8 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
     double tstop = pb->t_end;
     int changed = 0, stop = 0, at_time_event = 0, b;
     double t_before = h->st.t;
+    memcpy(h->ck_y, N_VGetArrayPointer(h->yy), sizeof(double) * (size_t)pb->n);
+    memcpy(h->ck_yp, N_VGetArrayPointer(h->yp), sizeof(double) * (size_t)pb->n);
     if (h->te_next < pb->n_time_events && pb->te_time[h->te_next] < tstop)
       tstop = pb->te_time[h->te_next];
     for (b = 0; b < pb->n_blocks; b++)   /* blocks' scheduled events (an FMU's time events) */
@@ -697,14 +703,29 @@ int cosim_advance(cosim_handle *h, int max_rows, double *t_rows, double *y_rows,
         tret > h->t_recovered) {
       /* yy, yp hold IDA's last successful step at tret: a consistent restart there (as after an
          event) often passes what the corrector could not (a contact breaking away) */
+      double t_failed = tret;
+      int ok;
       h->t_recovered = tret;
-      if (reinit(h, tret) >= 0) {
-        if (h->st.recoveries == 0) h->st.recovery_time = tret;
+      ok = reinit(h, tret) >= 0;
+      if (!ok && pb->n_blocks == 0 && t_before < tret) {
+        /* no consistent state at the last step (IDA can accept a step whose algebraic variables are far
+           from converged: its first-iteration test uses an old rate estimate): go back to the state IDA
+           last returned, before which nothing was stored or applied (no events since), and restart there */
+        memcpy(N_VGetArrayPointer(h->yy), h->ck_y, sizeof(double) * (size_t)pb->n);
+        memcpy(N_VGetArrayPointer(h->yp), h->ck_yp, sizeof(double) * (size_t)pb->n);
+        tret = t_before;
+        h->st.t = tret;
+        ok = reinit(h, tret) >= 0;
+      }
+      if (ok) {
+        if (h->st.recoveries == 0) h->st.recovery_time = t_failed;
         h->st.recoveries++;
         h->st.message[0] = 0;
         continue;
       }
-      /* the restart failed too: report the original failure at tret */
+      /* the restart failed too: report the original failure */
+      tret = t_failed;
+      h->st.t = tret;
       flag = IDA_CONV_FAIL;
     }
     if (flag < 0) {
