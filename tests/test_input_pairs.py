@@ -132,3 +132,15 @@ def test_the_grounds_bending_moment_without_its_strain_load_is_refused():
     text = re.sub(r'\[\[connections\]\]\s*from = "gait.bending_moment"\s*to = "body.bending_moment"\s*', "",
                   _without(STRAIN_LINK))
     loads(text)
+
+
+class _Returner(_Sink):
+    type_name = "test_return_faulty"
+    inputs = (Input("moment", "1", "a moment", default=0.0, returned_by="work_out"),)
+
+
+def test_a_return_naming_no_variable_is_reported():
+    comps = [_Source("a"), _Returner("r")]
+    (key, message), = _problems(comps, [Connection("a.shortening", "r.moment")])
+    assert key == "components.r"
+    assert "returned by 'work_out', which is not one of its variables" in message
