@@ -24,7 +24,7 @@ import numpy as np
 from cosim import binding, codegen, units
 from cosim.component import Component, Equations, Row, Symbols
 from cosim.errors import SceneError
-from cosim.expr import Expr, as_expr, derivative, evaluate, substitute, symbol, symbols_of
+from cosim.expr import Expr, as_expr, derivative, evaluate, replace, substitute, symbol, symbols_of, walk
 
 
 @dataclass(frozen=True)
@@ -102,6 +102,7 @@ class System:
     blocks: tuple = ()                      # cosim.blocks.BlockSpec per external component
     mode_slot_names: tuple[str, ...] = ()
     derived: tuple[tuple[int, Expr], ...] = ()
+    hoisted: tuple[tuple[int, Expr], ...] = ()   # parameter-only subexpressions of the model (_hoist)
     nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     row_nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     row_nominal_exprs: tuple = ()
@@ -248,6 +249,10 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
         raise SceneError(problems)
     n = len(variables)
     colptr, rowidx, jac, element_tables = _pattern(n, rows, kernels, element_tables, blocks)
+    runtime = {c.name for c in components if c.runtime_params}
+    hoisted, (rows, jac, event_exprs, out_exprs, resets) = _hoist(
+        params, {k for k, label in enumerate(params.labels) if label.split(".", 1)[0] in runtime},
+        rows, jac, event_exprs, out_exprs, resets)
     fns = codegen.ModelFunctions(
         n=n, n_params=len(params.values), n_modes=len(slots), residuals=tuple(rows), jacobian=tuple(jac),
         nnz=int(colptr[-1]), events=tuple(event_exprs), outputs=tuple(out_exprs), resets=tuple(resets),
@@ -265,13 +270,66 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
         n_root_events=len(root_events) + len(block_events), functions=fns, row_component=tuple(row_component),
         row_nominal=values[row_nominal_slots], colptr=colptr, rowidx=rowidx,
         elements=tuple(element_tables), blocks=tuple(blocks),
-        mode_slot_names=tuple(name for _, name, _ in slots), derived=tuple(params.derived),
+        mode_slot_names=tuple(name for _, name, _ in slots), derived=tuple(params.derived), hoisted=hoisted,
         nominal_slots=nominal_slots, row_nominal_slots=row_nominal_slots,
         row_nominal_exprs=tuple(row_nominal_exprs), connections=tuple(connections))
     return system
 
 
 # -- the steps of assemble ----------------------------------------------------------------------
+
+def _hoist(params: "_Params", runtime: set[int], rows, jac, event_exprs, out_exprs, resets):
+    """Fold every parameter-only subexpression of the model (cos(fibre angle), a quotient of two
+    parameters, a nominal times a coefficient; none of the slots in ``runtime``, which change during
+    a run) into a slot of its own, computed once per parameter set instead of at every residual and
+    Jacobian call: its value is the generated code's to the bit (cosim.expr.evaluate does the same
+    operations in the same order, libm for the functions), and System.bind and an FMU's set-up
+    recompute it. Returns the (slot, expression) pairs and the rewritten expressions."""
+    pairs = [(slot, e) for slot, e in jac]
+    groups = [list(rows), [e for _, e in pairs], list(event_exprs), list(out_exprs),
+              [e for reset in resets for _, e in reset]]
+    roots = [e for g in groups for e in g if isinstance(e, Expr)]
+    constant: dict[Expr, bool] = {}
+    for node in walk(roots):
+        if node.op == "sym":
+            kind, key = node.payload
+            constant[node] = kind == "p" and key not in runtime
+        elif node.op in ("num", "bool"):
+            constant[node] = True
+        else:
+            constant[node] = all(constant[a] for a in node.args)
+    # the largest constant subexpressions: operations (not leaves, not conditions) under a varying parent
+    targets: list[Expr] = []
+    chosen: set[Expr] = set()
+
+    def take(node):
+        if node.args and not node.is_condition and node not in chosen:
+            chosen.add(node)
+            targets.append(node)
+
+    for node in walk(roots):
+        if not constant[node]:
+            for a in node.args:
+                if constant[a]:
+                    take(a)
+    for r in roots:
+        if constant[r]:
+            take(r)
+    if not targets:
+        return (), (rows, jac, event_exprs, out_exprs, resets)
+    mapping, hoisted = {}, []
+    for node in targets:
+        slot = len(params.values)
+        params.labels.append(f"hoisted[{len(hoisted)}]")
+        params.values.append(evaluate_params(node, params.values))
+        mapping[node] = symbol("p", slot)
+        hoisted.append((slot, node))
+    new = [replace(g, mapping) for g in groups]
+    it = iter(new[4])
+    new_resets = [tuple((i, next(it)) for i, _ in reset) for reset in resets]
+    return tuple(hoisted), (new[0], [(slot, e) for (slot, _), e in zip(pairs, new[1])], new[2], new[3],
+                            new_resets)
+
 
 def _duplicate_names(components) -> list[tuple[str, str]]:
     seen, problems = set(), []

@@ -84,6 +84,8 @@ def bind(system, values: dict):
     for r, expr in enumerate(system.row_nominal_exprs):
         if isinstance(expr, Expr):
             p[system.row_nominal_slots[r]] = evaluate_params(expr, p)
+    for k, expr in system.hoisted:     # the model's parameter-only subexpressions, of all the above
+        p[k] = evaluate_params(expr, p)
     events = _time_events(system, new_components, changed)
     out = dataclasses.replace(
         system, components=tuple(new_components), params=p, nominal=nominal, z0=z0,

@@ -289,6 +289,7 @@ class Component:
     modes: type[IntEnum] | None = None
     extra_mode_slots: tuple[tuple[str, type[IntEnum]], ...] = ()   # more discrete modes
     external: bool = False   # rows filled by an external block (cosim.blocks), not by equations()
+    runtime_params: bool = False   # its parameter slots change during a run (an FMU's inputs): never folded
 
     @property
     def mode_slots(self) -> tuple[tuple[str, type[IntEnum]], ...]:

@@ -244,14 +244,14 @@ def _ieee(fn, *args) -> float:
     except OverflowError:              # exp, cosh, sinh, pow beyond the largest double
         if fn is math.sinh:
             return math.copysign(math.inf, args[0])
-        if fn is _pow_number:
+        if fn is _pow_number or fn is math.pow:
             a, b = args
             return -math.inf if a < 0.0 and _odd_integer(b) else math.inf
         return math.inf
     except ValueError:                 # outside the domain
         if fn is math.log and args[0] == 0.0:
             return -math.inf           # log(+-0) = -inf
-        if fn is _pow_number and args[0] == 0.0 and args[1] < 0.0:
+        if (fn is _pow_number or fn is math.pow) and args[0] == 0.0 and args[1] < 0.0:
             a, b = args                # pow(+-0, y < 0) = +-inf (odd integer y), +inf otherwise
             return math.copysign(math.inf, a) if _odd_integer(b) else math.inf
         return math.nan
@@ -478,6 +478,22 @@ def substitute(roots: list[Expr], mapping: dict[Expr, Expr]) -> list[Expr]:
     return [memo[r] if isinstance(r, Expr) else as_expr(r) for r in roots]
 
 
+def replace(roots: list, mapping: dict[Expr, Expr]) -> list:
+    """Replace whole subexpressions (keys: any nodes) by others, rebuilding the nodes above them;
+    roots that are not expressions (numbers, None) pass through."""
+    memo: dict[Expr, Expr] = {}
+    for node in walk([r for r in roots if isinstance(r, Expr)]):
+        got = mapping.get(node)
+        if got is not None:
+            memo[node] = got
+        elif not node.args:
+            memo[node] = node
+        else:
+            args = [memo[a] for a in node.args]
+            memo[node] = node if all(a is b for a, b in zip(args, node.args)) else _rebuild(node, args)
+    return [memo[r] if isinstance(r, Expr) else r for r in roots]
+
+
 def _rebuild(node: Expr, args: list[Expr]) -> Expr:
     op = node.op
     if all(a is b for a, b in zip(args, node.args)):
@@ -621,7 +637,7 @@ def evaluate(root, leaves: dict) -> float:
             if op == "not":
                 out = not operands[0]
             elif op == "pow" and args[1].op != "num":
-                out = math.pow(*operands)    # a runtime exponent: libm pow, as the generated code
+                out = _ieee(math.pow, *operands)    # a runtime exponent: libm pow, as the generated code
             else:
                 out = _NUMERIC[op](*operands)
         values[node] = out

@@ -84,3 +84,36 @@ def test_record_selects_variables_and_skips_outputs():
     names = {v.name for v in r.variables}
     assert "actuator.pressure" in names and "valve.sensed_pressure" in names
     assert not any(n.startswith("pump.") for n in names)
+
+
+def test_parameter_only_terms_are_folded_into_slots_that_bind_recomputes():
+    """The model's parameter-only subexpressions (the HGO tube's cos and sin of its fibre angle, ...)
+    are computed once per parameter set (System.hoisted), not in every residual call: none is left in the
+    generated residual, each slot holds its expression's value, and a bound system (a new fibre angle
+    and friction) has the slots and runs of a freshly assembled one, to the bit."""
+    import re
+    from cosim.assembly import evaluate_params
+    from cosim.expr import symbols_of
+    crawler = scene_io.bundled("crawler")
+    over = {"experiment": {"duration": "3 s"}}
+    system = assemble(*_parts(scene_io.load(crawler, over)))
+    assert len(system.hoisted) > 50
+    for k, expr in system.hoisted:
+        assert all(s.payload[0] == "p" for s in symbols_of([expr]))
+        assert system.params[k] == evaluate_params(expr, system.params)
+    residual = system.c_source[system.c_source.index("void cosim_residual"):system.c_source.index("cosim_jacobian")]
+    assert not re.search(r"\b(sin|cos|sqrt|exp|pow)\(p\[\d+\]\)", residual)
+    new = {"actuator.fibre_angle": 1.40, "gait.backward_friction": 0.9}
+    bound = system.bind(new)
+    fresh_scene = scene_io.load(crawler, {**over, "components": {"actuator": {"params": {"fibre_angle": 1.40}},
+                                                                 "gait": {"params": {"backward_friction": 0.9}}}})
+    fresh = assemble(*_parts(fresh_scene))
+    assert bound.c_source == fresh.c_source
+    np.testing.assert_array_equal(bound.params, fresh.params)
+    a, b = run(fresh_scene, system=bound), run(fresh_scene, system=fresh)
+    np.testing.assert_array_equal(a["actuator.pressure"], b["actuator.pressure"])
+    np.testing.assert_array_equal(a["gait.x"], b["gait.x"])
+
+
+def _parts(sc):
+    return sc.components, sc.connections

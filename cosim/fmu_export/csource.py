@@ -84,7 +84,7 @@ def data_source(sub, variables, token: str, settings) -> str:
 
     # derived parameters, in slot order (each may read earlier ones)
     body = []
-    for k, expr in system.derived:
+    for k, expr in (*system.derived, *system.hoisted):   # hoisted: the model's parameter-only terms, last
         em_lines = codegen._c_block([expr], [f"p[{k}]"], 2)
         body += ["    {"] + em_lines + ["    }"]
     parts.append("void fmu_derived(double *p)\n{\n    (void)p;\n" + "\n".join(body) + "\n}\n")

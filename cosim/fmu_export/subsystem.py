@@ -30,6 +30,7 @@ class InputPort(Component):
 
     type_name = "fmu_input"
     Params = PortParams
+    runtime_params = True    # the importer sets the slot between steps: no derived value may hold it
 
     def __init__(self, name: str, target: str, unit: str, description: str, value: float, nominal: float):
         super().__init__(name, PortParams(value=float(value)))
