@@ -705,6 +705,11 @@ def check_wiring(components: list[Component], connections: list[Connection], ski
     return problems, wired, declared_vars, declared_inputs
 
 
+def _bad_declaration(comp, inp, relation: str, name: str, what: str) -> tuple[str, str]:
+    return (f"components.{comp.name}", f"{type(comp).__name__} declares input {inp.name} {relation} {name!r}, "
+                                       f"which is not one of its {what}")
+
+
 def _return_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tuple[str, str]]:
     """Inputs declared ``returned_by`` an output, wired while that output feeds nothing: name the
     output and the inputs of its name and unit it could go to."""
@@ -715,8 +720,7 @@ def _return_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tu
             continue
         out = f"{comp.name}.{inp.returned_by}"
         if out not in declared_vars:
-            problems.append((f"components.{comp.name}", f"{type(comp).__name__} declares input {inp.name} "
-                             f"returned by {inp.returned_by!r}, which is not one of its variables"))
+            problems.append(_bad_declaration(comp, inp, "returned by", inp.returned_by, "variables"))
             continue
         if out in sources:
             continue
@@ -740,8 +744,7 @@ def _pair_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tupl
             continue
         partner = f"{comp.name}.{inp.wired_with}"
         if partner not in declared_inputs:
-            problems.append((f"components.{comp.name}", f"{type(comp).__name__} declares input {inp.name} "
-                             f"wired with {inp.wired_with!r}, which is not one of its inputs"))
+            problems.append(_bad_declaration(comp, inp, "wired with", inp.wired_with, "inputs"))
             continue
         if target in unjudged or partner in unjudged:
             continue
