@@ -38,6 +38,7 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
+from components.gait import body_point, body_to_world
 from cosim import expr as E
 from cosim.component import Component, Equations, Input, TimeEvent, Var, param
 
@@ -51,26 +52,14 @@ class Switch(IntEnum):
 
 # -- the physics (cosim.expr; every function also works on floats) -----------------------------
 
-def body_to_world(x, y, heading, xb, yb):
-    """World position of the body-frame point (xb, yb) of a robot at (x, y) heading psi:
-    (x + xb cos psi - yb sin psi, y + xb sin psi + yb cos psi). Body frame x forward, y left."""
-    c, s = E.cos(heading), E.sin(heading)
-    return x + xb * c - yb * s, y + xb * s + yb * c
-
-
 def arc_point(length, bending, s, b):
     """Point of a body bent into a circular arc (total turning alpha over its length L, curvature
     alpha/L, DESIGN.md §3 "the body is an arc"): at arc length s from the rear end and offset b to the
     left, in the rear end's frame, with the tangent's turn phi = alpha s / L there:
-    (s sin(phi)/phi - b sin(phi), s (1 - cos(phi))/phi + b cos(phi)), phi. For |phi| < 1e-4 the
-    ratios take their series (1 - phi^2/6, phi/2 - phi^3/24), exact to rounding; straight (alpha = 0)
-    it is the rigid frame (s, b)."""
-    phi = bending * s / length
-    small = E.lt(E.fabs(phi), 1e-4)
-    q = E.where(small, 1.0, phi)      # the divisor where the exact branch is taken (floats evaluate both)
-    along = E.where(small, 1.0 - phi * phi / 6.0, E.sin(q) / q)
-    across = E.where(small, phi / 2.0 - phi * phi * phi / 24.0, (1.0 - E.cos(q)) / q)
-    return s * along - b * E.sin(phi), s * across + b * E.cos(phi), phi
+    (s sin(phi)/phi - b sin(phi), s (1 - cos(phi))/phi + b cos(phi)), phi. The gait's arc
+    (components.gait.body_point) at arc fraction s / L: the one place the body's geometry is written."""
+    px, py, _, _ = body_point(length, bending, s / length, b)
+    return px, py, bending * s / length
 
 
 def beam_exponent(half_angle):

@@ -194,14 +194,21 @@ def body_point(length, bending, sigma, offset=0.0):
     return chord * ch - offset * turn_sin, chord * sh + offset * turn_cos, turn_cos, turn_sin
 
 
+def body_to_world(x, y, heading, xb, yb):
+    """World position of the body-frame point (xb, yb) of a robot at (x, y) heading psi:
+    (x + xb cos psi - yb sin psi, y + xb sin psi + yb cos psi). Body frame x forward, y left (floats
+    or expressions)."""
+    c, s = cos(heading), sin(heading)
+    return x + xb * c - yb * s, y + xb * s + yb * c
+
+
 def arc_point(x, y, heading, length, bending, sigma, offset=0.0):
     """Position (px, py) and tangent heading of the point at arc fraction ``sigma`` of the body arc
     (rear end at (x, y) with tangent ``heading``), shifted by ``offset`` to the left of the arc
     (floats or expressions): :func:`body_point` turned by the heading."""
     bx, by, _, _ = body_point(length, bending, sigma, offset)
-    floats = all(isinstance(v, float) for v in (heading, bx, by))
-    c, s = (math.cos(heading), math.sin(heading)) if floats else (cos(heading), sin(heading))
-    return x + bx * c - by * s, y + bx * s + by * c, heading + sigma * bending
+    px, py = body_to_world(x, y, heading, bx, by)
+    return px, py, heading + sigma * bending
 
 
 def sigmoid(x, kind: str):
