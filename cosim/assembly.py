@@ -782,12 +782,15 @@ def _jacobian(rows: list, n: int) -> list[tuple[int, int, Expr]]:
     """(row, column, dF/dz + cj dF/dz') of the scalar rows, symbolically."""
     cj = symbol("cj", None)
     entries = []
+    memo_y: dict[int, dict] = {}      # per variable, shared by the rows: their common terms derived once
+    memo_yp: dict[int, dict] = {}
     for i, row in enumerate(rows):
         if row is None:
             continue
         columns = sorted({s.payload[1] for s in symbols_of([row], ("y", "yp"))})
         for j in columns:
-            entry = as_expr(derivative(row, symbol("y", j)) + cj * derivative(row, symbol("yp", j)))
+            entry = as_expr(derivative(row, symbol("y", j), memo_y.setdefault(j, {}))
+                            + cj * derivative(row, symbol("yp", j), memo_yp.setdefault(j, {})))
             if entry.op == "num" and entry.payload == 0.0:
                 continue
             entries.append((i, j, entry))

@@ -436,9 +436,10 @@ def sign_select(x, positive, negative):
 
 # -- analysis ---------------------------------------------------------------------------
 
-def walk(roots: Iterable[Expr]):
-    """All distinct nodes reachable from ``roots``, children before parents."""
-    seen: set[Expr] = set()      # nodes, not ids: Expr hashes and compares by identity
+def walk(roots: Iterable[Expr], known=None):
+    """All distinct nodes reachable from ``roots``, children before parents; nodes in ``known`` (a set
+    or dict of nodes, optional) are neither listed nor entered."""
+    seen: set[Expr] = set(known) if known else set()   # nodes, not ids: Expr hashes and compares by identity
     order: list[Expr] = []
     stack = [(r, False) for r in roots if isinstance(r, Expr)]
     while stack:
@@ -523,9 +524,10 @@ def derivative(root: Expr, var: Expr, memo: dict | None = None) -> Expr:
     one dict for different variables). It is keyed by the nodes themselves, which it keeps alive.
     """
     memo = {} if memo is None else memo
-    for node in walk([root]):
-        if node not in memo:
-            memo[node] = _derive(node, var, memo)
+    if root in memo:
+        return memo[root]
+    for node in walk([root], memo):      # what the memo holds is not entered again
+        memo[node] = _derive(node, var, memo)
     return memo[root]
 
 
