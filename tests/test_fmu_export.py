@@ -199,6 +199,23 @@ def test_cosimulation_is_the_native_run(built, native, fidelity, version):
     assert r["cosim.event_count"][-1] == len(ref.event_time)
 
 
+def test_parameters_set_before_initialisation_are_the_bound_native_run(built):
+    """Parameters set on the FMU (start values, before initialisation) reach the terms the model folds
+    from them (System.hoisted, recomputed by the FMU's set-up in C): its Co-Simulation equals the native
+    run of the scene with those values, to the bit (the folded values are the same in Python and C)."""
+    scene, path = built["osc-switch-3"]
+    values = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "actuator.half_pressure": 13e3,
+              "valve.open_conductance": 2.5e-10}
+    ref = cosim.run(load(bundled("default"), {"components": {
+        "valve": {"params": {"fidelity": "switch", "snap_pressure": 20e3, "reset_pressure": 11e3,
+                             "open_conductance": 2.5e-10}},
+        "actuator": {"params": {"half_pressure": 13e3}}}}))
+    r = _sim(path, "CoSimulation", scene, start_values=values)
+    assert np.array_equal(r["time"], ref.time)
+    assert np.array_equal(r["actuator.pressure"], ref["actuator.pressure"])
+    assert not np.array_equal(ref["actuator.pressure"], cosim.run(scene)["actuator.pressure"])
+
+
 def _periods(times):
     return np.diff(times[::2])
 
