@@ -256,6 +256,7 @@ def assemble(components: list[Component], connections: list[Connection]) -> Syst
     fns = codegen.ModelFunctions(
         n=n, n_params=len(params.values), n_modes=len(slots), residuals=tuple(rows), jacobian=tuple(jac),
         nnz=int(colptr[-1]), events=tuple(event_exprs), outputs=tuple(out_exprs), resets=tuple(resets),
+        output_groups=_groups([v.component for v in outputs]),
         kernels=tuple(kernels))
     values = np.array(params.values, dtype=float)
     block_events = [ev for b in blocks for ev in b.events]
@@ -500,6 +501,17 @@ def _events(components, built, slots, index, finish, leaf_map):
             timed.append(EventInfo(c.name, te.name, 0, slot_index(c, te), tuple(te.transitions),
                                    reset_of(c, te.name), -1, float(te.time)))
     return events, sorted(timed, key=lambda ev: ev.time), event_exprs, resets
+
+
+def _groups(keys) -> tuple[tuple[int, ...], ...]:
+    """Runs of equal keys as index tuples (the outputs of one component, in order)."""
+    out: list[list[int]] = []
+    for k, key in enumerate(keys):
+        if out and keys[out[-1][-1]] == key:
+            out[-1].append(k)
+        else:
+            out.append([k])
+    return tuple(tuple(g) for g in out)
 
 
 def _outputs(components, built, finish):

@@ -65,6 +65,7 @@ class ModelFunctions:
     outputs: tuple[Expr, ...]
     resets: tuple[tuple[tuple[int, Expr], ...], ...] = ()
     kernels: tuple[Kernel, ...] = ()
+    output_groups: tuple[tuple[int, ...], ...] = ()   # outputs computed together (one component's)
 
     @property
     def zero_rows(self) -> bool:
@@ -401,9 +402,13 @@ def c_source(fns: ModelFunctions) -> str:
     body = ["    (void)g;"] + _c_block(list(fns.events), [f"g[{k}]" for k in range(len(fns.events))], 1)
     parts.append(f"void cosim_events({sig}, double *g)\n{{\n{_C_PROLOGUE}" + "\n".join(body) + "\n}\n")
 
+    # one block per group (a component's outputs share their terms: the gait's 26 outputs share the
+    # contacts' kinematics), computed when any of its outputs is wanted; the values are the same bits
     body = ["    (void)want; (void)out;"]
-    for k, e in enumerate(fns.outputs):
-        body += [f"    if (want[{k}]) {{"] + _c_block([e], [f"out[{k}]"], 2) + ["    }"]
+    for group in fns.output_groups or tuple((k,) for k in range(len(fns.outputs))):
+        cond = " || ".join(f"want[{k}]" for k in group)
+        body += [f"    if ({cond}) {{"] + _c_block([fns.outputs[k] for k in group], [f"out[{k}]" for k in group], 2)
+        body += ["    }"]
     parts.append(f"COSIM_BULKY void cosim_outputs({sig}, const int *want, double *out)\n{{\n{_C_PROLOGUE}"
                  + "\n".join(body) + "\n}\n")
 

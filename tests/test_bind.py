@@ -86,6 +86,22 @@ def test_record_selects_variables_and_skips_outputs():
     assert not any(n.startswith("pump.") for n in names)
 
 
+@pytest.mark.parametrize("backend", ["native", "reference"])
+def test_one_recorded_output_has_the_bits_of_all_recorded(backend):
+    """The native model computes a component's outputs together (one block per component, when any of
+    them is wanted; the reference backend one by one): recording one gait output alone gives the same
+    bits as recording everything."""
+    crawler = scene_io.bundled("crawler")
+    base = {"experiment": {"duration": "2 s"}, "solver": {"backend": backend}}
+    alone = run(scene_io.load(crawler, {**base, "experiment": {**base["experiment"],
+                                                               "record": ["gait.axial_force", "body.strain_load"]}}))
+    every = run(scene_io.load(crawler, base))
+    assert {v.name for v in alone.variables} >= {"gait.axial_force", "body.strain_load"}
+    assert "gait.dissipation" not in {v.name for v in alone.variables}
+    for name in ("gait.axial_force", "body.strain_load"):
+        np.testing.assert_array_equal(alone[name], every[name])
+
+
 def test_parameter_only_terms_are_folded_into_slots_that_bind_recomputes():
     """The model's parameter-only subexpressions (the HGO tube's cos and sin of its fibre angle, ...)
     are computed once per parameter set (System.hoisted), not in every residual call: none is left in the
