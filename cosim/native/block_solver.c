@@ -196,13 +196,8 @@ static void content_free(block_content *c) {
   free(c);
 }
 
-static SUNErrCode ls_free(SUNLinearSolver S) {
-  if (!S) return 0;
-  content_free(CONTENT(S));
-  cosim_ls_set_content(S, NULL);
-  SUNLinSolFreeEmpty(S);
-  return 0;
-}
+static void release(void *c) { content_free((block_content *)c); }
+static SUNErrCode ls_free(SUNLinearSolver S) { return cosim_ls_free(S, release); }
 
 SUNLinearSolver cosim_block_solver(const cosim_blockplan *bp, SUNContext sunctx) {
   static const cosim_ls_ops ops = {ls_gettype, ls_initialize, ls_setup, ls_solve, ls_lastflag, ls_space, ls_free};

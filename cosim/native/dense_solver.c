@@ -110,13 +110,8 @@ static int dense_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, s
   return 0;
 }
 
-static SUNErrCode dense_free(SUNLinearSolver S) {
-  if (!S) return 0;
-  dense_content_free(DENSE(S));
-  cosim_ls_set_content(S, NULL);
-  SUNLinSolFreeEmpty(S);
-  return 0;
-}
+static void dense_release(void *c) { dense_content_free((dense_content *)c); }
+static SUNErrCode dense_free(SUNLinearSolver S) { return cosim_ls_free(S, dense_release); }
 
 SUNLinearSolver cosim_dense_solver(int n, SUNContext sunctx) {
   static const cosim_ls_ops ops = {dense_gettype, dense_initialize, dense_setup, dense_solve, dense_lastflag, dense_space, dense_free};

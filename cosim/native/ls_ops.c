@@ -60,6 +60,12 @@ SUNLinearSolver cosim_ls_make(SUNContext sunctx, void *content, const cosim_ls_o
   return S;
 }
 
-void *cosim_ls_content(SUNLinearSolver S) { return ((generic_ls *)S)->content; }
+SUNErrCode cosim_ls_free(SUNLinearSolver S, void (*release)(void *content)) {
+  if (!S) return 0;
+  release(((generic_ls *)S)->content);
+  ((generic_ls *)S)->content = NULL;
+  SUNLinSolFreeEmpty(S);
+  return 0;
+}
 
-void cosim_ls_set_content(SUNLinearSolver S, void *content) { ((generic_ls *)S)->content = content; }
+void *cosim_ls_content(SUNLinearSolver S) { return ((generic_ls *)S)->content; }

@@ -23,12 +23,14 @@ typedef struct {
 } cosim_ls_ops;
 
 /* A solver object with `content` and these operations, or NULL (no memory, or this SUNDIALS
-   build's operations table could not be located). Its `free` must release the content, set it
-   to NULL (cosim_ls_set_content) and call SUNLinSolFreeEmpty. */
+   build's operations table could not be located). Its `free` is cosim_ls_free with the content's
+   release function. */
 SUNLinearSolver cosim_ls_make(SUNContext sunctx, void *content, const cosim_ls_ops *ops);
+
+/* The usual `free` operation: release(content), then the empty object (0 for NULL). */
+SUNErrCode cosim_ls_free(SUNLinearSolver S, void (*release)(void *content));
 
 /* the object's content (its first field in every SUNDIALS 7 build) */
 void *cosim_ls_content(SUNLinearSolver S);
-void cosim_ls_set_content(SUNLinearSolver S, void *content);
 
 #endif
