@@ -214,7 +214,7 @@ def evaluate_params(expr, values) -> float:
         if s.payload[0] != "p":
             raise ValueError(f"a derived parameter may depend only on parameters, not on {s.payload}")
         leaves[s.payload] = values[s.payload[1]]
-    return float(evaluate(expr, leaves))
+    return float(evaluate(expr, leaves, ieee=True))   # the generated code's value: inf/nan, not an exception
 
 
 def assemble(components: list[Component], connections: list[Connection]) -> System:

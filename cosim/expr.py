@@ -583,8 +583,10 @@ def _derive(node: Expr, var: Expr, memo: dict) -> Expr:
     raise ValueError(f"no derivative rule for {op}")
 
 
-def evaluate(root, leaves: dict) -> float:
+def evaluate(root, leaves: dict, ieee: bool = False) -> float:
     """Numerically evaluate ``root``; ``leaves`` maps symbol payloads ``(kind, key)`` to values.
+    A domain error, an overflow or a division by zero raises, or with ``ieee`` gives C's result
+    (nan, +-inf) as the generated code would.
 
     The arithmetic is that of the generated code (:mod:`cosim.codegen`): the same operations
     in the same order, ``x**2``/``x**3`` with a constant exponent as products and libm ``pow``
@@ -639,9 +641,10 @@ def evaluate(root, leaves: dict) -> float:
             if op == "not":
                 out = not operands[0]
             elif op == "pow" and args[1].op != "num":
-                out = _ieee(math.pow, *operands)    # a runtime exponent: libm pow, as the generated code
+                # a runtime exponent: libm pow, as the generated code
+                out = _ieee(math.pow, *operands) if ieee else math.pow(*operands)
             else:
-                out = _NUMERIC[op](*operands)
+                out = _ieee(_NUMERIC[op], *operands) if ieee else _NUMERIC[op](*operands)
         values[node] = out
         stack.pop()
     return values[root]

@@ -133,3 +133,37 @@ def test_parameter_only_terms_are_folded_into_slots_that_bind_recomputes():
 
 def _parts(sc):
     return sc.components, sc.connections
+
+
+def test_a_folded_term_of_a_zero_parameter_is_cs_inf_not_an_exception():
+    """A parameter-only term is folded at assembly, even in a branch that is never taken: a division by
+    a parameter set to 0 there must give C's inf (as the generated code would compute), not stop the
+    assembly with ZeroDivisionError; the run takes the other branch and is exact."""
+    from dataclasses import dataclass
+    from cosim.component import Component, Equations, Row, Var, param
+    from cosim import expr as E
+    from cosim.scene import Experiment, Scene, SolverSettings
+
+    @dataclass(frozen=True, kw_only=True)
+    class P:
+        rate: float = param(1.0, unit="1/s", doc="decay rate")
+        gain: float = param(0.0, unit="1", nonnegative=True, doc="a gain only the unused branch divides by")
+
+    class Decay(Component):
+        type_name = "test_folded_decay"
+        Params = P
+        states = (Var("x", "1", "decaying value", 1.0),)
+
+        def initial(self):
+            return {"x": 1.0}
+
+        def equations(self, s):
+            unused = s.x.x * (1.0 / s.p.gain)           # 1 / 0 = inf, folded, never taken
+            rhs = E.where(E.lt(s.x.x, -1.0), unused, -s.p.rate * s.x.x)
+            return Equations(rows=[Row(s.dx.x - rhs, 1.0)], outputs={})
+
+    comp = Decay("d", P())
+    system = assemble([comp], [])
+    assert any(np.isinf(system.params[k]) for k, _ in system.hoisted)
+    res = run(Scene("folded", "", [comp], [], SolverSettings(rtol=1e-8), Experiment(duration=1.0, output_interval=0.5)))
+    np.testing.assert_allclose(res["d.x"], np.exp(-np.asarray(res.time)), rtol=1e-6)
