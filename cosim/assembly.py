@@ -217,15 +217,16 @@ def evaluate_params(expr, values) -> float:
     return float(evaluate(expr, leaves, ieee=True))   # the generated code's value: inf/nan, not an exception
 
 
-def assemble(components: list[Component], connections: list[Connection]) -> System:
-    """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem."""
+def assemble(components: list[Component], connections: list[Connection], exposed=frozenset()) -> System:
+    """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem.
+    ``exposed``: variables read from outside (an exported FMU's outputs), which feed something."""
     problems = _duplicate_names(components)
     if any(c.external for c in components):   # blocks read variables: outputs feeding them get copies
         from cosim.blocks import copy_inputs
         components, connections = copy_inputs(components, connections)
     params = _Params()
     built, symbols = _build_equations(components, params, problems)
-    wiring, wired, declared_vars, declared_inputs = check_wiring(components, connections)
+    wiring, wired, declared_vars, declared_inputs = check_wiring(components, connections, exposed=exposed)
     problems += wiring
     if problems:
         raise SceneError(problems)
@@ -664,12 +665,14 @@ def _pattern(n, rows, kernels, tables, blocks):
     return colptr, rowidx, jac, out_tables
 
 
-def check_wiring(components: list[Component], connections: list[Connection], skip=frozenset()):
+def check_wiring(components: list[Component], connections: list[Connection], skip=frozenset(),
+                 exposed=frozenset()):
     """Check connections against the declared variables and inputs (names, unit dimensions,
     single-connection inputs, unconnected required inputs) without building any equation.
 
     Connections touching a component named in ``skip`` (one that failed to load) are not
-    judged. Returns (problems, wired, declared variables, declared inputs).
+    judged; variables in ``exposed`` are read from outside (an FMU's outputs). Returns (problems,
+    wired, declared variables, declared inputs).
     """
     problems: list[tuple[str, str]] = []
     declared_vars: dict[str, tuple[Component, str, object]] = {}
@@ -713,7 +716,7 @@ def check_wiring(components: list[Component], connections: list[Connection], ski
             problems.append(("connections", f"input {target} ({inp.description}) is not connected; "
                              f"add a [[connections]] entry with to = \"{target}\""))
     problems += _pair_problems(declared_inputs, declared_vars, wired, unjudged)
-    problems += _return_problems(declared_inputs, declared_vars, wired, unjudged)
+    problems += _return_problems(declared_inputs, declared_vars, wired, unjudged, exposed)
     return problems, wired, declared_vars, declared_inputs
 
 
@@ -722,11 +725,11 @@ def _bad_declaration(comp, inp, relation: str, name: str, what: str) -> tuple[st
                                        f"which is not one of its {what}")
 
 
-def _return_problems(declared_inputs, declared_vars, wired, unjudged) -> list[tuple[str, str]]:
+def _return_problems(declared_inputs, declared_vars, wired, unjudged, exposed=frozenset()) -> list[tuple[str, str]]:
     """Inputs declared ``returned_by`` an output, wired while that output feeds nothing: name the
     output and the inputs of its name and unit it could go to."""
     problems = []
-    sources = {src for srcs in wired.values() for src in srcs}
+    sources = {src for srcs in wired.values() for src in srcs} | set(exposed)
     for target, (comp, inp) in declared_inputs.items():
         if not inp.returned_by or not wired.get(target) or target in unjudged:
             continue

@@ -144,3 +144,12 @@ def test_a_return_naming_no_variable_is_reported():
     (key, message), = _problems(comps, [Connection("a.shortening", "r.moment")])
     assert key == "components.r"
     assert "returned by 'work_out', which is not one of its variables" in message
+
+
+def test_an_exported_selection_hands_its_strain_load_to_the_outside():
+    """FMU export of the gait and the body alone (cosim.fmu_export.subsystem): body.strain_load goes to
+    the actuator outside the selection, an FMU output, so the selection is not refused for it."""
+    from cosim.fmu_export import subsystem
+    sub = subsystem.select(loads(CRAWLER), ["gait", "body"])
+    assert "body.strain_load" in sub.exposed
+    assert "body.strain_load" in [v.name for v in sub.system.outputs]

@@ -83,7 +83,7 @@ def select(scene, components=None) -> Subsystem:
                              f"{inp.description} (from {', '.join(sources)})", value, nominal)
             ports.append(port)
             inner.append(Connection(f"{port.name}.value", target, key=f"FMU input {target}"))
-    system = assemble(selected + ports, inner)
+    system = assemble(selected + ports, inner, exposed=frozenset(exposed))
     slots = tuple(system.param_labels.index(f"{p.name}.value") for p in ports)
     return Subsystem(system, tuple(c.name for c in selected), tuple(ports), slots, frozenset(exposed))
 
