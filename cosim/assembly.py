@@ -291,16 +291,8 @@ def _hoist(params: "_Params", runtime: set[int], rows, jac, event_exprs, out_exp
     groups = [list(rows), [e for _, e in pairs], list(event_exprs), list(out_exprs),
               [e for reset in resets for _, e in reset]]
     roots = [e for g in groups for e in g if isinstance(e, Expr)]
-    constant: dict[Expr, bool] = {}
-    for node in walk(roots):
-        if node.op == "sym":
-            kind, key = node.payload
-            constant[node] = kind == "p" and key not in runtime
-        elif node.op in ("num", "bool"):
-            constant[node] = True
-        else:
-            constant[node] = all(constant[a] for a in node.args)
     # the largest constant subexpressions: operations (not leaves, not conditions) under a varying parent
+    constant: dict[Expr, bool] = {}
     targets: list[Expr] = []
     chosen: set[Expr] = set()
 
@@ -309,11 +301,18 @@ def _hoist(params: "_Params", runtime: set[int], rows, jac, event_exprs, out_exp
             chosen.add(node)
             targets.append(node)
 
-    for node in walk(roots):
-        if not constant[node]:
-            for a in node.args:
-                if constant[a]:
-                    take(a)
+    for node in walk(roots):     # children before parents
+        if node.op == "sym":
+            kind, key = node.payload
+            constant[node] = kind == "p" and key not in runtime
+        elif node.op in ("num", "bool"):
+            constant[node] = True
+        else:
+            constant[node] = all(constant[a] for a in node.args)
+            if not constant[node]:
+                for a in node.args:
+                    if constant[a]:
+                        take(a)
     for r in roots:
         if constant[r]:
             take(r)
