@@ -22,10 +22,10 @@ import statistics
 import tempfile
 import time
 
-import components.gait
+import cosim.components.gait
 import cosim
-from cosim.scene import bundled, load
-from cosim.simulate import build
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import build
 
 
 def exact_cycles(make, cycles: int):
@@ -60,7 +60,7 @@ def cold_compile(scene) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["COSIM_CACHE_DIR"] = tmp
         try:
-            from cosim import native_backend
+            from cosim.solver.native import backend as native_backend
             t0 = time.perf_counter()
             system = build(scene)
             native_backend.build(system.c_source)   # the cache key includes the folder: a real compile
@@ -133,7 +133,7 @@ def main(argv=None) -> list[dict]:
 
 
 if __name__ == "__main__":
-    from cosim.errors import CosimError
+    from cosim.core.errors import CosimError
     try:
         main()
     except (CosimError, RuntimeError) as exc:   # a case that cannot run: say which, no traceback

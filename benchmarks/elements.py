@@ -20,10 +20,10 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 
-from cosim import native_backend  # noqa: E402
-from cosim.assembly import assemble  # noqa: E402
-from cosim.scene import Experiment, Scene, SolverSettings  # noqa: E402
-from cosim.simulate import run  # noqa: E402
+from cosim.solver.native import backend as native_backend  # noqa: E402
+from cosim.compiler.assembly import assemble  # noqa: E402
+from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
+from cosim.solver.simulate import run  # noqa: E402
 from element_models import ChainElements, ChainParams, ChainScalar  # noqa: E402
 
 

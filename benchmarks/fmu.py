@@ -1,6 +1,6 @@
 """Benchmark: µs per IDA step of the Fig. 7 oscillator with the built-in valve against the same scene
-with the valve as an FMU (exported by cosim.fmu_export, imported as Model Exchange), on both
-backends. On the native backend the FMU is called from C (cosim/fmu/me_block.c); on the reference
+with the valve as an FMU (exported by cosim.fmi.exporter, imported as Model Exchange), on both
+backends. On the native backend the FMU is called from C (cosim/fmi/importer/me_block.c); on the reference
 backend through fmpy. 100 valve cycles (265 s simulated), rtol 1e-6, integration time only (the
 models are built and cached first; the two scenes' runs interleaved; --repeats runs each on the
 native backend, a third of that on the slow reference).
@@ -16,7 +16,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from cosim.simulate import build, run
+from cosim.solver.simulate import build, run
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "experiments"))
 import fmu_valve  # noqa: E402

@@ -21,9 +21,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import native_backend  # noqa: E402
-from cosim.scene import bundled, loads  # noqa: E402
-from cosim.simulate import build, run  # noqa: E402
+from cosim.solver.native import backend as native_backend  # noqa: E402
+from cosim.io.scene import bundled, loads  # noqa: E402
+from cosim.solver.simulate import build, run  # noqa: E402
 from experiments.ramp_scenes import body_block  # noqa: E402
 
 def crawl_scene(fidelity: str, duration: float) -> str:

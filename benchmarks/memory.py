@@ -23,8 +23,8 @@ PERIOD = 1.3872   # s, the switch valve's period in this scene (README, PERFORMA
 
 CHILD = r"""
 import json, resource, sys, time
-from cosim import scene as scene_io
-from cosim.simulate import run
+from cosim.io import scene as scene_io
+from cosim.solver.simulate import run
 cycles, out = float(sys.argv[1]), sys.argv[2]
 sc = scene_io.load(scene_io.bundled("oscillator_benchmark"),
                    {"experiment": {"duration": cycles * %r, "output_interval": 0.01}})

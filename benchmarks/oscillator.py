@@ -19,9 +19,9 @@ import tempfile
 import time
 
 import cosim
-from cosim.analysis import cycle_metrics
-from cosim.scene import bundled, load
-from cosim.simulate import build
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import build
 
 DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (PERFORMANCE.md §1)
 
@@ -53,7 +53,7 @@ def measure(fidelity: str, backend: str, repeats: int) -> dict:
 
 def first_result(cache_dir: str) -> float:
     code = ("import time; t = time.perf_counter(); import cosim; "
-            "from cosim.scene import bundled; r = cosim.run(bundled('oscillator_benchmark')); "
+            "from cosim.io.scene import bundled; r = cosim.run(bundled('oscillator_benchmark')); "
             "print(time.perf_counter() - t, r.attrs['stats']['build_time'], r.attrs['stats']['cache_hit'])")
     env = dict(os.environ, COSIM_CACHE_DIR=cache_dir)
     t0 = time.perf_counter()

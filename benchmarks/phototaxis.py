@@ -22,15 +22,15 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim  # noqa: E402
-from cosim.scene import bundled, load  # noqa: E402
-from cosim.simulate import build  # noqa: E402
+from cosim.io.scene import bundled, load  # noqa: E402
+from cosim.solver.simulate import build  # noqa: E402
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args(argv)
-    from cosim.errors import SolverError
+    from cosim.core.errors import SolverError
     print("scene             | body    | unknowns (diff + alg) | steps  | Jacobians | solve s | us/step | "
           "wall s (load+assemble+solve) | final heading deg")
     for name in ("phototaxis", "phototaxis_stroke"):

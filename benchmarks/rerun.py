@@ -13,9 +13,9 @@ import statistics
 import sys
 import time
 
-from cosim import scene as scene_io
-from cosim.assembly import assemble
-from cosim.simulate import run
+from cosim.io import scene as scene_io
+from cosim.compiler.assembly import assemble
+from cosim.solver.simulate import run
 
 
 def main(argv=None) -> int:

@@ -14,9 +14,9 @@ import math
 import time
 
 import cosim
-from cosim.analysis import cycle_metrics
-from cosim.errors import CosimError
-from cosim.scene import bundled, load
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.core.errors import CosimError
+from cosim.io.scene import bundled, load
 
 
 def scene(**over):

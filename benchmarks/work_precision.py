@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 
 import oscillator   # benchmarks/oscillator.py: the same scene
-from cosim import bench
-from cosim.analysis import cycle_metrics
-from cosim.errors import CosimError
+from cosim.analysis import work_precision as bench
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.core.errors import CosimError
 
 DURATION = {"switch": 141.0, "membrane": 156.0}     # PERFORMANCE.md §1: 101 openings = 100 cycles
 RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -104,7 +104,7 @@ def plot(rows, path: Path) -> None:
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from cosim.files import atomic_write
+    from cosim.io.files import atomic_write
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for fidelity, colour in (("switch", "C0"), ("membrane", "C1")):
         for backend, marker in (("native", "o-"), ("reference", "s--")):

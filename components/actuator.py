@@ -25,10 +25,10 @@ import numpy as np
 
 import math
 
-from cosim.component import Equations, Input, Row, Var, param
-from cosim.expr import Expr, derivative, div, eq, fabs, logical_and, logical_or, ne, tanh, where
-from components.chamber import ChamberBase, GasParams
-from components import tube
+from cosim.core.component import Equations, Input, Row, Var, param
+from cosim.core.expr import Expr, derivative, div, eq, fabs, logical_and, logical_or, ne, tanh, where
+from cosim.components.chamber import ChamberBase, GasParams
+from cosim.components import tube
 
 
 def tanh_extension(gauge_pressure, max_extension, half_pressure, width):
@@ -58,7 +58,7 @@ def _pchip_edge_slope(h0, h1, m0, m1):
 def pchip_slopes(xs, ys) -> list:
     """Knot slopes of the monotone piecewise-cubic Hermite interpolant (Fritsch & Carlson, SIAM
     J. Numer. Anal. 17, 238 (1980); Fritsch & Butland's weighted harmonic mean, as scipy's
-    PchipInterpolator), written with :mod:`cosim.expr` so that the knots and values may be
+    PchipInterpolator), written with :mod:`cosim.core.expr` so that the knots and values may be
     runtime parameter symbols (or floats). Two knots: the straight line."""
     n = len(xs)
     h = [xs[i + 1] - xs[i] for i in range(n - 1)]

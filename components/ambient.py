@@ -1,7 +1,7 @@
 """Parameters that default to the scene's environment (the ``[environment]`` table).
 
 A component lists in ``environment_defaults`` the parameter fields whose default ``None``
-means "the environment's value" (field -> :class:`cosim.component.Environment` field). They
+means "the environment's value" (field -> :class:`cosim.core.component.Environment` field). They
 are resolved when the component is built: ``component.params`` holds the numbers (the
 environment's where the scene gave none), so every such parameter is an ordinary runtime slot
 of its own (``s.p.<name>``, label ``component.name``): giving or binding a value later changes
@@ -23,7 +23,7 @@ from typing import ClassVar, Mapping
 
 
 class UsesEnvironment:
-    """Mixin for :class:`cosim.component.Component` subclasses (see the module docstring)."""
+    """Mixin for :class:`cosim.core.component.Component` subclasses (see the module docstring)."""
 
     environment_defaults: ClassVar[Mapping[str, str]] = {}
     ambient_params: ClassVar[tuple[str, ...]] = ()

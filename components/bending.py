@@ -20,14 +20,14 @@ width (N_w - 1) pitches bends by
 ([SM] Eq. 20 with L2' - L1' = (N_d - 1) p0 (lambda - lambda_loc) and w' = (N_w - 1) p0 lambda),
 which for a rigid constraint (lambda_loc = 1) is the supplement's (N_d - 1)/(N_w - 1)(1 - 1/lambda).
 alpha is the turning toward the constrained side; the body gives it its sign (+ turns left).
-Every function works on floats and on :mod:`cosim.expr` expressions.
+Every function works on floats and on :mod:`cosim.core.expr` expressions.
 """
 
 from __future__ import annotations
 
 import math
 
-from cosim.expr import atan, cos, sin, sqrt
+from cosim.core.expr import atan, cos, sin, sqrt
 
 OPENING_MOULDED = math.radians(5.0)    # [SM] "Kirigami design considerations": theta_lin = 5 deg
 

@@ -20,8 +20,8 @@ Three fidelities (``fidelity``):
   pattern is banded (half-widths 26/29 for 4 x 14, 354 unknowns) when the actuator comes just
   before the body in the scene and a reader of ``bending``/``bending_rate`` (the gait) comes before
   the body too: both depend on the front column, at the start of the body's block.
-* ``"table"``: F(eps) and alpha(eps) from the same lattice's statics (cosim/statics.py),
-  tabulated over eps by cosim/body_table.py (cached on disk by a hash of the lattice), as
+* ``"table"``: F(eps) and alpha(eps) from the same lattice's statics (cosim/robot/statics.py),
+  tabulated over eps by cosim/robot/body_table.py (cached on disk by a hash of the lattice), as
   monotone cubics (PCHIP); bending_rate = d alpha/d eps (symbolic) * eps'.
 * ``"sector"``: alpha from the annular-sector formula (components/bending.py) with the rigid
   constraint's squares closed (lambda_loc = 1), lambda = 1 + eps; force from the same table.
@@ -63,10 +63,10 @@ from functools import cached_property
 
 import numpy as np
 
-from cosim.component import Component, ElementSet, Equations, Input, Row, Var, param
-from cosim.expr import derivative
-from components.bending import module_bending, sector_bending
-from components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
+from cosim.core.component import Component, ElementSet, Equations, Input, Row, Var, param
+from cosim.core.expr import derivative
+from cosim.components.bending import module_bending, sector_bending
+from cosim.components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
                                  physical_stiffness)
 
 FIDELITIES = ("lattice", "table", "sector")
@@ -226,7 +226,7 @@ class KirigamiBody(Component):
         return self._table_equations(s)
 
     def _table_equations(self, s):
-        from cosim.body_table import body_table, table_expression
+        from cosim.robot.body_table import body_table, table_expression
         p = self.params
         table = self._solved(lambda: body_table(self.lattice_key()))
         eps = s.u.extension
@@ -270,7 +270,7 @@ class KirigamiBody(Component):
         """F_body(eps) = K_l a F_bar(eps) [N] from the cached statics table (``p``: runtime parameters
         with ``c10`` and ``layer_thickness``; ``eps`` a float or an expression): the body's force, and a
         control module's squares' resistance (components/modules.py)."""
-        from cosim.body_table import body_table, table_expression
+        from cosim.robot.body_table import body_table, table_expression
         table = self._solved(lambda: body_table(self.lattice_key()))
         return self._stiffness(p)[0] * self.params.square_side * table_expression(table.extension, table.force, eps)
 
@@ -346,7 +346,7 @@ class KirigamiBody(Component):
     def initial(self):
         if not self.lattice_mode:
             return {}
-        from cosim.statics import LatticeStatics
+        from cosim.robot.statics import LatticeStatics
         p, lat = self.params, self.lattice
         names, dof, tangent = self._layout
         statics = LatticeStatics(lat, physical_stiffness(p.c10, p.layer_thickness, p.hinge_thickness, p.hinge_length))
@@ -369,8 +369,8 @@ class KirigamiBody(Component):
 
     def _solved(self, solve):
         """Run a statics solve; a failure is a scene error naming this component."""
-        from cosim.errors import SceneError
-        from cosim.statics import StaticsError
+        from cosim.core.errors import SceneError
+        from cosim.robot.statics import StaticsError
         try:
             return solve()
         except StaticsError as exc:

@@ -34,9 +34,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.component import Component, Equations, Input, Row, Var, param
-from components.ambient import UsesEnvironment
-from components.gas import CP_AIR, CV_AIR, GAS_CONSTANT_AIR, polytropic_density, polytropic_temperature
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.components.ambient import UsesEnvironment
+from cosim.components.gas import CP_AIR, CV_AIR, GAS_CONSTANT_AIR, polytropic_density, polytropic_temperature
 
 PRESSURE_NOMINAL = 1e5   # Pa
 THERMAL_MODELS = ("polytropic", "energy")

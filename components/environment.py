@@ -38,9 +38,9 @@ import math
 from dataclasses import dataclass
 from enum import IntEnum
 
-from components.gait import body_point, body_to_world
-from cosim import expr as E
-from cosim.component import Component, Equations, Input, TimeEvent, Var, param
+from cosim.components.gait import body_point, body_to_world
+from cosim.core import expr as E
+from cosim.core.component import Component, Equations, Input, TimeEvent, Var, param
 
 _POSITION = dict(unit="m", minimum=-1e3, maximum=1e3)
 
@@ -50,7 +50,7 @@ class Switch(IntEnum):
     ON = 1
 
 
-# -- the physics (cosim.expr; every function also works on floats) -----------------------------
+# -- the physics (cosim.core.expr; every function also works on floats) -----------------------------
 
 def arc_point(length, bending, s, b):
     """Point of a body bent into a circular arc (total turning alpha over its length L, curvature

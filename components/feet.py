@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim.component import Component, Equations, Input, Row, Var, param
-from cosim.expr import tanh
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.expr import tanh
 
 STANDARD_GRAVITY = 9.80665   # m/s^2 (CGPM 1901, the conventional value)
 

@@ -153,9 +153,9 @@ from functools import cached_property
 
 import numpy as np
 
-from cosim.component import Component, Equations, Event, Input, Row, Var, param
-from cosim.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
-from components.feet import STANDARD_GRAVITY
+from cosim.core.component import Component, Equations, Event, Input, Row, Var, param
+from cosim.core.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
+from cosim.components.feet import STANDARD_GRAVITY
 
 SMOOTH_ABS = 0.05          # d of the regularised law's smoothed |tanh| (module docstring)
 SINC_SERIES_BELOW = 0.01   # |u| below which sinc uses 1 - u^2/6 + u^4/120 (error < u^6/5040 < 2e-16)

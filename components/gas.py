@@ -1,12 +1,12 @@
 """Air as an ideal gas and the ISO 6358 flow law: constants and pure functions.
 
-Every function accepts floats or :mod:`cosim.expr` expressions (parameters may be runtime
+Every function accepts floats or :mod:`cosim.core.expr` expressions (parameters may be runtime
 symbols: nothing here branches in Python on a parameter's value).
 """
 
 from __future__ import annotations
 
-from cosim.expr import eq, sqrt, where
+from cosim.core.expr import eq, sqrt, where
 
 GAS_CONSTANT_AIR = 287.05      # J/(kg K), dry air (DESIGN.md §3)
 HEAT_CAPACITY_RATIO_AIR = 1.4  # -, dry air near room temperature (calorically perfect gas)

@@ -21,7 +21,7 @@ coincide in the moulded state, where every spring is slack):
 
 c = 1, or 1000 for a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven
 steering"). Forces and moments are its symbolic gradient, the stiffness its Hessian, both by
-:func:`cosim.expr.derivative` (:data:`HINGE_EXPRESSIONS`); :func:`hinge_kernel` makes the DAE's
+:func:`cosim.core.expr.derivative` (:data:`HINGE_EXPRESSIONS`); :func:`hinge_kernel` makes the DAE's
 element kernel from them: the hinge's forces, and its Hessian times a tangent vector (the rows of
 d q/d(load), for exact rates in the DAE).
 
@@ -64,8 +64,8 @@ from functools import cached_property
 
 import numpy as np
 
-from cosim.component import ElementKernel
-from cosim.expr import atan, cos, derivative, power, sin, substitute, symbol
+from cosim.core.component import ElementKernel
+from cosim.core.expr import atan, cos, derivative, power, sin, substitute, symbol
 
 #: local variables of one hinge: square A's (u, v, phi), then square B's
 HINGE_VARIABLES = ("u_a", "v_a", "phi_a", "u_b", "v_b", "phi_b")
@@ -81,7 +81,7 @@ def hinge_energy(x, q, stiffness, arm):
     ``x`` = (u_A, v_A, phi_A, u_B, v_B, phi_B); ``q`` = (e_x, e_y, s_A, c) with e the unit bond
     vector from A to B, s_A = +-1 and c the torsion multiplier; ``stiffness`` = (K_l, K_s,
     K_theta); ``arm`` = (d cos theta0, d sin theta0), the reference hinge arm's components along
-    and across the bond. Works on :mod:`cosim.expr` expressions and on floats.
+    and across the bond. Works on :mod:`cosim.core.expr` expressions and on floats.
     """
     u_a, v_a, p_a, u_b, v_b, p_b = x
     ex, ey, s_a, factor = q

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.component import param
-from components.orifice import Restriction
+from cosim.core.component import param
+from cosim.components.orifice import Restriction
 
 
 @dataclass(frozen=True, kw_only=True)

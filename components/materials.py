@@ -3,7 +3,7 @@ and the swelling strips (hydrogel in water, PDMS in toluene).
 
 Sources: [SM] = the supplement of He et al. 2023 (Figs. S14-S30), FACTS.md §§8-9 and Gaps 8-10;
 the calibrated numbers and their sources are tabulated in README "Responsive materials and the
-environment". Every equation below is written once, with :mod:`cosim.expr` (the functions work on
+environment". Every equation below is written once, with :mod:`cosim.core.expr` (the functions work on
 floats too), and used by the components at the end of the file.
 
 * Lumped film temperature (one temperature per strip: a 1 mm film has a Biot number h t / k of
@@ -44,10 +44,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from cosim import expr as E
-from cosim.component import Component, Equations, Input, Row, Var, param
-from cosim.expr import derivative
-from components.ambient import UsesEnvironment
+from cosim.core import expr as E
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.expr import derivative
+from cosim.components.ambient import UsesEnvironment
 
 STEFAN_BOLTZMANN = 5.670374419e-8   # W/(m^2 K^4), CODATA 2018 (exact in the 2019 SI)
 _TAUT_WIDTH = 1e-4                  # m, the smooth ramp's width (0.1 mm against a 45 mm strip)

@@ -36,7 +36,7 @@ T_S (N_d - 1) p0)), lets the body pass the work of the ground's bending moment t
 extension on to the actuator (components/body.py, ``strain_load``); the rest of Delta' (T_t) is the
 strip's own work.
 
-Kinds ([SM] Figs. S46-S51; the scene shorthand of cosim/robot.py builds them with their strips,
+Kinds ([SM] Figs. S46-S51; the scene shorthand of cosim/robot/builder.py builds them with their strips,
 masks and sensing sites):
 
 * 1 -- one CNT-LCE strip on ``side``: light or heat on that side -> bends toward it (OR).
@@ -59,11 +59,11 @@ from __future__ import annotations
 from dataclasses import dataclass, fields
 from functools import cached_property
 
-from cosim import expr as E
-from cosim.component import Component, Equations, Input, Row, Var, param
-from cosim.expr import derivative
-from components.bending import pitch
-from components.body import KirigamiBody, KirigamiBodyParams
+from cosim.core import expr as E
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.expr import derivative
+from cosim.components.bending import pitch
+from cosim.components.body import KirigamiBody, KirigamiBodyParams
 
 KINDS = (1, 2, 3, 4, 5, 6, 7)
 STRIP_KINDS = (1, 2, 3, 4, 5, 7)
@@ -91,7 +91,7 @@ def constrained_edge(kind: int, side: str) -> str:
 
 def _body_param(name):
     """A body geometry parameter with the body's own default, unit, bounds and source (the
-    module's squares are the body's: cosim/robot.py copies the body's values)."""
+    module's squares are the body's: cosim/robot/builder.py copies the body's values)."""
     f = _BODY[name]
     m = dict(f.metadata)
     return param(f.default, unit=m["unit"], doc=f"{m['doc']} (the body's; copied by the module shorthand)",

@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from cosim.component import Component, Equations, Input, Var, param
-from components.gas import T_REFERENCE, enthalpy_flow, orifice_mass_flow
+from cosim.core.component import Component, Equations, Input, Var, param
+from cosim.components.gas import T_REFERENCE, enthalpy_flow, orifice_mass_flow
 
 
 def temperature_input(name: str, side: str) -> Input:

@@ -12,10 +12,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.component import Component, Equations, Input, Row, Var, param
-from cosim.expr import where
-from components.ambient import UsesEnvironment
-from components.gas import CP_AIR, P_ATMOSPHERE, RHO_REFERENCE
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.expr import where
+from cosim.components.ambient import UsesEnvironment
+from cosim.components.gas import CP_AIR, P_ATMOSPHERE, RHO_REFERENCE
 
 _MASS_NOMINAL = 1e-4       # kg, a few hundred mL of air: scale of the delivered-mass counters
 _FLOW_NOMINAL = 1e-5       # kg/s, about 8 mL/s of air
@@ -159,7 +159,7 @@ class PrescribedPressure(_Supply):
 
     def time_events(self):
         """The table's breakpoints: the solver steps to each kink of the pressure instead of across it."""
-        from cosim.component import TimeEvent
+        from cosim.core.component import TimeEvent
         return [TimeEvent(f"breakpoint_{k}", float(t)) for k, t in enumerate(self.params.times)]
 
 

@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.component import Component, Equations, Var, param
-from cosim.expr import cos, sin
+from cosim.core.component import Component, Equations, Var, param
+from cosim.core.expr import cos, sin
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -30,10 +30,10 @@ from enum import IntEnum
 
 import numpy as np
 
-from cosim.component import Component, Equations, Event, Input, Row, Var, param
-from cosim.expr import eq, tanh, where
-from components.gas import enthalpy_flow, orifice_mass_flow
-from components.orifice import temperature_input
+from cosim.core.component import Component, Equations, Event, Input, Row, Var, param
+from cosim.core.expr import eq, tanh, where
+from cosim.components.gas import enthalpy_flow, orifice_mass_flow
+from cosim.components.orifice import temperature_input
 
 FOLD = 2.0 / (3.0 * math.sqrt(3.0))   # |s^3 - s| at its local extrema s = -+1/sqrt(3)
 
@@ -221,7 +221,7 @@ class BistableValve(Component):
 
     def summary(self, result):
         """For a valve that cycled: period, rise and fall times, range of the sensed pressure."""
-        from cosim.analysis import cycle_metrics
+        from cosim.analysis.oscillation import cycle_metrics
         try:
             m = cycle_metrics(result, self.name, f"{self.name}.sensed_pressure")
         except (ValueError, KeyError):

@@ -4,6 +4,6 @@ __version__ = "0.1.0"
 
 
 def run(scene, **kwargs):
-    """Solve a scene (a path or a :class:`cosim.scene.Scene`); see :func:`cosim.simulate.run`."""
-    from cosim.simulate import run as _run
+    """Solve a scene (a path or a :class:`cosim.io.scene.Scene`); see :func:`cosim.solver.simulate.run`."""
+    from cosim.solver.simulate import run as _run
     return _run(scene, **kwargs)

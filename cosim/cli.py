@@ -12,8 +12,8 @@ import threading
 import warnings
 from pathlib import Path
 
-from cosim.errors import CosimError, Interrupted
-from cosim.files import check_target, safe_name, same_file
+from cosim.core.errors import CosimError, Interrupted
+from cosim.io.files import check_target, safe_name, same_file
 
 STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
                "err_test_fails", "root_evals", "n_events", "reinits", "spurious_roots",
@@ -87,7 +87,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def _scene_path(arg: str | None) -> Path:
     """A scene file (a .toml name, an existing file or a path), else the name of a bundled scene."""
-    from cosim import scene as scene_io
+    from cosim.io import scene as scene_io
     if arg is None:
         return scene_io.bundled("default")
     path = Path(arg)
@@ -116,10 +116,10 @@ def _print_warnings(caught) -> None:
 
 
 def _cmd_run(args) -> int:
-    from cosim import scene as scene_io
-    from cosim.results import from_dataset, partial_path, read_dataset
-    from cosim.plot import plot_dataset
-    from cosim.simulate import diagnose, run
+    from cosim.io import scene as scene_io
+    from cosim.io.results import from_dataset, partial_path, read_dataset
+    from cosim.io.plot import plot_dataset
+    from cosim.solver.simulate import diagnose, run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
     with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol, an ambient mismatch
@@ -190,7 +190,7 @@ def _trajectory_path(sc, png, out) -> Path | None:
 
 def _write_trajectory(ds, path, title, nc) -> None:
     """The run succeeded and its file is written: a figure that cannot be drawn is a warning."""
-    from cosim.robot_view import trajectory_figure
+    from cosim.robot.view import trajectory_figure
     try:
         print(f"wrote {trajectory_figure(ds, path, title=title, source=str(nc))}")
     except (CosimError, OSError, ValueError, KeyError) as exc:
@@ -226,7 +226,7 @@ def _cmd_sweep(args) -> int:
     for flag, value in (("--workers", args.workers), ("--batch", args.batch)):
         if value is not None and value < 1:
             raise CosimError(f"{flag} {value}: expected a positive integer")
-    from cosim.scene import overrides_from
+    from cosim.io.scene import overrides_from
     spec = sweep.load(sweep.sweep_path(args.sweep), overrides_from(args.set))   # every problem before anything runs
     out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(spec.name)}.nc"
     check_target(out, "sweep results")
@@ -264,8 +264,8 @@ def _case_progress():
 
 def _cmd_bench(args) -> int:
     from dataclasses import replace
-    from cosim import bench
-    from cosim import scene as scene_io
+    from cosim.analysis import work_precision as bench
+    from cosim.io import scene as scene_io
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     if args.backend:
         sc = replace(sc, solver=replace(sc.solver, backend=args.backend))
@@ -280,9 +280,9 @@ def _cmd_bench(args) -> int:
 
 
 def _cmd_export_fmu(args) -> int:
-    from cosim import scene as scene_io
-    from cosim.fmu_export import export_fmu
-    from cosim.fmu_export.build import model_identifier
+    from cosim.io import scene as scene_io
+    from cosim.fmi.exporter import export_fmu
+    from cosim.fmi.exporter.build import model_identifier
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     ident = args.identifier or model_identifier(sc, args.component or None)
     out = Path(args.output) if args.output else Path.cwd() / f"{ident}.fmu"
@@ -292,8 +292,8 @@ def _cmd_export_fmu(args) -> int:
 
 
 def _cmd_plot(args) -> int:
-    from cosim.plot import plot_dataset
-    from cosim.results import read_dataset
+    from cosim.io.plot import plot_dataset
+    from cosim.io.results import read_dataset
     nc = Path(args.netcdf)
     if not nc.is_file():
         raise CosimError(f"cannot plot {nc}: no such file")
@@ -316,8 +316,8 @@ def _cmd_plot(args) -> int:
 
 
 def _cmd_animate(args) -> int:
-    from cosim.results import open_results
-    from cosim.robot_view import animate
+    from cosim.io.results import open_results
+    from cosim.robot.view import animate
     nc = Path(args.netcdf)
     if not nc.is_file():
         raise CosimError(f"cannot animate {nc}: no such file")
@@ -352,7 +352,7 @@ def _exiting() -> None:
 def _on_signal(signum, frame):
     """Ctrl-C and SIGTERM: a running solve stops after its chunk (partial results kept, exit 130), a
     running sweep after the results in hand are stored; before or after them, the command stops at once."""
-    from cosim.simulate import request_stop
+    from cosim.solver.simulate import request_stop
     sweep_stop = getattr(sys.modules.get("cosim.sweep"), "request_stop", None)   # only if a sweep was imported
     if not request_stop() and not (sweep_stop is not None and sweep_stop()):
         raise KeyboardInterrupt
@@ -389,7 +389,7 @@ def _dispatch(args) -> int:
         if args.command == "bench":
             return _cmd_bench(args)
         if args.command == "scenes":
-            from cosim.scene import BUNDLED
+            from cosim.io.scene import BUNDLED
             for p in sorted(BUNDLED.glob("*.toml")):
                 print(p.stem)
             return 0

@@ -21,9 +21,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim  # noqa: E402
-from cosim.plot import plot_traces  # noqa: E402
-from cosim.scene import loads  # noqa: E402
-from cosim.simulate import save  # noqa: E402
+from cosim.io.plot import plot_traces  # noqa: E402
+from cosim.io.scene import loads  # noqa: E402
+from cosim.solver.simulate import save  # noqa: E402
 from experiments.ramp_scenes import ramp_scene  # noqa: E402
 
 def scene(with_body: bool) -> str:

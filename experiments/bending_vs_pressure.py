@@ -32,8 +32,8 @@ import xarray as xr
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim  # noqa: E402
-from cosim.files import atomic_write  # noqa: E402
-from cosim.scene import loads  # noqa: E402
+from cosim.io.files import atomic_write  # noqa: E402
+from cosim.io.scene import loads  # noqa: E402
 from experiments.ramp_scenes import PEAK, RAMP, ramp_scene  # noqa: E402,F401 (RAMP: strip_length's)
 
 PRESSURES = np.linspace(0.0, 24e3, 49)       # grid the runs are sampled on [Pa]

@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from components.gait import point_feet as gait_point_feet
+from cosim.components.gait import point_feet as gait_point_feet
 import cosim
-from cosim.analysis import cycle_metrics
-from cosim.plot import plot_traces
-from cosim.scene import bundled, load
-from cosim.simulate import save
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.io.plot import plot_traces
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import save
 
 
 def crawl_metrics(res, period: float) -> dict:

@@ -1,5 +1,5 @@
 """The Fig. 7 oscillator with its valve replaced by an FMU of the same valve, and the whole oscillator
-as one FMU: exported by cosim (``cosim.fmu_export``), then imported back (``type = "fmu"``), as
+as one FMU: exported by cosim (``cosim.fmi.exporter``), then imported back (``type = "fmu"``), as
 Model Exchange inside the DAE (native and reference backends, FMI 3.0 and 2.0) and as Co-Simulation
 at several communication steps. Prints the period, the event times and the pressure trace against
 the native components.
@@ -17,8 +17,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import scene as scenes
-from cosim.simulate import run
+from cosim.io import scene as scenes
+from cosim.solver.simulate import run
 
 P_ATM = 101325.0
 FMU_VALVE = ('[components.valve]\ntype = "fmu"\nparams = {{ path = "{path}", interface = "{interface}", '
@@ -26,7 +26,7 @@ FMU_VALVE = ('[components.valve]\ntype = "fmu"\nparams = {{ path = "{path}", int
 
 
 def export_valve(folder: Path, fmi_version: int) -> Path:
-    from cosim.fmu_export import export_fmu
+    from cosim.fmi.exporter import export_fmu
     return export_fmu(scenes.bundled("default"), folder / f"valve{fmi_version}.fmu", components=["valve"],
                       fmi_version=fmi_version)
 
@@ -45,7 +45,7 @@ def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30
 
 
 def export_oscillator(folder: Path, fmi_version: int) -> Path:
-    from cosim.fmu_export import export_fmu
+    from cosim.fmi.exporter import export_fmu
     return export_fmu(scenes.bundled("default"), folder / f"oscillator{fmi_version}.fmu", fmi_version=fmi_version)
 
 

@@ -24,8 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from components.kirigami import Constraint, Lattice
-from cosim.statics import LatticeStatics, arc_length
+from cosim.components.kirigami import Constraint, Lattice
+from cosim.robot.statics import LatticeStatics, arc_length
 
 SERIES = ([("gamma", 0.2, 0.02, lam) for lam in (0.0, 0.1, 0.2, 0.5, 1.0)]
           + [("K2", 0.2, k2, 0.1) for k2 in (0.01, 0.02, 0.03, 0.05)]
@@ -72,7 +72,7 @@ def main(argv=None) -> dict:
 
 def _write(path, paths):
     import xarray as xr
-    from cosim.files import atomic_write
+    from cosim.io.files import atomic_write
     keys = list(paths)
     n = max(len(v[0]) for v in paths.values())
 
@@ -97,7 +97,7 @@ def _write(path, paths):
 def _plot(path, paths):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from cosim.files import atomic_write
+    from cosim.io.files import atomic_write
     fig = Figure(figsize=(13, 4), constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 3)

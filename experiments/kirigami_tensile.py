@@ -3,7 +3,7 @@
 4 x 14 squares, initially closed (theta0 = pi/4), U1 = V1 = U2 = 0 on the first column's middle
 squares, a horizontal force F (normalised by K_l a, shared by the last column's middle squares)
 in +x; the extension eps = (L - L0)/L0 of the loaded squares' mean position against |F|, by
-arc-length continuation (cosim/statics.py). Fig. S4B: K2 = 0.02 with K1 in {0.01, 0.1, 0.2,
+arc-length continuation (cosim/robot/statics.py). Fig. S4B: K2 = 0.02 with K1 in {0.01, 0.1, 0.2,
 0.5, 1}; Fig. S4C: K1 = 0.2 with K2 in {0.01, 0.02, 0.03, 0.05}. Writes ``kirigami_tensile.nc``
 and ``kirigami_tensile.png`` (current folder or --out DIR) and prints the extension at a few
 forces.
@@ -20,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from components.kirigami import Lattice
-from cosim.statics import LatticeStatics, arc_length
+from cosim.components.kirigami import Lattice
+from cosim.robot.statics import LatticeStatics, arc_length
 
 SERIES = ([("S4B", k1, 0.02) for k1 in (0.01, 0.1, 0.2, 0.5, 1.0)]
           + [("S4C", 0.2, k2) for k2 in (0.01, 0.02, 0.03, 0.05)])
@@ -62,7 +62,7 @@ def main(argv=None) -> dict:
 
 def _write(path, grid, curves):
     import xarray as xr
-    from cosim.files import atomic_write
+    from cosim.io.files import atomic_write
     keys = list(curves)
     ds = xr.Dataset(
         {"extension": (("series", "force"), np.array([curves[k] for k in keys]),
@@ -79,7 +79,7 @@ def _write(path, grid, curves):
 def _plot(path, grid, curves):
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-    from cosim.files import atomic_write
+    from cosim.io.files import atomic_write
     fig = Figure(figsize=(10, 4), constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, 2)

@@ -20,9 +20,9 @@ from pathlib import Path
 import numpy as np
 
 import cosim
-from cosim.plot import plot_traces
-from cosim.scene import bundled, load
-from cosim.simulate import save
+from cosim.io.plot import plot_traces
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import save
 
 DISTANCES_MM = (270, 320, 420)
 LIGHT_OFF = 240.0    # s, [SM] Fig. S18A

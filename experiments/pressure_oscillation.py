@@ -15,10 +15,10 @@ import argparse
 from pathlib import Path
 
 import cosim
-from cosim.analysis import cycle_metrics
-from cosim.plot import plot_traces
-from cosim.scene import bundled, load
-from cosim.simulate import save
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.io.plot import plot_traces
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import save
 
 
 def main(argv=None) -> dict:

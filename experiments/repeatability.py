@@ -34,8 +34,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import cosim  # noqa: E402
-from cosim.files import atomic_write  # noqa: E402
-from cosim.scene import bundled, loads  # noqa: E402
+from cosim.io.files import atomic_write  # noqa: E402
+from cosim.io.scene import bundled, loads  # noqa: E402
 import truth_tables as tt  # noqa: E402
 
 DURATION = 150.0
@@ -66,7 +66,7 @@ def draw(rng, runs: int) -> dict:
 
 def run_one(values: dict):
     import tomllib
-    from cosim import truth_table
+    from cosim.robot import truth_table
     text = scene_text(values["lamp_offset"])
     given = tomllib.loads(text)["components"]["world"]["params"]
     overrides = truth_table.overrides_for({"A": 0, "B": 1, "C": 0}, tt.STIMULI, "world", DURATION, given)

@@ -29,9 +29,9 @@ import xarray as xr
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim  # noqa: E402
-from cosim.files import atomic_write  # noqa: E402
-from cosim.scene import loads  # noqa: E402
-from components.materials import taut  # noqa: E402
+from cosim.io.files import atomic_write  # noqa: E402
+from cosim.io.scene import loads  # noqa: E402
+from cosim.components.materials import taut  # noqa: E402
 from experiments.bending_vs_pressure import RAMP, scene as bending_scene  # noqa: E402
 
 LENGTHS_MM = (35.0, 45.0, 55.0)
@@ -140,7 +140,7 @@ def main(argv=None) -> xr.Dataset:
             wall += w
             for k, v in cols.items():
                 fields[k][i, j] = v
-    from components.bending import sector_bending
+    from cosim.components.bending import sector_bending
     rigid = np.degrees(sector_bending(1.0 + fields["extension"][0, 0], 1.0, 4, 4))
     dims = ("length", "temperature", "pressure")
     ds = xr.Dataset(

@@ -1,7 +1,7 @@
 """The oscillator over its design space: period, rise (filling) and fall (venting) times of the
 Fig. 7 oscillator (bundled scene ``default``) over the valve's snap pressure x the pump's supply
 flow, as one sweep on Dask (bundled sweep ``oscillator``: 7 x 6 cases), and the crawling speed of
-two lumped feet driven by the actuator (``speed``, cosim.metrics).
+two lumped feet driven by the actuator (``speed``, cosim.analysis.metrics).
 
 Writes ``sweep_oscillator.nc`` (the labelled dataset; finished cases in ``sweep_oscillator.cases/``,
 so a second run only reads them) and ``sweep_oscillator.png`` (heat maps), in the current folder
@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import sweep
-from cosim.files import atomic_write
+from cosim.io.files import atomic_write
 
 
 def main(argv=None):

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim import sweep
-from cosim.files import atomic_write
+from cosim.io.files import atomic_write
 
 DRAWN = (("snap_pressure", "snap pressure [kPa]", 1e-3), ("reset_pressure", "reset pressure [kPa]", 1e-3),
          ("open_conductance", "open conductance [1e-10 m³/(s·Pa)]", 1e10),

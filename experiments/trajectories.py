@@ -2,7 +2,7 @@
 heat or toluene, toward a switching lamp.
 
 The robot of the bundled ``phototaxis`` scene (stroke_drive 7 -> 17 % every 3 s, 4 x 14 table body,
-planar gait) with, per case, its modules (cosim/robot.py, squares 5-8) and stimuli beside the path (as in
+planar gait) with, per case, its modules (cosim/robot/builder.py, squares 5-8) and stimuli beside the path (as in
 experiments/truth_tables.py: a row of four 600 W lamps 200 mm to the left, a 150 degC heat field
 centred 200 mm to the left, or a liquid on the left, below):
 
@@ -45,9 +45,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import cosim  # noqa: E402
-from cosim.files import atomic_write  # noqa: E402
-from cosim import truth_table  # noqa: E402
-from cosim.scene import bundled, loads  # noqa: E402
+from cosim.io.files import atomic_write  # noqa: E402
+from cosim.robot import truth_table  # noqa: E402
+from cosim.io.scene import bundled, loads  # noqa: E402
 import truth_tables as tt  # noqa: E402
 
 DURATION = 150.0
@@ -91,7 +91,7 @@ def _overrides(world: str, text: str) -> dict:
 def _switch_time(text: str) -> float:
     """When a switching-lamp scene turns its first lamp off [s]."""
     import tomllib
-    from cosim import units
+    from cosim.core import units
     return float(units.to_si(tomllib.loads(text)["components"]["world"]["params"]["lamp_off"][0], "s"))
 
 

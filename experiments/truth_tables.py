@@ -1,7 +1,7 @@
 """The five logic gates of [SM] Figs. S31-S39 (FACTS.md §10): OR, NOR, AND, NAND, XOR from control modules.
 
 The robot of the bundled ``phototaxis`` scene (stroke_drive, 4 x 14 table body, planar gait) with each
-gate's modules (cosim/robot.py shorthand, squares 5-8):
+gate's modules (cosim/robot/builder.py shorthand, squares 5-8):
 
 * OR:   module 1 (CNT-LCE) on the left;
 * NOR:  module 6 (lock) on the right + module 1 on the left;
@@ -14,7 +14,7 @@ A = heat from the left (a heat source of 150 degC whose field, radius 1 m, is ce
 the path: 135-140 degC along it), B = light from the left (a row of four 600 W lamps 200 mm left of the
 path, 200 mm apart, each aimed across it: the robot crawls about 0.7 m in the run), C = light from the
 right (the mirror row; XOR only). The supplement does not say which of A and B is
-heat (FACTS.md §10); here A is heat. Every combination is run (cosim/truth_table.py: inactive stimuli
+heat (FACTS.md §10); here A is heat. Every combination is run (cosim/robot/truth_table.py: inactive stimuli
 switch on after the run's end) for 150 s and classified from the heading change of the body's midpoint
 between 50 s (SETTLE: the strips' warm-up, FACTS.md §8) and the end: left / right beyond +-5 deg,
 straight within (THRESHOLD: a module held shut turns the robot by about 17
@@ -34,8 +34,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from cosim import truth_table  # noqa: E402
-from cosim.scene import bundled  # noqa: E402
+from cosim.robot import truth_table  # noqa: E402
+from cosim.io.scene import bundled  # noqa: E402
 
 THRESHOLD = math.radians(5.0)
 DURATION = 150.0

@@ -15,7 +15,7 @@ from functools import cached_property
 
 import numpy as np
 
-from cosim.component import Component, ElementKernel, ElementSet, Equations, Row, Var, param
+from cosim.core.component import Component, ElementKernel, ElementSet, Equations, Row, Var, param
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -1,5 +1,5 @@
-"""Helpers for the driver tests: hand-written C models on the ABI of cosim/native/cosim_model.h,
-models written as expressions (generated C and Python alike), a :class:`cosim.problem.Problem`
+"""Helpers for the driver tests: hand-written C models on the ABI of cosim/solver/native/cosim_model.h,
+models written as expressions (generated C and Python alike), a :class:`cosim.solver.problem.Problem`
 from keyword arguments, and running a session (native or reference) to the end."""
 
 from __future__ import annotations
@@ -10,9 +10,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cosim import codegen
-from cosim import expr as E
-from cosim.problem import Problem, output_count
+from cosim.compiler import codegen
+from cosim.core import expr as E
+from cosim.solver.problem import Problem, output_count
 
 HEADER = """\
 #include <math.h>
@@ -81,7 +81,7 @@ def problem(n: int = 1, *, t_end: float = 1.0, dt: float = 0.1, rtol: float = 1e
             linear_solver: str = "dense", **overrides) -> Problem:
     """A Problem with sensible defaults. ``events``: root events (:class:`Event`);
     ``time_events``: (time, Event) pairs, sorted by time; action k belongs to event k (root
-    events first, as :func:`cosim.problem.make_problem` numbers them). ``pattern``: (colptr,
+    events first, as :func:`cosim.solver.problem.make_problem` numbers them). ``pattern``: (colptr,
     rowidx), dense by default."""
     colptr, rowidx = pattern if pattern is not None else dense_pattern(n)
     mu, ml = bandwidths(colptr, rowidx)
@@ -202,7 +202,7 @@ def slot_of(colptr, rowidx, i: int, j: int) -> int:
 def reference_session(fns, prob):
     """The scikit-sundae reference session on the generated Python of ``fns`` (it needs only the
     system's ``python_source()`` when there are no external blocks)."""
-    from cosim.reference_backend import ReferenceSession
+    from cosim.solver.reference import ReferenceSession
     source = codegen.python_source(fns)
     shim = types.SimpleNamespace(python_source=lambda: source, functions=fns)
     return ReferenceSession(shim, prob)

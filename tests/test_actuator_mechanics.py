@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.errors import SceneError
-from cosim.scene import loads
-from components import tube
+from cosim.core.errors import SceneError
+from cosim.io.scene import loads
+from cosim.components import tube
 
 import scenes
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.scene import bundled, load, loads
+from cosim.io.scene import bundled, load, loads
 
 import scenes
 
@@ -63,7 +63,7 @@ def test_inconsistent_algebraic_guesses_are_made_consistent_by_calc_ic(backend):
     # IDACalcIC(IDA_YA_YDP_INIT) keeps the differential states (the air mass) and solves the
     # algebraics (pressure, extension) and all derivatives: a 30 % wrong pressure guess and a zero
     # extension guess at 20 kPa must come back as the gas law and the extension law say.
-    from cosim.simulate import build
+    from cosim.solver.simulate import build
     sc = load(bundled("default"), {"experiment": {"duration": 0.5},
                                    "components": {"actuator": {"params": {"initial_pressure": "121.325 kPa"}}}})
     system = build(sc)

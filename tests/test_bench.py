@@ -1,4 +1,4 @@
-"""``cosim bench`` (cosim/bench.py): work-precision of a scene.
+"""``cosim bench`` (cosim/analysis/work_precision.py): work-precision of a scene.
 
 The errors it reports must be the solver's: they fall with rtol (the Fig. 7 oscillator: from ~3e-3 at
 rtol 1e-4 to ~1e-7 at 1e-8, each against rtol 1e-10),
@@ -12,9 +12,9 @@ import sys
 
 import pytest
 
-from cosim import bench
-from cosim.errors import SceneError
-from cosim.scene import bundled, load
+from cosim.analysis import work_precision as bench
+from cosim.core.errors import SceneError
+from cosim.io.scene import bundled, load
 
 
 def oscillator():
@@ -59,7 +59,7 @@ def test_the_command_prints_the_table():
 
 def test_an_interrupt_stops_the_whole_bench(monkeypatch):
     """Ctrl-C during one tolerance's run ends the bench (not a failed row and on to the next one)."""
-    from cosim.errors import Interrupted
+    from cosim.core.errors import Interrupted
     calls = []
 
     def interrupted(scene, repeats=1):

@@ -6,10 +6,10 @@ import pickle
 import numpy as np
 import pytest
 
-from cosim import scene as scene_io
-from cosim.assembly import assemble
-from cosim.errors import SceneError
-from cosim.simulate import run
+from cosim.io import scene as scene_io
+from cosim.compiler.assembly import assemble
+from cosim.core.errors import SceneError
+from cosim.solver.simulate import run
 
 NEW = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "pump.flow_rate": 2.0e-6}
 
@@ -108,8 +108,8 @@ def test_parameter_only_terms_are_folded_into_slots_that_bind_recomputes():
     generated residual, each slot holds its expression's value, and a bound system (a new fibre angle
     and friction) has the slots and runs of a freshly assembled one, to the bit."""
     import re
-    from cosim.assembly import evaluate_params
-    from cosim.expr import symbols_of
+    from cosim.compiler.assembly import evaluate_params
+    from cosim.core.expr import symbols_of
     crawler = scene_io.bundled("crawler")
     over = {"experiment": {"duration": "3 s"}}
     system = assemble(*_parts(scene_io.load(crawler, over)))
@@ -140,9 +140,9 @@ def test_a_folded_term_of_a_zero_parameter_is_cs_inf_not_an_exception():
     a parameter set to 0 there must give C's inf (as the generated code would compute), not stop the
     assembly with ZeroDivisionError; the run takes the other branch and is exact."""
     from dataclasses import dataclass
-    from cosim.component import Component, Equations, Row, Var, param
-    from cosim import expr as E
-    from cosim.scene import Experiment, Scene, SolverSettings
+    from cosim.core.component import Component, Equations, Row, Var, param
+    from cosim.core import expr as E
+    from cosim.io.scene import Experiment, Scene, SolverSettings
 
     @dataclass(frozen=True, kw_only=True)
     class P:

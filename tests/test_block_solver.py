@@ -1,4 +1,4 @@
-"""The bordered block-triangular linear solver (cosim/block_plan.py, cosim/native/block_solver.c).
+"""The bordered block-triangular linear solver (cosim/solver/block_plan.py, cosim/solver/native/block_solver.c).
 
 Its plan must cover every Jacobian entry once and order the interior block lower triangular; its
 solves must be exact linear algebra (against numpy's dense solve, to round-off relative to the
@@ -12,12 +12,13 @@ import pytest
 import scipy.sparse as sp
 
 import cosim
-from components.gait import point_feet
-from cosim import block_plan, native_backend
-from cosim.errors import SceneError
-from cosim.problem import choose_linear_solver
-from cosim.scene import bundled, load
-from cosim.simulate import build
+from cosim.components.gait import point_feet
+from cosim.solver import block_plan
+from cosim.solver.native import backend as native_backend
+from cosim.core.errors import SceneError
+from cosim.solver.problem import choose_linear_solver
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import build
 
 
 # the bundled crawler with the lattice body on two point feet (the gait's simplest form: this file

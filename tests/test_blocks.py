@@ -1,4 +1,4 @@
-"""External blocks (cosim.blocks, cosim_block in cosim/native/cosim_model.h).
+"""External blocks (cosim.solver.blocks, cosim_block in cosim/solver/native/cosim_model.h).
 
 A leaky integrator written in C as a block (tests/blocks/leaky_integrator.c) -- rows, analytic
 or finite-difference Jacobian, an event indicator and a state reset in its event update -- must
@@ -14,12 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.blocks import ExternalBlock
-from cosim.component import Component, Equations, Event, Input, Row, Var, param
-from cosim.assembly import Connection
-from cosim.errors import SceneError
-from cosim.scene import Experiment, Scene, SolverSettings
-from cosim.simulate import run
+from cosim.solver.blocks import ExternalBlock
+from cosim.core.component import Component, Equations, Event, Input, Row, Var, param
+from cosim.compiler.assembly import Connection
+from cosim.core.errors import SceneError
+from cosim.io.scene import Experiment, Scene, SolverSettings
+from cosim.solver.simulate import run
 
 HERE = Path(__file__).parent
 A, B, C, U, X_MAX, X_RESET = 2.0, 1.5, 3.0, 1.0, 0.6, 0.1   # x_s = B U / A = 0.75 > X_MAX
@@ -28,7 +28,7 @@ A, B, C, U, X_MAX, X_RESET = 2.0, 1.5, 3.0, 1.0, 0.6, 0.1   # x_s = B U / A = 0.
 @pytest.fixture(scope="module")
 def library(tmp_path_factory):
     out = tmp_path_factory.mktemp("block") / "libleaky.so"
-    subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-std=c99", f"-I{HERE.parent / 'cosim' / 'native'}",
+    subprocess.run(["gcc", "-O2", "-fPIC", "-shared", "-std=c99", f"-I{HERE.parent / 'cosim' / 'solver' / 'native'}",
                     "-o", str(out), str(HERE / "blocks" / "leaky_integrator.c")], check=True)
     return str(out)
 
@@ -140,7 +140,7 @@ def test_a_missing_block_library_is_a_scene_error(tmp_path):
 def test_a_cascade_of_logged_events_is_stopped_by_the_chatter_guard(library):
     # a reset to just below the threshold fires again after ~1e-9 s: a Zeno cascade of logged events
     # without a mode change (as a membrane's crossings would be); the guard names the component
-    import cosim.errors
+    import cosim.core.errors
 
     class Zeno(LeakyBlock):
         def block_parameters(self):
@@ -154,7 +154,7 @@ def test_a_cascade_of_logged_events_is_stopped_by_the_chatter_guard(library):
         else:
             comp.library = library
         for backend in ("native", "reference"):
-            with pytest.raises(cosim.errors.SolverError) as info, pytest.warns(RuntimeWarning, match="chatter"):
+            with pytest.raises(cosim.core.errors.SolverError) as info, pytest.warns(RuntimeWarning, match="chatter"):
                 run(_scene(comp), backend=backend)
             assert info.value.component == "leaky" and "chatter" in str(info.value)
             assert info.value.time == pytest.approx(closed_form_event_times(3.0)[0], rel=1e-3)

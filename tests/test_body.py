@@ -13,16 +13,16 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from components.bending import sector_bending
-from components.body import KirigamiBody, KirigamiBodyParams
-from components.kirigami import physical_stiffness
-from cosim.assembly import Connection, assemble
-from cosim.component import Component, Equations, Row, Var, param
-from cosim.errors import SceneError
-from cosim.expr import cos, sin
-from cosim.scene import Experiment, Scene, SolverSettings, loads
-from cosim.simulate import run
-from cosim.statics import LatticeStatics
+from cosim.components.bending import sector_bending
+from cosim.components.body import KirigamiBody, KirigamiBodyParams
+from cosim.components.kirigami import physical_stiffness
+from cosim.compiler.assembly import Connection, assemble
+from cosim.core.component import Component, Equations, Row, Var, param
+from cosim.core.errors import SceneError
+from cosim.core.expr import cos, sin
+from cosim.io.scene import Experiment, Scene, SolverSettings, loads
+from cosim.solver.simulate import run
+from cosim.robot.statics import LatticeStatics
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -103,7 +103,7 @@ def test_table_body_agrees_with_the_lattice(lattice_run):
 
 
 def test_table_at_its_knots_is_the_statics():
-    from cosim.body_table import body_table
+    from cosim.robot.body_table import body_table
     body = KirigamiBody("body", KirigamiBodyParams(**SMALL))
     table = body_table(body.lattice_key())
     p = body.params
@@ -123,7 +123,7 @@ def test_sector_is_the_annular_sector_formula():
 
 
 def test_table_cache_is_reused_from_disk_and_rebuilt_when_corrupt(tmp_path, monkeypatch):
-    from cosim import body_table as bt
+    from cosim.robot import body_table as bt
     monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
     monkeypatch.setattr(bt, "_MEMORY", {})
     key = KirigamiBody("body", KirigamiBodyParams(n_width=4, n_length=4)).lattice_key()

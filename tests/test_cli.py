@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from cosim import scene
+from cosim.io import scene
 
 DEFAULT = scene.bundled("default").read_text()
 SHORT = 'experiment.duration="3 s"'

@@ -1,4 +1,4 @@
-"""Code generation (cosim/codegen.py) on the model ABI of cosim/native/cosim_model.h.
+"""Code generation (cosim/compiler/codegen.py) on the model ABI of cosim/solver/native/cosim_model.h.
 
 Covered: the generated Python equals ``expr.evaluate`` exactly (residual, Jacobian values in the
 CSC slot order, events, outputs, resets, element kernels); the Jacobian is the derivative (against
@@ -19,16 +19,16 @@ import subprocess
 import numpy as np
 import pytest
 
-from cosim import codegen
-from cosim import expr as E
-from cosim.native_backend import DRIVER_PATH
+from cosim.compiler import codegen
+from cosim.core import expr as E
+from cosim.solver.native.backend import DRIVER_PATH
 
 import native_models
 from native_models import CJ, T, p, slot_of, y, yp
 
 GCC = shutil.which("gcc")
 needs_gcc = pytest.mark.skipif(GCC is None, reason="no gcc to compile the generated C")
-# as cosim.native_backend.CFLAGS: no contraction (an FMA would change the bits)
+# as cosim.solver.native.backend.CFLAGS: no contraction (an FMA would change the bits)
 CFLAGS = ("-O2", "-ffp-contract=off", "-fPIC", "-shared", "-std=c99")
 
 MODE = E.symbol("mode", 0)
@@ -578,14 +578,15 @@ def test_c_long_table_matches_python_bitwise(tmp_path):
 
 
 def _bundled_scenes():
-    from cosim import scene
+    from cosim.io import scene
     return sorted(p.stem for p in scene.BUNDLED.glob("*.toml"))
 
 
 @needs_gcc
 @pytest.mark.parametrize("name", _bundled_scenes(), ids=_bundled_scenes())
 def test_bundled_scene_models_agree_bitwise(name, tmp_path):
-    from cosim import assembly, scene
+    from cosim.compiler import assembly
+    from cosim.io import scene
 
     sc = scene.load(scene.bundled(name))
     system = assembly.assemble(sc.components, sc.connections)

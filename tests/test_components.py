@@ -7,17 +7,18 @@ import numpy as np
 import pytest
 from scipy.interpolate import PchipInterpolator
 
-from cosim import assembly, units
-from cosim import expr as E
-from cosim.assembly import Connection
-from cosim.component import Environment, Symbols, param_fields
-from cosim.registry import COMPONENTS
-from components.actuator import ActuatorChamber, piecewise_cubic, pchip_coefficients, tanh_extension
-from components.gas import (GAS_CONSTANT_AIR, RHO_REFERENCE, T_REFERENCE, iso6358_flow_function,
+from cosim.compiler import assembly
+from cosim.core import units
+from cosim.core import expr as E
+from cosim.compiler.assembly import Connection
+from cosim.core.component import Environment, Symbols, param_fields
+from cosim.core.registry import COMPONENTS
+from cosim.components.actuator import ActuatorChamber, piecewise_cubic, pchip_coefficients, tanh_extension
+from cosim.components.gas import (GAS_CONSTANT_AIR, RHO_REFERENCE, T_REFERENCE, iso6358_flow_function,
                             iso6358_mass_flow, orifice_mass_flow, polytropic_density,
                             polytropic_temperature)
-from components.sources import Atmosphere, Pump, piecewise_linear
-from components.valve import FOLD, BistableValve, BistableValveParams
+from cosim.components.sources import Atmosphere, Pump, piecewise_linear
+from cosim.components.valve import FOLD, BistableValve, BistableValveParams
 
 TYPES = sorted(COMPONENTS)
 

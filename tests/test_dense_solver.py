@@ -1,4 +1,4 @@
-"""The dense linear solver of small systems (cosim/native/dense_solver.c): SUNDIALS' own LU, solved
+"""The dense linear solver of small systems (cosim/solver/native/dense_solver.c): SUNDIALS' own LU, solved
 over the factors' nonzeros only.
 
 It must give SUNDlsMat_denseGETRS's solution bit for bit on the same factors (the same operations in
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import native_backend
-from cosim.scene import bundled, load
-from cosim.simulate import build
+from cosim.solver.native import backend as native_backend
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import build
 
 
 @pytest.fixture(scope="module")

@@ -1,4 +1,4 @@
-"""Element kernels and linear solvers chosen by pattern (cosim.codegen.Kernel, cosim.problem).
+"""Element kernels and linear solvers chosen by pattern (cosim.compiler.codegen.Kernel, cosim.solver.problem).
 
 A conduction chain (tests/element_models.py) written once as node and link kernels must match
 the same chain written as scalar rows, take the same steps on both backends, conserve energy
@@ -9,9 +9,9 @@ elements. Band and sparse solvers must take the same steps as dense.
 import numpy as np
 import pytest
 
-from cosim.assembly import assemble
-from cosim.scene import Experiment, Scene, SolverSettings
-from cosim.simulate import run
+from cosim.compiler.assembly import assemble
+from cosim.io.scene import Experiment, Scene, SolverSettings
+from cosim.solver.simulate import run
 from element_models import ChainElements, ChainParams, ChainScalar
 
 
@@ -90,8 +90,8 @@ def test_auto_chooses_by_pattern():
 
 @pytest.mark.parametrize("bad", ["negative", "too-large", "float", "shape"])
 def test_bad_connectivity_is_a_scene_error_naming_the_component(bad):
-    from cosim.component import ElementSet
-    from cosim.errors import SceneError
+    from cosim.core.component import ElementSet
+    from cosim.core.errors import SceneError
     from element_models import LINK
 
     class Broken(ChainElements):

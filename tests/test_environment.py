@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import expr as E
-from cosim.component import Component, Environment, Equations, Symbols, Var, param
-from cosim.errors import SceneError
-from cosim.scene import Experiment, Scene, SolverSettings, loads
-from cosim.assembly import Connection
-from components.environment import (Stimuli, StimuliParams, body_to_world, heat_profile, irradiance,
+from cosim.core import expr as E
+from cosim.core.component import Component, Environment, Equations, Symbols, Var, param
+from cosim.core.errors import SceneError
+from cosim.io.scene import Experiment, Scene, SolverSettings, loads
+from cosim.compiler.assembly import Connection
+from cosim.components.environment import (Stimuli, StimuliParams, body_to_world, heat_profile, irradiance,
                                     region_fraction)
 
 from test_components import Allocator
@@ -207,7 +207,7 @@ class TurningRobot(Component):
         return {"heading": 0.0}
 
     def equations(self, s):
-        from cosim.component import Row
+        from cosim.core.component import Row
         return Equations(rows=[Row(s.dx.heading - s.p.rate, 1.0)])
 
 
@@ -266,7 +266,7 @@ def test_a_scene_with_stimuli_loads_with_units():
 
 
 def test_bind_moves_a_lamp_switch_and_its_power_without_recompiling():
-    from cosim.assembly import assemble
+    from cosim.compiler.assembly import assemble
     comp = world(lamp_power=(P,), lamp_x=(0.0,), lamp_y=(0.32,), lamp_on=(1.0,), lamp_off=(3.0,), site_x=(0.0,),
                  site_y=(0.0,), site_z=(0.0,), site_normal=(LEFT,))
     scene = _scene([comp, TurningRobot("robot", TurningRobot.Params(rate=0.0))], duration=5.0, dt=0.5)
@@ -299,7 +299,7 @@ def test_a_scene_of_stimuli_alone_is_refused_before_solving():
 
 
 def test_sites_ride_the_bent_body_and_their_normals_turn_with_it():
-    from components.environment import arc_point
+    from cosim.components.environment import arc_point
     # a body of length 0.14 m bent by alpha: the circle of radius L/alpha through the rear end
     L, alpha, s, b = 0.14, math.radians(15.0), 0.07, 0.02
     kappa = alpha / L

@@ -1,4 +1,4 @@
-"""The symbolic expression graph (cosim/expr.py): building, numbers, derivatives, evaluation."""
+"""The symbolic expression graph (cosim/core/expr.py): building, numbers, derivatives, evaluation."""
 
 import copy
 import gc
@@ -12,8 +12,8 @@ import weakref
 import numpy as np
 import pytest
 
-from cosim import expr as E
-from cosim.expr import ONE, ZERO
+from cosim.core import expr as E
+from cosim.core.expr import ONE, ZERO
 
 X = E.symbol("y", 0)
 Y = E.symbol("y", 1)
@@ -561,7 +561,7 @@ def test_unpickled_graph_rebuilds_the_structure_after_the_original_died():
 def test_unpickle_in_a_fresh_process_evaluates_the_same():
     f = SAMPLES["arithmetic"]() + SAMPLES["piecewise"]() * SAMPLES["shared"]()
     leaves = {("y", 0): 0.7, ("y", 1): 0.4, ("p", 0): 2.5}
-    code = ("import pickle, sys; from cosim import expr as E; g = pickle.loads(sys.stdin.buffer.read()); "
+    code = ("import pickle, sys; from cosim.core import expr as E; g = pickle.loads(sys.stdin.buffer.read()); "
             "print(repr(E.evaluate(g, {('y', 0): 0.7, ('y', 1): 0.4, ('p', 0): 2.5})), "
             "len(E.walk([g])), E.to_text(g) == sys.argv[1])")
     root = os.path.dirname(os.path.dirname(os.path.abspath(E.__file__)))   # this checkout's cosim

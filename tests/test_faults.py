@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from cosim import native_backend
+from cosim.solver.native import backend as native_backend
 from cosim.cli import main
-from cosim.files import TEMP_SUFFIX
+from cosim.io.files import TEMP_SUFFIX
 
 LONG = ["run", "oscillator_benchmark", "--set", 'experiment.duration="20000 s"',
         "--set", 'experiment.output_interval="1 ms"', "--no-plot", "-o", "long.nc"]
@@ -106,7 +106,7 @@ def cache(tmp_path, monkeypatch):
 
 def _fresh_process_build(source: str) -> str:
     """Build (or load from the cache) in a fresh process: a crash there cannot hide as a pass."""
-    code = ("import sys; from cosim import native_backend as nb; m = nb.build(sys.stdin.read()); "
+    code = ("import sys; from cosim.solver.native import backend as nb; m = nb.build(sys.stdin.read()); "
             "print('cached' if m.cached else 'built')")
     proc = subprocess.run([sys.executable, "-c", code], input=source, capture_output=True, text=True,
                           env=os.environ, timeout=120)
@@ -181,7 +181,7 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, monkeypatch):
 # -- the scene boundary ----------------------------------------------------------------------------
 
 def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, capsys):
-    from cosim.scene import bundled
+    from cosim.io.scene import bundled
     (tmp_path / "binary.toml").write_bytes(bytes(range(256)) * 8)
     (tmp_path / "latin1.toml").write_bytes('[meta]\nname = "caf\xe9"\n'.encode("latin-1"))
     (tmp_path / "deep.toml").write_text("x = " + "[" * 5000 + "]" * 5000)
@@ -213,7 +213,7 @@ def test_solver_settings_beyond_what_the_driver_accepts_are_refused(tmp_path, ca
 
 def test_a_write_failure_mid_run_is_a_clear_error_and_keeps_what_was_written(tmp_path, capsys, monkeypatch):
     # the disk filling up shows as an HDF5 error from netCDF4 on the next append
-    from cosim import results
+    from cosim.io import results
     real = results.StreamWriter.append
     calls = {"n": 0}
 
@@ -247,9 +247,9 @@ def test_implausible_values_and_temperature_differences_are_refused(tmp_path, ca
 
 
 def test_bind_applies_the_same_plausibility():
-    from cosim import scene as scene_io
-    from cosim.assembly import assemble
-    from cosim.errors import SceneError
+    from cosim.io import scene as scene_io
+    from cosim.compiler.assembly import assemble
+    from cosim.core.errors import SceneError
     sc = scene_io.load(scene_io.bundled("default"))
     system = assemble(sc.components, sc.connections)
     with pytest.raises(SceneError, match="plausible range"):
@@ -270,9 +270,9 @@ def test_tables_that_would_break_the_interpolant_are_refused(tmp_path, capsys, s
 
 
 def test_an_unknown_backend_is_refused_by_the_python_api():
-    from cosim import scene as scene_io
-    from cosim.errors import SceneError
-    from cosim.simulate import run
+    from cosim.io import scene as scene_io
+    from cosim.core.errors import SceneError
+    from cosim.solver.simulate import run
     with pytest.raises(SceneError, match="solver.backend"):
         run(scene_io.load(scene_io.bundled("default")), backend="fortran")
 
@@ -288,7 +288,7 @@ def test_the_progress_bar_shows_on_a_terminal_only(monkeypatch, capsys):
 
 
 def test_a_loose_rtol_is_warned_about():
-    from cosim import scene as scene_io
+    from cosim.io import scene as scene_io
     with pytest.warns(UserWarning, match="above 1e-3"):
         scene_io.load(scene_io.bundled("default"), {"solver": {"rtol": 0.01}})
 
@@ -304,9 +304,9 @@ def test_an_unusable_cache_folder_builds_privately(tmp_path, monkeypatch):
 
 
 def test_the_membrane_crossings_count_for_the_chatter_guard():
-    from cosim import scene as scene_io
-    from cosim.assembly import assemble
-    from cosim.problem import make_problem
+    from cosim.io import scene as scene_io
+    from cosim.compiler.assembly import assemble
+    from cosim.solver.problem import make_problem
     sc = scene_io.load(scene_io.bundled("default"), {"components": {"valve": {"params": {"fidelity": "membrane"}}}})
     system = assemble(sc.components, sc.connections)
     pb = make_problem(system, sc.solver, 1.0, 0.1)

@@ -10,10 +10,10 @@ import pytest
 from scipy.optimize import brentq
 
 import cosim
-from cosim.assembly import Connection
-from cosim.component import Component, Equations, Var, param
-from cosim.scene import Experiment, Scene, SolverSettings, bundled, load
-from components.feet import LumpedFeet, LumpedFeetParams, STANDARD_GRAVITY, anisotropic_friction, creep_velocity
+from cosim.compiler.assembly import Connection
+from cosim.core.component import Component, Equations, Var, param
+from cosim.io.scene import Experiment, Scene, SolverSettings, bundled, load
+from cosim.components.feet import LumpedFeet, LumpedFeetParams, STANDARD_GRAVITY, anisotropic_friction, creep_velocity
 
 
 # -- the 7-state oscillator of PERFORMANCE.md §1 ---------------------------------------------------

@@ -20,10 +20,10 @@ from fmpy import read_model_description, simulate_fmu  # noqa: E402
 from fmpy.validation import validate_fmu  # noqa: E402
 
 import cosim  # noqa: E402
-from cosim import native_backend  # noqa: E402
-from cosim.errors import SceneError  # noqa: E402
-from cosim.fmu_export import export_fmu  # noqa: E402
-from cosim.scene import bundled, load, loads  # noqa: E402
+from cosim.solver.native import backend as native_backend  # noqa: E402
+from cosim.core.errors import SceneError  # noqa: E402
+from cosim.fmi.exporter import export_fmu  # noqa: E402
+from cosim.io.scene import bundled, load, loads  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 import scenes  # noqa: E402
@@ -124,7 +124,7 @@ def test_nominals_are_the_components_on_continuous_variables_only(built, key, co
     """Every continuous Real the simulator scales (states, algebraics, outputs, inputs) carries the
     component's nominal, > 0 as FMI requires; derivatives, parameters, indicators and the discrete
     event outputs carry none."""
-    from cosim.fmu_export.subsystem import select
+    from cosim.fmi.exporter.subsystem import select
     scene, path = built[key]
     sub = select(scene, comps)
     system = sub.system
@@ -164,7 +164,7 @@ def test_the_fmu_model_is_the_simulators_generated_c(built):
     with zipfile.ZipFile(path) as z:
         model_c = z.read("sources/model.c").decode()
         driver = z.read("sources/ida_driver.c").decode()
-    from cosim.simulate import build
+    from cosim.solver.simulate import build
     assert model_c == build(scene).c_source
     assert driver == native_backend.DRIVER_PATH.read_text()
 
@@ -518,7 +518,7 @@ def test_strict_mode_refuses_wrong_calls(built):
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    from cosim.fmu_export.build import fmi_headers
+    from cosim.fmi.exporter.build import fmi_headers
     exe = tmp_path_factory.mktemp("host") / "host"
     src = Path(__file__).parent / "fmu_host" / "host.c"
     cc = native_backend.compiler()
@@ -594,7 +594,7 @@ def test_command_line_export(tmp_path):
 def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
     """sources/ holds everything needed: compiled as sources/README.txt says (against this machine's
     SUNDIALS 7), the rebuilt binary runs in the C host exactly as the shipped one."""
-    from cosim.fmu_export.build import fmi_headers
+    from cosim.fmi.exporter.build import fmi_headers
     scene, path = built["osc-membrane-3"]
     with zipfile.ZipFile(path) as z:
         z.extractall(tmp_path / "fmu")

@@ -1,4 +1,4 @@
-"""FMU import (cosim.fmu): FMUs built here from the project's C sources (tests/fmus/) run inside the
+"""FMU import (cosim.fmi.importer): FMUs built here from the project's C sources (tests/fmus/) run inside the
 DAE on both backends and must match closed forms, fmpy's own simulation of the same FMU, and the
 same equations written as a native component.
 
@@ -20,12 +20,12 @@ import pytest
 
 fmpy = pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
 
-from cosim.assembly import Connection, assemble  # noqa: E402
-from cosim.component import Component, Equations, Row, Var, param  # noqa: E402
-from cosim.fmu.importer import FmuComponent, FmuParams  # noqa: E402
-from cosim.problem import make_problem  # noqa: E402
-from cosim.scene import Experiment, Scene, SolverSettings  # noqa: E402
-from cosim.simulate import run  # noqa: E402
+from cosim.compiler.assembly import Connection, assemble  # noqa: E402
+from cosim.core.component import Component, Equations, Row, Var, param  # noqa: E402
+from cosim.fmi.importer.importer import FmuComponent, FmuParams  # noqa: E402
+from cosim.solver.problem import make_problem  # noqa: E402
+from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
+from cosim.solver.simulate import run  # noqa: E402
 from test_blocks import Constant, ConstantParams  # noqa: E402  (a constant source component)
 
 sys.path.insert(0, str(Path(__file__).parent / "fmus"))
@@ -50,7 +50,7 @@ class OscillatorNative(Component):
     type_name = "oscillator_native"
     Params = ConstantParams
     states = (Var("x1", "1", "position", 1.0), Var("x2", "1", "velocity", 1.0))
-    from cosim.component import Input
+    from cosim.core.component import Input
     inputs = (Input("u", "1", "force"),)
 
     def initial(self):
@@ -123,7 +123,7 @@ def test_linear_fmu_matches_its_closed_form_its_native_twin_and_scales_units(fmu
     x1 = np.asarray(r["osc.x1"])
     np.testing.assert_allclose(x1, exact, atol=2e-6)
     np.testing.assert_allclose(r["osc.y"], 1000.0 * x1, rtol=1e-7, atol=1e-6)    # kPa -> Pa at the boundary
-    from cosim.units import same_dimension
+    from cosim.core.units import same_dimension
     unit = next(v.unit for v in r.variables if v.name == "osc.y")
     assert unit != "kPa" and same_dimension(unit, "Pa")
     twin = run(scene([Constant("src", ConstantParams(value=2.0)), OscillatorNative("osc")], [("src.u", "osc.u")],
@@ -157,7 +157,7 @@ def test_both_backends_take_the_same_steps(fmus, model):
 
 
 def _jacobians(path, t, y, yp, cj):
-    from cosim.native_backend import build as build_native
+    from cosim.solver.native.backend import build as build_native
     system = assemble([fmu("vdp", path)], [])
     pb = make_problem(system, SolverSettings(rtol=1e-8), 1.0, 0.1)
     session = build_native(system.c_source).session(pb)
@@ -254,7 +254,7 @@ def test_co_simulation_fmu_is_a_sampled_component_with_first_order_error_in_the_
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_the_event_iteration_runs_to_a_fixed_point_and_its_cap_is_a_clear_error(fmus, backend):
-    from cosim.errors import SolverError
+    from cosim.core.errors import SolverError
     # each event asks for 3 more rounds: within the cap the result is the plain staircase
     ok = run(scene([fmu("stair", fmus["stair", 3], params={"parameters": (("extra_rounds", 3),)})],
                    duration=2.5, interval=0.5), backend=backend)
@@ -316,9 +316,9 @@ def test_two_instances_of_one_fmu_in_a_scene_are_independent(fmus):
     ("kPa", (("kg", 1), ("m", -1), ("s", -2)), ("kg*m^-1*s^-2", 1e3)), ("", None, ("1", 1.0)),
 ])
 def test_fmu_units_map_to_si_with_their_factor(unit, base, expected):
-    from cosim.fmu.archive import BaseUnit, FmuInfo, Variable
-    from cosim.fmu.importer import si_unit
-    from cosim.units import same_dimension
+    from cosim.fmi.importer.archive import BaseUnit, FmuInfo, Variable
+    from cosim.fmi.importer.importer import si_unit
+    from cosim.core.units import same_dimension
     units = {unit: BaseUnit(base, 1e3) if base else None}
     info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
     got = si_unit(info, Variable("v", 1, "Float64", "output", "continuous", None, None, unit))
@@ -327,8 +327,8 @@ def test_fmu_units_map_to_si_with_their_factor(unit, base, expected):
 
 
 def test_fmu_units_with_an_offset_are_refused_at_the_boundary():
-    from cosim.fmu.archive import BaseUnit, FmuError, FmuInfo, Variable
-    from cosim.fmu.importer import si_unit
+    from cosim.fmi.importer.archive import BaseUnit, FmuError, FmuInfo, Variable
+    from cosim.fmi.importer.importer import si_unit
     for units in ({"degC": BaseUnit((("K", 1),), 1.0, 273.15)}, {"degC": None}):
         info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
         with pytest.raises(FmuError, match="offset"):
@@ -337,7 +337,7 @@ def test_fmu_units_with_an_offset_are_refused_at_the_boundary():
 
 def test_fmu_settings_are_structural_for_bind(fmus):
     # the block holds them (communication step, iteration cap): a rebind could not reach it, so it is refused
-    from cosim.errors import SceneError
+    from cosim.core.errors import SceneError
     s = scene([Constant("src"), fmu("osc", fmus["linear", 3], params={"interface": "CoSimulation",
                                                                       "communication_step": 0.01})],
               [("src.u", "osc.u")])
@@ -351,7 +351,7 @@ def test_fmu_settings_are_structural_for_bind(fmus):
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_an_fmu_that_fails_stops_the_run_with_a_message_naming_it(fmus, backend, version):
-    from cosim.errors import SolverError
+    from cosim.core.errors import SolverError
     s = scene([fmu("stair", fmus["stair", version], params={"parameters": (("fail_after", 1.5),)})],
               duration=3.0, interval=0.1)
     with pytest.raises(SolverError) as info:

@@ -1,4 +1,4 @@
-"""Round trip: the built-in valve exported as an FMU (cosim.fmu_export) and imported back in its
+"""Round trip: the built-in valve exported as an FMU (cosim.fmi.exporter) and imported back in its
 place (experiments/fmu_valve.py) reproduces the native oscillation -- pressure trace, event times
 and period within 10 x rtol -- as Model Exchange on both backends (FMI 3.0 and 2.0), and as
 Co-Simulation with an error that falls with the communication step (0.1 ms: period within 1e-3)."""
@@ -14,7 +14,7 @@ pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fm
 sys.path.insert(0, str(Path(__file__).parent.parent / "experiments"))
 import fmu_valve  # noqa: E402
 
-from cosim.simulate import run  # noqa: E402
+from cosim.solver.simulate import run  # noqa: E402
 
 RTOL, DURATION = 1e-6, 13.0
 
@@ -75,8 +75,8 @@ def test_the_whole_oscillator_as_a_co_simulation_fmu_keeps_its_period(oscillator
 def test_an_output_that_is_not_a_number_is_named(tmp_path, backend):
     # an FMU output that is NaN (tests/fmus/nanout.c: sqrt of a negative number), brought into the
     # DAE with every other output (the default), stops the run with its name, not IDA's line search
-    from cosim.errors import SolverError
-    from cosim.scene import loads
+    from cosim.core.errors import SolverError
+    from cosim.io.scene import loads
     sys.path.insert(0, str(Path(__file__).parent / "fmus"))
     import build as fmu_build
     path = fmu_build.build("nanout", 3, tmp_path)
@@ -91,7 +91,7 @@ def test_an_output_that_is_not_a_number_is_named(tmp_path, backend):
 def test_the_exported_valve_imports_with_every_output(exported, version):
     # the exported valve's outputs are all defined numbers (cosim.last_event_time holds the start
     # time until the first event, never NaN), so it imports with every output in the DAE (the default)
-    from cosim.scene import loads
+    from cosim.io.scene import loads
     sc = loads(f'[experiment]\nduration = "1 s"\n[components.v]\ntype = "fmu"\n'
                f'params = {{ path = "{exported[version]}" }}\n')
     r = run(sc)

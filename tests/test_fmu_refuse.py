@@ -1,4 +1,4 @@
-"""FMUs that must be refused before any of their native code is loaded (cosim.fmu.archive), each
+"""FMUs that must be refused before any of their native code is loaded (cosim.fmi.importer.archive), each
 with a clear message naming the file and the reason: a corrupt archive, a missing binary, a binary
 for another platform only, FMI 1.0, an entry whose path escapes the archive's folder (``..``,
 absolute, a symbolic link), a DTD in the model description, a connection to a variable the FMU
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import SceneError
-from cosim.scene import loads
+from cosim.core.errors import SceneError
+from cosim.io.scene import loads
 
 pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
 
@@ -84,7 +84,7 @@ def refused(path, marker, *needles, connection=None, key="components.osc"):
 
 def test_an_accepted_fmu_does_load_its_library(good, marker):
     # the positive control: the marker hook works, so its absence below means "never loaded"
-    from cosim.simulate import run
+    from cosim.solver.simulate import run
     run(loads(scene_text(good)))
     assert marker.read_text().startswith("loaded")
 
@@ -205,8 +205,8 @@ def test_a_damaged_model_description_is_a_scene_error_never_a_crash(good, tmp_pa
     except SceneError as exc:
         assert "components.osc" in str(exc)
     else:   # a damage the importer tolerates must still run or fail cleanly
-        from cosim.errors import CosimError
-        from cosim.simulate import run
+        from cosim.core.errors import CosimError
+        from cosim.solver.simulate import run
         try:
             run(sc)
         except CosimError:

@@ -17,7 +17,7 @@ from pathlib import Path
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from cosim.cli import main
-from cosim.scene import bundled
+from cosim.io.scene import bundled
 
 BASE = tomllib.loads(bundled("default").read_text())
 

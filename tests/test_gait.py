@@ -22,11 +22,11 @@ import pytest
 from scipy.integrate import quad
 
 import cosim
-from cosim.assembly import Connection
-from cosim.errors import SceneError
-from cosim.scene import Experiment, Scene, SolverSettings, loads
-from components.feet import STANDARD_GRAVITY
-from components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, coupled_parts, creep_velocity,
+from cosim.compiler.assembly import Connection
+from cosim.core.errors import SceneError
+from cosim.io.scene import Experiment, Scene, SolverSettings, loads
+from cosim.components.feet import STANDARD_GRAVITY
+from cosim.components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, coupled_parts, creep_velocity,
                              regularised_coulomb, sinc)
 from gait_models import PrescribedStroke, PrescribedStrokeParams, stroke_values
 
@@ -363,9 +363,9 @@ def test_body_point_is_the_arc_in_the_rear_frame_and_the_contact_geometry_is_str
     """body_point: the closed-form arc (radius L / alpha) in the rear end's frame, offsets along the
     local normal; and the contacts' geometry is structural (numbers in the equations): bind refuses it,
     naming the key, while a parameter of the law still binds."""
-    from components.gait import body_point
-    from cosim.assembly import assemble
-    from cosim.scene import bundled, load
+    from cosim.components.gait import body_point
+    from cosim.compiler.assembly import assemble
+    from cosim.io.scene import bundled, load
     length, alpha, sigma, w = 0.14, 0.3, 0.7, 0.02
     radius, turn = length / alpha, sigma * alpha
     px, py, tc, ts = body_point(length, alpha, sigma, w)
@@ -518,7 +518,7 @@ def test_a_stick_band_below_the_rates_tolerance_ends_cleanly():
         warnings.simplefilter("always")
         try:
             r = gait_run("switched", cycles=2, rtol=1e-4, gait=dict(ANCHORED, stick_velocity=1e-12))
-        except cosim.errors.SolverError as exc:
+        except cosim.core.errors.SolverError as exc:
             # (since the rescue checks: a consistent re-initialisation fails after a noise switch;
             # the core's message for that names the time, not yet the component)
             assert "gait" in str(exc) or "consistent initialisation failed" in str(exc)

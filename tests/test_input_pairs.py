@@ -11,11 +11,11 @@ from dataclasses import dataclass
 
 import pytest
 
-from components.body import KirigamiBody, KirigamiBodyParams
-from cosim.assembly import Connection, assemble, check_wiring
-from cosim.component import Component, Equations, Input, Var, param
-from cosim.errors import SceneError
-from cosim.scene import bundled, loads
+from cosim.components.body import KirigamiBody, KirigamiBodyParams
+from cosim.compiler.assembly import Connection, assemble, check_wiring
+from cosim.core.component import Component, Equations, Input, Var, param
+from cosim.core.errors import SceneError
+from cosim.io.scene import bundled, loads
 
 CRAWLER = bundled("crawler").read_text()
 RATE_LINK = r'\[\[connections\]\]\s*from = "actuator.extension_rate"\s*to = "body.extension_rate"\s*'
@@ -147,9 +147,9 @@ def test_a_return_naming_no_variable_is_reported():
 
 
 def test_an_exported_selection_hands_its_strain_load_to_the_outside():
-    """FMU export of the gait and the body alone (cosim.fmu_export.subsystem): body.strain_load goes to
+    """FMU export of the gait and the body alone (cosim.fmi.exporter.subsystem): body.strain_load goes to
     the actuator outside the selection, an FMU output, so the selection is not refused for it."""
-    from cosim.fmu_export import subsystem
+    from cosim.fmi.exporter import subsystem
     sub = subsystem.select(loads(CRAWLER), ["gait", "body"])
     assert "body.strain_load" in sub.exposed
     assert "body.strain_load" in [v.name for v in sub.system.outputs]

@@ -1,4 +1,4 @@
-"""The rotating-squares lattice (components/kirigami.py), its statics (cosim/statics.py) and the
+"""The rotating-squares lattice (components/kirigami.py), its statics (cosim/robot/statics.py) and the
 annular-sector bending (components/bending.py).
 
 The lattice's forces are the gradient of the one hinge energy and its stiffness the gradient of
@@ -12,9 +12,9 @@ import math
 import numpy as np
 import pytest
 
-from components import bending
-from components.kirigami import Constraint, Lattice
-from cosim.statics import LatticeStatics, arc_length, load_stepping, newton, numpy_function
+from cosim.components import bending
+from cosim.components.kirigami import Constraint, Lattice
+from cosim.robot.statics import LatticeStatics, arc_length, load_stepping, newton, numpy_function
 
 
 def _statics(n_width=4, n_length=5, theta0=math.pi / 4, k=(1.0, 0.2, 0.02), constraints=()):
@@ -107,7 +107,7 @@ def test_printed_sign_of_the_longitudinal_bracket_is_a_typo():
 
 
 def test_numpy_function_matches_scalar_evaluation():
-    from cosim.expr import cos, evaluate, symbol, where
+    from cosim.core.expr import cos, evaluate, symbol, where
     x, y = symbol("a", 0), symbol("a", 1)
     e = where(x > 0.5, cos(x) * y, x / (1.0 + y * y))
     f = numpy_function([e], [x, y])

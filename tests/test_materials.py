@@ -18,10 +18,10 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.errors import SceneError
-from cosim.scene import bundled, load, loads
-from cosim.simulate import build
-from components.materials import (LCE_MATERIALS, STEFAN_BOLTZMANN, actuation_strain, mask_transmittance,
+from cosim.core.errors import SceneError
+from cosim.io.scene import bundled, load, loads
+from cosim.solver.simulate import build
+from cosim.components.materials import (LCE_MATERIALS, STEFAN_BOLTZMANN, actuation_strain, mask_transmittance,
                                   stiffness_scale, taut, transition_fraction)
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -1,4 +1,4 @@
-"""Control modules (components/modules.py) and the [modules] shorthand (cosim/robot.py): the partial
+"""Control modules (components/modules.py) and the [modules] shorthand (cosim/robot/builder.py): the partial
 constraint's balance against its closed forms, the rigid lock against the body's own rigid constraint,
 exact rates, the module kinds' directions, and the loader's messages."""
 
@@ -14,9 +14,9 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim
-from cosim.errors import SceneError
-from cosim.scene import bundled, load, loads
-from components.bending import sector_bending
+from cosim.core.errors import SceneError
+from cosim.io.scene import bundled, load, loads
+from cosim.components.bending import sector_bending
 from experiments.strip_length import scene as bench_scene
 
 
@@ -38,7 +38,7 @@ def test_hot_strip_balance_is_the_force_balance(hot_45):
     strip's tension from its own outputs (two paths: the DAE's row and a float root-find)."""
     sc, res = hot_45
     module = next(c for c in sc.components if c.name == "m")
-    from components.materials import taut
+    from cosim.components.materials import taut
     p = module.params
     for i in (5, 100, -1):
         eps, e = float(res["actuator.extension"][i]), float(res["m.local_extension"][i])
@@ -105,7 +105,7 @@ def test_module_2_steers_away_and_module_3_has_two_strips():
 
 
 def test_scene_without_modules_has_no_thermal_states():
-    from cosim.simulate import build
+    from cosim.solver.simulate import build
     system = build(load(bundled("crawler")))
     names = [v.name for v in system.variables]
     assert names   # the crawler's own states are there

@@ -1,9 +1,9 @@
-"""The native IDA driver (cosim/native/ida_driver.c) behind its handle, through the ctypes front
-end (cosim/native_backend.py: NativeModel.session(problem) -> start / advance / stats / outputs /
-residual / jacobian / set_params / close), and the reference session (cosim/reference_backend.py)
+"""The native IDA driver (cosim/solver/native/ida_driver.c) behind its handle, through the ctypes front
+end (cosim/solver/native/backend.py: NativeModel.session(problem) -> start / advance / stats / outputs /
+residual / jacobian / set_params / close), and the reference session (cosim/solver/reference.py)
 that mirrors it.
 
-Models are hand-written C on the ABI of cosim/native/cosim_model.h (tests/native_models.py), or
+Models are hand-written C on the ABI of cosim/solver/native/cosim_model.h (tests/native_models.py), or
 expressions whose generated C and Python drive the two backends. Problems are built directly.
 
 Covered:
@@ -34,9 +34,9 @@ import uuid
 import numpy as np
 import pytest
 
-from cosim import codegen
-from cosim import expr as E
-from cosim import native_backend as nb
+from cosim.compiler import codegen
+from cosim.core import expr as E
+from cosim.solver.native import backend as nb
 
 import native_models as M
 from native_models import Event, T, mode, p, y, yp
@@ -530,7 +530,7 @@ def test_calcic_failure_message():
 
 def test_status_codes_agree_between_the_backends():
     # the driver's codes are read from C (cosim_model.h); the reference backend's are Python
-    from cosim import reference_backend as rb
+    from cosim.solver import reference as rb
     codes = get_model(DECAY).status
     for name in ("RUNNING", "FINISHED", "CHATTER", "EVENT_LOG_FULL", "BLOCK_FAILED", "INIT_FAILED"):
         assert codes[name] == getattr(rb, name), name
@@ -893,7 +893,7 @@ SCENES = {
 def test_scene_runs_take_the_same_steps_on_both_backends(name):
     import cosim
     import scenes
-    from cosim.scene import loads
+    from cosim.io.scene import loads
 
     sc = loads(SCENES[name](scenes))
     native = cosim.run(sc, backend="native")
@@ -934,7 +934,7 @@ def test_concurrent_builds(private_cache):
     src = DECAY + f"\n/* concurrent {uuid.uuid4().hex} */\n"
     code = textwrap.dedent(f"""
         import sys; sys.path[:0] = [{ROOT!r}, {TESTS!r}]
-        from cosim import native_backend as nb
+        from cosim.solver.native import backend as nb
         import native_models as M
         m = nb.build({src!r})
         r = M.run(m.session(M.problem(1, t_end=1.0, dt=1.0, params=[1.0], n_modes=1)), [1.0], mode0=[0])
@@ -970,8 +970,8 @@ def test_a_damaged_cached_driver_object_is_rebuilt(tmp_path, monkeypatch):
     a truncated object must not break every later build: the link fails, the objects are dropped and the
     sources compiled with the model instead, and the model runs natively."""
     import cosim
-    from cosim import native_backend
-    from cosim.scene import bundled, load
+    from cosim.solver.native import backend as native_backend
+    from cosim.io.scene import bundled, load
     monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
     scene = load(bundled("default"), {"experiment": {"duration": "1 s"}})
     first = cosim.run(scene)

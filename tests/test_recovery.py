@@ -1,4 +1,4 @@
-"""Recovery restarts ([solver] max_recoveries, cosim/native/ida_driver.c and the reference backend).
+"""Recovery restarts ([solver] max_recoveries, cosim/solver/native/ida_driver.c and the reference backend).
 
 A contact breaking away under a force drive is the case that defeats IDA's corrector: a tanh friction
 law of width 1 um/s has an exponentially flat tail, the drive's damper is weak (0.1 N s/m), and IDA
@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.errors import SceneError, SolverError
-from cosim.scene import Connection, Experiment, Scene, SolverSettings, load, bundled
-from components.gait import PlanarGait, PlanarGaitParams
+from cosim.core.errors import SceneError, SolverError
+from cosim.io.scene import Connection, Experiment, Scene, SolverSettings, load, bundled
+from cosim.components.gait import PlanarGait, PlanarGaitParams
 from gait_models import ForceDrive, ForceDriveParams
 
 HARSH = dict(friction="regularised", sigmoid="tanh", slip_velocity=1e-6,

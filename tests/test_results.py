@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cosim import results
-from cosim.plot import main_plot, plot_dataset
-from cosim.results import (
+from cosim.io import results
+from cosim.io.plot import main_plot, plot_dataset
+from cosim.io.results import (
     RunResult,
     VariableRecord,
     read_dataset,

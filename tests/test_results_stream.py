@@ -18,9 +18,9 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from cosim import results
-from cosim.records import RunResult, VariableRecord, VariableSpec
-from cosim.results import StreamWriter, open_results, read_dataset, to_dataset, write_netcdf
+from cosim.io import results
+from cosim.io.records import RunResult, VariableRecord, VariableSpec
+from cosim.io.results import StreamWriter, open_results, read_dataset, to_dataset, write_netcdf
 
 from test_results import SCENE, make_run
 
@@ -296,7 +296,7 @@ def test_a_killed_process_leaves_a_readable_temporary_file_up_to_the_last_sync(t
     script = textwrap.dedent(f"""
         import os, signal
         import numpy as np
-        from cosim.results import StreamWriter, VariableSpec
+        from cosim.io.results import StreamWriter, VariableSpec
         specs = [VariableSpec(f"c.v{{i}}", "c", "1", f"v{{i}}", "state") for i in range(3)]
         w = StreamWriter({str(tmp_path / "out.nc")!r}, specs, {{"title": "k"}}, chunk=100)
         for b in range(10):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.scene import bundled, load
+from cosim.io.scene import bundled, load
 
 
 def crawl(fidelity="table", duration=4.0, interval="1 ms", **gait):

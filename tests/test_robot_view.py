@@ -1,4 +1,4 @@
-"""The robot seen from above (cosim/robot_view.py): the outline geometry is the gait's own arc, the
+"""The robot seen from above (cosim/robot/view.py): the outline geometry is the gait's own arc, the
 trajectory figure and the GIF are written as documented, and files that are not a robot's results
 are refused with one message.
 
@@ -22,11 +22,12 @@ import xarray as xr
 from PIL import Image
 
 import cosim
-from cosim import cli, registry
-from cosim.results import read_dataset
-from cosim.robot_view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, ViewError, _view, animate,
+from cosim import cli
+from cosim.core import registry
+from cosim.io.results import read_dataset
+from cosim.robot.view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, ViewError, _view, animate,
                               centreline, frame_times, outline, outline_indices, robot_track, trajectory_figure)
-from cosim.scene import bundled, load
+from cosim.io.scene import bundled, load
 from gait_models import PrescribedStroke
 
 BENDING = 0.3            # rad, constant over the stroke: the arc turns

@@ -10,10 +10,12 @@ from dataclasses import dataclass
 
 import pytest
 
-from cosim import scene, simulate, units
-from cosim.assembly import assemble
-from cosim.component import Component, Equations, param
-from cosim.errors import SceneError
+from cosim.io import scene
+from cosim.solver import simulate
+from cosim.core import units
+from cosim.compiler.assembly import assemble
+from cosim.core.component import Component, Equations, param
+from cosim.core.errors import SceneError
 
 DEFAULT = scene.bundled("default").read_text()
 BENCHMARK = scene.bundled("oscillator_benchmark").read_text()
@@ -347,7 +349,7 @@ def test_connection_problems_rejected_at_load_and_by_the_assembly(text, override
     _assert_reported(_problems(text, overrides), key, fragments)
     # ... and the assembly checks it again for components and connections built in Python
     import tomllib
-    from cosim.assembly import Connection
+    from cosim.compiler.assembly import Connection
     comps = scene._components([], scene._merge(tomllib.loads(DEFAULT), overrides or {})["components"])
     cons = [Connection(c["from"], c["to"], f"connections[{i}]")
             for i, c in enumerate(tomllib.loads(text)["connections"])]

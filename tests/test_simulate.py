@@ -9,8 +9,9 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import native_backend, results
-from cosim.scene import bundled, load
+from cosim.solver.native import backend as native_backend
+from cosim.io import results
+from cosim.io.scene import bundled, load
 
 
 def short_default(**extra):
@@ -67,7 +68,7 @@ def test_pressure_oscillation_experiment_runs(tmp_path, monkeypatch, capsys):
 
 
 def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
-    from cosim.analysis import cycle_metrics
+    from cosim.analysis.oscillation import cycle_metrics
     res = cosim.run(load(bundled("default"), {"experiment": {"output_interval": "1 ms"}}))
     m = cycle_metrics(res, "valve", "actuator.gauge_pressure")
     # [SM] "Operational principle": the pressure oscillates with a 12 kPa minimum; P_c = 22 kPa (FACTS Gaps 4)
@@ -84,7 +85,7 @@ def test_a_parameter_change_recompiles_nothing_and_is_physical():
     # choked filling: dp/dt = R T C rho0 p_s / V is proportional to the chamber gas temperature T;
     # changing T re-assembles (ms) but reuses the compiled model (parameters are runtime values)
     import scenes
-    from cosim.scene import loads
+    from cosim.io.scene import loads
     text = scenes.filling(supply_gauge=500e3, conductance=1e-9, volume=1e-4, duration=0.1, interval=0.01)
     base = cosim.run(loads(text))
     hot = cosim.run(loads(text, {"components": {"tank": {"params": {"temperature": 2 * 293.15}}}}))

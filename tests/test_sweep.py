@@ -18,8 +18,10 @@ import pytest
 import xarray as xr
 
 import cosim
-from cosim import metrics, scene as scene_io, sweep
-from cosim.analysis import cycle_metrics
+from cosim.analysis import metrics
+from cosim.io import scene as scene_io
+from cosim import sweep
+from cosim.analysis.oscillation import cycle_metrics
 
 TIMEOUT = 60
 BENCH = "scene.toml"     # written beside each sweep file: the sweeps name it relative to themselves
@@ -534,7 +536,7 @@ def test_a_sweep_file_that_is_not_utf8_text_is_refused(tmp_path):
 
 
 def test_the_speed_metric_is_the_crawl_per_cycle_over_the_period(tmp_path):
-    """speed (cosim.metrics) over whole cycles, against the feet's crawl between two later openings
+    """speed (cosim.analysis.metrics) over whole cycles, against the feet's crawl between two later openings
     divided by the time between them, read from the case's own time series (periodic gait)."""
     path = _write(tmp_path, f"""
 [sweep]

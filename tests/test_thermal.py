@@ -13,15 +13,15 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim import expr as E
-from cosim.component import Environment, Symbols
-from cosim.errors import SceneError
-from cosim.scene import bundled, load, loads
-from components.chamber import Chamber
-from components.gas import (CP_AIR, CV_AIR, GAS_CONSTANT_AIR as R, HEAT_CAPACITY_RATIO_AIR as GAMMA,
+from cosim.core import expr as E
+from cosim.core.component import Environment, Symbols
+from cosim.core.errors import SceneError
+from cosim.io.scene import bundled, load, loads
+from cosim.components.chamber import Chamber
+from cosim.components.gas import (CP_AIR, CV_AIR, GAS_CONSTANT_AIR as R, HEAT_CAPACITY_RATIO_AIR as GAMMA,
                             P_ATMOSPHERE as PA, RHO_REFERENCE as RHO0, T_REFERENCE as T0, enthalpy_flow,
                             iso6358_mass_flow, orifice_mass_flow, polytropic_density, polytropic_temperature)
-from components.orifice import Orifice
+from cosim.components.orifice import Orifice
 
 import scenes
 from test_components import Allocator
@@ -161,7 +161,7 @@ def test_bundled_scenes_keep_their_results_with_the_temperature_wiring(name):
     # Everything at one temperature: the unconnected temperature inputs are the environment's
     # 20 degC, and wiring the chambers' and nodes' gas temperatures into the ISO 6358 law instead
     # changes nothing (sqrt(T0/T) = 1 exactly), to the last bit.
-    from cosim.assembly import Connection
+    from cosim.compiler.assembly import Connection
     plain = cosim.run(load(bundled(name), {"experiment": {"duration": 6.0}}))
     scene = load(bundled(name), {"experiment": {"duration": 6.0}})
     scene.connections += [Connection(a, b, f"temperature[{k}]") for k, (a, b) in enumerate(TEMPERATURE_WIRING[name])]
@@ -315,7 +315,7 @@ def test_energy_actuator_volume_rate_is_the_law_derivative_times_the_pressure_ra
     # The energy row is linear in p': its coefficient is (c_v/R) V + (c_p/R) p V0 d eps/dp, with
     # d eps/dp the symbolic derivative of the tanh law; against a central difference of the law
     # (step 1 Pa: truncation about eps_ppp h^2 / 6, far below rel 1e-6)
-    from components.actuator import ActuatorChamber, tanh_extension
+    from cosim.components.actuator import ActuatorChamber, tanh_extension
     act = ActuatorChamber("act", ActuatorChamber.Params(thermal="energy"))
     alloc = Allocator()
     row = E.as_expr(act.equations(Symbols(act, alloc)).rows[1].expr)

@@ -1,4 +1,4 @@
-"""Thread safety: the interned expression graph (cosim/expr.py) and whole assemblies built from
+"""Thread safety: the interned expression graph (cosim/core/expr.py) and whole assemblies built from
 several threads at once give exactly what one thread gives.
 
 Python switches threads every 5 ms by default, so a race in a few microseconds of code is rare;
@@ -16,9 +16,9 @@ from concurrent.futures import ThreadPoolExecutor
 
 import pytest
 
-import cosim.assembly
-import cosim.scene
-from cosim import expr as E
+import cosim.compiler.assembly
+import cosim.io.scene
+from cosim.core import expr as E
 
 THREADS = 8
 
@@ -67,8 +67,8 @@ def _entry_nodes(system):
 
 @pytest.fixture(scope="module")
 def serial():
-    sc = cosim.scene.load(cosim.scene.bundled("default"))
-    system = cosim.assembly.assemble(sc.components, sc.connections)
+    sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
+    system = cosim.compiler.assembly.assemble(sc.components, sc.connections)
     assert system.functions.jacobian, "the default scene has Jacobian entries"
     return sc, system, system.c_source, jacobian_entries(system)
 
@@ -84,7 +84,7 @@ def _assert_same_system(system, serial_system, c_source, jac):
 @pytest.mark.parametrize("round_", range(6))
 def test_concurrent_assemblies_of_one_scene_equal_the_serial_one(serial, round_):
     sc, system0, c_source, jac = serial
-    systems = run_together(lambda k: cosim.assembly.assemble(sc.components, sc.connections))
+    systems = run_together(lambda k: cosim.compiler.assembly.assemble(sc.components, sc.connections))
     for system in systems:
         _assert_same_system(system, system0, c_source, jac)
 
@@ -94,8 +94,8 @@ def test_concurrent_loads_and_assemblies_equal_the_serial_one(serial, round_):
     _, system0, c_source, jac = serial
 
     def load_and_assemble(k):
-        sc = cosim.scene.load(cosim.scene.bundled("default"))
-        return cosim.assembly.assemble(sc.components, sc.connections)
+        sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
+        return cosim.compiler.assembly.assemble(sc.components, sc.connections)
 
     for system in run_together(load_and_assemble):
         _assert_same_system(system, system0, c_source, jac)
@@ -103,10 +103,10 @@ def test_concurrent_loads_and_assemblies_equal_the_serial_one(serial, round_):
 
 def test_concurrent_assemblies_without_a_serial_system_alive_agree():
     # nothing keeps the nodes alive between rounds: the threads race to create every node afresh
-    sc = cosim.scene.load(cosim.scene.bundled("default"))
+    sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
     for _ in range(3):
         gc.collect()
-        systems = run_together(lambda k: cosim.assembly.assemble(sc.components, sc.connections))
+        systems = run_together(lambda k: cosim.compiler.assembly.assemble(sc.components, sc.connections))
         first = systems[0]
         for system in systems[1:]:
             _assert_same_system(system, first, first.c_source, jacobian_entries(first))

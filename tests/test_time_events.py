@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from enum import IntEnum
 
-from cosim.assembly import Connection
-from cosim.component import Component, Equations, Input, Row, TimeEvent, Var, param
-from cosim.scene import Experiment, Scene, SolverSettings
-from cosim.simulate import run
-from components.sources import PrescribedPressure, PrescribedPressureParams
+from cosim.compiler.assembly import Connection
+from cosim.core.component import Component, Equations, Input, Row, TimeEvent, Var, param
+from cosim.io.scene import Experiment, Scene, SolverSettings
+from cosim.solver.simulate import run
+from cosim.components.sources import PrescribedPressure, PrescribedPressureParams
 
 
 class Lamp(IntEnum):
@@ -44,7 +44,7 @@ class Heater(Component):
         return out
 
     def equations(self, s):
-        from cosim.expr import eq, where
+        from cosim.core.expr import eq, where
         return Equations(rows=[Row(s.dx.x - where(eq(s.mode, 1.0), s.p.rate, 0.0), 1.0)])
 
 
@@ -135,7 +135,7 @@ class TwoSlots(Component):
                 TimeEvent("door_open", 0.5, ((Door.SHUT, Door.AJAR),), slot="door")]
 
     def equations(self, s):
-        from cosim.expr import eq, where
+        from cosim.core.expr import eq, where
         return Equations(rows=[Row(s.dx.x - where(eq(s.mode, 1.0), 1.0, 0.0)
                                    - 10.0 * where(eq(s.modes.door, 1.0), 1.0, 0.0), 1.0)])
 
@@ -151,7 +151,7 @@ def test_several_mode_slots_switch_independently(backend):
 
 
 def test_bind_moves_scheduled_times_without_recompiling():
-    from cosim.assembly import assemble
+    from cosim.compiler.assembly import assemble
     heater = Heater("heater")
     scene = Scene("lamp", "", [heater], [], SolverSettings(rtol=1e-8), Experiment(duration=2.0, output_interval=0.1))
     base = assemble(scene.components, scene.connections)

@@ -15,8 +15,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 
 import cosim
-from cosim import truth_table
-from cosim.scene import bundled, loads
+from cosim.robot import truth_table
+from cosim.io.scene import bundled, loads
 
 import truth_tables as gates
 

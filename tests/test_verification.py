@@ -12,10 +12,10 @@ import pytest
 from scipy.integrate import quad
 
 import cosim
-from cosim.analysis import cycle_metrics
-from cosim.errors import SolverError
-from cosim.scene import loads
-from components.gas import GAS_CONSTANT_AIR as R, P_ATMOSPHERE as PA, T_REFERENCE as T, orifice_mass_flow
+from cosim.analysis.oscillation import cycle_metrics
+from cosim.core.errors import SolverError
+from cosim.io.scene import loads
+from cosim.components.gas import GAS_CONSTANT_AIR as R, P_ATMOSPHERE as PA, T_REFERENCE as T, orifice_mass_flow
 
 import scenes
 
@@ -133,7 +133,7 @@ def test_hysteresis_oscillator_period_is_the_sum_of_two_quadratures(backend):
 def test_air_mass_is_conserved(backend, scene_name, fidelity):
     # Integrated flows (the sources' and the atmosphere's mass counters) equal the change of
     # the air mass in the actuator, to the solver tolerance of the masses (atol = rtol * nominal).
-    from cosim.scene import bundled, load
+    from cosim.io.scene import bundled, load
     sc = load(bundled(scene_name), {"experiment": {"duration": 12.0},
                                     "components": {"valve": {"params": {"fidelity": fidelity}}}})
     res = cosim.run(sc, backend=backend)
@@ -148,7 +148,7 @@ def test_air_mass_is_conserved(backend, scene_name, fidelity):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_actuator_gas_law_holds_at_every_output(backend):
-    res = solve(cosim.scene.bundled("default").read_text(), backend)
+    res = solve(cosim.io.scene.bundled("default").read_text(), backend)
     p, m, vol = (series(res, n) for n in ("actuator.pressure", "actuator.mass", "actuator.volume"))
     # isothermal: p V = m R T (residual row of the DAE, satisfied to the Newton tolerance)
     assert np.abs(p * vol - m * R * T).max() / (PA * 13e-6) < 1e-6
@@ -285,7 +285,7 @@ def test_membrane_tends_to_the_switch_as_it_stiffens():
 
 
 def load_benchmark(fidelity, hz):
-    from cosim.scene import bundled, load
+    from cosim.io.scene import bundled, load
     return load(bundled("oscillator_benchmark"), {
         "experiment": {"duration": 12.0},
         "components": {"valve": {"params": {"fidelity": fidelity, "natural_frequency": 2 * np.pi * hz}}}})

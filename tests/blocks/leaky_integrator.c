@@ -1,4 +1,4 @@
-/* A test block for the external-block interface (cosim/native/cosim_model.h).
+/* A test block for the external-block interface (cosim/solver/native/cosim_model.h).
  *
  * Unknowns x (state) and z (algebraic), input u; parameters a, b, c, x_max, x_reset and
  * with_jacobian:

@@ -1,0 +1,67 @@
+"""Measures of a solved oscillation: period, trough, peak, rise and fall times.
+
+Works on a :class:`cosim.io.results.RunResult` (no file or plotting code). Cycles are
+delimited by the valve's logged ``snap_open`` / ``snap_close`` events, which both valve
+fidelities record (the switch at its mode changes, the membrane when its position passes
+through the midpoint).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class CycleMetrics:
+    cycles: int
+    period: float          # s, mean time between openings (first opening excluded from none)
+    period_spread: float   # s, max - min of the individual periods
+    rise_time: float       # s, mean closed (filling) time per cycle
+    fall_time: float       # s, mean open (venting) time per cycle
+    peak: float            # Pa gauge, mean maximum pressure per cycle
+    trough: float          # Pa gauge, mean minimum pressure per cycle
+    first_opening: float   # s
+
+    def table(self) -> str:
+        return "\n".join([
+            f"  cycles            {self.cycles}",
+            f"  period            {self.period:.5f} s  (spread {self.period_spread:.2e} s)",
+            f"  rise (filling)    {self.rise_time:.5f} s",
+            f"  fall (venting)    {self.fall_time:.5f} s",
+            f"  peak              {self.peak / 1e3:.3f} kPa gauge",
+            f"  trough            {self.trough / 1e3:.3f} kPa gauge",
+            f"  first opening     {self.first_opening:.5f} s",
+        ])
+
+
+def cycle_metrics(result, valve: str, pressure: str | None = None) -> CycleMetrics:
+    """Metrics over the complete cycles (opening to opening) after the first opening of the
+    component named ``valve``; peak and trough are those of the variable ``pressure`` (a gauge
+    pressure; default: the valve's own ``sensed_pressure``)."""
+    if pressure is None:
+        pressure = f"{valve}.sensed_pressure"
+    comp = np.array(result.event_component)
+    names = np.array(result.event_name)
+    t_ev = np.asarray(result.event_time)
+    opens = t_ev[(comp == valve) & (names == "snap_open")]
+    closes = t_ev[(comp == valve) & (names == "snap_close")]
+    if len(opens) < 2:
+        raise ValueError(f"fewer than two openings of {valve!r}: no complete cycle to measure")
+    periods = np.diff(opens)
+    closes_after = np.array([closes[closes > t][0] if np.any(closes > t) else np.nan for t in opens])
+    fall = closes_after - opens
+    rise = opens[1:] - closes_after[:-1]
+    t = np.asarray(result.time)
+    p = result[pressure]
+    peaks, troughs = [], []
+    for a, b in zip(opens[:-1], opens[1:]):
+        window = (t >= a) & (t <= b)
+        if window.any():
+            peaks.append(p[window].max())
+            troughs.append(p[window].min())
+    return CycleMetrics(cycles=len(periods), period=float(periods.mean()),
+                        period_spread=float(periods.max() - periods.min()),
+                        rise_time=float(np.nanmean(rise)), fall_time=float(np.nanmean(fall[:-1] if len(fall) > 1 else fall)),
+                        peak=float(np.mean(peaks)), trough=float(np.mean(troughs)), first_opening=float(opens[0]))

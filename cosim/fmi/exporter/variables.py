@@ -1,0 +1,134 @@
+"""The FMU's variables: one table, read by the model description writers and the generated C.
+
+Value references: 0 is time; then the continuous states (the system's differential variables, in
+solver order), their derivatives, the algebraic variables, the outputs, the inputs, the parameters,
+the calculated parameters and the event indicators. Every Float64 in SI units: the physical values
+``nominal * z`` of the solver's scaled variables.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from cosim.core.component import param_fields
+
+# kinds (must match fmu_model.h)
+TIME, STATE, DER, ALG, OUTPUT, PARAM, INPUT, INDICATOR, CALC_PARAM, EVENT_COUNT, LAST_EVENT = range(11)
+
+
+@dataclass
+class FmuVar:
+    name: str
+    vr: int
+    kind: int
+    index: int                 # z index (STATE/DER/ALG), output/input/event number, or parameter slot
+    causality: str
+    variability: str
+    initial: str | None
+    start: float | None
+    unit: str
+    description: str
+    nominal: float | None = None
+    state_vr: int | None = None   # DER: the state's value reference
+
+
+def _unit(u: str) -> str:
+    return "" if u in ("", "1", "-") else u
+
+
+def per_second(u: str) -> str:
+    u = _unit(u)
+    if not u:
+        return "1/s"
+    return f"{u}/s" if all(ch not in u for ch in "/*^ ") else f"({u})/s"
+
+
+def user_parameters(sub) -> list[tuple[int, str, str, str]]:
+    """(slot, label, unit, doc) of the numeric parameters a user may set: the selected components'
+    declared fields and the environment."""
+    system = sub.system
+    slot = {label: k for k, label in enumerate(system.param_labels)}
+    derived = {k for k, _ in system.derived}
+    out = []
+    for c in system.components:
+        if c.name not in sub.selected:
+            continue
+        for f in param_fields(type(c.params)):
+            meta = f.metadata
+            for label in (f"{c.name}.{f.name}", *(f"{c.name}.{f.name}[{k}]" for k in range(64))):
+                if label in slot and slot[label] not in derived:
+                    out.append((slot[label], label, meta.get("unit", ""), meta.get("doc", "")))
+    env_units = {"pressure": ("Pa", "ambient absolute pressure of the scene"),
+                 "temperature": ("K", "ambient temperature of the scene")}
+    for label, k in slot.items():
+        if label.startswith("environment."):
+            name = label.split(".", 1)[1]
+            unit, doc = env_units.get(name, ("", f"environment {name}"))
+            out.append((k, label, unit, doc))
+    return sorted(out)
+
+
+def build_variables(sub) -> list[FmuVar]:
+    system = sub.system
+    taken: set[str] = set()
+    out: list[FmuVar] = []
+
+    def add(name, **kw):
+        if name in taken:
+            raise ValueError(f"duplicate FMU variable name {name!r}")
+        taken.add(name)
+        out.append(FmuVar(name=name, vr=len(out), **kw))
+        return out[-1]
+
+    add("time", kind=TIME, index=0, causality="independent", variability="continuous", initial=None, start=None,
+        unit="s", description="simulation time")
+    states = [i for i, v in enumerate(system.variables) if v.kind == "state"]
+    state_vr = {}
+    for i in states:
+        v = system.variables[i]
+        cz = "output" if v.name in sub.exposed else "local"
+        var = add(v.name, kind=STATE, index=i, causality=cz, variability="continuous", initial="exact",
+                  start=float(system.z0[i] * system.nominal[i]), unit=_unit(v.unit), description=v.description,
+                  nominal=float(system.nominal[i]))
+        state_vr[i] = var.vr
+    for i in states:
+        v = system.variables[i]
+        add(f"der({v.name})", kind=DER, index=i, causality="local", variability="continuous", initial="calculated",
+            start=None, unit=per_second(v.unit), description=f"time derivative of {v.name}",
+            nominal=float(system.nominal[i]), state_vr=state_vr[i])
+    for i, v in enumerate(system.variables):
+        if v.kind != "algebraic":
+            continue
+        cz = "output" if v.name in sub.exposed else "local"
+        add(v.name, kind=ALG, index=i, causality=cz, variability="continuous", initial="calculated", start=None,
+            unit=_unit(v.unit), description=v.description, nominal=float(system.nominal[i]))
+    port_names = {p.name for p in sub.ports}
+    for k, v in enumerate(system.outputs):
+        if v.component in port_names:
+            continue
+        add(v.name, kind=OUTPUT, index=k, causality="output", variability="continuous", initial="calculated",
+            start=None, unit=_unit(v.unit), description=v.description,
+            nominal=None if v.integer else float(v.nominal))   # a mode indicator has no scale
+    for q, (port, slot) in enumerate(zip(sub.ports, sub.input_slots)):
+        add(port.target, kind=INPUT, index=q, causality="input", variability="continuous", initial=None,
+            start=float(system.params[slot]), unit=_unit(port.outputs[0].unit), description=port.outputs[0].description,
+            nominal=float(port.outputs[0].nominal))
+    for slot, label, unit, doc in user_parameters(sub):
+        name = label if label not in taken else label.replace(".", ".params.", 1)
+        add(name, kind=PARAM, index=slot, causality="parameter", variability="fixed", initial="exact",
+            start=float(system.params[slot]), unit=_unit(unit), description=doc)
+    for slot, _expr in system.derived:
+        label = system.param_labels[slot]
+        add(label if label not in taken else label + "(calculated)", kind=CALC_PARAM, index=slot,
+            causality="calculatedParameter", variability="fixed", initial="calculated", start=None, unit="",
+            description="computed from the parameters")
+    for e, ev in enumerate(system.events[:system.n_root_events]):
+        add(f"{ev.component}.{ev.name}.indicator", kind=INDICATOR, index=e, causality="local",
+            variability="continuous", initial="calculated", start=None, unit="",
+            description=f"event indicator of {ev.component}.{ev.name} (direction {ev.direction:+d})")
+    add("cosim.event_count", kind=EVENT_COUNT, index=0, causality="output", variability="discrete",
+        initial="calculated", start=None, unit="", description="number of events so far (mode switches, resets and "
+        "logged crossings, as in the simulator's event log)")
+    add("cosim.last_event_time", kind=LAST_EVENT, index=0, causality="output", variability="discrete",
+        initial="calculated", start=None, unit="s", description="time of the latest event (the start time before the first; cosim.event_count tells them apart)")
+    return out

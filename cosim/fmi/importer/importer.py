@@ -1,0 +1,480 @@
+"""The scene component ``type = "fmu"``: an FMU (FMI 2.0 or 3.0) inside the scene.
+
+::
+
+    [components.valve]
+    type = "fmu"
+    params = { path = "valve.fmu", interface = "ModelExchange",      # or "CoSimulation", "auto"
+               parameters = { snap_pressure = "22 kPa" },            # FMU parameters / start values
+               nominals = { mass_flow = 1e-5 },                      # typical magnitudes (SI)
+               outputs = ["mass_flow"],                              # real outputs to use (default: all)
+               communication_step = "1 ms" }                         # Co-Simulation only
+
+Model Exchange: the FMU's continuous states join the DAE's states, its real outputs become
+algebraic variables of the component (``z = y(t, x, u)``), the algebraic variables of an
+fmi-ls-dae FMU become algebraics with the FMU's residuals as their rows; its event indicators join
+IDA's root functions and its time events are stop times (cosim_block.next_time). The Jacobian
+block comes from the FMU's directional derivatives when ``providesDirectionalDerivative(s)`` is
+declared (read from the XML here), otherwise from finite differences over the block's own
+dependencies. Co-Simulation: a sampled component; its outputs are algebraics held between
+communication points, the step at ``t_k`` runs with the inputs sampled at ``t_k``.
+
+Variables are named as in the FMU; units come from ``modelDescription.xml`` (``<BaseUnit>`` or
+the unit's name) and everything inside cosim is SI: a variable in kPa is scaled by 1000 at the
+boundary. Real inputs that no connection feeds keep their start values.
+
+Safety: the archive and its model description are checked (cosim.fmi.importer.archive) when the scene is
+loaded; native code is loaded only when the scene is assembled for solving, and an FMU runs with
+the user's rights.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import difflib
+import math
+import shutil
+import tempfile
+import weakref
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from cosim.core import units
+from cosim.solver.blocks import BlockSpec, ExternalBlock, _Block
+from cosim.core.component import Input, Var, param
+from cosim.core.errors import SceneError
+from cosim.fmi.importer import INSTALL_HINT, fmpy_available
+from cosim.fmi.importer.archive import FmuError, FmuInfo, Variable, inspect
+
+INTERFACES = ("auto", "ModelExchange", "CoSimulation")
+MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
+SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
+
+
+@dataclass(frozen=True, kw_only=True)
+class FmuParams:
+    path: str = param("", unit="", doc="path of the .fmu archive (relative to the working folder)")
+    interface: str = param("auto", unit="", doc="FMI interface to use", choices=INTERFACES)
+    communication_step: float = param(0.0, unit="s", nonnegative=True, structural=True,
+                                      doc="communication step of a Co-Simulation FMU (required for it)")
+    parameters: tuple = param((), unit="", structural=True, doc="(name, value in the FMU's own unit) pairs set before initialisation")
+    nominals: tuple = param((), unit="", structural=True, doc="(variable, typical magnitude in SI) pairs")
+    outputs: tuple = param((), unit="", structural=True, doc="the real outputs to bring into the DAE (empty: all)")
+    max_event_iterations: int = param(100, unit="1", positive=True, structural=True,
+                                      doc="cap on the rounds of the event iteration after an event")
+
+
+@dataclass
+class Layout:
+    """What both block paths (me_block.c and FmpyBlock) need: value references by role, the SI
+    scale of every dependency, the parameters set before initialisation."""
+    cs: bool
+    vr_x: list
+    vr_der: list
+    vr_out: list
+    vr_alg: list
+    vr_res: list
+    vr_in: list
+    nz: int
+    has_dd: bool
+    max_iter: int
+    scale: list
+    hold_vr: list = field(default_factory=list)
+    hold: list = field(default_factory=list)
+    real_vr: list = field(default_factory=list)
+    real: list = field(default_factory=list)
+    int_vr: list = field(default_factory=list)
+    ints: list = field(default_factory=list)
+    bool_vr: list = field(default_factory=list)
+    bools: list = field(default_factory=list)
+    tolerance: float | None = None
+    step: float = 0.0
+    mask: list = field(default_factory=list)      # n_rows x n_dep column-major: entries ModelStructure allows
+    typical: list = field(default_factory=list)   # per dependency: the scale of its FD perturbation (SI)
+    out_names: list = field(default_factory=list)
+
+
+def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
+    """(unit of the cosim variable, SI per FMU unit) for an FMU variable."""
+    name = var.unit
+    if not name:
+        return "1", 1.0
+    base = info.units.get(name)
+    if base is not None:
+        if base.offset != 0.0:
+            raise FmuError(f"{info.path}: variable {var.name!r} has unit {name!r} with an offset "
+                           f"({base.offset:g}); only units without offset can cross the FMU's boundary")
+        si = "*".join(k if e == 1 else f"{k}^{e}" for k, e in base.exponents) or "1"
+        if base.factor == 1.0:
+            try:   # keep the FMU's own name when it is this very SI unit
+                if units.same_dimension(name, si) and units.to_si(f"1 {name}", si) == 1.0:
+                    return name, 1.0
+            except Exception:
+                pass
+        return si, base.factor
+    try:
+        ureg = units.registry()
+        q = ureg.Quantity(1.0, name)
+        if not q._is_multiplicative:   # degC and the like
+            raise FmuError(f"{info.path}: variable {var.name!r} has unit {name!r} with an offset; "
+                           f"only units without offset can cross the FMU's boundary")
+        b = q.to_base_units()
+        factor = float(b.magnitude)
+        if factor == 1.0:
+            return name, 1.0
+        return str(b.units).replace(" ** ", "^").replace(" ", "") or "1", factor
+    except FmuError:
+        raise
+    except Exception:
+        raise FmuError(f"{info.path}: variable {var.name!r} has unit {name!r}, which has no <BaseUnit> "
+                       f"and is not a unit cosim knows") from None
+
+
+class FmuComponent(ExternalBlock):
+    """An FMU as a component (see the module docstring)."""
+
+    type_name = "fmu"
+    Params = FmuParams
+
+    def __init__(self, name: str, params=None, environment=None):
+        super().__init__(name, params, environment)
+        p = self.params
+        if not p.path:
+            raise FmuError(f"component '{name}': no FMU path given (params.path)")
+        self.info = inspect(Path(p.path))
+        kind = p.interface
+        if kind == "auto":
+            kind = "ModelExchange" if "ModelExchange" in self.info.interfaces else "CoSimulation"
+        self.itf = self.info.interface(kind)
+        self.cs = kind == "CoSimulation"
+        if self.cs and not (MIN_STEP <= p.communication_step < math.inf):
+            raise FmuError(f"component '{name}': a Co-Simulation FMU needs communication_step of at least "
+                           f"{MIN_STEP:g} s (got {p.communication_step!r})")
+        self._held: dict[str, float] = {}
+        self._declare()
+        if self.itf.needs_completed_integrator_step and not self.cs:
+            import warnings
+            warnings.warn(f"component '{name}': the FMU declares needsCompletedIntegratorStep, which cosim does not "
+                          f"call (step events inside the FMU are not detected; state and time events are)",
+                          RuntimeWarning, stacklevel=2)
+
+    # -- declarations from the model description ------------------------------------------------
+    def _declare(self):
+        info, nominals = self.info, dict(self.params.nominals)
+        self._scale: dict[str, float] = {}
+
+        def var(v: Variable) -> Var:
+            unit, factor = si_unit(info, v)
+            self._scale[v.name] = factor
+            nom = nominals.get(v.name)
+            if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
+                nom = next((abs(float(x)) for x in (v.nominal, v.start)
+                            if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
+            return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
+
+        state_vrs = [s for s, _ in info.states] if not self.cs else []
+        dae = info.dae if not self.cs else None
+        alg_vrs = list(dae.algebraic_vrs) if dae else []
+        reals = [v for v in info.variables if v.is_real]
+        self.state_vars = [info.real(s) for s in state_vrs]
+        self.output_vars = [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs]
+        chosen = list(self.params.outputs)
+        if chosen:
+            names = [v.name for v in self.output_vars]
+            for key in chosen:
+                if key not in names:
+                    raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
+                                   f"the FMU ({_near(key, names)})")
+            self.output_vars = [v for v in self.output_vars if v.name in chosen]
+        self.alg_vars = [info.real(a) for a in alg_vrs]
+        self.input_vars = [v for v in reals if v.causality == "input"]
+        self.states = tuple(var(v) for v in self.state_vars)
+        self.algebraics = tuple(var(v) for v in (*self.output_vars, *self.alg_vars))
+        ins = []
+        for v in self.input_vars:
+            unit, factor = si_unit(info, v)
+            self._scale[v.name] = factor
+            start = float(v.start) * factor if isinstance(v.start, float) else 0.0
+            ins.append(Input(v.name, unit, v.description or f"FMU input {v.name}", default=start))
+        self.inputs = tuple(ins)
+        names = [v.name for v in (*self.states, *self.algebraics)]
+        for key, _ in self.params.nominals:
+            if key not in names:
+                raise FmuError(f"component '{self.name}': nominals names {key!r}, which is not a state, output "
+                               f"or algebraic variable of the FMU ({_near(key, names)})")
+        self._settings = self._parameters()
+
+    def _parameters(self):
+        """The scene's parameter values by type, in the FMU's own units."""
+        out = {"real": [], "int": [], "bool": []}
+        names = [v.name for v in self.info.variables if self._settable(v)]
+        for key, value in self.params.parameters:
+            v = self.info.by_name.get(key)
+            if v is None or not self._settable(v):
+                raise FmuError(f"component '{self.name}': parameters names {key!r}, which is not a parameter or "
+                               f"start value of the FMU ({_near(key, names)})")
+            if v.is_real:
+                base = self.info.units.get(v.unit)
+                unit, factor = si_unit(self.info, v) if v.unit else ("1", 1.0)
+                try:
+                    si = units.to_si(value, unit)
+                except units.UnitProblem as exc:
+                    raise FmuError(f"component '{self.name}': parameters.{key}: {exc}") from None
+                offset = base.offset if base is not None else 0.0
+                out["real"].append((v.vr, (si - offset) / factor))
+            elif v.type == "Boolean":
+                if not isinstance(value, bool):
+                    raise FmuError(f"component '{self.name}': parameters.{key}: {value!r}: expected true or false")
+                out["bool"].append((v.vr, int(value)))
+            elif v.type in ("Integer", "Int32", "Enumeration"):
+                if isinstance(value, bool) or not isinstance(value, int):
+                    raise FmuError(f"component '{self.name}': parameters.{key}: {value!r}: expected an integer")
+                out["int"].append((v.vr, int(value)))
+            else:
+                raise FmuError(f"component '{self.name}': parameters.{key}: type {v.type} cannot be set from a scene")
+        if self.info.dae is not None and not self.cs:
+            out["bool"].append((self.info.dae.enable_vr, 1))
+        return out
+
+    @staticmethod
+    def _settable(v: Variable) -> bool:
+        if v.causality in SETTABLE_CAUSALITIES:
+            return v.variability != "constant"
+        return v.causality in ("local", "output", "input") and v.initial in ("exact", "approx") and v.start is not None
+
+    def nominal(self, var: str) -> float:
+        for v in (*self.states, *self.algebraics):
+            if v.name == var:
+                return v.nominal
+        raise KeyError(var)
+
+    def initial(self):
+        out = {}
+        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
+            start = v.start if isinstance(v.start, float) else 0.0
+            for vr, value in self._settings["real"]:
+                if vr == v.vr:
+                    start = value
+            out[v.name] = self._scale[v.name] * start
+        return out
+
+    # -- the block ------------------------------------------------------------------------------
+    def constant_input(self, name: str, value: float) -> None:
+        """An input no connection feeds (called by the assembly): held at ``value`` [SI]."""
+        self._held[name] = value
+
+    def layout(self, held: dict[str, float]) -> Layout:
+        info = self.info
+        wired = [v for v in self.input_vars if v.name not in held]
+        sc = self._scale
+        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
+        s = self._settings
+        by_name = {v.name: v for v in self.input_vars}
+        mask, typical = self._dependency_mask(wired)
+        return Layout(
+            mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
+            cs=self.cs, vr_x=[v.vr for v in self.state_vars],
+            vr_der=[d for st, d in info.states] if not self.cs else [],
+            vr_out=[v.vr for v in self.output_vars], vr_alg=[v.vr for v in self.alg_vars],
+            vr_res=list(info.dae.residual_vrs) if (info.dae and not self.cs) else [],
+            vr_in=[v.vr for v in wired], nz=0 if self.cs else info.n_event_indicators,
+            has_dd=self.itf.provides_directional_derivatives and not self.cs,
+            max_iter=int(self.params.max_event_iterations), scale=scale,
+            hold_vr=[by_name[k].vr for k in held], hold=[held[k] / sc[k] for k in held],
+            real_vr=[vr for vr, _ in s["real"]], real=[x for _, x in s["real"]],
+            int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
+            bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]],
+            tolerance=None, step=float(self.params.communication_step))
+
+    def _dependency_mask(self, wired):
+        """Which Jacobian entries may be nonzero (ModelStructure's dependencies; all for an fmi-ls-dae
+        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size."""
+        info = self.info
+        knowns = [v.vr for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
+        nx, nout = len(self.state_vars), len(self.output_vars)
+        nr = nx + nout + len(self.alg_vars)
+        rows = [d for _, d in info.states] if not self.cs else []
+        rows += [v.vr for v in self.output_vars]
+        mask = []
+        for d, known in enumerate(knowns):
+            for k in range(nr):
+                if k == d:                          # cj on a state, the identity on an output
+                    allowed = True
+                elif self.cs or nx <= d < nx + nout:   # an output unknown appears only in its own row
+                    allowed = False
+                elif info.dae is not None or k >= nx + nout:
+                    allowed = True
+                else:
+                    declared = info.dependencies.get(rows[k])
+                    allowed = declared is None or known in declared
+                mask.append(int(allowed))
+        typical = []
+        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
+            typical.append(float(self.nominal(v.name)))
+        for v in wired:
+            typical.append(self._scale[v.name] * next((abs(float(x)) for x in (v.nominal, v.start)
+                                                       if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0))
+        return mask, typical
+
+    def block_spec(self, rows, deps, number: int) -> BlockSpec:
+        from cosim.solver.blocks import BlockError
+        if not fmpy_available():
+            raise BlockError(f"component '{self.name}' is an FMU: {INSTALL_HINT}")
+        held, self._held = self._held, {}
+        try:
+            return self._block_spec(rows, deps, number, held)
+        except FmuError as exc:
+            raise BlockError(str(exc)) from None
+
+    def _block_spec(self, rows, deps, number, held):
+        from cosim.compiler.assembly import EventInfo
+        from cosim.fmi.importer import native
+        from cosim.fmi.importer.archive import extract
+        from cosim.fmi.importer.fmpy_block import FmpyBlock
+        L = self.layout(held)
+        if len(deps) != len(L.scale):
+            raise FmuError(f"component '{self.name}': {len(deps)} dependencies, the FMU layout has {len(L.scale)}")
+        tmp = tempfile.mkdtemp(prefix="cosim-fmu-")
+        try:
+            extract(self.info, tmp)
+            fmu = _instantiate(self.info, self.itf, tmp, self.name)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        keep: dict = {}
+        try:
+            ptr = native.create(L, fmu, self.info.fmi_version, keep)
+        except BaseException:
+            _release(fmu, tmp)
+            raise
+        struct = ctypes.cast(ptr, ctypes.POINTER(_Block)).contents
+        keep["rows"] = (ctypes.c_int * len(rows))(*rows)
+        keep["deps"] = (ctypes.c_int * len(deps))(*deps)
+        struct.rows = ctypes.addressof(keep["rows"])
+        struct.dep = ctypes.addressof(keep["deps"])
+        keep["fmu"] = fmu
+        keep["address"] = ptr
+        spec = BlockSpec(self.name, list(rows), list(deps), int(struct.n_ev), _struct=struct, _lib=native.library(),
+                         _keep=keep)
+        names = self._indicator_names()
+        spec.events = [EventInfo(self.name, names[i], 0, -1, (), -1, number) for i in range(L.nz)]
+        spec.events.append(EventInfo(self.name, "communication_point" if self.cs else "time_event", 0, -1, (), -1,
+                                     number, math.inf))
+        spec.python = FmpyBlock(fmu, L, self.info.fmi_version)
+        weakref.finalize(spec, _release, fmu, tmp)
+        return spec
+
+    def _indicator_names(self) -> list[str]:
+        """FMI 3 names its event indicators (variables); FMI 2 only counts them."""
+        names = [self.info.real(vr).name if vr in self.info.by_vr else "" for vr in self.info.indicator_vrs]
+        return [names[i] if i < len(names) and names[i] else f"indicator{i}"
+                for i in range(self.info.n_event_indicators)]
+
+    def summary(self, result) -> list[str]:
+        return []
+
+    @staticmethod
+    def from_scene(name, table, key, problems, environment):
+        return from_scene(name, table, key, problems, environment)
+
+
+def _near(key, names) -> str:
+    close = difflib.get_close_matches(key, names, n=1)
+    shown = ", ".join(names[:12]) + (", ..." if len(names) > 12 else "")
+    return (f"did you mean {close[0]!r}? " if close else "") + f"known: {shown or 'none'}"
+
+
+def _instantiate(info: FmuInfo, itf, folder: str, name: str):
+    """Load the FMU's binary and instantiate it (fmpy); the first native code of the FMU that runs."""
+    if info.fmi_version == 3:
+        from fmpy.fmi3 import FMU3Model, FMU3Slave
+        cls = FMU3Slave if itf.kind == "CoSimulation" else FMU3Model
+    else:
+        from fmpy.fmi2 import FMU2Model, FMU2Slave
+        cls = FMU2Slave if itf.kind == "CoSimulation" else FMU2Model
+    try:
+        fmu = cls(guid=info.token, unzipDirectory=folder, modelIdentifier=itf.model_identifier, instanceName=name)
+        fmu.instantiate()
+    except Exception as exc:
+        raise FmuError(f"{info.path}: cannot load or instantiate the FMU: {exc}") from None
+    return fmu
+
+
+def _release(fmu, folder):
+    try:
+        fmu.freeInstance()
+    except Exception:
+        pass
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+# -- the scene loader's hook --------------------------------------------------------------------------
+
+def from_scene(name: str, table, key: str, problems: list, environment) -> FmuComponent | None:
+    """Build the component from its scene table (``components.NAME.params``), adding problems."""
+    if not fmpy_available():
+        problems.append((f"{key.removesuffix('.params')}.type", f"'fmu': {INSTALL_HINT}"))
+        return None
+    if not isinstance(table, dict):
+        problems.append((key, f"expected a table of FMU settings, got {table!r}"))
+        return None
+    allowed = [f for f in FmuParams.__dataclass_fields__]
+    before = len(problems)
+    for k in table:
+        if k not in allowed:
+            problems.append((f"{key}.{k}", f"unknown key ({_near(k, allowed)})"))
+    values: dict = {}
+    path = table.get("path")
+    if not isinstance(path, str) or not path:
+        problems.append((f"{key}.path", f"required: the path of the .fmu archive (got {path!r})"))
+    else:
+        values["path"] = path
+    itf = table.get("interface", "auto")
+    if itf not in INTERFACES:
+        problems.append((f"{key}.interface", f"{itf!r}: expected one of {', '.join(map(repr, INTERFACES))}"))
+    values["interface"] = itf
+    if "communication_step" in table:
+        try:
+            h = units.to_si(table["communication_step"], "s")
+            if not (h >= MIN_STEP and math.isfinite(h)):
+                raise units.UnitProblem(f"{table['communication_step']!r} must be a finite time of at least "
+                                        f"{MIN_STEP:g} s (every communication point restarts the solver)")
+            values["communication_step"] = h
+        except units.UnitProblem as exc:
+            problems.append((f"{key}.communication_step", str(exc)))
+    for tkey in ("parameters", "nominals"):
+        sub = table.get(tkey, {})
+        if not isinstance(sub, dict):
+            problems.append((f"{key}.{tkey}", f"expected a table of name = value, got {sub!r}"))
+            continue
+        if tkey == "nominals":
+            pairs = []
+            for k, v in sub.items():
+                try:
+                    x = units.to_si(v, "1") if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+                except units.UnitProblem:
+                    x = None
+                if x is None or not (x > 0 and math.isfinite(x)):
+                    problems.append((f"{key}.nominals.{k}", f"{v!r}: expected a positive number (SI)"))
+                else:
+                    pairs.append((k, float(x)))
+            values["nominals"] = tuple(pairs)
+        else:
+            values["parameters"] = tuple(sub.items())
+    outs = table.get("outputs", [])
+    if not isinstance(outs, list) or not all(isinstance(o, str) for o in outs):
+        problems.append((f"{key}.outputs", f"{outs!r}: expected a list of output names"))
+    else:
+        values["outputs"] = tuple(outs)
+    mi = table.get("max_event_iterations", 100)
+    if isinstance(mi, bool) or not isinstance(mi, int) or mi < 1:
+        problems.append((f"{key}.max_event_iterations", f"{mi!r}: expected a positive integer"))
+    else:
+        values["max_event_iterations"] = mi
+    if len(problems) > before:
+        return None
+    try:
+        return FmuComponent(name, FmuParams(**values), environment)
+    except FmuError as exc:
+        problems.append((f"{key}.path" if "path" in values else key, str(exc)))
+        return None

@@ -1,0 +1,583 @@
+/*
+ * me_block.c -- an FMU as an external block of the DAE (cosim_block, cosim/solver/native/cosim_model.h).
+ *
+ * The native backend's path: the driver calls these functions through the block's function
+ * pointers and they call the FMU's own binary through its FMI functions (FMI 2.0 or 3.0), so no
+ * Python runs in the inner loop. The FMU is loaded and instantiated by cosim.fmi.importer.importer (through
+ * fmpy, after cosim.fmi.importer.archive has checked it); this file receives the instance, the addresses of
+ * the FMI functions and the value references.
+ *
+ * Model Exchange. The block's unknowns are x = [states (nx), outputs (nout), fmi-ls-dae algebraic
+ * variables (nalg)], then its wired inputs (nin); its rows are
+ *     xp_i - der_i(t, x, u) = 0,   z_j - s_j y_j(t, x, u) = 0,   r_k(t, x, a, u) = 0
+ * (s_j: SI per FMU unit of output j; inputs are handed over as u / s). Its indicators are the
+ * FMU's event indicators and one last constant slot whose action the driver applies at the FMU's
+ * time events (next_time). After any event: enterEventMode, updateDiscreteStates to a fixed point
+ * (at most max_iter rounds), enterContinuousTimeMode, the states re-read; the block always
+ * reports a change, so the driver re-initialises IDA consistently.
+ *
+ * Co-Simulation. Unknowns: the outputs (nout) then the inputs; rows z_j - held_j = 0. At each
+ * communication point t_k = t0 + k h the outputs computed by the step that ends there are applied
+ * and the next step runs with the inputs sampled at t_k (held over the step).
+ *
+ * Jacobian: from fmiGetDirectionalDerivative when the FMU provides it (one call per known:
+ * states, algebraic variables, inputs); otherwise the block has none and the driver takes finite
+ * differences over the block's dependencies.
+ */
+#include <float.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "cosim_model.h"
+#include "fmi2FunctionTypes.h"
+#include "fmi3FunctionTypes.h"
+
+enum {
+  F_RESET, F_ENTER_INIT, F_EXIT_INIT, F_SETUP, F_SET_REAL, F_GET_REAL, F_SET_INT, F_SET_BOOL,
+  F_SET_TIME, F_SET_X, F_GET_X, F_GET_DX, F_GET_Z, F_ENTER_EVENT, F_UPDATE, F_ENTER_CT, F_DD,
+  F_DOSTEP, N_FN
+};
+
+typedef void (*fmu_fn)(void);   /* any FMI function; cast to its own type at the call */
+
+/* what cosim.fmi.importer.importer hands over (arrays are copied) */
+typedef struct {
+  int version, cs;
+  void *inst;
+  fmu_fn fn[N_FN];
+  int nx, nout, nalg, nin, nz, has_dd, max_iter;
+  const unsigned *vr_x, *vr_der, *vr_out, *vr_alg, *vr_res, *vr_in;
+  const double *scale;   /* SI per FMU unit of every dependency: states, outputs, algebraics, inputs */
+  int n_hold; const unsigned *vr_hold; const double *hold;     /* unwired inputs: held values */
+  int n_preal; const unsigned *vr_preal; const double *preal;  /* parameters (before init) */
+  int n_pint; const unsigned *vr_pint; const int *pint;
+  int n_pbool; const unsigned *vr_pbool; const int *pbool;
+  int tol_defined; double tol, h;
+  /* without directional derivatives: finite differences over the declared dependencies only --
+     mask (n_rows x n_dep, column-major) 1 where ModelStructure lets an entry be nonzero; typical[d]
+     the magnitude (SI) that scales dependency d's perturbation */
+  const int *mask; const double *typical;
+  const char *const *out_names;   /* the outputs' names, for messages */
+} fmu_config;
+
+typedef struct {
+  fmu_config c;
+  unsigned *vr;       /* all value reference arrays, one allocation */
+  double *d;          /* all double buffers, one allocation */
+  int *pint, *pbool;
+  double *xs, *dx, *y, *r, *sens, *held, *pending, *fx, *fxp, *f0;
+  int *mask;
+  /* what the FMU holds already: its time and inputs are set only when they change (IDA's Newton
+     iterations repeat t; an atmosphere's pressure never changes) */
+  double t_set, *u_set, *u_new;
+  unsigned *vr_new;
+  int u_known;
+  unsigned *vr_unknown;
+  double next_event;  /* absolute time of the FMU's next time event, INFINITY: none */
+  double t0;
+  long k;             /* CS: communication points passed */
+  cosim_block *blk;   /* the struct handed to the driver, freed with the block */
+  char message[256];
+} fmu_block;
+
+#define BAD(s) ((s) > 1) /* Discard, Error, Fatal (and Pending) */
+
+static int fail(fmu_block *B, const char *what, int status) {
+  snprintf(B->message, sizeof(B->message), "%s returned status %d", what, status);
+  return -1;
+}
+
+/* ---- thin version-independent calls ---- */
+static int set_real(fmu_block *B, const unsigned *vr, int n, const double *v) {
+  if (n == 0) return 0;
+  if (B->c.version == 3)
+    return ((fmi3SetFloat64TYPE *)B->c.fn[F_SET_REAL])(B->c.inst, vr, (size_t)n, v, (size_t)n);
+  return ((fmi2SetRealTYPE *)B->c.fn[F_SET_REAL])(B->c.inst, vr, (size_t)n, v);
+}
+
+static int get_real(fmu_block *B, const unsigned *vr, int n, double *v) {
+  if (n == 0) return 0;
+  if (B->c.version == 3)
+    return ((fmi3GetFloat64TYPE *)B->c.fn[F_GET_REAL])(B->c.inst, vr, (size_t)n, v, (size_t)n);
+  return ((fmi2GetRealTYPE *)B->c.fn[F_GET_REAL])(B->c.inst, vr, (size_t)n, v);
+}
+
+static int set_time(fmu_block *B, double t) {
+  if (B->c.version == 3) return ((fmi3SetTimeTYPE *)B->c.fn[F_SET_TIME])(B->c.inst, t);
+  return ((fmi2SetTimeTYPE *)B->c.fn[F_SET_TIME])(B->c.inst, t);
+}
+
+static int set_states(fmu_block *B, const double *x) {
+  int i;
+  if (B->c.nx == 0) return 0;
+  for (i = 0; i < B->c.nx; i++) B->xs[i] = x[i] / B->c.scale[i];
+  if (B->c.version == 3)
+    return ((fmi3SetContinuousStatesTYPE *)B->c.fn[F_SET_X])(B->c.inst, B->xs, (size_t)B->c.nx);
+  return ((fmi2SetContinuousStatesTYPE *)B->c.fn[F_SET_X])(B->c.inst, B->xs, (size_t)B->c.nx);
+}
+
+static int get_states(fmu_block *B, double *x) {
+  if (B->c.nx == 0) return 0;
+  if (B->c.version == 3)
+    return ((fmi3GetContinuousStatesTYPE *)B->c.fn[F_GET_X])(B->c.inst, x, (size_t)B->c.nx);
+  return ((fmi2GetContinuousStatesTYPE *)B->c.fn[F_GET_X])(B->c.inst, x, (size_t)B->c.nx);
+}
+
+static int get_derivatives(fmu_block *B, double *dx) {
+  if (B->c.nx == 0) return 0;
+  if (B->c.version == 3)
+    return ((fmi3GetContinuousStateDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
+  return ((fmi2GetDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
+}
+
+/* the FMU's inputs from the block's dependency values x (physical, SI); only those that changed */
+static int set_inputs(fmu_block *B, const double *x) {
+  const fmu_config *c = &B->c;
+  int i, n = 0, s, off = c->nx + c->nout + c->nalg;
+  for (i = 0; i < c->nin; i++) {
+    double u = x[off + i] / c->scale[off + i];
+    if (!B->u_known || u != B->u_set[i] || u != u) {
+      B->vr_new[n] = c->vr_in[i];
+      B->u_new[n++] = u;
+      B->u_set[i] = u;
+    }
+  }
+  s = set_real(B, B->vr_new, n, B->u_new);
+  B->u_known = !BAD(s);
+  return s;
+}
+
+static int set_algebraics(fmu_block *B, const double *x) {
+  const fmu_config *c = &B->c;
+  int i, off = c->nx + c->nout;
+  for (i = 0; i < c->nalg; i++) B->r[i] = x[off + i] / c->scale[off + i];
+  return set_real(B, c->vr_alg, c->nalg, B->r);
+}
+
+/* time, inputs, states and algebraic variables of a point */
+static int set_point(fmu_block *B, double t, const double *x) {
+  int s;
+  if (t != B->t_set) {
+    if (BAD(s = set_time(B, t))) { B->t_set = NAN; return fail(B, "setTime", s); }
+    B->t_set = t;
+  }
+  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (BAD(s = set_states(B, x))) return fail(B, "setContinuousStates", s);
+  if (BAD(s = set_algebraics(B, x))) return fail(B, "setting the algebraic variables", s);
+  return 0;
+}
+
+/* event iteration to a fixed point; leaves the FMU in continuous-time mode (ME) */
+static int event_iteration(fmu_block *B) {
+  const fmu_config *c = &B->c;
+  int it, s;
+  for (it = 0; it < c->max_iter; it++) {
+    int need, term, defined;
+    double tnext;
+    if (c->version == 3) {
+      fmi3Boolean a = fmi3False, b = fmi3False, nc = fmi3False, vc = fmi3False, d = fmi3False;
+      fmi3Float64 tn = 0.0;
+      s = ((fmi3UpdateDiscreteStatesTYPE *)c->fn[F_UPDATE])(c->inst, &a, &b, &nc, &vc, &d, &tn);
+      need = a; term = b; defined = d; tnext = tn;
+    } else {
+      fmi2EventInfo info;
+      memset(&info, 0, sizeof(info));
+      s = ((fmi2NewDiscreteStatesTYPE *)c->fn[F_UPDATE])(c->inst, &info);
+      need = info.newDiscreteStatesNeeded; term = info.terminateSimulation;
+      defined = info.nextEventTimeDefined; tnext = info.nextEventTime;
+    }
+    if (BAD(s)) return fail(B, "updateDiscreteStates", s);
+    if (term) { snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation"); return -1; }
+    B->next_event = defined ? tnext : INFINITY;
+    if (!need) {
+      if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
+      else s = ((fmi2EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
+      if (BAD(s)) return fail(B, "enterContinuousTimeMode", s);
+      return 0;
+    }
+  }
+  snprintf(B->message, sizeof(B->message), "the event iteration did not reach a fixed point in %d rounds",
+           c->max_iter);
+  return -1;
+}
+
+/* an output that is not a number cannot be an unknown of the DAE */
+static int check_outputs(fmu_block *B, const double *y) {
+  const fmu_config *c = &B->c;
+  int j;
+  for (j = 0; j < c->nout; j++)
+    if (!isfinite(y[j])) {
+      snprintf(B->message, sizeof(B->message), "FMU output '%.80s' is %g: leave it out of the DAE with "
+               "outputs = [...]", c->out_names && c->out_names[j] ? c->out_names[j] : "?", y[j]);
+      return -1;
+    }
+  return 0;
+}
+
+/* states and outputs into the block's unknowns after initialisation or an event */
+static int read_back(fmu_block *B, double *x) {
+  const fmu_config *c = &B->c;
+  int j, s;
+  if (BAD(s = get_states(B, B->xs))) return fail(B, "getContinuousStates", s);
+  for (j = 0; j < c->nx; j++) x[j] = c->scale[j] * B->xs[j];
+  if (BAD(s = get_real(B, c->vr_out, c->nout, B->y))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->y)) return -1;
+  for (j = 0; j < c->nout; j++) x[c->nx + j] = c->scale[c->nx + j] * B->y[j];
+  return 0;
+}
+
+/* ---- block functions ---- */
+static int residual(void *self, double t, const double *x, const double *xp, double *res) {
+  fmu_block *B = (fmu_block *)self;
+  const fmu_config *c = &B->c;
+  int i, s;
+  if (c->cs) {
+    for (i = 0; i < c->nout; i++) res[i] = x[i] - B->held[i];
+    return 0;
+  }
+  if (set_point(B, t, x)) return -1;
+  if (BAD(s = get_derivatives(B, B->dx))) return fail(B, "getDerivatives", s);
+  if (BAD(s = get_real(B, c->vr_out, c->nout, B->y))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->y)) return -1;
+  if (BAD(s = get_real(B, c->vr_res, c->nalg, B->r))) return fail(B, "getting the residuals", s);
+  for (i = 0; i < c->nx; i++) res[i] = xp[i] - c->scale[i] * B->dx[i];
+  for (i = 0; i < c->nout; i++) res[c->nx + i] = x[c->nx + i] - c->scale[c->nx + i] * B->y[i];
+  for (i = 0; i < c->nalg; i++) res[c->nx + c->nout + i] = B->r[i];
+  return 0;
+}
+
+static int directional(fmu_block *B, const unsigned *known, int nu, double *sens) {
+  const fmu_config *c = &B->c;
+  double one = 1.0;
+  if (c->version == 3)
+    return ((fmi3GetDirectionalDerivativeTYPE *)c->fn[F_DD])(c->inst, B->vr_unknown, (size_t)nu, known, 1,
+                                                             &one, 1, sens, (size_t)nu);
+  return ((fmi2GetDirectionalDerivativeTYPE *)c->fn[F_DD])(c->inst, B->vr_unknown, (size_t)nu, known, 1,
+                                                          &one, sens);
+}
+
+static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp, double cj, double *J);
+
+static int jacobian(void *self, double t, const double *x, const double *xp, double cj, double *J) {
+  fmu_block *B = (fmu_block *)self;
+  const fmu_config *c = &B->c;
+  int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k, s;
+  memset(J, 0, sizeof(double) * (size_t)nr * (size_t)nd);
+  if (c->cs) {
+    for (k = 0; k < c->nout; k++) J[k + nr * k] = 1.0;
+    return 0;
+  }
+  if (!c->has_dd) return fd_jacobian(B, t, x, xp, cj, J);
+  if (set_point(B, t, x)) return -1;
+  for (d = 0; d < nd; d++) {
+    const unsigned *known;
+    double inv = 1.0 / c->scale[d];
+    double *col = J + (size_t)nr * d;
+    if (d < c->nx) known = c->vr_x + d;
+    else if (d < c->nx + c->nout) { col[d] = 1.0; continue; }   /* z_j: identity only */
+    else if (d < nr) known = c->vr_alg + (d - c->nx - c->nout);
+    else known = c->vr_in + (d - nr);
+    if (BAD(s = directional(B, known, nr, B->sens))) return fail(B, "getDirectionalDerivative", s);
+    for (k = 0; k < c->nx; k++) col[k] = -c->scale[k] * B->sens[k] * inv;
+    for (k = 0; k < c->nout; k++) col[c->nx + k] = -c->scale[c->nx + k] * B->sens[c->nx + k] * inv;
+    for (k = 0; k < c->nalg; k++) col[c->nx + c->nout + k] = B->sens[c->nx + c->nout + k] * inv;
+    if (d < c->nx) col[d] += cj;
+  }
+  return 0;
+}
+
+/* finite differences over the declared dependencies: perturbing x_d by dx and xp_d by cj dx gives
+   dF/dx_d + cj dF/dxp_d in one residual per column; undeclared entries are exact zeros and a column
+   no row depends on costs nothing */
+static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp, double cj, double *J) {
+  const fmu_config *c = &B->c;
+  int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k;
+  memcpy(B->fx, x, sizeof(double) * (size_t)nd);
+  memcpy(B->fxp, xp, sizeof(double) * (size_t)nd);
+  if (residual(B, t, x, xp, B->f0)) return -1;
+  for (d = 0; d < nd; d++) {
+    double *col = J + (size_t)nr * d;
+    const int *m = B->mask + (size_t)nr * d;
+    double scale, step;
+    int any = 0;
+    for (k = 0; k < nr; k++) any |= m[k];
+    if (!any) { memset(col, 0, sizeof(double) * (size_t)nr); continue; }
+    scale = fabs(x[d]) > c->typical[d] ? fabs(x[d]) : c->typical[d];
+    step = sqrt(DBL_EPSILON) * scale;
+    B->fx[d] = x[d] + step;
+    B->fxp[d] = xp[d] + cj * step;
+    if (residual(B, t, B->fx, B->fxp, col)) return -1;
+    for (k = 0; k < nr; k++) col[k] = m[k] ? (col[k] - B->f0[k]) / step : 0.0;
+    B->fx[d] = x[d];
+    B->fxp[d] = xp[d];
+  }
+  return 0;
+}
+
+static int events(void *self, double t, const double *x, const double *xp, double *g) {
+  fmu_block *B = (fmu_block *)self;
+  const fmu_config *c = &B->c;
+  int s;
+  (void)xp;
+  g[c->nz] = 1.0;   /* the time-event slot never crosses zero */
+  if (c->nz == 0) return 0;
+  if (set_point(B, t, x)) return -1;
+  if (c->version == 3) s = ((fmi3GetEventIndicatorsTYPE *)c->fn[F_GET_Z])(c->inst, g, (size_t)c->nz);
+  else s = ((fmi2GetEventIndicatorsTYPE *)c->fn[F_GET_Z])(c->inst, g, (size_t)c->nz);
+  if (BAD(s)) return fail(B, "getEventIndicators", s);
+  return 0;
+}
+
+/* CS: the step [t, t + h] with the inputs sampled now; its outputs become pending */
+static int cs_step(fmu_block *B, double t, const double *x) {
+  const fmu_config *c = &B->c;
+  int s, j;
+  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (c->version == 3) {
+    fmi3Boolean ev = fmi3False, term = fmi3False, early = fmi3False;
+    fmi3Float64 last = 0.0;
+    s = ((fmi3DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi3True, &ev, &term, &early, &last);
+    if (!BAD(s) && (term || early)) {
+      snprintf(B->message, sizeof(B->message), "doStep at t=%.17g %s", t,
+               term ? "asked to terminate the simulation" : "returned early (not supported)");
+      return -1;
+    }
+  } else {
+    s = ((fmi2DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi2True);
+  }
+  if (BAD(s)) return fail(B, "doStep", s);
+  if (BAD(s = get_real(B, c->vr_out, c->nout, B->pending))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->pending)) return -1;
+  for (j = 0; j < c->nout; j++) B->pending[j] *= c->scale[j];
+  return 0;
+}
+
+static int event_update(void *self, double t, double *x, int *changed) {
+  fmu_block *B = (fmu_block *)self;
+  const fmu_config *c = &B->c;
+  int s, j;
+  if (c->cs) {
+    memcpy(B->held, B->pending, sizeof(double) * (size_t)c->nout);
+    for (j = 0; j < c->nout; j++) x[j] = B->held[j];
+    B->k++;
+    if (cs_step(B, t, x)) return -1;
+    *changed = 1;
+    return 0;
+  }
+  if (set_point(B, t, x)) return -1;
+  if (c->version == 3) s = ((fmi3EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
+  else s = ((fmi2EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
+  if (BAD(s)) return fail(B, "enterEventMode", s);
+  if (event_iteration(B)) return -1;
+  if (read_back(B, x)) return -1;
+  *changed = 1;   /* always: IDA restarts consistently after every FMU event */
+  return 0;
+}
+
+static double next_time(void *self, double t) {
+  fmu_block *B = (fmu_block *)self;
+  double tn = B->c.cs ? B->t0 + (double)(B->k + 1) * B->c.h : B->next_event;
+  return tn > t ? tn : INFINITY;
+}
+
+static int set_parameters(fmu_block *B) {
+  const fmu_config *c = &B->c;
+  int s, i;
+  if (BAD(s = set_real(B, c->vr_preal, c->n_preal, c->preal))) return fail(B, "setting real parameters", s);
+  if (c->n_pint) {
+    if (c->version == 3) {
+      fmi3Int32 *v = (fmi3Int32 *)malloc(sizeof(fmi3Int32) * (size_t)c->n_pint);
+      if (!v) return fail(B, "malloc", -1);
+      for (i = 0; i < c->n_pint; i++) v[i] = c->pint[i];
+      s = ((fmi3SetInt32TYPE *)c->fn[F_SET_INT])(c->inst, c->vr_pint, (size_t)c->n_pint, v, (size_t)c->n_pint);
+      free(v);
+    } else {
+      s = ((fmi2SetIntegerTYPE *)c->fn[F_SET_INT])(c->inst, c->vr_pint, (size_t)c->n_pint, c->pint);
+    }
+    if (BAD(s)) return fail(B, "setting integer parameters", s);
+  }
+  if (c->n_pbool) {
+    if (c->version == 3) {
+      fmi3Boolean *v = (fmi3Boolean *)malloc(sizeof(fmi3Boolean) * (size_t)c->n_pbool);
+      if (!v) return fail(B, "malloc", -1);
+      for (i = 0; i < c->n_pbool; i++) v[i] = c->pbool[i] != 0;
+      s = ((fmi3SetBooleanTYPE *)c->fn[F_SET_BOOL])(c->inst, c->vr_pbool, (size_t)c->n_pbool, v, (size_t)c->n_pbool);
+      free(v);
+    } else {
+      s = ((fmi2SetBooleanTYPE *)c->fn[F_SET_BOOL])(c->inst, c->vr_pbool, (size_t)c->n_pbool, c->pbool);
+    }
+    if (BAD(s)) return fail(B, "setting Boolean parameters", s);
+  }
+  return 0;
+}
+
+/* every start and restart: reset, parameters, initialisation, event iteration, states read back */
+static int start(void *self, double t0, double *x, int *changed) {
+  fmu_block *B = (fmu_block *)self;
+  const fmu_config *c = &B->c;
+  int s, j;
+  B->t0 = t0;
+  B->k = 0;
+  B->next_event = INFINITY;
+  B->t_set = NAN;      /* reset: the FMU holds nothing we set */
+  B->u_known = 0;
+  if (c->version == 3) s = ((fmi3ResetTYPE *)c->fn[F_RESET])(c->inst);
+  else s = ((fmi2ResetTYPE *)c->fn[F_RESET])(c->inst);
+  if (BAD(s)) return fail(B, "reset", s);
+  if (set_parameters(B)) return -1;
+  if (BAD(s = set_real(B, c->vr_hold, c->n_hold, c->hold))) return fail(B, "setting the unwired inputs", s);
+  if (c->version == 3) {
+    s = ((fmi3EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst, c->tol_defined ? fmi3True : fmi3False,
+                                                                c->tol, t0, fmi3False, 0.0);
+  } else {
+    s = ((fmi2SetupExperimentTYPE *)c->fn[F_SETUP])(c->inst, c->tol_defined ? fmi2True : fmi2False, c->tol, t0,
+                                                    fmi2False, 0.0);
+    if (BAD(s)) return fail(B, "setupExperiment", s);
+    s = ((fmi2EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst);
+  }
+  if (BAD(s)) return fail(B, "enterInitializationMode", s);
+  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (!c->cs && c->nalg && BAD(s = set_algebraics(B, x)))
+    return fail(B, "setting the algebraic variables", s);
+  if (c->version == 3) s = ((fmi3ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
+  else s = ((fmi2ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
+  if (BAD(s)) return fail(B, "exitInitializationMode", s);
+  if (c->cs) {
+    if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
+    if (check_outputs(B, B->held)) return -1;
+    for (j = 0; j < c->nout; j++) x[j] = B->held[j] *= c->scale[j];
+    if (cs_step(B, t0, x)) return -1;
+  } else {
+    if (event_iteration(B)) return -1;
+    if (read_back(B, x)) return -1;
+  }
+  *changed = 1;
+  return 0;
+}
+
+static void destroy(void *self) {
+  fmu_block *B = (fmu_block *)self;
+  if (!B) return;
+  free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask); free(B->vr_new);
+  free(B->blk);
+  free(B);
+}
+
+int cosim_fmu_sizeof_block(void) { return (int)sizeof(cosim_block); }
+
+static const char *message(void *self) { return ((const fmu_block *)self)->message; }
+
+static unsigned *take_vr(unsigned **cur, const unsigned *src, int n) {
+  unsigned *out = *cur;
+  if (n > 0) memcpy(out, src, sizeof(unsigned) * (size_t)n);
+  *cur += n;
+  return out;
+}
+
+static double *take_d(double **cur, const double *src, int n) {
+  double *out = *cur;
+  if (n > 0 && src) memcpy(out, src, sizeof(double) * (size_t)n);
+  *cur += n > 0 ? n : 0;
+  return out;
+}
+
+cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
+  cosim_block *blk;
+  fmu_block *B;
+  fmu_config *c;
+  int nr, nvr, nd, i;
+  unsigned *vcur;
+  double *dcur;
+  if (!cfg || (cfg->version != 2 && cfg->version != 3) || cfg->nx < 0 || cfg->nout < 0 || cfg->nalg < 0 ||
+      cfg->nin < 0 || cfg->nz < 0 || cfg->max_iter < 1 || (cfg->cs && (cfg->nx || cfg->nalg || cfg->nz)) ||
+      (cfg->cs && !(cfg->h > 0.0)))
+    return NULL;
+  for (i = 0; i < N_FN; i++) {
+    int needed = 1;
+    if (i == F_SETUP) needed = cfg->version == 2;
+    else if (i == F_DD) needed = cfg->has_dd && !cfg->cs;
+    else if (i == F_DOSTEP) needed = cfg->cs;
+    else if (i == F_SET_TIME || i == F_SET_X || i == F_GET_X || i == F_GET_DX || i == F_GET_Z ||
+             i == F_ENTER_EVENT || i == F_UPDATE || i == F_ENTER_CT) needed = !cfg->cs;
+    else if (i == F_SET_INT) needed = cfg->n_pint > 0;
+    else if (i == F_SET_BOOL) needed = cfg->n_pbool > 0;
+    if (needed && !cfg->fn[i]) return NULL;
+  }
+  blk = (cosim_block *)calloc(1, sizeof(cosim_block));
+  B = (fmu_block *)calloc(1, sizeof(fmu_block));
+  if (!blk || !B) { free(blk); free(B); return NULL; }
+  B->c = *cfg;
+  c = &B->c;
+  nr = c->nx + c->nout + c->nalg;
+  nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
+  nd = 5 * (nr + c->nin) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
+  B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
+  B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
+  B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
+  B->pbool = (int *)calloc((size_t)(c->n_pbool + 1), sizeof(int));
+  if (!B->vr || !B->d || !B->pint || !B->pbool) { destroy(B); free(blk); return NULL; }
+  vcur = B->vr;
+  dcur = B->d;
+  c->vr_x = take_vr(&vcur, cfg->vr_x, c->nx);
+  c->vr_der = take_vr(&vcur, cfg->vr_der, c->nx);
+  c->vr_out = take_vr(&vcur, cfg->vr_out, c->nout);
+  c->vr_alg = take_vr(&vcur, cfg->vr_alg, c->nalg);
+  c->vr_res = take_vr(&vcur, cfg->vr_res, c->nalg);
+  c->vr_in = take_vr(&vcur, cfg->vr_in, c->nin);
+  c->vr_hold = take_vr(&vcur, cfg->vr_hold, c->n_hold);
+  c->vr_preal = take_vr(&vcur, cfg->vr_preal, c->n_preal);
+  c->vr_pint = take_vr(&vcur, cfg->vr_pint, c->n_pint);
+  c->vr_pbool = take_vr(&vcur, cfg->vr_pbool, c->n_pbool);
+  B->vr_unknown = vcur;   /* [der, out, res] */
+  take_vr(&vcur, cfg->vr_der, c->nx);
+  take_vr(&vcur, cfg->vr_out, c->nout);
+  take_vr(&vcur, cfg->vr_res, c->nalg);
+  c->scale = take_d(&dcur, cfg->scale, nr + c->nin);
+  c->hold = take_d(&dcur, cfg->hold, c->n_hold);
+  c->preal = take_d(&dcur, cfg->preal, c->n_preal);
+  if (c->n_pint) memcpy(B->pint, cfg->pint, sizeof(int) * (size_t)c->n_pint);
+  if (c->n_pbool) memcpy(B->pbool, cfg->pbool, sizeof(int) * (size_t)c->n_pbool);
+  c->pint = B->pint;
+  c->pbool = B->pbool;
+  B->xs = take_d(&dcur, NULL, c->nx);
+  B->dx = take_d(&dcur, NULL, c->nx);
+  B->y = take_d(&dcur, NULL, c->nout);
+  B->r = take_d(&dcur, NULL, c->nalg);
+  B->sens = take_d(&dcur, NULL, nr + 1);
+  B->held = take_d(&dcur, NULL, c->nout);
+  B->pending = take_d(&dcur, NULL, c->nout);
+  B->fx = take_d(&dcur, NULL, nr + c->nin);
+  B->fxp = take_d(&dcur, NULL, nr + c->nin);
+  B->f0 = take_d(&dcur, NULL, nr);
+  B->u_set = take_d(&dcur, NULL, c->nin);
+  B->u_new = take_d(&dcur, NULL, c->nin);
+  B->vr_new = (unsigned *)calloc((size_t)c->nin + 1, sizeof(unsigned));
+  if (!B->vr_new) { destroy(B); free(blk); return NULL; }
+  B->t_set = NAN;
+  c->typical = take_d(&dcur, cfg->typical, nr + c->nin);
+  B->mask = (int *)calloc((size_t)nr * (size_t)(nr + c->nin) + 1, sizeof(int));
+  if (!B->mask) { destroy(B); free(blk); return NULL; }
+  if (cfg->mask) memcpy(B->mask, cfg->mask, sizeof(int) * (size_t)nr * (size_t)(nr + c->nin));
+  else for (i = 0; i < nr * (nr + c->nin); i++) B->mask[i] = 1;
+  c->mask = B->mask;
+  for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) { destroy(B); free(blk); return NULL; }
+  for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) { destroy(B); free(blk); return NULL; }
+  B->next_event = INFINITY;
+  B->blk = blk;
+  blk->self = B;
+  blk->n_rows = nr;
+  blk->n_dep = nr + c->nin;
+  blk->n_ev = c->nz + 1;
+  blk->residual = residual;
+  blk->jacobian = jacobian;
+  blk->events = events;
+  blk->event_update = event_update;
+  blk->free = destroy;
+  blk->next_time = next_time;
+  blk->start = start;
+  blk->quiet_next_time = c->cs;   /* communication points are not events worth a log entry */
+  blk->message = message;
+  return blk;
+}

@@ -1,7 +1,0 @@
-"""FMU export: a scene, or a subset of its components, as an FMI 3.0 or 2.0 FMU with Model Exchange
-and Co-Simulation, generated from the simulator's own equations (cosim.codegen's C model, the same
-Jacobian, events and IDA driver). See :func:`export_fmu`."""
-
-from cosim.fmu_export.build import ExportError, export_fmu
-
-__all__ = ["export_fmu", "ExportError"]

@@ -1,1 +1,0 @@
-"""C sources for the native IDA driver (see cosim.native_backend)."""

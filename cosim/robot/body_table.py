@@ -1,0 +1,113 @@
+"""The kirigami body's force-extension curve and bending, tabulated from the lattice's statics.
+
+F_bar(eps) (in units of K_l a) and alpha(eps) [rad] under prescribed extension
+(:meth:`cosim.robot.statics.LatticeStatics.stretch_path`) on a uniform grid of extensions, for one
+normalised lattice (N_w, N_L, theta0, K1, K2, constraints). Computing a table takes about half a
+second, so tables are cached on disk under ``$COSIM_CACHE_DIR`` (the native build cache's folder,
+:func:`cosim.solver.native.backend.cache_dir`) in ``body_tables/``, keyed by a SHA-256 of the lattice's
+parameters and this module's table version, written atomically (:func:`cosim.io.files.atomic_write`).
+A cache entry that cannot be read, or whose stored key differs, is recomputed.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+TABLE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class BodyTable:
+    extension: np.ndarray     # eps grid, from 0
+    force: np.ndarray         # F / (K_l a)
+    bending: np.ndarray       # alpha [rad], + left
+    key: str
+
+
+def table_key(params: dict) -> str:
+    text = json.dumps({"version": TABLE_VERSION, **params}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def table_folder() -> Path:
+    from cosim.solver.native.backend import cache_dir
+    return cache_dir() / "body_tables"
+
+
+def compute(params: dict) -> BodyTable:
+    """The table of ``params`` (see :meth:`components.body.KirigamiBody.lattice_key`), solved now."""
+    from cosim.components.kirigami import Constraint, Lattice
+    from cosim.robot.statics import LatticeStatics
+    lattice = Lattice(int(params["n_width"]), int(params["n_length"]), theta0=float(params["theta0"]), side=1.0,
+                      constraints=tuple(Constraint(*c) for c in params["constraints"]))
+    statics = LatticeStatics(lattice, (1.0, float(params["k1"]), float(params["k2"])))
+    eps = np.linspace(0.0, float(params["max_extension"]), int(params["points"]))
+    force, alpha, _ = statics.stretch_path(eps)
+    return BodyTable(eps, np.asarray(force), np.asarray(alpha), table_key(params))
+
+
+_MEMORY: dict[str, BodyTable] = {}
+
+
+def body_table(params: dict) -> BodyTable:
+    """The cached table of ``params`` (memory, then disk, else computed and stored)."""
+    key = table_key(params)
+    if key in _MEMORY:
+        return _MEMORY[key]
+    path = table_folder() / f"{key}.npz"
+    table = _read(path, key)
+    if table is None:
+        table = compute(params)
+        _write(path, table, params)
+    _MEMORY[key] = table
+    return table
+
+
+def _read(path: Path, key: str) -> BodyTable | None:
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            if str(data["key"]) != key:
+                return None
+            table = BodyTable(np.array(data["extension"]), np.array(data["force"]), np.array(data["bending"]), key)
+    except (OSError, KeyError, ValueError, EOFError):
+        return None
+    n = len(table.extension)
+    if n < 2 or len(table.force) != n or len(table.bending) != n or not (
+            np.all(np.isfinite(table.force)) and np.all(np.isfinite(table.bending))):
+        return None
+    return table
+
+
+def _write(path: Path, table: BodyTable, params: dict) -> None:
+    from cosim.io.files import atomic_write
+
+    def write(tmp):
+        with open(tmp, "wb") as fh:
+            np.savez(fh, key=np.array(table.key), extension=table.extension, force=table.force,
+                     bending=table.bending, params=np.array(json.dumps(params, sort_keys=True)))
+    try:
+        atomic_write(path, write)
+    except OSError:
+        pass   # an unwritable cache only costs the recomputation next time
+
+
+def table_expression(xs, ys, x):
+    """The monotone cubic (PCHIP) through (xs, ys) at ``x`` (an expression), linear outside."""
+    from cosim.components.actuator import pchip_coefficients, piecewise_cubic
+    xs = [float(v) for v in xs]
+    ys = [float(v) for v in ys]
+    c = pchip_coefficients(xs, ys)
+    coefficients = [[float(c[k, i]) for k in range(4)] for i in range(len(xs) - 1)]
+    d_left = coefficients[0][2]
+    h = xs[-1] - xs[-2]
+    c0, c1, c2, _ = coefficients[-1]
+    d_right = 3.0 * c0 * h * h + 2.0 * c1 * h + c2
+    if not (math.isfinite(d_left) and math.isfinite(d_right)):
+        raise ValueError("table slopes are not finite")
+    return piecewise_cubic(x, xs, coefficients, d_left, d_right)

@@ -1,0 +1,1 @@
+"""C sources for the native IDA driver (see cosim.solver.native.backend)."""
