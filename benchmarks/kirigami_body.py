@@ -1,6 +1,6 @@
 """The kirigami body in a crawl: cost per step of the in-DAE 4 x 14 lattice against the table.
 
-The PERFORMANCE.md §1 oscillator with feet (bundled ``oscillator_benchmark``), the actuator in
+The docs/performance.md §1 oscillator with feet (bundled ``oscillator_benchmark``), the actuator in
 force balance and a ``kirigami_body`` (1 x 4 rigid constraint on the left) loading it, for a
 given number of valve cycles (two valve events each), rtol 1e-6, auto linear solver. Prints
 unknowns, bandwidths, solver, steps, Jacobians, wall time and µs per step per fidelity (median

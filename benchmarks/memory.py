@@ -1,6 +1,6 @@
 """Memory of long runs: results are streamed to the netCDF file chunk by chunk.
 
-For 10^3, 10^4 and 4x10^4 valve cycles of the bundled `oscillator_benchmark` scene (PERFORMANCE.md
+For 10^3, 10^4 and 4x10^4 valve cycles of the bundled `oscillator_benchmark` scene (docs/performance.md
 §1 without the feet; period 1.3872 s), recorded every 10 ms with every variable, each run in a
 fresh process: peak resident memory, wall time, rows and file size; then the file is opened
 lazily with xarray (dask chunks) and one variable's mean is computed chunk by chunk.
@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-PERIOD = 1.3872   # s, the switch valve's period in this scene (README, PERFORMANCE.md §1)
+PERIOD = 1.3872   # s, the switch valve's period in this scene (README, docs/performance.md §1)
 
 CHILD = r"""
 import json, resource, sys, time

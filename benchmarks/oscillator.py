@@ -1,9 +1,9 @@
-"""Benchmark: the oscillator of PERFORMANCE.md §1 (the 7-state model with the two lumped feet) on both backends.
+"""Benchmark: the oscillator of docs/performance.md §1 (the 7-state model with the two lumped feet) on both backends.
 
 100 valve cycles (141 s simulated, 0.05 s outputs) at rtol 1e-6 with the switch and the
 membrane valve. Prints, per backend: wall time of the integration (median of 5; the model is
 built and cached first), IDA steps, residual calls, us per step and per residual call, the
-period and the crawl per cycle ((xf(end) - xf(0)) / complete cycles, as PERFORMANCE.md §1), and the time to a first result in a fresh Python process with a cold and a warm compile cache.
+period and the crawl per cycle ((xf(end) - xf(0)) / complete cycles, as docs/performance.md §1), and the time to a first result in a fresh Python process with a cold and a warm compile cache.
 
     python benchmarks/oscillator.py [--repeats 5] [--skip-cold]
 """
@@ -23,7 +23,7 @@ from cosim.analysis.oscillation import cycle_metrics
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import build
 
-DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (PERFORMANCE.md §1)
+DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (docs/performance.md §1)
 
 
 def scene(fidelity: str, backend: str, rtol: float = 1e-6, duration: float = DURATION):
@@ -69,7 +69,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--skip-cold", action="store_true", help="skip the fresh-process timings")
     args = ap.parse_args(argv)
     rows = [measure(f, b, args.repeats) for f in ("switch", "membrane") for b in ("native", "reference")]
-    print(f"Oscillator of PERFORMANCE.md §1 with the lumped feet, {DURATION:g} s simulated, rtol 1e-6, "
+    print(f"Oscillator of docs/performance.md §1 with the lumped feet, {DURATION:g} s simulated, rtol 1e-6, "
           f"median of {args.repeats} (integration only)\n")
     print("| valve | backend | wall s | steps | residual calls | Jacobians | events | us/step | us/residual | period s "
           "| crawl mm/cycle |")

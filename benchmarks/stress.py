@@ -1,4 +1,4 @@
-"""Stress: the PERFORMANCE.md §1 oscillator (with the lumped feet) at tolerance extremes, with a very stiff
+"""Stress: the docs/performance.md §1 oscillator (with the lumped feet) at tolerance extremes, with a very stiff
 membrane, with the snap pressure close to the supply, and over 10^4 cycles (native backend).
 
 Prints tables (no assertions): steps, wall time, period and its error against a tight

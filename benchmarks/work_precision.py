@@ -1,8 +1,8 @@
-"""Work-precision: run time against error for the PERFORMANCE.md §1 oscillator, as PERFORMANCE.md measured
+"""Work-precision: run time against error for the docs/performance.md §1 oscillator, as docs/performance.md measured
 its anchors (section 2), so that our solver paths stand in the same table as the peers measured there.
 
 The 7-state model with the two lumped feet (bundled ``oscillator_benchmark``), 100 valve cycles: 141 s for
-the discrete switch, 156 s for the membrane (PERFORMANCE.md: 101 openings each), 0.05 s outputs. For each
+the discrete switch, 156 s for the membrane (docs/performance.md: 101 openings each), 0.05 s outputs. For each
 valve fidelity and rtol (atol = rtol x each variable's nominal), on the native backend (and, with
 --reference, scikit-sundae's IDA on the generated Python model), against our own rtol 1e-10 run:
 
@@ -11,9 +11,9 @@ valve fidelity and rtol (atol = rtol x each variable's nominal), on the native b
 * ``err p`` = max |p - p_ref| on the common output grid, kPa (dominated by the switching times' drift);
 * wall = the integration (median of --repeats; the model is built first), IDA's steps, residual calls
   and Jacobians;
-* ``x C+jac`` = our wall divided by PERFORMANCE.md's ``C+jac`` anchor (its C driver with the analytic
+* ``x C+jac`` = our wall divided by docs/performance.md's ``C+jac`` anchor (its C driver with the analytic
   Jacobian on the same SUNDIALS libraries) interpolated log-log at the same ``err p``; ``~``: outside
-  the anchor's measured range (extrapolated). The peers' walls at a matched error are in PERFORMANCE.md
+  the anchor's measured range (extrapolated). The peers' walls at a matched error are in docs/performance.md
   section 3 (scipy solve_ivp LSODA/BDF/Radau: 60-400 x C+jac; scikit-sundae with Python callbacks 25-65 x).
 
 Writes work_precision.png (wall against err p, log-log, with the anchor) into --out.
@@ -34,9 +34,9 @@ from cosim.analysis import work_precision as bench
 from cosim.analysis.oscillation import cycle_metrics
 from cosim.core.errors import CosimError
 
-DURATION = {"switch": 141.0, "membrane": 156.0}     # PERFORMANCE.md §1: 101 openings = 100 cycles
+DURATION = {"switch": 141.0, "membrane": 156.0}     # docs/performance.md §1: 101 openings = 100 cycles
 RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
-#: PERFORMANCE.md §3, variant C+jac (err p kPa, wall s) at rtol 1e-4, 1e-6, 1e-8
+#: docs/performance.md §3, variant C+jac (err p kPa, wall s) at rtol 1e-4, 1e-6, 1e-8
 ANCHOR = {"switch": ((1.9, 0.0331), (3.2e-2, 0.0696), (2.2e-4, 0.124)),
           "membrane": ((1.1, 0.0567), (2.5e-2, 0.112), (3.8e-4, 0.223))}
 
@@ -113,10 +113,10 @@ def plot(rows, path: Path) -> None:
                 ax.loglog([r["p"] for r in mine], [r["wall"] for r in mine], marker, color=colour,
                           label=f"cosim {backend}, {fidelity}")
         e, w = zip(*sorted(ANCHOR[fidelity]))
-        ax.loglog(e, w, "x:", color=colour, label=f"PERFORMANCE.md C+jac anchor, {fidelity}")
+        ax.loglog(e, w, "x:", color=colour, label=f"docs/performance.md C+jac anchor, {fidelity}")
     ax.set_xlabel("max pressure error [kPa] (against rtol 1e-10)")
     ax.set_ylabel("wall time of 100 cycles [s]")
-    ax.set_title("work-precision: the PERFORMANCE.md §1 oscillator")
+    ax.set_title("work-precision: the docs/performance.md §1 oscillator")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()

@@ -5,10 +5,10 @@ Two mechanics (parameter ``mechanics``):
 * ``"law"`` (default): the extension follows a quasi-static pressure-extension law eps(p_gauge),
   a smooth saturating parametric law or a measured, monotone table (piecewise-cubic Hermite,
   PCHIP), whatever loads the actuator. Volume V = V_dead + V0 (1 + eps); the extension is an
-  algebraic variable (DESIGN.md §3). With ``thermal = "energy"`` (chamber.py) the p dV work needs
+  algebraic variable (docs/design.md §3). With ``thermal = "energy"`` (chamber.py) the p dV work needs
   the volume rate, V' = V0 (d eps/d p) p', d eps/d p the symbolic derivative of the law.
 * ``"force_balance"``: the force balance on the end caps, p_g A = F_tube + F_load + F_damp
-  (DESIGN.md §3, issue "body mechanics"), with F_load the summed ``load`` input (the kirigami
+  (docs/design.md §3, issue "body mechanics"), with F_load the summed ``load`` input (the kirigami
   body's force and the feet's axial force) and F_tube from the HGO wall of :mod:`components.tube`
   (``tube_law = "hgo"``: axial and hoop stretch, both from the wall's energy) or from a measured
   free-actuator table inverted (``tube_law = "table"``). F_damp = 4 eta A_w eps' is the wall's
@@ -32,7 +32,7 @@ from cosim.components import tube
 
 
 def tanh_extension(gauge_pressure, max_extension, half_pressure, width):
-    r"""Smooth, monotone, saturating extension law eps(p_g) [-] (PERFORMANCE.md §1).
+    r"""Smooth, monotone, saturating extension law eps(p_g) [-] (docs/performance.md §1).
 
     .. math:: \varepsilon = \varepsilon_{max}\,\frac{\tanh((p_g - P_{50})/W) + \tanh(P_{50}/W)}{1 + \tanh(P_{50}/W)}
 
@@ -125,20 +125,20 @@ def piecewise_cubic(x, knots, coefficients, slope_left, slope_right):
 class ActuatorChamberParams(GasParams):
     rest_volume: float = param(10e-6, unit="m^3", positive=True,
                                doc="internal volume of the actuator at rest (V0)",
-                               source="FACTS.md Gaps 3 (Est. 9-14 mL); PERFORMANCE.md §1 V0 = 10 mL")
+                               source="docs/facts.md Gaps 3 (Est. 9-14 mL); docs/performance.md §1 V0 = 10 mL")
     dead_volume: float = param(0.0, unit="m^3", nonnegative=True,
                                doc="rigid volume in series (tubing, valve chamber)", source="none by default")
     rest_length: float = param(0.14, unit="m", positive=True, doc="actuator length at rest",
-                               source="FACTS.md Gaps 2-3 (Est. 12-15 cm)")
+                               source="docs/facts.md Gaps 2-3 (Est. 12-15 cm)")
     extension_law: str = param("tanh", unit="", choices=("tanh", "table"),
                                doc="pressure-extension law: 'tanh' (parametric) or 'table' (PCHIP)",
-                               source="DESIGN.md §3")
+                               source="docs/design.md §3")
     max_extension: float = param(0.34, unit="1", positive=True, doc="saturation extension of the tanh law",
-                                 source="PERFORMANCE.md §1 eps_max")
+                                 source="docs/performance.md §1 eps_max")
     half_pressure: float = param(15e3, unit="Pa", positive=True, doc="gauge pressure of the tanh law's midpoint",
-                                 source="PERFORMANCE.md §1 P50")
+                                 source="docs/performance.md §1 P50")
     pressure_width: float = param(7e3, unit="Pa", positive=True, doc="width of the tanh law",
-                                  source="PERFORMANCE.md §1 W")
+                                  source="docs/performance.md §1 W")
     table_pressure: tuple = param((), unit="Pa", doc="gauge pressures of the extension table (increasing)",
                                   source="measured curve, e.g. [SM] Fig. S6A")
     table_extension: tuple = param((), unit="1", doc="extension at each table pressure (non-decreasing)",
@@ -146,20 +146,20 @@ class ActuatorChamberParams(GasParams):
     mechanics: str = param("law", unit="", choices=("law", "force_balance"),
                            doc="'law': extension from eps(p) whatever the load; 'force_balance': the end caps' "
                                "force balance with the load input (body, feet) and the tube's wall",
-                           source="DESIGN.md §3 Actuator")
+                           source="docs/design.md §3 Actuator")
     tube_law: str = param("hgo", unit="", choices=("hgo", "table"),
                           doc="force_balance: the wall as an HGO membrane ('hgo') or the free-actuator table "
                               "(table_pressure, table_extension) inverted ('table')",
                           source="[SM] Eq. 12, Fig. S6A")
     wall_thickness: float = param(3e-3, unit="m", positive=True, maximum=0.05,
                                   doc="wall thickness of the tube (hgo)",
-                                  source="FACTS.md Gaps 3 (Est. ID 10 mm, OD 16 mm)")
+                                  source="docs/facts.md Gaps 3 (Est. ID 10 mm, OD 16 mm)")
     matrix_c10: float = param(14e3, unit="Pa", positive=True, doc="HGO matrix constant C10 (Ecoflex 30)",
-                              source="[SM] Fig. S6A fit (FACTS.md §2, H)")
+                              source="[SM] Fig. S6A fit (docs/facts.md §2, H)")
     fibre_k1: float = param(350e3, unit="Pa", nonnegative=True, doc="HGO fibre stiffness k1 (Kevlar winding)",
-                            source="[SM] Fig. S6A fit (FACTS.md §2, H)")
+                            source="[SM] Fig. S6A fit (docs/facts.md §2, H)")
     fibre_k2: float = param(0.01, unit="1", positive=True, doc="HGO fibre nonlinearity k2",
-                            source="[SM] Eq. 12 (little influence, FACTS.md §2, H)")
+                            source="[SM] Eq. 12 (little influence, docs/facts.md §2, H)")
     fibre_angle: float = param(math.radians(85.0), unit="rad", minimum=0.0, maximum=math.pi / 2,
                                doc="angle of the two fibre families from the tube axis (90 deg = hoop)",
                                source="Est.: a near-hoop helical Kevlar winding ([SM] Fig. S43); with it the "
@@ -171,7 +171,7 @@ class ActuatorChamberParams(GasParams):
                                          "(platinum silicones, Lit.); relaxation time eta/(2 C10) about 5 ms")
     buckling_pressure: float = param(25e3, unit="Pa", positive=True,
                                      doc="gauge pressure above which the actuator buckles (a warning after a run)",
-                                     source="[SM] Figs. S10C, S45B (FACTS.md §2: keep p <= 25 kPa)")
+                                     source="[SM] Figs. S10C, S45B (docs/facts.md §2: keep p <= 25 kPa)")
 
 
 EXTENSION = Var("extension", "1", "axial extension (strain) of the actuator", 0.3)

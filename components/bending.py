@@ -1,6 +1,6 @@
 r"""Bending of a partially constrained kirigami body as an annular sector ([SM] Eqs. 15-21).
 
-Rotating-squares kinematics (FACTS.md Gaps 1: the supplement's Eq. 21 with theta_lin = 5 deg as
+Rotating-squares kinematics (docs/facts.md Gaps 1: the supplement's Eq. 21 with theta_lin = 5 deg as
 printed gives lambda_max = 1/cos 5 deg = 1.004, which cannot reach the measured 27 % critical
 strain; the standard kinematics is used instead). Squares of side a, opening phi between
 neighbours (phi0 = 5 deg as moulded):

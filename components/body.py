@@ -38,7 +38,7 @@ Binding (System.bind): c10, layer_thickness and initial_extension are runtime va
 fidelity (the table is normalised by K_l a); the counts, the geometry and the constraint shape the
 equations, the element data or the precomputed table and are structural (re-assemble for them).
 
-Physical scaling (FACTS.md §5, Gaps 2): E = 6 C10 with Dragon Skin 10's C10 = 20 kPa; square side
+Physical scaling (docs/facts.md §5, Gaps 2): E = 6 C10 with Dragon Skin 10's C10 = 20 kPa; square side
 a = 10 mm, moulded opening phi0 = 5 deg, hinge thickness h = 1.0 mm; hinges K_l = E b h/L_h,
 K_s = 3 E I/L_h^3, K_theta = E I/L_h ([SM] Eq. 9). Here K2 = h^2/(12 a^2) = 8.3e-4, far below the
 supplement's parametric range, so opening is almost free until the squares align; hinge length and
@@ -78,38 +78,38 @@ class KirigamiBodyParams:
     fidelity: str = param("table", unit="", choices=FIDELITIES,
                           doc="'lattice' (squares' equilibrium in the DAE), 'table' (F and alpha tabulated from "
                               "the lattice's statics), 'sector' (alpha from the annular-sector formula)",
-                          source="DESIGN.md §3, issue 7")
+                          source="docs/design.md §3, issue 7")
     n_width: float = param(4, structural=True, unit="1", minimum=2, maximum=40, doc="squares across the body (even)",
                            source="[SM] Fig. S12: 4 x 14 bends most")
     n_length: float = param(14, structural=True, unit="1", minimum=2, maximum=200, doc="squares along the body",
                             source="[SM] Fig. S12")
     square_side: float = param(10e-3, structural=True, unit="m", positive=True, doc="side a of a square",
-                               source="FACTS.md Gaps 2 (Est. 9-12 mm)")
+                               source="docs/facts.md Gaps 2 (Est. 9-12 mm)")
     opening_angle: float = param(math.radians(5.0), structural=True, unit="rad", minimum=0.0, maximum=math.pi / 2 - 1e-3,
                                  doc="opening phi0 between neighbouring squares as moulded",
-                                 source="[SM] 'Kirigami design considerations' (5 deg); FACTS.md Gaps 1")
+                                 source="[SM] 'Kirigami design considerations' (5 deg); docs/facts.md Gaps 1")
     hinge_thickness: float = param(1.0e-3, structural=True, unit="m", minimum=1e-5, maximum=0.1, doc="in-plane thickness h of a hinge",
                                    source="[SM] Fig. S10 (1.0 mm used)")
     hinge_length: float = param(1.0e-3, structural=True, unit="m", minimum=1e-5, maximum=0.1, doc="length L_h of a hinge",
                                 source="Est.: K1 = 0.25, within [SM] Fig. S4's realistic 0.1-0.5 (module docstring)")
     layer_thickness: float = param(8e-3, unit="m", positive=True,
                                    doc="out-of-plane thickness b of the hinges (both layers together)",
-                                   source="Est.: two layers of 4 mm (FACTS.md Gaps 2 guesses 3-5 mm)")
+                                   source="Est.: two layers of 4 mm (docs/facts.md Gaps 2 guesses 3-5 mm)")
     c10: float = param(20e3, unit="Pa", positive=True, doc="neo-Hookean C10 of the body's silicone (E = 6 C10)",
-                       source="[SM] Fig. S6C (Dragon Skin 10, FACTS.md §5)")
+                       source="[SM] Fig. S6C (Dragon Skin 10, docs/facts.md §5)")
     constraint_side: str = param("none", unit="", choices=CONSTRAINT_SIDES,
                                  doc="edge carrying a rigid constraint ('left' turns the body left)",
                                  source="[SM] Figs. S7-S8, S12-S13")
     constraint_first: float = param(5, structural=True, unit="1", minimum=0, doc="first constrained square (0 = rearmost column)",
                                     source="[SM] Fig. S13 (position along the body)")
     constraint_count: float = param(4, structural=True, unit="1", minimum=2, doc="constrained squares N_d",
-                                    source="[SM] Fig. S12 (1 x 4 constraint); FACTS.md Gaps 7")
+                                    source="[SM] Fig. S12 (1 x 4 constraint); docs/facts.md Gaps 7")
     constraint_stiffening: float = param(1000.0, structural=True, unit="1", minimum=1.0,
                                          doc="torsional stiffening of the hinges inside the constraint",
                                          source="[SM] 'Mechanical constraint-driven steering' (1000x)")
     table_max_extension: float = param(0.45, structural=True, unit="1", positive=True, maximum=0.8,
                                        doc="largest extension of the table (linear beyond)",
-                                       source="past the kinematic limit 35.6 % (FACTS.md Gaps 1)")
+                                       source="past the kinematic limit 35.6 % (docs/facts.md Gaps 1)")
     table_points: float = param(46, structural=True, unit="1", minimum=4, maximum=400, doc="extensions in the table",
                                 source="0.01 steps up to 45 %")
     initial_extension: float = param(0.0, unit="1", minimum=-0.2, maximum=0.8,

@@ -5,7 +5,7 @@
     m' = m_dot_in - m_dot_out,      0 = V rho(p) - m,
     rho(p) = rho_0 (p / p_0)^(1/n),  rho_0 = p_0 / (R T_0)
 
-which is V dp/dt + n p dV/dt = n R T m_dot_net (DESIGN.md §3) and keeps the mass balance
+which is V dp/dt + n p dV/dt = n R T m_dot_net (docs/design.md §3) and keeps the mass balance
 exact. The polytrope is anchored at the chamber's own initial state (p_0, T_0), so the gas
 temperature T = T_0 (p/p_0)^((n-1)/n) starts at T_0; n = 1 is isothermal at T_0, n = 1.4
 (= gamma) adiabatic and reversible. n is a runtime parameter (gas.py: polytropic_density).
@@ -52,11 +52,11 @@ class GasParams:
     polytropic_index: float = param(1.0, unit="1", minimum=1.0, maximum=1.4,
                                     doc="n of p/rho^n = const (thermal = 'polytropic'): 1 isothermal (default), "
                                         "1.4 adiabatic",
-                                    source="DESIGN.md §3")
+                                    source="docs/design.md §3")
     temperature: float | None = param(None, unit="K", positive=True,
                                       doc="gas temperature at t = 0, the anchor of the polytrope "
                                           "(default: the environment's temperature)",
-                                      source="20 degC lab (FACTS.md; ISO 8778 reference)")
+                                      source="20 degC lab (docs/facts.md; ISO 8778 reference)")
     ambient_pressure: float | None = param(None, unit="Pa", positive=True,
                                            doc="ambient pressure, the zero of the gauge pressure "
                                                "(default: the environment's pressure)",
@@ -64,7 +64,7 @@ class GasParams:
     thermal: str = param("polytropic", unit="", choices=THERMAL_MODELS,
                          doc="gas model: 'polytropic' (p/rho^n = const, no energy state) or 'energy' "
                              "(first law with enthalpy flows and wall heat transfer)",
-                         source="DESIGN.md §3; first law for a control volume (Moran & Shapiro)")
+                         source="docs/design.md §3; first law for a control volume (Moran & Shapiro)")
     heat_transfer: float = param(0.0, unit="W/K", nonnegative=True,
                                  doc="wall heat-transfer conductance hA (thermal = 'energy'); 0 = adiabatic",
                                  source="adiabatic unless measured (Est. for the 10 mL actuator: h about "
@@ -183,7 +183,7 @@ class ChamberBase(UsesEnvironment, Component):
 @dataclass(frozen=True, kw_only=True)
 class ChamberParams(GasParams):
     volume: float = param(10e-6, unit="m^3", positive=True, doc="chamber volume",
-                          source="actuator internal volume 9-14 mL (FACTS.md Gaps 3); PERFORMANCE.md §1 V0")
+                          source="actuator internal volume 9-14 mL (docs/facts.md Gaps 3); docs/performance.md §1 V0")
 
 
 class Chamber(ChamberBase):

@@ -28,7 +28,7 @@ Beam profile (a reflector lamp): I(theta) = eta_r P (m + 1)/(2 pi) cos^m(theta) 
 exponent follows from the beam's half-intensity half-angle theta_h, cos^m(theta_h) = 1/2, i.e.
 m = ln 2 / (-ln cos theta_h) (the Lambertian m = 1 is theta_h = 60 deg). Source: the generalised
 Lambertian (Phong) emitter, e.g. Moreno & Sun, Opt. Express 16, 1808 (2008); calibration of the
-lamp in FACTS.md Gaps 9 and README "Responsive materials and the environment".
+lamp in docs/facts.md Gaps 9 and README "Responsive materials and the environment".
 """
 
 from __future__ import annotations
@@ -54,7 +54,7 @@ class Switch(IntEnum):
 
 def arc_point(length, bending, s, b):
     """Point of a body bent into a circular arc (total turning alpha over its length L, curvature
-    alpha/L, DESIGN.md §3 "the body is an arc"): at arc length s from the rear end and offset b to the
+    alpha/L, docs/design.md §3 "the body is an arc"): at arc length s from the rear end and offset b to the
     left, in the rear end's frame, with the tangent's turn phi = alpha s / L there:
     (s sin(phi)/phi - b sin(phi), s (1 - cos(phi))/phi + b cos(phi)), phi. The gait's arc
     (components.gait.body_point) at arc fraction s / L: the one place the body's geometry is written."""

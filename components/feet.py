@@ -1,4 +1,4 @@
-"""Two lumped feet joined by the actuator (PERFORMANCE.md §1), and the anisotropic friction law
+"""Two lumped feet joined by the actuator (docs/performance.md §1), and the anisotropic friction law
 the planar gait (gait.py) shares.
 
 The front and rear feet are point masses M on the ground, joined by the actuator, modelled as
@@ -34,7 +34,7 @@ STANDARD_GRAVITY = 9.80665   # m/s^2 (CGPM 1901, the conventional value)
 
 
 def anisotropic_friction(v, normal, mu_forward, mu_backward, slip_velocity):
-    r"""Regularised anisotropic Coulomb friction magnitude-with-sign Fmu(v) [N] (PERFORMANCE.md §1):
+    r"""Regularised anisotropic Coulomb friction magnitude-with-sign Fmu(v) [N] (docs/performance.md §1):
 
     .. math:: F_\mu(v) = N\,(\bar\mu + \Delta\mu\,\tanh(v/v_s))\,\tanh(v/v_s),\quad
               \bar\mu = (\mu_f + \mu_b)/2,\ \Delta\mu = (\mu_f - \mu_b)/2
@@ -73,22 +73,22 @@ def creep_velocity(force, normal, mu_forward, mu_backward, slip_velocity):
 class LumpedFeetParams:
     rest_length: float = param(0.05, unit="m", positive=True,
                                doc="actuator rest length L0 between the feet",
-                               source="PERFORMANCE.md §1 L0")
+                               source="docs/performance.md §1 L0")
     stiffness: float = param(100.0, unit="N/m", positive=True, doc="axial stiffness ka of the actuator link",
-                             source="PERFORMANCE.md §1 ka")
+                             source="docs/performance.md §1 ka")
     damping: float = param(3.0, unit="N*s/m", nonnegative=True, doc="axial damping ca of the actuator link",
-                           source="PERFORMANCE.md §1 ca")
+                           source="docs/performance.md §1 ca")
     foot_mass: float = param(0.1, unit="kg", positive=True, doc="mass M of each foot (normal load N = M g)",
-                             source="PERFORMANCE.md §1 M (half the ~0.2 kg robot, FACTS.md Gaps 2)")
+                             source="docs/performance.md §1 M (half the ~0.2 kg robot, docs/facts.md Gaps 2)")
     forward_friction: float = param(0.1, unit="1", nonnegative=True,
                                     doc="Coulomb coefficient mu_f against forward sliding",
-                                    source="PERFORMANCE.md §1 mu_f (FACTS.md Gaps 6 suggests 0.3)")
+                                    source="docs/performance.md §1 mu_f (docs/facts.md Gaps 6 suggests 0.3)")
     backward_friction: float = param(0.8, unit="1", nonnegative=True,
                                      doc="Coulomb coefficient mu_b against backward sliding",
-                                     source="PERFORMANCE.md §1 mu_b (FACTS.md Gaps 6 suggests 1.0)")
+                                     source="docs/performance.md §1 mu_b (docs/facts.md Gaps 6 suggests 1.0)")
     slip_velocity: float = param(1e-4, unit="m/s", positive=True,
                                  doc="regularisation width vs of the tanh friction law",
-                                 source="PERFORMANCE.md §1 vs")
+                                 source="docs/performance.md §1 vs")
     gravity: float = param(STANDARD_GRAVITY, unit="m/s^2", positive=True, doc="gravitational acceleration g",
                            source="standard gravity (CGPM)")
 
@@ -131,7 +131,7 @@ class LumpedFeet(Component):
                 f"in {t[-1] - t[0]:.4g} s"]
 
     def initial(self):
-        # at rest, the link at its rest length (eps = 0 at t = 0; PERFORMANCE.md §1)
+        # at rest, the link at its rest length (eps = 0 at t = 0; docs/performance.md §1)
         return {"front_position": self.params.rest_length, "front_velocity": 0.0,
                 "rear_position": 0.0, "rear_velocity": 0.0}
 

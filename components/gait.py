@@ -1,5 +1,5 @@
-"""The planar gait: a quasi-static body on anisotropic frictional contacts (DESIGN.md §3, "Feet and
-planar gait"; FACTS.md Gaps 6-7).
+"""The planar gait: a quasi-static body on anisotropic frictional contacts (docs/design.md §3, "Feet and
+planar gait"; docs/facts.md Gaps 6-7).
 
 Kinematics. The body is a circular arc of length L and total turning (bending) alpha from its rear
 end to its front end; L, alpha and their exact rates are inputs (actuator and body). The pose states
@@ -23,7 +23,7 @@ laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Eit
   v_s, mubar and dmu the mean and half difference of the two coefficients, A(T) = (sqrt(T^2 + d^2)
   - d)/(sqrt(1 + d^2) - d) a smoothed |T| (d = 0.05): smooth, reaching mu_f N and mu_b N for |v|
   >> v_s, and monotone while mu_b / mu_f < 39 (checked). (mu(sign v) S has a kink at v = 0 that
-  stalls Newton's iteration where contacts start; PERFORMANCE.md's (mubar + dmu T) T is not
+  stalls Newton's iteration where contacts start; docs/performance.md's (mubar + dmu T) T is not
   monotone beyond mu_b = 3 mu_f.) ``sigmoid``: "algebraic" S(x) = x / sqrt(1 + x^2) (default) or
   "tanh". Under a force drive (the actuator pushing), a contact breaking away must be found by
   Newton's iteration on the inverse of S near saturation; tanh's exponentially flat tail takes
@@ -69,7 +69,7 @@ events.) A foot sliding forward then drags sideways only ~ N mu_0 v_l / v_a + N 
 with mu_l = mu_0 (Delta_l = 0), in proportion to its drift.
 
 Wide feet and the heading per cycle. A point contact that anchors pivots freely, and the heading
-changes by Delta psi = 2 int tan(alpha/2) d ln c per cycle (c the chord), far below FACTS.md Gaps
+changes by Delta psi = 2 int tan(alpha/2) d ln c per cycle (c the chord), far below docs/facts.md Gaps
 7's alpha_max - alpha_min, which assumes the anchored end keeps its orientation. A foot as wide as
 the body (two contacts at +-w per end, ``contact_offsets``) resists turning with the friction
 moment of its pair, ~ (mu_b + mu_f) N w / 2, against the sliding end's sideways drag times the body
@@ -304,7 +304,7 @@ def switched_coulomb(v, mode, normal, mu_positive, mu_negative, stick_velocity, 
 class PlanarGaitParams:
     friction: str = param("regularised", unit="", choices=("regularised", "switched"),
                           doc="'regularised' (tanh, width slip_velocity) or 'switched' (stick/slip modes and events)",
-                          source="DESIGN.md §3")
+                          source="docs/design.md §3")
     coupling: str = param("axes", unit="", choices=("axes", "velocity"),
                           doc="regularised law: 'axes' (each axis its own sigmoid) or 'velocity' (isotropic Coulomb friction "
                               "following the velocity, plus a backward ratchet and extra lateral friction)",
@@ -313,19 +313,19 @@ class PlanarGaitParams:
                          doc="the regularised law's sigmoid: x/sqrt(1+x^2) (robust under a force drive) or tanh",
                          source="module docstring (measured: tanh stalls IDA's Newton at a force-driven breakaway)")
     mass: float = param(0.2, unit="kg", positive=True, doc="robot mass m (the contacts share its weight)",
-                        source="FACTS.md Gaps 2 (Est. 0.15-0.24 kg)")
+                        source="docs/facts.md Gaps 2 (Est. 0.15-0.24 kg)")
     gravity: float = param(STANDARD_GRAVITY, unit="m/s^2", positive=True, doc="gravitational acceleration g",
                            source="standard gravity (CGPM)")
     forward_friction: float = param(0.3, unit="1", positive=True, doc="Coulomb coefficient mu_f against forward sliding",
-                                    source="FACTS.md Gaps 6 (Est.: silicone feet, 0.3)")
+                                    source="docs/facts.md Gaps 6 (Est.: silicone feet, 0.3)")
     backward_friction: float = param(1.0, unit="1", positive=True,
                                      doc="Coulomb coefficient mu_b against backward sliding",
-                                     source="FACTS.md Gaps 6 (Est.: 1.0)")
+                                     source="docs/facts.md Gaps 6 (Est.: 1.0)")
     lateral_friction: float = param(1.0, unit="1", positive=True, doc="Coulomb coefficient mu_l against sideways sliding",
-                                    source="Est.: silicone on a lab surface, as backward (FACTS.md Gaps 6)")
+                                    source="Est.: silicone on a lab surface, as backward (docs/facts.md Gaps 6)")
     slip_velocity: float = param(1e-4, unit="m/s", minimum=1e-9, maximum=1.0,
                                  doc="width v_s of the regularised law; creep ~ v_s F/(mu N) for F << mu N",
-                                 source="PERFORMANCE.md §1 vs")
+                                 source="docs/performance.md §1 vs")
     stick_velocity: float = param(1e-5, unit="m/s", minimum=1e-10, maximum=1.0,
                                   doc="stick band v_st of the switched law (stick velocity <= 2 v_st)",
                                   source="numerical: 10 % of the regularised width, 100 x the rates' tolerance at rtol 1e-6")
@@ -351,7 +351,7 @@ class PlanarGaitParams:
                                    source="numerical (module docstring): c_b / K_b = 1 ms, well below a stroke")
     contact_positions: tuple = param((0.0, 1.0), unit="1", minimum=0.0, maximum=1.0, structural=True,
                                      doc="arc fraction of each contact (0 rear end, 1 front end)",
-                                     source="FACTS.md §1: rear and front feet ([SM] Fig. S2)")
+                                     source="docs/facts.md §1: rear and front feet ([SM] Fig. S2)")
     contact_offsets: tuple = param((0.0, 0.0), unit="m", minimum=-1.0, maximum=1.0, structural=True, doc="lateral offset of each contact (+ left of the arc)",
                                    source="point feet on the spine")
     contact_loads: tuple = param((1.0, 1.0), unit="1", doc="share of the weight on each contact (normalised)",

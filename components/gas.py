@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from cosim.core.expr import eq, sqrt, where
 
-GAS_CONSTANT_AIR = 287.05      # J/(kg K), dry air (DESIGN.md §3)
+GAS_CONSTANT_AIR = 287.05      # J/(kg K), dry air (docs/design.md §3)
 HEAT_CAPACITY_RATIO_AIR = 1.4  # -, dry air near room temperature (calorically perfect gas)
 CV_AIR = GAS_CONSTANT_AIR / (HEAT_CAPACITY_RATIO_AIR - 1.0)   # J/(kg K), c_v = R/(gamma - 1) = 717.625
 CP_AIR = HEAT_CAPACITY_RATIO_AIR * CV_AIR                     # J/(kg K), c_p = gamma c_v = 1004.675
@@ -25,7 +25,7 @@ def iso6358_flow_function(ratio, critical_ratio, laminar_ratio):
 
     The linear ("laminar") branch above ``laminar_ratio`` (about 0.999) makes the flow
     Lipschitz at zero pressure drop (the elliptic law has an infinite slope at r = 1) and
-    continuous in value and slope through flow reversal. ISO 6358-1:1989; PERFORMANCE.md §1.
+    continuous in value and slope through flow reversal. ISO 6358-1:1989; docs/performance.md §1.
     """
     b, rl = critical_ratio, laminar_ratio
     phi_l = sqrt(1.0 - ((rl - b) / (1.0 - b)) ** 2)
@@ -81,7 +81,7 @@ def polytropic_density(pressure, polytropic_index, reference_pressure=P_ATMOSPHE
     n = 1 is isothermal (rho = p/(R T_ref), taken as that exact expression by a runtime
     ``where``, so the default keeps the ideal-gas arithmetic and needs no pow); n = gamma = 1.4
     is isentropic. Mass conservation then gives V dp/dt + n p dV/dt = n R T m_dot_net
-    (DESIGN.md §3) without an energy state. ``polytropic_index`` may be a runtime symbol.
+    (docs/design.md §3) without an energy state. ``polytropic_index`` may be a runtime symbol.
     """
     isothermal = pressure / (GAS_CONSTANT_AIR * temperature)
     rho_ref = reference_pressure / (GAS_CONSTANT_AIR * temperature)

@@ -10,7 +10,7 @@ Geometry. Square (n, m) has sign s = (-1)^(n+m); its hinge for the bond directio
 180, 270 degrees) sits at the corner at angle beta + s theta0 from its centre, at the half
 diagonal d. The centre spacing is therefore 2 d cos(theta0): theta0 = pi/4 is the closed lattice
 of the supplement's parametric study (spacing = side a), theta0 = pi/4 - phi0/2 a lattice moulded
-open by phi0 between neighbours (FACTS.md Gaps 1: phi0 = 5 deg gives theta0 = 42.5 deg, spacing
+open by phi0 between neighbours (docs/facts.md Gaps 1: phi0 = 5 deg gives theta0 = 42.5 deg, spacing
 p(phi0) = a (cos phi0/2 + sin phi0/2) = 1.043 a, fully open sqrt(2) a, strain 35.6 %).
 
 One hinge's energy, written once (:func:`hinge_energy`), with the hinge points' mismatch
@@ -332,7 +332,7 @@ def steering_angle(lattice: Lattice, dof_value):
 
 def physical_stiffness(c10, layer_thickness, hinge_thickness, hinge_length):
     """(K_l, K_s, K_theta) of a rectangular hinge ([SM] Eq. 9) with E = 6 C10 (incompressible
-    neo-Hookean small-strain modulus, FACTS.md §5: C10 = 20 kPa); expressions or floats."""
+    neo-Hookean small-strain modulus, docs/facts.md §5: C10 = 20 kPa); expressions or floats."""
     modulus = 6.0 * c10
     area = layer_thickness * hinge_thickness
     inertia = layer_thickness * hinge_thickness * hinge_thickness * hinge_thickness / 12.0

@@ -1,7 +1,7 @@
 """Responsive materials of the control modules: LCE and CNT-LCE strips, the polydomain-LCE mask,
 and the swelling strips (hydrogel in water, PDMS in toluene).
 
-Sources: [SM] = the supplement of He et al. 2023 (Figs. S14-S30), FACTS.md §§8-9 and Gaps 8-10;
+Sources: [SM] = the supplement of He et al. 2023 (Figs. S14-S30), docs/facts.md §§8-9 and Gaps 8-10;
 the calibrated numbers and their sources are tabulated in README "Responsive materials and the
 environment". Every equation below is written once, with :mod:`cosim.core.expr` (the functions work on
 floats too), and used by the components at the end of the file.
@@ -10,7 +10,7 @@ floats too), and used by the components at the end of the file.
   about 40 * 0.001 / 0.2 = 0.2, a uniform temperature within a few per cent), per unit of the
   irradiated face area A:
       rho c t dT/dt = eta tau_m E + h (T_amb - T) [- eps sigma (T^4 - T_amb^4) n_faces]
-  i.e. m c dT/dt = eta A I_eff + h A (T_amb - T) (DESIGN.md §3) with m = rho A t and I_eff = tau_m E
+  i.e. m c dT/dt = eta A I_eff + h A (T_amb - T) (docs/design.md §3) with m = rho A t and I_eff = tau_m E
   (E the irradiance on the module's side, tau_m a mask's transmittance). h is the combined
   coefficient of both faces referred to A: convection, with radiation explicit (the default), or
   convection and linearised radiation (radiation = false).
@@ -19,7 +19,7 @@ floats too), and used by the components at the end of the file.
 * Nematic-isotropic transition fraction f(T) = (s(T) - s(T_ref))/(1 - s(T_ref)),
   s(T) = 1/(1 + exp(-(T - T_NI)/w)): 0 at the reference temperature (where the strip's length L is
   measured, [SM] Fig. S15: epsilon = (L - l)/L), 1 far above T_NI, smooth and saturating
-  (FACTS.md Gaps 8: centred at about 80 degC, 30-40 % above about 120 degC).
+  (docs/facts.md Gaps 8: centred at about 80 degC, 30-40 % above about 120 degC).
 * Actuation strain epsilon = epsilon_max f_tot, rest length L (1 - epsilon); pristine LCE also
   contracts in toluene ([SM] Fig. S23D: the solvent induces the transition): f_tot = 1 - (1 - f(T))(1 - phi)
   with phi the solvent uptake (first order, below).
@@ -34,7 +34,7 @@ floats too), and used by the components at the end of the file.
 * First-order uptake (swelling, solvent): d phi/dt = (w - phi)/tau, w the immersion 0..1,
   tau_up while taking up (w > phi) and tau_release while drying out; closed form for a step into a
   region: phi = w (1 - exp(-t/tau_up)). Hydrogel: linear swelling ratio lambda_s, strain
-  (lambda_s - 1) phi (FACTS.md Gaps 10).
+  (lambda_s - 1) phi (docs/facts.md Gaps 10).
 * Mask transmittance tau_m(T) = tau_cold + (tau_hot - tau_cold) f(T): opaque (scattering) polydomain
   LCE at room temperature, transparent when isotropic ([SM] Fig. S36; ref. 61 Wang et al. 2017).
 """
@@ -136,21 +136,21 @@ class FilmParams:
     thickness: float = param(1e-3, unit="m", positive=True, doc="film thickness t",
                              source="[SM] Figs. S19-S20 (45 x 15 x 1 mm test films)")
     density: float = param(1100.0, unit="kg/m^3", positive=True, doc="film density rho",
-                           source="FACTS.md Gaps 8 (Est., LCE elastomers 1000-1200)")
+                           source="docs/facts.md Gaps 8 (Est., LCE elastomers 1000-1200)")
     heat_capacity: float = param(1500.0, unit="J/(kg*K)", positive=True, doc="specific heat c",
-                                 source="FACTS.md Gaps 8 (Est.)")
+                                 source="docs/facts.md Gaps 8 (Est.)")
     heat_transfer: float = param(25.0, unit="W/(m^2*K)", positive=True,
                                  doc="heat-transfer coefficient h of both faces per irradiated area: convection "
                                      "(with radiation = true, the default), or convection and linearised radiation",
                                  source="calibrated to [SM] Fig. S18 (natural convection ~12 W/(m^2 K) a face); "
-                                        "with radiation, 25 + 21 (at 100 degC) ~ FACTS.md Gaps 8's combined 36")
+                                        "with radiation, 25 + 21 (at 100 degC) ~ docs/facts.md Gaps 8's combined 36")
     absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
                                       doc="absorptance eta of the irradiated face (default: the material's)",
                                       source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; README)")
     radiation: bool = param(True, unit="", doc="explicit radiation eps sigma n (T^4 - T_amb^4) from both faces "
                             "(structural); off, the linear law: give h as convection plus linearised radiation "
                             "(40 W/(m^2 K) fits Fig. S18 as well)",
-                            source="DESIGN.md §3 (radiation optional); on by default: it bounds a film under a "
+                            source="docs/design.md §3 (radiation optional); on by default: it bounds a film under a "
                                    "near lamp (200 mm) where the linear law runs 60 K hotter")
     emissivity: float = param(0.9, unit="1", minimum=0.0, maximum=1.0, doc="emissivity (used with radiation = true)",
                               source="Lit. (L): polymers and CNT composites 0.85-0.95")
@@ -158,7 +158,7 @@ class FilmParams:
                                               doc="film temperature at t = 0 (default: the environment's)",
                                               source="in equilibrium with the room")
     transition_temperature: float = param(353.15, unit="K", positive=True, doc="nematic-isotropic centre T_NI",
-                                          source="FACTS.md Gaps 8 (Lit./Est. ~80 degC, RM257/thiol LCE)")
+                                          source="docs/facts.md Gaps 8 (Lit./Est. ~80 degC, RM257/thiol LCE)")
     transition_width: float = param(16.0, unit="K", minimum=0.5, maximum=200.0, doc="width w of the transition",
                                     source="calibrated to [SM] Fig. S18 (steady strain ~100 s after light on); "
                                            "f(120 degC) = 0.92 (Gaps 8: saturating above ~120 degC)")
@@ -225,7 +225,7 @@ class LceStripParams(FilmParams):
                           source="[SM] Figs. S21, S23 (45 mm chosen)")
     width: float = param(0.015, unit="m", positive=True, doc="strip width", source="[SM] Figs. S19-S20 (test films)")
     max_strain: float = param(0.35, unit="1", positive=True, maximum=0.9, doc="saturated actuation strain epsilon_max",
-                              source="FACTS.md Gaps 8 (30-40 %); below 1 - 35/55 = 0.36 so that a 55 mm strip "
+                              source="docs/facts.md Gaps 8 (30-40 %); below 1 - 35/55 = 0.36 so that a 55 mm strip "
                                      "can stay slack where 35 mm is taut ([SM] Fig. S21)")
     modulus: float = param(3e6, unit="Pa", positive=True, doc="Young's modulus at the reference temperature",
                            source="Est. (L): 50 N / 15 mm^2 = 3.3 MPa strength at ~100 % stretch, [SM] Fig. S19")
@@ -384,12 +384,12 @@ class SwellingParams:
                           source="[SM] Figs. S26-S28, S49")
     length: float = param(0.045, unit="m", positive=True, doc="dry strip length", source="as the LCE strips (Est.)")
     time_constant: float | None = param(None, unit="s", positive=True, doc="first-order uptake time constant tau_up",
-                                        source="FACTS.md Gaps 10: hydrogel 30-60 min (40), PDMS in toluene 3-5 min (4)")
+                                        source="docs/facts.md Gaps 10: hydrogel 30-60 min (40), PDMS in toluene 3-5 min (4)")
     release_time_constant: float | None = param(None, unit="s", positive=True,
                                                 doc="drying time constant (default: tau_up)", source="Est.")
     swelling_ratio: float | None = param(None, unit="1", minimum=1.0, maximum=5.0,
                                          doc="linear swelling ratio at saturation",
-                                         source="FACTS.md Gaps 10: PDMS in toluene ~1.3 (Lit.); hydrogel 1.2 (Est., L)")
+                                         source="docs/facts.md Gaps 10: PDMS in toluene ~1.3 (Lit.); hydrogel 1.2 (Est., L)")
     initial_uptake: float = param(0.0, unit="1", minimum=0.0, maximum=1.0,
                                   doc="uptake phi at t = 0 (1: soaked before the run, as [SM] Fig. S27's 2 h in water)",
                                   source="[SM] Figs. S27-S28 (soaked, then attached)")

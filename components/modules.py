@@ -1,12 +1,12 @@
 r"""Control modules: strips pinned across N_d squares of one edge that limit those squares' opening.
 
-He et al. 2023 ([SM] Figs. S46-S52, FACTS.md §7): a module is a short kirigami layer pinned over N_d
+He et al. 2023 ([SM] Figs. S46-S52, docs/facts.md §7): a module is a short kirigami layer pinned over N_d
 squares of one side of the robot (8 pins, Fig. S52) carrying rods between which a responsive strip is
 stretched. When the strip's rest length falls below the span between its rods (an LCE strip heated by
 light or heat contracts) it pulls those squares shut, that edge stays short and the body bends toward
-it (DESIGN.md §3). One ``control_module`` component is one strip's constraint on one edge.
+it (docs/design.md §3). One ``control_module`` component is one strip's constraint on one edge.
 
-The partial constraint (DESIGN.md §3: lambda_loc where the strip force balances the opening drive,
+The partial constraint (docs/design.md §3: lambda_loc where the strip force balances the opening drive,
 smooth, not a hard min). The constrained squares open to lambda_loc = 1 + e (e the algebraic
 ``local_extension``) while the body opens to lambda = 1 + eps. The squares of an edge carry half the
 body's axial force (two edges); the constrained ones take it with their own hinges and the strip:
@@ -104,13 +104,13 @@ class ControlModuleParams:
     kind: float = param(1, structural=True, unit="1", choices=KINDS,
                         doc="module kind of [SM] Figs. S46-S51 (1 CNT-LCE, 2 pristine LCE steering away, 3 one of "
                             "the two phototaxis strips, 4 hydrogel, 5 PDMS, 6 rigid lock, 7 masked CNT-LCE)",
-                        source="[SM] Figs. S46-S51, FACTS.md §7")
+                        source="[SM] Figs. S46-S51, docs/facts.md §7")
     side: str = param("left", unit="", choices=SIDES, doc="edge the module is mounted on",
                       source="[SM] Figs. S32-S39")
     first: float = param(5, structural=True, unit="1", minimum=0, doc="first square under the module "
                          "(0 = rearmost column)", source="Est. (centred on the 14 columns)")
     squares: float = param(4, structural=True, unit="1", minimum=2, doc="squares N_d the strip spans",
-                           source="FACTS.md Gaps 2 (rods about 3 pitches apart), Gaps 7")
+                           source="docs/facts.md Gaps 2 (rods about 3 pitches apart), Gaps 7")
     anchor_offset: float = param(0.0, unit="m", minimum=-0.02, maximum=0.02,
                                  doc="rods' distance beyond the end squares' centres (span = (N_d - 1) p0 lambda_loc "
                                      "+ offset)", source="Est.: rods through the end squares' centres")

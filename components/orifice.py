@@ -25,15 +25,15 @@ class OrificeParams:
     conductance: float = param(
         4.5e-11, unit="m^3/(s*Pa)", positive=True,
         doc="ISO 6358 sonic conductance C",
-        source="PERFORMANCE.md §1 inlet restriction C_in (Est.: throttled supply, FACTS.md Gaps 5)")
+        source="docs/performance.md §1 inlet restriction C_in (Est.: throttled supply, docs/facts.md Gaps 5)")
     critical_ratio: float = param(
         0.4, unit="1", minimum=0.0, maximum=0.99,
         doc="ISO 6358 critical pressure ratio b (choked below it)",
-        source="PERFORMANCE.md §1; typical b = 0.3-0.5 for tubes and fittings (Lit.)")
+        source="docs/performance.md §1; typical b = 0.3-0.5 for tubes and fittings (Lit.)")
     laminar_ratio: float = param(
         0.999, unit="1", minimum=0.5, maximum=0.99999,
         doc="pressure ratio above which the flow is linear in the pressure drop",
-        source="DESIGN.md §3 (regularisation, about 0.999)")
+        source="docs/design.md §3 (regularisation, about 0.999)")
 
 
 class Restriction(Component):

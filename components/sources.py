@@ -32,7 +32,7 @@ def _ambient_pressure(doc="ambient absolute pressure (default: the environment's
 
 def _air_temperature(doc):
     return param(None, unit="K", positive=True, doc=doc + " (default: the environment's temperature)",
-                 source="20 degC lab (FACTS.md; ISO 8778 reference)")
+                 source="20 degC lab (docs/facts.md; ISO 8778 reference)")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -64,7 +64,7 @@ class Atmosphere(UsesEnvironment, Component):
 @dataclass(frozen=True, kw_only=True)
 class PressureSourceParams:
     gauge_pressure: float = param(40e3, unit="Pa", doc="regulated supply pressure above ambient",
-                                  source="PERFORMANCE.md §1 (Ps = Patm + 40 kPa)")
+                                  source="docs/performance.md §1 (Ps = Patm + 40 kPa)")
     ambient_pressure: float | None = _ambient_pressure()
     temperature: float | None = _air_temperature("temperature of the supplied air")
 
@@ -122,7 +122,7 @@ def piecewise_linear(x, xs, ys):
 @dataclass(frozen=True, kw_only=True)
 class PrescribedPressureParams:
     times: tuple = param((0.0, 10.0), unit="s", doc="times of the pressure table (increasing)",
-                         source="user schedule (the laboratory's controlled source, FACTS.md §3)")
+                         source="user schedule (the laboratory's controlled source, docs/facts.md §3)")
     gauge_pressures: tuple = param((0.0, 25e3), unit="Pa", doc="gauge pressure at each time (linear between, held after)",
                                    source="bending tests up to 25 kPa [SM] Figs. S8, S12")
     ambient_pressure: float | None = _ambient_pressure()
@@ -167,7 +167,7 @@ class PrescribedPressure(_Supply):
 class PumpParams:
     flow_rate: float = param(1.5e-6, unit="m^3/s", positive=True,
                              doc="free-air delivery at ISO 8778 normal conditions (20 degC, 100 kPa)",
-                             source="FACTS.md Gaps 5 (Est. throttled pump, Q_in about 1-2 mL/s)")
+                             source="docs/facts.md Gaps 5 (Est. throttled pump, Q_in about 1-2 mL/s)")
     stall_pressure: float = param(math.inf, unit="Pa", positive=True,
                                   doc="gauge back-pressure at which the delivery falls to zero "
                                       "(linear pump curve); inf = ideal flow source",

@@ -7,7 +7,7 @@ the body's axial extension as a smooth periodic function of time,
 
 with its exact rate, and the body length L = L0 (1 + eps) and rate for the planar gait. Use it where
 the study is the modules, the environment and the gait rather than the pneumatics (truth tables,
-trajectories), or while a pneumatic scene cannot run. Defaults (FACTS.md): the stroke from the 12 kPa
+trajectories), or while a pneumatic scene cannot run. Defaults (docs/facts.md): the stroke from the 12 kPa
 trough (< 10 % elongation, §2; Gaps 3: 7-9 %) to the snap pressure (Gaps 3: about 19 % at 25 kPa, 17 %
 near P_c = 22 kPa), the period of the bundled oscillator (1.6 s, README "The Fig. 7 oscillator"; Gaps
 5: 2-6 s), L0 = 14 cm (Gaps 2). The sawtooth's slow rise and fast fall are not reproduced (a cosine),
@@ -26,13 +26,13 @@ from cosim.core.expr import cos, sin
 @dataclass(frozen=True, kw_only=True)
 class StrokeDriveParams:
     min_extension: float = param(0.07, unit="1", minimum=-0.2, maximum=0.8, doc="extension at the stroke's bottom",
-                                 source="FACTS.md §2 (< 10 % at 12 kPa), Gaps 3 (7-9 %)")
+                                 source="docs/facts.md §2 (< 10 % at 12 kPa), Gaps 3 (7-9 %)")
     max_extension: float = param(0.17, unit="1", minimum=-0.2, maximum=0.8, doc="extension at the stroke's top",
-                                 source="FACTS.md Gaps 3 (about 14-19 % at 22-25 kPa)")
+                                 source="docs/facts.md Gaps 3 (about 14-19 % at 22-25 kPa)")
     period: float = param(1.6, unit="s", positive=True, doc="duration T of one stroke",
-                          source="the bundled oscillator's 1.60 s (README); FACTS.md Gaps 5 (2-6 s)")
+                          source="the bundled oscillator's 1.60 s (README); docs/facts.md Gaps 5 (2-6 s)")
     rest_length: float = param(0.14, unit="m", positive=True, doc="body length L0 at zero extension",
-                               source="FACTS.md Gaps 2 (14-15 cm)")
+                               source="docs/facts.md Gaps 2 (14-15 cm)")
 
 
 class StrokeDrive(Component):

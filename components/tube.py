@@ -34,8 +34,8 @@ Written from the energy (principle of virtual work) rather than from thin-shell 
 lumped model conserves energy exactly: p_g dV = d(A_w L0 W) + F dL, which the crawl's energy
 balance test checks. The tube's own axial force is F_tube = A_w dW/d lambda_z (a function of both
 stretches). For hoop fibres (beta -> 90 deg) and small strain the axial modulus is the plane-strain
-8 C10 of FACTS.md Gaps 3, so eps ~ p_g A0 / (8 C10 A_w): about 6-7 % at 12 kPa for the default
-10 mL, 14 cm, 3 mm-wall tube (FACTS.md: robot elongation < 10 % at 12 kPa).
+8 C10 of docs/facts.md Gaps 3, so eps ~ p_g A0 / (8 C10 A_w): about 6-7 % at 12 kPa for the default
+10 mL, 14 cm, 3 mm-wall tube (docs/facts.md: robot elongation < 10 % at 12 kPa).
 
 A measured pressure-extension curve of the free actuator (table law) replaces the wall: then the
 hoop stretch is 1 and F_tube(eps) = p_table(eps) A0, the table inverted (monotone PCHIP on

@@ -13,7 +13,7 @@ to the reset pressure P_r, where it snaps shut. Two fidelities share these param
 
   with P_mid = (P_c + P_r)/2 and K_m = ((P_c - P_r)/2) / (2/(3 sqrt 3)), so the folds of
   the cubic (where a static branch ends and the membrane must snap) sit exactly at P_c and
-  P_r. The vent opening is u = (1 + tanh(s / s_w))/2 (PERFORMANCE.md §1).
+  P_r. The vent opening is u = (1 + tanh(s / s_w))/2 (docs/performance.md §1).
 
 Vent flow: ISO 6358 through the conductance C_closed + (C_open - C_closed) u, with the
 temperature of the upstream side (``temperature_in``/``temperature_out``; unconnected, the
@@ -47,30 +47,30 @@ class ValveMode(IntEnum):
 class BistableValveParams:
     snap_pressure: float = param(22e3, unit="Pa", positive=True,
                                  doc="gauge pressure P_c at which the closed valve snaps open",
-                                 source="FACTS.md Gaps 4 (Est. 20-25 kPa; 22 kPa stays below the 25 kPa buckling limit)")
+                                 source="docs/facts.md Gaps 4 (Est. 20-25 kPa; 22 kPa stays below the 25 kPa buckling limit)")
     reset_pressure: float = param(12e3, unit="Pa", positive=True,
                                   doc="gauge pressure P_r at which the open valve snaps shut",
-                                  source="[SM] 'Operational principle': 12 kPa minimum (FACTS.md §3, H)")
+                                  source="[SM] 'Operational principle': 12 kPa minimum (docs/facts.md §3, H)")
     open_conductance: float = param(2.0e-10, unit="m^3/(s*Pa)", positive=True,
                                     doc="ISO 6358 sonic conductance of the vent when open",
-                                    source="PERFORMANCE.md §1 C_v (Est., ~1.6 mm vent tube, FACTS.md Gaps 5)")
+                                    source="docs/performance.md §1 C_v (Est., ~1.6 mm vent tube, docs/facts.md Gaps 5)")
     closed_conductance: float = param(0.0, unit="m^3/(s*Pa)", nonnegative=True,
                                       doc="leak conductance when closed", source="ideal seal")
     critical_ratio: float = param(0.4, unit="1", minimum=0.0, maximum=0.99,
-                                  doc="ISO 6358 critical pressure ratio of the vent", source="PERFORMANCE.md §1")
+                                  doc="ISO 6358 critical pressure ratio of the vent", source="docs/performance.md §1")
     laminar_ratio: float = param(0.999, unit="1", minimum=0.5, maximum=0.99999,
-                                 doc="ratio above which the vent flow is linear", source="DESIGN.md §3")
+                                 doc="ratio above which the vent flow is linear", source="docs/design.md §3")
     fidelity: str = param("switch", unit="", choices=("switch", "membrane"),
                           doc="'switch': ideal hysteresis with events; 'membrane': snap-through dynamics",
-                          source="DESIGN.md §3")
+                          source="docs/design.md §3")
     natural_frequency: float = param(2 * math.pi * 100, unit="rad/s", positive=True,
                                      doc="membrane natural frequency omega (membrane fidelity)",
-                                     source="PERFORMANCE.md §1 (Est.: light membrane, 100 Hz)")
+                                     source="docs/performance.md §1 (Est.: light membrane, 100 Hz)")
     damping_ratio: float = param(1.0, unit="1", positive=True, doc="membrane damping ratio zeta",
-                                 source="PERFORMANCE.md §1")
+                                 source="docs/performance.md §1")
     switch_width: float = param(0.1, unit="1", positive=True,
                                 doc="membrane position scale s_w of the smooth vent opening",
-                                source="PERFORMANCE.md §1")
+                                source="docs/performance.md §1")
     initially_open: bool = param(False, unit="", doc="valve state at t = 0", source="starts closed")
 
 
@@ -129,7 +129,7 @@ class BistableValve(Component):
 
     def diagnose(self, time, values):
         """A valve that stops cycling: over the last third of the run it stayed in one state
-        while the sensed pressure settled (an oscillator stall, FACTS.md Gaps 4)."""
+        while the sensed pressure settled (an oscillator stall, docs/facts.md Gaps 4)."""
         p = self.params
         late = time >= time[0] + 2.0 * (time[-1] - time[0]) / 3.0
         if late.sum() < 3:

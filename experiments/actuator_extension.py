@@ -4,7 +4,7 @@ A prescribed pressure ramps slowly (0 -> 25 kPa in 20 s, quasi-static) into the 
 actuator (components/actuator.py, components/tube.py: C10 = 14 kPa, k1 = 350 kPa, k2 = 0.01,
 fibres at 85 deg, 10 mL, 14 cm, 3 mm wall). With ``--body`` the kirigami body's force loads the
 caps (components/body.py, table fidelity). Writes ``actuator_extension.nc`` and
-``actuator_extension.png`` and prints the extension at 5, 12, 20 and 25 kPa next to FACTS.md's
+``actuator_extension.png`` and prints the extension at 5, 12, 20 and 25 kPa next to docs/facts.md's
 estimate eps ~ p / 130 kPa and its < 10 % at 12 kPa.
 
     python experiments/actuator_extension.py [--out DIR] [--no-body]
@@ -50,8 +50,8 @@ def main(argv=None) -> dict:
     print("gauge pressure [kPa]   " + "   ".join(f"{p:>6}" for p in (5, 12, 20, 25)))
     for label, row in table.items():
         print(f"{label:<22} " + "   ".join(f"{100 * v:5.1f}%" for v in row.values()))
-    print("FACTS.md Gaps 3 (p/130 kPa) " + "   ".join(f"{100 * p / 130:5.1f}%" for p in (5, 12, 20, 25)))
-    print("FACTS.md §2: robot elongation at 12 kPa < 10 %")
+    print("docs/facts.md Gaps 3 (p/130 kPa) " + "   ".join(f"{100 * p / 130:5.1f}%" for p in (5, 12, 20, 25)))
+    print("docs/facts.md §2: robot elongation at 12 kPa < 10 %")
     png = plot_traces({k: v for k, v in curves.items()}, out / "actuator_extension.png",
                       xlabel="gauge pressure [kPa]", ylabel="extension [%]",
                       title="Actuator: HGO tube (C10 14 kPa, k1 350 kPa, fibres 85 deg), quasi-static ramp")

@@ -5,7 +5,7 @@ force-balance actuator (HGO tube), which stretches the 4 x 14 kirigami body on t
 frictional contacts (planar gait). Runs the body as a table and as the lattice in the DAE, side by
 side, writes ``crawl_straight_<fidelity>.nc`` and ``crawl_straight.png`` and prints, per fidelity,
 the valve period, the distance per cycle (cm), the speed (cm/min), the heading change and the
-difference between the two fidelities, next to FACTS.md's estimates (about 1 cm per cycle, 10-30
+difference between the two fidelities, next to docs/facts.md's estimates (about 1 cm per cycle, 10-30
 cm/min, Gaps 6).
 
 Then the same robot with a rigid 1 x N_d constraint on its left edge (N_d = 2 ... 5, table body,
@@ -13,7 +13,7 @@ centred): the heading change per cycle and the turning radius on the scene's bod
 and a front pair at +-2 cm, coupled friction law), on point feet at the ends of the spine (the
 gait's defaults: independent axes, imposed bending, as the crawler had before), and the body's
 bending swing alpha_max - alpha_min over a cycle (what an anchored end that keeps its orientation
-turns by), next to FACTS.md Gaps 7's estimate (alpha(P_c) - alpha(P_min) from the annular-sector
+turns by), next to docs/facts.md Gaps 7's estimate (alpha(P_c) - alpha(P_min) from the annular-sector
 formula with lambda 1.09 -> 1.19: about 1.5 deg per cycle for N_d = 2 and 4.4 for N_d = 4).
 
     python experiments/crawl_straight.py [--out DIR] [--cycles 20] [--friction switched|regularised]
@@ -80,7 +80,7 @@ def main(argv=None) -> dict:
     tb, lt = metrics["table"], metrics["lattice"]
     print(f"table - lattice: {tb['cm_per_cycle'] - lt['cm_per_cycle']:+.4f} cm/cycle "
           f"({100 * (tb['cm_per_cycle'] / lt['cm_per_cycle'] - 1):+.3f} %), period {tb['period'] - lt['period']:+.2e} s")
-    print("FACTS.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
+    print("docs/facts.md: about 1 cm per cycle ([SM] Fig. S2), 10-30 cm/min (Gaps 6, Est.)")
     turning = {}
     point_feet = gait_point_feet()
     for n_d, feet in [(n, f) for n in (2, 3, 4, 5) for f in ("wide", "point")]:
@@ -110,7 +110,7 @@ def main(argv=None) -> dict:
               f"bending swing {hi - lo:.2f} deg, alpha {lo:.2f}..{hi:.2f} deg), {m['cm_per_cycle']:.3f} cm/cycle, "
               f"turning radius {radius:.0f} cm")
     metrics["turning"] = turning
-    print("FACTS.md Gaps 7 (Est.): about 1.5 deg/cycle for N_d = 2, 4.4 deg/cycle for N_d = 4 (rigid 1 x 4, "
+    print("docs/facts.md Gaps 7 (Est.): about 1.5 deg/cycle for N_d = 2, 4.4 deg/cycle for N_d = 4 (rigid 1 x 4, "
           "the sector formula's alpha between lambda 1.09 and 1.19)")
     png = plot_traces({f"{k} body": (r.time, r["gait.centre_x"]) for k, r in results.items()},
                       out / "crawl_straight.png", ylabel="body centre x [cm]", scale=100.0,

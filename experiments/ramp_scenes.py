@@ -7,7 +7,7 @@ strip_length.py (and tests/test_modules.py through it) build on it.
 from __future__ import annotations
 
 RAMP = 20.0      # s, 0 -> PEAK: slow enough to be quasi-static (the wall's relaxation is ~5 ms)
-PEAK = 25e3      # Pa gauge, the buckling limit of FACTS.md §2
+PEAK = 25e3      # Pa gauge, the buckling limit of docs/facts.md §2
 
 #: the body's three connections to the actuator (components/body.py's interface)
 BODY_WIRING = """[[connections]]

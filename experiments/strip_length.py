@@ -1,4 +1,4 @@
-"""Which strip length constrains ([SM] Figs. S21, S23; FACTS.md §7): 35, 45 and 55 mm CNT-LCE strips at 24-145 degC.
+"""Which strip length constrains ([SM] Figs. S21, S23; docs/facts.md §7): 35, 45 and 55 mm CNT-LCE strips at 24-145 degC.
 
 The robot of experiments/bending_vs_pressure.py (prescribed pressure ramping to 25 kPa, force-balance
 actuator, 4 x 14 table body) carries one control module of kind 1 on its left edge (squares 5-8,

@@ -1,4 +1,4 @@
-"""The five logic gates of [SM] Figs. S31-S39 (FACTS.md §10): OR, NOR, AND, NAND, XOR from control modules.
+"""The five logic gates of [SM] Figs. S31-S39 (docs/facts.md §10): OR, NOR, AND, NAND, XOR from control modules.
 
 The robot of the bundled ``phototaxis`` scene (stroke_drive, 4 x 14 table body, planar gait) with each
 gate's modules (cosim/robot/builder.py shorthand, squares 5-8):
@@ -14,13 +14,13 @@ A = heat from the left (a heat source of 150 degC whose field, radius 1 m, is ce
 the path: 135-140 degC along it), B = light from the left (a row of four 600 W lamps 200 mm left of the
 path, 200 mm apart, each aimed across it: the robot crawls about 0.7 m in the run), C = light from the
 right (the mirror row; XOR only). The supplement does not say which of A and B is
-heat (FACTS.md §10); here A is heat. Every combination is run (cosim/robot/truth_table.py: inactive stimuli
+heat (docs/facts.md §10); here A is heat. Every combination is run (cosim/robot/truth_table.py: inactive stimuli
 switch on after the run's end) for 150 s and classified from the heading change of the body's midpoint
-between 50 s (SETTLE: the strips' warm-up, FACTS.md §8) and the end: left / right beyond +-5 deg,
+between 50 s (SETTLE: the strips' warm-up, docs/facts.md §8) and the end: left / right beyond +-5 deg,
 straight within (THRESHOLD: a module held shut turns the robot by about 17
 deg in those 100 s, a robot without a stimulus drifts by < 0.1 deg). Writes
 ``truth_tables.nc`` (one group per gate) and ``truth_tables_<gate>.png``, prints every table against the
-expected one of FACTS.md §10 and exits with status 1 if a row differs.
+expected one of docs/facts.md §10 and exits with status 1 if a row differs.
 
     python experiments/truth_tables.py [--out DIR] [--gates OR,XOR]
 """
@@ -39,11 +39,11 @@ from cosim.io.scene import bundled  # noqa: E402
 
 THRESHOLD = math.radians(5.0)
 DURATION = 150.0
-SETTLE = 50.0      # s: heading change counted from here (the strips warm up first, FACTS.md §8)
+SETTLE = 50.0      # s: heading change counted from here (the strips warm up first, docs/facts.md §8)
 LEFT = '[modules.left]\nkind = {kind}\nside = "left"\nfirst = 5\nsquares = 4\n'
 RIGHT = '[modules.right]\nkind = {kind}\nside = "right"\nfirst = 5\nsquares = 4\n'
 
-GATES = {   # modules, stimuli, expected (inputs in the stimuli's order -> class), FACTS.md §10
+GATES = {   # modules, stimuli, expected (inputs in the stimuli's order -> class), docs/facts.md §10
     "OR": (LEFT.format(kind=1), ("A", "B"),
            {(0, 0): "straight", (1, 0): "left", (0, 1): "left", (1, 1): "left"}),
     "NOR": (RIGHT.format(kind=6) + LEFT.format(kind=1), ("A", "B"),
@@ -113,7 +113,7 @@ def main(argv=None) -> dict:
         truth_table.figure(f"{gate}: trajectories per row", rows, out / f"truth_tables_{gate}.png")
     total = sum(len(r) for r in results.values())
     matched = sum(bool(x.matches) for r in results.values() for x in r)
-    print(f"{matched} of {total} rows match FACTS.md §10; wrote {nc} and truth_tables_<gate>.png")
+    print(f"{matched} of {total} rows match docs/facts.md §10; wrote {nc} and truth_tables_<gate>.png")
     if not ok:
         raise SystemExit(1)
     return results

@@ -62,7 +62,7 @@ def test_ramp_follows_the_walls_static_equilibrium(backend):
                 for gi, di in zip(g, damp)]
     err = np.abs(eps - expected) / (RTOL * 0.3 + RTOL * np.abs(eps))
     assert err.max() < 20
-    # FACTS.md §2: the robot's elongation at the valve's 12 kPa minimum stays below 10 %
+    # docs/facts.md §2: the robot's elongation at the valve's 12 kPa minimum stays below 10 %
     assert np.interp(12e3, g, eps) < 0.10
     assert res["actuator.hoop_stretch"].max() < 1.02   # the fibres hold the radius
 

@@ -222,7 +222,7 @@ def test_residual_is_finite_at_the_initial_guess_and_algebraic_rows_vanish(varia
 
 # -- gas.py: ISO 6358 flow --------------------------------------------------------------------
 
-B, RL = 0.4, 0.999           # ISO 6358 critical ratio of the defaults, laminar_ratio (DESIGN.md §3)
+B, RL = 0.4, 0.999           # ISO 6358 critical ratio of the defaults, laminar_ratio (docs/design.md §3)
 PHI_L = math.sqrt(1.0 - ((RL - B) / (1.0 - B)) ** 2)
 
 
@@ -302,7 +302,7 @@ def test_symbolic_orifice_flow_equals_the_float_function():
 
 @pytest.mark.parametrize("pressure", [5e4, 101325.0, 2.5e5], ids=["0.5bar", "atm", "2.5bar"])
 def test_isothermal_density_is_ideal_gas(pressure):
-    # n = 1: rho = p / (R T) exactly (ideal gas, R = 287.05 J/(kg K), DESIGN.md §3)
+    # n = 1: rho = p / (R T) exactly (ideal gas, R = 287.05 J/(kg K), docs/design.md §3)
     assert polytropic_density(pressure, 1.0, 101325.0, 300.0) == pressure / (GAS_CONSTANT_AIR * 300.0)
     assert polytropic_temperature(pressure, 1.0, 101325.0, 300.0) == 300.0
 
@@ -326,12 +326,12 @@ def test_adiabatic_density_follows_the_isentrope(ratio):
 
 # -- actuator.py: pressure-extension laws ------------------------------------------------------
 
-EPS_MAX, P50, WIDTH = 0.34, 15e3, 7e3      # PERFORMANCE.md §1 eps_max, P50, W
+EPS_MAX, P50, WIDTH = 0.34, 15e3, 7e3      # docs/performance.md §1 eps_max, P50, W
 
 
 @pytest.mark.parametrize("gauge, expected, tol", [
     (0.0, 0.0, 1e-15),
-    (12e3, 0.098, 5e-4),      # PERFORMANCE.md §1 quotes 0.098 (3 digits): |err| < half a unit
+    (12e3, 0.098, 5e-4),      # docs/performance.md §1 quotes 0.098 (3 digits): |err| < half a unit
     (25e3, 0.32, 5e-3),       # quoted 0.32 (2 digits); exact 0.32128
     (1e6, 0.34, 1e-12),       # saturation eps_max
 ], ids=["0kPa", "12kPa", "25kPa", "saturation"])

@@ -1,4 +1,4 @@
-"""The two lumped feet of PERFORMANCE.md §1 (components/feet.py): the 7-state oscillator against the
+"""The two lumped feet of docs/performance.md §1 (components/feet.py): the 7-state oscillator against the
 reference numbers, the friction law and its creep, steady sliding under a steady extension."""
 
 from dataclasses import dataclass
@@ -16,14 +16,14 @@ from cosim.io.scene import Experiment, Scene, SolverSettings, bundled, load
 from cosim.components.feet import LumpedFeet, LumpedFeetParams, STANDARD_GRAVITY, anisotropic_friction, creep_velocity
 
 
-# -- the 7-state oscillator of PERFORMANCE.md §1 ---------------------------------------------------
+# -- the 7-state oscillator of docs/performance.md §1 ---------------------------------------------------
 
 def test_oscillator_with_feet_reproduces_the_performance_references():
-    # PERFORMANCE.md §1, discrete valve, rtol 1e-10 references: period 1.3872 s and crawl 9.30 mm per
+    # docs/performance.md §1, discrete valve, rtol 1e-10 references: period 1.3872 s and crawl 9.30 mm per
     # cycle over 141 s = 101 openings = 100 cycles; crawl per cycle = (xf(141 s) - xf(0)) / 100 (its
     # `err x_f` is relative to the ~0.93 m crawled). The references are printed to 5 and 3 digits, so
     # the tolerance is half a unit of the last printed digit (5e-5 s, 5e-3 mm); at rtol 1e-10 our own
-    # discretisation error is ~1e-9 relative (PERFORMANCE.md §5: err ~ 3-4 rtol), far below that.
+    # discretisation error is ~1e-9 relative (docs/performance.md §5: err ~ 3-4 rtol), far below that.
     sc = load(bundled("oscillator_benchmark"), {"solver": {"rtol": 1e-10},
                                                 "experiment": {"duration": 141.0, "output_interval": 0.05}})
     r = cosim.run(sc, backend="native")

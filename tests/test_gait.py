@@ -12,7 +12,7 @@ Closed forms (two point contacts at the ends, equal loads, backward friction >> 
   chord) while extending, and at -(c'/c) tan(alpha/2) while contracting with the front pinned: per
   cycle of an in-phase stroke Delta psi = 2 int tan(alpha/2) d ln c. For a constant bending angle
   that is 2 tan(alpha/2) ln(L_max/L_min) and the path is a circle; for a constant curvature
-  (alpha proportional to L) it is exactly alpha_max - alpha_min (FACTS.md Gaps 7).
+  (alpha proportional to L) it is exactly alpha_max - alpha_min (docs/facts.md Gaps 7).
 """
 
 import math
@@ -169,7 +169,7 @@ def test_constant_bending_gives_a_circle_of_the_predicted_radius():
 
 
 def test_constant_curvature_turns_by_the_bending_swing_per_cycle():
-    # FACTS.md Gaps 7: Delta psi = alpha_max - alpha_min per cycle; exact for an arc that grows
+    # docs/facts.md Gaps 7: Delta psi = alpha_max - alpha_min per cycle; exact for an arc that grows
     # along its own circle (alpha / L constant): the rear's heading holds while it anchors
     kappa, l0, l1 = 0.8, 0.14, 0.154          # 1/m: alpha from 0.112 to 0.1232 rad
     r = gait_run("switched", cycles=3, gait=ANCHORED,
@@ -245,7 +245,7 @@ def test_the_coupled_law_is_the_axial_law_along_an_axis_monotone_and_symmetric()
 @pytest.mark.parametrize("stroke", [dict(min_bending=0.08, max_bending=0.16), dict(min_bending=0.0, max_bending=0.1)],
                          ids=["sector-like", "from-straight"])
 def test_a_wide_anchored_foot_turns_by_the_bending_swing(stroke):
-    # FACTS.md Gaps 7: an anchored end that keeps its orientation turns the robot by alpha_max -
+    # docs/facts.md Gaps 7: an anchored end that keeps its orientation turns the robot by alpha_max -
     # alpha_min per cycle, whatever alpha(L) (here alpha grows much faster than L, where point
     # contacts pivot and give the far smaller chord integral). Two feet 10 cm apart per end, coupled
     # law: turning the anchored pair takes (mu_b + mu_f) N w of friction moment, more than the

@@ -181,7 +181,7 @@ def test_annular_sector_is_the_supplements_formula_when_fully_constrained():
         for lam in (1.0, 1.05, 1.19, 1.27, 1.356):
             exact = (n_d - 1) / (n_w - 1) * (1 - 1 / lam)
             assert bending.sector_bending(lam, 1.0, n_d, n_w) == pytest.approx(exact, rel=1e-15, abs=1e-16)
-    # FACTS.md Gaps 7: alpha at the critical strain 27 % for N_d = 2..5 on N_w = 4
+    # docs/facts.md Gaps 7: alpha at the critical strain 27 % for N_d = 2..5 on N_w = 4
     got = [math.degrees(bending.sector_bending(1.27, 1.0, n, 4)) for n in (2, 3, 4, 5)]
     np.testing.assert_allclose(got, [4.1, 8.1, 12.2, 16.2], atol=0.06)
     # a partial constraint bends less, none at lambda_loc = lambda
@@ -190,7 +190,7 @@ def test_annular_sector_is_the_supplements_formula_when_fully_constrained():
 
 
 def test_rotating_squares_kinematics():
-    # FACTS.md Gaps 1: p0 = 1.043 a, max strain 35.6 %, 27 % at phi ~ 49 deg, 12.5 % at ~ 22 deg
+    # docs/facts.md Gaps 1: p0 = 1.043 a, max strain 35.6 %, 27 % at phi ~ 49 deg, 12.5 % at ~ 22 deg
     assert bending.pitch(math.radians(5), 1.0) == pytest.approx(1.043, abs=5e-4)
     assert bending.max_stretch() == pytest.approx(1.356, abs=5e-4)
     assert math.degrees(bending.opening(1.27)) == pytest.approx(49, abs=1.0)

@@ -25,7 +25,7 @@ from cosim.analysis.oscillation import cycle_metrics
 
 TIMEOUT = 60
 BENCH = "scene.toml"     # written beside each sweep file: the sweeps name it relative to themselves
-# PERFORMANCE.md §1's oscillator without the feet (the bundled oscillator_benchmark as of this test):
+# docs/performance.md §1's oscillator without the feet (the bundled oscillator_benchmark as of this test):
 # regulated supply behind an ISO 6358 restriction, 10 mL actuator, bistable valve
 SCENE = """
 [meta]

@@ -1,4 +1,4 @@
-"""The logic of the control modules ([SM] Figs. S31-S39, FACTS.md §10): every truth-table row of
+"""The logic of the control modules ([SM] Figs. S31-S39, docs/facts.md §10): every truth-table row of
 experiments/truth_tables.py as a test case, the runner's classification, and the closed loop of the
 phototaxis scene (a robot with module 3 ends closer to the lamp than the same robot without it)."""
 

@@ -11,7 +11,7 @@ tight reference tolerance; each run is compared with the reference on the common
   per step.
 
 A failed run is a row that says so; nothing is asserted about time (benchmarks/work_precision.py does
-the same for the PERFORMANCE.md oscillator with its own error measures and anchors).
+the same for the docs/performance.md oscillator with its own error measures and anchors).
 """
 
 from __future__ import annotations

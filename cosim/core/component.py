@@ -225,7 +225,7 @@ class Environment:
     parameters, like every user value)."""
 
     pressure: float = 101_325.0      # Pa, absolute (standard atmosphere)
-    temperature: float = 293.15      # K (ISO 8778 / FACTS.md: 20 degC)
+    temperature: float = 293.15      # K (ISO 8778 / docs/facts.md: 20 degC)
 
 
 class Symbols:

@@ -21,7 +21,7 @@ none) at the module's squares and side, and the connections: the body's extensio
 ``body.extension``) into the module, span -> strip -> tension (slope, rate) -> module, shortening
 (rate) -> the body's summed input of the constrained edge, the site's irradiance and ambient
 temperature (solvent for kind 2) -> the strip (the masked strip of kind 7 sees the light through the
-mask and the scene's ambient temperature: the mask insulates it, FACTS.md §10 AND), and the robot's
+mask and the scene's ambient temperature: the mask insulates it, docs/facts.md §10 AND), and the robot's
 pose, bending and length into the stimuli unless the scene wires them already. A scene without
 ``[modules]`` is left as it is: it assembles none of these states.
 """

@@ -1,5 +1,5 @@
 """Truth tables of control modules: run a robot under every combination of named stimuli and classify
-each trajectory as left, straight or right from its heading change ([SM] Figs. S31-S39, FACTS.md §10).
+each trajectory as left, straight or right from its heading change ([SM] Figs. S31-S39, docs/facts.md §10).
 
 A *stimulus* is a name (``"A"``) bound to entries of the scene's stimuli component (``("lamp", 0)``,
 ``("heat", 0)``, ...). The scene lists every entry switched on from the start; a combination leaves the
@@ -13,7 +13,7 @@ changes. Each row is classified from the heading change of the body's midpoint t
     straight  otherwise
 
 with the threshold 10 deg by default (DEFAULT_THRESHOLD: the straight crawl drifts by far less, a
-bent robot turns by several degrees a cycle, FACTS.md Gaps 7). The table is a list of rows
+bent robot turns by several degrees a cycle, docs/facts.md Gaps 7). The table is a list of rows
 (inputs as 0/1 per stimulus, heading change, class, expected class if given), printed by
 :func:`format_table`, saved by :func:`save` (netCDF: one trajectory per row, dims row x time) and
 drawn by :func:`figure` (the trajectories of all rows, one panel per row).
@@ -100,7 +100,7 @@ def run(text: str, stimuli: dict[str, list[tuple[str, int]]], *, expected: dict 
     """Run the scene ``text`` for every combination of ``stimuli`` (name -> [(family, index), ...]) and
     classify each trajectory. ``expected``: {inputs tuple (0/1 per stimulus, in the order given):
     class}. ``settle`` [s]: the heading change is taken from this time to the end (the strips' thermal
-    response first: FACTS.md §8, steady about 100 s after a step). ``off``: more stimuli of the scene
+    response first: docs/facts.md §8, steady about 100 s after a step). ``off``: more stimuli of the scene
     (same form) kept off in every row (not inputs of this table). ``runner``: how a scene is solved
     (default :func:`cosim.run`)."""
     import tomllib

@@ -494,7 +494,7 @@ int fmu_update_discrete(fmu_inst *m, int *values_changed, int *next_defined, dou
       m->g_ref[e] = sign_of(m->g[e], m->g_ref[e]);
   }
   track_magnitudes(m, 0);
-  /* a mode switch changes the dynamics: importers must restart their integrator (FMI.md 2.5.6) */
+  /* a mode switch changes the dynamics: importers must restart their integrator (docs/fmi.md 2.5.6) */
   *values_changed = changed;
   return FMU_OK;
 }
