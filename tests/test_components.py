@@ -487,3 +487,11 @@ def test_check_rejects_reset_not_below_snap(snap, reset):
 
 def test_check_accepts_a_hysteresis_gap():
     assert BistableValve("v", BistableValveParams(snap_pressure=12.001e3, reset_pressure=12e3)).check() == []
+
+
+def test_registry_names_each_class_by_its_type_name():
+    """The registry's lazy entries ("module:Class") name each class under its own type_name."""
+    from cosim.core.registry import ADAPTERS
+    for registry in (COMPONENTS, ADAPTERS):
+        for name in registry:
+            assert registry[name].type_name == name

@@ -32,7 +32,7 @@ from cosim.core import units
 from cosim.compiler.assembly import Connection, check_wiring
 from cosim.core.component import Component, Environment, param_fields, range_problem
 from cosim.core.errors import SceneError
-from cosim.core.registry import ADAPTERS, COMPONENTS
+from cosim.core.registry import ADAPTERS, COMPONENTS, SECTIONS
 
 BUNDLED = Path(__file__).resolve().parent.parent / "scenes"
 
@@ -157,10 +157,10 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
         data = _merge(data, overrides)
     problems: list[tuple[str, str]] = []
     _unknown(problems, "", data, ("meta", "environment", "solver", "experiment", "components", "connections",
-                                  "modules"))
-    if "modules" in data:   # the control modules' shorthand (cosim/robot/builder.py)
-        from cosim.robot.builder import expand
-        data = expand(problems, data)
+                                  *SECTIONS))
+    for section in SECTIONS:   # plug-in tables (the robot's [modules] shorthand): rewrite the data first
+        if section in data:
+            data = SECTIONS[section](problems, data)
     meta = data.get("meta", {})
     _unknown(problems, "meta", meta, ("name", "description"))
     solver = _solver(problems, data.get("solver", {}))
@@ -397,8 +397,9 @@ def _components(problems, table, environment: Environment | None = None) -> list
             continue
         _unknown(problems, key, spec, ("type", "params"))
         type_name = spec.get("type")
-        types = {**COMPONENTS, **ADAPTERS}
-        cls = types.get(type_name) if isinstance(type_name, str) else None
+        types = [*COMPONENTS, *ADAPTERS]   # names only: a class is imported when a scene uses it
+        registry = COMPONENTS if type_name in COMPONENTS else ADAPTERS
+        cls = registry[type_name] if isinstance(type_name, str) and type_name in registry else None
         if type_name is None:
             problems.append((f"{key}.type", f"required: the component type (one of: {', '.join(sorted(types))})"))
             continue

@@ -25,12 +25,10 @@ from cosim.solver.blocks import BlockError
 
 _ROOT_RETURN = 2
 _TSTOP_RETURN = 1
-IC_STEP_SCALES = (1.0, 100.0, 0.01)   # as ida_driver.c: IDACalcIC's step, retried longer, then shorter
 _ERR_FAIL, _CONV_FAIL = -3, -4   # IDA: error test / corrector failed repeatedly (a recovery restart may follow)
-# status codes as in cosim_model.h (the native module reads them from the C side; the
-# backend-agreement tests check that both agree)
-RUNNING, FINISHED, CHATTER, EVENT_LOG_FULL, BLOCK_FAILED = 0, 1, 2, 3, 4
-INIT_FAILED = -102
+# status codes and IC step scales: one source, cosim_model.h (read by cosim.solver.abi)
+from cosim.solver.abi import (BLOCK_FAILED, CHATTER, EVENT_LOG_FULL, FINISHED, IC_STEP_SCALES,  # noqa: E402
+                              INIT_FAILED, RUNNING)
 
 
 def too_close(t_next: float, t_now: float) -> bool:

@@ -24,6 +24,11 @@
 #define COSIM_NO_MEMORY (-101)
 #define COSIM_INIT_FAILED (-102) /* consistent initialisation (IDACalcIC) failed */
 
+/* ---- consistent initialisation: IDACalcIC's fictitious step tout1 - t, tried as is, then 100 times
+   longer, then 100 times shorter (both backends; cosim/solver/abi.py reads these lines) ---- */
+#define COSIM_IC_STEP_SCALES {1.0, 100.0, 0.01}
+#define COSIM_IC_STEP_COUNT 3
+
 /* ---- element tables: one per element kind (runtime data) ---- */
 typedef struct {
   int count;          /* number of elements */

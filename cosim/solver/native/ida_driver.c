@@ -377,11 +377,11 @@ static int apply_event(cosim_handle *h, int ev, int action, double t, int *stop)
    fictitious step tout1 - t; where it fails (a valve event jumping the feet's rates), the same
    initialisation is tried with that step 100 times longer, then 100 times shorter: the iteration
    matrix differs, the consistent values it seeks do not (the reference backend does the same). */
-static const double IC_STEP_SCALES[] = {1.0, 100.0, 0.01};
+static const double IC_STEP_SCALES[] = COSIM_IC_STEP_SCALES;
 
 static int consistent_ic(cosim_handle *h, double t) {
   int flag = -1, i;
-  for (i = 0; i < 3; i++) {
+  for (i = 0; i < COSIM_IC_STEP_COUNT; i++) {
     flag = IDAReInit(h->mem, t, h->yy, h->yp);
     h->counted = 0;
     if (flag >= 0) flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, t + h->pb.calc_init_dt * IC_STEP_SCALES[i]);
