@@ -55,7 +55,7 @@ SCENE_HORIZONS = {   # bundled scene -> (duration native, duration reference) in
 EXPERIMENTS = {
     "actuator_extension": ([], "nc"),
     "bending_vs_pressure": (["--quick"], "nc"),
-    "crawl_straight": (["--cycles", "2"], "nc"),
+    "crawl_straight": (["--cycles", "3"], "nc"),     # 2 cycles are too few for its metrics
     "fmu_valve": (["--duration", "8"], "stdout"),
     "kirigami_steering": (["--max-force", "0.05"], "nc"),
     "kirigami_tensile": (["--points", "11", "--max-force", "0.1"], "nc"),
@@ -371,8 +371,8 @@ def main(argv=None) -> None:
             golden["nondeterministic"][case["name"]] = bad
         else:
             golden["nondeterministic"].pop(case["name"], None)
-    pack(golden)
-    GOLDEN.write_text(json.dumps(golden, indent=None, separators=(",", ":"), sort_keys=True) + "\n")
+        pack(golden)     # written after every case: an interrupted recording keeps what it has
+        GOLDEN.write_text(json.dumps(golden, indent=None, separators=(",", ":"), sort_keys=True) + "\n")
     print(f"wrote {GOLDEN} ({GOLDEN.stat().st_size / 1e3:.0f} kB)")
 
 
