@@ -290,26 +290,39 @@ def intersect(fp1: dict, fp2: dict) -> tuple[dict, list[str]]:
     return keep, bad
 
 
+REF = 16   # hex digits of a sha256 naming its array in golden["arrays"] (the entry keeps the whole hash)
+
+
+def array_ref(fp: dict) -> str:
+    """An array's name in golden["arrays"]: its dtype, shape and bytes' sha256 hashed (empty arrays of
+    different dtypes share the bytes' hash)."""
+    return hashlib.sha256(json.dumps([fp["dtype"], fp["shape"], fp["sha256"]]).encode()).hexdigest()[:REF]
+
+
 def pack(golden: dict) -> None:
-    """Deduplicate in place: each case's files map a variable to its sha256, the array fingerprints are
-    stored once under golden["arrays"][sha256] (identical arrays recur across backends and cases)."""
+    """Deduplicate in place: each case's files map a variable to REF hex digits (array_ref);
+    the array fingerprints (with the whole sha256) are stored once under golden["arrays"][those digits]
+    (identical arrays recur across backends and cases)."""
     arrays = golden.setdefault("arrays", {})
     for case in golden["cases"].values():
         for f in case["files"].values():
             for k, fp in list(f["vars"].items()):
                 if isinstance(fp, dict):
-                    arrays[fp["sha256"]] = {a: b for a, b in fp.items() if a != "sha256"}
-                    f["vars"][k] = fp["sha256"]
-    used = {sha for c in golden["cases"].values() for f in c["files"].values() for sha in f["vars"].values()}
-    for sha in set(arrays) - used:
-        del arrays[sha]
+                    ref = array_ref(fp)
+                    if ref in arrays and not _same(arrays[ref], fp):
+                        raise RuntimeError(f"array reference collision {ref}: raise REF")
+                    arrays[ref] = fp
+                    f["vars"][k] = ref
+    used = {ref for c in golden["cases"].values() for f in c["files"].values() for ref in f["vars"].values()}
+    for ref in set(arrays) - used:
+        del arrays[ref]
 
 
 def unpack(golden: dict) -> dict:
-    """{case: {file: {"vars": {name: fingerprint with sha256}, "attrs": {...}}}} from a packed golden."""
+    """{case: {file: {"vars": {name: fingerprint}, "attrs": {...}}}} from a packed golden."""
     arrays = golden["arrays"]
-    return {name: {f: {"vars": {k: dict(arrays[sha], sha256=sha) for k, sha in v["vars"].items()},
-                       "attrs": v["attrs"]} for f, v in c["files"].items()}
+    return {name: {f: {"vars": {k: arrays[ref] for k, ref in v["vars"].items()}, "attrs": v["attrs"]}
+                   for f, v in c["files"].items()}
             for name, c in golden["cases"].items()}
 
 
@@ -346,6 +359,9 @@ def main(argv=None) -> None:
     ap.add_argument("--only", action="append", help="record only these cases (merged into the existing JSON)")
     args = ap.parse_args(argv)
     old = json.loads(GOLDEN.read_text()) if (args.only and GOLDEN.exists()) else {}
+    if old:
+        old["cases"] = {n: {**c, "files": f} for (n, c), f in zip(old["cases"].items(), unpack(old).values())}
+        old["arrays"] = {}
     golden = {"machine": machine_signature(), "cases": old.get("cases", {}), "timings": old.get("timings", {}),
               "nondeterministic": old.get("nondeterministic", {}), "skipped": SKIPPED,
               "arrays": old.get("arrays", {})}
