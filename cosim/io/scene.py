@@ -398,8 +398,9 @@ def _components(problems, table, environment: Environment | None = None) -> list
         _unknown(problems, key, spec, ("type", "params"))
         type_name = spec.get("type")
         types = [*COMPONENTS, *ADAPTERS]   # names only: a class is imported when a scene uses it
-        registry = COMPONENTS if type_name in COMPONENTS else ADAPTERS
-        cls = registry[type_name] if isinstance(type_name, str) and type_name in registry else None
+        named = isinstance(type_name, str)
+        registry = COMPONENTS if named and type_name in COMPONENTS else ADAPTERS
+        cls = registry[type_name] if named and type_name in registry else None
         if type_name is None:
             problems.append((f"{key}.type", f"required: the component type (one of: {', '.join(sorted(types))})"))
             continue
