@@ -593,11 +593,11 @@ def advance_raw(session, max_rows, max_ev, guard=32):
     modes = np.zeros((max_rows, max(session.n_modes, 1)), np.int32)
     ev_t = np.full(max_ev + guard, -7.0)
     ev_i, ev_d = np.zeros(max_ev + guard, np.int32), np.zeros(max_ev + guard, np.int32)
-    n_rows, n_ev = ctypes.c_int(0), ctypes.c_int(0)
-    status = session.lib.cosim_advance(session._handle, max_rows, t.ctypes.data, yv.ctypes.data,
-                                       ypv.ctypes.data, modes.ctypes.data, ctypes.byref(n_rows), max_ev,
-                                       ev_t.ctypes.data, ev_i.ctypes.data, ev_d.ctypes.data, ctypes.byref(n_ev))
-    k, e = n_rows.value, n_ev.value
+    chunk = nb._Chunk(max_rows=max_rows, t=t.ctypes.data, y=yv.ctypes.data, yp=ypv.ctypes.data,
+                                  mode=modes.ctypes.data, max_ev=max_ev, ev_t=ev_t.ctypes.data,
+                                  ev_i=ev_i.ctypes.data, ev_d=ev_d.ctypes.data)
+    status = session.lib.cosim_advance(session._handle, ctypes.byref(chunk))
+    k, e = chunk.n_rows, chunk.n_ev
     return {"status": status, "t": t[:k], "y": yv[:k], "yp": ypv[:k], "modes": modes[:k, :session.n_modes],
             "event_time": ev_t[:e], "event_index": ev_i[:e], "event_direction": ev_d[:e], "buffer": ev_t}
 

@@ -44,8 +44,9 @@ __all__ = [
 
 DRIVER_PATH = Path(__file__).resolve().parent / "ida_driver.c"
 #: the driver's other sources and headers (beside it; all of them key the build cache)
-DRIVER_EXTRA_C = ("block_solver.c", "dense_solver.c", "ls_ops.c")
-DRIVER_HEADERS = ("cosim_model.h", "sundials_decls.h", "block_solver.h", "dense_solver.h", "ls_ops.h")
+DRIVER_EXTRA_C = ("events.c", "block_solver.c", "dense_solver.c", "ls_ops.c")
+DRIVER_HEADERS = ("cosim_model.h", "ida_driver.h", "events.h", "sundials_decls.h", "block_solver.h",
+                  "dense_solver.h", "ls_ops.h")
 
 #: Code-generation flags.  No -ffast-math and no FMA contraction: the Python
 #: reference evaluates the same expressions and must get bitwise-identical
@@ -195,6 +196,13 @@ class _Stats(ctypes.Structure):
     ]
 
 
+class _Chunk(ctypes.Structure):
+    """cosim_advance's output buffers (cosim_chunk, ida_driver.h)."""
+    _fields_ = [("max_rows", _c_int), ("t", _c_void_p), ("y", _c_void_p), ("yp", _c_void_p),
+                ("mode", _c_void_p), ("n_rows", _c_int), ("max_ev", _c_int), ("ev_t", _c_void_p),
+                ("ev_i", _c_void_p), ("ev_d", _c_void_p), ("n_ev", _c_int)]
+
+
 _STAT_FIELDS = [f for f, _ in _Stats._fields_ if f != "message"]
 LINEAR_SOLVERS = {"dense": 0, "band": 1, "sparse": 2, "block": 3}
 
@@ -205,11 +213,12 @@ def _load(path: Path) -> ctypes.CDLL:
     except OSError as exc:
         raise NativeUnavailable(f"load error: {exc}") from exc
     for name in ("cosim_sizeof_problem", "cosim_sizeof_stats", "cosim_sizeof_elements",
-                 "cosim_driver_abi_version"):
+                 "cosim_sizeof_chunk", "cosim_driver_abi_version"):
         getattr(lib, name).restype = _c_int
     if (lib.cosim_sizeof_problem() != ctypes.sizeof(_Problem)
             or lib.cosim_sizeof_stats() != ctypes.sizeof(_Stats)
-            or lib.cosim_sizeof_elements() != ctypes.sizeof(_Elements)):
+            or lib.cosim_sizeof_elements() != ctypes.sizeof(_Elements)
+            or lib.cosim_sizeof_chunk() != ctypes.sizeof(_Chunk)):
         raise NativeUnavailable("ABI mismatch between ida_driver.c and the ctypes structs")
     lib.cosim_status_code.restype = _c_int
     lib.cosim_status_code.argtypes = [ctypes.c_char_p]
@@ -218,8 +227,7 @@ def _load(path: Path) -> ctypes.CDLL:
     lib.cosim_start.restype = _c_int
     lib.cosim_start.argtypes = [_c_void_p] * 4
     lib.cosim_advance.restype = _c_int
-    lib.cosim_advance.argtypes = [_c_void_p, _c_int, _c_void_p, _c_void_p, _c_void_p, _c_void_p,
-                                  _c_void_p, _c_int, _c_void_p, _c_void_p, _c_void_p, _c_void_p]
+    lib.cosim_advance.argtypes = [_c_void_p, ctypes.POINTER(_Chunk)]
     lib.cosim_get_stats.restype = None
     lib.cosim_get_stats.argtypes = [_c_void_p, ctypes.POINTER(_Stats)]
     lib.cosim_get_state.restype = None
@@ -411,12 +419,11 @@ class NativeSession:
         modes = np.zeros((max_rows, nm), np.int32)
         cap = self._ev_cap
         ev_t, ev_i, ev_d = np.empty(cap), np.empty(cap, np.int32), np.empty(cap, np.int32)
-        n_rows, n_ev = _c_int(0), _c_int(0)
-        status = self.lib.cosim_advance(
-            self._handle, max_rows, t.ctypes.data, y.ctypes.data, yp.ctypes.data, modes.ctypes.data,
-            ctypes.byref(n_rows), cap, ev_t.ctypes.data, ev_i.ctypes.data, ev_d.ctypes.data,
-            ctypes.byref(n_ev))
-        k, e = n_rows.value, n_ev.value
+        chunk = _Chunk(max_rows=max_rows, t=t.ctypes.data, y=y.ctypes.data, yp=yp.ctypes.data,
+                       mode=modes.ctypes.data, max_ev=cap, ev_t=ev_t.ctypes.data, ev_i=ev_i.ctypes.data,
+                       ev_d=ev_d.ctypes.data)
+        status = self.lib.cosim_advance(self._handle, ctypes.byref(chunk))
+        k, e = chunk.n_rows, chunk.n_ev
         return {"status": int(status), "t": t[:k], "y": y[:k], "yp": yp[:k],
                 "modes": modes[:k, :self.n_modes], "event_time": ev_t[:e], "event_index": ev_i[:e],
                 "event_direction": ev_d[:e]}
