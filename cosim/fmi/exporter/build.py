@@ -32,7 +32,8 @@ CFLAGS = ("-O2", "-fPIC", "-std=c99", "-ffp-contract=off", "-fvisibility=hidden"
           "-Wno-unused-parameter", "-Wno-unused-variable", "-Wno-unused-but-set-variable")
 LDFLAGS = ("-shared", "-Wl,-z,defs", "-Wl,-Bsymbolic", "-static-libgcc")
 #: the translation units that do not depend on the scene: compiled once, cached as object files
-FIXED = ("fmu_model.c", "fmu_cs.c", "fmi3_api.c", "fmi2_api.c")
+FIXED = ("fmu_model.c", "fmu_cs.c", "fmi3_api.c", "fmi2_api.c", native_backend.DRIVER_PATH.name,
+         *native_backend.DRIVER_EXTRA_C)
 
 
 class ExportError(CosimError):
@@ -106,7 +107,8 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
     data_c = csource.data_source(sub, variables, token, scene.solver)
     deps = dependencies(sub, variables)
     api = "fmi3_api.c" if fmi_version == 3 else "fmi2_api.c"
-    compiled = ["model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", api]
+    compiled = ["model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", api, native_backend.DRIVER_PATH.name,
+                *native_backend.DRIVER_EXTRA_C]
 
     with tempfile.TemporaryDirectory(prefix="cosim-fmu-") as tmp:
         root = Path(tmp) / "fmu"
@@ -229,9 +231,9 @@ Translation units: {' '.join(compiled)}
   model.c      the scene's generated model (cosim.compiler.codegen; the same code the cosim simulator compiles)
   fmu_data.c   generated tables, parameters, and derivatives with respect to inputs / of outputs
   fmu_model.c  runtime: Newton for Model Exchange derivatives, events, value access, FMU state
-  fmu_cs.c     Co-Simulation: includes ida_driver.c, ls_ops.c, block_solver.c and dense_solver.c (cosim's IDA
-               driver and its linear solvers; do not compile them separately)
-Headers: cosim_model.h, sundials_decls.h, ls_ops.h, block_solver.h, dense_solver.h, fmu_model.h, and the FMI {fmi_version}.0 headers
+  fmu_cs.c     Co-Simulation on cosim's IDA driver: ida_driver.c, with events.c (the event table's interpreter,
+               shared with fmu_model.c), block_solver.c, dense_solver.c (also the LU of fmu_model.c) and ls_ops.c
+Headers: {' '.join(native_backend.DRIVER_HEADERS)}, fmu_model.h, and the FMI {fmi_version}.0 headers
 (provided by the importer).
 
 Rebuild (Linux, gcc; any C99 compiler elsewhere) against SUNDIALS 7.x (IDA, NVECTOR_SERIAL, SUNMATRIX_DENSE/BAND/

@@ -483,43 +483,35 @@ static double *take_d(double **cur, const double *src, int n) {
   return out;
 }
 
-cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
-  cosim_block *blk;
-  fmu_block *B;
-  fmu_config *c;
-  int nr, nvr, nd, i;
-  unsigned *vcur;
-  double *dcur;
+/* whether the FMI function i is needed by a block of this configuration */
+static int fn_needed(const fmu_config *cfg, int i) {
+  switch (i) {
+  case F_SETUP: return cfg->version == 2;
+  case F_DD: return cfg->has_dd && !cfg->cs;
+  case F_DOSTEP: return cfg->cs;
+  case F_SET_TIME: case F_SET_X: case F_GET_X: case F_GET_DX: case F_GET_Z: case F_ENTER_EVENT: case F_UPDATE:
+  case F_ENTER_CT: return !cfg->cs;
+  case F_SET_INT: return cfg->n_pint > 0;
+  case F_SET_BOOL: return cfg->n_pbool > 0;
+  default: return 1;
+  }
+}
+
+static int config_valid(const fmu_config *cfg) {
+  int i;
   if (!cfg || (cfg->version != 2 && cfg->version != 3) || cfg->nx < 0 || cfg->nout < 0 || cfg->nalg < 0 ||
       cfg->nin < 0 || cfg->nz < 0 || cfg->max_iter < 1 || (cfg->cs && (cfg->nx || cfg->nalg || cfg->nz)) ||
       (cfg->cs && !(cfg->h > 0.0)))
-    return NULL;
-  for (i = 0; i < N_FN; i++) {
-    int needed = 1;
-    if (i == F_SETUP) needed = cfg->version == 2;
-    else if (i == F_DD) needed = cfg->has_dd && !cfg->cs;
-    else if (i == F_DOSTEP) needed = cfg->cs;
-    else if (i == F_SET_TIME || i == F_SET_X || i == F_GET_X || i == F_GET_DX || i == F_GET_Z ||
-             i == F_ENTER_EVENT || i == F_UPDATE || i == F_ENTER_CT) needed = !cfg->cs;
-    else if (i == F_SET_INT) needed = cfg->n_pint > 0;
-    else if (i == F_SET_BOOL) needed = cfg->n_pbool > 0;
-    if (needed && !cfg->fn[i]) return NULL;
-  }
-  blk = (cosim_block *)calloc(1, sizeof(cosim_block));
-  B = (fmu_block *)calloc(1, sizeof(fmu_block));
-  if (!blk || !B) { free(blk); free(B); return NULL; }
-  B->c = *cfg;
-  c = &B->c;
-  nr = c->nx + c->nout + c->nalg;
-  nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
-  nd = 5 * (nr + c->nin) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
-  B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
-  B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
-  B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
-  B->pbool = (int *)calloc((size_t)(c->n_pbool + 1), sizeof(int));
-  if (!B->vr || !B->d || !B->pint || !B->pbool) { destroy(B); free(blk); return NULL; }
-  vcur = B->vr;
-  dcur = B->d;
+    return 0;
+  for (i = 0; i < N_FN; i++)
+    if (fn_needed(cfg, i) && !cfg->fn[i]) return 0;
+  return 1;
+}
+
+/* the value references, copied into one allocation */
+static void copy_vrs(fmu_block *B, const fmu_config *cfg) {
+  fmu_config *c = &B->c;
+  unsigned *vcur = B->vr;
   c->vr_x = take_vr(&vcur, cfg->vr_x, c->nx);
   c->vr_der = take_vr(&vcur, cfg->vr_der, c->nx);
   c->vr_out = take_vr(&vcur, cfg->vr_out, c->nout);
@@ -534,6 +526,12 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   take_vr(&vcur, cfg->vr_der, c->nx);
   take_vr(&vcur, cfg->vr_out, c->nout);
   take_vr(&vcur, cfg->vr_res, c->nalg);
+}
+
+/* the configuration's values and the block's scratch, carved from one allocation */
+static void copy_values(fmu_block *B, const fmu_config *cfg, int nr) {
+  fmu_config *c = &B->c;
+  double *dcur = B->d;
   c->scale = take_d(&dcur, cfg->scale, nr + c->nin);
   c->hold = take_d(&dcur, cfg->hold, c->n_hold);
   c->preal = take_d(&dcur, cfg->preal, c->n_preal);
@@ -553,18 +551,48 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   B->f0 = take_d(&dcur, NULL, nr);
   B->u_set = take_d(&dcur, NULL, c->nin);
   B->u_new = take_d(&dcur, NULL, c->nin);
-  B->vr_new = (unsigned *)calloc((size_t)c->nin + 1, sizeof(unsigned));
-  if (!B->vr_new) { destroy(B); free(blk); return NULL; }
-  B->t_set = NAN;
   c->typical = take_d(&dcur, cfg->typical, nr + c->nin);
+}
+
+/* the finite-difference mask (all entries when none is given); 0 on success */
+static int copy_mask(fmu_block *B, const fmu_config *cfg, int nr) {
+  fmu_config *c = &B->c;
+  int i;
   B->mask = (int *)calloc((size_t)nr * (size_t)(nr + c->nin) + 1, sizeof(int));
-  if (!B->mask) { destroy(B); free(blk); return NULL; }
+  if (!B->mask) return -1;
   if (cfg->mask) memcpy(B->mask, cfg->mask, sizeof(int) * (size_t)nr * (size_t)(nr + c->nin));
   else for (i = 0; i < nr * (nr + c->nin); i++) B->mask[i] = 1;
   c->mask = B->mask;
-  for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) { destroy(B); free(blk); return NULL; }
-  for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) { destroy(B); free(blk); return NULL; }
+  return 0;
+}
+
+/* the block's arrays; 0 on success (else the caller destroys it) */
+static int block_fill(fmu_block *B, const fmu_config *cfg) {
+  fmu_config *c = &B->c;
+  int nr = c->nx + c->nout + c->nalg, i;
+  int nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
+  int nd = 5 * (nr + c->nin) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
+  B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
+  B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
+  B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
+  B->pbool = (int *)calloc((size_t)(c->n_pbool + 1), sizeof(int));
+  if (!B->vr || !B->d || !B->pint || !B->pbool) return -1;
+  copy_vrs(B, cfg);
+  copy_values(B, cfg, nr);
+  B->vr_new = (unsigned *)calloc((size_t)c->nin + 1, sizeof(unsigned));
+  if (!B->vr_new) return -1;
+  B->t_set = NAN;
+  if (copy_mask(B, cfg, nr) != 0) return -1;
+  for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) return -1;
+  for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) return -1;
   B->next_event = INFINITY;
+  return 0;
+}
+
+/* the struct the driver calls through */
+static void block_interface(fmu_block *B, cosim_block *blk) {
+  const fmu_config *c = &B->c;
+  int nr = c->nx + c->nout + c->nalg;
   B->blk = blk;
   blk->self = B;
   blk->n_rows = nr;
@@ -579,5 +607,17 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   blk->start = start;
   blk->quiet_next_time = c->cs;   /* communication points are not events worth a log entry */
   blk->message = message;
+}
+
+cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
+  cosim_block *blk;
+  fmu_block *B;
+  if (!config_valid(cfg)) return NULL;
+  blk = (cosim_block *)calloc(1, sizeof(cosim_block));
+  B = (fmu_block *)calloc(1, sizeof(fmu_block));
+  if (!blk || !B) { free(blk); free(B); return NULL; }
+  B->c = *cfg;
+  if (block_fill(B, cfg) != 0) { destroy(B); free(blk); return NULL; }
+  block_interface(B, blk);
   return blk;
 }

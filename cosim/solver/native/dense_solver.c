@@ -1,6 +1,8 @@
 /*
- * dense_solver.c -- SUNDIALS' dense LU with solves over the factors' nonzeros (see dense_solver.h).
+ * dense_solver.c -- SUNDIALS' dense LU with solves over the factors' nonzeros, and the FMU runtime's LU
+ * (see dense_solver.h).
  */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -143,4 +145,46 @@ int cosim_dense_check(int n, const double *a, const double *b, double *x, double
   free(lu);
   dense_content_free(c);
   return flag;
+}
+
+static void swap_rows(double *A, int n, int k, int p) {
+  int j;
+  for (j = 0; j < n; j++) {
+    double tmp = A[k + (size_t)n * j];
+    A[k + (size_t)n * j] = A[p + (size_t)n * j];
+    A[p + (size_t)n * j] = tmp;
+  }
+}
+
+int cosim_lu_factor(double *A, int n, int *piv) {
+  int i, j, k;
+  for (k = 0; k < n; k++) {
+    int p = k;
+    double best = fabs(A[k + (size_t)n * k]);
+    for (i = k + 1; i < n; i++)
+      if (fabs(A[i + (size_t)n * k]) > best) { best = fabs(A[i + (size_t)n * k]); p = i; }
+    if (!(best > 0.0) || !isfinite(best)) return -1;
+    piv[k] = p;
+    if (p != k) swap_rows(A, n, k, p);
+    for (i = k + 1; i < n; i++) {
+      double f = A[i + (size_t)n * k] / A[k + (size_t)n * k];
+      A[i + (size_t)n * k] = f;
+      for (j = k + 1; j < n; j++) A[i + (size_t)n * j] -= f * A[k + (size_t)n * j];
+    }
+  }
+  return 0;
+}
+
+void cosim_lu_solve(const double *A, int n, const int *piv, double *b) {
+  int i, j;
+  for (i = 0; i < n; i++) {
+    int p = piv[i];
+    if (p != i) { double tmp = b[i]; b[i] = b[p]; b[p] = tmp; }
+  }
+  for (i = 0; i < n; i++)
+    for (j = 0; j < i; j++) b[i] -= A[i + (size_t)n * j] * b[j];
+  for (i = n - 1; i >= 0; i--) {
+    for (j = i + 1; j < n; j++) b[i] -= A[i + (size_t)n * j] * b[j];
+    b[i] /= A[i + (size_t)n * i];
+  }
 }

@@ -23,4 +23,12 @@ SUNLinearSolver cosim_dense_solver(int n, SUNContext sunctx);
    SUNLS_LUFACT_FAIL (singular) or -1 (no memory). */
 int cosim_dense_check(int n, const double *a, const double *b, double *x, double *x_ref);
 
+/* The LU of the FMU runtime's Newton solves (cosim/fmi/exporter/runtime/fmu_model.c): partial
+   pivoting, row operations with f = a_ik / a_kk, in place on the column-major n x n A, pivots into
+   piv. Not SUNDlsMat_denseGETRF's arithmetic (it multiplies by the reciprocal pivot and solves U by
+   columns), so its bits differ: an exported FMU keeps these. 0, or -1 on a zero or non-finite pivot. */
+int cosim_lu_factor(double *A, int n, int *piv);
+/* b = A^-1 b from cosim_lu_factor's factors */
+void cosim_lu_solve(const double *A, int n, const int *piv, double *b);
+
 #endif

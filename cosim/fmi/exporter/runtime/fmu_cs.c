@@ -1,19 +1,19 @@
 /*
  * fmu_cs.c -- Co-Simulation of an exported cosim FMU on the simulator's own IDA driver.
  *
- * ida_driver.c (cosim/native) is compiled into this translation unit unchanged: the FMU solves its
- * DAE with the same calls, in the same order, as the native backend (IDAReInit + IDACalcIC after
- * every event, roots located by IDA inside each communication step). A communication step is one
- * output row of the driver: the handle's output grid is moved to (t, t + h) before each step, so
- * IDA keeps its history across steps and interpolates at t + h, as it does at output times.
- * The FMU's SUNDIALS libraries are the scikit-sundae wheel's, bundled next to the binary.
+ * ida_driver.c (cosim/solver/native) is linked into the FMU unchanged, with its event interpreter
+ * and linear solvers: the FMU solves its DAE with the same calls, in the same order, as the native
+ * backend (IDAReInit + IDACalcIC after every event, roots located by IDA inside each communication
+ * step). A communication step is one output row of the driver: the handle's output grid is moved to
+ * (t, t + h) before each step, so IDA keeps its history across steps and interpolates at t + h, as it
+ * does at output times. The FMU's SUNDIALS libraries are the scikit-sundae wheel's, bundled next to
+ * the binary.
  */
 #include <limits.h>
+#include <stdlib.h>
+#include <string.h>
 
-#include "ida_driver.c"
-#include "ls_ops.c"         /* the driver's custom linear solvers (cosim/native) */
-#include "block_solver.c"
-#include "dense_solver.c"
+#include "ida_driver.h"
 #include "fmu_model.h"
 
 /* The exported FMU always takes the dense or band linear solver (small systems): SuperLU_MT and its
@@ -51,84 +51,99 @@ static int cs_fail(fmu_inst *m, const char *what) {
   return -1;
 }
 
-int fmu_cs_start(fmu_inst *m) {
-  cosim_problem pb;
-  cosim_stats st;
-  cs_data *d;
-  int i, rc, n = fmu_n;
-  double t;
-  fmu_cs_free(m);
-  d = (cs_data *)calloc(1, sizeof(cs_data));
-  if (!d) return -1;
-  m->cs = d;
+/* the step's buffers: one output row and an event log of cap entries */
+static cs_data *cs_data_new(void) {
+  cs_data *d = (cs_data *)calloc(1, sizeof(cs_data));
+  if (!d) return NULL;
   d->cap = 4 * fmu_n_events + 8;
-  d->yrow = (double *)calloc((size_t)n, sizeof(double));
-  d->yprow = (double *)calloc((size_t)n, sizeof(double));
+  d->yrow = (double *)calloc((size_t)fmu_n, sizeof(double));
+  d->yprow = (double *)calloc((size_t)fmu_n, sizeof(double));
   d->mrow = (int *)calloc((size_t)(fmu_n_modes > 0 ? fmu_n_modes : 1), sizeof(int));
   d->ev_t = (double *)calloc((size_t)d->cap, sizeof(double));
   d->ev_i = (int *)calloc((size_t)d->cap, sizeof(int));
   d->ev_d = (int *)calloc((size_t)d->cap, sizeof(int));
+  return d;
+}
+
+/* the driver's problem: sizes, tolerances and solver settings from the generated data */
+static void problem_solver(fmu_inst *m, cosim_problem *pb) {
+  pb->n = fmu_n;
+  pb->n_events = fmu_n_events;
+  pb->n_modes = fmu_n_modes;
+  pb->n_outputs = fmu_n_outputs;
+  pb->n_params = fmu_n_params;
+  pb->n_out = INT_MAX;
+  pb->rtol = fmu_rtol;
+  pb->t0 = m->t;
+  pb->dt = 1.0;
+  pb->t_end = m->stop_defined ? m->t_stop : 1e300;
+  pb->first_step = fmu_first_step;
+  pb->min_step = fmu_min_step;
+  pb->max_step = fmu_max_step;
+  pb->calc_init_dt = fmu_calc_init_dt;
+  pb->max_order = fmu_max_order;
+  pb->max_nonlin_iters = fmu_max_nonlin_iters;
+  pb->max_conv_fails = fmu_max_conv_fails;
+  pb->max_num_steps = fmu_max_num_steps;
+  pb->atol = m->cs_atol;
+  pb->id = fmu_id;
+  pb->linsol = fmu_linsol;
+  pb->mu = fmu_mu;
+  pb->ml = fmu_ml;
+  pb->ordering = 3;
+  pb->nthreads = 1;
+  pb->nnz = fmu_nnz;
+  pb->colptr = fmu_colptr;
+  pb->rowidx = fmu_rowidx;
+}
+
+/* the driver's problem: the event table and the model context */
+static void problem_events(fmu_inst *m, cosim_problem *pb) {
+  pb->ev_direction = fmu_ev_direction;
+  pb->ev_action = fmu_ev_action;
+  pb->n_time_events = fmu_n_time_events;
+  pb->te_time = fmu_te_time;
+  pb->te_action = fmu_te_action;
+  pb->act_slot = fmu_act_slot;
+  pb->act_trans_start = fmu_act_trans_start;
+  pb->act_trans_count = fmu_act_trans_count;
+  pb->trans_from = fmu_trans_from;
+  pb->trans_to = fmu_trans_to;
+  pb->act_reset = fmu_act_reset;
+  pb->act_block = fmu_act_block;
+  pb->chatter_window = fmu_chatter_window;
+  pb->chatter_warn = fmu_chatter_warn;
+  pb->chatter_max = fmu_chatter_max;
+  pb->max_events = INT_MAX - 1;
+  pb->p = m->p;
+  pb->nominal = fmu_nominal;
+  pb->row_nominal = fmu_row_nominal;
+  pb->act_chatter = fmu_act_chatter;
+  pb->n_chatter = fmu_n_chatter;
+}
+
+int fmu_cs_start(fmu_inst *m) {
+  cosim_problem pb;
+  cosim_stats st;
+  cs_data *d;
+  int i, rc;
+  double t;
+  fmu_cs_free(m);
+  d = cs_data_new();
+  if (!d) return -1;
+  m->cs = d;
   if (!d->yrow || !d->yprow || !d->mrow || !d->ev_t || !d->ev_i || !d->ev_d) return cs_fail(m, "out of memory");
-  for (i = 0; i < n; i++) m->cs_atol[i] = fmu_atol_fraction;
+  for (i = 0; i < fmu_n; i++) m->cs_atol[i] = fmu_atol_fraction;
   memset(&pb, 0, sizeof(pb));
-  pb.n = n;
-  pb.n_events = fmu_n_events;
-  pb.n_modes = fmu_n_modes;
-  pb.n_outputs = fmu_n_outputs;
-  pb.n_params = fmu_n_params;
-  pb.n_out = INT_MAX;
-  pb.rtol = fmu_rtol;
-  pb.t0 = m->t;
-  pb.dt = 1.0;
-  pb.t_end = m->stop_defined ? m->t_stop : 1e300;
-  pb.first_step = fmu_first_step;
-  pb.min_step = fmu_min_step;
-  pb.max_step = fmu_max_step;
-  pb.calc_init_dt = fmu_calc_init_dt;
-  pb.max_order = fmu_max_order;
-  pb.max_nonlin_iters = fmu_max_nonlin_iters;
-  pb.max_conv_fails = fmu_max_conv_fails;
-  pb.max_num_steps = fmu_max_num_steps;
-  pb.atol = m->cs_atol;
-  pb.id = fmu_id;
-  pb.linsol = fmu_linsol;
-  pb.mu = fmu_mu;
-  pb.ml = fmu_ml;
-  pb.ordering = 3;
-  pb.nthreads = 1;
-  pb.nnz = fmu_nnz;
-  pb.colptr = fmu_colptr;
-  pb.rowidx = fmu_rowidx;
-  pb.ev_direction = fmu_ev_direction;
-  pb.ev_action = fmu_ev_action;
-  pb.n_time_events = fmu_n_time_events;
-  pb.te_time = fmu_te_time;
-  pb.te_action = fmu_te_action;
-  pb.act_slot = fmu_act_slot;
-  pb.act_trans_start = fmu_act_trans_start;
-  pb.act_trans_count = fmu_act_trans_count;
-  pb.trans_from = fmu_trans_from;
-  pb.trans_to = fmu_trans_to;
-  pb.act_reset = fmu_act_reset;
-  pb.act_block = fmu_act_block;
-  pb.chatter_window = fmu_chatter_window;
-  pb.chatter_warn = fmu_chatter_warn;
-  pb.chatter_max = fmu_chatter_max;
-  pb.max_events = INT_MAX - 1;
-  pb.p = m->p;
-  pb.nominal = fmu_nominal;
-  pb.row_nominal = fmu_row_nominal;
-  pb.act_chatter = fmu_act_chatter;
-  pb.n_chatter = fmu_n_chatter;
+  problem_solver(m, &pb);
+  problem_events(m, &pb);
   d->h = cosim_create(&pb, &st);
   if (!d->h) {
     fmu_logf(m, FMU_ERROR, "logStatusError", "cannot create the IDA instance: %s", st.message);
     return -1;
   }
-  if (m->te_next > 0) d->h->pb.n_time_events = 0;   /* a restored state: its time events are behind it */
-  rc = cosim_start(d->h, m->z, m->zp, m->mode);
-  d->h->pb.n_time_events = fmu_n_time_events;
-  if (m->te_next > 0) d->h->te_next = m->te_next;
+  /* a restored state (te_next > 0): its time events are behind it */
+  rc = cosim_start_resume(d->h, m->z, m->zp, m->mode, m->te_next);
   if (rc < 0) return cs_fail(m, "IDA start (consistent initial conditions)");
   m->te_next = d->h->te_next;   /* time events at or before the start are applied by cosim_start (not logged) */
   cosim_get_state(d->h, &t, m->z, m->zp, m->mode);
@@ -150,12 +165,28 @@ int fmu_cs_restart(fmu_inst *m) {
   h->finished = 0;
   h->st.status = 0;
   h->te_next = m->te_next;
-  if (reinit(h, m->t) < 0) return cs_fail(m, "IDA restart (consistent initial conditions)");
+  if (cosim_reinit(h, m->t) < 0) return cs_fail(m, "IDA restart (consistent initial conditions)");
   h->st.t = m->t;
   cosim_get_state(h, &m->t, m->z, m->zp, m->mode);
   m->solved = 1;
   m->inputs_changed = 0;
   return 0;
+}
+
+/* the driver's output for one step: one row and the step's event log */
+static cosim_chunk one_row(cs_data *d) {
+  cosim_chunk c;
+  memset(&c, 0, sizeof(c));
+  c.max_rows = 1;
+  c.t = d->trow;
+  c.y = d->yrow;
+  c.yp = d->yprow;
+  c.mode = d->mrow;
+  c.max_ev = d->cap;
+  c.ev_t = d->ev_t;
+  c.ev_i = d->ev_i;
+  c.ev_d = d->ev_d;
+  return c;
 }
 
 int fmu_cs_step(fmu_inst *m, double t, double hstep) {
@@ -171,15 +202,14 @@ int fmu_cs_step(fmu_inst *m, double t, double hstep) {
   h->k = 1;
   h->finished = 0;
   for (guard = 0; guard < 1000000; guard++) {
-    int rows = 0, nev = 0, status;
-    status = cosim_advance(h, 1, d->trow, d->yrow, d->yprow, d->mrow, &rows, d->cap, d->ev_t, d->ev_i,
-                           d->ev_d, &nev);
-    m->n_events += nev;
-    if (nev > 0) m->last_event = d->ev_t[nev - 1];
+    cosim_chunk c = one_row(d);
+    int status = cosim_advance(h, &c);
+    m->n_events += c.n_ev;
+    if (c.n_ev > 0) m->last_event = d->ev_t[c.n_ev - 1];
     if (status < 0 || status == COSIM_CHATTER || status == COSIM_EVENT_LOG_FULL ||
         status == COSIM_BLOCK_FAILED)
       return cs_fail(m, "IDA integration");
-    if (rows >= 1) break;
+    if (c.n_rows >= 1) break;
   }
   memcpy(m->z, d->yrow, sizeof(double) * (size_t)fmu_n);
   memcpy(m->zp, d->yprow, sizeof(double) * (size_t)fmu_n);

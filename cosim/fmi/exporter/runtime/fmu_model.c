@@ -11,6 +11,7 @@
  * the simulator interprets (mode transitions, state resets).
  */
 #include <math.h>
+#include <limits.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -18,6 +19,7 @@
 #include <string.h>
 
 #include "fmu_model.h"
+#include "dense_solver.h"
 
 #define NEWTON_MAX_ITERS 50
 #define NEWTON_TOL 1e-12   /* relative, per unknown */
@@ -70,6 +72,47 @@ static void load_starts(fmu_inst *m) {
   m->t_stop = 0.0;
 }
 
+/* each event that acted, as the FMU counts and logs it */
+static void event_logged(void *owner, int ev, int dir, double t, int changed) {
+  fmu_inst *m = (fmu_inst *)owner;
+  (void)dir;
+  if (ev < fmu_n_events) m->hit[ev] = 1;
+  m->n_events++;
+  m->last_event = t;
+  if (ev < fmu_n_events)
+    fmu_logf(m, FMU_OK, "logEvents", "event %d at t=%.17g%s", ev, t, changed ? " (mode or state changed)" : "");
+  else
+    fmu_logf(m, FMU_OK, "logEvents", "time event %d at t=%.17g", ev - fmu_n_events, t);
+}
+
+/* the simulator's event table and its interpreter (no external blocks, no chatter guard: an
+   importer steps through the events) */
+static int events_init(fmu_inst *m) {
+  cosim_event_table *T = &m->evt;
+  T->n_root = fmu_n_events;
+  T->ev_action = fmu_ev_action;
+  T->n_time = fmu_n_time_events;
+  T->te_time = fmu_te_time;
+  T->te_action = fmu_te_action;
+  T->act_slot = fmu_act_slot;
+  T->act_trans_start = fmu_act_trans_start;
+  T->act_trans_count = fmu_act_trans_count;
+  T->trans_from = fmu_trans_from;
+  T->trans_to = fmu_trans_to;
+  T->act_reset = fmu_act_reset;
+  T->act_block = fmu_act_block;
+  T->act_chatter = fmu_act_chatter;
+  m->ev.table = T;
+  m->ev.ctx = &m->ctx;
+  m->ev.mode = m->mode;
+  m->ev.max_events = LONG_MAX;
+  m->ev.logged = event_logged;
+  m->ev.owner = m;
+  m->ev.message = m->ev_message;
+  m->ev.message_size = sizeof(m->ev_message);
+  return cosim_events_init(&m->ev, 0, 0, 0, 0.0);
+}
+
 fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   fmu_inst *m = (fmu_inst *)calloc(1, sizeof(fmu_inst));
   size_t n = at_least1(fmu_n), no = at_least1(fmu_n_outputs), ni = at_least1(fmu_n_inputs);
@@ -85,6 +128,7 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   ALLOC(m->g_ref, double, ne);
   ALLOC(m->g_max, double, ne);
   ALLOC(m->hit, int, ne);
+  ALLOC(m->found, int, ne);
   ALLOC(m->g, double, ne);
   ALLOC(m->out, double, no);
   ALLOC(m->res, double, n);
@@ -114,6 +158,7 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   m->ctx.elements = NULL;
   m->ctx.n_kinds = 0;
   m->ctx.n = fmu_n;
+  if (events_init(m) != 0) { fmu_free(m); return NULL; }
   load_starts(m);
   m->phase = PH_INSTANTIATED;
   return m;
@@ -125,7 +170,8 @@ void fmu_free(fmu_inst *m) {
   free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->hit); free(m->g); free(m->out); free(m->res);
   free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->w_old); free(m->seed_z); free(m->dz); free(m->dzp);
   free(m->dres_du); free(m->dy); free(m->dyp); free(m->du); free(m->u_seed); free(m->mode);
-  free(m->piv); free(m->want); free(m->cs_atol);
+  free(m->piv); free(m->want); free(m->cs_atol); free(m->found);
+  cosim_events_free(&m->ev);
   free(m);
 }
 
@@ -133,45 +179,6 @@ void fmu_reset(fmu_inst *m) {
   fmu_cs_free(m);
   load_starts(m);
   m->phase = PH_INSTANTIATED;
-}
-
-/* ---------------- dense linear algebra (n is small: the export refuses large systems) -------- */
-static int lu_factor(double *A, int n, int *piv) {
-  int i, j, k;
-  for (k = 0; k < n; k++) {
-    int p = k;
-    double best = fabs(A[k + (size_t)n * k]);
-    for (i = k + 1; i < n; i++)
-      if (fabs(A[i + (size_t)n * k]) > best) { best = fabs(A[i + (size_t)n * k]); p = i; }
-    if (!(best > 0.0) || !isfinite(best)) return -1;
-    piv[k] = p;
-    if (p != k)
-      for (j = 0; j < n; j++) {
-        double tmp = A[k + (size_t)n * j];
-        A[k + (size_t)n * j] = A[p + (size_t)n * j];
-        A[p + (size_t)n * j] = tmp;
-      }
-    for (i = k + 1; i < n; i++) {
-      double f = A[i + (size_t)n * k] / A[k + (size_t)n * k];
-      A[i + (size_t)n * k] = f;
-      for (j = k + 1; j < n; j++) A[i + (size_t)n * j] -= f * A[k + (size_t)n * j];
-    }
-  }
-  return 0;
-}
-
-static void lu_solve(const double *A, int n, const int *piv, double *b) {
-  int i, j;
-  for (i = 0; i < n; i++) {
-    int p = piv[i];
-    if (p != i) { double tmp = b[i]; b[i] = b[p]; b[p] = tmp; }
-  }
-  for (i = 0; i < n; i++)
-    for (j = 0; j < i; j++) b[i] -= A[i + (size_t)n * j] * b[j];
-  for (i = n - 1; i >= 0; i--) {
-    for (j = i + 1; j < n; j++) b[i] -= A[i + (size_t)n * j] * b[j];
-    b[i] /= A[i + (size_t)n * i];
-  }
 }
 
 /* dense column-major J(cj) from the generated CSC values */
@@ -195,7 +202,7 @@ static int newton_matrix(fmu_inst *m) {
       size_t q = i + (size_t)n * j;
       m->M[q] = fmu_id[j] != 0.0 ? m->M[q] - m->J0[q] : m->J0[q];
     }
-  return lu_factor(m->M, n, m->piv);
+  return cosim_lu_factor(m->M, n, m->piv);
 }
 
 /* the unknown i of the Newton iteration: z' of a differential variable, z of an algebraic one */
@@ -237,7 +244,7 @@ static int solve(fmu_inst *m) {
     }
     refresh = 0;
     for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
-    lu_solve(m->M, n, m->piv, m->rhs);
+    cosim_lu_solve(m->M, n, m->piv, m->rhs);
     for (i = 0; i < n; i++) {
       double *w = unknown(m, i);
       double r;
@@ -397,42 +404,25 @@ static int fired(const fmu_inst *m, int e) {
   return (before < 0.0 && now >= -eps) || (before > 0.0 && now <= eps);
 }
 
-/* action a of the simulator's event table: 1 changed, 0 logged only, -1 spurious */
-static int apply_action(fmu_inst *m, int a) {
-  int slot = fmu_act_slot[a], changed = 0, j;
-  if (slot >= 0) {
-    int found = -1;
-    for (j = fmu_act_trans_start[a]; j < fmu_act_trans_start[a] + fmu_act_trans_count[a]; j++)
-      if (fmu_trans_from[j] == m->mode[slot]) { found = j; break; }
-    if (found < 0) return -1;
-    m->mode[slot] = fmu_trans_to[found];
-    changed = 1;
-  }
-  if (fmu_act_reset[a] >= 0) {
-    cosim_reset(&m->ctx, fmu_act_reset[a], m->t, m->z, m->zp);
-    changed = 1;
-  }
-  return changed;
-}
-
 /* like the driver, a time event at (or past) the stop time is not applied */
 static int at_stop(const fmu_inst *m, int k) { return m->stop_defined && fmu_te_time[k] >= m->t_stop; }
 
+static cosim_event_point here(fmu_inst *m) {
+  cosim_event_point at;
+  at.t = m->t;
+  at.y = m->z;
+  at.yp = m->zp;
+  return at;
+}
+
 /* the time events due at the current time (all up to it), as the driver applies them: each a restart;
-   returns 1 if any was applied */
+   returns 1 if any was applied. logged 0: at the start, acting on the initial state (as cosim_start). */
 static int time_events_due(fmu_inst *m, int logged) {
-  int any = 0;
   double t = m->t, slack = 1e-12 * (fabs(t) > 1.0 ? fabs(t) : 1.0);
-  while (m->te_next < fmu_n_time_events && fmu_te_time[m->te_next] <= t + slack && !at_stop(m, m->te_next)) {
-    int c = apply_action(m, fmu_te_action[m->te_next]);
-    m->te_next++;
-    if (c < 0) continue;
-    any = 1;
-    if (!logged) continue;   /* at the start: acting on the initial state, not logged (as cosim_start) */
-    m->n_events++;
-    m->last_event = t;
-    fmu_logf(m, FMU_OK, "logEvents", "time event %d at t=%.17g", m->te_next - 1, t);
-  }
+  cosim_event_point at = here(m);
+  int stop = 0, any;
+  any = cosim_time_events_handle(&m->ev, &m->te_next, t + slack, m->stop_defined ? m->t_stop : INFINITY, &at,
+                                 logged, &stop);
   if (any) m->solved = 0;
   return any;
 }
@@ -460,23 +450,18 @@ int fmu_exit_init(fmu_inst *m) {
 
 
 int fmu_update_discrete(fmu_inst *m, int *values_changed, int *next_defined, double *next_time) {
-  int e, changed = 0;
+  int e, changed, stop = 0;
+  cosim_event_point at;
   *values_changed = 0;
   *next_defined = 0;
   *next_time = 0.0;
   if (indicators(m) != 0) return FMU_ERROR;
   for (e = 0; e < fmu_n_events; e++) {
-    int c;
     m->hit[e] = 0;
-    if (!fired(m, e)) continue;
-    c = apply_action(m, fmu_ev_action[e]);
-    if (c < 0) continue;
-    m->hit[e] = 1;
-    m->n_events++;
-    m->last_event = m->t;
-    fmu_logf(m, FMU_OK, "logEvents", "event %d at t=%.17g%s", e, m->t, c ? " (mode or state changed)" : "");
-    changed |= c;
+    m->found[e] = fired(m, e);
   }
+  at = here(m);
+  changed = cosim_roots_handle(&m->ev, m->found, &at, &stop);
   if (time_events_due(m, 1)) changed = 1;   /* a scheduled time is a restart (the driver's rule) */
   if (changed) {
     m->solved = 0;
@@ -561,41 +546,45 @@ int fmu_get_indicators(fmu_inst *m, double *g, size_t ng) {
   return FMU_OK;
 }
 
-/* exact directional derivatives: knowns are states and inputs; unknowns derivatives, outputs,
-   algebraic (local) variables and states */
-int fmu_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsigned *known, size_t nk,
-                    const double *seed, double *sens) {
-  int n = fmu_n, no = fmu_n_outputs, ni = fmu_n_inputs, i, j, q;
+/* the knowns of a directional derivative must be states or inputs, the unknowns derivatives, outputs,
+   algebraic (local) variables or states */
+static int check_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsigned *known, size_t nk) {
   size_t k;
   for (k = 0; k < nk; k++) {
-    if (check_vr(m, known[k]) != 0) return FMU_ERROR;
+    if (check_vr(m, known[k]) != 0) return -1;
     if (fmu_vr_kind[known[k]] != VR_STATE && fmu_vr_kind[known[k]] != VR_INPUT) {
       fmu_logf(m, FMU_ERROR, "logStatusError", "known %u is neither a continuous state nor an input", known[k]);
-      return FMU_ERROR;
+      return -1;
     }
   }
   for (k = 0; k < nu; k++) {
     int kind;
-    if (check_vr(m, unknown[k]) != 0) return FMU_ERROR;
+    if (check_vr(m, unknown[k]) != 0) return -1;
     kind = fmu_vr_kind[unknown[k]];
     if (kind != VR_DER && kind != VR_OUTPUT && kind != VR_ALG && kind != VR_STATE) {
       fmu_logf(m, FMU_ERROR, "logStatusError", "unknown %u is not a derivative, output or local variable",
                unknown[k]);
-      return FMU_ERROR;
+      return -1;
     }
   }
-  if (solve(m) != 0) return FMU_ERROR;
-  if (n > 0 && newton_matrix(m) != 0) {
-    fmu_logf(m, FMU_ERROR, "logStatusError", "singular Newton matrix at t=%.17g", m->t);
-    return FMU_ERROR;
-  }
-  memset(m->seed_z, 0, sizeof(double) * at_least1(n));
-  memset(m->u_seed, 0, sizeof(double) * at_least1(ni));
+  return 0;
+}
+
+/* the seeds: scaled states into seed_z, inputs into u_seed */
+static void directional_seeds(fmu_inst *m, const unsigned *known, size_t nk, const double *seed) {
+  size_t k;
+  memset(m->seed_z, 0, sizeof(double) * at_least1(fmu_n));
+  memset(m->u_seed, 0, sizeof(double) * at_least1(fmu_n_inputs));
   for (k = 0; k < nk; k++) {
     int idx = fmu_vr_index[known[k]];
     if (fmu_vr_kind[known[k]] == VR_STATE) m->seed_z[idx] += seed[k] / fmu_nominal[idx];
     else m->u_seed[idx] += seed[k];
   }
+}
+
+/* the implicit function theorem: M dw = -(dF/dz seed_z + dF/du u_seed); dz, dzp the variables' changes */
+static void directional_unknowns(fmu_inst *m) {
+  int n = fmu_n, ni = fmu_n_inputs, i, j, q;
   if (ni > 0) fmu_dres_du(&m->ctx, m->t, m->z, m->zp, m->dres_du);
   for (i = 0; i < n; i++) {
     double r = 0.0;
@@ -604,23 +593,42 @@ int fmu_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsig
     for (q = 0; q < ni; q++) r += m->dres_du[i + (size_t)n * q] * m->u_seed[q];
     m->rhs[i] = -r;
   }
-  if (n > 0) lu_solve(m->M, n, m->piv, m->rhs);
+  if (n > 0) cosim_lu_solve(m->M, n, m->piv, m->rhs);
   for (j = 0; j < n; j++) {
     m->dz[j] = fmu_id[j] != 0.0 ? m->seed_z[j] : m->rhs[j];
     m->dzp[j] = fmu_id[j] != 0.0 ? m->rhs[j] : 0.0;
   }
-  if (no > 0) fmu_dout(&m->ctx, m->t, m->z, m->zp, m->dy, m->dyp, m->du);
+}
+
+/* the change of output idx: through the variables and the inputs */
+static double output_sensitivity(const fmu_inst *m, int idx) {
+  int n = fmu_n, no = fmu_n_outputs, ni = fmu_n_inputs, j, q;
+  double s = 0.0;
+  for (j = 0; j < n; j++) s += m->dy[idx + (size_t)no * j] * m->dz[j] + m->dyp[idx + (size_t)no * j] * m->dzp[j];
+  for (q = 0; q < ni; q++) s += m->du[idx + (size_t)no * q] * m->u_seed[q];
+  return s;
+}
+
+/* exact directional derivatives: knowns are states and inputs; unknowns derivatives, outputs,
+   algebraic (local) variables and states */
+int fmu_directional(fmu_inst *m, const unsigned *unknown, size_t nu, const unsigned *known, size_t nk,
+                    const double *seed, double *sens) {
+  size_t k;
+  if (check_directional(m, unknown, nu, known, nk) != 0) return FMU_ERROR;
+  if (solve(m) != 0) return FMU_ERROR;
+  if (fmu_n > 0 && newton_matrix(m) != 0) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "singular Newton matrix at t=%.17g", m->t);
+    return FMU_ERROR;
+  }
+  directional_seeds(m, known, nk, seed);
+  directional_unknowns(m);
+  if (fmu_n_outputs > 0) fmu_dout(&m->ctx, m->t, m->z, m->zp, m->dy, m->dyp, m->du);
   for (k = 0; k < nu; k++) {
     int idx = fmu_vr_index[unknown[k]];
     switch (fmu_vr_kind[unknown[k]]) {
     case VR_DER: sens[k] = fmu_nominal[idx] * m->dzp[idx]; break;
     case VR_ALG: case VR_STATE: sens[k] = fmu_nominal[idx] * m->dz[idx]; break;
-    default: {
-      double s = 0.0;
-      for (j = 0; j < n; j++) s += m->dy[idx + (size_t)no * j] * m->dz[j] + m->dyp[idx + (size_t)no * j] * m->dzp[j];
-      for (q = 0; q < ni; q++) s += m->du[idx + (size_t)no * q] * m->u_seed[q];
-      sens[k] = s;
-    }
+    default: sens[k] = output_sensitivity(m, idx);
     }
   }
   return FMU_OK;

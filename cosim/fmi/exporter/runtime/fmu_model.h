@@ -9,7 +9,7 @@
  *                  inputs and of its outputs (cosim.fmi.exporter.csource);
  *   fmu_model.c    this runtime: Model Exchange derivatives by Newton on the generated Jacobian,
  *                  events, value access, directional derivatives, FMU state;
- *   fmu_cs.c       Co-Simulation on the simulator's own IDA driver (ida_driver.c, included);
+ *   fmu_cs.c       Co-Simulation on the simulator's own IDA driver (ida_driver.c and its units, linked);
  * and one FMI layer, fmi3_api.c or fmi2_api.c.
  */
 #ifndef COSIM_FMU_MODEL_H
@@ -17,6 +17,7 @@
 
 #include <stddef.h>
 #include "cosim_model.h"
+#include "events.h"
 
 /* ---- generated data (fmu_data.c) ---- */
 extern const char fmu_token[];
@@ -67,13 +68,16 @@ typedef struct fmu_inst {
   int stop_defined;
   double *p, *z, *zp, *g_ref, *g_max, *g, *out, *res, *jv, *J0, *M, *rhs, *seed_z, *dz, *dzp, *dres_du, *dy,
       *dyp, *du, *u_seed, *w_old;
-  int *mode, *piv, *want, *hit;
+  int *mode, *piv, *want, *hit, *found;
   int solved;               /* z, zp consistent with t, states, inputs, modes */
   int inputs_changed;       /* CS: an input moved since the last step */
   long n_events;
   int te_next;              /* next scheduled (time) event */
   double last_event;        /* time of the latest event that acted or was logged (none yet: the start time) */
   cosim_ctx ctx;
+  cosim_event_table evt;    /* the generated event table (fmu_data.c) */
+  cosim_interp ev;          /* its interpreter (events.c), on z, z', mode */
+  char ev_message[256];
   void *cs;                 /* CS: the IDA driver's handle (fmu_cs.c) */
   double *cs_atol;
 } fmu_inst;
