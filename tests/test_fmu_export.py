@@ -601,7 +601,7 @@ def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
     src = tmp_path / "fmu" / "sources"
     readme = (src / "README.txt").read_text()
     units = readme.split("Translation units:")[1].splitlines()[0].split()
-    assert "ida_driver.c" not in units and "model.c" in units
+    assert "ida_driver.c" in units and "events.c" in units and "model.c" in units
     libs = native_backend.find_sundials()
     rebuilt = tmp_path / "rebuilt" / "binaries" / "x86_64-linux"
     rebuilt.mkdir(parents=True)
