@@ -6,9 +6,10 @@
  * w = (z'_differential, z_algebraic) solve F = 0 by Newton's method with the generated analytic
  * Jacobian: dF/dz' = J(cj = 1) - J(cj = 0) for the differential columns, dF/dz = J(cj = 0) for the
  * algebraic ones. Exact directional derivatives follow from the implicit function theorem with the
- * same matrix. Events: an indicator fires when it crosses zero in its declared direction since the
- * last event (the driver's IDASetRootDirection semantics); its action comes from the same event table
- * the simulator interprets (mode transitions, state resets).
+ * same matrix (its LU: cosim_lu_factor, dense_solver.c). Events: an indicator fires when it crosses
+ * zero in its declared direction since the last event (the driver's IDASetRootDirection semantics);
+ * what it does is decided by the driver's own interpreter of the event table (events.c: mode
+ * transitions, state resets, spurious roots, time events).
  */
 #include <math.h>
 #include <limits.h>
