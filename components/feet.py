@@ -1,5 +1,4 @@
-"""Two lumped feet joined by the actuator (docs/performance.md §1), and the anisotropic friction law
-the planar gait (gait.py) shares.
+"""Two lumped feet joined by the actuator (docs/performance.md §1).
 
 The front and rear feet are point masses M on the ground, joined by the actuator, modelled as
 a spring-damper whose rest length is the actuator's length L0 (1 + eps) (eps: the actuator's
@@ -17,56 +16,20 @@ forward easily and anchor against backward motion, [SM] Fig. S2)::
 
 (Fmu -> +mu_f N for v >> vs, -> -mu_b N for v << -vs). Fa > 0 compresses the actuator: it is
 the force the ground exerts through the feet that resists extension (output ``axial_force``).
-The friction power Fmu(vf) vf + Fmu(vr) vr >= 0 is output as ``dissipation``.
+The friction power Fmu(vf) vf + Fmu(vr) vr >= 0 is output as ``dissipation``. The law is
+components/friction.py's ``"product"`` axis law (its ``creep_velocity`` inverts it).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from cosim.core.component import Component, Equations, Input, Row, Var, param
-from cosim.core.expr import tanh
+from cosim.components.friction import AXIS_LAWS
 
 STANDARD_GRAVITY = 9.80665   # m/s^2 (CGPM 1901, the conventional value)
-
-
-def anisotropic_friction(v, normal, mu_forward, mu_backward, slip_velocity):
-    r"""Regularised anisotropic Coulomb friction magnitude-with-sign Fmu(v) [N] (docs/performance.md §1):
-
-    .. math:: F_\mu(v) = N\,(\bar\mu + \Delta\mu\,\tanh(v/v_s))\,\tanh(v/v_s),\quad
-              \bar\mu = (\mu_f + \mu_b)/2,\ \Delta\mu = (\mu_f - \mu_b)/2
-
-    The force on the body is -Fmu(v): it opposes the sliding velocity v, reaching mu_f N
-    forward (v >> v_s) and mu_b N backward (v << -v_s). Its slope is
-    N sech^2(v/v_s) (mubar + 2 dmu T)/v_s, T = tanh(v/v_s): monotone only while mu_b <= 3 mu_f.
-    With a stronger anisotropy (the defaults: 0.8 > 3 x 0.1) the forward branch peaks at
-    N mubar^2 / (4 |dmu|) (0.145 N per N for the defaults) where T = mubar / (2 |dmu|) and falls
-    back to mu_f N, a static peak as on a Stribeck curve. The feet carry mass, so the negative
-    slope is harmless here; the quasi-static gait uses the monotone law of gait.py.
-    """
-    t = tanh(v / slip_velocity)
-    mean = 0.5 * (mu_forward + mu_backward)
-    half = 0.5 * (mu_forward - mu_backward)
-    return normal * (mean + half * t) * t
-
-
-def creep_velocity(force, normal, mu_forward, mu_backward, slip_velocity):
-    """The sliding velocity v [m/s] at which the regularised law transmits the friction force
-    ``force`` = Fmu(v) [N] (|force| below the Coulomb limit in that direction): the creep of a
-    contact that an ideal Coulomb law would hold still. Inverts Fmu: with T = tanh(v/vs),
-    dmu T^2 + mubar T - F/N = 0, the root on the branch through v = 0, and v = vs atanh(T);
-    isotropic (mu_f = mu_b = mu): v = vs atanh(F/(mu N)). Refused at or beyond -mu_b N and mu_f N.
-    Floats only (a bound for tests and reports)."""
-    mean, half = 0.5 * (mu_forward + mu_backward), 0.5 * (mu_forward - mu_backward)
-    ratio = force / normal
-    if not -mu_backward < ratio < mu_forward:
-        raise ValueError(f"force {force:g} N is at or beyond the Coulomb limit (mu_f {mu_forward:g}, "
-                         f"mu_b {mu_backward:g}, N {normal:g} N): no creep velocity")
-    t = ratio / mean if half == 0.0 else (-mean + math.sqrt(mean * mean + 4.0 * half * ratio)) / (2.0 * half)
-    return slip_velocity * math.atanh(t)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -98,6 +61,7 @@ class LumpedFeet(Component):
 
     type_name = "lumped_feet"
     Params = LumpedFeetParams
+    friction_law = "product"   # AXIS_LAWS entry: docs/performance.md §1's Fmu, the force resisting the sliding
     states = (Var("front_position", "m", "front foot position xf", 0.05),
               Var("front_velocity", "m/s", "front foot velocity vf", 0.01),
               Var("rear_position", "m", "rear foot position xr", 0.05),
@@ -140,10 +104,9 @@ class LumpedFeet(Component):
         normal = p.foot_mass * p.gravity
         link = (p.stiffness * (p.rest_length * (1.0 + s.u.extension) - (x.front_position - x.rear_position))
                 - p.damping * (x.front_velocity - x.rear_velocity))
-        fmu_front = anisotropic_friction(x.front_velocity, normal, p.forward_friction, p.backward_friction,
-                                         p.slip_velocity)
-        fmu_rear = anisotropic_friction(x.rear_velocity, normal, p.forward_friction, p.backward_friction,
-                                        p.slip_velocity)
+        law = AXIS_LAWS[self.friction_law]
+        fmu_front = law.force(x.front_velocity, normal, p.forward_friction, p.backward_friction, p.slip_velocity)
+        fmu_rear = law.force(x.rear_velocity, normal, p.forward_friction, p.backward_friction, p.slip_velocity)
         force_nominal = normal * p.backward_friction + normal * p.forward_friction
         rows = [Row(dx.front_position - x.front_velocity, 0.01),
                 Row(p.foot_mass * dx.front_velocity - (link - fmu_front), force_nominal),

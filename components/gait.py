@@ -31,7 +31,7 @@ laterally ([SM] Fig. S2: the feet slide forward easily and anchor backward). Eit
   "corrector convergence failed" unless [solver] max_nonlin_iters >= 10), the algebraic tail does
   not. A contact that Coulomb friction would hold still creeps while transmitting F, at v with
   F(v) = F: about v_s r / sqrt(1 - r^2) (algebraic) or v_s atanh(r) (tanh), r = F / (mu N)
-  (``creep_velocity``);
+  (``creep_velocity`` of the regularised laws in components/friction.py);
 * ``friction = "switched"``: stick/slip as a discrete mode per contact and axis (mode slots
   ``axial_k``, ``lateral_k``: stick, slip_positive, slip_negative), switched by root events: stick
   F = -K v with K = N mubar / v_st (a stick band |v| <= v_st mu / mubar, so the stick velocity,
@@ -56,10 +56,10 @@ Coupling of the axes (``coupling``, regularised law only). ``"axes"`` (default):
 own sigmoid, so a contact sliding forward resists a sideways drift with nearly the full mu_l N as
 soon as the drift exceeds v_s. ``"velocity"``: a rubber foot's isotropic Coulomb friction, whose
 force follows the contact's velocity, plus the directional features along the foot's axis
-(``coupled_coulomb``): F = -N [mu_0 v / sqrt(v_s^2 + |v|^2) + Delta_b g(S(v_a / v_s)) e_a +
+(``friction.coupled_coulomb``): F = -N [mu_0 v / sqrt(v_s^2 + |v|^2) + Delta_b g(S(v_a / v_s)) e_a +
 Delta_l S(v_l / v_s) e_l], g(T) = (T - sqrt(T^2 + d^2) + d) / 2 a smoothed min(T, 0) (a ratchet
 that resists backward sliding only), S the algebraic sigmoid. mu_0, Delta_b and Delta_l are set so
-that the saturated law gives mu_f forward, mu_b backward and mu_l sideways (``coupled_parts``: mu_0 =
+that the saturated law gives mu_f forward, mu_b backward and mu_l sideways (``friction.coupled_parts``: mu_0 =
 mu_f - 0.025 Delta_b, Delta_b = (mu_b - mu_f) / 0.951, Delta_l = mu_l - mu_0 >= 0, checked). Each
 part is the gradient of a convex potential, so the law is monotone with a symmetric Jacobian: the
 quasi-static balance has one solution and a well-conditioned iteration matrix. (The direction-split
@@ -148,23 +148,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import IntEnum
 from functools import cached_property
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 
-from cosim.core.component import Component, Equations, Event, Input, Row, Var, param
-from cosim.core.expr import cos, derivative, eq, fabs, sin, sqrt, tanh, where
+from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.expr import cos, derivative, fabs, sin, where
 from cosim.components.feet import STANDARD_GRAVITY
+from cosim.components.friction import CONTACT_LAWS, FrictionMode, contact_law_name
 
-SMOOTH_ABS = 0.05          # d of the regularised law's smoothed |tanh| (module docstring)
 SINC_SERIES_BELOW = 0.01   # |u| below which sinc uses 1 - u^2/6 + u^4/120 (error < u^6/5040 < 2e-16)
-
-
-class FrictionMode(IntEnum):
-    STICK = 0
-    SLIP_POSITIVE = 1   # sliding forward (axial) or to the left (lateral)
-    SLIP_NEGATIVE = 2
 
 
 def sinc(u, sin_u=None):
@@ -211,93 +205,70 @@ def arc_point(x, y, heading, length, bending, sigma, offset=0.0):
     return px, py, heading + sigma * bending
 
 
-def sigmoid(x, kind: str):
-    """The regularised law's S(x): x / sqrt(1 + x^2) ("algebraic") or tanh(x) (floats or expressions)."""
-    if kind == "tanh":
-        return math.tanh(x) if isinstance(x, float) else tanh(x)
-    return x / (math.sqrt(1.0 + x * x) if isinstance(x, float) else sqrt(1.0 + x * x))
+class BodyBending:
+    """How the arc bends (``body_bending``): the arc's bending alpha and its rate from the body's
+    inputs, and the states, algebraics and rows that add."""
+
+    name: ClassVar[str]
+    states: ClassVar[tuple[Var, ...]] = ()
+    algebraics: ClassVar[tuple[Var, ...]] = ()
+    initial: ClassVar[dict[str, float]] = {}
+
+    def arc(self, s):
+        """(alpha, alpha') of the arc. Derivatives are taken with respect to the input symbol
+        (d/d alpha of the arc: the chain factor of a deflection is 1)."""
+        raise NotImplementedError  # pragma: no cover - interface
+
+    def rows(self, s, generalised_bending, moment_nominal) -> list[Row]:
+        """Rows balancing ``generalised_bending``, the ground's generalised force on the bending."""
+        return []
 
 
-def inverse_sigmoid(t: float, kind: str) -> float:
-    return math.atanh(t) if kind == "tanh" else t / math.sqrt(1.0 - t * t)
+class ImposedBending(BodyBending):
+    """The arc bends exactly as the body's bending input."""
+
+    name = "imposed"
+
+    def arc(self, s):
+        return s.u.bending, s.u.bending_rate
 
 
-def _axial_law(t, normal, mu_positive, mu_negative):
-    """-N (mubar T + dmu A(T)) for a normalised velocity T in [-1, 1] (module docstring)."""
-    mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
-    d = SMOOTH_ABS
-    smooth_abs = (sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
-    return -normal * (mean * t + half * smooth_abs)
+class CompliantBending(BodyBending):
+    """The ground's bending moment deflects the arc by beta beyond the body's input (state
+    ``bending_deflection``, algebraic ``deflection_rate``)."""
+
+    name = "compliant"
+    states = (Var("bending_deflection", "rad", "arc bending beyond the body's input (ground moment / K_b)", 0.01),)
+    algebraics = (Var("deflection_rate", "rad/s", "rate of bending_deflection", 0.1),)
+    initial = {"bending_deflection": 0.0, "deflection_rate": 0.0}
+
+    def arc(self, s):
+        return s.u.bending + s.x.bending_deflection, s.u.bending_rate + s.z.deflection_rate
+
+    def rows(self, s, generalised_bending, moment_nominal):
+        # the body's elastic moment K_b beta balances the ground's generalised force on the bending
+        p, x, z = s.p, s.x, s.z
+        return [Row(s.dx.bending_deflection - z.deflection_rate, 0.1),
+                Row(p.bending_stiffness * x.bending_deflection + p.bending_damping * z.deflection_rate
+                    - generalised_bending, moment_nominal)]
 
 
-def regularised_coulomb(v, normal, mu_positive, mu_negative, width, kind="algebraic"):
-    """Friction force on the body [N] of the regularised law (module docstring; floats or
-    expressions): -N (mubar T + dmu A(T)), T = S(v / width)."""
-    return _axial_law(sigmoid(v / width, kind), normal, mu_positive, mu_negative)
+BODY_BENDINGS: dict[str, BodyBending] = {b.name: b for b in (ImposedBending(), CompliantBending())}
 
 
-RATCHET_HIGH = 0.5 * (1.0 + SMOOTH_ABS - math.sqrt(1.0 + SMOOTH_ABS ** 2))    # g(1) of the ratchet (~0.024)
-RATCHET_LOW = 0.5 * (-1.0 + SMOOTH_ABS - math.sqrt(1.0 + SMOOTH_ABS ** 2))   # g(-1) (~ -0.976)
-
-
-def coupled_parts(mu_forward, mu_backward, mu_lateral):
-    """The coupled law's coefficients (floats): isotropic mu_0, backward ratchet Delta_b and extra
-    lateral Delta_l, so that the saturated law gives mu_forward, mu_backward and mu_lateral along the
-    axes (module docstring)."""
-    ratchet = (mu_backward - mu_forward) / (-RATCHET_LOW - RATCHET_HIGH)
-    iso = mu_forward - ratchet * RATCHET_HIGH
-    return iso, ratchet, mu_lateral - iso
-
-
-def coupled_coulomb(v_axial, v_lateral, normal, mu_forward, mu_backward, mu_lateral, width):
-    """Axial and lateral friction forces on the body [N] of the coupled regularised law (``coupling =
-    "velocity"``, module docstring; floats or expressions): isotropic Coulomb friction whose force
-    follows the velocity's direction, -N mu_0 v / sqrt(v_s^2 + |v|^2), plus a backward ratchet
-    -N Delta_b g(S(v_a / v_s)) along the foot's axis (g(T) = (T - sqrt(T^2 + d^2) + d) / 2, a smoothed
-    min(T, 0)) and an extra lateral -N Delta_l S(v_l / v_s); the three are gradients of convex
-    potentials, so the law is monotone and its Jacobian symmetric."""
-    floats = isinstance(v_axial, float) and isinstance(v_lateral, float)
-    sq = math.sqrt if floats else sqrt
-    iso, ratchet, lateral = coupled_parts(mu_forward, mu_backward, mu_lateral)
-    speed = sq(width * width + v_axial * v_axial + v_lateral * v_lateral)
-    t = sigmoid(v_axial / width, "algebraic")
-    d = SMOOTH_ABS
-    g = 0.5 * (t - sq(t * t + d * d) + d)
-    return (-normal * (iso * v_axial / speed + ratchet * g),
-            -normal * (iso * v_lateral / speed + lateral * sigmoid(v_lateral / width, "algebraic")))
-
-
-def creep_velocity(force, normal, mu_positive, mu_negative, width, kind="algebraic"):
-    """The velocity [m/s] at which the regularised law puts the friction force ``force`` [N] on the
-    body (strictly between -mu_positive N and mu_negative N): the creep of a contact that Coulomb
-    friction would hold still. Floats (bisection on the monotone law in T = S(v / width), to
-    round-off)."""
-    lo, hi = -1.0, 1.0
-    target = -force / normal
-    mean, half = 0.5 * (mu_positive + mu_negative), 0.5 * (mu_positive - mu_negative)
-    if not -mu_negative < target < mu_positive:
-        raise ValueError(f"force {force:g} N is at or beyond the Coulomb limits (-{mu_positive:g} N, "
-                         f"{mu_negative:g} N per N of load {normal:g} N): no creep velocity")
-    d = SMOOTH_ABS
-    for _ in range(200):
-        t = 0.5 * (lo + hi)
-        value = mean * t + half * (math.sqrt(t * t + d * d) - d) / (math.sqrt(1.0 + d * d) - d)
-        lo, hi = (t, hi) if value < target else (lo, t)
-    return width * inverse_sigmoid(0.5 * (lo + hi), kind)
-
-
-def switched_coulomb(v, mode, normal, mu_positive, mu_negative, stick_velocity, viscous_velocity):
-    """Friction force on the body [N] of the switched law in ``mode`` (FrictionMode), and the band
-    edges (v_plus, v_minus) where stick and slip meet (module docstring)."""
-    mean = 0.5 * (mu_positive + mu_negative)
-    stiff = normal * mean / stick_velocity
-    eta = normal * mean / viscous_velocity
-    v_plus = stick_velocity * mu_positive / mean
-    v_minus = -stick_velocity * mu_negative / mean
-    force = where(eq(mode, float(FrictionMode.STICK)), -stiff * v,
-                  where(eq(mode, float(FrictionMode.SLIP_POSITIVE)), -normal * mu_positive - eta * (v - v_plus),
-                        normal * mu_negative - eta * (v - v_minus)))
-    return force, v_plus, v_minus
+class _ContactMotion(NamedTuple):
+    """A contact's place in the rear end's frame, its derivatives by the shape (L, alpha) and its
+    sliding velocities along its axis and to its left."""
+    px: object
+    py: object
+    turn_cos: object
+    turn_sin: object
+    px_length: object
+    py_length: object
+    px_bending: object
+    py_bending: object
+    axial: object
+    lateral: object
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -387,18 +358,23 @@ class PlanarGait(Component):
               Input("length_rate", "m/s", "dL/dt", default=0.0),
               Input("bending", "rad", "total turning alpha of the body arc (+ left)", default=0.0),
               Input("bending_rate", "rad/s", "d alpha/dt", default=0.0))
+
+    @property
+    def law(self):
+        """The contacts' friction law (:data:`cosim.components.friction.CONTACT_LAWS`)."""
+        return CONTACT_LAWS[contact_law_name(self.params.friction, self.params.coupling)](self.params)
+
+    @property
+    def bending_model(self) -> BodyBending:
+        return BODY_BENDINGS[self.params.body_bending]
+
     @property
     def states(self):
         base = (Var("x", "m", "rear end x", 0.05), Var("y", "m", "rear end y", 0.05),
                 Var("heading", "rad", "rear tangent heading psi", 1.0),
                 Var("dissipated", "J", "friction energy dissipated since t = 0", 0.01))
-        if self.compliant:
-            base += (Var("bending_deflection", "rad", "arc bending beyond the body's input (ground moment / K_b)", 0.01),)
+        base += self.bending_model.states
         return base + ((Var("since_switch", "s", "time since the last friction switch", 1.0),) if self.switched else ())
-
-    @property
-    def compliant(self) -> bool:
-        return self.params.body_bending == "compliant"
 
     @property
     def count(self) -> int:
@@ -406,14 +382,14 @@ class PlanarGait(Component):
 
     @property
     def switched(self) -> bool:
-        return self.params.friction == "switched"
+        return self.law.switched
 
     @property
     def algebraics(self):
         base = (Var("velocity_forward", "m/s", "rear end velocity along its tangent (the rear end's frame)", 0.01),
                 Var("velocity_left", "m/s", "rear end velocity to the left of its tangent (the rear end's frame)", 0.01),
                 Var("turn_rate", "rad/s", "rear tangent heading rate psi'", 0.1))
-        return base + ((Var("deflection_rate", "rad/s", "rate of bending_deflection", 0.1),) if self.compliant else ())
+        return base + self.bending_model.algebraics
 
     def nominal(self, var):
         scale = self.params.rate_scale
@@ -449,25 +425,23 @@ class PlanarGait(Component):
 
     @cached_property
     def events(self):
-        if not self.switched:
-            return ()
-        S, P, N = FrictionMode.STICK, FrictionMode.SLIP_POSITIVE, FrictionMode.SLIP_NEGATIVE
-        out = []
-        for name, _ in self.extra_mode_slots:
-            out += [Event(f"{name}_slip_positive", +1, ((S, P),), slot=name),
-                    Event(f"{name}_stick_positive", -1, ((P, S),), slot=name),
-                    Event(f"{name}_slip_negative", -1, ((S, N),), slot=name),
-                    Event(f"{name}_stick_negative", +1, ((N, S),), slot=name),
-                    # rescues, a band width further on: a switch whose root IDA did not report (one
-                    # that started at zero on a restart and grazed back) is taken there instead of
-                    # leaving a slip law to run away
-                    Event(f"{name}_rescue_slip_positive", +1, ((S, P),), slot=name),
-                    Event(f"{name}_rescue_stick_positive", -1, ((P, S),), slot=name),
-                    Event(f"{name}_rescue_slip_negative", -1, ((S, N),), slot=name),
-                    Event(f"{name}_rescue_stick_negative", +1, ((N, S),), slot=name)]
-        return tuple(out)
+        law = self.law
+        return tuple(e for name, _ in self.extra_mode_slots for e in law.slot_events(name))
 
     def check(self):
+        p = self.params
+        found = self._check_contacts() or self.law.check()
+        if found:
+            return found
+        loaded = {(s, w) for s, w, f in zip(p.contact_positions, p.contact_offsets, p.contact_loads) if f > 0.0}
+        if len(loaded) < 2:
+            return [("contact_loads", f"{list(p.contact_loads)} on contacts "
+                     f"{list(zip(p.contact_positions, p.contact_offsets))}: at least two distinct "
+                     f"contact points must carry load, or the body can spin on one point freely")]
+        return []
+
+    def _check_contacts(self) -> list[tuple[str, str]]:
+        """The contacts' positions, offsets and loads, one per contact and in range."""
         p = self.params
         pos, off, load = p.contact_positions, p.contact_offsets, p.contact_loads
         if len(pos) < 2:
@@ -481,33 +455,6 @@ class PlanarGait(Component):
             return [("contact_offsets", f"{list(off)}: expected lateral offsets within 1 m of the body")]
         if any(f < 0.0 for f in load) or sum(load) <= 0.0:
             return [("contact_loads", f"{list(load)}: expected non-negative shares with a positive sum")]
-        if p.coupling == "velocity" and (p.friction != "regularised" or p.sigmoid != "algebraic"):
-            return [("coupling", f"'velocity' with friction = {p.friction!r} and sigmoid = {p.sigmoid!r}: the coupled "
-                     f"law is the regularised law with the algebraic sigmoid; expected friction = 'regularised', "
-                     f"sigmoid = 'algebraic' (or coupling = 'axes')")]
-        if p.coupling == "velocity":
-            iso, ratchet, lateral = coupled_parts(p.forward_friction, p.backward_friction, p.lateral_friction)
-            if ratchet < 0.0 or iso <= 0.0:
-                return [("backward_friction", f"{p.backward_friction:g} against forward_friction {p.forward_friction:g}: "
-                         f"the coupled law's ratchet needs backward >= forward friction, and forward > "
-                         f"{RATCHET_HIGH / -RATCHET_LOW:.3g} x backward (an isotropic part left)")]
-            if lateral < 0.0:
-                return [("lateral_friction", f"{p.lateral_friction:g}: the coupled law's lateral friction must be at "
-                         f"least its isotropic part mu_0 = {iso:.4g} (forward {p.forward_friction:g}, backward "
-                         f"{p.backward_friction:g}); expected a larger lateral friction")]
-        if p.friction == "regularised":
-            d = SMOOTH_ABS
-            for mu_key in ("forward_friction", "backward_friction"):
-                other = p.backward_friction if mu_key == "forward_friction" else p.forward_friction
-                mine = getattr(p, mu_key)
-                if abs(mine - other) / (mine + other) >= math.sqrt(1.0 + d * d) - d:
-                    return [(mu_key, f"{mine:g} against {other:g}: the regularised law is monotone only while the "
-                             f"ratio of the axial coefficients stays below 39; expected a smaller anisotropy "
-                             f"(or friction = 'switched')")]
-        loaded = {(s, w) for s, w, f in zip(pos, off, load) if f > 0.0}
-        if len(loaded) < 2:
-            return [("contact_loads", f"{list(load)} on contacts {list(zip(pos, off))}: at least two distinct "
-                     f"contact points must carry load, or the body can spin on one point freely")]
         return []
 
     def normal_loads(self) -> list[float]:
@@ -566,104 +513,87 @@ class PlanarGait(Component):
         p = self.params
         return {"x": p.initial_x, "y": p.initial_y, "heading": p.initial_heading, "dissipated": 0.0,
                 "velocity_forward": 0.0, "velocity_left": 0.0, "turn_rate": 0.0,
-                **({"bending_deflection": 0.0, "deflection_rate": 0.0} if self.compliant else {}),
+                **self.bending_model.initial,
                 **({"since_switch": 0.0} if self.switched else {})}
 
     def equations(self, s):
-        p, u, x, dx, z = s.p, s.u, s.x, s.dx, s.z
-        length = u.length
-        # the arc's bending: the body's input, plus the ground's deflection when compliant; derivatives
-        # are taken with respect to the input symbol (d/d alpha of the arc, the chain factor is 1)
-        bending = u.bending + x.bending_deflection if self.compliant else u.bending
-        bending_rate = u.bending_rate + z.deflection_rate if self.compliant else u.bending_rate
-        # rotation invariance: the balance is written in the rear end's frame (the pose rates as the rear
-        # end's forward and leftward velocity and the turn rate), so the heading enters only x' and y'
-        forward, left, turn = z.velocity_forward, z.velocity_left, z.turn_rate
+        p = s.p
+        bending, bending_rate = self.bending_model.arc(s)
         weight = p.mass * p.gravity
-        total = p.contact_loads[0]
-        for f in p.contact_loads[1:]:
+        q_gen, power, outputs, events = self._contact_forces(s, bending, bending_rate, self._weight_share(s, weight))
+        moment_nominal = weight * 0.1
+        rows, velocity_x, velocity_y = self._pose_rows(s, q_gen, power, weight, moment_nominal)
+        rows += self.bending_model.rows(s, q_gen[4], moment_nominal)
+        outputs.update(self._pose_outputs(s, bending, velocity_x, velocity_y))
+        outputs.update({"axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power,
+                        "arc_bending": bending})
+        resets = {e.name: {"since_switch": 0.0} for e in self.events}
+        return Equations(rows=rows, outputs=outputs, events=events, resets=resets)
+
+    @staticmethod
+    def _weight_share(s, weight):
+        """The normal load per unit share of ``contact_loads``, m g / sum(f), a derived slot."""
+        total = s.p.contact_loads[0]
+        for f in s.p.contact_loads[1:]:
             total = total + f
-        share = s.derived(weight / total, "weight_per_share")
-        q_gen = [0.0] * 5     # generalised forces on (forward, left, heading, L, alpha)
+        return s.derived(weight / total, "weight_per_share")
+
+    def _contact_forces(self, s, bending, bending_rate, share):
+        """Every contact's friction: the generalised forces on (forward, left, heading, L, alpha), the
+        friction power sum F . v (<= 0), the contacts' outputs and the law's event functions."""
+        law = self.law
+        q_gen = [0.0] * 5
         power = 0.0
         outputs, events = {}, {}
         for k in range(self.count):
-            # the contacts' geometry is structural: numbers in the equations, so a contact on an end of the
-            # arc (sigma = 0 or 1) or on the spine (offset 0) folds to its few terms
-            px, py, tc, ts = body_point(length, bending, float(self.params.contact_positions[k]),
-                                        float(self.params.contact_offsets[k]))
-            # d/d alpha with respect to the input symbol: the chain factor of the deflection is 1
-            px_l, py_l = derivative(px, length), derivative(py, length)
-            px_a, py_a = derivative(px, u.bending), derivative(py, u.bending)
-            vx = forward - turn * py + px_l * u.length_rate + px_a * bending_rate
-            vy = left + turn * px + py_l * u.length_rate + py_a * bending_rate
-            v_ax = vx * tc + vy * ts
-            v_lat = -vx * ts + vy * tc
-            normal = share * p.contact_loads[k]
-            if self.switched:
-                f_ax, ax_plus, ax_minus = switched_coulomb(
-                    v_ax, s.modes[f"axial_{k}"], normal, p.forward_friction, p.backward_friction,
-                    p.stick_velocity, p.viscous_velocity)
-                f_lat, lat_plus, lat_minus = switched_coulomb(
-                    v_lat, s.modes[f"lateral_{k}"], normal, p.lateral_friction, p.lateral_friction,
-                    p.stick_velocity, p.viscous_velocity)
-                for axis, v, plus, minus in (("axial", v_ax, ax_plus, ax_minus), ("lateral", v_lat, lat_plus, lat_minus)):
-                    mode = s.modes[f"{axis}_{k}"]
-                    stick = eq(mode, float(FrictionMode.STICK))
-                    # armed in the mode it leaves, a constant of the inactive sign otherwise
-                    events[f"{axis}_{k}_slip_positive"] = where(stick, v - plus, -p.stick_velocity)
-                    events[f"{axis}_{k}_stick_positive"] = where(
-                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), v - plus, p.stick_velocity)
-                    events[f"{axis}_{k}_slip_negative"] = where(stick, v - minus, p.stick_velocity)
-                    events[f"{axis}_{k}_stick_negative"] = where(
-                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), v - minus, -p.stick_velocity)
-                    # rescues: a quarter band width beyond each switch, and checked once check_delay after every
-                    # switch (before it they hold the sign of a consistent mode, so a mode that the
-                    # re-initialisation left inconsistent changes sign there and is switched)
-                    width = 0.25 * (plus - minus)
-                    settled = x.since_switch >= p.check_delay
-                    up, down = where(settled, 1.0, 0.0), where(settled, 0.0, 1.0)
-                    events[f"{axis}_{k}_rescue_slip_positive"] = where(
-                        stick, up * (v - plus - width) - down * p.stick_velocity, -p.stick_velocity)
-                    events[f"{axis}_{k}_rescue_stick_positive"] = where(
-                        eq(mode, float(FrictionMode.SLIP_POSITIVE)), up * (v - plus + width) + down * p.stick_velocity,
-                        p.stick_velocity)
-                    events[f"{axis}_{k}_rescue_slip_negative"] = where(
-                        stick, up * (v - minus + width) + down * p.stick_velocity, p.stick_velocity)
-                    events[f"{axis}_{k}_rescue_stick_negative"] = where(
-                        eq(mode, float(FrictionMode.SLIP_NEGATIVE)), up * (v - minus - width) - down * p.stick_velocity,
-                        -p.stick_velocity)
-            elif self.params.coupling == "velocity":
-                f_ax, f_lat = coupled_coulomb(v_ax, v_lat, normal, p.forward_friction, p.backward_friction,
-                                              p.lateral_friction, p.slip_velocity)
-            else:
-                kind = self.params.sigmoid
-                f_ax = regularised_coulomb(v_ax, normal, p.forward_friction, p.backward_friction, p.slip_velocity, kind)
-                f_lat = regularised_coulomb(v_lat, normal, p.lateral_friction, p.lateral_friction, p.slip_velocity, kind)
-            fx = f_ax * tc - f_lat * ts
-            fy = f_ax * ts + f_lat * tc
-            for j, g in enumerate((fx, fy, px * fy - py * fx, fx * px_l + fy * py_l, fx * px_a + fy * py_a)):
+            c = self._contact_motion(s, k, bending, bending_rate)
+            normal = share * s.p.contact_loads[k]
+            f_ax, f_lat = law.forces(s, k, c.axial, c.lateral, normal, events)
+            fx = f_ax * c.turn_cos - f_lat * c.turn_sin
+            fy = f_ax * c.turn_sin + f_lat * c.turn_cos
+            for j, g in enumerate((fx, fy, c.px * fy - c.py * fx, fx * c.px_length + fy * c.py_length,
+                                   fx * c.px_bending + fy * c.py_bending)):
                 q_gen[j] = q_gen[j] + g
-            power = power + f_ax * v_ax + f_lat * v_lat
-            outputs.update({f"axial_velocity_{k}": v_ax, f"lateral_velocity_{k}": v_lat,
+            power = power + f_ax * c.axial + f_lat * c.lateral
+            outputs.update({f"axial_velocity_{k}": c.axial, f"lateral_velocity_{k}": c.lateral,
                             f"axial_friction_{k}": f_ax, f"lateral_friction_{k}": f_lat})
-        moment_nominal = weight * 0.1
+        return q_gen, power, outputs, events
+
+    def _contact_motion(self, s, k, bending, bending_rate) -> _ContactMotion:
+        """Contact ``k``'s place and sliding velocity. Rotation invariance: the balance is written in the
+        rear end's frame (the pose rates as the rear end's forward and leftward velocity and the turn
+        rate), so the heading enters only x' and y'."""
+        u, z = s.u, s.z
+        forward, left, turn = z.velocity_forward, z.velocity_left, z.turn_rate
+        # the contacts' geometry is structural: numbers in the equations, so a contact on an end of the
+        # arc (sigma = 0 or 1) or on the spine (offset 0) folds to its few terms
+        px, py, tc, ts = body_point(u.length, bending, float(self.params.contact_positions[k]),
+                                    float(self.params.contact_offsets[k]))
+        # d/d alpha with respect to the input symbol: the chain factor of the deflection is 1
+        px_l, py_l = derivative(px, u.length), derivative(py, u.length)
+        px_a, py_a = derivative(px, u.bending), derivative(py, u.bending)
+        vx = forward - turn * py + px_l * u.length_rate + px_a * bending_rate
+        vy = left + turn * px + py_l * u.length_rate + py_a * bending_rate
+        return _ContactMotion(px, py, tc, ts, px_l, py_l, px_a, py_a, vx * tc + vy * ts, -vx * ts + vy * tc)
+
+    def _pose_rows(self, s, q_gen, power, weight, moment_nominal):
+        """The pose's kinematics (x', y' from the rear end's frame, psi'), the dissipated energy, the
+        switched law's clock and the balance of the generalised forces; and (x', y')."""
+        x, dx, z = s.x, s.dx, s.z
+        forward, left, turn = z.velocity_forward, z.velocity_left, z.turn_rate
         ch, sh = cos(x.heading), sin(x.heading)
         velocity_x, velocity_y = forward * ch - left * sh, forward * sh + left * ch
         rows = [Row(dx.x - velocity_x, 0.01), Row(dx.y - velocity_y, 0.01), Row(dx.heading - turn, 0.1),
                 Row(dx.dissipated + power, 1e-3),
                 *([Row(dx.since_switch - 1.0, 1.0)] if self.switched else []),
                 Row(q_gen[0], weight), Row(q_gen[1], weight), Row(q_gen[2], moment_nominal)]
-        if self.compliant:
-            # the body's elastic moment K_b beta balances the ground's generalised force on the bending
-            rows += [Row(dx.bending_deflection - z.deflection_rate, 0.1),
-                     Row(p.bending_stiffness * x.bending_deflection + p.bending_damping * z.deflection_rate - q_gen[4],
-                         moment_nominal)]
+        return rows, velocity_x, velocity_y
+
+    @staticmethod
+    def _pose_outputs(s, bending, velocity_x, velocity_y) -> dict:
+        """The world velocity, the front end's and the arc midpoint's pose and the mean heading."""
+        x, length = s.x, s.u.length
         fx_, fy_, fh = arc_point(x.x, x.y, x.heading, length, bending, 1.0)
         mx, my, _ = arc_point(x.x, x.y, x.heading, length, bending, 0.5)
-        outputs.update({"velocity_x": velocity_x, "velocity_y": velocity_y, "front_x": fx_, "front_y": fy_, "front_heading": fh, "centre_x": mx, "centre_y": my,
-                        "mean_heading": x.heading + 0.5 * bending,
-                        "axial_force": -q_gen[3], "bending_moment": -q_gen[4], "dissipation": -power,
-                        "arc_bending": bending})
-        resets = {e.name: {"since_switch": 0.0} for e in self.events}
-        return Equations(rows=rows, outputs=outputs, events=events, resets=resets)
+        return {"velocity_x": velocity_x, "velocity_y": velocity_y, "front_x": fx_, "front_y": fy_,
+                "front_heading": fh, "centre_x": mx, "centre_y": my, "mean_heading": x.heading + 0.5 * bending}

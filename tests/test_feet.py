@@ -13,8 +13,10 @@ import cosim
 from cosim.compiler.assembly import Connection
 from cosim.core.component import Component, Equations, Var, param
 from cosim.io.scene import Experiment, Scene, SolverSettings, bundled, load
-from cosim.components.feet import LumpedFeet, LumpedFeetParams, STANDARD_GRAVITY, anisotropic_friction, creep_velocity
+from cosim.components.feet import LumpedFeet, LumpedFeetParams, STANDARD_GRAVITY
+from cosim.components.friction import AXIS_LAWS
 
+anisotropic_friction, creep_velocity = AXIS_LAWS["product"].force, AXIS_LAWS["product"].creep_velocity
 
 # -- the 7-state oscillator of docs/performance.md §1 ---------------------------------------------------
 

@@ -6,7 +6,7 @@ Closed forms (two point contacts at the ends, equal loads, backward friction >> 
   front anchors while it contracts, so every point advances by exactly the stroke L_max - L_min
   per cycle, up to the stick band's creep (<= v_st mu / mubar);
 * the regularised law loses the creep of the anchoring contact, v_s atanh-like in the
-  transmitted force (components.gait.creep_velocity), at most |creep(mu_f N)| x T per cycle;
+  transmitted force (components.friction: the regularised law's creep_velocity), at most |creep(mu_f N)| x T per cycle;
 * with a pinned rear and a front that slides only along its own tangent (lateral stick), the
   chord heading theta = psi + alpha/2 turns at theta' = (c'/c) tan(alpha/2) (c = L sinc(alpha/2) the
   chord) while extending, and at -(c'/c) tan(alpha/2) while contracting with the front pinned: per
@@ -26,13 +26,14 @@ from cosim.compiler.assembly import Connection
 from cosim.core.errors import SceneError
 from cosim.io.scene import Experiment, Scene, SolverSettings, loads
 from cosim.components.feet import STANDARD_GRAVITY
-from cosim.components.gait import (PlanarGait, PlanarGaitParams, arc_point, coupled_coulomb, coupled_parts, creep_velocity,
-                             regularised_coulomb, sinc)
+from cosim.components.friction import AXIS_LAWS, coupled_coulomb, coupled_parts
+from cosim.components.gait import PlanarGait, PlanarGaitParams, arc_point, sinc
 from gait_models import PrescribedStroke, PrescribedStrokeParams, stroke_values
 
 SHAPE = ("length", "length_rate", "bending", "bending_rate")
 ANCHORED = dict(forward_friction=0.1, backward_friction=1.0, lateral_friction=1.0)   # mu_b >> mu_f
 N_EACH = 0.5 * 0.2 * STANDARD_GRAVITY          # half the 0.2 kg robot's weight on each contact
+regularised_coulomb, creep_velocity = AXIS_LAWS["regularised"].force, AXIS_LAWS["regularised"].creep_velocity
 
 
 def creep_per_cycle(period=1.0, **friction):
