@@ -58,7 +58,7 @@ _FLUX_NOMINAL = 2e3                 # W/m^2: rho c t dT/dt of a film heating by 
 # -- the physics -------------------------------------------------------------------------------
 
 def film_heat_rate(absorptance, irradiance, transmittance, h, ambient, temperature,
-                   emissivity=0.0, faces=2.0):
+                   emissivity=0.0, faces: int = 2):
     """Net heat flux into a lumped film per unit irradiated area [W/m^2] (= rho c t dT/dt):
     eta tau_m E + h (T_amb - T) - eps sigma n_faces (T^4 - T_amb^4)."""
     out = absorptance * transmittance * irradiance + h * (ambient - temperature)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.component import Component, Equations, Input, Row, TimeEvent, Var, param
 from cosim.core.expr import where
 from cosim.components.ambient import UsesEnvironment
 from cosim.components.gas import CP_AIR, P_ATMOSPHERE, RHO_REFERENCE
@@ -159,7 +159,6 @@ class PrescribedPressure(_Supply):
 
     def time_events(self):
         """The table's breakpoints: the solver steps to each kink of the pressure instead of across it."""
-        from cosim.core.component import TimeEvent
         return [TimeEvent(f"breakpoint_{k}", float(t)) for k, t in enumerate(self.params.times)]
 
 

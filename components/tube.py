@@ -46,7 +46,7 @@ from __future__ import annotations
 
 import math
 
-from cosim.core.expr import cos, exp, sin, sqrt
+from cosim.core.expr import cos, derivative, evaluate, exp, sin, sqrt, symbol
 
 FIBRE_SMOOTHING = 1e-7   # delta of the fibres' smooth tension-only switch in I4 (module docstring)
 
@@ -69,11 +69,6 @@ def wall_area(inner_area, wall_thickness):
     return math.pi * wall_thickness * (2.0 * r_i + wall_thickness)
 
 
-def enclosed_volume(inner_area, length, axial, hoop):
-    """Deformed inner volume A0 L0 lambda_t^2 lambda_z [m^3]."""
-    return inner_area * length * hoop * hoop * axial
-
-
 def hoop_guess(gauge_pressure: float, inner_area: float, wall: float, c10: float, k1: float,
                fibre_angle: float) -> float:
     """A first guess of the hoop stretch for the consistent initialisation: the linearised hoop
@@ -87,7 +82,6 @@ def equilibrium_rows(strain, hoop, gauge_pressure, inner_area, wall, c10, k1, k2
     (p_g A0 lambda_t^2 - A_w dW/d lambda_z, 2 p_g A0 lambda_t lambda_z - A_w dW/d lambda_t), the
     tube's axial force A_w dW/d lambda_z and the energy density W. ``strain`` (eps = lambda_z - 1)
     and ``hoop`` must be symbols: the derivatives are taken symbolically by them."""
-    from cosim.core.expr import derivative
     axial = 1.0 + strain
     energy = hgo_energy(axial, hoop, c10, k1, k2, fibre_angle)
     tube_force = wall * derivative(energy, strain)
@@ -100,7 +94,6 @@ def free_stretches(gauge_pressure: float, inner_area: float, wall_thickness: flo
                    k2: float, fibre_angle: float, load: float = 0.0) -> tuple[float, float]:
     """(strain eps = lambda_z - 1, hoop stretch) of the tube at ``gauge_pressure`` [Pa] under an axial ``load`` [N]:
     Newton on the exact (symbolic) Jacobian of :func:`equilibrium_rows`. Used for initial values."""
-    from cosim.core.expr import derivative, evaluate, symbol
     a, h = symbol("tube", "axial"), symbol("tube", "hoop")
     wall = float(wall_area(inner_area, wall_thickness))
     ra, rh, _, _ = equilibrium_rows(a, h, gauge_pressure, inner_area, wall, c10, k1, k2, fibre_angle)
