@@ -219,12 +219,3 @@ class BistableValve(Component):
         return [("snap_pressure", f"{snap:g} Pa can never be reached: the highest supply pressure in the scene is "
                  f"{best:g} Pa gauge (components.{source.name}); expected a snap pressure below it")]
 
-    def summary(self, result):
-        """For a valve that cycled: period, rise and fall times, range of the sensed pressure."""
-        from cosim.analysis.oscillation import cycle_metrics
-        try:
-            m = cycle_metrics(result, self.name, f"{self.name}.sensed_pressure")
-        except (ValueError, KeyError):
-            return []
-        return [f"{m.cycles} cycles, period {m.period:.4f} s (rise {m.rise_time:.4f} s, fall {m.fall_time:.4f} s), "
-                f"sensed pressure {m.trough / 1e3:.2f} to {m.peak / 1e3:.2f} kPa gauge"]

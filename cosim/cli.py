@@ -12,6 +12,7 @@ import threading
 import warnings
 from pathlib import Path
 
+from cosim.analysis.oscillation import cycle_summary
 from cosim.core.errors import CosimError, Interrupted
 from cosim.io.files import check_target, safe_name, same_file
 
@@ -215,9 +216,10 @@ def _progress(t_end: float):
 
 
 def _print_summaries(sc, result) -> None:
-    """Each component's own lines about the run (``Component.summary``: a valve's period, ...)."""
+    """Each component's own lines about the run (``Component.summary``: the gait's distance, ...), and a
+    bistable valve's cycles (the analysis layer's)."""
     for c in sc.components:
-        for line in c.summary(result):
+        for line in (*c.summary(result), *cycle_summary(result, c)):
             print(f"{c.name}: {line}")
 
 

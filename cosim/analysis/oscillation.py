@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.components.valve import BistableValve
+
 
 @dataclass(frozen=True)
 class CycleMetrics:
@@ -34,6 +36,19 @@ class CycleMetrics:
             f"  trough            {self.trough / 1e3:.3f} kPa gauge",
             f"  first opening     {self.first_opening:.5f} s",
         ])
+
+
+def cycle_summary(result, component) -> list[str]:
+    """The command line's lines about ``component`` if it is a bistable valve that cycled: period, rise
+    and fall times, range of the sensed pressure ([] for any other component, or no complete cycle)."""
+    if not isinstance(component, BistableValve):
+        return []
+    try:
+        m = cycle_metrics(result, component.name, f"{component.name}.sensed_pressure")
+    except (ValueError, KeyError):
+        return []
+    return [f"{m.cycles} cycles, period {m.period:.4f} s (rise {m.rise_time:.4f} s, fall {m.fall_time:.4f} s), "
+            f"sensed pressure {m.trough / 1e3:.2f} to {m.peak / 1e3:.2f} kPa gauge"]
 
 
 def cycle_metrics(result, valve: str, pressure: str | None = None) -> CycleMetrics:
