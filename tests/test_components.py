@@ -103,7 +103,7 @@ class Allocator:
         self.labels = []
         self.derived = {}
 
-    def __call__(self, label, value):
+    def __call__(self, label, value, shared=False):
         if isinstance(value, E.Expr) and not value.is_number:
             self.derived[len(self.values)] = value
             value = E.evaluate(value, self.leaves())

@@ -193,8 +193,8 @@ class _Params:
         self.derived: list[tuple[int, Expr]] = []
         self._shared: dict[str, Expr] = {}
 
-    def allocate(self, label: str, value) -> Expr:
-        if label in self._shared:
+    def allocate(self, label: str, value, shared: bool = False) -> Expr:
+        if shared and label in self._shared:
             return self._shared[label]
         slot = len(self.values)
         self.labels.append(label)
@@ -203,7 +203,7 @@ class _Params:
             value = evaluate_params(value, self.values)
         self.values.append(float(value))
         sym = symbol("p", slot)
-        if label.startswith("environment."):
+        if shared:
             self._shared[label] = sym
         return sym
 

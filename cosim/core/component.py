@@ -238,6 +238,11 @@ class Symbols:
     (if it has modes). ``derived(expr)`` allocates a runtime slot for a number computed from
     parameters: ``expr`` is written with ``s.p``/``s.env`` symbols, and the assembly evaluates
     it from the parameter vector at assembly and again at every :meth:`System.bind`.
+
+    ``allocate(label, value, shared=False)`` is the assembly's slot allocator: it returns the runtime
+    slot of ``value`` (a number, or an expression of earlier slots: a derived slot) labelled ``label``;
+    ``shared=True`` declares a slot common to every component asking for that label (the environment's
+    values, ``s.env``), allocated once.
     """
 
     def __init__(self, component: "Component", allocate, environment: "Environment | None" = None):
@@ -260,7 +265,7 @@ class Symbols:
         self.p = _Namespace(name, "numeric parameter", numeric)
         env = environment or getattr(component, "environment", None) or Environment()
         self.env = _Namespace(name, "environment value", {
-            f.name: allocate(f"environment.{f.name}", float(getattr(env, f.name)))
+            f.name: allocate(f"environment.{f.name}", float(getattr(env, f.name)), shared=True)
             for f in dataclasses.fields(env)})
         slots = component.mode_slots
         self.modes = _Namespace(name, "mode slot", {k: symbol("modevar", (name, k)) for k, _ in slots})
