@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from typing import ClassVar
 
 import numpy as np
 
@@ -41,6 +42,81 @@ FOLD = 2.0 / (3.0 * math.sqrt(3.0))   # |s^3 - s| at its local extrema s = -+1/s
 class ValveMode(IntEnum):
     CLOSED = 0
     OPEN = 1
+
+
+def membrane_law(snap_pressure, reset_pressure):
+    """(P_mid, K_m) = ((P_c + P_r)/2, ((P_c - P_r)/2) / FOLD): the cubic's centre and pressure
+    scale, folds at P_c and P_r (numbers or runtime symbols)."""
+    return 0.5 * (snap_pressure + reset_pressure), 0.5 * (snap_pressure - reset_pressure) / FOLD
+
+
+class ValveFidelity:
+    """How the valve opens (``fidelity``): its states, modes and events, its initial values and the
+    vent opening u in [0, 1] from the sensed gauge pressure."""
+
+    name: ClassVar[str]
+    states: ClassVar[tuple[Var, ...]] = ()
+    modes: ClassVar[type[IntEnum] | None] = None
+    events: ClassVar[tuple[Event, ...]] = ()
+
+    def initial(self, params) -> dict[str, float]:
+        return {}
+
+    def opening(self, s, gauge):
+        """(rows, opening u, is_open, event functions) at the gauge pressure ``gauge``."""
+        raise NotImplementedError  # pragma: no cover - interface
+
+
+class SwitchFidelity(ValveFidelity):
+    """An ideal hysteresis switch: open/closed as a discrete mode flipped at roots found by IDA
+    (thresholds armed one at a time, so a root never sits at zero after a switch)."""
+
+    name = "switch"
+    modes = ValveMode
+    events = (Event("snap_open", +1, ((ValveMode.CLOSED, ValveMode.OPEN),)),
+              Event("snap_close", -1, ((ValveMode.OPEN, ValveMode.CLOSED),)))
+
+    def opening(self, s, gauge):
+        p = s.p
+        opening = where(eq(s.mode, float(ValveMode.OPEN)), 1.0, 0.0)
+        closed = eq(s.mode, float(ValveMode.CLOSED))
+        events = {
+            "snap_open": where(closed, gauge - p.snap_pressure, p.reset_pressure - p.snap_pressure),
+            "snap_close": where(closed, p.snap_pressure - p.reset_pressure, gauge - p.reset_pressure),
+        }
+        return [], opening, opening, events
+
+
+class MembraneFidelity(ValveFidelity):
+    """A light, damped bistable (cubic) spring driven by the pressure (module docstring)."""
+
+    name = "membrane"
+    states = (Var("position", "1", "membrane position (closed < 0 < open)", 1.0),
+              Var("velocity", "1/s", "membrane velocity", 100.0))
+    # logged only: times of the membrane passing through its midpoint
+    events = (Event("snap_open", +1), Event("snap_close", -1))
+
+    def initial(self, params):
+        # static equilibrium at zero gauge pressure on the branch of the initial state
+        mid, km = membrane_law(params.snap_pressure, params.reset_pressure)
+        roots = np.roots([1.0, 0.0, -1.0, mid / km])
+        real = sorted(r.real for r in roots if abs(r.imag) < 1e-9)
+        return {"position": real[-1] if params.initially_open else real[0], "velocity": 0.0}
+
+    def opening(self, s, gauge):
+        p = s.p
+        mid, km = membrane_law(p.snap_pressure, p.reset_pressure)
+        pos, vel = s.x.position, s.x.velocity
+        omega, zeta = p.natural_frequency, p.damping_ratio
+        spring = pos * pos * pos - pos - (gauge - s.derived(mid, "pressure_mid")) / s.derived(km, "pressure_scale")
+        rows = [Row(s.dx.position - vel, 100.0),
+                Row(s.dx.velocity + 2.0 * zeta * omega * vel + omega * omega * spring, omega * omega)]
+        opening = 0.5 * (1.0 + tanh(pos / p.switch_width))
+        is_open = where(pos > 0.0, 1.0, 0.0)
+        return rows, opening, is_open, {"snap_open": pos, "snap_close": pos}
+
+
+VALVE_FIDELITIES: dict[str, ValveFidelity] = {f.name: f for f in (SwitchFidelity(), MembraneFidelity())}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -85,26 +161,20 @@ class BistableValve(Component):
               temperature_input("temperature_out", "the vent side"))
 
     @property
-    def _membrane(self) -> bool:
-        return self.params.fidelity == "membrane"
+    def fidelity(self) -> ValveFidelity:
+        return VALVE_FIDELITIES[self.params.fidelity]
 
     @property
     def states(self):
-        if self._membrane:
-            return (Var("position", "1", "membrane position (closed < 0 < open)", 1.0),
-                    Var("velocity", "1/s", "membrane velocity", 100.0))
-        return ()
+        return self.fidelity.states
 
     @property
     def modes(self):
-        return None if self._membrane else ValveMode
+        return self.fidelity.modes
 
     @property
     def events(self):
-        if self._membrane:  # logged only: times of the membrane passing through its midpoint
-            return (Event("snap_open", +1), Event("snap_close", -1))
-        return (Event("snap_open", +1, ((ValveMode.CLOSED, ValveMode.OPEN),)),
-                Event("snap_close", -1, ((ValveMode.OPEN, ValveMode.CLOSED),)))
+        return self.fidelity.events
 
     outputs = (Var("mass_flow", "kg/s", "vent mass flow from the chamber to the vent side", 1e-5),
                Var("enthalpy_flow", "W", "enthalpy flow carried by the vent flow", 3.0),
@@ -155,47 +225,17 @@ class BistableValve(Component):
     def initial_mode(self):
         return ValveMode.OPEN if self.params.initially_open else ValveMode.CLOSED
 
-    @staticmethod
-    def membrane_law(snap_pressure, reset_pressure):
-        """(P_mid, K_m) = ((P_c + P_r)/2, ((P_c - P_r)/2) / FOLD): the cubic's centre and pressure
-        scale, folds at P_c and P_r (numbers or runtime symbols)."""
-        return 0.5 * (snap_pressure + reset_pressure), 0.5 * (snap_pressure - reset_pressure) / FOLD
-
     def membrane_constants(self) -> tuple[float, float]:
         """(P_mid, K_m) for the component's numeric parameters (initial values)."""
-        return self.membrane_law(self.params.snap_pressure, self.params.reset_pressure)
+        return membrane_law(self.params.snap_pressure, self.params.reset_pressure)
 
     def initial(self):
-        if not self._membrane:
-            return {}
-        # static equilibrium at zero gauge pressure on the branch of the initial state
-        mid, km = self.membrane_constants()
-        roots = np.roots([1.0, 0.0, -1.0, mid / km])
-        real = sorted(r.real for r in roots if abs(r.imag) < 1e-9)
-        return {"position": real[-1] if self.params.initially_open else real[0], "velocity": 0.0}
+        return self.fidelity.initial(self.params)
 
     def equations(self, s):
         p = s.p
         gauge = s.u.p_in - s.u.p_out
-        if self._membrane:
-            mid, km = self.membrane_law(p.snap_pressure, p.reset_pressure)
-            pos, vel = s.x.position, s.x.velocity
-            omega, zeta = p.natural_frequency, p.damping_ratio
-            spring = pos * pos * pos - pos - (gauge - s.derived(mid, "pressure_mid")) / s.derived(km, "pressure_scale")
-            rows = [Row(s.dx.position - vel, 100.0),
-                    Row(s.dx.velocity + 2.0 * zeta * omega * vel + omega * omega * spring, omega * omega)]
-            opening = 0.5 * (1.0 + tanh(pos / p.switch_width))
-            is_open = where(pos > 0.0, 1.0, 0.0)
-            events = {"snap_open": pos, "snap_close": pos}
-        else:
-            rows = []
-            opening = where(eq(s.mode, float(ValveMode.OPEN)), 1.0, 0.0)
-            is_open = opening
-            closed = eq(s.mode, float(ValveMode.CLOSED))
-            events = {
-                "snap_open": where(closed, gauge - p.snap_pressure, p.reset_pressure - p.snap_pressure),
-                "snap_close": where(closed, p.snap_pressure - p.reset_pressure, gauge - p.reset_pressure),
-            }
+        rows, opening, is_open, events = self.fidelity.opening(s, gauge)
         conductance = p.closed_conductance + (p.open_conductance - p.closed_conductance) * opening
         u = s.u
         flow = orifice_mass_flow(u.p_in, u.p_out, conductance, p.critical_ratio, p.laminar_ratio,
