@@ -5,6 +5,7 @@ rpath $ORIGIN) with their licence; ``sources/`` ships everything needed to rebui
 from __future__ import annotations
 
 import hashlib
+import importlib.metadata as md
 import re
 import shutil
 import subprocess
@@ -42,7 +43,7 @@ class ExportError(CosimError):
 def fmi_headers() -> Path:
     """The FMI 2/3 headers shipped with fmpy (the ``fmu`` extra)."""
     try:
-        import fmpy
+        import fmpy   # the optional 'fmu' extra: only when exporting
     except ImportError:
         raise ExportError("exporting FMUs needs the FMI headers shipped with fmpy: pip install 'cosim[fmu]'") from None
     path = Path(fmpy.__file__).parent / "c-code"
@@ -205,7 +206,6 @@ def _compile(src: Path, files: list[str], out: Path, libs: list[Path]) -> None:
 
 
 def _licence_text() -> str:
-    import importlib.metadata as md
     dist = md.distribution("scikit-sundae")
     texts = []
     for f in dist.files or ():

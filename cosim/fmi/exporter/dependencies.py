@@ -9,10 +9,26 @@ then has probability zero); an output depends on what its expression reads, thro
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from cosim.core.expr import as_expr, symbols_of
 from cosim.fmi.exporter import variables as V
+
+
+@dataclass(frozen=True)
+class _Knowns:
+    """What the derivatives and outputs may depend on: the FMU's states and inputs, by value reference."""
+
+    state_vr: dict      # index of a differential variable -> vr of its state
+    input_vr: dict      # parameter slot of an input -> its vr
+    diff: np.ndarray    # per variable: differential (True) or algebraic
+    vrs: list           # the knowns' vrs, states then inputs (the columns of B)
+
+    @property
+    def col(self) -> dict[int, int]:
+        return {vr: k for k, vr in enumerate(self.vrs)}
 
 
 def dependencies(sub, variables) -> dict[int, list[int]] | None:
@@ -20,43 +36,18 @@ def dependencies(sub, variables) -> dict[int, list[int]] | None:
     the structure is singular (then every unknown is declared to depend on every known)."""
     system = sub.system
     fns = system.functions
-    n = system.n
-    diff = system.id != 0
     state_vr = {v.index: v.vr for v in variables if v.kind == V.STATE}
     input_vr = {sub.input_slots[v.index]: v.vr for v in variables if v.kind == V.INPUT}
-    knowns = sorted(state_vr.values()) + sorted(input_vr.values())
-    col = {vr: k for k, vr in enumerate(knowns)}
-    rng = np.random.default_rng(12345)
-    M = np.zeros((n, n))
-    B = np.zeros((n, len(knowns)))
-    for i, row in enumerate(fns.residuals):
-        if row is None:
-            return None
-        for s in symbols_of([row], ("y", "yp", "p")):
-            kind, j = s.payload
-            value = rng.uniform(1.0, 2.0) * rng.choice((-1.0, 1.0))
-            if kind == "yp" and diff[j]:
-                M[i, j] = value
-            elif kind == "y" and not diff[j]:
-                M[i, j] = value
-            elif kind == "y" and diff[j]:
-                B[i, col[state_vr[j]]] = value
-            elif kind == "p" and j in input_vr:
-                B[i, col[input_vr[j]]] = value
-    if n:
-        try:
-            X = np.linalg.solve(M, B)
-        except np.linalg.LinAlgError:
-            return None
-        if not np.all(np.isfinite(X)):
-            return None
-    else:
-        X = np.zeros((0, len(knowns)))
-    big = np.abs(X).max(initial=0.0)
-    on = np.abs(X) > 1e-9 * big if big > 0 else np.zeros_like(X, dtype=bool)
+    known = _Knowns(state_vr, input_vr, system.id != 0, sorted(state_vr.values()) + sorted(input_vr.values()))
+    matrices = _random_structure(fns.residuals, system.n, known)
+    if matrices is None:
+        return None
+    on = _pattern(*matrices, system.n, len(known.vrs))
+    if on is None:
+        return None
 
     def through_w(j) -> set[int]:
-        return {knowns[k] for k in np.nonzero(on[j])[0]}
+        return {known.vrs[k] for k in np.nonzero(on[j])[0]}
 
     out: dict[int, list[int]] = {}
     for v in variables:
@@ -67,14 +58,58 @@ def dependencies(sub, variables) -> dict[int, list[int]] | None:
         elif v.kind == V.ALG and v.causality == "output":
             out[v.vr] = sorted(through_w(v.index))
         elif v.kind == V.OUTPUT:
-            deps: set[int] = set()
-            for s in symbols_of([as_expr(fns.outputs[v.index])], ("y", "yp", "p")):
-                kind, j = s.payload
-                if kind == "y":
-                    deps |= {state_vr[j]} if diff[j] else through_w(j)
-                elif kind == "yp" and diff[j]:
-                    deps |= through_w(j)
-                elif kind == "p" and j in input_vr:
-                    deps.add(input_vr[j])
-            out[v.vr] = sorted(deps)
+            out[v.vr] = sorted(_output_dependencies(as_expr(fns.outputs[v.index]), known, through_w))
     return out
+
+
+def _random_structure(residuals, n: int, known: _Knowns) -> tuple[np.ndarray, np.ndarray] | None:
+    """M = dF/dw and B = dF/d(known) with random values of magnitude 1..2 on their patterns (one
+    draw per symbol of each residual, in order: the seed fixes them); None if a residual is missing."""
+    col = known.col
+    rng = np.random.default_rng(12345)
+    M = np.zeros((n, n))
+    B = np.zeros((n, len(known.vrs)))
+    for i, row in enumerate(residuals):
+        if row is None:
+            return None
+        for s in symbols_of([row], ("y", "yp", "p")):
+            kind, j = s.payload
+            value = rng.uniform(1.0, 2.0) * rng.choice((-1.0, 1.0))
+            if kind == "yp" and known.diff[j]:
+                M[i, j] = value
+            elif kind == "y" and not known.diff[j]:
+                M[i, j] = value
+            elif kind == "y" and known.diff[j]:
+                B[i, col[known.state_vr[j]]] = value
+            elif kind == "p" and j in known.input_vr:
+                B[i, col[known.input_vr[j]]] = value
+    return M, B
+
+
+def _pattern(M: np.ndarray, B: np.ndarray, n: int, n_known: int) -> np.ndarray | None:
+    """The nonzero pattern of M^-1 B (relative to its largest entry); None if M is singular."""
+    if n:
+        try:
+            X = np.linalg.solve(M, B)
+        except np.linalg.LinAlgError:
+            return None
+        if not np.all(np.isfinite(X)):
+            return None
+    else:
+        X = np.zeros((0, n_known))
+    big = np.abs(X).max(initial=0.0)
+    return np.abs(X) > 1e-9 * big if big > 0 else np.zeros_like(X, dtype=bool)
+
+
+def _output_dependencies(expr, known: _Knowns, through_w) -> set[int]:
+    """The knowns an output expression reads: directly (a state, an input) or through w."""
+    deps: set[int] = set()
+    for s in symbols_of([expr], ("y", "yp", "p")):
+        kind, j = s.payload
+        if kind == "y":
+            deps |= {known.state_vr[j]} if known.diff[j] else through_w(j)
+        elif kind == "yp" and known.diff[j]:
+            deps |= through_w(j)
+        elif kind == "p" and j in known.input_vr:
+            deps.add(known.input_vr[j])
+    return deps

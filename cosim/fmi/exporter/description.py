@@ -141,17 +141,27 @@ def model_description_2(scene, sub, variables, ident: str, token: str, sources: 
              f"  <ModelExchange{_attrs(modelIdentifier=ident, completedIntegratorStepNotNeeded='true', providesDirectionalDerivative='true', **caps)}><SourceFiles>{files}</SourceFiles></ModelExchange>",
              f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', providesDirectionalDerivative='false', **caps)}><SourceFiles>{files}</SourceFiles></CoSimulation>",
              _unit_definitions(listed), _log_categories(), _experiment(scene), "  <ModelVariables>"]
-    for v in listed:
-        real = dict(unit=v.unit or None,
-                    nominal=_nominal(v),
-                    start=_num(v.start) if v.start is not None else None,
-                    derivative=index[v.state_vr] if v.kind == V.DER else None)
-        initial = v.initial if v.causality not in ("input",) else None
-        if v.causality == "parameter":
-            initial = None   # exact is the default (and the only choice) for a fixed parameter
-        lines.append(f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=initial)}><Real{_attrs(**real)}/></ScalarVariable>")
+    lines += [_scalar_variable_2(v, index) for v in listed]
     lines.append("  </ModelVariables>")
-    lines.append("  <ModelStructure>")
+    lines += _model_structure_2(listed, index, deps)
+    lines.append("</fmiModelDescription>")
+    return "\n".join(line for line in lines if line) + "\n"
+
+
+def _scalar_variable_2(v, index: dict[int, int]) -> str:
+    """One <ScalarVariable> (always Real); ``index``: vr -> its 1-based position in the list."""
+    real = dict(unit=v.unit or None,
+                nominal=_nominal(v),
+                start=_num(v.start) if v.start is not None else None,
+                derivative=index[v.state_vr] if v.kind == V.DER else None)
+    initial = v.initial if v.causality not in ("input",) else None
+    if v.causality == "parameter":
+        initial = None   # exact is the default (and the only choice) for a fixed parameter
+    return f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=initial)}><Real{_attrs(**real)}/></ScalarVariable>"
+
+
+def _model_structure_2(listed, index: dict[int, int], deps) -> list[str]:
+    """The <ModelStructure> lines: outputs and derivatives with their dependencies, initial unknowns."""
     outputs = [v for v in listed if v.causality == "output"]
     ders = [v for v in listed if v.kind == V.DER]
     initial = sorted({index[v.vr] for v in listed if (v.causality == "output" and v.initial != "exact")
@@ -165,14 +175,14 @@ def model_description_2(scene, sub, variables, ident: str, token: str, sources: 
         d = [index[k] for k in deps[vr]]
         return f"<Unknown{_attrs(index=i, dependencies=' '.join(map(str, d)), dependenciesKind=' '.join('dependent' for _ in d))}/>"
 
+    lines = ["  <ModelStructure>"]
     for tag, group, with_deps in (("Outputs", [index[v.vr] for v in outputs], True),
                                   ("Derivatives", [index[v.vr] for v in ders], True),
                                   ("InitialUnknowns", initial, False)):
         if group:
             lines.append(f"    <{tag}>" + "".join(unknown(i, with_deps) for i in group) + f"</{tag}>")
     lines.append("  </ModelStructure>")
-    lines.append("</fmiModelDescription>")
-    return "\n".join(line for line in lines if line) + "\n"
+    return lines
 
 
 def build_description_3(ident: str, sources: list[str], libraries: list[str]) -> str:

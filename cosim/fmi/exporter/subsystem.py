@@ -17,6 +17,8 @@ import numpy as np
 from cosim.compiler.assembly import Connection, System, assemble
 from cosim.core.component import Component, Equations, Var, param
 from cosim.core.errors import SceneError
+from cosim.solver.native import backend as native_backend
+from cosim.solver.problem import make_problem
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -91,8 +93,6 @@ def select(scene, components=None) -> Subsystem:
 def _initial_values(scene) -> dict[str, float]:
     """Every variable and output of the whole scene at its consistent initial point (the start values
     of the FMU inputs), with ``name:nominal`` entries."""
-    from cosim.solver.native import backend as native_backend
-    from cosim.solver.problem import make_problem
     full = assemble(scene.components, scene.connections)
     problem = make_problem(full, scene.solver, 1.0, 1.0)
     model = native_backend.build(full.c_source)

@@ -17,7 +17,7 @@ INSTALL_HINT = "FMU support is an optional extra: install it with  pip install '
 
 def fmpy_available() -> bool:
     try:
-        import fmpy  # noqa: F401
+        import fmpy  # noqa: F401  (a heavy optional dependency: probed, not loaded at import)
     except ImportError:
         return False
     return True

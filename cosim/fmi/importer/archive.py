@@ -366,69 +366,21 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         root = _read_xml(zf, "modelDescription.xml", path)
         if root.tag != "fmiModelDescription":
             raise FmuError(f"{path}: modelDescription.xml's root is <{root.tag}> (expected <fmiModelDescription>)")
-        text = root.get("fmiVersion", "")
-        if text.startswith("2."):
-            version = 2
-        elif text.startswith("3."):
-            version = 3
-        else:
-            raise FmuError(f"{path}: refused: FMI version {text or '(none)'!r} is not supported "
-                           f"(FMI 2.0 and 3.0 are)")
-        f2, f3 = platform_folders()
-        folder = f2 if version == 2 else f3
-        interfaces = {}
-        for kind in ("ModelExchange", "CoSimulation"):
-            el = root.find(kind)
-            if el is None:
-                continue
-            ident = el.get("modelIdentifier", "")
-            if not ident or "/" in ident or "\\" in ident or ident.startswith("."):
-                raise FmuError(f"{path}: {kind} modelIdentifier {ident!r} is not a plain file name")
-            dd = el.get("providesDirectionalDerivatives" if version == 3 else "providesDirectionalDerivative")
-            interfaces[kind] = Interface(
-                kind, ident, _bool(dd or "false"), _bool(el.get("needsCompletedIntegratorStep", "false")),
-                _bool(el.get("canGetAndSetFMUState" if version == 3 else "canGetAndSetFMUstate", "false")),
-                _bool(el.get("canHandleVariableCommunicationStepSize", "false")),
-                f"binaries/{folder}/{ident}{library_suffix()}")
-        if not interfaces:
-            raise FmuError(f"{path}: the FMU declares neither ModelExchange nor CoSimulation")
+        version = _fmi_version(root, path)
+        interfaces = _interfaces(root, version, path)
         if needs_binary:
-            for itf in interfaces.values():
-                if itf.binary in names:
-                    continue
-                platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
-                                    and n.split("/")[1]})
-                if platforms:
-                    raise FmuError(f"{path}: refused: no binary for this platform ({folder}): the FMU has "
-                                   f"binaries for {', '.join(platforms)} only (expected {itf.binary})")
-                sources = any(n.startswith("sources/") for n in names)
-                raise FmuError(f"{path}: refused: the binary {itf.binary} is missing"
-                               + (" (a source-only FMU: compile it first, e.g. fmpy compile)" if sources else ""))
+            _check_binaries(interfaces, names, version, path)
         variables = _variables(root, version, path)
         try:
             states, outputs, deps, n_ev, indicators = _structure(root, version, variables, path)
         except (TypeError, ValueError, IndexError, KeyError, AttributeError) as exc:
             raise FmuError(f"{path}: modelDescription.xml: unreadable <ModelStructure> ({type(exc).__name__}: {exc})") from None
-        units: dict[str, BaseUnit | None] = {}
-        ud = root.find("UnitDefinitions")
-        for u in (ud.findall("Unit") if ud is not None else ()):
-            bu = u.find("BaseUnit")
-            try:
-                units[u.get("name", "")] = None if bu is None else BaseUnit(
-                    tuple((k, int(bu.get(k))) for k in _SI_BASE if bu.get(k) not in (None, "0")),
-                    float(bu.get("factor", "1")), float(bu.get("offset", "0")))
-            except ValueError as exc:
-                raise FmuError(f"{path}: unit {u.get('name')!r}: unreadable <BaseUnit> ({exc})") from None
+        units = _unit_definitions(root, path)
         for v in variables:
             if v.unit and v.unit not in units:
                 raise FmuError(f"{path}: variable {v.name!r} has unit {v.unit!r}, which <UnitDefinitions> "
                                f"does not define")
-        de = root.find("DefaultExperiment")
-        tol = de.get("tolerance") if de is not None else None
-        try:
-            tol = float(tol) if tol else None
-        except ValueError:
-            tol = None
+        tol = _tolerance(root)
         dae = _dae(zf, path)
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
@@ -438,6 +390,85 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         if s not in vrs or d not in vrs:
             raise FmuError(f"{path}: state {s} or derivative {d} is not a real variable")
     return info
+
+
+def _fmi_version(root, path: Path) -> int:
+    """2 or 3 from the root's fmiVersion; anything else is refused."""
+    text = root.get("fmiVersion", "")
+    if text.startswith("2."):
+        return 2
+    if text.startswith("3."):
+        return 3
+    raise FmuError(f"{path}: refused: FMI version {text or '(none)'!r} is not supported "
+                   f"(FMI 2.0 and 3.0 are)")
+
+
+def _binary_folder(version: int) -> str:
+    """This platform's folder under ``binaries/`` in an FMI ``version`` archive."""
+    f2, f3 = platform_folders()
+    return f2 if version == 2 else f3
+
+
+def _interfaces(root, version: int, path: Path) -> dict[str, Interface]:
+    """The ModelExchange and CoSimulation interfaces the description declares (at least one)."""
+    folder = _binary_folder(version)
+    interfaces = {}
+    for kind in ("ModelExchange", "CoSimulation"):
+        el = root.find(kind)
+        if el is None:
+            continue
+        ident = el.get("modelIdentifier", "")
+        if not ident or "/" in ident or "\\" in ident or ident.startswith("."):
+            raise FmuError(f"{path}: {kind} modelIdentifier {ident!r} is not a plain file name")
+        dd = el.get("providesDirectionalDerivatives" if version == 3 else "providesDirectionalDerivative")
+        interfaces[kind] = Interface(
+            kind, ident, _bool(dd or "false"), _bool(el.get("needsCompletedIntegratorStep", "false")),
+            _bool(el.get("canGetAndSetFMUState" if version == 3 else "canGetAndSetFMUstate", "false")),
+            _bool(el.get("canHandleVariableCommunicationStepSize", "false")),
+            f"binaries/{folder}/{ident}{library_suffix()}")
+    if not interfaces:
+        raise FmuError(f"{path}: the FMU declares neither ModelExchange nor CoSimulation")
+    return interfaces
+
+
+def _check_binaries(interfaces: dict[str, Interface], names: set[str], version: int, path: Path) -> None:
+    """Refuse an archive without this platform's binary for every interface, saying what it has."""
+    for itf in interfaces.values():
+        if itf.binary in names:
+            continue
+        platforms = sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2
+                            and n.split("/")[1]})
+        if platforms:
+            raise FmuError(f"{path}: refused: no binary for this platform ({_binary_folder(version)}): the FMU has "
+                           f"binaries for {', '.join(platforms)} only (expected {itf.binary})")
+        sources = any(n.startswith("sources/") for n in names)
+        raise FmuError(f"{path}: refused: the binary {itf.binary} is missing"
+                       + (" (a source-only FMU: compile it first, e.g. fmpy compile)" if sources else ""))
+
+
+def _unit_definitions(root, path: Path) -> dict[str, BaseUnit | None]:
+    """<UnitDefinitions>: unit name -> its SI base unit (None when it declares none)."""
+    units: dict[str, BaseUnit | None] = {}
+    ud = root.find("UnitDefinitions")
+    for u in (ud.findall("Unit") if ud is not None else ()):
+        bu = u.find("BaseUnit")
+        try:
+            units[u.get("name", "")] = None if bu is None else BaseUnit(
+                tuple((k, int(bu.get(k))) for k in _SI_BASE if bu.get(k) not in (None, "0")),
+                float(bu.get("factor", "1")), float(bu.get("offset", "0")))
+        except ValueError as exc:
+            raise FmuError(f"{path}: unit {u.get('name')!r}: unreadable <BaseUnit> ({exc})") from None
+    return units
+
+
+def _tolerance(root) -> float | None:
+    """The <DefaultExperiment> tolerance, or None when absent or unreadable."""
+    de = root.find("DefaultExperiment")
+    tol = de.get("tolerance") if de is not None else None
+    try:
+        return float(tol) if tol else None
+    except ValueError:
+        return None
 
 
 def extract(info: FmuInfo, dest: str | os.PathLike) -> Path:

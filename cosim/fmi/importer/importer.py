@@ -35,16 +35,19 @@ import difflib
 import math
 import shutil
 import tempfile
+import warnings
 import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.core import units
-from cosim.solver.blocks import BlockSpec, ExternalBlock, _Block
+from cosim.compiler.assembly import EventInfo
+from cosim.solver.blocks import BlockError, BlockSpec, ExternalBlock, _Block
 from cosim.core.component import Input, Var, param
 from cosim.core.errors import SceneError
-from cosim.fmi.importer import INSTALL_HINT, fmpy_available
-from cosim.fmi.importer.archive import FmuError, FmuInfo, Variable, inspect
+from cosim.fmi.importer import INSTALL_HINT, fmpy_available, native
+from cosim.fmi.importer.archive import FmuError, FmuInfo, Variable, extract, inspect
+from cosim.fmi.importer.fmpy_block import FmpyBlock
 
 INTERFACES = ("auto", "ModelExchange", "CoSimulation")
 MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
@@ -153,56 +156,65 @@ class FmuComponent(ExternalBlock):
         self._held: dict[str, float] = {}
         self._declare()
         if self.itf.needs_completed_integrator_step and not self.cs:
-            import warnings
             warnings.warn(f"component '{name}': the FMU declares needsCompletedIntegratorStep, which cosim does not "
                           f"call (step events inside the FMU are not detected; state and time events are)",
                           RuntimeWarning, stacklevel=2)
 
     # -- declarations from the model description ------------------------------------------------
     def _declare(self):
-        info, nominals = self.info, dict(self.params.nominals)
+        info = self.info
         self._scale: dict[str, float] = {}
-
-        def var(v: Variable) -> Var:
-            unit, factor = si_unit(info, v)
-            self._scale[v.name] = factor
-            nom = nominals.get(v.name)
-            if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
-                nom = next((abs(float(x)) for x in (v.nominal, v.start)
-                            if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
-            return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
-
         state_vrs = [s for s, _ in info.states] if not self.cs else []
         dae = info.dae if not self.cs else None
         alg_vrs = list(dae.algebraic_vrs) if dae else []
         reals = [v for v in info.variables if v.is_real]
         self.state_vars = [info.real(s) for s in state_vrs]
-        self.output_vars = [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs]
-        chosen = list(self.params.outputs)
-        if chosen:
-            names = [v.name for v in self.output_vars]
-            for key in chosen:
-                if key not in names:
-                    raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
-                                   f"the FMU ({_near(key, names)})")
-            self.output_vars = [v for v in self.output_vars if v.name in chosen]
+        self.output_vars = self._chosen_outputs(
+            [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs])
         self.alg_vars = [info.real(a) for a in alg_vrs]
         self.input_vars = [v for v in reals if v.causality == "input"]
-        self.states = tuple(var(v) for v in self.state_vars)
-        self.algebraics = tuple(var(v) for v in (*self.output_vars, *self.alg_vars))
-        ins = []
-        for v in self.input_vars:
-            unit, factor = si_unit(info, v)
-            self._scale[v.name] = factor
-            start = float(v.start) * factor if isinstance(v.start, float) else 0.0
-            ins.append(Input(v.name, unit, v.description or f"FMU input {v.name}", default=start))
-        self.inputs = tuple(ins)
+        self.states = tuple(self._var(v) for v in self.state_vars)
+        self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars))
+        self.inputs = tuple(self._input(v) for v in self.input_vars)
+        self._check_nominals()
+        self._settings = self._parameters()
+
+    def _var(self, v: Variable) -> Var:
+        """The cosim variable of an FMU state, output or algebraic (SI unit, nominal; its scale noted)."""
+        unit, factor = si_unit(self.info, v)
+        self._scale[v.name] = factor
+        nom = dict(self.params.nominals).get(v.name)
+        if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
+            nom = next((abs(float(x)) for x in (v.nominal, v.start)
+                        if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
+        return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
+
+    def _input(self, v: Variable) -> Input:
+        """The cosim input of an FMU input (SI unit, its start value as the default; its scale noted)."""
+        unit, factor = si_unit(self.info, v)
+        self._scale[v.name] = factor
+        start = float(v.start) * factor if isinstance(v.start, float) else 0.0
+        return Input(v.name, unit, v.description or f"FMU input {v.name}", default=start)
+
+    def _chosen_outputs(self, outputs: list[Variable]) -> list[Variable]:
+        """The real outputs the scene's ``outputs`` names (all when it names none)."""
+        chosen = list(self.params.outputs)
+        if not chosen:
+            return outputs
+        names = [v.name for v in outputs]
+        for key in chosen:
+            if key not in names:
+                raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
+                               f"the FMU ({_near(key, names)})")
+        return [v for v in outputs if v.name in chosen]
+
+    def _check_nominals(self) -> None:
+        """Every variable the scene's ``nominals`` names is one of the component's."""
         names = [v.name for v in (*self.states, *self.algebraics)]
         for key, _ in self.params.nominals:
             if key not in names:
                 raise FmuError(f"component '{self.name}': nominals names {key!r}, which is not a state, output "
                                f"or algebraic variable of the FMU ({_near(key, names)})")
-        self._settings = self._parameters()
 
     def _parameters(self):
         """The scene's parameter values by type, in the FMU's own units."""
@@ -317,7 +329,6 @@ class FmuComponent(ExternalBlock):
         return mask, typical
 
     def block_spec(self, rows, deps, number: int) -> BlockSpec:
-        from cosim.solver.blocks import BlockError
         if not fmpy_available():
             raise BlockError(f"component '{self.name}' is an FMU: {INSTALL_HINT}")
         held, self._held = self._held, {}
@@ -327,10 +338,6 @@ class FmuComponent(ExternalBlock):
             raise BlockError(str(exc)) from None
 
     def _block_spec(self, rows, deps, number, held):
-        from cosim.compiler.assembly import EventInfo
-        from cosim.fmi.importer import native
-        from cosim.fmi.importer.archive import extract
-        from cosim.fmi.importer.fmpy_block import FmpyBlock
         L = self.layout(held)
         if len(deps) != len(L.scale):
             raise FmuError(f"component '{self.name}': {len(deps)} dependencies, the FMU layout has {len(L.scale)}")
@@ -387,10 +394,10 @@ def _near(key, names) -> str:
 def _instantiate(info: FmuInfo, itf, folder: str, name: str):
     """Load the FMU's binary and instantiate it (fmpy); the first native code of the FMU that runs."""
     if info.fmi_version == 3:
-        from fmpy.fmi3 import FMU3Model, FMU3Slave
+        from fmpy.fmi3 import FMU3Model, FMU3Slave   # fmpy: a heavy optional dependency, loaded when an FMU runs
         cls = FMU3Slave if itf.kind == "CoSimulation" else FMU3Model
     else:
-        from fmpy.fmi2 import FMU2Model, FMU2Slave
+        from fmpy.fmi2 import FMU2Model, FMU2Slave   # likewise
         cls = FMU2Slave if itf.kind == "CoSimulation" else FMU2Model
     try:
         fmu = cls(guid=info.token, unzipDirectory=folder, modelIdentifier=itf.model_identifier, instanceName=name)
@@ -410,16 +417,9 @@ def _release(fmu, folder):
 
 # -- the scene loader's hook --------------------------------------------------------------------------
 
-def from_scene(name: str, table, key: str, problems: list, environment) -> FmuComponent | None:
-    """Build the component from its scene table (``components.NAME.params``), adding problems."""
-    if not fmpy_available():
-        problems.append((f"{key.removesuffix('.params')}.type", f"'fmu': {INSTALL_HINT}"))
-        return None
-    if not isinstance(table, dict):
-        problems.append((key, f"expected a table of FMU settings, got {table!r}"))
-        return None
+def _scene_values(table: dict, key: str, problems: list) -> dict:
+    """The FmuParams fields of an FMU's scene table, each checked; a problem for each bad one."""
     allowed = [f for f in FmuParams.__dataclass_fields__]
-    before = len(problems)
     for k in table:
         if k not in allowed:
             problems.append((f"{key}.{k}", f"unknown key ({_near(k, allowed)})"))
@@ -434,33 +434,15 @@ def from_scene(name: str, table, key: str, problems: list, environment) -> FmuCo
         problems.append((f"{key}.interface", f"{itf!r}: expected one of {', '.join(map(repr, INTERFACES))}"))
     values["interface"] = itf
     if "communication_step" in table:
-        try:
-            h = units.to_si(table["communication_step"], "s")
-            if not (h >= MIN_STEP and math.isfinite(h)):
-                raise units.UnitProblem(f"{table['communication_step']!r} must be a finite time of at least "
-                                        f"{MIN_STEP:g} s (every communication point restarts the solver)")
+        h = _communication_step(table["communication_step"], key, problems)
+        if h is not None:
             values["communication_step"] = h
-        except units.UnitProblem as exc:
-            problems.append((f"{key}.communication_step", str(exc)))
     for tkey in ("parameters", "nominals"):
         sub = table.get(tkey, {})
         if not isinstance(sub, dict):
             problems.append((f"{key}.{tkey}", f"expected a table of name = value, got {sub!r}"))
             continue
-        if tkey == "nominals":
-            pairs = []
-            for k, v in sub.items():
-                try:
-                    x = units.to_si(v, "1") if isinstance(v, (int, float)) and not isinstance(v, bool) else None
-                except units.UnitProblem:
-                    x = None
-                if x is None or not (x > 0 and math.isfinite(x)):
-                    problems.append((f"{key}.nominals.{k}", f"{v!r}: expected a positive number (SI)"))
-                else:
-                    pairs.append((k, float(x)))
-            values["nominals"] = tuple(pairs)
-        else:
-            values["parameters"] = tuple(sub.items())
+        values[tkey] = _nominals(sub, key, problems) if tkey == "nominals" else tuple(sub.items())
     outs = table.get("outputs", [])
     if not isinstance(outs, list) or not all(isinstance(o, str) for o in outs):
         problems.append((f"{key}.outputs", f"{outs!r}: expected a list of output names"))
@@ -471,6 +453,47 @@ def from_scene(name: str, table, key: str, problems: list, environment) -> FmuCo
         problems.append((f"{key}.max_event_iterations", f"{mi!r}: expected a positive integer"))
     else:
         values["max_event_iterations"] = mi
+    return values
+
+
+def _communication_step(raw, key: str, problems: list) -> float | None:
+    """The communication step in s (at least MIN_STEP), or None with a problem."""
+    try:
+        h = units.to_si(raw, "s")
+        if not (h >= MIN_STEP and math.isfinite(h)):
+            raise units.UnitProblem(f"{raw!r} must be a finite time of at least "
+                                    f"{MIN_STEP:g} s (every communication point restarts the solver)")
+        return h
+    except units.UnitProblem as exc:
+        problems.append((f"{key}.communication_step", str(exc)))
+        return None
+
+
+def _nominals(sub: dict, key: str, problems: list) -> tuple:
+    """(variable, positive SI number) pairs of the scene's ``nominals``; a problem for each bad one."""
+    pairs = []
+    for k, v in sub.items():
+        try:
+            x = units.to_si(v, "1") if isinstance(v, (int, float)) and not isinstance(v, bool) else None
+        except units.UnitProblem:
+            x = None
+        if x is None or not (x > 0 and math.isfinite(x)):
+            problems.append((f"{key}.nominals.{k}", f"{v!r}: expected a positive number (SI)"))
+        else:
+            pairs.append((k, float(x)))
+    return tuple(pairs)
+
+
+def from_scene(name: str, table, key: str, problems: list, environment) -> FmuComponent | None:
+    """Build the component from its scene table (``components.NAME.params``), adding problems."""
+    if not fmpy_available():
+        problems.append((f"{key.removesuffix('.params')}.type", f"'fmu': {INSTALL_HINT}"))
+        return None
+    if not isinstance(table, dict):
+        problems.append((key, f"expected a table of FMU settings, got {table!r}"))
+        return None
+    before = len(problems)
+    values = _scene_values(table, key, problems)
     if len(problems) > before:
         return None
     try:

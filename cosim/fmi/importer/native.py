@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.fmi.importer.archive import FmuError
+from cosim.solver.blocks import _Block
+from cosim.solver.native.backend import cache_dir, compiler
 
 HERE = Path(__file__).parent
 NATIVE = HERE.parent.parent / "solver" / "native"
@@ -49,7 +51,7 @@ class Config(ctypes.Structure):
 
 def fmi_include_dir() -> Path:
     """The FMI 2/3 headers shipped with fmpy (BSD-2; included, not copied)."""
-    import fmpy
+    import fmpy   # a heavy optional dependency: only when an FMU is built
     d = Path(fmpy.__file__).parent / "c-code"
     if not (d / "fmi3FunctionTypes.h").exists():
         raise FmuError(f"fmpy's FMI headers are missing from {d}")
@@ -59,7 +61,6 @@ def fmi_include_dir() -> Path:
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL:
     """The compiled adapter (built on first use, cached by the hash of its sources)."""
-    from cosim.solver.native.backend import cache_dir, compiler
     cc = compiler()
     if cc is None:
         raise FmuError("the native FMU adapter needs a C compiler (gcc or $COSIM_CC)")
@@ -84,7 +85,6 @@ def library() -> ctypes.CDLL:
             raise FmuError("cannot compile the native FMU adapter:\n" + " ".join(cmd) + "\n" + proc.stderr)
         os.replace(tmp, so)
     lib = ctypes.CDLL(str(so))
-    from cosim.solver.blocks import _Block
     lib.cosim_fmu_sizeof_block.restype = ctypes.c_int
     if lib.cosim_fmu_sizeof_block() != ctypes.sizeof(_Block):
         raise FmuError("ABI mismatch between me_block.c's cosim_block and cosim.solver.blocks")
