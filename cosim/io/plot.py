@@ -16,6 +16,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cosim.io.files import atomic_write
+from cosim.io.results import read_dataset
 
 __all__ = ["plot_dataset", "main_plot", "plot_traces"]
 
@@ -87,57 +88,16 @@ def plot_dataset(ds, png_path, variables: Sequence[str] | None = None,
     pressure, is_gauge, others, modes, skipped = _select(ds, variables)
     t = np.asarray(ds["time"].values, dtype=float) if "time" in ds.variables else None
 
-    # panel layout: (kind, payload, height ratio)
-    panels: list[tuple[str, object, float]] = []
-    if pressure:
-        panels.append(("pressure", pressure, 2.0))
-    panels.extend(("other", n, 1.0) for n in others)
-    if modes:
-        panels.append(("mode", modes, 0.6))
-    if not panels:
-        panels.append(("empty", None, 1.0))
-
+    panels = _panels(pressure, others, modes)
     height = 1.0 + sum(1.8 * r for _, _, r in panels)
     fig = Figure(figsize=(10.0, min(height, 24.0)), layout="constrained")
     axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False,
                         gridspec_kw={"height_ratios": [r for _, _, r in panels]})[:, 0]
-
-    event_times = []
-    if "event_time" in ds.variables:
-        event_times = [float(x) for x in np.asarray(ds["event_time"].values).ravel()
-                       if np.isfinite(x)]
-
     for ax, (kind, payload, _) in zip(axes, panels):
-        if kind == "pressure":
-            for n in payload:
-                ax.plot(t, np.asarray(ds[n].values, dtype=float) / 1e3, label=_label(ds[n]))
-            ax.set_ylabel("gauge pressure [kPa]" if is_gauge
-                          else "pressure [kPa, absolute]")
-            ax.legend(loc="best", fontsize="small")
-        elif kind == "other":
-            var = ds[payload]
-            ax.plot(t, np.asarray(var.values, dtype=float))
-            ax.set_ylabel(f"{payload} [{var.attrs.get('units', '')}]", fontsize="small")
-        elif kind == "mode":
-            meanings = None
-            for n in payload:
-                ax.step(t, np.asarray(ds[n].values), where="post", label=n)
-                fm = str(ds[n].attrs.get("flag_meanings", ""))
-                meanings = fm.split() if meanings is None else (
-                    meanings if meanings == fm.split() else [])
-            if meanings:
-                ax.set_yticks(range(len(meanings)), meanings, fontsize="small")
-            ax.set_ylabel("mode", fontsize="small")
-            ax.legend(loc="best", fontsize="x-small")
-        else:
-            ax.text(0.5, 0.5, "no variables to plot", ha="center", va="center",
-                    transform=ax.transAxes)
+        _draw_panel(ax, kind, payload, ds, t, is_gauge)
         ax.grid(True, alpha=0.3)
-
-    if event_times:
-        target = axes[0]
-        for te in event_times:
-            target.axvline(te, color="0.5", alpha=0.3, linewidth=0.8, zorder=0)
+    for te in _event_times(ds):
+        axes[0].axvline(te, color="0.5", alpha=0.3, linewidth=0.8, zorder=0)
 
     if skipped:
         fig.text(0.995, 0.005, f"({skipped} more variables not shown)",
@@ -152,10 +112,61 @@ def plot_dataset(ds, png_path, variables: Sequence[str] | None = None,
         fig.clear()
 
 
+def _panels(pressure, others, modes) -> list[tuple[str, object, float]]:
+    """The panel layout: (kind, payload, height ratio) from the top."""
+    panels: list[tuple[str, object, float]] = []
+    if pressure:
+        panels.append(("pressure", pressure, 2.0))
+    panels.extend(("other", n, 1.0) for n in others)
+    if modes:
+        panels.append(("mode", modes, 0.6))
+    if not panels:
+        panels.append(("empty", None, 1.0))
+    return panels
+
+
+def _event_times(ds) -> list[float]:
+    """The dataset's finite event times (none without an ``event_time`` variable)."""
+    if "event_time" not in ds.variables:
+        return []
+    return [float(x) for x in np.asarray(ds["event_time"].values).ravel() if np.isfinite(x)]
+
+
+def _draw_panel(ax, kind: str, payload, ds, t, is_gauge: bool) -> None:
+    """Draw one panel of :func:`plot_dataset` (its kind and payload from :func:`_panels`)."""
+    if kind == "pressure":
+        for n in payload:
+            ax.plot(t, np.asarray(ds[n].values, dtype=float) / 1e3, label=_label(ds[n]))
+        ax.set_ylabel("gauge pressure [kPa]" if is_gauge
+                      else "pressure [kPa, absolute]")
+        ax.legend(loc="best", fontsize="small")
+    elif kind == "other":
+        var = ds[payload]
+        ax.plot(t, np.asarray(var.values, dtype=float))
+        ax.set_ylabel(f"{payload} [{var.attrs.get('units', '')}]", fontsize="small")
+    elif kind == "mode":
+        _draw_modes(ax, payload, ds, t)
+    else:
+        ax.text(0.5, 0.5, "no variables to plot", ha="center", va="center",
+                transform=ax.transAxes)
+
+
+def _draw_modes(ax, names, ds, t) -> None:
+    """Mode variables as steps; their flag meanings label the axis when all share them."""
+    meanings = None
+    for n in names:
+        ax.step(t, np.asarray(ds[n].values), where="post", label=n)
+        fm = str(ds[n].attrs.get("flag_meanings", ""))
+        meanings = fm.split() if meanings is None else (
+            meanings if meanings == fm.split() else [])
+    if meanings:
+        ax.set_yticks(range(len(meanings)), meanings, fontsize="small")
+    ax.set_ylabel("mode", fontsize="small")
+    ax.legend(loc="best", fontsize="x-small")
+
+
 def main_plot(nc_path, png_path=None) -> Path:
     """CLI helper for ``cosim plot OUT.nc``: read the file, write OUT.png."""
-    from cosim.io.results import read_dataset
-
     nc_path = Path(nc_path)
     png_path = nc_path.with_suffix(".png") if png_path is None else Path(png_path)
     ds = read_dataset(nc_path)

@@ -255,47 +255,67 @@ def _solver(problems, table) -> SolverSettings:
         return SolverSettings()
     values = {}
     for key, value in table.items():
-        k = f"solver.{key}"
-        if key == "backend":
-            if value not in BACKENDS:
-                problems.append((k, f"{value!r}: expected one of {', '.join(BACKENDS)}"))
-            else:
-                values[key] = value
-        elif key == "linear_solver":
-            if value not in LINEAR_SOLVERS:
-                problems.append((k, f"{value!r}: expected one of {', '.join(LINEAR_SOLVERS)}"))
-            else:
-                values[key] = value
-        elif key in _SOLVER_INTS:
-            lowest = 0 if key in ("chatter_warn", "max_recoveries") else 1
-            if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
-                what = "a non-negative" if lowest == 0 else "a positive"
-                problems.append((k, f"{value!r}: expected {what} integer"))
-            elif key == "max_order" and not 1 <= value <= 5:
-                problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
-            elif value > _INT_LIMITS.get(key, _C_INT_MAX):
-                problems.append((k, f"{value}: expected at most {_INT_LIMITS.get(key, _C_INT_MAX)} "
-                                 f"(the solver's integer range)"))
-            else:
-                values[key] = value
-        elif key in _SOLVER_UNITS:
-            x = _number(problems, k, value, _SOLVER_UNITS[key],
-                        positive=key in ("rtol", "atol", "calc_init_dt", "chatter_window"),
-                        nonnegative=True)
-            if x is not None:
-                lo, hi, why = _SOLVER_RANGES.get(key, (None, None, ""))
-                if lo is not None and not lo <= x <= hi:
-                    problems.append((k, f"{x:g} is outside the usable range {lo:g} ... {hi:g}{why}"))
-                values[key] = x
+        x = _solver_value(problems, key, value)
+        if x is not _REFUSED:
+            values[key] = x
     out = SolverSettings(**values)
     if out.rtol > 1e-3 and "rtol" in values and "rtol" not in _failed(problems, "solver"):
         warnings.warn(f"solver.rtol = {out.rtol:g} is above 1e-3: expect errors of a percent or more (the "
                       f"oscillator's period is 1 % off at 1e-3; README, Stress)", UserWarning, stacklevel=4)
+    _solver_consistency(problems, out)
+    return out
+
+
+_REFUSED = object()   # a solver value with a problem (or an unknown key): left at its default
+
+
+def _solver_value(problems, key: str, value):
+    """One [solver] value checked (SI for a quantity), or _REFUSED with its problem."""
+    k = f"solver.{key}"
+    choices = {"backend": BACKENDS, "linear_solver": LINEAR_SOLVERS}.get(key)
+    if choices is not None:
+        if value not in choices:
+            problems.append((k, f"{value!r}: expected one of {', '.join(choices)}"))
+            return _REFUSED
+        return value
+    if key in _SOLVER_INTS:
+        return _solver_int(problems, key, value)
+    if key in _SOLVER_UNITS:
+        x = _number(problems, k, value, _SOLVER_UNITS[key],
+                    positive=key in ("rtol", "atol", "calc_init_dt", "chatter_window"),
+                    nonnegative=True)
+        if x is None:
+            return _REFUSED
+        lo, hi, why = _SOLVER_RANGES.get(key, (None, None, ""))
+        if lo is not None and not lo <= x <= hi:
+            problems.append((k, f"{x:g} is outside the usable range {lo:g} ... {hi:g}{why}"))
+        return x
+    return _REFUSED
+
+
+def _solver_int(problems, key: str, value):
+    """An integer [solver] setting within its range, or _REFUSED with its problem."""
+    k = f"solver.{key}"
+    lowest = 0 if key in ("chatter_warn", "max_recoveries") else 1
+    if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
+        what = "a non-negative" if lowest == 0 else "a positive"
+        problems.append((k, f"{value!r}: expected {what} integer"))
+    elif key == "max_order" and not 1 <= value <= 5:
+        problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
+    elif value > _INT_LIMITS.get(key, _C_INT_MAX):
+        problems.append((k, f"{value}: expected at most {_INT_LIMITS.get(key, _C_INT_MAX)} "
+                         f"(the solver's integer range)"))
+    else:
+        return value
+    return _REFUSED
+
+
+def _solver_consistency(problems, out: SolverSettings) -> None:
+    """The settings that bound each other: min_step <= max_step, chatter_warn <= chatter_max."""
     if 0 < out.max_step < out.min_step and not {"min_step", "max_step"} & _failed(problems, "solver"):
         problems.append(("solver.min_step", f"{out.min_step:g} s must not exceed max_step = {out.max_step:g} s"))
     if out.chatter_warn > out.chatter_max and not {"chatter_warn", "chatter_max"} & _failed(problems, "solver"):
         problems.append(("solver.chatter_warn", f"{out.chatter_warn} must not exceed chatter_max = {out.chatter_max}"))
-    return out
 
 
 def _experiment(problems, table) -> Experiment:
