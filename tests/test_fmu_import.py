@@ -22,7 +22,7 @@ fmpy = pytest.importorskip("fmpy", reason="FMU support is the optional extra .[f
 
 from cosim.compiler.assembly import Connection, assemble  # noqa: E402
 from cosim.core.component import Component, Equations, Row, Var, param  # noqa: E402
-from cosim.fmi.importer.importer import FmuComponent, FmuParams  # noqa: E402
+from cosim.fmi.importer.component import FmuComponent, FmuParams  # noqa: E402
 from cosim.solver.problem import make_problem  # noqa: E402
 from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
 from cosim.solver.simulate import run  # noqa: E402
@@ -317,7 +317,7 @@ def test_two_instances_of_one_fmu_in_a_scene_are_independent(fmus):
 ])
 def test_fmu_units_map_to_si_with_their_factor(unit, base, expected):
     from cosim.fmi.importer.archive import BaseUnit, FmuInfo, Variable
-    from cosim.fmi.importer.importer import si_unit
+    from cosim.fmi.importer.component import si_unit
     from cosim.core.units import same_dimension
     units = {unit: BaseUnit(base, 1e3) if base else None}
     info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
@@ -328,7 +328,7 @@ def test_fmu_units_map_to_si_with_their_factor(unit, base, expected):
 
 def test_fmu_units_with_an_offset_are_refused_at_the_boundary():
     from cosim.fmi.importer.archive import BaseUnit, FmuError, FmuInfo, Variable
-    from cosim.fmi.importer.importer import si_unit
+    from cosim.fmi.importer.component import si_unit
     for units in ({"degC": BaseUnit((("K", 1),), 1.0, 273.15)}, {"degC": None}):
         info = FmuInfo(Path("t.fmu"), 3, "", "", {}, [], units, [], [], 0, {})
         with pytest.raises(FmuError, match="offset"):

@@ -75,7 +75,7 @@ COMPONENTS = _Lazy({
 })
 
 #: types whose declarations come from a file (an FMU), not from physics written here
-ADAPTERS = _Lazy({"fmu": "cosim.fmi.importer.importer:FmuComponent"})
+ADAPTERS = _Lazy({"fmu": "cosim.fmi.importer.component:FmuComponent"})
 
 #: top-level scene tables handled by a plug-in: name -> ``expand(problems, data) -> data``
 SECTIONS = _Lazy({"modules": "cosim.robot.builder:expand"})

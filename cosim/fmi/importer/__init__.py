@@ -2,7 +2,7 @@
 
 * :mod:`cosim.fmi.importer.archive` -- the archive and its ``modelDescription.xml``, checked before any
   native code is loaded (platform, FMI version, binary, corrupt zip, paths that escape);
-* :mod:`cosim.fmi.importer.importer` -- the component: Model Exchange inside the DAE (states, outputs,
+* :mod:`cosim.fmi.importer.component` -- the component: Model Exchange inside the DAE (states, outputs,
   fmi-ls-dae algebraic variables and residuals, event indicators, time events), Co-Simulation as a
   sampled component with a communication step;
 * :mod:`cosim.fmi.importer.native` + ``me_block.c`` -- the native backend's path (C, no Python in the inner loop);

@@ -104,7 +104,7 @@ def function_address(dll, name: str | None) -> int:
 
 def create(layout, fmu, version: int, keep: dict) -> int:
     """A cosim_block for the instance ``fmu`` (fmpy object: .dll, .component) with ``layout``
-    (cosim.fmi.importer.importer.Layout); arrays are kept alive in ``keep``; returns its address."""
+    (cosim.fmi.importer.component.Layout); arrays are kept alive in ``keep``; returns its address."""
     lib = library()
 
     def u32(name, values):
