@@ -6,7 +6,9 @@ scene's only bistable valve), ``"period:valve2"`` (of that valve), ``"final:actu
 variable it reads), what kind of argument it takes, and which variables it needs recorded, so a
 sweep records only those (unless the full time series is asked for).
 
-Components, the body model and experiments add their own with :func:`register`::
+The framework's metrics are the valve's oscillation and the statistics of one variable; the robot's
+locomotion (``speed``, ``final_heading``) is :mod:`cosim.robot.metrics`, named here by module path and
+loaded on first use. Components, the body model and experiments add their own with :func:`register`::
 
     from cosim.analysis.metrics import register
 
@@ -28,9 +30,10 @@ from typing import Callable
 import numpy as np
 
 from cosim.analysis.oscillation import cycle_metrics
+from cosim.core.registry import _Lazy
 
-__all__ = ["Metric", "MetricContext", "METRICS", "register", "parse", "needed_variables", "evaluate",
-           "MetricUnavailable"]
+__all__ = ["Metric", "MetricContext", "METRICS", "ARGUMENTS", "register", "register_argument", "parse",
+           "needed_variables", "evaluate", "variable_names", "MetricUnavailable"]
 
 
 class MetricUnavailable(ValueError):
@@ -58,7 +61,12 @@ class Metric:
     needs: Callable | None = None   # (scene, resolved arg) -> variable names to record
 
 
-METRICS: dict[str, Metric] = {}
+#: name -> Metric; an entry may be a ``"module:attribute"`` string until first read: the robot's
+#: locomotion metrics live in the application (:mod:`cosim.robot.metrics`), which the framework only names
+METRICS = _Lazy({
+    "speed": "cosim.robot.metrics:SPEED",
+    "final_heading": "cosim.robot.metrics:FINAL_HEADING",
+})
 
 
 def variable_names(component) -> set[str]:
@@ -66,13 +74,16 @@ def variable_names(component) -> set[str]:
     return {v.name for group in ("states", "algebraics", "outputs") for v in getattr(component, group, ())}
 
 
-#: argument kinds: a metric's ``arg`` names one; (test on a component, what it is called)
+#: argument kinds: a metric's ``arg`` names one; (test on a component, what it is called). The robot
+#: application adds its own (a body, a heading) with :func:`register_argument` when its metrics load.
 ARGUMENTS: dict[str, tuple[Callable, str]] = {
     "valve": (lambda c: c.type_name == "bistable_valve", "bistable valve"),
-    "body": (lambda c: bool({"centre_position", "centre_x"} & variable_names(c)), "body (a component with a centre "
-             "position)"),
-    "heading": (lambda c: "mean_heading" in variable_names(c), "body with a heading"),
 }
+
+
+def register_argument(kind: str, test: Callable, what: str) -> None:
+    """Make ``kind`` usable as a metric's ``arg``: a component of the scene for which ``test(c)`` holds."""
+    ARGUMENTS[kind] = (test, what)
 
 
 def register(name: str, *, unit: str | None, doc: str, arg: str | None = None, needs: Callable | None = None):
@@ -208,39 +219,3 @@ register("maximum", unit=None, doc="maximum of a variable over the run", arg="va
     lambda ctx: _series(ctx).max())
 register("mean", unit=None, doc="time average of a variable over the run (trapezoidal)", arg="variable")(
     _time_mean)
-
-
-# -- locomotion of a body (components with a centre position: lumped_feet, planar_gait) ------------
-
-def _centre(scene, body) -> list[str]:
-    comp = next(c for c in scene.components if c.name == body)
-    names = variable_names(comp)
-    return [f"{body}.centre_position"] if "centre_position" in names else [f"{body}.centre_x", f"{body}.centre_y"]
-
-
-def _speed(ctx: MetricContext) -> float:
-    """Displacement of the body's centre over whole oscillation cycles (first to last opening of the
-    scene's only bistable valve; the whole run without one) / their duration; signed along x for a
-    one-dimensional body, the straight-line distance for a planar one."""
-    r = ctx.result
-    t = np.asarray(r.time, dtype=float)
-    t0, t1 = (t[0], t[-1]) if t.size else (0.0, 0.0)
-    valves = [c.name for c in ctx.scene.components if c.type_name == "bistable_valve"]
-    if len(valves) == 1:
-        comp, names = np.asarray(r.event_component), np.asarray(r.event_name)
-        opens = np.asarray(r.event_time)[(comp == valves[0]) & (names == "snap_open")]
-        if len(opens) >= 2:
-            t0, t1 = opens[0], opens[-1]
-    if not t1 > t0:
-        raise MetricUnavailable("the run is too short to measure a speed")
-    ends = [np.interp([t0, t1], t, np.asarray(r[name], dtype=float)) for name in _centre(ctx.scene, ctx.arg)]
-    if len(ends) == 1:
-        return (ends[0][1] - ends[0][0]) / (t1 - t0)
-    return math.hypot(*(e[1] - e[0] for e in ends)) / (t1 - t0)
-
-
-register("speed", unit="m/s", arg="body", needs=lambda scene, body: _centre(scene, body),
-         doc="mean speed of the body's centre over whole valve cycles")(_speed)
-register("final_heading", unit="rad", arg="heading", needs=lambda scene, body: [f"{body}.mean_heading"],
-         doc="heading of the body's midpoint at the end of the run")(
-    lambda ctx: float(np.asarray(ctx.result[f"{ctx.arg}.mean_heading"])[-1]))

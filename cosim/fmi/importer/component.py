@@ -44,7 +44,6 @@ from cosim.core import units
 from cosim.compiler.assembly import EventInfo
 from cosim.solver.blocks import BlockError, BlockSpec, ExternalBlock, _Block
 from cosim.core.component import Input, Var, param
-from cosim.core.errors import SceneError
 from cosim.fmi.importer import INSTALL_HINT, fmpy_available, native
 from cosim.fmi.importer.archive import FmuError, FmuInfo, Variable, extract, inspect
 from cosim.fmi.importer.fmpy_block import FmpyBlock
