@@ -17,11 +17,12 @@ the same for the docs/performance.md oscillator with its own error measures and 
 from __future__ import annotations
 
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from cosim.core.errors import CosimError, Interrupted, SceneError
+from cosim.solver.simulate import build, run
 
 #: the tolerances swept by default, and the reference's
 RTOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
@@ -54,19 +55,16 @@ def check_rtols(rtols, reference: float) -> list[tuple[str, str]]:
 
 
 def _with_rtol(scene, rtol: float):
-    from dataclasses import replace
     return replace(scene, solver=replace(scene.solver, rtol=rtol, atol=None))
 
 
 def solve(scene, repeats: int = 1):
     """(system, the last result, the median integration time of ``repeats`` runs of one built system)."""
-    import cosim
-    from cosim.solver.simulate import build
     system = build(scene)
-    res = cosim.run(scene, system=system)
+    res = run(scene, system=system)
     walls = [res.attrs["stats"]["solve_time"]]
     for _ in range(repeats - 1):
-        res = cosim.run(scene, system=system)
+        res = run(scene, system=system)
         walls.append(res.attrs["stats"]["solve_time"])
     return system, res, statistics.median(walls)
 
