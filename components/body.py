@@ -26,6 +26,12 @@ Three fidelities (``fidelity``):
 * ``"sector"``: alpha from the annular-sector formula (components/bending.py) with the rigid
   constraint's squares closed (lambda_loc = 1), lambda = 1 + eps; force from the same table.
 
+Each fidelity is a strategy class (:data:`FIDELITIES`, chosen by name). The statics they need -- the
+tabulated curve (:class:`BodyCurve`) and, for the lattice, its equilibrium at the initial extension
+(:class:`LatticeEquilibrium`) -- are solved by the robot application (cosim/robot/prepare.py, the
+``kirigami_body`` preparer of cosim/core/registry.py, applied when a system is assembled) and handed
+to the body as plain tuples with :meth:`KirigamiBody.provide`: the body only builds expressions.
+
 Control modules (components/modules.py): the summed inputs ``shortening_left``/``_right`` (and their
 rates) carry each edge's partial constraints, Delta = sum (N_d - 1)(lambda - lambda_loc) rest pitches;
 every fidelity adds the annular sector's alpha_m = (Delta_left - Delta_right)/((N_w - 1) lambda)
@@ -58,30 +64,313 @@ layer thickness were chosen (estimate, documented in /work/notes/issue7-lattice.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import cached_property
 
 import numpy as np
 
 from cosim.core.component import Component, ElementSet, Equations, Input, Row, Var, param
 from cosim.core.expr import derivative
+from cosim.components.actuator import pchip_coefficients, piecewise_cubic
 from cosim.components.bending import module_bending, sector_bending
 from cosim.components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
-                                 physical_stiffness)
+                                       physical_stiffness)
 
-FIDELITIES = ("lattice", "table", "sector")
 CONSTRAINT_SIDES = ("none", "left", "right")
+
+
+# -- what the statics hand the body (cosim/robot/prepare.py) ---------------------------------------
+
+@dataclass(frozen=True)
+class BodyCurve:
+    """The lattice's statics tabulated over the extension: ``force`` F / (K_l a) and ``bending``
+    alpha [rad] (+ left) at each ``extension`` eps (from 0)."""
+
+    extension: tuple[float, ...]
+    force: tuple[float, ...]
+    bending: tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class LatticeEquilibrium:
+    """The lattice's equilibrium at the initial extension (the first guess of its algebraics): the
+    square dofs ``q`` (3 per square) and their tangent ``w`` = dq/d eps, the reaction ``force`` and
+    its tangent, and the rear boundary condition's reactions and their tangents."""
+
+    q: tuple[float, ...]
+    w: tuple[float, ...]
+    force: float
+    force_tangent: float
+    reactions: tuple[float, ...]
+    reaction_tangents: tuple[float, ...]
+
+
+def curve_expression(xs, ys, x):
+    """The monotone cubic (PCHIP) through (xs, ys) at ``x`` (an expression or a float), linear outside."""
+    xs = [float(v) for v in xs]
+    ys = [float(v) for v in ys]
+    c = pchip_coefficients(xs, ys)
+    coefficients = [[float(c[k, i]) for k in range(4)] for i in range(len(xs) - 1)]
+    d_left = coefficients[0][2]
+    h = xs[-1] - xs[-2]
+    c0, c1, c2, _ = coefficients[-1]
+    d_right = 3.0 * c0 * h * h + 2.0 * c1 * h + c2
+    if not (math.isfinite(d_left) and math.isfinite(d_right)):
+        raise ValueError("table slopes are not finite")
+    return piecewise_cubic(x, xs, coefficients, d_left, d_right)
+
+
+# -- the body's geometry, shared with the control modules --------------------------------------------
+
+@dataclass(frozen=True)
+class BodyGeometry:
+    """The squares, hinges and silicone of a body: what a body and the control modules on it share
+    (a module's squares are the body's; cosim/robot/builder.py copies :data:`GEOMETRY` into them)."""
+
+    n_width: int
+    n_length: int
+    square_side: float
+    opening_angle: float
+    hinge_thickness: float
+    hinge_length: float
+    layer_thickness: float
+    c10: float
+
+    @classmethod
+    def of(cls, params) -> "BodyGeometry":
+        """The geometry of a body's or a module's parameters."""
+        return cls(**{name: getattr(params, name) for name in GEOMETRY})
+
+    @property
+    def theta0(self) -> float:
+        return math.pi / 4 - 0.5 * self.opening_angle
+
+    def lattice(self, constraints=(), lattice_geometry: bool = True) -> Lattice:
+        """The rotating-squares lattice (of unit side unless ``lattice_geometry``)."""
+        return Lattice(int(self.n_width), int(self.n_length), theta0=self.theta0,
+                       side=self.square_side if lattice_geometry else 1.0, constraints=tuple(constraints))
+
+    def stiffness(self, p):
+        """(K_l, K_s, K_theta): runtime in c10 and layer thickness (``p``: runtime parameters), the
+        hinge's geometry structural (these values)."""
+        return physical_stiffness(p.c10, p.layer_thickness, self.hinge_thickness, self.hinge_length)
+
+    def arm(self):
+        return arm_of(self.square_side, self.theta0)
+
+    def curve_key(self, constraints=(), max_extension: float = 0.45, points: int = 46) -> dict:
+        """What the normalised statics depend on (the curve's cache key, cosim/robot/body_table.py)."""
+        k1, k2 = normalised_stiffness(self.hinge_thickness, self.hinge_length, self.square_side)
+        lat = self.lattice(constraints, lattice_geometry=False)
+        return {"n_width": lat.n_width, "n_length": lat.n_length, "theta0": lat.theta0, "k1": k1, "k2": k2,
+                "constraints": [(c.side, c.first, c.count, c.stiffening) for c in lat.constraints],
+                "max_extension": float(max_extension), "points": int(points)}
+
+    def force(self, p, curve: BodyCurve, eps):
+        """F_body(eps) = K_l a F_bar(eps) [N] (``p``: runtime parameters with ``c10`` and
+        ``layer_thickness``; ``eps`` a float or an expression): a body's force, and a control module's
+        squares' resistance (components/modules.py)."""
+        return self.stiffness(p)[0] * self.square_side * curve_expression(curve.extension, curve.force, eps)
+
+
+#: the body's parameters that are its geometry (:class:`BodyGeometry`), in declaration order
+GEOMETRY = tuple(f.name for f in fields(BodyGeometry))
+
+
+def whole_counts(params, names) -> None:
+    """Store the counts ``names`` of a frozen parameter set as ints when whole (a scene's numbers arrive
+    as floats); others are left for the component's check to report."""
+    for name in names:
+        value = getattr(params, name)
+        if isinstance(value, float) and value.is_integer():
+            object.__setattr__(params, name, int(value))
+
+
+# -- the fidelities: one strategy each, chosen by name ------------------------------------------------
+
+class Fidelity:
+    """How a body turns its extension into force and bending (one subclass per ``fidelity``).
+
+    ``needs_curve`` / ``needs_equilibrium``: which statics the body must be given (:meth:`KirigamiBody.provide`)."""
+
+    needs_curve = True
+    needs_equilibrium = False
+
+    def layout(self, body) -> "_Layout":
+        """The algebraic variables and where the square dofs sit among them (none by default)."""
+        return _NO_LAYOUT
+
+    def equations(self, body: "KirigamiBody", s) -> Equations:
+        raise NotImplementedError
+
+    def elements(self, body: "KirigamiBody") -> list:
+        return []
+
+    def initial(self, body: "KirigamiBody") -> dict:
+        return {}
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """Algebraic variables (name, nominal, unit, doc) and the local index of every square dof and tangent."""
+
+    names: tuple = ()
+    dof: dict | None = None
+    tangent: dict | None = None
+
+
+_NO_LAYOUT = _Layout((), {}, {})
+
+
+class TableFidelity(Fidelity):
+    """F(eps) and alpha(eps) from the tabulated statics (PCHIP)."""
+
+    def bending(self, body: "KirigamiBody", eps):
+        curve = body.require("curve")
+        return curve_expression(curve.extension, curve.bending, eps)
+
+    def equations(self, body, s):
+        eps = s.u.extension
+        force = body.force_of(s.p, eps)
+        alpha = self.bending(body, eps)
+        gain = derivative(alpha, eps) if not isinstance(alpha, float) else 0.0
+        alpha, rate, gain = body.with_modules(s, alpha, gain * s.u.extension_rate, gain)
+        return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate,
+                                           **body.work_outputs(s, gain)})
+
+
+class SectorFidelity(TableFidelity):
+    """alpha from the annular sector with the rigid constraint's squares closed; force from the table."""
+
+    def bending(self, body, eps):
+        p = body.params
+        if p.constraint_side == "none":
+            return 0.0 * eps
+        sign = 1.0 if p.constraint_side == "left" else -1.0
+        return sign * sector_bending(1.0 + eps, 1.0, p.constraint_count, p.n_width)
+
+
+class LatticeFidelity(Fidelity):
+    """The squares' equilibrium as algebraic rows, written by the hinge element kernel (module docstring)."""
+
+    needs_curve = False
+    needs_equilibrium = True
+
+    def layout(self, body):
+        """The front column first, each square's (u, v, phi) followed by its tangent (w_u, w_v, w_phi),
+        the reaction and its tangent first, the rear multipliers last (a narrow band)."""
+        lat, a = body.lattice, body.params.square_side
+        names = [("f", 1.0, "N", "reaction of the front column (= force)"),
+                 ("w_f", 10.0, "N", "d f/d eps")]
+        dof, tangent = {}, {}
+        for n in range(lat.n_length - 1, -1, -1):
+            for m in range(lat.n_width):
+                k = lat.index(n, m)
+                for j, (label, nom, unit) in enumerate((("u", 0.1 * a, "m"), ("v", 0.1 * a, "m"), ("phi", 0.1, "rad"))):
+                    dof[3 * k + j] = len(names)
+                    names.append((f"{label}[{k}]", nom, unit, f"{label} of square {k} (column {n}, row {m})"))
+                for j, (label, nom, unit) in enumerate((("w_u", 10 * a, "m"), ("w_v", 10 * a, "m"), ("w_phi", 1.0, "rad"))):
+                    tangent[3 * k + j] = len(names)
+                    names.append((f"{label}[{k}]", nom, unit, f"d {label[2:]}/d eps of square {k}"))
+        for j in range(3):
+            names.append((f"r[{j}]", 1.0, "N", f"reaction of the rear boundary condition {j} (U1, V1, U2)"))
+        for j in range(3):
+            names.append((f"w_r[{j}]", 10.0, "N", f"d r[{j}]/d eps"))
+        return _Layout(tuple(names), dof, tangent)
+
+    def equations(self, body, s):
+        lat, layout = body.lattice, body.layout
+        dof, tangent = layout.dof, layout.tangent
+        # stiffness and arm as derived runtime slots: computed once per bind, not per hinge and call
+        body.hinge_slots = tuple(s.derived(v, label) for v, label in zip(
+            (*body.geometry.stiffness(s.p), *body.geometry.arm()), ("k_l", "k_s", "k_theta", "arm_along", "arm_across")))
+        z = [s.z[name] for name, *_ in layout.names]
+        index = {name: i for i, (name, *_) in enumerate(layout.names)}
+        spacing = 2.0 * body.hinge_slots[3]
+        length = (lat.n_length - 1) * spacing
+        force_nom = 0.1
+        rows: list = [None] * len(layout.names)
+        for k in range(lat.n_squares):
+            for j in range(3):
+                nom = force_nom * (body.params.square_side if j == 2 else 1.0)
+                rows[dof[3 * k + j]] = Row(0.0, nom)
+                rows[tangent[3 * k + j]] = Row(0.0, 10.0 * nom)
+        f, w_f = z[index["f"]], z[index["w_f"]]
+        loaded = lat.loaded_squares
+        share = 1.0 / len(loaded)
+        for k in loaded:
+            rows[dof[3 * k]] = Row(-share * f, force_nom)
+            rows[tangent[3 * k]] = Row(-share * w_f, 10.0 * force_nom)
+        mean_u = sum(z[dof[3 * k]] for k in loaded) * share
+        mean_w = sum(z[tangent[3 * k]] for k in loaded) * share
+        rows[index["f"]] = Row(mean_u - s.u.extension * length, 1e-3)
+        rows[index["w_f"]] = Row(mean_w - length, 1e-2)
+        for j, d in enumerate(lat.fixed_dofs):
+            r, w_r = z[index[f"r[{j}]"]], z[index[f"w_r[{j}]"]]
+            rows[dof[d]] = Row(-r, force_nom)
+            rows[tangent[d]] = Row(-w_r, 10.0 * force_nom)
+            rows[index[f"r[{j}]"]] = Row(z[dof[d]], 1e-3)
+            rows[index[f"w_r[{j}]"]] = Row(z[tangent[d]], 1e-2)
+        alpha, grad_dot_w = self._bending(body, lambda d: z[dof[d]], lambda d: z[tangent[d]], spacing)
+        alpha, rate, gain = body.with_modules(s, alpha, grad_dot_w * s.u.extension_rate, grad_dot_w)
+        return Equations(rows=rows, outputs={"force": f, "bending": alpha, "bending_rate": rate,
+                                             **body.work_outputs(s, gain)})
+
+    @staticmethod
+    def _bending(body, dof_value, tangent_value, spacing):
+        """alpha of the front column from the angle squares' dofs, and grad alpha . w (its rate per eps')."""
+        lat = body.lattice
+        bottom, top = lat.angle_squares
+        n = lat.n_length - 1
+        alpha = end_angle(n * spacing + dof_value(3 * bottom), dof_value(3 * bottom + 1),
+                          n * spacing + dof_value(3 * top), (lat.n_width - 1) * spacing + dof_value(3 * top + 1))
+        angle_dofs = (3 * bottom, 3 * bottom + 1, 3 * top, 3 * top + 1)
+        grad_dot_w = 0.0
+        for d in sorted({d for d in body.layout.dof if d in angle_dofs}):
+            grad_dot_w = grad_dot_w + derivative(alpha, dof_value(d)) * tangent_value(d)
+        return alpha, grad_dot_w
+
+    def elements(self, body):
+        lat, layout = body.lattice, body.layout
+        slots = body.hinge_slots     # set by equations(), which the assembly calls first
+        geometry = body.geometry
+        if slots is None:
+            hinge = hinge_kernel(geometry.stiffness, lambda p: geometry.arm())
+        else:
+            hinge = hinge_kernel(lambda p: slots[:3], lambda p: slots[3:])
+        dofs = lat.hinge_dofs
+        var = np.vectorize(layout.dof.__getitem__)(dofs).astype(np.int64)
+        wvar = np.vectorize(layout.tangent.__getitem__)(dofs).astype(np.int64)
+        both = np.hstack([var, wvar])
+        return [ElementSet(hinge, both, both, lat.hinges[1])]
+
+    def initial(self, body):
+        eq = body.require("equilibrium")
+        layout, lat = body.layout, body.lattice
+        out = {"f": eq.force, "w_f": eq.force_tangent}
+        for d, i in layout.dof.items():
+            out[layout.names[i][0]] = eq.q[d]
+        for d, i in layout.tangent.items():
+            out[layout.names[i][0]] = eq.w[d]
+        for j in range(len(lat.fixed_dofs)):
+            out[f"r[{j}]"] = eq.reactions[j]
+            out[f"w_r[{j}]"] = eq.reaction_tangents[j]
+        return out
+
+
+#: ``fidelity`` name -> its strategy (the choices of the parameter, in this order)
+FIDELITIES: dict[str, Fidelity] = {"lattice": LatticeFidelity(), "table": TableFidelity(), "sector": SectorFidelity()}
 
 
 @dataclass(frozen=True, kw_only=True)
 class KirigamiBodyParams:
-    fidelity: str = param("table", unit="", choices=FIDELITIES,
+    fidelity: str = param("table", unit="", choices=tuple(FIDELITIES),
                           doc="'lattice' (squares' equilibrium in the DAE), 'table' (F and alpha tabulated from "
                               "the lattice's statics), 'sector' (alpha from the annular-sector formula)",
                           source="docs/design.md §3, issue 7")
-    n_width: float = param(4, structural=True, unit="1", minimum=2, maximum=40, doc="squares across the body (even)",
+    n_width: int = param(4, structural=True, unit="1", minimum=2, maximum=40, doc="squares across the body (even)",
                            source="[SM] Fig. S12: 4 x 14 bends most")
-    n_length: float = param(14, structural=True, unit="1", minimum=2, maximum=200, doc="squares along the body",
+    n_length: int = param(14, structural=True, unit="1", minimum=2, maximum=200, doc="squares along the body",
                             source="[SM] Fig. S12")
     square_side: float = param(10e-3, structural=True, unit="m", positive=True, doc="side a of a square",
                                source="docs/facts.md Gaps 2 (Est. 9-12 mm)")
@@ -100,9 +389,9 @@ class KirigamiBodyParams:
     constraint_side: str = param("none", unit="", choices=CONSTRAINT_SIDES,
                                  doc="edge carrying a rigid constraint ('left' turns the body left)",
                                  source="[SM] Figs. S7-S8, S12-S13")
-    constraint_first: float = param(5, structural=True, unit="1", minimum=0, doc="first constrained square (0 = rearmost column)",
+    constraint_first: int = param(5, structural=True, unit="1", minimum=0, doc="first constrained square (0 = rearmost column)",
                                     source="[SM] Fig. S13 (position along the body)")
-    constraint_count: float = param(4, structural=True, unit="1", minimum=2, doc="constrained squares N_d",
+    constraint_count: int = param(4, structural=True, unit="1", minimum=2, doc="constrained squares N_d",
                                     source="[SM] Fig. S12 (1 x 4 constraint); docs/facts.md Gaps 7")
     constraint_stiffening: float = param(1000.0, structural=True, unit="1", minimum=1.0,
                                          doc="torsional stiffening of the hinges inside the constraint",
@@ -110,20 +399,21 @@ class KirigamiBodyParams:
     table_max_extension: float = param(0.45, structural=True, unit="1", positive=True, maximum=0.8,
                                        doc="largest extension of the table (linear beyond)",
                                        source="past the kinematic limit 35.6 % (docs/facts.md Gaps 1)")
-    table_points: float = param(46, structural=True, unit="1", minimum=4, maximum=400, doc="extensions in the table",
+    table_points: int = param(46, structural=True, unit="1", minimum=4, maximum=400, doc="extensions in the table",
                                 source="0.01 steps up to 45 %")
     initial_extension: float = param(0.0, unit="1", minimum=-0.2, maximum=0.8,
                                      doc="extension at t = 0 for the lattice's first guess (the actuator's)",
                                      source="actuator at rest")
 
+    def __post_init__(self):
+        whole_counts(self, COUNTS)
 
-def _lattice_of(p, lattice_geometry: bool = True) -> Lattice:
-    constraints = ()
-    if p.constraint_side != "none":
-        constraints = (Constraint(p.constraint_side, int(p.constraint_first), int(p.constraint_count),
-                                  float(p.constraint_stiffening)),)
-    return Lattice(int(p.n_width), int(p.n_length), theta0=math.pi / 4 - 0.5 * p.opening_angle,
-                   side=p.square_side if lattice_geometry else 1.0, constraints=constraints)
+    @property
+    def geometry(self) -> BodyGeometry:
+        return BodyGeometry.of(self)
+
+
+COUNTS = ("n_width", "n_length", "constraint_first", "constraint_count", "table_points")
 
 
 class KirigamiBody(Component):
@@ -156,101 +446,93 @@ class KirigamiBody(Component):
                Var("strain_load", "J", "the ground's moment times d bending/d eps: its generalised force on "
                    "the extension (-> actuator.strain_load)", 0.01))
 
-    # -- structure -------------------------------------------------------------------------
-    @cached_property
-    def lattice(self) -> Lattice:
-        return _lattice_of(self.params)
+    def __init__(self, name, params=None, environment=None):
+        super().__init__(name, params, environment)
+        self.curve: BodyCurve | None = None               # given by provide() (the robot's preparer)
+        self.equilibrium: LatticeEquilibrium | None = None
+        self.hinge_slots: tuple | None = None             # the lattice's runtime stiffness and arm slots
+
+    # -- the statics it is given ---------------------------------------------------------------
+    @property
+    def fidelity(self) -> Fidelity:
+        return FIDELITIES[self.params.fidelity]
 
     @property
-    def lattice_mode(self) -> bool:
-        return self.params.fidelity == "lattice"
+    def prepared(self) -> bool:
+        """Whether the statics its fidelity needs have been given (:meth:`provide`)."""
+        f = self.fidelity
+        return (self.curve is not None or not f.needs_curve) and (self.equilibrium is not None or not f.needs_equilibrium)
+
+    def provide(self, curve: BodyCurve | None = None, equilibrium: LatticeEquilibrium | None = None) -> None:
+        """Hand the body its statics: the tabulated ``curve`` (table and sector fidelities) and the
+        lattice's ``equilibrium`` at the initial extension (lattice fidelity). The robot application
+        solves them (cosim/robot/prepare.py); the assembly applies it through cosim.core.registry.prepare."""
+        if curve is not None:
+            self.curve = curve
+        if equilibrium is not None:
+            self.equilibrium = equilibrium
+
+    def require(self, what: str):
+        value = getattr(self, what)
+        if value is None:
+            raise RuntimeError(f"kirigami body {self.name!r}: its statics ({what}) were not given; assemble it "
+                               f"(the registry's kirigami_body preparer) or call cosim.robot.prepare.prepare_body")
+        return value
+
+    # -- structure -------------------------------------------------------------------------
+    @property
+    def geometry(self) -> BodyGeometry:
+        return self.params.geometry
+
+    @property
+    def constraints(self) -> tuple[Constraint, ...]:
+        p = self.params
+        if p.constraint_side == "none":
+            return ()
+        return (Constraint(p.constraint_side, int(p.constraint_first), int(p.constraint_count),
+                           float(p.constraint_stiffening)),)
 
     @cached_property
-    def _layout(self):
-        """Algebraic variables (name, nominal) and the local index of every square dof: the
-        front column first, each square's (u, v, phi) followed by its tangent (w_u, w_v, w_phi),
-        the reaction and its tangent first, the rear multipliers last (a narrow band)."""
-        if not self.lattice_mode:
-            return (), {}, {}
-        lat, a = self.lattice, self.params.square_side
-        names = [("f", 1.0, "N", "reaction of the front column (= force)"),
-                 ("w_f", 10.0, "N", "d f/d eps")]
-        dof, tangent = {}, {}
-        for n in range(lat.n_length - 1, -1, -1):
-            for m in range(lat.n_width):
-                k = lat.index(n, m)
-                for j, (label, nom, unit) in enumerate((("u", 0.1 * a, "m"), ("v", 0.1 * a, "m"), ("phi", 0.1, "rad"))):
-                    dof[3 * k + j] = len(names)
-                    names.append((f"{label}[{k}]", nom, unit, f"{label} of square {k} (column {n}, row {m})"))
-                for j, (label, nom, unit) in enumerate((("w_u", 10 * a, "m"), ("w_v", 10 * a, "m"), ("w_phi", 1.0, "rad"))):
-                    tangent[3 * k + j] = len(names)
-                    names.append((f"{label}[{k}]", nom, unit, f"d {label[2:]}/d eps of square {k}"))
-        for j in range(3):
-            names.append((f"r[{j}]", 1.0, "N", f"reaction of the rear boundary condition {j} (U1, V1, U2)"))
-        for j in range(3):
-            names.append((f"w_r[{j}]", 10.0, "N", f"d r[{j}]/d eps"))
-        return tuple(names), dof, tangent
+    def lattice(self) -> Lattice:
+        return self.geometry.lattice(self.constraints)
+
+    @cached_property
+    def layout(self) -> _Layout:
+        return self.fidelity.layout(self)
 
     @property
     def algebraics(self):
-        return tuple(Var(name, unit, doc, nom) for name, nom, unit, doc in self._layout[0])
+        return tuple(Var(name, unit, doc, nom) for name, nom, unit, doc in self.layout.names)
 
     def check(self):
         p = self.params
-        out = []
-        for name in ("n_width", "n_length", "constraint_first", "constraint_count", "table_points"):
-            value = getattr(p, name)
-            if value != int(value):
-                out.append((name, f"{value!r}: expected a whole number"))
+        out = [(name, f"{getattr(p, name)!r}: expected a whole number") for name in COUNTS
+               if getattr(p, name) != int(getattr(p, name))]
         if out:
             return out
-        out += _lattice_of(p).problems()
+        out += self.lattice.problems()
         if p.opening_angle >= math.pi / 2:
             out.append(("opening_angle", "must be below 90 deg (fully open squares)"))
         return out
 
     # -- equations -------------------------------------------------------------------------
-    def _stiffness(self, p):
-        """(K_l, K_s, K_theta): runtime in c10 and layer thickness (``p``: runtime parameters), the
-        hinge's geometry structural (this component's values)."""
-        q = self.params
-        return physical_stiffness(p.c10, p.layer_thickness, q.hinge_thickness, q.hinge_length)
-
-    def _arm(self, p):
-        q = self.params
-        return arm_of(q.square_side, math.pi / 4 - 0.5 * q.opening_angle)
-
     def equations(self, s):
-        if self.lattice_mode:
-            return self._lattice_equations(s)
-        return self._table_equations(s)
+        return self.fidelity.equations(self, s)
 
-    def _table_equations(self, s):
-        from cosim.robot.body_table import body_table, table_expression
-        p = self.params
-        table = self._solved(lambda: body_table(self.lattice_key()))
-        eps = s.u.extension
-        force = self.force_of(s.p, eps)
-        if p.fidelity == "table":
-            alpha = table_expression(table.extension, table.bending, eps)
-        elif p.constraint_side == "none":
-            alpha = 0.0 * eps
-        else:
-            sign = 1.0 if p.constraint_side == "left" else -1.0
-            alpha = sign * sector_bending(1.0 + eps, 1.0, p.constraint_count, p.n_width)
-        gain = derivative(alpha, eps) if not isinstance(alpha, float) else 0.0
-        alpha, rate, gain = self._with_modules(s, alpha, gain * s.u.extension_rate, gain)
-        return Equations(rows=[], outputs={"force": force, "bending": alpha, "bending_rate": rate,
-                                           **self._work_outputs(s, gain)})
+    def elements(self):
+        return self.fidelity.elements(self)
 
-    def _work_outputs(self, s, gain):
+    def initial(self):
+        return self.fidelity.initial(self)
+
+    def work_outputs(self, s, gain):
         """``bending_gain`` d alpha/d eps and ``strain_load`` = M d alpha/d eps: the ground's bending
         moment M does work M alpha' on a body whose bending follows its extension; its part through
         the extension, M (d alpha/d eps) eps', is a load on the actuator's extension (the rest, the
         modules' strips changing, is the strips' own work)."""
         return {"bending_gain": gain + 0.0 * s.u.extension, "strain_load": s.u.bending_moment * gain}
 
-    def _with_modules(self, s, alpha, rate, gain):
+    def with_modules(self, s, alpha, rate, gain):
         """Add the control modules' partial constraints (components/modules.py): each edge shorter by
         its summed shortening Delta = sum (N_d - 1)(lambda - lambda_loc) rest pitches, the annular
         sector of components/bending.py gives alpha_m = (Delta_left - Delta_right)/((N_w - 1) lambda)
@@ -267,122 +549,11 @@ class KirigamiBody(Component):
         return alpha + extra, rate + extra_rate, gain + extra_gain
 
     def force_of(self, p, eps):
-        """F_body(eps) = K_l a F_bar(eps) [N] from the cached statics table (``p``: runtime parameters
-        with ``c10`` and ``layer_thickness``; ``eps`` a float or an expression): the body's force, and a
-        control module's squares' resistance (components/modules.py)."""
-        from cosim.robot.body_table import body_table, table_expression
-        table = self._solved(lambda: body_table(self.lattice_key()))
-        return self._stiffness(p)[0] * self.params.square_side * table_expression(table.extension, table.force, eps)
+        """F_body(eps) = K_l a F_bar(eps) [N] from the tabulated statics (``p``: runtime parameters with
+        ``c10`` and ``layer_thickness``; ``eps`` a float or an expression)."""
+        return self.geometry.force(p, self.require("curve"), eps)
 
-    def _lattice_equations(self, s):
-        lat = self.lattice
-        names, dof, tangent = self._layout
-        # stiffness and arm as derived runtime slots: computed once per bind, not per hinge and call
-        self.__dict__["_hinge_slots"] = tuple(s.derived(v, label) for v, label in zip(
-            (*self._stiffness(s.p), *self._arm(s.p)), ("k_l", "k_s", "k_theta", "arm_along", "arm_across")))
-        z = [s.z[name] for name, *_ in names]
-        index = {name: i for i, (name, *_) in enumerate(names)}
-        spacing = 2.0 * self._hinge_slots[3]
-        length = (lat.n_length - 1) * spacing
-        force_nom = 0.1
-        rows: list = [None] * len(names)
-        for k in range(lat.n_squares):
-            for j in range(3):
-                nom = force_nom * (self.params.square_side if j == 2 else 1.0)
-                rows[dof[3 * k + j]] = Row(0.0, nom)
-                rows[tangent[3 * k + j]] = Row(0.0, 10.0 * nom)
-        f, w_f = z[index["f"]], z[index["w_f"]]
-        loaded = lat.loaded_squares
-        share = 1.0 / len(loaded)
-        for k in loaded:
-            rows[dof[3 * k]] = Row(-share * f, force_nom)
-            rows[tangent[3 * k]] = Row(-share * w_f, 10.0 * force_nom)
-        mean_u = sum(z[dof[3 * k]] for k in loaded) * share
-        mean_w = sum(z[tangent[3 * k]] for k in loaded) * share
-        rows[index["f"]] = Row(mean_u - s.u.extension * length, 1e-3)
-        rows[index["w_f"]] = Row(mean_w - length, 1e-2)
-        for j, d in enumerate(lat.fixed_dofs):
-            r, w_r = z[index[f"r[{j}]"]], z[index[f"w_r[{j}]"]]
-            rows[dof[d]] = Row(-r, force_nom)
-            rows[tangent[d]] = Row(-w_r, 10.0 * force_nom)
-            rows[index[f"r[{j}]"]] = Row(z[dof[d]], 1e-3)
-            rows[index[f"w_r[{j}]"]] = Row(z[tangent[d]], 1e-2)
-        alpha = self._angle(lambda d: z[dof[d]], spacing)
-        grad_dot_w = 0.0
-        for d in sorted({d for d in dof if self._angle_depends(d)}):
-            grad_dot_w = grad_dot_w + derivative(alpha, z[dof[d]]) * z[tangent[d]]
-        alpha, rate, gain = self._with_modules(s, alpha, grad_dot_w * s.u.extension_rate, grad_dot_w)
-        return Equations(rows=rows, outputs={"force": f, "bending": alpha, "bending_rate": rate,
-                                             **self._work_outputs(s, gain)})
-
-    def _angle(self, dof_value, spacing):
-        lat = self.lattice
-        bottom, top = lat.angle_squares
-        n = lat.n_length - 1
-        return end_angle(n * spacing + dof_value(3 * bottom), dof_value(3 * bottom + 1),
-                         n * spacing + dof_value(3 * top), (lat.n_width - 1) * spacing + dof_value(3 * top + 1))
-
-    def _angle_depends(self, d: int) -> bool:
-        bottom, top = self.lattice.angle_squares
-        return d in (3 * bottom, 3 * bottom + 1, 3 * top, 3 * top + 1)
-
-    def elements(self):
-        if not self.lattice_mode:
-            return []
-        lat = self.lattice
-        _, dof, tangent = self._layout
-        slots = self.__dict__.get("_hinge_slots")     # set by equations(), which the assembly calls first
-        if slots is None:
-            hinge = hinge_kernel(self._stiffness, self._arm)
-        else:
-            hinge = hinge_kernel(lambda p: slots[:3], lambda p: slots[3:])
-        dofs = lat.hinge_dofs
-        var = np.vectorize(dof.__getitem__)(dofs).astype(np.int64)
-        wvar = np.vectorize(tangent.__getitem__)(dofs).astype(np.int64)
-        data = lat.hinges[1]
-        both = np.hstack([var, wvar])
-        return [ElementSet(hinge, both, both, data)]
-
-    def initial(self):
-        if not self.lattice_mode:
-            return {}
-        from cosim.robot.statics import LatticeStatics
-        p, lat = self.params, self.lattice
-        names, dof, tangent = self._layout
-        statics = LatticeStatics(lat, physical_stiffness(p.c10, p.layer_thickness, p.hinge_thickness, p.hinge_length))
-        steps = 1 + int(math.ceil(abs(p.initial_extension) / 0.02))
-        force, _, states = self._solved(lambda: statics.stretch_path(np.linspace(0.0, p.initial_extension, steps)))
-        q, f = states[-1], float(force[-1])
-        w, w_f = statics.tangent(q, f)
-        k = statics.stiffness_matrix(q)
-        g = statics.internal_force(q)
-        kw = k @ w
-        out = {"f": f, "w_f": w_f}
-        for d, i in dof.items():
-            out[names[i][0]] = float(q[d])
-        for d, i in tangent.items():
-            out[names[i][0]] = float(w[d])
-        for j, d in enumerate(lat.fixed_dofs):
-            out[f"r[{j}]"] = float(g[d])
-            out[f"w_r[{j}]"] = float(kw[d])
-        return out
-
-    def _solved(self, solve):
-        """Run a statics solve; a failure is a scene error naming this component."""
-        from cosim.core.errors import SceneError
-        from cosim.robot.statics import StaticsError
-        try:
-            return solve()
-        except StaticsError as exc:
-            raise SceneError([(f"components.{self.name}", f"the lattice's statics failed ({exc}); check the "
-                               "hinge, constraint and table parameters")]) from None
-
-    # -- the table's identity --------------------------------------------------------------
     def lattice_key(self) -> dict:
-        """What the normalised statics depend on (the table's cache key)."""
+        """What the normalised statics depend on (the curve's cache key)."""
         p = self.params
-        k1, k2 = normalised_stiffness(p.hinge_thickness, p.hinge_length, p.square_side)
-        lat = _lattice_of(p, lattice_geometry=False)
-        return {"n_width": lat.n_width, "n_length": lat.n_length, "theta0": lat.theta0, "k1": k1, "k2": k2,
-                "constraints": [(c.side, c.first, c.count, c.stiffening) for c in lat.constraints],
-                "max_extension": float(p.table_max_extension), "points": int(p.table_points)}
+        return self.geometry.curve_key(self.constraints, p.table_max_extension, p.table_points)

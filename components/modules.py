@@ -57,13 +57,12 @@ masks and sensing sites):
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
-from functools import cached_property
 
 from cosim.core import expr as E
 from cosim.core.component import Component, Equations, Input, Row, Var, param
 from cosim.core.expr import derivative
 from cosim.components.bending import pitch
-from cosim.components.body import KirigamiBody, KirigamiBodyParams
+from cosim.components.body import BodyCurve, BodyGeometry, KirigamiBodyParams, whole_counts
 
 KINDS = (1, 2, 3, 4, 5, 6, 7)
 STRIP_KINDS = (1, 2, 3, 4, 5, 7)
@@ -71,8 +70,7 @@ SWELLING_KINDS = {4: ("hydrogel", "water"), 5: ("pdms", "solvent")}
 SIDES = ("left", "right")
 _CONTACT_WIDTH = 2e-3      # strain over which the squares' contact stiffens (smooth start)
 _BODY = {f.name: f for f in fields(KirigamiBodyParams)}
-_COPIED = ("n_width", "n_length", "square_side", "opening_angle", "hinge_thickness", "hinge_length",
-           "layer_thickness", "c10")
+COUNTS = ("first", "squares", "n_width", "n_length")
 
 
 def contact(x, width=_CONTACT_WIDTH):
@@ -90,8 +88,9 @@ def constrained_edge(kind: int, side: str) -> str:
 
 
 def _body_param(name):
-    """A body geometry parameter with the body's own default, unit, bounds and source (the
-    module's squares are the body's: cosim/robot/builder.py copies the body's values)."""
+    """A body geometry parameter (:data:`cosim.components.body.GEOMETRY`) with the body's own default,
+    unit, bounds and source (the module's squares are the body's: cosim/robot/builder.py copies the
+    body's values)."""
     f = _BODY[name]
     m = dict(f.metadata)
     return param(f.default, unit=m["unit"], doc=f"{m['doc']} (the body's; copied by the module shorthand)",
@@ -101,15 +100,15 @@ def _body_param(name):
 
 @dataclass(frozen=True, kw_only=True)
 class ControlModuleParams:
-    kind: float = param(1, structural=True, unit="1", choices=KINDS,
+    kind: int = param(1, structural=True, unit="1", choices=KINDS,
                         doc="module kind of [SM] Figs. S46-S51 (1 CNT-LCE, 2 pristine LCE steering away, 3 one of "
                             "the two phototaxis strips, 4 hydrogel, 5 PDMS, 6 rigid lock, 7 masked CNT-LCE)",
                         source="[SM] Figs. S46-S51, docs/facts.md §7")
     side: str = param("left", unit="", choices=SIDES, doc="edge the module is mounted on",
                       source="[SM] Figs. S32-S39")
-    first: float = param(5, structural=True, unit="1", minimum=0, doc="first square under the module "
+    first: int = param(5, structural=True, unit="1", minimum=0, doc="first square under the module "
                          "(0 = rearmost column)", source="Est. (centred on the 14 columns)")
-    squares: float = param(4, structural=True, unit="1", minimum=2, doc="squares N_d the strip spans",
+    squares: int = param(4, structural=True, unit="1", minimum=2, doc="squares N_d the strip spans",
                            source="docs/facts.md Gaps 2 (rods about 3 pitches apart), Gaps 7")
     anchor_offset: float = param(0.0, unit="m", minimum=-0.02, maximum=0.02,
                                  doc="rods' distance beyond the end squares' centres (span = (N_d - 1) p0 lambda_loc "
@@ -119,8 +118,8 @@ class ControlModuleParams:
                                          "(per unit strain)",
                                      source="Est.: contact of the squares (1 % closing costs 1 N, against the "
                                             "strip's ~1 N)")
-    n_width: float = _body_param("n_width")
-    n_length: float = _body_param("n_length")
+    n_width: int = _body_param("n_width")
+    n_length: int = _body_param("n_length")
     square_side: float = _body_param("square_side")
     opening_angle: float = _body_param("opening_angle")
     hinge_thickness: float = _body_param("hinge_thickness")
@@ -128,12 +127,37 @@ class ControlModuleParams:
     layer_thickness: float = _body_param("layer_thickness")
     c10: float = _body_param("c10")
 
+    def __post_init__(self):
+        whole_counts(self, COUNTS)
+
+    @property
+    def geometry(self) -> BodyGeometry:
+        return BodyGeometry.of(self)
+
 
 class ControlModule(Component):
     """One strip's partial constraint on one edge (module docstring)."""
 
     type_name = "control_module"
     Params = ControlModuleParams
+
+    def __init__(self, name, params=None, environment=None):
+        super().__init__(name, params, environment)
+        self.curve: BodyCurve | None = None    # the free squares' force curve, given by provide()
+
+    @property
+    def prepared(self) -> bool:
+        return self.curve is not None or self.locked
+
+    def provide(self, curve: BodyCurve) -> None:
+        """Hand the module its squares' force curve: the free body's of the same geometry (the robot
+        application solves it, cosim/robot/prepare.py; the assembly applies it through the registry)."""
+        self.curve = curve
+
+    def curve_key(self) -> dict:
+        """What its squares' curve depends on: a free body of the module's geometry (the default table)."""
+        return self.params.geometry.curve_key(max_extension=_BODY["table_max_extension"].default,
+                                              points=_BODY["table_points"].default)
 
     @property
     def locked(self) -> bool:
@@ -170,17 +194,10 @@ class ControlModule(Component):
                     Var("constraint", "1", "(eps - e)/eps: 0 free, 1 as a rigid lock", 1.0))
         return out
 
-    @cached_property
-    def squares_body(self) -> KirigamiBody:
-        """The free body whose force curve the module's squares share (its table, cached)."""
-        p = self.params
-        return KirigamiBody(f"{self.name}.squares", KirigamiBodyParams(
-            fidelity="table", **{k: getattr(p, k) for k in _COPIED}))
-
     def check(self):
         p = self.params
         out = []
-        for name in ("first", "squares", "n_width", "n_length"):
+        for name in COUNTS:
             v = getattr(p, name)
             if v != int(v):
                 out.append((name, f"{v!r}: expected a whole number"))
@@ -196,7 +213,10 @@ class ControlModule(Component):
     def resistance(self, p, e):
         """F_r(e) = F_body(e)/2 - K_c c(-e): what one edge's squares resist opening to 1 + e with; c the
         C1 contact ramp (0 for e >= 0, so that the free squares' Newton solve never sees it)."""
-        return 0.5 * self.squares_body.force_of(p, e) - p.closing_stiffness * contact(-e)
+        if self.curve is None:
+            raise RuntimeError(f"control module {self.name!r}: its squares' force curve was not given; assemble "
+                               f"it (the registry's control_module preparer) or call cosim.robot.prepare.prepare_module")
+        return 0.5 * self.params.geometry.force(p, self.curve, e) - p.closing_stiffness * contact(-e)
 
     def span_of(self, p, e):
         return (self.params.squares - 1.0) * self.rest_pitch() * (1.0 + e) + p.anchor_offset

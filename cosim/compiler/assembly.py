@@ -26,6 +26,7 @@ from cosim.compiler import codegen
 from cosim.core import units
 from cosim.core.component import Component, Equations, Row, Symbols
 from cosim.core.errors import SceneError
+from cosim.core.registry import prepare
 from cosim.core.expr import Expr, as_expr, derivative, evaluate, replace, substitute, symbol, symbols_of, walk
 
 
@@ -222,6 +223,7 @@ def evaluate_params(expr, values) -> float:
 def assemble(components: list[Component], connections: list[Connection], exposed=frozenset()) -> System:
     """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem.
     ``exposed``: variables read from outside (an exported FMU's outputs), which feed something."""
+    components = [prepare(c) for c in components]   # what an application computes for a component (registry)
     problems = _duplicate_names(components)
     if any(c.external for c in components):   # blocks read variables: outputs feeding them get copies
         from cosim.solver.blocks import copy_inputs

@@ -17,6 +17,7 @@ import numpy as np
 
 from cosim.core.component import param_fields, range_problem
 from cosim.core.errors import SceneError
+from cosim.core.registry import prepare
 from cosim.core.expr import Expr
 
 _CACHED = ("c_source", "_python_source", "structure_hash")
@@ -55,7 +56,7 @@ def bind(system, values: dict):
         if not accepted:
             continue
         params = dataclasses.replace(c.params, **accepted)
-        fresh = type(c)(c.name, params, c.environment)
+        fresh = prepare(type(c)(c.name, params, c.environment))
         problems += [(f"components.{comp}.params.{k}", msg) for k, msg in fresh.check()]
         for name, value in accepted.items():
             if isinstance(value, tuple):

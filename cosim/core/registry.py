@@ -4,6 +4,9 @@
   :mod:`cosim.components`; the FMU adapter in :mod:`cosim.fmi.importer`.
 * **adapters** -- types whose declarations come from a file (an FMU), not from physics written in
   cosim: scenes use them like components; the physics contract of the component tests does not apply.
+* **preparers** -- component type -> ``prepare(component)``, run by the assembly before the
+  component's equations are built: what an application computes for a component and hands it as data
+  (the robot's lattice statics for the kirigami body and the control modules, :mod:`cosim.robot.prepare`).
 * **scene sections** -- a top-level table of a scene handled by a plug-in that rewrites the scene's
   data before its components are read: ``expand(problems, data) -> data``. The robot application's
   ``[modules.NAME]`` shorthand is one (:mod:`cosim.robot.builder`).
@@ -94,3 +97,21 @@ def register_component(cls_or_path, type_name: str | None = None) -> None:
 def register_section(name: str, expand: Callable | str) -> None:
     """Handle a top-level scene table ``[name]`` with ``expand(problems, data) -> data``."""
     SECTIONS[name] = expand
+
+
+#: component type -> ``prepare(component)``: hands a component what the application computes for it
+#: before its equations are built (the kirigami body's statics: cosim.robot.prepare)
+PREPARERS = _Lazy({"kirigami_body": "cosim.robot.prepare:prepare_body",
+                   "control_module": "cosim.robot.prepare:prepare_module"})
+
+
+def register_preparer(type_name: str, prepare: Callable | str) -> None:
+    """Prepare every component of ``type_name`` with ``prepare(component)`` before it is assembled."""
+    PREPARERS[type_name] = prepare
+
+
+def prepare(component):
+    """``component`` handed what its type's preparer computes (if it has one and is not prepared yet)."""
+    if component.type_name in PREPARERS and not getattr(component, "prepared", False):
+        PREPARERS[component.type_name](component)
+    return component

@@ -13,11 +13,15 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from cosim.components.kirigami import Constraint, Lattice
+from cosim.io.files import atomic_write
+from cosim.robot.statics import LatticeStatics
+from cosim.solver.native.backend import cache_dir
 
 TABLE_VERSION = 1
 
@@ -36,14 +40,11 @@ def table_key(params: dict) -> str:
 
 
 def table_folder() -> Path:
-    from cosim.solver.native.backend import cache_dir
     return cache_dir() / "body_tables"
 
 
 def compute(params: dict) -> BodyTable:
-    """The table of ``params`` (see :meth:`components.body.KirigamiBody.lattice_key`), solved now."""
-    from cosim.components.kirigami import Constraint, Lattice
-    from cosim.robot.statics import LatticeStatics
+    """The table of ``params`` (see :meth:`cosim.components.body.BodyGeometry.curve_key`), solved now."""
     lattice = Lattice(int(params["n_width"]), int(params["n_length"]), theta0=float(params["theta0"]), side=1.0,
                       constraints=tuple(Constraint(*c) for c in params["constraints"]))
     statics = LatticeStatics(lattice, (1.0, float(params["k1"]), float(params["k2"])))
@@ -85,8 +86,6 @@ def _read(path: Path, key: str) -> BodyTable | None:
 
 
 def _write(path: Path, table: BodyTable, params: dict) -> None:
-    from cosim.io.files import atomic_write
-
     def write(tmp):
         with open(tmp, "wb") as fh:
             np.savez(fh, key=np.array(table.key), extension=table.extension, force=table.force,
@@ -96,18 +95,3 @@ def _write(path: Path, table: BodyTable, params: dict) -> None:
     except OSError:
         pass   # an unwritable cache only costs the recomputation next time
 
-
-def table_expression(xs, ys, x):
-    """The monotone cubic (PCHIP) through (xs, ys) at ``x`` (an expression), linear outside."""
-    from cosim.components.actuator import pchip_coefficients, piecewise_cubic
-    xs = [float(v) for v in xs]
-    ys = [float(v) for v in ys]
-    c = pchip_coefficients(xs, ys)
-    coefficients = [[float(c[k, i]) for k in range(4)] for i in range(len(xs) - 1)]
-    d_left = coefficients[0][2]
-    h = xs[-1] - xs[-2]
-    c0, c1, c2, _ = coefficients[-1]
-    d_right = 3.0 * c0 * h * h + 2.0 * c1 * h + c2
-    if not (math.isfinite(d_left) and math.isfinite(d_right)):
-        raise ValueError("table slopes are not finite")
-    return piecewise_cubic(x, xs, coefficients, d_left, d_right)

@@ -24,8 +24,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from cosim.components.kirigami import HINGE_EXPRESSIONS, steering_angle
 from cosim.core.errors import CosimError
-from cosim.core.expr import Expr, as_expr, derivative, walk
+from cosim.core.expr import Expr, as_expr, derivative, symbol, walk
 
 _NP_UNARY = {"neg": "np.negative", "tanh": "np.tanh", "sqrt": "np.sqrt", "exp": "np.exp", "log": "np.log",
              "sin": "np.sin", "cos": "np.cos", "atan": "np.arctan", "abs": "np.abs", "cosh": "np.cosh",
@@ -248,16 +249,16 @@ class LatticeStatics:
     the free dofs; :meth:`full` puts them back into the 3 N vector (u, v, phi per square)."""
 
     def __init__(self, lattice, stiffness):
-        from cosim.components.kirigami import HINGE_EXPRESSIONS as H, steering_angle
         self.lattice = lattice
         self.stiffness = tuple(float(k) for k in stiffness)
         pairs, data = lattice.hinges
         self.dofs = lattice.hinge_dofs
         self.data = data
-        leaves = list(H.x) + list(H.q) + list(H.stiffness) + list(H.arm)
-        self._gradient = numpy_function(list(H.gradient), leaves)
-        self._hessian = numpy_function(list(H.hessian), leaves)
-        self._energy = numpy_function([H.energy], leaves)
+        h = HINGE_EXPRESSIONS
+        leaves = list(h.x) + list(h.q) + list(h.stiffness) + list(h.arm)
+        self._gradient = numpy_function(list(h.gradient), leaves)
+        self._hessian = numpy_function(list(h.hessian), leaves)
+        self._energy = numpy_function([h.energy], leaves)
         self.n_dof = lattice.n_dof
         fixed = np.zeros(self.n_dof, dtype=bool)
         fixed[list(lattice.fixed_dofs)] = True
@@ -268,7 +269,6 @@ class LatticeStatics:
         cols = np.tile(self.dofs, (1, 6))                # column = dof k
         self._rows, self._cols = rows.ravel(), cols.ravel()
         # steering angle and its gradient (the same expression as the DAE's output)
-        from cosim.core.expr import symbol
         dof_symbols = {}
 
         def dof(k):
