@@ -120,16 +120,6 @@ def _list(unit, doc, source="scene data", **bounds):
     return param((), unit=unit, doc=doc, source=source, **bounds)
 
 
-_FAMILIES = {   # family -> (required lists, optional lists with their per-entry defaults)
-    "lamp": (("power", "x", "y"), ("z", "target_x", "target_y", "target_z", "half_angle", "efficiency",
-                                   "on", "off")),
-    "heat": (("temperature", "x", "y"), ("radius", "on", "off")),
-    "water": (("x", "y", "radius"), ("on", "off")),
-    "solvent": (("x", "y", "radius"), ("on", "off")),
-}
-_SITE_REQUIRED, _SITE_OPTIONAL = ("x", "y", "normal"), ("z",)
-
-
 @dataclass(frozen=True, kw_only=True)
 class StimuliParams:
     lamp_power: tuple = _list("W", "electrical power of each lamp", "600 W lamp [SM] Figs. S24, S31", positive=True,
@@ -183,6 +173,101 @@ class StimuliParams:
 _DEFAULTS = {"lamp_z": 0.0, "lamp_half_angle": math.radians(30.0), "lamp_efficiency": 0.85, "lamp_on": 0.0,
              "heat_radius": 0.05, "heat_on": 0.0, "water_on": 0.0, "solvent_on": 0.0, "site_z": 0.0}
 
+#: family -> (its required lists, its optional lists: a per-entry default, or omitted for none)
+_LISTS = {
+    "lamp": (("lamp_power", "lamp_x", "lamp_y"),
+             ("lamp_z", "lamp_target_x", "lamp_target_y", "lamp_target_z", "lamp_half_angle", "lamp_efficiency",
+              "lamp_on", "lamp_off")),
+    "heat": (("heat_temperature", "heat_x", "heat_y"), ("heat_radius", "heat_on", "heat_off")),
+    "water": (("water_x", "water_y", "water_radius"), ("water_on", "water_off")),
+    "solvent": (("solvent_x", "solvent_y", "solvent_radius"), ("solvent_on", "solvent_off")),
+    "site": (("site_x", "site_y", "site_normal"), ("site_z",)),
+}
+SWITCHED = ("lamp", "heat", "water", "solvent")   # the families with on/off windows (and mode slots)
+
+
+# -- the entries as records (values: the component's floats, or runtime symbols of ``s.p``) --------------
+
+@dataclass(frozen=True)
+class Lamp:
+    power: object
+    efficiency: object
+    half_angle: object
+    position: tuple     # (x, y, z)
+    target: tuple       # (x, y, z) it aims at
+
+
+@dataclass(frozen=True)
+class HeatSource:
+    temperature: object
+    x: object
+    y: object
+    radius: object
+
+
+@dataclass(frozen=True)
+class Region:
+    """A water or solvent disc on the floor."""
+
+    x: object
+    y: object
+    radius: object
+
+
+@dataclass(frozen=True)
+class SensingSite:
+    x: object           # arc length from the rear end
+    y: object           # offset to the left
+    z: object           # height
+    normal: object      # outward normal relative to the body's local tangent
+
+
+@dataclass(frozen=True)
+class Window:
+    """When entry ``index`` of a ``family`` is on: from ``on`` to ``off`` (None: never off)."""
+
+    family: str
+    index: int
+    on: float
+    off: float | None
+
+    @property
+    def slot(self) -> str:
+        return f"{self.family}_{self.index}"
+
+
+def lamps(p, n: int) -> list[Lamp]:
+    """The ``n`` lamps of the parameters ``p`` (the component's, or its runtime slots ``s.p``, which hold
+    no empty list: hence the count from the component)."""
+    return [Lamp(p.lamp_power[k], p.lamp_efficiency[k], p.lamp_half_angle[k], (p.lamp_x[k], p.lamp_y[k], p.lamp_z[k]),
+                 (p.lamp_target_x[k], p.lamp_target_y[k], p.lamp_target_z[k])) for k in range(n)]
+
+
+def heat_sources(p, n: int) -> list[HeatSource]:
+    return [HeatSource(p.heat_temperature[k], p.heat_x[k], p.heat_y[k], p.heat_radius[k]) for k in range(n)]
+
+
+def water_regions(p, n: int) -> list[Region]:
+    return [Region(p.water_x[k], p.water_y[k], p.water_radius[k]) for k in range(n)]
+
+
+def solvent_regions(p, n: int) -> list[Region]:
+    return [Region(p.solvent_x[k], p.solvent_y[k], p.solvent_radius[k]) for k in range(n)]
+
+
+def sensing_sites(p, n: int) -> list[SensingSite]:
+    return [SensingSite(p.site_x[k], p.site_y[k], p.site_z[k], p.site_normal[k]) for k in range(n)]
+
+
+def windows(p) -> list[Window]:
+    """Every switched entry's window, family by family (:data:`SWITCHED`; ``p``: the component's
+    parameters, with their defaults filled)."""
+    out = []
+    for family, on, off in (("lamp", p.lamp_on, p.lamp_off), ("heat", p.heat_on, p.heat_off),
+                            ("water", p.water_on, p.water_off), ("solvent", p.solvent_on, p.solvent_off)):
+        out += [Window(family, k, t, off[k] if off else None) for k, t in enumerate(on)]
+    return out
+
 
 class Stimuli(Component):
     """Lamps, heat sources, water and solvent regions, and the sensing sites (module docstring)."""
@@ -207,19 +292,18 @@ class Stimuli(Component):
 
     # -- declarations ---------------------------------------------------------------------------
     def count(self, family: str) -> int:
-        lists = _FAMILIES[family][0] if family != "site" else _SITE_REQUIRED
-        return len(getattr(self.params, f"{family}_{lists[0]}"))
+        """The number of entries of ``family`` (lamp, heat, water, solvent, site)."""
+        return len(getattr(self.params, _LISTS[family][0][0]))
 
     def _lengths(self) -> list[tuple[str, str]]:
         out = []
-        for family, (required, optional) in (*_FAMILIES.items(), ("site", (_SITE_REQUIRED, _SITE_OPTIONAL))):
-            n = len(getattr(self.params, f"{family}_{required[0]}"))
-            for key in (*required, *optional):
-                k = f"{family}_{key}"
+        for family, (required, optional) in _LISTS.items():
+            n = self.count(family)
+            for k in (*required, *optional):
                 m = len(getattr(self.params, k))
-                if key in required and m != n:
+                if k in required and m != n:
                     out.append((k, f"{m} values for {n} {family} entries (one value per entry expected)"))
-                elif key not in required and m not in (0, n):
+                elif k not in required and m not in (0, n):
                     out.append((k, f"{m} values for {n} {family} entries (expected {n}, or none for the default)"))
         return out
 
@@ -227,11 +311,10 @@ class Stimuli(Component):
         """Omitted optional lists as their per-entry defaults (so that every value is a runtime slot):
         a lamp aims level (at its own height) at the world origin unless told otherwise."""
         p, out = self.params, {}
-        for family, (_, optional) in (*_FAMILIES.items(), ("site", (_SITE_REQUIRED, _SITE_OPTIONAL))):
+        for family, (_, optional) in _LISTS.items():
             n = self.count(family)
-            for key in optional:
-                k = f"{family}_{key}"
-                if n and key != "off" and not getattr(p, k):
+            for k in optional:
+                if n and not k.endswith("_off") and not getattr(p, k):
                     out[k] = (_DEFAULTS[k],) * n if k in _DEFAULTS else None
         if "lamp_target_z" in out:
             out["lamp_target_z"] = out.get("lamp_z", p.lamp_z)
@@ -243,16 +326,13 @@ class Stimuli(Component):
     def check(self):
         if self.problems:
             return self.problems
-        p, out = self.params, []
-        for family in _FAMILIES:
-            on, off = getattr(p, f"{family}_on"), getattr(p, f"{family}_off")
-            for k, (a, b) in enumerate(zip(on, off)):
-                if not b > a:
-                    out.append((f"{family}_off[{k}]", f"{b:g} s must be later than {family}_on[{k}] = {a:g} s "
-                                f"(a schedule's times must increase; a second window is a second entry)"))
-        for k in range(self.count("lamp")):
-            aim = (p.lamp_target_x[k] - p.lamp_x[k], p.lamp_target_y[k] - p.lamp_y[k], p.lamp_target_z[k] - p.lamp_z[k])
-            if math.hypot(*aim) < 1e-6:
+        out = []
+        for w in windows(self.params):
+            if w.off is not None and not w.off > w.on:
+                out.append((f"{w.family}_off[{w.index}]", f"{w.off:g} s must be later than {w.family}_on[{w.index}] = "
+                            f"{w.on:g} s (a schedule's times must increase; a second window is a second entry)"))
+        for k, lamp in enumerate(lamps(self.params, self.count("lamp"))):
+            if math.hypot(*(t - x for t, x in zip(lamp.target, lamp.position))) < 1e-6:
                 out.append((f"lamp_target_x[{k}]", "the lamp aims at itself: give a target point away from the lamp"))
         return out
 
@@ -265,7 +345,7 @@ class Stimuli(Component):
 
     @property
     def extra_mode_slots(self):
-        return tuple((f"{family}_{k}", Switch) for family in _FAMILIES for k in range(self.count(family)))
+        return tuple((f"{family}_{k}", Switch) for family in SWITCHED for k in range(self.count(family)))
 
     @property
     def outputs(self):
@@ -277,30 +357,16 @@ class Stimuli(Component):
                     Var(f"solvent_{k}", "1", f"immersion of site {k} in solvent (0..1)", 1.0)]
         return tuple(out)
 
-    def _window(self, family, k):
-        p = self.params
-        on = getattr(p, f"{family}_on")[k]
-        off = getattr(p, f"{family}_off")
-        return on, (off[k] if off else None)
-
     def initial_mode(self):
-        out = {}
-        for family in _FAMILIES:
-            for k in range(self.count(family)):
-                on, _ = self._window(family, k)
-                out[f"{family}_{k}"] = int(Switch.ON if on <= 0.0 else Switch.OFF)
-        return out
+        return {w.slot: int(Switch.ON if w.on <= 0.0 else Switch.OFF) for w in windows(self.params)}
 
     def time_events(self):
         out = []
-        for family in _FAMILIES:
-            for k in range(self.count(family)):
-                on, off = self._window(family, k)
-                slot = f"{family}_{k}"
-                if on > 0.0:
-                    out.append(TimeEvent(f"{slot}_on", float(on), ((Switch.OFF, Switch.ON),), slot))
-                if off is not None:
-                    out.append(TimeEvent(f"{slot}_off", float(off), ((Switch.ON, Switch.OFF),), slot))
+        for w in windows(self.params):
+            if w.on > 0.0:
+                out.append(TimeEvent(f"{w.slot}_on", float(w.on), ((Switch.OFF, Switch.ON),), w.slot))
+            if w.off is not None:
+                out.append(TimeEvent(f"{w.slot}_off", float(w.off), ((Switch.ON, Switch.OFF),), w.slot))
         return out
 
     # -- equations ------------------------------------------------------------------------------
@@ -318,30 +384,24 @@ class Stimuli(Component):
             return E.eq(s.modes[f"{family}_{k}"], float(Switch.ON))
 
         light = 0.0
-        for k in range(self.count("lamp")):
-            e = irradiance(p.lamp_power[k], p.lamp_efficiency[k], p.lamp_half_angle[k],
-                           (p.lamp_x[k], p.lamp_y[k], p.lamp_z[k]),
-                           (p.lamp_target_x[k], p.lamp_target_y[k], p.lamp_target_z[k]),
+        for k, lamp in enumerate(lamps(p, self.count("lamp"))):
+            e = irradiance(lamp.power, lamp.efficiency, lamp.half_angle, lamp.position, lamp.target,
                            (px, py, zb), normal, p.lamp_min_distance)
             light = light + E.where(on("lamp", k), e, 0.0)
         temperature = s.env.temperature
-        for k in range(self.count("heat")):
-            rise = (p.heat_temperature[k] - s.env.temperature) * heat_profile(px - p.heat_x[k], py - p.heat_y[k],
-                                                                              p.heat_radius[k])
+        for k, heat in enumerate(heat_sources(p, self.count("heat"))):
+            rise = (heat.temperature - s.env.temperature) * heat_profile(px - heat.x, py - heat.y, heat.radius)
             temperature = temperature + E.where(on("heat", k), rise, 0.0)
-        wet = {}
-        for family in ("water", "solvent"):
-            wet[family] = union(E.where(on(family, k), region_fraction(
-                px - getattr(p, f"{family}_x")[k], py - getattr(p, f"{family}_y")[k],
-                getattr(p, f"{family}_radius")[k], p.region_edge), 0.0) for k in range(self.count(family)))
+        wet = {family: union(E.where(on(family, k), region_fraction(px - r.x, py - r.y, r.radius, p.region_edge), 0.0)
+                             for k, r in enumerate(discs))
+               for family, discs in (("water", water_regions(p, self.count("water"))),
+                                     ("solvent", solvent_regions(p, self.count("solvent"))))}
         return light, temperature, wet["water"], wet["solvent"]
 
     def equations(self, s):
         outputs = {}
-        p = s.p
-        for k in range(self.count("site")):
-            light, temperature, water, solvent = self.sensed(s, p.site_x[k], p.site_y[k], p.site_z[k],
-                                                            p.site_normal[k])
+        for k, site in enumerate(sensing_sites(s.p, self.count("site"))):
+            light, temperature, water, solvent = self.sensed(s, site.x, site.y, site.z, site.normal)
             outputs.update({f"irradiance_{k}": light, f"temperature_{k}": temperature,
                             f"water_{k}": water, f"solvent_{k}": solvent})
         return Equations(rows=[], outputs=outputs)

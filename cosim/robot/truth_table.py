@@ -23,10 +23,17 @@ from __future__ import annotations
 
 import itertools
 import math
+import shutil
+import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from cosim.core.errors import SceneError
+from cosim.io.files import atomic_write
+from cosim.io.scene import loads
+from cosim.solver.simulate import run as simulate
 
 DEFAULT_THRESHOLD = math.radians(10.0)
 CLASSES = ("left", "straight", "right")
@@ -69,10 +76,6 @@ def combinations(names) -> list[dict[str, int]]:
     return [dict(zip(names, bits)) for bits in itertools.product((0, 1), repeat=len(names))]
 
 
-def _key(inputs: dict[str, int]) -> tuple:
-    return tuple(sorted(inputs.items()))
-
-
 def overrides_for(inputs: dict[str, int], stimuli: dict, component: str, duration: float, given: dict) -> dict:
     """Scene overrides that switch off (on after ``duration``) the entries of the inactive stimuli.
     ``given``: the stimuli component's params as written (lists), to keep the other entries' values."""
@@ -102,12 +105,8 @@ def run(text: str, stimuli: dict[str, list[tuple[str, int]]], *, expected: dict 
     class}. ``settle`` [s]: the heading change is taken from this time to the end (the strips' thermal
     response first: docs/facts.md §8, steady about 100 s after a step). ``off``: more stimuli of the scene
     (same form) kept off in every row (not inputs of this table). ``runner``: how a scene is solved
-    (default :func:`cosim.run`)."""
-    import tomllib
-    import cosim
-    from cosim.core.errors import SceneError
-    from cosim.io.scene import loads
-    runner = runner or cosim.run
+    (default :func:`cosim.solver.simulate.run`, what :func:`cosim.run` calls)."""
+    runner = runner or simulate
     data = tomllib.loads(text)
     comps = data.get("components", {})
     names = [n for n, spec in comps.items() if spec.get("type") == "stimuli"]
@@ -156,7 +155,7 @@ def format_table(title: str, rows: list[Row]) -> str:
 def to_dataset(title: str, rows: list[Row], threshold: float = DEFAULT_THRESHOLD):
     """One Dataset: per row the inputs, heading change, outcome and expectation, and the trajectory
     (x, y, heading on the first row's time grid; rows share the scene's output grid)."""
-    import xarray as xr
+    import xarray as xr   # deferred: a heavy optional dependency
     names = list(rows[0].inputs)
     n = min(len(r.time) for r in rows)
     t = rows[0].time[:n]
@@ -177,9 +176,8 @@ def to_dataset(title: str, rows: list[Row], threshold: float = DEFAULT_THRESHOLD
 
 def figure(title: str, rows: list[Row], path: Path, lamps=()) -> Path:
     """The trajectories of every row (one panel a row), start marked, outcome in the title."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.backends.backend_agg import FigureCanvasAgg   # deferred: a heavy optional dependency
     from matplotlib.figure import Figure
-    from cosim.io.files import atomic_write
     fig = Figure(figsize=(2.6 * len(rows), 2.9), constrained_layout=True)
     FigureCanvasAgg(fig)
     axes = fig.subplots(1, len(rows), squeeze=False)[0]
@@ -203,8 +201,6 @@ def figure(title: str, rows: list[Row], path: Path, lamps=()) -> Path:
 def save_group(path: Path, ds, group: str, append: bool) -> Path:
     """Write ``ds`` as netCDF group ``group`` of ``path`` atomically (a copy of the file so far plus the
     group, then renamed), creating the file unless ``append``."""
-    import shutil
-    from cosim.io.files import atomic_write
     path = Path(path)
 
     def write(tmp):
