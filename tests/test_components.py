@@ -12,7 +12,7 @@ from cosim.core import units
 from cosim.core import expr as E
 from cosim.compiler.assembly import Connection
 from cosim.core.component import Environment, Symbols, param_fields
-from cosim.core.registry import COMPONENTS
+from cosim.core.registry import COMPONENTS, prepare
 from cosim.components.actuator import ActuatorChamber, piecewise_cubic, pchip_coefficients, tanh_extension
 from cosim.components.gas import (GAS_CONSTANT_AIR, RHO_REFERENCE, T_REFERENCE, iso6358_flow_function,
                             iso6358_mass_flow, orifice_mass_flow, polytropic_density,
@@ -84,7 +84,7 @@ VARIANTS.update({
 def make(variant):
     type_name, overrides = VARIANTS[variant]
     cls = COMPONENTS[type_name]
-    return cls("dut", cls.Params(**overrides))
+    return prepare(cls("dut", cls.Params(**overrides)))   # what the application computes for it (the body's statics)
 
 
 def minimal_system(comp):
@@ -186,8 +186,8 @@ def test_equations_do_not_depend_on_parameter_values(variant):
     # derived slots re-evaluated from the new user values give the new vector (what bind does).
     type_name, overrides = VARIANTS[variant]
     cls = COMPONENTS[type_name]
-    a = cls("dut", cls.Params(**overrides))
-    b = cls("dut", _perturbed(a.params), Environment(pressure=101325.0 * 1.001, temperature=293.15 * 1.001))
+    a = prepare(cls("dut", cls.Params(**overrides)))
+    b = prepare(cls("dut", _perturbed(a.params), Environment(pressure=101325.0 * 1.001, temperature=293.15 * 1.001)))
     assert b.check() == []
     alloc_a, alloc_b = Allocator(), Allocator()
     graph_a, graph_b = _graph(a, alloc_a), _graph(b, alloc_b)
