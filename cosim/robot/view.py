@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -289,7 +289,7 @@ def robot_track(ds, source: str = "results") -> RobotTrack:
     parameters = parameters if isinstance(parameters, dict) else None
     width, width_from = _width(components, parameters, bending_from, source)
     stimuli = _stimuli(ds, components, parameters, time, source, notes)
-    stimuli = [Stimulus(**{**s.__dict__, "active": s.active[good]}) for s in stimuli]
+    stimuli = [replace(s, active=s.active[good]) for s in stimuli]
     return RobotTrack(source=source, scene=name, gait=gait, time=time[good], length=length[good],
                       bending=bending[good], **{k: v[good] for k, v in pose.items()}, width=width,
                       width_from=width_from, length_from=length_from, bending_from=bending_from,
