@@ -49,7 +49,7 @@ class _Lazy(MutableMapping):
         return len(self._entries)
 
     def __contains__(self, name) -> bool:
-        return name in self._entries
+        return isinstance(name, str) and name in self._entries   # a scene's type may be any TOML value
 
 
 _PHYSICS = "cosim.components"
