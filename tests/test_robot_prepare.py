@@ -6,7 +6,7 @@ stimuli's records and the [modules] expansion's records."""
 import numpy as np
 import pytest
 
-from cosim.compiler.assembly import Connection, assemble
+from cosim.compiler.assembly import assemble
 from cosim.components.body import (FIDELITIES, GEOMETRY, BodyCurve, BodyGeometry, Fidelity, KirigamiBody,
                                    KirigamiBodyParams, LatticeEquilibrium)
 from cosim.components.environment import Stimuli, StimuliParams, lamps, sensing_sites, windows
