@@ -12,7 +12,6 @@ time). Same calls, same residual bits, same steps.
 from __future__ import annotations
 
 import ctypes
-import math
 import warnings
 from pathlib import Path
 
@@ -20,21 +19,60 @@ import numpy as np
 from sksundae.ida import IDA
 
 from cosim.compiler import codegen
+from cosim.solver import blocks, events
+# status codes and IC step scales: one source, cosim_model.h (read by cosim.solver.abi)
+from cosim.solver.abi import (BLOCK_FAILED, CHATTER, EVENT_LOG_FULL, FINISHED, IC_STEP_SCALES,  # noqa: F401
+                              INIT_FAILED, RUNNING)   # (all a session's codes are named here, as on the native side)
 from cosim.solver.blocks import BlockError
 
 
-_ROOT_RETURN = 2
-_TSTOP_RETURN = 1
-_ERR_FAIL, _CONV_FAIL = -3, -4   # IDA: error test / corrector failed repeatedly (a recovery restart may follow)
-# status codes and IC step scales: one source, cosim_model.h (read by cosim.solver.abi)
-from cosim.solver.abi import (BLOCK_FAILED, CHATTER, EVENT_LOG_FULL, FINISHED, IC_STEP_SCALES,  # noqa: E402
-                              INIT_FAILED, RUNNING)
 
 
-def too_close(t_next: float, t_now: float) -> bool:
-    """True if IDA would refuse t_next as too close to t_now (IDASolve's first-call test)."""
-    gap = abs(t_next - t_now)
-    return gap == 0.0 or gap < 2.0 * np.finfo(float).eps * (abs(t_now) + abs(t_next))
+class _ModelActions:
+    """What an event's action does to the generated Python model and the external blocks
+    (:class:`cosim.solver.events.Actions`)."""
+
+    def __init__(self, pb, fns):
+        self.pb, self.fns = pb, fns
+
+    def reset(self, index, t, y, yp, modes):
+        self.fns["reset"](index, t, y, yp, modes)
+
+    def block_update(self, block, t, y, yp):
+        return blocks.event_update(self.pb, block, t, y, yp)
+
+    def block_error(self, block):
+        return self.pb.blocks[block].error
+
+    def block_quiet(self, block):
+        return bool(self.pb.blocks[block]._struct.quiet_next_time)
+
+
+class _Chunk:
+    """The output rows and the event log of one call of advance."""
+
+    def __init__(self, n: int, n_modes: int):
+        self.n, self.n_modes = n, n_modes
+        self.t, self.y, self.yp, self.modes = [], [], [], []
+        self.log = events.EventLog()
+
+    def __len__(self):
+        return len(self.t)
+
+    def store(self, t, y, yp, modes):
+        self.t.append(t)
+        self.y.append(np.array(y))
+        self.yp.append(np.array(yp))
+        self.modes.append(list(modes))
+
+    def out(self, status: int) -> dict:
+        k, log = len(self.t), self.log
+        return {"status": status, "t": np.array(self.t, dtype=float),
+                "y": np.array(self.y, dtype=float).reshape(k, self.n),
+                "yp": np.array(self.yp, dtype=float).reshape(k, self.n),
+                "modes": np.array(self.modes, dtype=np.int32).reshape(k, self.n_modes),
+                "event_time": np.array(log.time, dtype=float), "event_index": np.array(log.index, dtype=np.int32),
+                "event_direction": np.array(log.direction, dtype=np.int32)}
 
 
 class ReferenceSession:
@@ -50,10 +88,7 @@ class ReferenceSession:
         # solved by a band LU of the same pattern
         self._solver = "band" if pb.linear_solver == "block" else pb.linear_solver
         self.n, self.n_modes, self.n_outputs = pb.n, pb.n_modes, pb.n_outputs
-        hooks = {}
-        if pb.blocks:
-            from cosim.solver.blocks import PythonHooks
-            hooks = PythonHooks(pb).hooks()
+        hooks = blocks.PythonHooks(pb).hooks() if pb.blocks else {}
         self.fns = codegen.bind_python(system.python_source(), params=pb.params, nominal=pb.nominal,
                                        row_nominal=pb.row_nominal, colptr=pb.colptr, rowidx=pb.rowidx,
                                        element_tables=pb.element_tables, linear_solver=self._solver, **hooks)
@@ -84,65 +119,15 @@ class ReferenceSession:
         self.probe = None
         self.counters: dict = {}
         self.finished = False
+        self._actions = _ModelActions(pb, self.fns)
+        self._block_events = [spec.n_ev for spec in pb.blocks]
 
-    # -- the event table, as the C driver interprets it -----------------------------------------
     def _reset_stats(self):
         self.counters = {name: 0 for name in self._STAT_NAMES}
         self.counters.update(reinits=0, n_events=0, spurious_roots=0, time_events=0, recoveries=0, ic_retries=0,
                              recovery_time=float("nan"), status=0, fail_var=-1,
                              fail_event=-1, warn_event=-1, fail_block=-1, t_fail=float("nan"),
                              warn_time=float("nan"), message="")
-        cap = max(self.pb.chatter_max, self.pb.chatter_warn) + 1
-        self._chat = [[] for _ in range(self.pb.n_chatter)]
-        self._chat_cap = max(cap, 1)
-
-    def _chatter(self, slot, ev, t) -> bool:
-        ring = self._chat[slot]
-        ring.append(t)
-        if len(ring) > self._chat_cap:
-            del ring[0]
-        cnt = sum(1 for x in ring if t - x <= self.pb.chatter_window)
-        c = self.counters
-        if self.pb.chatter_warn > 0 and cnt > self.pb.chatter_warn and c["warn_event"] < 0:
-            c["warn_event"], c["warn_time"] = ev, t
-        if self.pb.chatter_max > 0 and cnt > self.pb.chatter_max:
-            c["message"] = (f"chattering: chatter group {slot} fired {cnt} times within "
-                            f"{self.pb.chatter_window:g} s (event {ev}, t={t!r})")
-            c["fail_event"] = ev
-            return True
-        return False
-
-    def _apply(self, ev: int, action: int, t: float, y: np.ndarray, yp: np.ndarray):
-        """(changed, stop) for event ``ev`` with its ``action``; changed is None for a spurious root."""
-        pb = self.pb
-        slot, changed, stop = int(pb.act_slot[action]), False, 0
-        if slot >= 0:
-            a, k = int(pb.act_trans_start[action]), int(pb.act_trans_count[action])
-            target = next((int(pb.trans_to[j]) for j in range(a, a + k) if pb.trans_from[j] == self.modes[slot]), None)
-            if target is None:
-                return None, 0
-            self.modes[slot] = target
-            changed = True
-        if pb.act_reset[action] >= 0:
-            self.fns["reset"](int(pb.act_reset[action]), t, y, yp, self.modes)
-            changed = True
-        if pb.act_block[action] >= 0:
-            from cosim.solver.blocks import event_update
-            ok, bchanged = event_update(pb, int(pb.act_block[action]), t, y, yp)
-            if not ok:
-                self.counters["fail_block"] = int(pb.act_block[action])
-                b = int(pb.act_block[action])
-                self.counters["message"] = f"external block {b}: event update failed: {pb.blocks[b].error}"
-                return changed, BLOCK_FAILED
-            changed = changed or bchanged
-        if self.counters["n_events"] >= pb.max_events:
-            self.counters["message"] = f"event log full (max_events={pb.max_events}) at t={t!r} (event {ev})"
-            self.counters["fail_event"] = ev
-            return changed, EVENT_LOG_FULL
-        group = int(pb.chatter_groups[action])
-        if group >= 0 and self._chatter(group, ev, t):
-            stop = CHATTER
-        return changed, stop
 
     def _add_counters(self):
         if self.probe is not None:
@@ -196,19 +181,16 @@ class ReferenceSession:
         pb = self.pb
         self._reset_stats()
         self.modes[:] = [int(m) for m in np.asarray(mode0).ravel()[:pb.n_modes]]
-        self.k, self.te_next, self.finished = 0, 0, False
+        self.events = events.new_state(pb, self.modes, self.counters)
+        self.k, self.finished = 0, False
         self.t_recovered = pb.t0
         y, yp = np.array(y0, dtype=float), np.array(yp0, dtype=float)
-        if pb.blocks:
-            from cosim.solver.blocks import start
-            for b in range(len(pb.blocks)):
-                if not start(pb, b, pb.t0, y, yp):
-                    self.counters["fail_block"] = b
-                    return self._fail(BLOCK_FAILED, pb.t0,
-                                      f"external block start failed at t={pb.t0!r}: {pb.blocks[b].error}")
-        while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= pb.t0:
-            self._apply(pb.n_root_events + self.te_next, int(pb.te_action[self.te_next]), pb.t0, y, yp)
-            self.te_next += 1
+        for b in range(len(pb.blocks)):
+            if not blocks.start(pb, b, pb.t0, y, yp):
+                self.counters["fail_block"] = b
+                return self._fail(BLOCK_FAILED, pb.t0,
+                                  f"external block start failed at t={pb.t0!r}: {pb.blocks[b].error}")
+        events.initial_time_events(pb, self.events, y, yp, self._actions)
         r, err = self._init(pb.t0, y, yp)
         if err:
             return self._fail(INIT_FAILED, pb.t0, f"consistent initialisation failed at t={pb.t0!r}: {err}", r)
@@ -216,153 +198,116 @@ class ReferenceSession:
         return 0
 
     def advance(self, max_rows: int) -> dict:
-        pb, c = self.pb, self.counters
-        rows_t, rows_y, rows_yp, rows_m = [], [], [], []
-        ev_t, ev_i, ev_d = [], [], []
-
-        def store(t):
-            rows_t.append(t)
-            rows_y.append(np.array(self.y))
-            rows_yp.append(np.array(self.yp))
-            rows_m.append(list(self.modes))
-
-        def out(status):
-            k = len(rows_t)
-            return {"status": status, "t": np.array(rows_t, dtype=float),
-                    "y": np.array(rows_y, dtype=float).reshape(k, self.n),
-                    "yp": np.array(rows_yp, dtype=float).reshape(k, self.n),
-                    "modes": np.array(rows_m, dtype=np.int32).reshape(k, self.n_modes),
-                    "event_time": np.array(ev_t, dtype=float), "event_index": np.array(ev_i, dtype=np.int32),
-                    "event_direction": np.array(ev_d, dtype=np.int32)}
-
+        pb = self.pb
+        chunk = _Chunk(self.n, self.n_modes)
         if self.finished:
-            return out(c["status"])
+            return chunk.out(self.counters["status"])
         if self.k == 0:
-            store(pb.t0)
+            chunk.store(pb.t0, self.y, self.yp, self.modes)
             self.k = 1
-        ev_fn = self.fns["events"]
-        while self.k < pb.n_out and len(rows_t) < max_rows:
-            tout = pb.output_time(self.k)
-            tstop = pb.t_end
-            if self.te_next < len(pb.te_time) and pb.te_time[self.te_next] < tstop:
-                tstop = float(pb.te_time[self.te_next])
-            t_before, due = self.t, []
-            if pb.blocks:   # blocks' scheduled events (an FMU's time events), as the driver
-                from cosim.solver.blocks import next_time
-                due = [next_time(spec, t_before) for spec in pb.blocks]
-                for tb in due:
-                    if t_before < tb < tstop:
-                        tstop = tb
-            try:
-                r = self.solver.step(tout, method="normal", tstop=tstop)
-            except (KeyError, RuntimeError) as exc:  # sksundae has no message for some IDA flags
-                self._add_counters()
-                return out(self._fail(-99, self.t, f"IDASolve failed ({exc})"))
-            except BlockError as exc:                # as the driver on a block's nonzero return
-                self._add_counters()
-                self.counters["fail_block"] = exc.block
-                return out(self._fail(BLOCK_FAILED, self.t, f"external block {exc.block} failed: {exc}"))
-            self.t = float(r.t)
-            if r.status in (_ERR_FAIL, _CONV_FAIL) and c["recoveries"] < pb.max_recoveries and self.t > self.t_recovered:
-                # the driver's recovery restart: consistent re-initialisation at IDA's last step
-                t_failed = self.t
-                self.t_recovered = self.t
-                self._add_counters()
-                c["reinits"] += 1
-                r2, err = self._init(self.t, np.array(r.y), np.array(r.yp))
-                if err and not pb.blocks and t_before < t_failed:
-                    # as the driver: no consistent state at the last step, so back to the state IDA last
-                    # returned (self.y, self.yp at t_before; nothing stored or applied since)
-                    self._add_counters()
-                    c["reinits"] += 1
-                    r2, err = self._init(t_before, np.array(self.y), np.array(self.yp))
-                    if not err:
-                        self.t = t_before
-                if not err:
-                    if c["recoveries"] == 0:
-                        c["recovery_time"] = t_failed
-                    c["recoveries"] += 1
-                    self.y, self.yp = r2.y, r2.yp
-                    continue
-                self.t = t_failed
-            if r.status < 0:
-                self._add_counters()
-                return out(self._fail(int(r.status), float(r.t), r.message, r))
-            self.y, self.yp = r.y, r.yp
-            changed, stop, stopped = False, 0, r.status == _ROOT_RETURN
-            if r.status == _ROOT_RETURN:
-                fired = np.asarray(r.i_events[-1]).tolist()
-                _forget_events(ev_fn)
-                y = np.array(r.y)
-                for i, d in enumerate(fired):
-                    if d == 0:
-                        continue
-                    ch, stop = self._apply(i, int(pb.ev_action[i]), self.t, y, self.yp)
-                    if ch is None:
-                        c["spurious_roots"] += 1
-                        continue
-                    if stop == EVENT_LOG_FULL:
-                        break
-                    changed = changed or ch
-                    ev_t.append(self.t), ev_i.append(i), ev_d.append(int(d))
-                    c["n_events"] += 1
-                    if stop:
-                        break
-                self.y = y
-            elif r.status == _TSTOP_RETURN and self.t == tstop and tstop < pb.t_end:
-                stopped = True
-                y = np.array(r.y)
-                while self.te_next < len(pb.te_time) and pb.te_time[self.te_next] <= self.t and not stop:
-                    ev = pb.n_root_events + self.te_next
-                    ch, stop = self._apply(ev, int(pb.te_action[self.te_next]), self.t, y, self.yp)
-                    self.te_next += 1
-                    c["time_events"] += 1
-                    if ch is None:
-                        c["spurious_roots"] += 1
-                        continue
-                    if stop == EVENT_LOG_FULL:
-                        break
-                    ev_t.append(self.t), ev_i.append(ev), ev_d.append(0)
-                    c["n_events"] += 1
-                off = pb.n_root_events - sum(spec.n_ev for spec in pb.blocks)
-                for spec, tb in zip(pb.blocks, due):
-                    if stop:
-                        break
-                    if tb != math.inf and spec.n_ev > 0 and t_before < tb <= self.t:
-                        ev = off + spec.n_ev - 1
-                        ch, stop = self._apply(ev, int(pb.ev_action[ev]), self.t, y, self.yp)
-                        c["time_events"] += 1
-                        if ch is not None and stop != EVENT_LOG_FULL and not spec._struct.quiet_next_time:
-                            ev_t.append(self.t), ev_i.append(ev), ev_d.append(0)
-                            c["n_events"] += 1
-                    off += spec.n_ev
-                self.y = y
-                changed = True
-            if stop:
-                self._add_counters()
-                return out(self._fail(stop, self.t, ""))
-            if stopped:
-                if changed:
-                    self._add_counters()
-                    c["reinits"] += 1
-                    r2, err = self._init(self.t, self.y, self.yp)
-                    if err:
-                        return out(self._fail(INIT_FAILED, self.t,
-                                              f"consistent initialisation failed at t={self.t!r}: {err}", r2))
-                    self.y, self.yp = r2.y, r2.yp
-                if too_close(tout, self.t):
-                    store(tout)
-                    self.k += 1
-                continue
-            store(tout)
-            self.k += 1
+        while self.k < pb.n_out and len(chunk) < max_rows:
+            status = self._step(chunk)
+            if status is not None:
+                return chunk.out(status)
         if self.k >= pb.n_out:
             self._add_counters()
             self.probe = None
             self.finished = True
-            c["status"] = FINISHED
-            return out(FINISHED)
-        return out(RUNNING)
+            self.counters["status"] = FINISHED
+            return chunk.out(FINISHED)
+        return chunk.out(RUNNING)
+
+    # -- one step of advance: the driver's loop body ---------------------------------------------
+    def _step(self, chunk: _Chunk) -> int | None:
+        """Integrate to the next output time or stop, then act on what IDA returned; a stop status
+        ends the chunk (None: go on)."""
+        pb = self.pb
+        tout, t_before = pb.output_time(self.k), self.t
+        due = [blocks.next_time(spec, t_before) for spec in pb.blocks]   # blocks' scheduled events
+        tstop = events.stop_time(pb, self.events.te_next, due, t_before)
+        r, status = self._solve(tout, tstop)
+        if status is not None:
+            return status
+        self.t = float(r.t)
+        if events.recovery_due(r.status, self.counters, pb.max_recoveries, self.t, self.t_recovered):
+            if self._recover(r, t_before):
+                return None
+        if r.status < 0:
+            self._add_counters()
+            return self._fail(int(r.status), float(r.t), r.message, r)
+        self.y, self.yp = r.y, r.yp
+        outcome = self._events_at(r, tstop, due, t_before, chunk.log)
+        if outcome is None:
+            chunk.store(tout, self.y, self.yp, self.modes)
+            self.k += 1
+            return None
+        return self._after_events(outcome, tout, chunk)
+
+    def _solve(self, tout: float, tstop: float):
+        """IDASolve towards tout, stopping at tstop: (result, None), or (None, a failure status)."""
+        try:
+            return self.solver.step(tout, method="normal", tstop=tstop), None
+        except (KeyError, RuntimeError) as exc:  # sksundae has no message for some IDA flags
+            self._add_counters()
+            return None, self._fail(-99, self.t, f"IDASolve failed ({exc})")
+        except BlockError as exc:                # as the driver on a block's nonzero return
+            self._add_counters()
+            self.counters["fail_block"] = exc.block
+            return None, self._fail(BLOCK_FAILED, self.t, f"external block {exc.block} failed: {exc}")
+
+    def _reinit(self, t, y, yp):
+        """A counted consistent re-initialisation: the new (y, yp), or None if it failed."""
+        self._add_counters()
+        self.counters["reinits"] += 1
+        r, err = self._init(t, y, yp)
+        return None if err else (r.y, r.yp)
+
+    def _recover(self, r, t_before: float) -> bool:
+        """The driver's recovery restart after a failed step; True if the run goes on."""
+        t_failed = self.t
+        self.t_recovered = t_failed
+        restart = events.recover(self._reinit, (t_failed, np.array(r.y), np.array(r.yp)),
+                                 (t_before, np.array(self.y), np.array(self.yp)), go_back=not self.pb.blocks)
+        if restart is None:
+            self.t = t_failed
+            return False
+        events.count_recovery(self.counters, t_failed)
+        self.t, self.y, self.yp = restart
+        return True
+
+    def _events_at(self, r, tstop: float, due: list, t_before: float, log) -> events.Outcome | None:
+        """The events where IDA stopped (a root, a scheduled time); None if it reached the output time."""
+        pb = self.pb
+        if r.status == events.ROOT_RETURN:
+            fired = np.asarray(r.i_events[-1]).tolist()
+            _forget_events(self.fns["events"])
+            y = np.array(r.y)
+            outcome = events.handle_roots(pb, self.events, fired, self.t, y, self.yp, self._actions, log)
+        elif events.at_stop_time(r.status, self.t, tstop, pb.t_end):
+            y = np.array(r.y)
+            outcome = events.handle_stop_time(pb, self.events, self._block_events, due, t_before, self.t, y,
+                                              self.yp, self._actions, log)
+        else:
+            return None
+        self.y = y
+        return outcome
+
+    def _after_events(self, outcome: events.Outcome, tout: float, chunk: _Chunk) -> int | None:
+        """Stop, or re-initialise after a change; store the row if the stop is at the output time."""
+        if outcome.stop:
+            self._add_counters()
+            return self._fail(outcome.stop, self.t, "")
+        if outcome.changed:
+            self._add_counters()
+            self.counters["reinits"] += 1
+            r2, err = self._init(self.t, self.y, self.yp)
+            if err:
+                return self._fail(INIT_FAILED, self.t, f"consistent initialisation failed at t={self.t!r}: {err}", r2)
+            self.y, self.yp = r2.y, r2.yp
+        if events.row_due(tout, self.t):
+            chunk.store(tout, self.y, self.yp, self.modes)
+            self.k += 1
+        return None
 
     def stats(self) -> dict:
         out = dict(self.counters)
