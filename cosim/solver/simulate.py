@@ -199,10 +199,25 @@ def _chunk_rows(n: int) -> int:
     return int(max(64, min(8192, 2 ** 21 // max(8 * n, 1))))
 
 
-def run(scene, *, backend: str | None = None, system: System | None = None, output=None,
-        record=None, max_wall: float | None = None, progress=None) -> RunResult:
-    """Solve ``scene`` (a Scene or a path). With ``output`` the results stream into that netCDF
-    file and the returned RunResult carries the attributes only (``attrs['output']``)."""
+@dataclasses.dataclass
+class _Setup:
+    """A run ready to advance: the assembled system, its problem, the open session and the sink."""
+
+    scene: scene_io.Scene
+    system: System
+    problem: Problem
+    session: object
+    cols: list
+    want: np.ndarray            # 1 for each output recorded
+    attrs: dict
+    info: dict                  # the backend chosen, its fallback, build times
+    sink: object                # MemorySink | FileSink
+    wall0: float
+    t_assembled: float
+
+
+def _setup(scene, backend, system, output, record) -> _Setup:
+    """Assemble (unless given), make the problem, open the session and the sink."""
     if not isinstance(scene, scene_io.Scene):
         scene = scene_io.load(scene)
     settings = scene.solver
@@ -226,38 +241,67 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
         sink = FileSink(output, specs, attrs, exp.compression, strlen)
     else:
         sink = MemorySink(specs, attrs)
+    return _Setup(scene, system, problem, session, cols, want, attrs, info, sink, wall0, t_assembled)
+
+
+def run(scene, *, backend: str | None = None, system: System | None = None, output=None,
+        record=None, max_wall: float | None = None, progress=None) -> RunResult:
+    """Solve ``scene`` (a Scene or a path). With ``output`` the results stream into that netCDF
+    file and the returned RunResult carries the attributes only (``attrs['output']``)."""
+    setup = _setup(scene, backend, system, output, record)
     try:
-        status, message, t_integrate, t_record, t_now = _advance(session, system, problem, cols, want, sink,
-                                                                 wall0, max_wall, progress)
+        status, message, t_integrate, t_record, t_now = _advance(setup, max_wall, progress)
     except BaseException:
-        if isinstance(sink, FileSink):
-            sink.abort()
-        session.close()
+        if isinstance(setup.sink, FileSink):
+            setup.sink.abort()
+        setup.session.close()
         raise
-    stats = dict(session.stats())
-    session.close()
-    stats["message"] = message or stats.get("message", "")
+    stats = _final_stats(setup, status, message, t_integrate, t_record)
     finished = status == 1
-    stats.update(status=0 if finished else status, n_done=sink.rows, wall_time=time.perf_counter() - wall0,
-                 assembly_time=t_assembled - wall0, solve_time=t_integrate, record_time=t_record,
-                 build_time=info.get("build_time", 0.0),
-                 compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
-                 backend=info.get("backend", ""), fallback=info["fallback"], linear_solver=problem.linear_solver,
-                 unknowns=system.n)
     final = {"stats": {k: v for k, v in stats.items() if k != "message"},
              "status": "ok" if finished else "failed", "message": stats["message"]}
-    if isinstance(sink, FileSink):
-        try:
-            with _deferred_signals():   # a second Ctrl-C must not cut the file's closing short
-                path = sink.finish(final, finished)
-        except (OSError, RuntimeError) as exc:
-            sink.abort()
-            raise OutputError(f"{stats['message'] or 'the results were computed'}, but the file could not be "
-                              f"completed ({exc}); nothing was kept") from None
-        result = RunResult(time=np.zeros(0), variables=(), event_time=np.zeros(0), event_component=(),
-                           event_name=(), attrs={**attrs, **final, "output": str(path) if path else ""})
-    else:
-        result = sink.result(final)
+    result, path = _result(setup, final, finished, stats["message"])
+    _report(setup, status, stats, result, path, t_now)
+    if output is None:
+        _diagnose(setup.system, result)
+    return result
+
+
+def _final_stats(setup: _Setup, status, message, t_integrate, t_record) -> dict:
+    """The session's counters with the run's status, timings and backend; closes the session."""
+    info, system = setup.info, setup.system
+    stats = dict(setup.session.stats())
+    setup.session.close()
+    stats["message"] = message or stats.get("message", "")
+    stats.update(status=0 if status == 1 else status, n_done=setup.sink.rows,
+                 wall_time=time.perf_counter() - setup.wall0, assembly_time=setup.t_assembled - setup.wall0,
+                 solve_time=t_integrate, record_time=t_record, build_time=info.get("build_time", 0.0),
+                 compile_time=info.get("compile_time", 0.0), cache_hit=info.get("cache_hit", False),
+                 backend=info.get("backend", ""), fallback=info["fallback"],
+                 linear_solver=setup.problem.linear_solver, unknowns=system.n)
+    return stats
+
+
+def _result(setup: _Setup, final: dict, finished: bool, message: str):
+    """The RunResult (in memory, or the attributes of the completed file) and the file's path."""
+    sink = setup.sink
+    if not isinstance(sink, FileSink):
+        return sink.result(final), None
+    try:
+        with _deferred_signals():   # a second Ctrl-C must not cut the file's closing short
+            path = sink.finish(final, finished)
+    except (OSError, RuntimeError) as exc:
+        sink.abort()
+        raise OutputError(f"{message or 'the results were computed'}, but the file could not be "
+                          f"completed ({exc}); nothing was kept") from None
+    result = RunResult(time=np.zeros(0), variables=(), event_time=np.zeros(0), event_component=(),
+                       event_name=(), attrs={**setup.attrs, **final, "output": str(path) if path else ""})
+    return result, path
+
+
+def _report(setup: _Setup, status, stats, result, path, t_now) -> None:
+    """Raise for a stopped or failed run; warn about chatter and recovery restarts."""
+    settings, system = setup.scene.solver, setup.system
     if status == STOP_WRITE:
         raise OutputError(f"{stats['message']}; the rows written before are in {path}" if path else stats["message"])
     if status in (STOP_WALL, STOP_INTERRUPT):
@@ -267,15 +311,11 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
         ev = system.events[int(warn_event)]
         warnings.warn(f"chatter: component '{ev.component}' had more than "
                       f"{settings.chatter_warn} times within {settings.chatter_window:g} s "
-                      f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=2)
-    if not finished:
+                      f"(event {ev.name}, t = {stats['warn_time']:.9g} s)", RuntimeWarning, stacklevel=3)
+    if status != 1:
         raise _failure(system, stats, result, settings)
-    recoveries = int(stats.get("recoveries", 0) or 0)
-    if recoveries:
-        warnings.warn(recovery_note(stats), RuntimeWarning, stacklevel=2)
-    if output is None:
-        _diagnose(system, result)
-    return result
+    if int(stats.get("recoveries", 0) or 0):
+        warnings.warn(recovery_note(stats), RuntimeWarning, stacklevel=3)
 
 
 def recovery_note(stats) -> str:
@@ -301,10 +341,11 @@ def request_stop() -> bool:
     return True
 
 
-def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progress):
-    """Start the session and advance it chunk by chunk into ``sink`` until it finishes, fails, is
+def _advance(setup: _Setup, max_wall, progress):
+    """Start the session and advance it chunk by chunk into the sink until it finishes, fails, is
     interrupted (Ctrl-C; SIGTERM where the CLI maps it) or passes ``max_wall`` seconds.
     Returns (status, message, seconds integrating, seconds recording, last time reached)."""
+    session, system, problem = setup.session, setup.system, setup.problem
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
     t0 = time.perf_counter()
     _stop.clear()
@@ -317,32 +358,51 @@ def _advance(session, system, problem, cols, want, sink, wall0, max_wall, progre
             chunk = session.advance(rows)
             t_integrate += time.perf_counter() - ta
             status = chunk["status"]
+            values = None
             if len(chunk["t"]):
                 t_now = float(chunk["t"][-1])
-                outs = session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
-                    if want.any() else np.zeros((len(chunk["t"]), len(want)))
-                values = _values(cols, chunk, outs)
+                values = _chunk_values(setup, chunk)
             try:
-                if len(chunk["t"]):
-                    sink.append(chunk["t"], values)
-                if len(chunk["event_time"]):
-                    idx = chunk["event_index"]
-                    sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
-                                       [system.events[i].name for i in idx])
+                _record(setup, chunk, values)
             except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
                 status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
                 break
             if progress is not None:
                 progress(t_now, problem.t_end)
-            if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
-                status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
-            if _stop.is_set() and status == 0:
-                status, message = STOP_INTERRUPT, "interrupted"
+            status, message = _check_limits(status, message, setup.wall0, max_wall)
     except KeyboardInterrupt:
         status, message = STOP_INTERRUPT, "interrupted"
     finally:
         _running.clear()
     return status, message, t_integrate, time.perf_counter() - t0 - t_integrate, t_now
+
+
+def _chunk_values(setup: _Setup, chunk: dict) -> dict[str, np.ndarray]:
+    """The recorded variables of a chunk's rows (the outputs evaluated on them)."""
+    want = setup.want
+    outs = setup.session.outputs(chunk["t"], chunk["y"], chunk["yp"], chunk["modes"], want) \
+        if want.any() else np.zeros((len(chunk["t"]), len(want)))
+    return _values(setup.cols, chunk, outs)
+
+
+def _record(setup: _Setup, chunk: dict, values) -> None:
+    """Hand a chunk's rows (their recorded ``values``) and events to the sink."""
+    system = setup.system
+    if len(chunk["t"]):
+        setup.sink.append(chunk["t"], values)
+    if len(chunk["event_time"]):
+        idx = chunk["event_index"]
+        setup.sink.append_events(chunk["event_time"], [system.events[i].component for i in idx],
+                                 [system.events[i].name for i in idx])
+
+
+def _check_limits(status, message, wall0, max_wall):
+    """(status, message) after a chunk: the wall-clock limit or a stop request end a running run."""
+    if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
+        status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
+    if _stop.is_set() and status == 0:
+        status, message = STOP_INTERRUPT, "interrupted"
+    return status, message
 
 
 @contextlib.contextmanager
