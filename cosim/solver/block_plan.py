@@ -33,6 +33,8 @@ factorisation cost is below half the band LU's (:func:`cost`).
 
 from __future__ import annotations
 
+import heapq
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -127,7 +129,6 @@ def _bandwidths(rows: np.ndarray, cols: np.ndarray) -> tuple[int, int]:
 def _toposort(n_cc: int, edges: set[tuple[int, int]], key: np.ndarray) -> list[int]:
     """Components in an order where every edge (a, b) "a depends on b" has b first; ties by key
     (the smallest original index in the component) so the assembly order is kept where free."""
-    import heapq
     deps = [set() for _ in range(n_cc)]
     users = [[] for _ in range(n_cc)]
     for a, b in edges:
@@ -156,25 +157,55 @@ def plan(n: int, colptr, rowidx, var_component, row_component, nominal=None,
     Twins: a diagonal block with the same pattern as an earlier one is expected to be that block
     scaled by the variable and row nominals (the lattice's tangent rows: the same stiffness H in
     other units); the solver checks that on the values and then factors H once."""
-    from collections import Counter
-
-    import scipy.sparse as sp
-    from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching, reverse_cuthill_mckee
-
     colptr = np.asarray(colptr, dtype=np.int64)
     rowidx = np.asarray(rowidx, dtype=np.int64)
     nnz = int(colptr[-1]) if len(colptr) else 0
     if n < 2 * INTERIOR_MIN or nnz == 0:
         return None
+    interior = _interior(n, colptr, rowidx, var_component, row_component)
+    if interior is None:
+        return None
+    big, ivar, irow, cols, K = interior
+    btf = _block_triangular(K, ivar, n)
+    if btf is None:
+        return None
+    pos_rows, pos_cols, starts, mus, mls = _block_orders(K, *btf)
+    bvar = np.array([i for i in range(n) if var_component[i] not in big], dtype=np.int64)
+    brow = np.array([i for i in range(n) if row_component[i] not in big], dtype=np.int64)
+    row_perm = np.concatenate([irow[pos_rows], brow])
+    col_perm = np.concatenate([ivar[pos_cols], bvar])
+    layout = _Layout(n, len(ivar), row_perm, col_perm, np.array(starts, dtype=np.int64),
+                     np.array(mus, dtype=np.int64), np.array(mls, dtype=np.int64))
+    maps = _entry_maps(layout, rowidx, cols, nnz)
+    if maps is None:
+        return None
+    nom = np.ones(n) if nominal is None else np.asarray(nominal, dtype=float)
+    rnom = np.ones(n) if row_nominal is None else np.asarray(row_nominal, dtype=float)
+    return _assemble(layout, maps, _twins(layout, maps, nom, rnom))
+
+
+def _interior(n, colptr, rowidx, var_component, row_component):
+    """The interior (every large component's unknowns and rows) and its square pattern K (data: the
+    pattern entry q + 1); None if there is none, it is all, or its rows and unknowns differ in number."""
+    import scipy.sparse as sp   # deferred: scipy is heavy
+
     nv, nr = Counter(var_component), Counter(row_component)
     big = {c for c, k in nv.items() if k >= max(INTERIOR_MIN, n // 8) and nr.get(c, 0) == k}
     ivar = np.array([i for i in range(n) if var_component[i] in big], dtype=np.int64)
     irow = np.array([i for i in range(n) if row_component[i] in big], dtype=np.int64)
     if len(ivar) == 0 or len(ivar) != len(irow) or len(ivar) == n:
         return None
+    nnz = int(colptr[-1])
     cols = np.repeat(np.arange(n), np.diff(colptr))
     A = sp.csr_matrix((np.arange(nnz) + 1, (rowidx, cols)), shape=(n, n))   # data: q + 1
-    K = A[irow][:, ivar].tocsr()
+    return big, ivar, irow, cols, A[irow][:, ivar].tocsr()
+
+
+def _block_triangular(K, ivar, n):
+    """Duff and Reid's block triangular form of K: (match, K matched, block label of each pair, the
+    blocks in dependency order); None without a perfect matching or with one dominant block."""
+    from scipy.sparse.csgraph import connected_components, maximum_bipartite_matching  # deferred: scipy
+
     match = maximum_bipartite_matching(K, perm_type="column")       # interior row r <-> column match[r]
     if (match < 0).any():
         return None
@@ -189,44 +220,85 @@ def plan(n: int, colptr, rowidx, var_component, row_component, nominal=None,
     order = _toposort(n_cc, edges, key)
     if len(order) != n_cc:            # cannot happen: the condensation of a digraph is acyclic
         return None
-    # new interior positions: block by block; inside, the assembly order or its RCM order
-    pos_rows: list[int] = []          # interior-local rows, in new order
-    pos_cols: list[int] = []          # interior-local columns, in new order
+    return match, Km, label, order
+
+
+def _block_orders(K, match, Km, label, order):
+    """New interior positions, block by block, each block in its cheapest band order: (rows, columns
+    (interior-local, in new order), block starts, upper and lower bandwidths)."""
+    pos_rows: list[int] = []
+    pos_cols: list[int] = []
     starts, mus, mls = [0], [], []
     for c in order:
-        members = np.where(label == c)[0]               # matched pairs (interior row r, column match[r])
-        pair_cols = np.sort(match[members])
-        rows_by_col = members[np.argsort(match[members])]
-        best = None
-        # candidate orders: rows as matched to the columns in assembly order; rows in their own
-        # assembly order (components list rows like their unknowns); the RCM order of the pairs
-        candidates = [(rows_by_col, pair_cols), (np.sort(members), pair_cols)]
-        if len(members) > 2:
-            sym = Km[members][:, members]
-            rcm = reverse_cuthill_mckee((abs(sym) + abs(sym.T)).tocsr(), symmetric_mode=True)
-            candidates.append((members[rcm], match[members[rcm]]))
-        for rws, cls in candidates:
-            u, l = _bandwidths(*K[rws][:, cls].nonzero())
-            if best is None or band_cost(len(rws), u, l) < band_cost(len(rws), *best[2:]):
-                best = (rws, cls, u, l)
-        rws, cls, u0, l0 = best
+        rws, cls, u0, l0 = _cheapest_order(K, Km, match, np.where(label == c)[0])
         pos_rows.extend(int(r) for r in rws)
         pos_cols.extend(int(v) for v in cls)
         starts.append(len(pos_rows))
         mus.append(u0)
         mls.append(l0)
-    pos_rows, pos_cols = np.array(pos_rows, dtype=np.int64), np.array(pos_cols, dtype=np.int64)
-    n_int = len(ivar)
-    bvar = np.array([i for i in range(n) if var_component[i] not in big], dtype=np.int64)
-    brow = np.array([i for i in range(n) if row_component[i] not in big], dtype=np.int64)
-    row_perm = np.concatenate([irow[pos_rows], brow])
-    col_perm = np.concatenate([ivar[pos_cols], bvar])
+    return np.array(pos_rows, dtype=np.int64), np.array(pos_cols, dtype=np.int64), starts, mus, mls
+
+
+def _cheapest_order(K, Km, match, members):
+    """(rows, columns, mu, ml) of one diagonal block (matched pairs: interior row r, column match[r])
+    in the order of the cheapest band: rows as matched to the columns in assembly order; rows in
+    their own assembly order (components list rows like their unknowns); the RCM order of the pairs."""
+    from scipy.sparse.csgraph import reverse_cuthill_mckee   # deferred: scipy is heavy
+
+    pair_cols = np.sort(match[members])
+    rows_by_col = members[np.argsort(match[members])]
+    best = None
+    candidates = [(rows_by_col, pair_cols), (np.sort(members), pair_cols)]
+    if len(members) > 2:
+        sym = Km[members][:, members]
+        rcm = reverse_cuthill_mckee((abs(sym) + abs(sym.T)).tocsr(), symmetric_mode=True)
+        candidates.append((members[rcm], match[members[rcm]]))
+    for rws, cls in candidates:
+        u, l = _bandwidths(*K[rws][:, cls].nonzero())
+        if best is None or band_cost(len(rws), u, l) < band_cost(len(rws), *best[2:]):
+            best = (rws, cls, u, l)
+    return best
+
+
+@dataclass(frozen=True)
+class _Layout:
+    """The permuted system: n, interior size, permutations, diagonal blocks and their bandwidths."""
+
+    n: int
+    n_int: int
+    row_perm: np.ndarray
+    col_perm: np.ndarray
+    starts: np.ndarray
+    mus: np.ndarray
+    mls: np.ndarray
+
+
+@dataclass(frozen=True)
+class _Maps:
+    """Every pattern entry's place: new row R and column C, the diagonal-block entries (``same``,
+    their block k and band offset), the lower interior CSR, the couplings E and F, the border G."""
+
+    R: np.ndarray
+    C: np.ndarray
+    q: np.ndarray
+    same: np.ndarray
+    k: np.ndarray
+    diag_off: np.ndarray
+    off: np.ndarray           # start of each block's band storage, and the total
+    low: tuple                # (ptr, col, q)
+    e: np.ndarray
+    f: tuple                  # (ptr, col, q)
+    g: np.ndarray
+
+
+def _entry_maps(lay: _Layout, rowidx, cols, nnz) -> _Maps | None:
+    """Where each pattern entry goes in the permuted system (None if an entry lies above the block
+    diagonal, which the dependency order rules out)."""
+    n, n_int, starts, mus, mls = lay.n, lay.n_int, lay.starts, lay.mus, lay.mls
     new_row = np.empty(n, dtype=np.int64)
-    new_row[row_perm] = np.arange(n)
+    new_row[lay.row_perm] = np.arange(n)
     new_col = np.empty(n, dtype=np.int64)
-    new_col[col_perm] = np.arange(n)
-    starts = np.array(starts, dtype=np.int64)
-    mus, mls = np.array(mus, dtype=np.int64), np.array(mls, dtype=np.int64)
+    new_col[lay.col_perm] = np.arange(n)
     blk = np.repeat(np.arange(len(mus)), np.diff(starts))             # block of each interior position
     ld = 2 * mls + mus + 1                                            # SUNDIALS band column length
     off = np.concatenate([[0], np.cumsum(np.diff(starts) * ld)])
@@ -246,17 +318,22 @@ def plan(n: int, colptr, rowidx, var_component, row_component, nominal=None,
     lo = np.lexsort((C[low], R[low]))
     low_r, low_c, low_q = R[low][lo], C[low][lo], q[low][lo]
     low_ptr = np.searchsorted(low_r, np.arange(n_int + 1))
-    e = ri & ~ci
     f = ~ri & ci
     fo = np.lexsort((C[f], R[f]))
     f_r, f_c, f_q = R[f][fo] - n_int, C[f][fo], q[f][fo]
     f_ptr = np.searchsorted(f_r, np.arange(n - n_int + 1))
-    g = ~ri & ~ci
-    # twins: same size, bandwidths and local pattern as an earlier block
+    return _Maps(R, C, q, same, k, diag_off, off, (low_ptr, low_c, low_q), ri & ~ci, (f_ptr, f_c, f_q),
+                 ~ri & ~ci)
+
+
+def _twins(lay: _Layout, maps: _Maps, nom, rnom):
+    """Twins: blocks of the same size, bandwidths and local pattern as an earlier block, and the
+    scalings expected from the nominals. (twin, sr, sc, entry pointers, offsets, reference
+    offsets, entry scales)."""
+    starts, mus, mls, row_perm, col_perm = lay.starts, lay.mus, lay.mls, lay.row_perm, lay.col_perm
+    same, k, diag_off, off, R, C = maps.same, maps.k, maps.diag_off, maps.off, maps.R, maps.C
     twin = np.full(len(mus), -1, dtype=np.int64)
-    sr, sc = np.ones(n_int), np.ones(n_int)
-    nom = np.ones(n) if nominal is None else np.asarray(nominal, dtype=float)
-    rnom = np.ones(n) if row_nominal is None else np.asarray(row_nominal, dtype=float)
+    sr, sc = np.ones(lay.n_int), np.ones(lay.n_int)
     seen: dict = {}
     t_off, t_ref, t_scale, t_ptr = [], [], [], [0]
     for b in range(len(mus)):
@@ -278,14 +355,21 @@ def plan(n: int, colptr, rowidx, var_component, row_component, nominal=None,
         else:
             seen[key] = b
         t_ptr.append(t_ptr[-1] + (len(t_off[-1]) if twin[b] >= 0 else 0))
+    return twin, sr, sc, t_ptr, t_off, t_ref, t_scale
+
+
+def _assemble(lay: _Layout, maps: _Maps, twins) -> BlockPlan:
+    """The BlockPlan of a layout, its entry maps and its twins (int32 and float64 arrays)."""
+    twin, sr, sc, t_ptr, t_off, t_ref, t_scale = twins
+    n_int, R, C, q, e, g = lay.n_int, maps.R, maps.C, maps.q, maps.e, maps.g
     i32 = lambda a: np.ascontiguousarray(a, dtype=np.int32)  # noqa: E731
     return BlockPlan(
-        n=n, n_interior=n_int, row_perm=i32(row_perm), col_perm=i32(col_perm), block_start=i32(starts),
-        block_mu=i32(mus), block_ml=i32(mls), block_off=i32(off[:-1]), band_size=int(off[-1]),
-        diag_q=i32(q[same]), diag_off=i32(diag_off),
-        low_ptr=i32(low_ptr), low_col=i32(low_c), low_q=i32(low_q),
+        n=lay.n, n_interior=n_int, row_perm=i32(lay.row_perm), col_perm=i32(lay.col_perm),
+        block_start=i32(lay.starts), block_mu=i32(lay.mus), block_ml=i32(lay.mls), block_off=i32(maps.off[:-1]),
+        band_size=int(maps.off[-1]), diag_q=i32(q[maps.same]), diag_off=i32(maps.diag_off),
+        low_ptr=i32(maps.low[0]), low_col=i32(maps.low[1]), low_q=i32(maps.low[2]),
         e_row=i32(R[e]), e_col=i32(C[e] - n_int), e_q=i32(q[e]), e_cols=i32(np.unique(C[e] - n_int)),
-        f_ptr=i32(f_ptr), f_col=i32(f_c), f_q=i32(f_q),
+        f_ptr=i32(maps.f[0]), f_col=i32(maps.f[1]), f_q=i32(maps.f[2]),
         g_row=i32(R[g] - n_int), g_col=i32(C[g] - n_int), g_q=i32(q[g]),
         block_twin=i32(twin), twin_sr=np.ascontiguousarray(sr), twin_sc=np.ascontiguousarray(sc),
         twin_ptr=i32(t_ptr), twin_off=i32(np.concatenate(t_off) if t_off else []),
