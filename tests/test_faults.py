@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import xarray as xr
 
-from cosim.solver.native import backend as native_backend
+from cosim.solver.native import build as native_build
 from cosim.cli import main
 from cosim.io.files import TEMP_SUFFIX
 
@@ -99,8 +99,8 @@ void cosim_reset(const cosim_ctx *c, int k, double t, double *y, const double *y
 @pytest.fixture
 def cache(tmp_path, monkeypatch):
     monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path / "cache"))
-    monkeypatch.setattr(native_backend, "_built", {})
-    monkeypatch.setattr(native_backend, "_loaded", {})
+    monkeypatch.setattr(native_build, "_built", {})
+    monkeypatch.setattr(native_build, "_loaded", {})
     return tmp_path / "cache"
 
 
@@ -297,9 +297,9 @@ def test_an_unusable_cache_folder_builds_privately(tmp_path, monkeypatch):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")
     monkeypatch.setenv("COSIM_CACHE_DIR", str(blocker / "cache"))   # cannot be created
-    monkeypatch.setattr(native_backend, "_built", {})
-    monkeypatch.setattr(native_backend, "_loaded", {})
-    model = native_backend.build(SOURCE % ("4.0", "4.0"))
+    monkeypatch.setattr(native_build, "_built", {})
+    monkeypatch.setattr(native_build, "_loaded", {})
+    model = native_build.build(SOURCE % ("4.0", "4.0"))
     assert not str(model.path).startswith(str(blocker)) and model.path.exists()
 
 

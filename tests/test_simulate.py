@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import cosim
-from cosim.solver.native import backend as native_backend
+from cosim.solver.native import build as native_build
 from cosim.io import results
 from cosim.io.scene import bundled, load
 
@@ -38,8 +38,8 @@ def test_dataset_has_units_long_names_modes_events_and_stats(tmp_path):
 
 def test_native_falls_back_to_the_reference_and_says_so(monkeypatch):
     def unavailable(source):
-        raise native_backend.NativeUnavailable("no C compiler found (test)")
-    monkeypatch.setattr(native_backend, "build", unavailable)
+        raise native_build.NativeUnavailable("no C compiler found (test)")
+    monkeypatch.setattr(native_build, "build", unavailable)
     res = cosim.run(short_default())
     assert res.attrs["backend"] == "reference" and res.attrs["backend_requested"] == "native"
     assert "no C compiler found (test)" in res.attrs["backend_fallback"]

@@ -27,6 +27,7 @@ from cosim.io import scene as scene_io
 from cosim.compiler.assembly import System, assemble
 from cosim.core.errors import Interrupted, SceneError, SolverError
 from cosim.io.files import OutputError
+from cosim.solver.native import build as native_build
 from cosim.solver.problem import Problem, make_problem
 from cosim.io.records import RunResult, VariableRecord, VariableSpec
 
@@ -177,20 +178,19 @@ def open_session(system: System, problem: Problem, backend: str, info: dict):
     if backend not in BACKENDS:
         raise SceneError([("solver.backend", f"{backend!r}: expected one of {', '.join(BACKENDS)}")])
     if backend == "native":
-        from cosim.solver.native import backend as native_backend
         try:
             t0 = time.perf_counter()
-            model = native_backend.build(system.c_source)
+            model = native_build.build(system.c_source)
             info["build_time"] = time.perf_counter() - t0
             info["compile_time"] = model.compile_seconds
             info["cache_hit"] = bool(model.cached)
             session = model.session(problem)
-        except native_backend.NativeUnavailable as exc:
+        except native_build.NativeUnavailable as exc:
             info["fallback"] = f"native backend unavailable ({exc}); used the reference backend"
         else:
             info["backend"] = "native"
             return session
-    from cosim.solver.reference import ReferenceSession
+    from cosim.solver.reference import ReferenceSession   # deferred: it imports sksundae
     info["backend"] = "reference"
     return ReferenceSession(system, problem)
 
