@@ -34,44 +34,51 @@ import scenes  # noqa: E402
 RAMP = 0.5          # s: up for RAMP, down for RAMP; the table's middle breakpoint is a time event
 INTERVAL = 0.013    # s: 1 s is no multiple of it, so t_end falls between two output points
 RTOL = 1e-8
-STATE = "atmosphere.mass_received"   # the vented mass: it integrates the flow over every switch
 
 
 def relay_on_ramp():
     return loads(scenes.valve_on_ramp(ramp_time=RAMP, rtol=RTOL, interval=INTERVAL))
 
 
-def relay_oscillator(**kw):
-    return loads(scenes.rigid_oscillator(duration=3.0, interval=0.01, rtol=RTOL, **kw))
+def relay_oscillator():
+    return loads(scenes.rigid_oscillator(duration=1.5, interval=0.01, rtol=RTOL))
+
+
+#: scenario -> (scene, a state that integrates over every switch)
+SCENARIOS = {"relay_on_ramp": (relay_on_ramp, "atmosphere.mass_received"),
+             "relay_oscillator": (relay_oscillator, "tank.pressure")}
 
 
 def _switches(values) -> list:
     """The sequence of distinct consecutive values (a mode's history, without its durations)."""
-    values = np.asarray(values)
+    values = np.asarray(values, dtype=float)
     return values[np.r_[True, np.diff(values) != 0]].tolist()
 
 
-@pytest.fixture(scope="module")
-def ramp_runs():
-    scene = relay_on_ramp()
+@pytest.fixture(scope="module", params=list(SCENARIOS))
+def runs(request):
+    """(scene, the state compared, native run, reference run) of one scenario."""
+    make, state = SCENARIOS[request.param]
+    scene = make()
     native = cosim.run(scene, backend="native")
     assert native.attrs["backend"] == "native", native.attrs["backend_fallback"]
-    return scene, native, cosim.run(scene, backend="reference")
+    return scene, state, native, cosim.run(scene, backend="reference")
 
 
 @pytest.fixture(scope="module")
-def ramp_fmu(ramp_runs, tmp_path_factory):
-    """The relay on a ramp exported as one FMI 3 FMU (Model Exchange and Co-Simulation), simulated by fmpy."""
+def fmu_runs(runs, tmp_path_factory):
+    """The scenario exported as one FMI 3 FMU, simulated by fmpy as Model Exchange and Co-Simulation."""
     pytest.importorskip("fmpy", reason="fmpy (the 'fmu' extra) is not installed")
     from fmpy import simulate_fmu   # deferred: fmpy is an optional dependency
     from cosim.fmi.exporter import export_fmu
     if native_build.compiler() is None:
         pytest.skip("no C compiler: FMUs cannot be built")
-    scene = ramp_runs[0]
-    path = export_fmu(scene, tmp_path_factory.mktemp("conformance") / "relay.fmu", fmi_version=3)
-    out = ["valve.is_open", STATE, "cosim.event_count", "cosim.last_event_time"]
-    return {kind: simulate_fmu(str(path), fmi_type=kind, output_interval=INTERVAL, stop_time=1.0, output=out,
-                               relative_tolerance=RTOL)
+    scene, state = runs[0], runs[1]
+    path = export_fmu(scene, tmp_path_factory.mktemp("conformance") / f"{scene.name}.fmu", fmi_version=3)
+    out = ["valve.is_open", state, "cosim.event_count", "cosim.last_event_time"]
+    e = scene.experiment
+    return {kind: simulate_fmu(str(path), fmi_type=kind, output_interval=e.output_interval, stop_time=e.duration,
+                               output=out, relative_tolerance=RTOL)
             for kind in ("ModelExchange", "CoSimulation")}
 
 
@@ -81,8 +88,8 @@ def _fmu_events(r) -> np.ndarray:
     return np.unique(le[n > 0])
 
 
-def test_the_ramp_has_every_kind_of_event(ramp_runs):
-    _, native, _ = ramp_runs
+def test_the_ramp_has_every_kind_of_event():
+    native = cosim.run(relay_on_ramp())
     assert list(native.event_name) == ["snap_open", "breakpoint_1", "snap_close"]
     assert native.event_time[1] == RAMP                                      # the time event, to the bit
     assert not np.any(np.isclose(native.event_time[1], native.time, rtol=0, atol=1e-9))   # between outputs
@@ -90,8 +97,14 @@ def test_the_ramp_has_every_kind_of_event(ramp_runs):
     assert _switches(native["valve.mode"]) == [0, 1, 0]
 
 
-def test_native_and_reference_agree(ramp_runs):
-    scene, native, ref = ramp_runs
+def test_the_oscillator_switches_on_its_own_state():
+    native = cosim.run(relay_oscillator())
+    assert len(native.event_time) >= 4 and set(native.event_name) == {"snap_open", "snap_close"}
+    assert _switches(native["valve.mode"])[:4] == [0, 1, 0, 1]
+
+
+def test_native_and_reference_agree(runs):
+    scene, state, native, ref = runs
     sn, sr = native.attrs["stats"], ref.attrs["stats"]
     for key in ("steps", "res_evals", "nonlin_iters", "err_test_fails", "n_events", "time_events", "reinits",
                 "spurious_roots"):
@@ -99,48 +112,36 @@ def test_native_and_reference_agree(ramp_runs):
     np.testing.assert_array_equal(native.time, ref.time)
     assert list(native.event_name) == list(ref.event_name)
     np.testing.assert_allclose(native.event_time, ref.event_time, rtol=1e-12, atol=0)
-    assert ref.event_time[1] == native.event_time[1] == RAMP
-    assert _switches(ref["valve.mode"]) == _switches(native["valve.mode"])
+    timed = [i for i, name in enumerate(native.event_name) if name.startswith("breakpoint")]
+    np.testing.assert_array_equal(ref.event_time[timed], native.event_time[timed])   # time events: to the bit
     np.testing.assert_array_equal(ref["valve.mode"], native["valve.mode"])
-    scale = np.abs(native[STATE]).max()
-    assert np.abs(ref[STATE] - native[STATE]).max() <= 1e-3 * RTOL * scale
+    scale = np.abs(native[state]).max()
+    assert np.abs(ref[state] - native[state]).max() <= 1e-3 * RTOL * scale
 
 
-def test_cosimulation_is_the_native_run(ramp_runs, ramp_fmu):
-    _, native, _ = ramp_runs
-    cs = ramp_fmu["CoSimulation"]
+def test_cosimulation_is_the_native_run(runs, fmu_runs):
+    _, state, native, _ = runs
+    cs = fmu_runs["CoSimulation"]
     assert np.array_equal(cs["time"], native.time)
-    assert np.array_equal(_fmu_events(cs), native.event_time)
+    assert np.array_equal(_fmu_events(cs), np.unique(native.event_time))
     assert cs["cosim.event_count"][-1] == len(native.event_time)
     assert np.array_equal(cs["valve.is_open"], native["valve.is_open"])
-    assert np.array_equal(cs[STATE], native[STATE])
+    assert np.array_equal(cs[state], native[state])
 
 
-def test_model_exchange_finds_the_same_events(ramp_runs, ramp_fmu):
-    _, native, _ = ramp_runs
-    me = ramp_fmu["ModelExchange"]
-    events = _fmu_events(me)
+def test_model_exchange_finds_the_same_events(runs, fmu_runs):
+    scene, state, native, _ = runs
+    me = fmu_runs["ModelExchange"]
+    events, ref_events = _fmu_events(me), np.unique(native.event_time)
     assert me["cosim.event_count"][-1] == len(native.event_time)
-    assert len(events) == len(native.event_time)
-    assert np.all(np.abs(events - native.event_time) <= 10 * RTOL * native.event_time)
-    assert _switches(me["valve.is_open"]) == _switches(native["valve.is_open"]) == [0.0, 1.0, 0.0]
-    assert me["time"][-1] == 1.0
-    # the vented mass integrates the flow across both switches: each located by CVode to its own
-    # tolerance on another formulation (explicit derivatives), so the integral agrees to a few 1e-6
-    assert me[STATE][-1] == pytest.approx(native[STATE][-1], rel=1e-5)
-
-
-def test_the_relay_oscillator_switches_alike_on_both_backends():
-    scene = relay_oscillator()
-    native, ref = cosim.run(scene, backend="native"), cosim.run(scene, backend="reference")
-    assert len(native.event_time) >= 4
-    assert native.attrs["stats"]["steps"] == ref.attrs["stats"]["steps"]
-    assert list(native.event_name) == list(ref.event_name)
-    np.testing.assert_allclose(native.event_time, ref.event_time, rtol=1e-12, atol=0)
-    np.testing.assert_array_equal(native["valve.mode"], ref["valve.mode"])
-    assert _switches(native["valve.mode"])[:3] == [0, 1, 0]
-    p, q = native["tank.pressure"], ref["tank.pressure"]
-    assert np.abs(p - q).max() <= 1e-3 * RTOL * np.abs(p).max()
+    assert len(events) == len(ref_events)
+    # two integrators' global errors (IDA, CVode, each to RTOL), accumulated over the oscillator's periods
+    assert np.all(np.abs(events - ref_events) <= 100 * RTOL * ref_events)
+    assert _switches(me["valve.is_open"]) == _switches(native["valve.is_open"])
+    assert me["time"][-1] == scene.experiment.duration
+    # the final state integrates over every switch, each located by CVode to its own tolerance on
+    # another formulation (explicit derivatives): it agrees to a few 1e-6
+    assert me[state][-1] == pytest.approx(native[state][-1], rel=1e-5)
 
 
 def _chattering(backend) -> SolverError:
