@@ -528,6 +528,16 @@ def test_calcic_failure_message():
     s.close()
 
 
+def test_the_drivers_status_codes_are_the_abi_modules():
+    """cosim.solver.abi reads cosim_model.h; the compiled driver answers from the same defines."""
+    from cosim.solver import abi
+    lib = get_model(DECAY)._lib
+    assert nb.status_codes(lib) == abi.STATUS
+    assert get_model(DECAY).status == abi.STATUS
+    assert lib.cosim_driver_abi_version() == abi.ABI_VERSION
+    assert lib.cosim_status_code(b"NO_SUCH_STATUS") not in abi.STATUS.values()
+
+
 def test_status_codes_agree_between_the_backends():
     # the driver's codes are read from C (cosim_model.h); the reference backend's are Python
     from cosim.solver import reference as rb
