@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.core.errors import SceneError
 from cosim.solver import block_plan
 
 #: below this many unknowns a dense matrix is cheapest whatever the pattern
@@ -167,7 +168,6 @@ def _plan_of(system):
 def _block_plan(system):
     bp = _plan_of(system)
     if bp is None:
-        from cosim.core.errors import SceneError
         raise SceneError([("solver.linear_solver", "'block': this system has no bordered block-triangular "
                            "structure (no component large enough to form the interior, or one strongly "
                            "connected interior); expected 'auto', 'dense', 'band' or 'sparse'")])

@@ -6,7 +6,8 @@ the compiled driver (``cosim/solver/native/ida_driver.c``): ``IDASetStopTime(min
 t_end))``, ``IDASolve(t_k, IDA_NORMAL)``, ``IDAClearStopTime``; at a root or a scheduled time
 the actions of the event table (:mod:`cosim.solver.problem`) -- mode transitions, resets, block
 updates -- followed by IDAReInit + IDACalcIC when anything changed (always at a scheduled
-time). Same calls, same residual bits, same steps.
+time). Same calls, same residual bits, same steps. The event rules themselves are
+:mod:`cosim.solver.events`; this module composes them around the solver.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+import sksundae
 from sksundae.ida import IDA
 
 from cosim.compiler import codegen
@@ -108,7 +110,7 @@ class ReferenceSession:
         if self._solver == "band":
             options.update(lband=pb.ml, uband=pb.mu)
         elif self._solver == "sparse":
-            from scipy import sparse
+            from scipy import sparse   # deferred: scipy is heavy (sparse systems only)
             options.update(sparsity=sparse.csc_matrix(
                 (np.ones(pb.nnz), pb.rowidx, pb.colptr), shape=(pb.n, pb.n)))
         if n_ev:
@@ -371,7 +373,6 @@ class _IdaCounters:
 
 
 def _ida_library() -> Path:
-    import sksundae
     libs = Path(sksundae.__file__).resolve().parent.parent / "scikit_sundae.libs"
     return next(libs.glob("libsundials_ida-*.so*"))
 

@@ -145,7 +145,7 @@ class FileSink:
     """Streams the chunks into the netCDF file (cosim.io.results.StreamWriter)."""
 
     def __init__(self, path, specs, attrs, compression=False, strlen=64):
-        from cosim.io.results import StreamWriter
+        from cosim.io.results import StreamWriter   # deferred: netCDF4 and xarray are heavy
         self.writer = StreamWriter(path, specs, attrs, compression=compression, event_strlen=strlen)
         self.attrs = attrs
         self.rows = 0
@@ -508,8 +508,7 @@ def _failure(system, stats, partial, settings) -> SolverError:
 
 def save(result: RunResult, path: str | Path, png: str | Path | None = None) -> tuple[Path, Path | None]:
     """Write the netCDF file (atomically) and optionally the PNG plot."""
-    from cosim.io import results
-    from cosim.io import plot
+    from cosim.io import plot, results   # deferred: matplotlib, netCDF4 and xarray are heavy
     ds = results.to_dataset(result)
     nc = results.write_netcdf(ds, path)
     out_png = plot.plot_dataset(ds, png) if png else None
