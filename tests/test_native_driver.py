@@ -37,6 +37,7 @@ import pytest
 from cosim.compiler import codegen
 from cosim.core import expr as E
 from cosim.solver.native import backend as nb
+from cosim.solver.native import library as native_library
 
 import native_models as M
 from native_models import Event, T, mode, p, y, yp
@@ -528,6 +529,16 @@ def test_calcic_failure_message():
     s.close()
 
 
+def test_the_drivers_status_codes_are_the_abi_modules():
+    """cosim.solver.abi reads cosim_model.h; the compiled driver answers from the same defines."""
+    from cosim.solver import abi
+    lib = get_model(DECAY)._lib
+    assert nb.status_codes(lib) == abi.STATUS
+    assert get_model(DECAY).status == abi.STATUS
+    assert lib.cosim_driver_abi_version() == abi.ABI_VERSION
+    assert lib.cosim_status_code(b"NO_SUCH_STATUS") not in abi.STATUS.values()
+
+
 def test_status_codes_agree_between_the_backends():
     # the driver's codes are read from C (cosim_model.h); the reference backend's are Python
     from cosim.solver import reference as rb
@@ -593,7 +604,7 @@ def advance_raw(session, max_rows, max_ev, guard=32):
     modes = np.zeros((max_rows, max(session.n_modes, 1)), np.int32)
     ev_t = np.full(max_ev + guard, -7.0)
     ev_i, ev_d = np.zeros(max_ev + guard, np.int32), np.zeros(max_ev + guard, np.int32)
-    chunk = nb._Chunk(max_rows=max_rows, t=t.ctypes.data, y=yv.ctypes.data, yp=ypv.ctypes.data,
+    chunk = native_library._Chunk(max_rows=max_rows, t=t.ctypes.data, y=yv.ctypes.data, yp=ypv.ctypes.data,
                                   mode=modes.ctypes.data, max_ev=max_ev, ev_t=ev_t.ctypes.data,
                                   ev_i=ev_i.ctypes.data, ev_d=ev_d.ctypes.data)
     status = session.lib.cosim_advance(session._handle, ctypes.byref(chunk))
