@@ -24,7 +24,7 @@ SMALL = dict(n_width=4, n_length=5)
 
 
 def _symbols(comp):
-    return Symbols(comp, lambda label, value: value)
+    return Symbols(comp, lambda label, value, shared=False: value)
 
 
 def test_an_unprepared_body_names_itself_and_what_it_lacks():
