@@ -32,7 +32,7 @@ every fidelity adds the annular sector's alpha_m = (Delta_left - Delta_right)/((
 (components/bending.py, [SM] Eq. 20 for partial constraints) to its own alpha, with the exact rate
 (quotient rule). In the lattice fidelity this is the same sector law, not a strip element between the
 edge squares (not built: the lattice's alpha falls below the sector's above ~20 % strain,
-/work/notes/issue7-lattice.md). Unconnected, they are 0: no module.
+docs/design.md §3.1). Unconnected, they are 0: no module.
 
 Binding (System.bind): c10, layer_thickness and initial_extension are runtime values in every
 fidelity (the table is normalised by K_l a); the counts, the geometry and the constraint shape the
@@ -42,7 +42,7 @@ Physical scaling (docs/facts.md §5, Gaps 2): E = 6 C10 with Dragon Skin 10's C1
 a = 10 mm, moulded opening phi0 = 5 deg, hinge thickness h = 1.0 mm; hinges K_l = E b h/L_h,
 K_s = 3 E I/L_h^3, K_theta = E I/L_h ([SM] Eq. 9). Here K2 = h^2/(12 a^2) = 8.3e-4, far below the
 supplement's parametric range, so opening is almost free until the squares align; hinge length and
-layer thickness were chosen (estimate, documented in /work/notes/issue7-lattice.md):
+layer thickness were chosen (estimate, documented in docs/design.md §3.1):
 
 * L_h = 1.0 mm gives K1 = h^2/(4 L_h^2) = 0.25, inside the realistic 0.1-0.5 of [SM] Fig. S4.
 * In this rigid-square model the rotation-to-stretch transition strain is set by the kinematic limit,
