@@ -1,11 +1,12 @@
-# Quick start: `make run` solves the bundled phototaxis scene (the robot turning toward a lamp), `make test` runs the test suite.
+# Quick start: `make run` solves the bundled phototaxis scene (the robot turning toward a lamp), `make test` runs the
+# whole test suite (and lists the 20 slowest tests), `make test-fast` skips the tests marked slow (under a minute).
 # Both create the local virtual environment (.venv) on first use.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test test-fast bench clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -17,7 +18,10 @@ run: $(STAMP)
 	$(BIN)/cosim run phototaxis --stats
 
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=20
+
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/oscillator.py

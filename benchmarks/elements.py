@@ -18,7 +18,7 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))   # the tests' element models
 
 from cosim.solver.native import backend as native_backend  # noqa: E402
 from cosim.compiler.assembly import assemble  # noqa: E402

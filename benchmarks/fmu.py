@@ -18,7 +18,7 @@ from pathlib import Path
 
 from cosim.solver.simulate import build, run
 
-sys.path.insert(0, str(Path(__file__).parent.parent / "experiments"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))   # sibling scripts by bare name
 import fmu_valve  # noqa: E402
 
 DURATION = 265.5   # s: 100 cycles of the default scene's 2.655 s period

@@ -19,12 +19,12 @@ import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))   # sibling scripts by bare name
 
 from cosim.solver.native import backend as native_backend  # noqa: E402
 from cosim.io.scene import bundled, loads  # noqa: E402
 from cosim.solver.simulate import build, run  # noqa: E402
-from experiments.ramp_scenes import body_block  # noqa: E402
+from ramp_scenes import body_block  # noqa: E402
 
 def crawl_scene(fidelity: str, duration: float) -> str:
     text = bundled("oscillator_benchmark").read_text()

@@ -13,17 +13,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import cosim  # noqa: E402
-from cosim.io.scene import bundled, load  # noqa: E402
-from cosim.solver.simulate import build  # noqa: E402
+import cosim
+from cosim.io.scene import bundled, load
+from cosim.solver.simulate import build
 
 
 def main(argv=None):

@@ -13,18 +13,15 @@ estimate eps ~ p / 130 kPa and its < 10 % at 12 kPa.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import cosim  # noqa: E402
-from cosim.io.plot import plot_traces  # noqa: E402
-from cosim.io.scene import loads  # noqa: E402
-from cosim.solver.simulate import save  # noqa: E402
-from experiments.ramp_scenes import ramp_scene  # noqa: E402
+import cosim
+from cosim.io.plot import plot_traces
+from cosim.io.scene import loads
+from cosim.solver.simulate import save
+from ramp_scenes import ramp_scene
 
 def scene(with_body: bool) -> str:
     return ramp_scene("actuator_extension", rtol=1e-8, interval="20 ms",

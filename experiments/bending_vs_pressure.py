@@ -22,19 +22,16 @@ stored as ``bending_position`` in the same file.
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import cosim  # noqa: E402
-from cosim.io.files import atomic_write  # noqa: E402
-from cosim.io.scene import loads  # noqa: E402
-from experiments.ramp_scenes import PEAK, RAMP, ramp_scene  # noqa: E402,F401 (RAMP: strip_length's)
+import cosim
+from cosim.io.files import atomic_write
+from cosim.io.scene import loads
+from ramp_scenes import PEAK, RAMP, ramp_scene  # noqa: F401 (RAMP: strip_length's)
 
 PRESSURES = np.linspace(0.0, 24e3, 49)       # grid the runs are sampled on [Pa]
 BODIES = {"4x10": (4, 10), "4x14": (4, 14), "6x14": (6, 14)}

@@ -24,19 +24,15 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import cosim  # noqa: E402
-from cosim.io.files import atomic_write  # noqa: E402
-from cosim.io.scene import bundled, loads  # noqa: E402
-import truth_tables as tt  # noqa: E402
+import cosim
+from cosim.io.files import atomic_write
+from cosim.io.scene import bundled, loads
+import truth_tables as tt
 
 DURATION = 150.0
 OFFSET = 0.32

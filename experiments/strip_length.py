@@ -19,20 +19,17 @@ reaches Fig. S23C's 1.8 N. Writes ``strip_length.nc`` and ``strip_length.png``, 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-import cosim  # noqa: E402
-from cosim.io.files import atomic_write  # noqa: E402
-from cosim.io.scene import loads  # noqa: E402
-from cosim.components.materials import taut  # noqa: E402
-from experiments.bending_vs_pressure import RAMP, scene as bending_scene  # noqa: E402
+import cosim
+from cosim.io.files import atomic_write
+from cosim.io.scene import loads
+from cosim.components.materials import taut
+from bending_vs_pressure import RAMP, scene as bending_scene
 
 LENGTHS_MM = (35.0, 45.0, 55.0)
 TEMPERATURES_C = (24.0, 60.0, 100.0, 145.0)

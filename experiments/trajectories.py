@@ -35,20 +35,16 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-
-import cosim  # noqa: E402
-from cosim.io.files import atomic_write  # noqa: E402
-from cosim.robot import truth_table  # noqa: E402
-from cosim.io.scene import bundled, loads  # noqa: E402
-import truth_tables as tt  # noqa: E402
+import cosim
+from cosim.io.files import atomic_write
+from cosim.robot import truth_table
+from cosim.io.scene import bundled, loads
+import truth_tables as tt
 
 DURATION = 150.0
 TOLUENE = '[components.world]\ntype = "stimuli"\nparams = { solvent_x = ["0.4 m"], solvent_y = ["50.008 m"], ' \

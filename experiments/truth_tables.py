@@ -29,13 +29,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from cosim.robot import truth_table  # noqa: E402
-from cosim.io.scene import bundled  # noqa: E402
+from cosim.robot import truth_table
+from cosim.io.scene import bundled
 
 THRESHOLD = math.radians(5.0)
 DURATION = 150.0

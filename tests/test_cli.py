@@ -6,7 +6,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
@@ -128,8 +127,7 @@ def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
 def test_run_prints_the_components_findings(env, tmp_path):
     # a streamed run is read back for its plot: the components' diagnoses (here the actuator past its
     # buckling pressure) reach the terminal as warnings, as they do from the Python API
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-    from experiments.ramp_scenes import ramp_scene
+    from ramp_scenes import ramp_scene
     text = ramp_scene("ramp", rtol=1e-6, interval="0.1 s", peak=29e3, duration=6.0)
     (tmp_path / "ramp.toml").write_text(text)
     proc = cosim(env, tmp_path, "run", "ramp.toml", "--no-plot")

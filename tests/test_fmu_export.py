@@ -25,8 +25,7 @@ from cosim.core.errors import SceneError  # noqa: E402
 from cosim.fmi.exporter import export_fmu  # noqa: E402
 from cosim.io.scene import bundled, load, loads  # noqa: E402
 
-sys.path.insert(0, str(Path(__file__).parent))
-import scenes  # noqa: E402
+import scenes  # noqa: E402  (tests/scenes.py)
 
 if native_backend.compiler() is None:
     pytest.skip("no C compiler: FMUs cannot be built", allow_module_level=True)

@@ -11,7 +11,6 @@ same equations written as a native component.
 """
 
 import math
-import sys
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,8 +27,7 @@ from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
 from cosim.solver.simulate import run  # noqa: E402
 from test_blocks import Constant, ConstantParams  # noqa: E402  (a constant source component)
 
-sys.path.insert(0, str(Path(__file__).parent / "fmus"))
-import build as fmu_build  # noqa: E402
+from fmus import build as fmu_build  # noqa: E402  (tests/fmus/build.py)
 
 BACKENDS = ("native", "reference")
 

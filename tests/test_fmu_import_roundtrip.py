@@ -4,15 +4,12 @@ and period within 10 x rtol -- as Model Exchange on both backends (FMI 3.0 and 2
 Co-Simulation with an error that falls with the communication step (0.1 ms: period within 1e-3)."""
 
 import re
-import sys
-from pathlib import Path
 
 import pytest
 
 pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
 
-sys.path.insert(0, str(Path(__file__).parent.parent / "experiments"))
-import fmu_valve  # noqa: E402
+import fmu_valve  # noqa: E402  (experiments/fmu_valve.py, importable through tests/conftest.py)
 
 from cosim.solver.simulate import run  # noqa: E402
 
@@ -77,8 +74,7 @@ def test_an_output_that_is_not_a_number_is_named(tmp_path, backend):
     # DAE with every other output (the default), stops the run with its name, not IDA's line search
     from cosim.core.errors import SolverError
     from cosim.io.scene import loads
-    sys.path.insert(0, str(Path(__file__).parent / "fmus"))
-    import build as fmu_build
+    from fmus import build as fmu_build
     path = fmu_build.build("nanout", 3, tmp_path)
     sc = loads(f'[experiment]\nduration = "1 s"\n[components.v]\ntype = "fmu"\n'
                f'params = {{ path = "{path}" }}\n')

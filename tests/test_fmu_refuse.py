@@ -20,8 +20,7 @@ from cosim.io.scene import loads
 
 pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
 
-sys.path.insert(0, str(Path(__file__).parent / "fmus"))
-import build as fmu_build  # noqa: E402
+from fmus import build as fmu_build  # noqa: E402  (tests/fmus/build.py)
 
 ROOT = Path(__file__).parent.parent
 

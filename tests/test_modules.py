@@ -5,19 +5,15 @@ exact rates, the module kinds' directions, and the loader's messages."""
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import cosim
 from cosim.core.errors import SceneError
 from cosim.io.scene import bundled, load, loads
 from cosim.components.bending import sector_bending
-from experiments.strip_length import scene as bench_scene
+from strip_length import scene as bench_scene
 
 
 def _module_scene(modules: str, fidelity="table", heat="145 degC", duration=20.0, extra="") -> str:

@@ -5,14 +5,9 @@ phototaxis scene (a robot with module 3 ends closer to the lamp than the same ro
 from __future__ import annotations
 
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
-
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))
 
 import cosim
 from cosim.robot import truth_table
