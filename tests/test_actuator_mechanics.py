@@ -51,6 +51,7 @@ def test_small_strain_closed_form():
     assert hoop - 1.0 == pytest.approx(h, rel=3e-3)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["native", "reference"])
 def test_ramp_follows_the_walls_static_equilibrium(backend):
     # Under a slow ramp the extension is the static equilibrium of the wall with the (small) viscous

@@ -47,6 +47,7 @@ def test_bad_tolerances_are_refused_before_solving(rtols, reference, key):
         bench.work_precision(oscillator(), rtols=rtols, reference_rtol=reference)
 
 
+@pytest.mark.slow
 def test_the_command_prints_the_table():
     out = subprocess.run([sys.executable, "-m", "cosim", "bench", "--rtol", "1e-5", "--rtol", "1e-7", "--repeats", "1",
                           "--set", 'experiment.duration="5 s"'], capture_output=True, text=True, timeout=300)

@@ -86,6 +86,7 @@ def test_record_selects_variables_and_skips_outputs():
     assert not any(n.startswith("pump.") for n in names)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", ["native", "reference"])
 def test_one_recorded_output_has_the_bits_of_all_recorded(backend):
     """The native model computes a component's outputs together (one block per component, when any of

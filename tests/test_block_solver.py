@@ -43,6 +43,7 @@ def dense(system, values):
     return sp.csc_matrix((values, system.rowidx, system.colptr), shape=(system.n, system.n)).toarray()
 
 
+@pytest.mark.slow
 def test_plan_covers_every_entry_once_and_is_block_lower_triangular(lattice):
     system, bp, _ = lattice
     assert bp is not None
@@ -127,6 +128,7 @@ def test_a_singular_block_is_reported(lattice):
         model.block_solve(bp, jv, np.ones(system.n))
 
 
+@pytest.mark.slow
 def test_crawl_on_the_block_solver_agrees_with_band_and_the_reference():
     runs = {ls: cosim.run(lattice_scene("4 s", linear_solver=ls)) for ls in ("block", "band")}
     ref = cosim.run(lattice_scene("4 s", linear_solver="block", backend="reference"))

@@ -122,6 +122,7 @@ def test_sector_is_the_annular_sector_formula():
     np.testing.assert_allclose(rate, np.asarray(r["swing.extension_rate"]) / lam ** 2, rtol=1e-12, atol=1e-14)
 
 
+@pytest.mark.slow
 def test_table_cache_is_reused_from_disk_and_rebuilt_when_corrupt(tmp_path, monkeypatch):
     from cosim.robot import body_table as bt
     monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))

@@ -38,6 +38,7 @@ def test_help(env, tmp_path):
     assert "run" in proc.stdout and "plot" in proc.stdout
 
 
+@pytest.mark.slow
 def test_scenes_lists_the_bundled_scenes(env, tmp_path):
     proc = cosim(env, tmp_path, "scenes")
     assert proc.returncode == 0
@@ -45,6 +46,7 @@ def test_scenes_lists_the_bundled_scenes(env, tmp_path):
     assert "oscillator_benchmark" in proc.stdout.split()
 
 
+@pytest.mark.slow
 def test_bad_scene_file_reports_each_problem(env, tmp_path):
     text = (DEFAULT.replace('duration = "30 s"', "duration = 0")
             .replace('rest_volume = "10 mL"', 'rest_volume = "-10 mL"')
@@ -70,6 +72,7 @@ def test_bad_scene_file_reports_each_problem(env, tmp_path):
     assert not (tmp_path / "out.nc").exists()
 
 
+@pytest.mark.slow
 def test_bad_wiring_and_bad_set_exit_cleanly(env, tmp_path):
     wiring = DEFAULT.replace('[[connections]]\nfrom = "atmosphere.pressure"\nto = "valve.p_out"\n', "")
     (tmp_path / "wiring.toml").write_text(wiring)
@@ -89,6 +92,7 @@ def test_bad_wiring_and_bad_set_exit_cleanly(env, tmp_path):
     assert "no_such_scene" in proc.stderr
 
 
+@pytest.mark.slow
 def test_run_with_stats_then_plot(env, tmp_path):
     proc = cosim(env, tmp_path, "run", scene.bundled("default"), "-o", "out.nc", "--stats", "--set", SHORT)
     assert proc.returncode == 0, proc.stderr
@@ -104,6 +108,7 @@ def test_run_with_stats_then_plot(env, tmp_path):
     assert "x.png" in proc.stdout
 
 
+@pytest.mark.slow
 def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
     (tmp_path / "junk.nc").write_text("not a netCDF file\n")
     proc = cosim(env, tmp_path, "plot", "junk.nc")
@@ -114,6 +119,7 @@ def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
     assert "missing.nc" in proc.stderr
 
 
+@pytest.mark.slow
 def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
     proc = cosim(env, tmp_path, "run", "default", "-o", "stop.nc", "--stats", "--no-plot",
                  "--set", SHORT, "--set", "solver.max_num_steps=2")
@@ -124,6 +130,7 @@ def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
     assert (tmp_path / "stop.partial.nc").is_file()
 
 
+@pytest.mark.slow
 def test_run_prints_the_components_findings(env, tmp_path):
     # a streamed run is read back for its plot: the components' diagnoses (here the actuator past its
     # buckling pressure) reach the terminal as warnings, as they do from the Python API

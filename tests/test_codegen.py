@@ -568,6 +568,7 @@ def test_c_domain_error_is_nan_in_its_entry_only(tmp_path):
     assert math.isnan(res[0]) and res[1] == 1.0
 
 
+@pytest.mark.slow
 @needs_gcc
 def test_c_long_table_matches_python_bitwise(tmp_path):
     table = long_table(400)
@@ -582,6 +583,7 @@ def _bundled_scenes():
     return sorted(p.stem for p in scene.BUNDLED.glob("*.toml"))
 
 
+@pytest.mark.slow
 @needs_gcc
 @pytest.mark.parametrize("name", _bundled_scenes(), ids=_bundled_scenes())
 def test_bundled_scene_models_agree_bitwise(name, tmp_path):

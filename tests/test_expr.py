@@ -449,6 +449,7 @@ def test_dead_nodes_leave_the_intern_table():
     assert len(E._INTERNED) <= before + 2        # only the constants and leaf kept by someone else
 
 
+@pytest.mark.slow
 def test_nodes_built_on_reused_ids_are_right():
     # build, drop, rebuild with other operands: the new operands often get the ids of the dead
     # ones, and the table must never hand out a node for different operands
@@ -573,6 +574,7 @@ def test_unpickle_in_a_fresh_process_evaluates_the_same():
     assert int(count) == len(E.walk([f])) and same_text == "True"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("depth", [20_000], ids=["20000"])
 def test_pickle_of_a_deep_graph_needs_no_recursion(depth):
     leaf = _fresh("deep")

@@ -40,6 +40,7 @@ def _wait_for_rows(folder: Path, timeout=60.0):
     raise AssertionError("the run never started writing")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_during_a_streamed_run_keeps_a_readable_partial_file(tmp_path, sig):
     p = _cosim(LONG, tmp_path)
@@ -54,6 +55,7 @@ def test_a_signal_during_a_streamed_run_keeps_a_readable_partial_file(tmp_path, 
         assert float(ds["time"][-1]) > 0
 
 
+@pytest.mark.slow
 def test_repeated_interrupts_while_closing_still_leave_the_partial_file(tmp_path):
     p = _cosim(LONG, tmp_path)
     _wait_for_rows(tmp_path)
@@ -114,6 +116,7 @@ def _fresh_process_build(source: str) -> str:
     return proc.stdout.strip()
 
 
+@pytest.mark.slow
 def test_corrupted_cache_entries_are_rebuilt_never_loaded(cache):
     src = SOURCE % ("1.0", "1.0")
     assert _fresh_process_build(src) == "built"
@@ -131,6 +134,7 @@ def test_corrupted_cache_entries_are_rebuilt_never_loaded(cache):
     assert _fresh_process_build(src) == "built"
 
 
+@pytest.mark.slow
 def test_stale_build_folders_are_removed(cache):
     cache.mkdir(parents=True)
     stale = cache / ".build-killed"
@@ -293,6 +297,7 @@ def test_a_loose_rtol_is_warned_about():
         scene_io.load(scene_io.bundled("default"), {"solver": {"rtol": 0.01}})
 
 
+@pytest.mark.slow
 def test_an_unusable_cache_folder_builds_privately(tmp_path, monkeypatch):
     blocker = tmp_path / "a-file"
     blocker.write_text("not a folder")

@@ -97,6 +97,7 @@ def _sim(path, kind, scene, **kw):
     return simulate_fmu(str(path), fmi_type=kind, output_interval=e.output_interval, **kw)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2", "osc-membrane-3", "osc-membrane-2", "valve-3", "valve-2",
                                  "valve-membrane-3", "lce-film-3", "lce-bench-3", "lce-bench-2", "ramp-3"])
 def test_fmpy_validate_finds_no_problem(built, key):
@@ -243,6 +244,7 @@ def test_model_exchange_in_cvode_matches_native(built, native, fidelity, fmpy_rt
     assert err.max() < 10
 
 
+@pytest.mark.slow
 def test_fmi2_and_fmi3_give_the_same_trajectories(built):
     for fidelity, fmpy_rtol in (("switch", 1e-8), ("membrane", 1e-6)):
         s3, p3 = built[f"osc-{fidelity}-3"]
@@ -575,6 +577,7 @@ def test_bad_requests_are_refused_before_building(tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+@pytest.mark.slow
 def test_command_line_export(tmp_path):
     out = tmp_path / "valve.fmu"
     run = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "--component", "valve", "--fmi-version", "2",
@@ -590,6 +593,7 @@ def test_command_line_export(tmp_path):
     assert not (tmp_path / "x.fmu").exists()
 
 
+@pytest.mark.slow
 def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
     """sources/ holds everything needed: compiled as sources/README.txt says (against this machine's
     SUNDIALS 7), the rebuilt binary runs in the C host exactly as the shipped one."""
@@ -746,6 +750,7 @@ def test_two_instances_do_not_share_state(built):
     assert runs[1][:, 0].max() < runs[0][:, 0].max()
 
 
+@pytest.mark.slow
 def test_the_whole_crawler_passes_its_first_breakaway_as_model_exchange(tmp_path):
     """The crawler (pump, valve, HGO actuator, table body, planar gait on body-wide feet) as one ME FMU in
     fmpy's CVode: at each derivative call the FMU solves the algebraic balance (extension rate, pose

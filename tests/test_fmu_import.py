@@ -82,6 +82,7 @@ def fmpy_run(path, stop, interval, names, rtol=1e-10):
                              relative_tolerance=rtol, output=names)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version", [2, 3])
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_state_event_with_state_reset_matches_the_closed_form_and_fmpy(fmus, backend, version):
@@ -193,6 +194,7 @@ def test_directional_derivatives_fill_the_jacobian_block_as_finite_differences_w
     np.testing.assert_allclose(J, exact, rtol=1e-12)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_directional_derivatives_and_finite_differences_give_the_same_trajectory(fmus, backend):
     a = run(scene([fmu("vdp", fmus["vanderpol", 3])], duration=8.0), backend=backend)
@@ -237,6 +239,7 @@ def _cs_error(path, h, backend="native"):
     return r, np.max(np.abs(np.asarray(r["osc.y"]) / 1000.0 - exact))
 
 
+@pytest.mark.slow
 def test_co_simulation_fmu_is_a_sampled_component_with_first_order_error_in_the_step(fmus):
     errors = [_cs_error(fmus["linear", 3], h)[1] for h in (0.04, 0.02, 0.01)]
     # outputs are held between communication points: error ~ |y'| h, halving with h

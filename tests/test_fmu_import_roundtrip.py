@@ -27,6 +27,7 @@ def reference():
     return run(fmu_valve.native_scene(DURATION, RTOL))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("version, backend", [(3, "native"), (3, "reference"), (2, "native")])
 def test_model_exchange_round_trip_reproduces_the_native_valve(exported, reference, version, backend):
     r = run(fmu_valve.with_fmu_valve(exported[version], duration=DURATION, rtol=RTOL), backend=backend)
@@ -37,6 +38,7 @@ def test_model_exchange_round_trip_reproduces_the_native_valve(exported, referen
     assert m["pressure_error"] < 10 * RTOL
 
 
+@pytest.mark.slow
 def test_co_simulation_round_trip_converges_with_the_communication_step(exported, reference):
     errors = []
     for h in (1e-3, 1e-4):

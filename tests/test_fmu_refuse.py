@@ -155,6 +155,7 @@ def test_a_parameter_the_fmu_lacks_is_refused_with_a_hint(good, marker):
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_without_fmpy_the_cli_says_what_to_install_and_other_scenes_run(good, tmp_path):
     hide = tmp_path / "hide"
     (hide / "fmpy").mkdir(parents=True)

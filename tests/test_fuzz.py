@@ -14,6 +14,7 @@ import time
 import tomllib
 from pathlib import Path
 
+import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from cosim.cli import main
@@ -96,6 +97,7 @@ def _mutate(base, mutations):
     return data
 
 
+@pytest.mark.slow
 @settings(max_examples=int(os.environ.get("COSIM_FUZZ_EXAMPLES", "60")), deadline=None,
           suppress_health_check=[HealthCheck.too_slow])
 @given(MUTATIONS)

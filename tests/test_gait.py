@@ -242,6 +242,7 @@ def test_the_coupled_law_is_the_axial_law_along_an_axis_monotone_and_symmetric()
     assert (iso, ratchet, extra) == pytest.approx((mf - high * ratchet, (mb - mf) / (1 - 2 * high), ml - iso),
                                                   rel=1e-14)
 
+@pytest.mark.slow
 @pytest.mark.parametrize("stroke", [dict(min_bending=0.08, max_bending=0.16), dict(min_bending=0.0, max_bending=0.1)],
                          ids=["sector-like", "from-straight"])
 def test_a_wide_anchored_foot_turns_by_the_bending_swing(stroke):
@@ -272,6 +273,7 @@ def test_a_wide_anchored_foot_turns_by_the_bending_swing(stroke):
     assert abs(at_cycles(r, "gait.heading")[-1]) < 0.3 * swing
 
 
+@pytest.mark.slow
 def test_a_narrower_foot_or_more_lateral_drag_keeps_less_of_the_swing():
     # between the pivot and the rigid anchor: the share of the swing kept grows with the foot's width
     # and falls as the sliding end's lateral friction grows (its drag turns the anchored pair)
@@ -287,6 +289,7 @@ def test_a_narrower_foot_or_more_lateral_drag_keeps_less_of_the_swing():
     assert kept[0.02, 1.0] < kept[0.02, 0.3]
 
 
+@pytest.mark.slow
 def test_compliant_bending_balances_the_ground_moment_and_tends_to_the_imposed_bending():
     # body_bending = "compliant": the arc bends by alpha + beta with K_b beta + c_b beta' = the ground's
     # generalised force on the bending (= -bending_moment). Virtual power with the arc's own bending rate; the
@@ -454,6 +457,7 @@ def test_a_heavy_front_anchors_both_ways_and_nothing_advances():
         np.testing.assert_allclose(at_cycles(r, "gait.x"), 0.0, atol=drift)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("case", ["three-contacts", "four-feet", "low-lateral", "anti-phase", "offset-loads"])
 def test_switched_gait_stays_consistent_on_awkward_layouts(case):
     # statically indeterminate anchoring (more stuck contacts than freedoms), lateral slip, bending

@@ -142,6 +142,7 @@ def _steering_at(k1, k2, follow, force=0.06):
     return st.angle(st.full(path.states[-1]))[0]
 
 
+@pytest.mark.slow
 def test_fig_s5_steering_grows_as_k2_and_gamma_fall():
     # two constrained squares at the centre of the bottom (right) row: the body turns right (alpha < 0)
     by_k2 = [abs(_steering_at(0.2, k2, 0.1)) for k2 in (0.01, 0.02, 0.05)]

@@ -29,6 +29,7 @@ def hot_45():
     return sc, cosim.run(sc)
 
 
+@pytest.mark.slow
 def test_hot_strip_balance_is_the_force_balance(hot_45):
     """At every output the constrained squares' extension solves F_r(e) + T(S(e)) = F_r(eps), with the
     strip's tension from its own outputs (two paths: the DAE's row and a float root-find)."""
@@ -71,6 +72,7 @@ def test_cold_strip_is_slack():
     assert np.max(np.abs(res["m_strip.tension"])) < 1e-3
 
 
+@pytest.mark.slow
 def test_lock_equals_the_bodys_rigid_constraint():
     """Module 6 (sector fidelity) is the closed form, and the body's own rigid 1 x 4 constraint agrees."""
     lock = loads(_module_scene('[modules.lock]\nkind = 6\nside = "right"\nfirst = 5\nsquares = 4\n', "sector"))
@@ -88,6 +90,7 @@ def test_lock_equals_the_bodys_rigid_constraint():
                        rtol=1e-4, atol=1e-7)
 
 
+@pytest.mark.slow
 def test_module_2_steers_away_and_module_3_has_two_strips():
     text = _module_scene('[modules.away]\nkind = 2\nside = "left"\nfirst = 5\nsquares = 4\n'
                          'strip = { initial_temperature = "145 degC" }\n')
@@ -128,6 +131,7 @@ def test_bad_modules_are_refused_by_key(module, key, words):
     assert key in text and words in text
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("kind, region", [(4, "water"), (5, "solvent")])
 def test_swelling_modules_bend_toward_their_side(kind, region):
     """Module 4 (hydrogel, soaked) / 5 (PDMS) on the left in their liquid: the weave shortens and holds

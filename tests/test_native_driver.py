@@ -911,6 +911,7 @@ def test_scene_runs_take_the_same_steps_on_both_backends(name):
 # ---------------------------------------------------------------------------------------------
 # build
 # ---------------------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_build_cache(private_cache):
     src = DECAY + f"\n/* cache test {uuid.uuid4().hex} */\n"
     m1 = nb.build(src)
@@ -929,6 +930,7 @@ def test_build_cache(private_cache):
     assert r["y"][-1, 0] == pytest.approx(math.exp(-1.0), rel=1e-4)
 
 
+@pytest.mark.slow
 def test_concurrent_builds(private_cache):
     """Two processes building the same new model at once both succeed."""
     src = DECAY + f"\n/* concurrent {uuid.uuid4().hex} */\n"
@@ -957,6 +959,7 @@ def test_compile_error_is_native_unavailable():
     assert "compile error" in ei.value.reason
 
 
+@pytest.mark.slow
 def test_model_without_every_abi_function_is_native_unavailable():
     # the driver links all five functions of cosim_model.h: a model lacking cosim_reset fails
     src = DECAY[:DECAY.index("void cosim_reset")] + f"/* {uuid.uuid4().hex} */\n"
@@ -965,6 +968,7 @@ def test_model_without_every_abi_function_is_native_unavailable():
     assert "cosim_reset" in ei.value.reason
 
 
+@pytest.mark.slow
 def test_a_damaged_cached_driver_object_is_rebuilt(tmp_path, monkeypatch):
     """The driver's C files are compiled once per cache folder into objects (native_backend.driver_objects);
     a truncated object must not break every later build: the link fails, the objects are dropped and the

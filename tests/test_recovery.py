@@ -35,6 +35,7 @@ def force_run(duration=1.4, **solver):
     return cosim.run(scene)
 
 
+@pytest.mark.slow
 def test_without_restarts_the_breakaway_stops_the_run():
     with pytest.raises(SolverError, match="corrector convergence failed") as info:
         force_run(max_recoveries=0)

@@ -395,6 +395,7 @@ def test_bad_appends_write_nothing(tmp_path):
 # --------------------------------------------------------------------------
 # memory and lazy reading
 # --------------------------------------------------------------------------
+@pytest.mark.slow
 def test_memory_does_not_grow_with_the_number_of_rows(tmp_path):
     n_rows, n_vars, block = 2_000_000, 10, 20_000
     data_bytes = n_rows * (n_vars + 1) * 8                      # 176 MB

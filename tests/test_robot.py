@@ -48,6 +48,7 @@ def test_energy_balance_of_the_crawler(table_run):
     assert r["gait.dissipated"][-1] > 0.0
 
 
+@pytest.mark.slow
 def test_energy_balance_of_a_bending_crawler():
     # A rigid 1 x 4 constraint on the left: the body bends with its extension (6 deg), the wide feet
     # resist it with the ground's moment M, and M alpha' is work that must come from the pressure. The
@@ -84,6 +85,7 @@ def test_straight_crawl_keeps_its_heading_and_moves_forward(table_run):
     assert r["gait.centre_x"][-1] > 2e-3    # moved forward by millimetres per cycle
 
 
+@pytest.mark.slow
 def test_table_and_lattice_bodies_crawl_alike(table_run):
     lattice = crawl("lattice")
     for name in ("actuator.extension", "gait.centre_x"):

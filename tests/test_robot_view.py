@@ -30,6 +30,9 @@ from cosim.robot.view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, Vie
 from cosim.io.scene import bundled, load
 from gait_models import PrescribedStroke
 
+# all but two of these tests read the results of two `cosim run` calls, a module fixture of 5-15 s
+pytestmark = pytest.mark.slow
+
 BENDING = 0.3            # rad, constant over the stroke: the arc turns
 LAMP_ON, LAMP_OFF = (1.0, 0.0), (3.0, 2.0)
 SCENE = f'''

@@ -124,6 +124,7 @@ def _one_by_one(folder: Path, overrides: dict):
     return result, cycle_metrics(result, "valve")
 
 
+@pytest.mark.slow
 def test_sweep_gives_the_numbers_of_the_cases_run_one_by_one(cluster, tmp_path):
     lc, _ = cluster
     sw = sweep.load(_grid(tmp_path))
@@ -157,6 +158,7 @@ def test_sweep_gives_the_numbers_of_the_cases_run_one_by_one(cluster, tmp_path):
     ds.close()
 
 
+@pytest.mark.slow
 def test_monte_carlo_labels_are_the_values_each_case_ran_with_and_series_open_as_one(cluster, tmp_path):
     lc, _ = cluster
     path = _write(tmp_path, f"""
@@ -211,6 +213,7 @@ sigma = 0.1
     ds.close()
 
 
+@pytest.mark.slow
 def test_an_invalid_or_failing_case_is_recorded_and_the_others_complete(cluster, tmp_path):
     lc, _ = cluster
     path = _write(tmp_path, f"""
@@ -240,6 +243,7 @@ values = [2, 100000]
     ds.close()
 
 
+@pytest.mark.slow
 def test_killing_a_worker_mid_sweep_loses_no_completed_case(cluster, tmp_path):
     lc, client = cluster
     path = _write(tmp_path, f"""
@@ -284,6 +288,7 @@ num = 40
     client.wait_for_workers(2, timeout=TIMEOUT)          # the nanny restarted the killed worker
 
 
+@pytest.mark.slow
 def test_an_interrupted_sweep_resumes_without_recomputing_finished_cases(cluster, tmp_path):
     lc, _ = cluster
     path = _write(tmp_path, f"""
@@ -338,6 +343,7 @@ values = ["36 kPa", "40 kPa", "44 kPa", "48 kPa", "52 kPa"]
     ds.close()
 
 
+@pytest.mark.slow
 def test_a_scheduler_and_workers_started_as_separate_processes(tmp_path):
     path = _grid(tmp_path, duration="4 s")
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
@@ -417,6 +423,7 @@ def test_sweep_file_problems_are_refused_before_anything_runs(tmp_path, body, ke
     assert any(k.startswith(key) and words in msg for k, msg in err.value.problems), err.value.problems
 
 
+@pytest.mark.slow
 def test_the_cli_refuses_a_bad_sweep_file_with_every_problem_and_runs_nothing(tmp_path):
     path = _write(tmp_path, f'''[sweep]\nscene = "{BENCH}"\nmetrics = ["period", "perod"]\n[set]\n
 components.valve.params.reset_pressure = "1 s"\n[[grid]]\nkey = "components.valve.params.snap_pressure"\n
@@ -535,6 +542,7 @@ def test_a_sweep_file_that_is_not_utf8_text_is_refused(tmp_path):
         sweep.load(path)
 
 
+@pytest.mark.slow
 def test_the_speed_metric_is_the_crawl_per_cycle_over_the_period(tmp_path):
     """speed (cosim.analysis.metrics) over whole cycles, against the feet's crawl between two later openings
     divided by the time between them, read from the case's own time series (periodic gait)."""

@@ -101,6 +101,7 @@ def test_concurrent_loads_and_assemblies_equal_the_serial_one(serial, round_):
         _assert_same_system(system, system0, c_source, jac)
 
 
+@pytest.mark.slow
 def test_concurrent_assemblies_without_a_serial_system_alive_agree():
     # nothing keeps the nodes alive between rounds: the threads race to create every node afresh
     sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
@@ -153,6 +154,7 @@ def _assert_interned(nodes):
         assert other is node, f"two distinct nodes for {node!r}"
 
 
+@pytest.mark.slow
 def test_threads_building_the_same_expressions_get_the_same_nodes():
     for round_ in range(8):
         results = run_together(lambda k: [_random_expression(random.Random(seed), 300)
@@ -164,6 +166,7 @@ def test_threads_building_the_same_expressions_get_the_same_nodes():
         gc.collect()
 
 
+@pytest.mark.slow
 def test_threads_building_different_and_shared_expressions_with_collections_in_between():
     # each thread builds one expression of its own and one shared by all, drops them, collects
     # garbage (nodes die, their ids are reused by the next ones) and builds again

@@ -27,6 +27,7 @@ def _rows(gate):
 CASES = [(gate, inputs, want) for gate, (_, _, table) in gates.GATES.items() for inputs, want in table.items()]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("gate, inputs, want", CASES, ids=[f"{g}-{''.join(map(str, i))}" for g, i, _ in CASES])
 def test_truth_table_row(gate, inputs, want):
     row = _rows(gate)[inputs]
@@ -64,6 +65,7 @@ def _track(text):
             np.asarray(res["gait.mean_heading"]))
 
 
+@pytest.mark.slow
 def test_phototaxis_finds_the_left_lamp_then_turns_right_to_the_other():
     """The bundled default scene (make run), Fig. S25: the left lamp (0.5, 0.25) m on until 90 s, then
     the right one (0.75, 0.5) m. With module 3 the robot turns left and reaches the first lamp, then
@@ -86,6 +88,7 @@ def test_phototaxis_finds_the_left_lamp_then_turns_right_to_the_other():
     assert np.abs(h0).max() < math.radians(0.1)                             # without it: straight
 
 
+@pytest.mark.slow
 def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_the_table():
     """The same robot with the full 4 x 14 lattice in the DAE (fidelity = "lattice", the block solver),
     at the scene's own settings (rtol 2e-7, 50 ms output): no recovery restart (a stalled step at a
@@ -103,6 +106,7 @@ def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_
     assert math.degrees(gap) < 0.1
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name, lamp, closer", [("phototaxis_stroke", (0.6, 0.4), 0.005)])
 def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
     """The prescribed-stroke robot: with the left lamp on for 150 s, the robot with module 3 turns
