@@ -20,8 +20,7 @@ from cosim.io.scene import loads
 
 pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fmpy is not installed)")
 
-sys.path.insert(0, str(Path(__file__).parent / "fmus"))
-import build as fmu_build  # noqa: E402
+from fmus import build as fmu_build  # noqa: E402  (tests/fmus/build.py)
 
 ROOT = Path(__file__).parent.parent
 
@@ -156,6 +155,7 @@ def test_a_parameter_the_fmu_lacks_is_refused_with_a_hint(good, marker):
     assert not marker.exists()
 
 
+@pytest.mark.slow
 def test_without_fmpy_the_cli_says_what_to_install_and_other_scenes_run(good, tmp_path):
     hide = tmp_path / "hide"
     (hide / "fmpy").mkdir(parents=True)
