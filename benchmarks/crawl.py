@@ -43,7 +43,7 @@ def exact_cycles(make, cycles: int):
 
 def crawler(fidelity: str, cycles: int, friction: str, point_feet: bool = False):
     # point feet: the gait's simplest form (the crawler before the body-wide feet)
-    gait = {"friction": friction, **(components.gait.point_feet() if point_feet else {})}
+    gait = {"friction": friction, **(cosim.components.gait.point_feet() if point_feet else {})}
     return exact_cycles(lambda duration: load(bundled("crawler"), {
         "experiment": {"duration": duration, "output_interval": 0.05},
         "components": {"body": {"params": {"fidelity": fidelity}}, "gait": {"params": gait}}}), cycles)

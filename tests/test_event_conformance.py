@@ -17,8 +17,6 @@ through the same mode sequence and ends in the same state.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,8 +26,7 @@ from cosim.core.errors import SolverError
 from cosim.io.scene import loads
 from cosim.solver.native import build as native_build
 
-sys.path.insert(0, str(Path(__file__).parent))
-import scenes  # noqa: E402
+import scenes
 
 RAMP = 0.5          # s: up for RAMP, down for RAMP; the table's middle breakpoint is a time event
 INTERVAL = 0.013    # s: 1 s is no multiple of it, so t_end falls between two output points

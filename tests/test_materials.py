@@ -107,7 +107,7 @@ def test_transition_is_zero_at_the_reference_smooth_and_saturating():
     closed = (1.0 / (1.0 + np.exp(-(temps - centre) / width)) - s0) / (1.0 - s0)
     np.testing.assert_allclose(f, closed, rtol=1e-13, atol=1e-15)
     assert np.all(np.diff(f) > 0) and f[-1] > 0.9998
-    # FACTS Gaps 8: centred at ~80 degC, 30-40 % above ~120 degC
+    # docs/facts.md Gaps 8: centred at ~80 degC, 30-40 % above ~120 degC
     eps = lambda T: actuation_strain(T, 0.35, centre, width, T_ROOM)
     assert eps(centre) == pytest.approx(0.35 * (0.5 - s0) / (1 - s0), rel=1e-14)
     assert 0.30 <= eps(393.15) <= 0.35 and eps(418.15) > 0.34

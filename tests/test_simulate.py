@@ -71,10 +71,10 @@ def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
     from cosim.analysis.oscillation import cycle_metrics
     res = cosim.run(load(bundled("default"), {"experiment": {"output_interval": "1 ms"}}))
     m = cycle_metrics(res, "valve", "actuator.gauge_pressure")
-    # [SM] "Operational principle": the pressure oscillates with a 12 kPa minimum; P_c = 22 kPa (FACTS Gaps 4)
+    # [SM] "Operational principle": the pressure oscillates with a 12 kPa minimum; P_c = 22 kPa (docs/facts.md Gaps 4)
     assert m.trough == pytest.approx(12e3, abs=20) and m.peak == pytest.approx(22e3, abs=20)
     assert m.rise_time > 5 * m.fall_time            # slow rise (supply-limited), fast fall (vent-limited)
-    assert 2.0 < m.period < 6.0                       # FACTS Gaps 5 estimate: 2-6 s
+    assert 2.0 < m.period < 6.0                       # docs/facts.md Gaps 5 estimate: 2-6 s
     assert m.period_spread < 1e-3 * m.period          # a limit cycle: every period the same
     # the robot elongates < 10 % at the 12 kPa trough ([SM] "Operational principle")
     eps = res["actuator.extension"][res.time > 10]
