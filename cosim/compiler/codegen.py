@@ -7,7 +7,9 @@ bitwise-identical residuals (the backends then take identical steps). Piecewise 
 become ``if``/``else`` blocks, so only the taken branch is evaluated (no ``sqrt`` of a
 negative number in a branch that is not used), and ``and``/``or`` short-circuit. Common
 subexpressions are shared through the interning of :mod:`cosim.core.expr`; a temporary computed
-inside a branch stays local to it.
+inside a branch stays local to it. Every operation is spelled as :mod:`cosim.core.operations`
+says (the one table of the expression operations); what differs between the dialects here is
+the leaves, the numbers and the statements.
 """
 
 from __future__ import annotations
@@ -17,13 +19,9 @@ import math
 from dataclasses import dataclass
 
 from cosim.core.expr import Expr
+from cosim.core.operations import OPERATIONS, PRODUCT_POWERS, names_of_kind
 
-_C_FUNCS = {"tanh": "tanh", "sqrt": "sqrt", "exp": "exp", "log": "log", "sin": "sin",
-            "cos": "cos", "atan": "atan", "abs": "fabs", "cosh": "cosh", "sinh": "sinh"}
-_PY_FUNCS = {"tanh": "_tanh", "sqrt": "_sqrt", "exp": "_exp", "log": "_log", "sin": "_sin",
-             "cos": "_cos", "atan": "_atan", "abs": "abs", "cosh": "_cosh", "sinh": "_sinh"}
-_BIN = {"add": "+", "sub": "-", "mul": "*", "div": "/"}
-_CMP = {"lt": "<", "le": "<=", "gt": ">", "ge": ">=", "eq": "==", "ne": "!="}
+_COMPARE = names_of_kind("compare")
 
 
 @dataclass(frozen=True)
@@ -109,15 +107,6 @@ class _C(_Dialect):
     def boolean(self, v: bool) -> str:
         return "1" if v else "0"
 
-    def logic(self, op: str) -> str:
-        return {"and": "&&", "or": "||", "not": "!"}[op]
-
-    def func(self, op: str) -> str:
-        return _C_FUNCS[op]
-
-    def pow(self, a: str, b: str) -> str:
-        return f"pow({a}, {b})"
-
     def define(self, name: str, code: str) -> str:
         return f"const double {name} = {code};"
 
@@ -166,15 +155,6 @@ class _Py(_Dialect):
 
     def boolean(self, v: bool) -> str:
         return "True" if v else "False"
-
-    def logic(self, op: str) -> str:
-        return {"and": "and", "or": "or", "not": "not "}[op]
-
-    def func(self, op: str) -> str:
-        return _PY_FUNCS[op]
-
-    def pow(self, a: str, b: str) -> str:
-        return f"_pow({a}, {b})"
 
     def define(self, name: str, code: str) -> str:
         return f"{name} = {code}"
@@ -235,24 +215,17 @@ class _Emitter:
             name = self._where(node, scopes, depth)
         else:
             args = [self.value(a, scopes, depth) for a in node.args]
-            if op in _BIN:
-                code = f"({args[0]} {_BIN[op]} {args[1]})"
-            elif op == "neg":
-                code = f"(-{args[0]})"
-            elif op == "pow":
-                exponent = node.args[1]
-                if exponent.op == "num" and exponent.payload == 2.0:
-                    code = f"({args[0]} * {args[0]})"
-                elif exponent.op == "num" and exponent.payload == 3.0:
-                    code = f"(({args[0]} * {args[0]}) * {args[0]})"
-                else:
-                    code = self.d.pow(args[0], args[1])
-            else:
-                code = f"{self.d.func(op)}({args[0]})"
+            code = self._spelling(node).format(*args)
             name = self._new()
             self._line(depth, self.d.define(name, code))
         scopes[-1][id(node)] = name
         return name
+
+    def _spelling(self, node: Expr) -> str:
+        """The template of a value operation in this dialect (constant small powers as products)."""
+        if node.op == "pow" and node.args[1].op == "num" and node.args[1].payload in PRODUCT_POWERS:
+            return PRODUCT_POWERS[node.args[1].payload]
+        return OPERATIONS[node.op].spelling(self.d.name)
 
     @staticmethod
     def _lookup(node: Expr, scopes: list[dict]) -> str | None:
@@ -307,30 +280,34 @@ class _Emitter:
         op = node.op
         if op == "bool":
             return self.d.boolean(node.payload)
-        if op in _CMP:
+        spelling = OPERATIONS[op].spelling(self.d.name) if op in OPERATIONS else None
+        if op in _COMPARE:
             a = self.value(node.args[0], scopes, depth)
             b = self.value(node.args[1], scopes, depth)
-            return f"({a} {_CMP[op]} {b})"
+            return spelling.format(a, b)
         if op in ("and", "or"):
             a = self.condition(node.args[0], scopes, depth)
             mark = len(self.lines)
             b = self.condition(node.args[1], scopes + [{}], depth + 1)
             pre = self.lines[mark:]
             if not pre:   # both operands are ready: one expression
-                return f"({a} {self.d.logic(op)} {b})"
+                return spelling.format(a, b)
             # the second operand needs statements: compute them only when they decide the
             # result (short circuit, as evaluate(); no log(x) of x <= 0 behind an x > 0 guard)
             del self.lines[mark:]
             flag = self._new()
             self._line(depth, self.d.flag(flag, a))
-            self._line(depth, self.d.if_(flag if op == "and" else f"({self.d.logic('not')}{flag})"))
+            self._line(depth, self.d.if_(flag if op == "and" else self._negated(flag)))
             self.lines += pre
             self._line(depth + 1, self.d.assign(flag, b))
             self._line(depth, self.d.end())
             return flag
         if op == "not":
-            return f"({self.d.logic(op)}{self.condition(node.args[0], scopes, depth)})"
+            return self._negated(self.condition(node.args[0], scopes, depth))
         raise TypeError(f"not a condition: {op}")
+
+    def _negated(self, cond: str) -> str:
+        return OPERATIONS["not"].spelling(self.d.name).format(cond)
 
     def values(self, exprs) -> list[str]:
         scopes: list[dict] = [{}]

@@ -29,47 +29,17 @@ try:
 except ImportError:  # pragma: no cover - other implementations
     _remove_dead_weakref = None
 
+from cosim.core.operations import OPERATIONS, ieee as _ieee, names_of_kind, pow_number as _pow_number
+
 Number = Union[int, float]
 
-_UNARY = ("neg", "tanh", "sqrt", "exp", "log", "sin", "cos", "atan", "abs", "cosh", "sinh")
-_BINARY = ("add", "sub", "mul", "div", "pow")
-_COMPARE = ("lt", "le", "gt", "ge", "eq", "ne")
-_LOGIC = ("and", "or", "not")
+_UNARY = names_of_kind("unary")
+_BINARY = names_of_kind("binary")
+_COMPARE = names_of_kind("compare")
+_CONDITIONS = _COMPARE | names_of_kind("logic") | {"bool"}
 _REPR_LIMIT = 2000   # characters of each node's text in repr() and messages (see to_text)
-
-_NUMERIC = {
-    "neg": lambda a: -a,
-    "tanh": math.tanh,
-    "sqrt": math.sqrt,
-    "exp": math.exp,
-    "log": math.log,
-    "sin": math.sin,
-    "cos": math.cos,
-    "atan": math.atan,
-    "abs": abs,
-    "cosh": math.cosh,
-    "sinh": math.sinh,
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": lambda a, b: a / b,
-    "pow": lambda a, b: _pow_number(a, b),
-    "lt": lambda a, b: a < b,
-    "le": lambda a, b: a <= b,
-    "gt": lambda a, b: a > b,
-    "ge": lambda a, b: a >= b,
-    "eq": lambda a, b: a == b,
-    "ne": lambda a, b: a != b,
-}
-
-
-def _pow_number(a: float, b: float) -> float:
-    """Power with the same arithmetic as the generated code (x*x for b = 2, libm pow else)."""
-    if b == 2.0:
-        return a * a
-    if b == 3.0:
-        return a * a * a
-    return math.pow(a, b)
+_VALUE = {name: op.value for name, op in OPERATIONS.items() if op.value is not None}
+_TEXT = {name: op.text for name, op in OPERATIONS.items()}
 
 
 # The intern table: structural key -> weak reference to the one live node with that structure.
@@ -187,7 +157,7 @@ class Expr:
 
     @property
     def is_condition(self) -> bool:
-        return self.op in _COMPARE or self.op in _LOGIC or self.op == "bool"
+        return self.op in _CONDITIONS
 
 
 _set_op = Expr.op.__set__            # the slots' own setters: Expr.__setattr__ refuses every write
@@ -230,44 +200,13 @@ ZERO = number(0.0)
 ONE = number(1.0)
 
 
-def _ieee(fn, *args) -> float:
-    """Evaluate like C does (libm, IEEE 754): a domain error, an overflow or a division by zero
-    gives the C result (nan, +-inf), not an exception (the physics functions evaluate both
-    sides of a ``where`` when given plain numbers, and constants fold the same way)."""
-    try:
-        return fn(*args)
-    except ZeroDivisionError:          # a / +-0
-        a, b = args
-        if a == 0.0 or math.isnan(a):
-            return math.nan
-        return math.copysign(math.inf, a) * math.copysign(1.0, b)
-    except OverflowError:              # exp, cosh, sinh, pow beyond the largest double
-        if fn is math.sinh:
-            return math.copysign(math.inf, args[0])
-        if fn is _pow_number or fn is math.pow:
-            a, b = args
-            return -math.inf if a < 0.0 and _odd_integer(b) else math.inf
-        return math.inf
-    except ValueError:                 # outside the domain
-        if fn is math.log and args[0] == 0.0:
-            return -math.inf           # log(+-0) = -inf
-        if (fn is _pow_number or fn is math.pow) and args[0] == 0.0 and args[1] < 0.0:
-            a, b = args                # pow(+-0, y < 0) = +-inf (odd integer y), +inf otherwise
-            return math.copysign(math.inf, a) if _odd_integer(b) else math.inf
-        return math.nan
-
-
-def _odd_integer(b: float) -> bool:
-    return math.isfinite(b) and b % 2.0 == 1.0
-
-
 def _unary(op: str, a):
     if not isinstance(a, Expr):
         if hasattr(a, "dtype") and getattr(a, "shape", ()) != ():
             raise TypeError("cosim.core.expr works on scalars; use numpy.vectorize for arrays")
-        return _ieee(_NUMERIC[op], float(a))
+        return _ieee(_VALUE[op], float(a))
     if a.op == "num":
-        return number(_ieee(_NUMERIC[op], a.payload))
+        return number(_ieee(_VALUE[op], a.payload))
     if op == "neg" and a.op == "neg":
         return a.args[0]
     return Expr(op, (a,))
@@ -320,10 +259,10 @@ def mul(a, b):
 
 def div(a, b):
     if not isinstance(a, Expr) and not isinstance(b, Expr):
-        return _ieee(_NUMERIC["div"], a, b)
+        return _ieee(_VALUE["div"], a, b)
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
-        return number(_ieee(_NUMERIC["div"], a.payload, b.payload))
+        return number(_ieee(_VALUE["div"], a.payload, b.payload))
     if b.op == "num" and b.payload == 1.0:
         return a
     if a.op == "num" and a.payload == 0.0:
@@ -360,10 +299,10 @@ def fabs(a): return _unary("abs", a)
 
 def _compare(op: str, a, b):
     if not isinstance(a, Expr) and not isinstance(b, Expr):
-        return _NUMERIC[op](a, b)
+        return _VALUE[op](a, b)
     a, b = as_expr(a), as_expr(b)
     if a.op == "num" and b.op == "num":
-        return Expr("bool", (), bool(_NUMERIC[op](a.payload, b.payload)))
+        return Expr("bool", (), bool(_VALUE[op](a.payload, b.payload)))
     return Expr(op, (a, b))
 
 
@@ -427,11 +366,6 @@ def maximum(a, b):
 def minimum(a, b):
     """Smaller of a and b (a where a <= b)."""
     return where(le(a, b), a, b)
-
-
-def sign_select(x, positive, negative):
-    """``positive`` where x >= 0, else ``negative``."""
-    return where(ge(x, 0.0), positive, negative)
 
 
 # -- analysis ---------------------------------------------------------------------------
@@ -638,13 +572,11 @@ def evaluate(root, leaves: dict, ieee: bool = False) -> float:
                 stack.extend(reversed(missing))
                 continue
             operands = [values[a] for a in args]
-            if op == "not":
-                out = not operands[0]
-            elif op == "pow" and args[1].op != "num":
+            if op == "pow" and args[1].op != "num":
                 # a runtime exponent: libm pow, as the generated code
                 out = _ieee(math.pow, *operands) if ieee else math.pow(*operands)
             else:
-                out = _ieee(_NUMERIC[op], *operands) if ieee else _NUMERIC[op](*operands)
+                out = _ieee(_VALUE[op], *operands) if ieee else _VALUE[op](*operands)
         values[node] = out
         stack.pop()
     return values[root]
@@ -656,8 +588,6 @@ def to_text(root: Expr, limit: int | None = None) -> str:
     A shared subexpression is written out at every use, so the text of a graph with much sharing
     can grow exponentially with its size; with ``limit`` each node's text is cut to that many
     characters (marked by '...'), which keeps the text linear in the number of nodes."""
-    sym = {"add": "+", "sub": "-", "mul": "*", "div": "/", "pow": "**", "lt": "<", "le": "<=",
-           "gt": ">", "ge": ">=", "eq": "==", "ne": "!=", "and": "and", "or": "or"}
     text: dict[Expr, str] = {}
     for node in walk([root]):   # children first, no recursion
         op = node.op
@@ -668,10 +598,8 @@ def to_text(root: Expr, limit: int | None = None) -> str:
         elif op == "sym":
             kind, key = node.payload
             out = kind if key is None else (key if isinstance(key, str) else f"{kind}[{key}]")
-        elif op in sym:
-            out = f"({text[node.args[0]]} {sym[op]} {text[node.args[1]]})"
         else:
-            out = f"{op}({', '.join(text[a] for a in node.args)})"
+            out = _TEXT[op].format(*[text[a] for a in node.args])
         if limit is not None and len(out) > limit:
             out = out[:limit] + "..."
         text[node] = out

@@ -26,12 +26,7 @@ import scipy.sparse.linalg as spla
 
 from cosim.core.errors import CosimError
 from cosim.core.expr import Expr, as_expr, derivative, walk
-
-_NP_UNARY = {"neg": "np.negative", "tanh": "np.tanh", "sqrt": "np.sqrt", "exp": "np.exp", "log": "np.log",
-             "sin": "np.sin", "cos": "np.cos", "atan": "np.arctan", "abs": "np.abs", "cosh": "np.cosh",
-             "sinh": "np.sinh"}
-_NP_BINARY = {"add": "+", "sub": "-", "mul": "*", "div": "/", "lt": "<", "le": "<=", "gt": ">", "ge": ">=",
-              "eq": "==", "ne": "!="}
+from cosim.core.operations import OPERATIONS
 
 
 class StaticsError(CosimError):
@@ -58,23 +53,7 @@ def numpy_function(roots, leaves):
         if op in ("num", "bool"):
             names[node] = repr(float(node.payload)) if op == "num" else repr(bool(node.payload))
             continue
-        args = [names[a] for a in node.args]
-        if op in _NP_UNARY:
-            code = f"{_NP_UNARY[op]}({args[0]})"
-        elif op in _NP_BINARY:
-            code = f"({args[0]} {_NP_BINARY[op]} {args[1]})"
-        elif op == "pow":
-            code = f"np.power({args[0]}, {args[1]})"
-        elif op == "where":
-            code = f"np.where({args[0]}, {args[1]}, {args[2]})"
-        elif op == "and":
-            code = f"np.logical_and({args[0]}, {args[1]})"
-        elif op == "or":
-            code = f"np.logical_or({args[0]}, {args[1]})"
-        elif op == "not":
-            code = f"np.logical_not({args[0]})"
-        else:  # pragma: no cover - every op of cosim.core.expr is listed above
-            raise ValueError(f"numpy_function: no rule for {op}")
+        code = OPERATIONS[op].numpy.format(*[names[a] for a in node.args])
         name = f"t{len(lines)}"
         lines.append(f"    {name} = {code}")
         names[node] = name
