@@ -1,6 +1,6 @@
 """New parameter values for an assembled system, without re-assembly or recompilation.
 
-Every user parameter is a runtime slot of the parameter vector (cosim.compiler.assembly); numbers
+Every user parameter is a runtime slot of the parameter vector (cosim.compiler.parameters); numbers
 derived from parameters are expressions of those slots. Binding new values therefore
 rebuilds the changed components from their new parameters (to run their checks and to
 recompute what Python computes from parameters: nominals, initial values, initial modes,
@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from cosim.compiler.parameters import evaluate_params
 from cosim.core.component import param_fields, range_problem
 from cosim.core.errors import SceneError
 from cosim.core.expr import Expr
@@ -24,62 +25,17 @@ _CACHED = ("c_source", "_python_source", "structure_hash")
 
 def bind(system, values: dict):
     """``system`` with ``values`` ({"component.field": SI value}); see System.bind."""
-    from cosim.compiler.assembly import evaluate_params   # the one evaluator of parameter expressions
-
     problems: list[tuple[str, str]] = []
     by_name = {c.name: c for c in system.components}
-    changes: dict[str, dict] = {}
-    for key, value in values.items():
-        comp, _, field_name = str(key).partition(".")
-        if comp not in by_name or not field_name:
-            problems.append((str(key), f"not a parameter of the system (expected 'component.field'; "
-                             f"components: {', '.join(by_name)})"))
-            continue
-        changes.setdefault(comp, {})[field_name] = value
-    slot = {label: k for k, label in enumerate(system.param_labels)}
+    changes = _changes_by_component(values, by_name, problems)
     p = system.params.copy()
-    new_components = list(system.components)
-    for comp, fields in changes.items():
-        c = by_name[comp]
-        declared = {f.name: f for f in param_fields(type(c.params))}
-        accepted = {}
-        for name, value in fields.items():
-            key = f"components.{comp}.params.{name}"
-            if name not in declared:
-                problems.append((key, f"unknown parameter (has: {', '.join(declared)})"))
-                continue
-            old = getattr(c.params, name)
-            checked = _checked(key, old, value, declared[name].metadata, problems)
-            if checked is not None:
-                accepted[name] = checked
-        if not accepted:
-            continue
-        params = dataclasses.replace(c.params, **accepted)
-        fresh = type(c)(c.name, params, c.environment)
-        problems += [(f"components.{comp}.params.{k}", msg) for k, msg in fresh.check()]
-        for name, value in accepted.items():
-            if isinstance(value, tuple):
-                for k, v in enumerate(value):
-                    p[slot[f"{comp}.{name}[{k}]"]] = v
-            else:
-                p[slot[f"{comp}.{name}"]] = value
-        new_components[system.components.index(c)] = fresh
+    new_components = _rebuilt(system, changes, p, problems)
     if problems:
         raise SceneError(problems)
-
     for k, expr in system.derived:
         p[k] = evaluate_params(expr, p)
-    nominal = system.nominal.copy()
-    z0 = system.z0.copy()
     changed = {c.name for c in new_components if c is not by_name[c.name]}
-    for c in new_components:
-        if c.name not in changed:
-            continue
-        init = c.initial()
-        for v in (*c.states, *c.algebraics):
-            i = system.index(f"{c.name}.{v.name}")
-            nominal[i] = float(c.nominal(v.name))
-            z0[i] = float(init.get(v.name, nominal[i])) / nominal[i]
+    nominal, z0 = _scaling(system, new_components, changed)
     p[system.nominal_slots] = nominal
     for r, expr in enumerate(system.row_nominal_exprs):
         if isinstance(expr, Expr):
@@ -94,6 +50,73 @@ def bind(system, values: dict):
         if name in system.__dict__:
             out.__dict__[name] = system.__dict__[name]
     return out
+
+
+def _changes_by_component(values: dict, by_name: dict, problems: list) -> dict[str, dict]:
+    """{component: {field: new value}} of ``values``; a key naming no component is a problem."""
+    changes: dict[str, dict] = {}
+    for key, value in values.items():
+        comp, _, field_name = str(key).partition(".")
+        if comp not in by_name or not field_name:
+            problems.append((str(key), f"not a parameter of the system (expected 'component.field'; "
+                             f"components: {', '.join(by_name)})"))
+            continue
+        changes.setdefault(comp, {})[field_name] = value
+    return changes
+
+
+def _rebuilt(system, changes: dict[str, dict], p: np.ndarray, problems: list) -> list:
+    """The system's components with each changed one rebuilt from its new parameters (its checks
+    run), the new values written into their slots of ``p``."""
+    by_name = {c.name: c for c in system.components}
+    slot = {label: k for k, label in enumerate(system.param_labels)}
+    new_components = list(system.components)
+    for comp, fields in changes.items():
+        c = by_name[comp]
+        accepted = _accepted(c, fields, problems)
+        if not accepted:
+            continue
+        params = dataclasses.replace(c.params, **accepted)
+        fresh = type(c)(c.name, params, c.environment)
+        problems += [(f"components.{c.name}.params.{k}", msg) for k, msg in fresh.check()]
+        for name, value in accepted.items():
+            if isinstance(value, tuple):
+                for k, v in enumerate(value):
+                    p[slot[f"{c.name}.{name}[{k}]"]] = v
+            else:
+                p[slot[f"{c.name}.{name}"]] = value
+        new_components[system.components.index(c)] = fresh
+    return new_components
+
+
+def _accepted(c, fields: dict, problems: list) -> dict:
+    """The new values of ``c``'s declared, bindable parameters that pass their checks."""
+    declared = {f.name: f for f in param_fields(type(c.params))}
+    accepted = {}
+    for name, value in fields.items():
+        key = f"components.{c.name}.params.{name}"
+        if name not in declared:
+            problems.append((key, f"unknown parameter (has: {', '.join(declared)})"))
+            continue
+        checked = _checked(key, getattr(c.params, name), value, declared[name].metadata, problems)
+        if checked is not None:
+            accepted[name] = checked
+    return accepted
+
+
+def _scaling(system, components, changed: set[str]) -> tuple[np.ndarray, np.ndarray]:
+    """Nominals and scaled initial values, recomputed for the changed components."""
+    nominal = system.nominal.copy()
+    z0 = system.z0.copy()
+    for c in components:
+        if c.name not in changed:
+            continue
+        init = c.initial()
+        for v in (*c.states, *c.algebraics):
+            i = system.index(f"{c.name}.{v.name}")
+            nominal[i] = float(c.nominal(v.name))
+            z0[i] = float(init.get(v.name, nominal[i])) / nominal[i]
+    return nominal, z0
 
 
 def _checked(key, old, value, meta, problems):

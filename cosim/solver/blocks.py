@@ -23,7 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.core.component import Component, Equations, Input, Row, Var
+from cosim.compiler.external import BlockError
+from cosim.compiler.system import EventInfo
+from cosim.core.component import Component
 
 _c_int, _c_double, _c_void_p = ctypes.c_int, ctypes.c_double, ctypes.c_void_p
 _DP = ctypes.POINTER(ctypes.c_double)
@@ -42,15 +44,6 @@ class _Block(ctypes.Structure):
                 ("events", _c_void_p), ("event_update", _c_void_p), ("free", _c_void_p),
                 ("next_time", _c_void_p), ("start", _c_void_p), ("quiet_next_time", _c_int),
                 ("message", _c_void_p)]
-
-
-class BlockError(Exception):
-    """A block that cannot be built, or failed while the reference backend evaluated it
-    (``block``: its index in the system, -1 when not known)."""
-
-    def __init__(self, message: str = "", block: int = -1):
-        super().__init__(message)
-        self.block = block
 
 
 @contextlib.contextmanager
@@ -137,77 +130,9 @@ class ExternalBlock(Component):
         keep = {"rows": np.ascontiguousarray(rows, np.int32), "deps": np.ascontiguousarray(deps, np.int32)}
         struct.rows = keep["rows"].ctypes.data
         struct.dep = keep["deps"].ctypes.data
-        from cosim.compiler.assembly import EventInfo
         spec = BlockSpec(self.name, list(rows), list(deps), int(struct.n_ev), _struct=struct, _lib=lib, _keep=keep)
         spec.events = [EventInfo(self.name, f"indicator{i}", 0, -1, (), -1, number) for i in range(struct.n_ev)]
         return spec
-
-
-# -- inputs fed by output expressions -------------------------------------------------------------
-
-@dataclass(frozen=True, kw_only=True)
-class _NoParams:
-    pass
-
-
-class InputCopies(Component):
-    """Algebraic copies ``z = u`` of an external block's inputs that are wired to other components'
-    outputs (expressions, which a block cannot read): the block reads the copies instead."""
-
-    type_name = "block_inputs"
-    Params = _NoParams
-
-    def __init__(self, name: str, block: str, inputs: list, nominals: dict):
-        super().__init__(name)
-        self.block = block
-        self.inputs = tuple(Input(i.name, i.unit, i.description, summed=i.summed, default=i.default) for i in inputs)
-        self.algebraics = tuple(Var(i.name, i.unit, f"input {i.name} of {block} (fed by outputs)", nominals[i.name])
-                                for i in inputs)
-        self._guess = {i.name: float(i.default or 0.0) for i in inputs}
-
-    def initial(self):
-        return dict(self._guess)
-
-    def equations(self, s):
-        return Equations(rows=[Row(getattr(s.z, v.name) - getattr(s.u, v.name), v.nominal) for v in self.algebraics])
-
-
-def copy_inputs(components, connections):
-    """(components, connections) with an :class:`InputCopies` component (``NAME__inputs``) for every
-    external block whose inputs are wired to outputs of other components; the connections into those
-    inputs go to the copies, and the copies feed the block. Connections the wiring check would refuse
-    (unknown names, unit dimensions) are left as they are, so its messages name what the scene says."""
-    from cosim.core import units
-    from cosim.compiler.assembly import Connection
-    outputs = {f"{c.name}.{v.name}": v for c in components for v in c.outputs}
-    blocks = {c.name: c for c in components if c.external}
-    moved: dict[str, dict[str, list]] = {}
-    for con in connections:
-        comp, _, inp = con.target.partition(".")
-        block = blocks.get(comp)
-        declared = {i.name: i for i in block.inputs} if block is not None else {}
-        if inp in declared and con.source in outputs and units.same_dimension(outputs[con.source].unit,
-                                                                              declared[inp].unit):
-            moved.setdefault(comp, {}).setdefault(inp, [])
-    if not moved:
-        return components, connections
-    extra, out = [], []
-    for comp, inputs in moved.items():
-        block = blocks[comp]
-        copy = f"{comp}__inputs"
-        declared = [i for i in block.inputs if i.name in inputs]
-        nominals = {}
-        for i in declared:
-            srcs = [outputs[c.source].nominal for c in connections if c.target == f"{comp}.{i.name}" and c.source in outputs]
-            nominals[i.name] = max(srcs, default=1.0)
-        extra.append(InputCopies(copy, comp, declared, nominals))
-        out += [Connection(f"{copy}.{i.name}", f"{comp}.{i.name}", key=f"input {comp}.{i.name}") for i in declared]
-    for con in connections:
-        comp, _, inp = con.target.partition(".")
-        if comp in moved and inp in moved[comp]:
-            con = Connection(con.source, f"{comp}__inputs.{inp}", key=con.key)
-        out.append(con)
-    return list(components) + extra, out
 
 
 # -- the reference backend's path: the same arithmetic through ctypes ------------------------------
