@@ -18,6 +18,8 @@ import hashlib
 import math
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.core.expr import Expr
 from cosim.core.operations import OPERATIONS, PRODUCT_POWERS, names_of_kind
 
@@ -515,7 +517,6 @@ def bind_python(source: str, *, params, nominal, row_nominal, colptr, rowidx, el
     """:func:`load_python` for a system's data: the element tables become the kernels' rows and
     the Jacobian values are stored into scikit-sundae's matrix (2-D for dense and band, the nnz
     values in CSC order for sparse)."""
-    import numpy as np
     rowidx = np.asarray(rowidx)
     cols = np.repeat(np.arange(len(colptr) - 1), np.diff(np.asarray(colptr)))
     if linear_solver == "sparse":
