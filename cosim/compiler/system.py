@@ -91,7 +91,7 @@ class System:
     blocks: tuple = ()                      # cosim.solver.blocks.BlockSpec per external component
     mode_slot_names: tuple[str, ...] = ()
     derived: tuple[tuple[int, Expr], ...] = ()
-    hoisted: tuple[tuple[int, Expr], ...] = ()   # parameter-only subexpressions of the model (_hoist)
+    hoisted: tuple[tuple[int, Expr], ...] = ()   # parameter-only subexpressions of the model (folding)
     nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     row_nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     row_nominal_exprs: tuple = ()
