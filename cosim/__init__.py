@@ -1,6 +1,8 @@
 """cosim: lumped-parameter co-simulation of electronics-free soft robots (SUNDIALS IDA)."""
 
-__version__ = "0.1.0"
+from cosim.core.version import __version__
+
+__all__ = ["__version__", "run"]
 
 
 def run(scene, **kwargs):

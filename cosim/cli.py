@@ -10,6 +10,7 @@ import signal
 import sys
 import threading
 import warnings
+from dataclasses import replace
 from pathlib import Path
 
 from cosim.analysis.oscillation import cycle_summary
@@ -265,7 +266,6 @@ def _case_progress():
 
 
 def _cmd_bench(args) -> int:
-    from dataclasses import replace
     from cosim.analysis import work_precision as bench
     from cosim.io import scene as scene_io
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))

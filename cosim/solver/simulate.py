@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-import cosim
+from cosim.core.version import __version__
 from cosim.io import scene as scene_io
 from cosim.compiler.assembly import System, assemble
 from cosim.core.errors import Interrupted, SceneError, SolverError
@@ -429,7 +429,7 @@ def _attrs(scene, system, settings, problem, info) -> dict:
         "title": scene.name,
         "scene_name": scene.name,
         "scene_description": scene.description,
-        "cosim_version": cosim.__version__,
+        "cosim_version": __version__,
         "backend": info.get("backend", ""),
         "backend_requested": info["requested"],
         "backend_fallback": info["fallback"],

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-import cosim
+from cosim.core.version import __version__
 
 __all__ = ["Axis", "Dim", "Draw", "Case", "draw_samples", "generate", "case_hash", "digest"]
 
@@ -91,7 +91,7 @@ def digest(obj) -> str:
 
 def case_hash(scene: dict) -> str:
     """The key of a case's results: its merged scene (SI) and the package version."""
-    return digest({"scene": scene, "cosim": cosim.__version__})
+    return digest({"scene": scene, "cosim": __version__})
 
 
 def generate(sw) -> list[Case]:

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-import cosim
+from cosim.core.version import __version__
 from cosim.core.errors import CosimError
 from cosim.sweep.cases import Axis
 from cosim.sweep.store import STATUS, series_dir
@@ -79,7 +79,7 @@ def to_dataset(sw, records: dict, run=None):
     if sw.series is not None:
         data["series_file"] = (dims, files, {"long_name": "time series of the case (in OUT.series/)"})
     counts = collections.Counter(STATUS[s] for s in status.reshape(-1))
-    attrs = {"title": f"cosim sweep {sw.name}", "Conventions": "CF-1.10", "cosim_version": cosim.__version__,
+    attrs = {"title": f"cosim sweep {sw.name}", "Conventions": "CF-1.10", "cosim_version": __version__,
              "sweep_name": sw.name, "sweep_description": sw.description, "sweep_path": sw.path,
              "sweep_file": sw.text,
              "base_scene_path": sw.scene_path, "base_scene": sw.scene_text,

@@ -17,7 +17,7 @@ import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cosim
+from cosim.core.version import __version__
 from cosim.analysis import metrics as metric_registry
 from cosim.compiler.assembly import assemble
 from cosim.core.errors import CosimError, SceneError
@@ -78,7 +78,7 @@ def _parsed_metrics(specs, scene):
 def run_case(case: dict, payload: dict) -> dict:
     t0 = time.perf_counter()
     rec = {"hash": case["hash"], "status": "ok", "error": "", "metrics": {}, "units": {}, "notes": {},
-           "warnings": [], "steps": -1, "solve_time": math.nan, "series": "", "cosim": cosim.__version__,
+           "warnings": [], "steps": -1, "solve_time": math.nan, "series": "", "cosim": __version__,
            "host": os.uname().nodename, "pid": os.getpid(), "started": time.time()}
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
@@ -164,9 +164,9 @@ def run_sweep(sw, output: str | os.PathLike, *, scheduler: str | None = None, wo
     timings = {"start": 0.0, "compute": 0.0}
     if todo:
         def keep(rec):
-            if rec.get("cosim") != cosim.__version__ and rec["status"] != "lost":   # a worker of another version
+            if rec.get("cosim") != __version__ and rec["status"] != "lost":   # a worker of another version
                 rec = {**rec, "status": "lost", "error": f"the worker runs cosim {rec.get('cosim')}, this client "
-                       f"{cosim.__version__}: install the same version on every worker"}
+                       f"{__version__}: install the same version on every worker"}
             records[rec["hash"]] = rec
             if rec["status"] != "lost":
                 store.put(rec)
@@ -317,4 +317,4 @@ _RETRIES = 2   # resubmissions of a task whose result did not arrive (beyond Das
 def _lost(case: dict, exc: Exception) -> dict:
     return {"hash": case["hash"], "status": "lost", "error": f"the case's task failed: {type(exc).__name__}: {exc}",
             "metrics": {}, "units": {}, "notes": {}, "warnings": [], "steps": -1, "solve_time": math.nan,
-            "wall_time": math.nan, "series": "", "cosim": cosim.__version__}
+            "wall_time": math.nan, "series": "", "cosim": __version__}

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-import cosim
+from cosim.core.version import __version__
 from cosim.io import files as files_io
 from cosim.io.files import TEMP_SUFFIX, discard, publish, temporary_path
 
@@ -96,7 +96,7 @@ def _json_default(value):
 
 def complete(rec: dict | None, sw, series: Path | None) -> bool:
     """A stored record serves this sweep: finished, same version, every metric asked for, the series."""
-    if rec is None or rec.get("cosim") != cosim.__version__ or rec.get("status") not in ("ok", "failed", "refused"):
+    if rec is None or rec.get("cosim") != __version__ or rec.get("status") not in ("ok", "failed", "refused"):
         return False
     if rec["status"] != "ok":
         return True

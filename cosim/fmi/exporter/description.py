@@ -7,7 +7,7 @@ from __future__ import annotations
 import datetime
 from xml.sax.saxutils import quoteattr
 
-from cosim import __version__
+from cosim.core.version import __version__
 from cosim.core import units
 from cosim.fmi.exporter import variables as V
 
