@@ -79,32 +79,35 @@ _ELEMENT_LEAVES = {"ey": "y[v[{0}]]", "eyp": "yp[v[{0}]]", "enom": "nom[v[{0}]]"
 
 
 class _Dialect:
+    """How one language spells numbers and leaves; the statements are each dialect's own."""
+
     name = ""
-
-    def num(self, v: float) -> str:
-        raise NotImplementedError
-
-
-class _C(_Dialect):
-    name = "c"
+    nan, inf = "", ""     # the spelling of NaN and +infinity
+    indexed = ""          # a model variable or parameter: kind and key in this pattern
 
     def num(self, v: float) -> str:
         if math.isnan(v):
-            return "NAN"
+            return self.nan
         if math.isinf(v):
-            return "INFINITY" if v > 0 else "(-INFINITY)"
+            return self.inf if v > 0 else f"(-{self.inf})"
         text = repr(float(v))
         return f"({text})" if v < 0 else text
 
     def leaf(self, payload) -> str:
         kind, key = payload
         if kind in ("y", "yp", "p", "mode"):
-            return f"{kind}[{key}]"
+            return self.indexed.format(kind=kind, key=key)
         if kind in ("t", "cj"):
             return kind
         if kind in _ELEMENT_LEAVES:
             return _ELEMENT_LEAVES[kind].format(key)
         raise ValueError(f"unresolved symbol {payload!r} reached code generation")
+
+
+class _C(_Dialect):
+    name = "c"
+    nan, inf = "NAN", "INFINITY"
+    indexed = "{kind}[{key}]"
 
     def boolean(self, v: bool) -> str:
         return "1" if v else "0"
@@ -136,24 +139,8 @@ class _C(_Dialect):
 
 class _Py(_Dialect):
     name = "python"
-
-    def num(self, v: float) -> str:
-        if math.isnan(v):
-            return "_nan"
-        if math.isinf(v):
-            return "_inf" if v > 0 else "(-_inf)"
-        text = repr(float(v))
-        return f"({text})" if v < 0 else text
-
-    def leaf(self, payload) -> str:
-        kind, key = payload
-        if kind in ("y", "yp", "mode", "p"):
-            return f"{kind}_{key}"
-        if kind in ("t", "cj"):
-            return kind
-        if kind in _ELEMENT_LEAVES:
-            return _ELEMENT_LEAVES[kind].format(key)
-        raise ValueError(f"unresolved symbol {payload!r} reached code generation")
+    nan, inf = "_nan", "_inf"
+    indexed = "{kind}_{key}"
 
     def boolean(self, v: bool) -> str:
         return "True" if v else "False"

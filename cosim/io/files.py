@@ -120,6 +120,13 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     On any failure the temporary file is removed and an existing ``path`` is left untouched.
     """
     path = check_target(path)
+    write_and_publish(write, path)
+    return path
+
+
+def write_and_publish(write: Callable[[Path], None], path: Path) -> None:
+    """``write(tmp)`` on a temporary file beside ``path``, then the rename onto it; the temporary file
+    is removed on any failure. No checks of the target (:func:`atomic_write` makes them)."""
     tmp = temporary_path(path)
     try:
         write(tmp)
@@ -127,4 +134,3 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     except BaseException:
         discard(tmp)
         raise
-    return path

@@ -11,7 +11,7 @@ import numpy as np
 
 from cosim.core.version import __version__
 from cosim.io import files as files_io
-from cosim.io.files import TEMP_SUFFIX, discard, publish, temporary_path
+from cosim.io.files import TEMP_SUFFIX, discard, write_and_publish
 
 __all__ = ["STATUS", "Store", "store_dir", "series_dir", "remove_stale", "publish_file", "complete"]
 
@@ -65,13 +65,7 @@ def publish_file(path: Path, data: bytes | None = None, write=None) -> None:
     Bytes go through four system calls (created with the umask's permissions, no chmod, no scan of
     the folder); ``write(tmp)`` is for files written by a library (cosim.io.files.temporary_path)."""
     if write is not None:
-        tmp = temporary_path(path)
-        try:
-            write(tmp)
-            publish(tmp, path)
-        except BaseException:
-            discard(tmp)
-            raise
+        write_and_publish(write, path)
         return
     tmp = path.with_name(f".{path.name}.{os.getpid()}{TEMP_SUFFIX}")
     try:
