@@ -565,7 +565,7 @@ def test_unpickle_in_a_fresh_process_evaluates_the_same():
     code = ("import pickle, sys; from cosim.core import expr as E; g = pickle.loads(sys.stdin.buffer.read()); "
             "print(repr(E.evaluate(g, {('y', 0): 0.7, ('y', 1): 0.4, ('p', 0): 2.5})), "
             "len(E.walk([g])), E.to_text(g) == sys.argv[1])")
-    root = os.path.dirname(os.path.dirname(os.path.abspath(E.__file__)))   # this checkout's cosim
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(E.__file__))))   # this checkout (cosim/core/expr.py)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     proc = subprocess.run([sys.executable, "-c", code, E.to_text(f)], input=pickle.dumps(f),
                           capture_output=True, check=True, cwd=root, env=env)
