@@ -26,7 +26,7 @@ element kernel from them: the hinge's forces, and its Hessian times a tangent ve
 d q/d(load), for exact rates in the DAE).
 
 Comparison with the printed equations ([SM] Eqs. 1-6), checked term by term in
-tests/test_kirigami.py (the printed forms, with the corrections below, equal this gradient to
+tests/components/test_kirigami.py (the printed forms, with the corrections below, equal this gradient to
 rounding at random states):
 
 * Convention. The printed theta is the *alternating* rotation, theta = (-1)^(n+m) phi (every

@@ -1,7 +1,7 @@
 """The scene text the body-mechanics experiments share, written once: a prescribed pressure ramping
 into the force-balance actuator (the laboratory's controlled source, [SM] "Fluid control system"),
 optionally stretching a kirigami body. experiments/actuator_extension.py, bending_vs_pressure.py and
-strip_length.py (and tests/test_modules.py through it) build on it.
+strip_length.py (and tests/robot/test_modules.py through it) build on it.
 """
 
 from __future__ import annotations

@@ -1,6 +1,6 @@
 /* An FMU whose output is not a number: x' = -x (x0 = 1), output y = sqrt(x - c) with the parameter
    c = 2 by default, so y is NaN from the start (c < 1: finite until x falls below c, at t = -ln c).
-   For the importer's refusal of a non-finite output (tests/test_fmu_import_roundtrip.py). */
+   For the importer's refusal of a non-finite output (tests/fmi/test_fmu_import_roundtrip.py). */
 #include <math.h>
 #define NR 5
 #define NI 0

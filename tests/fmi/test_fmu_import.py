@@ -25,7 +25,7 @@ from cosim.fmi.importer.component import FmuComponent, FmuParams  # noqa: E402
 from cosim.solver.problem import make_problem  # noqa: E402
 from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
 from cosim.solver.simulate import run  # noqa: E402
-from test_blocks import Constant, ConstantParams  # noqa: E402  (a constant source component)
+from source_models import Constant, ConstantParams  # noqa: E402  (a constant source component)
 
 from fmus import build as fmu_build  # noqa: E402  (tests/fmus/build.py)
 

@@ -3,7 +3,7 @@ over the factors' nonzeros only.
 
 It must give SUNDlsMat_denseGETRS's solution bit for bit on the same factors (the same operations in
 the same order, less the updates by exact zeros), so the native backend keeps taking the reference
-backend's steps exactly (tests/test_backends.py); it must solve the system to round-off, and report
+backend's steps exactly (tests/solver/test_backends.py); it must solve the system to round-off, and report
 a singular matrix.
 """
 

@@ -24,7 +24,7 @@ from cosim.solver.simulate import build
 from cosim.components.materials import (LCE_MATERIALS, STEFAN_BOLTZMANN, actuation_strain, mask_transmittance,
                                   stiffness_scale, taut, transition_fraction)
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 T_ROOM = 297.15            # 24 degC
 RTOL = 1e-8
 BACKENDS = ["native", "reference"]

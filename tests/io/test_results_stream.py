@@ -24,7 +24,7 @@ from cosim.io.results import StreamWriter, open_results, read_dataset, to_datase
 
 from test_results import SCENE, make_run
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 HAVE_DASK = importlib.util.find_spec("dask") is not None
 
 

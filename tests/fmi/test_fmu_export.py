@@ -521,7 +521,7 @@ def test_strict_mode_refuses_wrong_calls(built):
 def host(tmp_path_factory):
     from cosim.fmi.exporter.build import fmi_headers
     exe = tmp_path_factory.mktemp("host") / "host"
-    src = Path(__file__).parent / "fmu_host" / "host.c"
+    src = Path(__file__).resolve().parents[1] / "fmu_host" / "host.c"
     cc = native_backend.compiler()
     subprocess.run([cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", "-o", str(exe), str(src),
                     "-ldl", "-lm"], check=True, capture_output=True, text=True)

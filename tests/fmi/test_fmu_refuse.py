@@ -22,7 +22,7 @@ pytest.importorskip("fmpy", reason="FMU support is the optional extra .[fmu] (fm
 
 from fmus import build as fmu_build  # noqa: E402  (tests/fmus/build.py)
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.fixture(scope="module")

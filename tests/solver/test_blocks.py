@@ -20,9 +20,10 @@ from cosim.compiler.assembly import Connection
 from cosim.core.errors import SceneError
 from cosim.io.scene import Experiment, Scene, SolverSettings
 from cosim.solver.simulate import run
+from source_models import Constant, U
 
-HERE = Path(__file__).parent
-A, B, C, U, X_MAX, X_RESET = 2.0, 1.5, 3.0, 1.0, 0.6, 0.1   # x_s = B U / A = 0.75 > X_MAX
+HERE = Path(__file__).resolve().parents[1]   # tests/
+A, B, C, X_MAX, X_RESET = 2.0, 1.5, 3.0, 0.6, 0.1   # x_s = B U / A = 0.75 > X_MAX (U = 1)
 
 
 @pytest.fixture(scope="module")
@@ -65,20 +66,6 @@ class LeakyNative(_LeakyDeclarations, Component):
     def equations(self, s):
         return Equations(rows=[Row(s.dx.x + A * s.x.x - B * s.u.u, 1.0), Row(s.z.z - C * s.x.x, 1.0)],
                          events={"over": s.x.x - X_MAX}, resets={"over": {"x": X_RESET}})
-
-
-@dataclass(frozen=True, kw_only=True)
-class ConstantParams:
-    value: float = param(U, unit="1", doc="value")
-
-
-class Constant(Component):
-    type_name = "constant"
-    Params = ConstantParams
-    algebraics = (Var("u", "1", "the constant", 1.0),)
-
-    def equations(self, s):
-        return Equations(rows=[Row(s.z.u - s.p.value, 1.0)])
 
 
 def _scene(leaky, rtol=1e-9):

@@ -42,7 +42,7 @@ from cosim.solver.native import library as native_library
 import native_models as M
 from native_models import Event, T, mode, p, y, yp
 
-TESTS = os.path.dirname(os.path.abspath(__file__))
+TESTS = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 ROOT = os.path.dirname(TESTS)
 EPS = np.finfo(float).eps
 
