@@ -1,13 +1,30 @@
-"""Quick-look plots of a results dataset (PNG, Agg backend, no screen).
+"""Plots of a results dataset: a run's time series or a sweep's metrics (Agg canvas, no screen).
 
-This and :mod:`cosim.robot.view` (the robot from above) are the modules of :mod:`cosim` that import
-matplotlib.  It uses
-the Agg canvas directly (no pyplot), so it never touches a display and
-leaves no global figure state behind.
+The figure's format follows its file's suffix (:data:`FIGURE_FORMATS`); any other suffix is
+refused before anything is drawn.  The panels follow what the dataset is:
+
+* a robot (a ``planar_gait`` in the run's scene): pressure over the run and over its last few
+  valve cycles, extension, heading, module temperatures, light, each component's modes (with
+  their flag names) and the centre's path from above;
+* any other run: pressures, then the other varying variables (cumulative masses left out) and
+  each component's modes;
+* a sweep (written by ``cosim sweep``): each metric as a curve over a one-axis sweep or as a map
+  over a two-axis one.
+
+``variables`` (globs such as ``"gait.*"``) picks the variables instead and ``window`` a time
+interval.  Events are one rug of ticks on the top panel, however many there are.
+
+This and :mod:`cosim.robot.view` are the modules of :mod:`cosim` that import matplotlib.  They use
+the Agg canvas and the Figure API directly (no pyplot), so they never touch a display and leave no
+global figure state behind.
 """
 
 from __future__ import annotations
 
+import fnmatch
+import json
+import math
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Sequence
 
@@ -15,14 +32,114 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from cosim.core.errors import CosimError
 from cosim.io.files import atomic_write
 from cosim.io.results import read_dataset
 
-__all__ = ["plot_dataset", "main_plot", "plot_traces"]
+__all__ = ["FIGURE_FORMATS", "PlotError", "SelectionError", "figure_format", "select_variables", "time_window",
+           "robot_gait", "is_sweep", "build_figure", "sweep_figure", "save_figure", "plot_dataset", "main_plot",
+           "plot_traces"]
 
+#: figure formats written, by file suffix
+FIGURE_FORMATS = ("png", "svg", "pdf")
 MAX_OTHER_PANELS = 8
+ZOOM_CYCLES = 3          # valve cycles in the robot's pressure zoom
 _PLOT_KINDS = ("state", "algebraic", "output")
+_GAIT_TYPE = "planar_gait"
 _DPI = 120
+_ZERO_CELSIUS = 273.15   # K
+
+
+class PlotError(CosimError, ValueError):
+    """A figure that cannot be drawn: an unknown format, a dataset of no known kind, an empty window."""
+
+
+class SelectionError(PlotError, KeyError):
+    """Variable globs that match nothing."""
+
+    __str__ = Exception.__str__   # the message as written (KeyError would quote it)
+
+
+@dataclass(frozen=True)
+class Panel:
+    """One time panel: variables drawn as lines (``scale`` and ``offset`` convert to the label's
+    unit), a component's modes as steps, or a zoom on the interval ``zoom``."""
+
+    kind: str                     # "lines", "modes" or "empty"
+    names: tuple[str, ...] = ()
+    ylabel: str = ""
+    height: float = 1.0
+    scale: float = 1.0
+    offset: float = 0.0
+    zoom: tuple[float, float] | None = None
+
+
+# -- what is asked ----------------------------------------------------------------------------------
+
+def figure_format(path, accepted: Sequence[str] = FIGURE_FORMATS, what: str = "plot") -> str:
+    """The format named by ``path``'s suffix (lower case, no dot); a :class:`PlotError` naming the
+    suffix and the accepted ones if it is none of ``accepted``."""
+    suffix = Path(path).suffix.lower().lstrip(".")
+    if suffix in accepted:
+        return suffix
+    named = f"its suffix '.{suffix}'" if suffix else "it has no suffix"
+    raise PlotError(f"cannot write the {what} to {path}: {named} is not a format this writes "
+                    f"(use {', '.join('.' + a for a in accepted)})")
+
+
+def _time_names(ds) -> list[str]:
+    return [n for n in ds.data_vars if ds[n].dims == ("time",)]
+
+
+def select_variables(ds, patterns: Sequence[str], names: Sequence[str] | None = None) -> list[str]:
+    """The variables (of ``names``, default every time series) matching any of the glob
+    ``patterns``, in dataset order; a :class:`SelectionError` for a glob that matches none."""
+    names = _time_names(ds) if names is None else list(names)
+    unmatched = [p for p in patterns if not fnmatch.filter(names, p)]
+    if unmatched:
+        raise SelectionError(f"no variable matches {', '.join(repr(p) for p in unmatched)} "
+                             f"(variables: {', '.join(names[:12])}{' ...' if len(names) > 12 else ''})")
+    return [n for n in names if any(fnmatch.fnmatchcase(n, p) for p in patterns)]
+
+
+def time_window(ds, window: tuple[float, float]):
+    """The samples and events of ``ds`` with ``t0 <= time <= t1`` (lazily, if ``ds`` was opened
+    lazily); a :class:`PlotError` for an empty or reversed window or one outside the data."""
+    t0, t1 = (float(w) for w in window)
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+        raise PlotError(f"time window {t0:g} to {t1:g} s: expected two finite times T0 < T1")
+    if "time" not in ds.variables:
+        raise PlotError("a time window needs a time series (this dataset has no time)")
+    t = np.asarray(ds["time"].values, dtype=float)
+    inside = np.flatnonzero((t >= t0) & (t <= t1))
+    if inside.size == 0:
+        span = f"{t[0]:g} to {t[-1]:g} s" if t.size else "no samples"
+        raise PlotError(f"time window {t0:g} to {t1:g} s holds no sample (the data covers {span})")
+    ds = ds.isel(time=slice(int(inside[0]), int(inside[-1]) + 1))
+    if "event_time" in ds.variables and "event" in ds.dims:
+        te = np.asarray(ds["event_time"].values, dtype=float)
+        ds = ds.isel(event=np.flatnonzero((te >= t0) & (te <= t1)))
+    return ds
+
+
+# -- what the dataset is ----------------------------------------------------------------------------
+
+def robot_gait(ds) -> str | None:
+    """The name of the run's planar gait (the robot's body on the ground), or None."""
+    try:
+        scene = json.loads(str(ds.attrs.get("scene_merged", "") or "{}"))
+    except ValueError:
+        return None
+    components = scene.get("components") if isinstance(scene, dict) else None
+    if not isinstance(components, dict):
+        return None
+    gaits = sorted(n for n, c in components.items() if isinstance(c, dict) and c.get("type") == _GAIT_TYPE)
+    return gaits[0] if gaits else None
+
+
+def is_sweep(ds) -> bool:
+    """Whether ``ds`` is a sweep's results (cases over axes) rather than one run's time series."""
+    return "time" not in ds.dims and ("sweep_name" in ds.attrs or "metrics" in ds.attrs)
 
 
 def _label(var) -> str:
@@ -31,6 +148,10 @@ def _label(var) -> str:
     if long_name and component:
         return f"{component}: {long_name}"
     return long_name or str(var.name)
+
+
+def _units(ds, name) -> str:
+    return str(ds[name].attrs.get("units", ""))
 
 
 def _is_float(var) -> bool:
@@ -42,133 +163,323 @@ def _constant(var) -> bool:
     return values.size == 0 or bool(np.all(values == values.flat[0]))
 
 
-def _select(ds, variables: Sequence[str] | None):
-    """Return (pressure_names, pressure_is_gauge, other_names, mode_names, n_skipped)."""
-    if variables is None:
-        names = [n for n in ds.data_vars if "time" in ds[n].dims and ds[n].ndim == 1]
-    else:
-        missing = [n for n in variables if n not in ds.data_vars]
-        if missing:
-            raise KeyError(f"variables not in dataset: {', '.join(missing)}")
-        names = list(variables)
-
-    def units(n):
-        return str(ds[n].attrs.get("units", ""))
-
+def _pressures(ds, names) -> tuple[list[str], bool]:
+    """The gauge pressures among ``names`` if any (True), else the absolute ones in Pa (False)."""
     gauge = [n for n in names if n.endswith(".gauge_pressure") and _is_float(ds[n])]
-    pa = [n for n in names if units(n) == "Pa" and _is_float(ds[n])]
-    pressure, is_gauge = (gauge, True) if gauge else (pa, False)
+    if gauge:
+        return gauge, True
+    return [n for n in names if _units(ds, n) == "Pa" and _is_float(ds[n])], False
 
+
+def _pressure_panel(ds, names, zoom=None) -> list[Panel]:
+    pressure, gauge = _pressures(ds, names)
+    if not pressure:
+        return []
+    label = "gauge pressure [kPa]" if gauge else "pressure [kPa, absolute]"
+    return [Panel("lines", tuple(pressure), label, 2.0 if zoom is None else 1.5, 1e-3, zoom=zoom)]
+
+
+def _mode_panels(ds, names) -> list[Panel]:
+    """One step panel per component with modes among ``names``."""
     modes = [n for n in names if ds[n].attrs.get("kind") == "mode"]
-    others = [
-        n for n in names
-        if n not in pa and n not in gauge and n not in modes
-        and _is_float(ds[n]) and ds[n].attrs.get("kind", "output") in _PLOT_KINDS
-        and (variables is not None or not _constant(ds[n]))   # a flat line says nothing
-    ]
-    skipped = max(0, len(others) - MAX_OTHER_PANELS)
-    return pressure, is_gauge, others[:MAX_OTHER_PANELS], modes, skipped
+    by_component: dict[str, list[str]] = {}
+    for n in modes:
+        by_component.setdefault(str(ds[n].attrs.get("component", "") or n.split(".")[0]), []).append(n)
+    return [Panel("modes", tuple(group), f"{component} mode", 0.4 + 0.3 * len(group))
+            for component, group in by_component.items()]
 
 
-def _save_atomic(fig: Figure, png_path: Path) -> Path:
-    FigureCanvasAgg(fig)
-    return atomic_write(png_path, lambda tmp: fig.savefig(tmp, format="png", dpi=_DPI))
+# -- the panels -------------------------------------------------------------------------------------
+
+def _selected_panels(ds, names) -> list[Panel]:
+    """Panels of the variables asked for: pressures together, one panel per other float variable."""
+    pressure = _pressure_panel(ds, names)
+    drawn = set(pressure[0].names) if pressure else set()
+    others = [Panel("lines", (n,), f"{n} [{_units(ds, n)}]") for n in names
+              if n not in drawn and _is_float(ds[n]) and ds[n].attrs.get("kind") != "mode"]
+    return pressure + others + _mode_panels(ds, names)
 
 
-def plot_dataset(ds, png_path, variables: Sequence[str] | None = None,
-                 title: str | None = None) -> Path:
-    """Plot a results dataset to ``png_path`` and return the path.
+def _default_panels(ds) -> tuple[list[Panel], int]:
+    """Pressures, the other varying variables but cumulative masses (at most 8), the modes; and
+    how many were left out."""
+    names = _time_names(ds)
+    pressure = _pressure_panel(ds, names)
+    drawn = set(pressure[0].names) if pressure else set()
+    _, gauge = _pressures(ds, names)
+    others = [n for n in names
+              if n not in drawn and not (gauge and _units(ds, n) == "Pa") and _is_float(ds[n])
+              and ds[n].attrs.get("kind", "output") in _PLOT_KINDS and _units(ds, n) != "kg"
+              and not _constant(ds[n])]
+    panels = pressure + [Panel("lines", (n,), f"{n} [{_units(ds, n)}]") for n in others[:MAX_OTHER_PANELS]]
+    return panels + _mode_panels(ds, names), max(0, len(others) - MAX_OTHER_PANELS)
 
-    Top panel: pressures in kPa (gauge if ``*.gauge_pressure`` exist,
-    otherwise absolute ``Pa`` variables), with event times as faint vertical
-    lines.  Then one panel per other float state/algebraic/output variable
-    (at most 8, dataset order) and a thin step panel for mode variables.
-    """
-    png_path = Path(png_path)
-    pressure, is_gauge, others, modes, skipped = _select(ds, variables)
-    t = np.asarray(ds["time"].values, dtype=float) if "time" in ds.variables else None
 
-    panels = _panels(pressure, others, modes)
-    height = 1.0 + sum(1.8 * r for _, _, r in panels)
-    fig = Figure(figsize=(10.0, min(height, 24.0)), layout="constrained")
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False,
-                        gridspec_kw={"height_ratios": [r for _, _, r in panels]})[:, 0]
-    for ax, (kind, payload, _) in zip(axes, panels):
-        _draw_panel(ax, kind, payload, ds, t, is_gauge)
+def _cycle_zoom(ds, names) -> tuple[float, float] | None:
+    """The last :data:`ZOOM_CYCLES` cycles of the mode that switches most (the valve's), if the run
+    has more than that."""
+    t = np.asarray(ds["time"].values, dtype=float)
+    best = np.zeros(0, dtype=int)
+    for n in names:
+        if ds[n].attrs.get("kind") == "mode":
+            rising = np.flatnonzero(np.diff(np.asarray(ds[n].values, dtype=float)) > 0) + 1
+            best = rising if rising.size > best.size else best
+    if best.size <= ZOOM_CYCLES:
+        return None
+    return float(t[best[-ZOOM_CYCLES - 1]]), float(t[best[-1]])
+
+
+def _robot_panels(ds, gait: str) -> list[Panel]:
+    """Pressure (with a zoom on its last cycles), extension, heading, module temperatures, light
+    and each component's modes."""
+    names = _time_names(ds)
+    floats = [n for n in names if _is_float(ds[n])]
+    zoom = _cycle_zoom(ds, names)
+    panels = _pressure_panel(ds, floats) + (_pressure_panel(ds, floats, zoom) if zoom else [])
+    extension = [n for n in floats if n.endswith(".extension")]
+    if extension:
+        panels.append(Panel("lines", tuple(extension), "extension [-]"))
+    heading = next((f"{gait}.{k}" for k in ("mean_heading", "heading") if f"{gait}.{k}" in ds.data_vars), None)
+    if heading:
+        panels.append(Panel("lines", (heading,), "heading [deg]", scale=180.0 / math.pi))
+    temperatures = [n for n in floats if _units(ds, n) == "K" and ds[n].attrs.get("kind") == "state"]
+    if temperatures:
+        panels.append(Panel("lines", tuple(temperatures), "temperature [degC]", offset=-_ZERO_CELSIUS))
+    light = [n for n in floats if _units(ds, n) == "W/m^2" and not _constant(ds[n])]
+    if light:
+        panels.append(Panel("lines", tuple(light), "irradiance [W/m^2]"))
+    return panels + _mode_panels(ds, names)
+
+
+# -- drawing ----------------------------------------------------------------------------------------
+
+def _draw_lines(ax, panel: Panel, ds, t) -> None:
+    sel = slice(None) if panel.zoom is None else (t >= panel.zoom[0]) & (t <= panel.zoom[1])
+    for n in panel.names:
+        values = np.asarray(ds[n].values, dtype=float)[sel]
+        ax.plot(t[sel], values * panel.scale + panel.offset, label=_label(ds[n]) if len(panel.names) > 1 else None)
+    ax.set_ylabel(panel.ylabel, fontsize="small")
+    if panel.zoom is not None:
+        ax.set_title(f"last {ZOOM_CYCLES} cycles ({panel.zoom[0]:.4g} to {panel.zoom[1]:.4g} s)",
+                     fontsize="small", loc="left")
+    if len(panel.names) > 1:
+        ax.legend(loc="best", fontsize="x-small")
+
+
+def _draw_modes(ax, panel: Panel, ds, t) -> None:
+    """Each mode in its own lane of steps, its ticks named by its flag meanings."""
+    ticks, labels, base = [], [], 0.0
+    for n in panel.names:
+        values = np.asarray(ds[n].values, dtype=float)
+        meanings = str(ds[n].attrs.get("flag_meanings", "")).split()
+        flags = np.asarray(ds[n].attrs.get("flag_values", np.arange(len(meanings))), dtype=float).ravel()
+        if len(flags) != len(meanings) or not meanings:
+            flags = np.unique(values[np.isfinite(values)])
+            meanings = [f"{v:g}" for v in flags]
+        lane = np.searchsorted(np.sort(flags), values)   # the flags' rank: evenly spaced whatever their values
+        ax.step(t, base + lane, where="post", lw=1.0)
+        short = n.split(".", 1)[-1] if len(panel.names) > 1 else ""
+        ticks.extend(base + np.arange(len(flags)))
+        labels.extend(f"{short} {m}".strip() for _, m in sorted(zip(flags, meanings)))
+        base += len(flags) + 0.5
+    ax.set_yticks(ticks, labels, fontsize="x-small")
+    ax.set_ylim(-0.4, max(base - 0.1, 0.6))
+    ax.set_ylabel(panel.ylabel, fontsize="small")
+
+
+def _event_rug(ax, ds) -> None:
+    """Every event time as one tick at the foot of ``ax``: one artist, however many events."""
+    if "event_time" not in ds.variables:
+        return
+    te = np.asarray(ds["event_time"].values, dtype=float).ravel()
+    te = te[np.isfinite(te)]
+    if te.size:
+        ax.vlines(te, 0.0, 0.06, transform=ax.get_xaxis_transform(), color="0.35", lw=0.6,
+                  label=f"{te.size} events")
+
+
+def _draw_path(ax, ds, gait: str) -> None:
+    """The robot's centre seen from above, in cm."""
+    x = np.asarray(ds[f"{gait}.centre_x"].values, dtype=float) * 100.0
+    y = np.asarray(ds[f"{gait}.centre_y"].values, dtype=float) * 100.0
+    ax.plot(x, y, color="k", lw=1.0)
+    ax.plot(x[:1], y[:1], "o", color="0.5", label="start")
+    ax.plot(x[-1:], y[-1:], "o", color="tab:orange", label="end")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x [cm]", ylabel="y [cm]", title="centre's path")
+    ax.legend(loc="best", fontsize="x-small")
+    ax.grid(True, alpha=0.3)
+
+
+def _time_figure(ds, panels: list[Panel], path_of: str | None, title, note: str) -> Figure:
+    """The panels stacked over a shared time axis; the path (if ``path_of``) in a column beside."""
+    panels = panels or [Panel("empty")]
+    t = np.asarray(ds["time"].values, dtype=float)
+    height = min(1.0 + sum(1.6 * p.height for p in panels), 24.0)
+    fig = Figure(figsize=(13.0 if path_of else 10.0, height), layout="constrained")
+    grid = fig.add_gridspec(len(panels), 2 if path_of else 1, height_ratios=[p.height for p in panels],
+                            **({"width_ratios": [2.6, 1.0]} if path_of else {}))
+    axes, first = [], None
+    for i, panel in enumerate(panels):
+        ax = fig.add_subplot(grid[i, 0], sharex=first if panel.zoom is None else None)
+        first = ax if first is None and panel.zoom is None else first
+        if panel.kind == "lines":
+            _draw_lines(ax, panel, ds, t)
+        elif panel.kind == "modes":
+            _draw_modes(ax, panel, ds, t)
+        else:
+            ax.text(0.5, 0.5, "no variables to plot", ha="center", va="center", transform=ax.transAxes)
         ax.grid(True, alpha=0.3)
-    for te in _event_times(ds):
-        axes[0].axvline(te, color="0.5", alpha=0.3, linewidth=0.8, zorder=0)
-
-    if skipped:
-        fig.text(0.995, 0.005, f"({skipped} more variables not shown)",
-                 ha="right", va="bottom", fontsize="x-small", color="0.4")
+        axes.append(ax)
+    _event_rug(axes[0], ds)
     axes[-1].set_xlabel("time [s]")
-    fig_title = title if title is not None else ds.attrs.get("scene_name")
-    if fig_title:
-        fig.suptitle(str(fig_title))
+    if path_of:
+        _draw_path(fig.add_subplot(grid[: max(1, min(len(panels), 3)), 1]), ds, path_of)
+    if note:
+        fig.text(0.995, 0.005, note, ha="right", va="bottom", fontsize="x-small", color="0.4")
+    if title:
+        fig.suptitle(str(title))
+    return fig
+
+
+# -- sweeps -----------------------------------------------------------------------------------------
+
+def _sweep_metrics(ds, variables) -> list[str]:
+    numeric = [n for n in ds.data_vars if np.issubdtype(ds[n].dtype, np.number)]
+    if variables:
+        return select_variables(ds, variables, numeric)
+    listed = str(ds.attrs.get("metrics", "")).split()
+    return [n for n in listed if n in numeric]
+
+
+def _axis(ds, dim: str) -> tuple[np.ndarray, str, list[str] | None]:
+    """Positions along ``dim``, its label and tick labels (None when the positions are the values):
+    the dimension's own numbers, else the first numeric key zipped or drawn along it, else indices."""
+    candidates = [dim] + [c for c in ds.coords if c != dim and ds[c].dims == (dim,)]
+    for c in candidates:
+        if c in ds.coords and np.issubdtype(ds[c].dtype, np.number) and not (c == dim and len(candidates) > 1):
+            unit = str(ds[c].attrs.get("units", ""))
+            return np.asarray(ds[c].values, dtype=float), f"{c} [{unit}]" if unit else c, None
+    labels = [str(v) for v in ds[dim].values] if dim in ds.coords else None
+    return np.arange(ds.sizes[dim], dtype=float), dim, labels
+
+
+def _sweep_dims(ds, metrics) -> list[str]:
+    dims = [d for d in ds[metrics[0]].dims if ds.sizes[d] > 1]
+    if len(dims) not in (1, 2):
+        name = ds.attrs.get("sweep_name", "")
+        raise PlotError(f"cannot plot the sweep{f' {name!r}' if name else ''}: its metrics vary over {len(dims)} "
+                        f"dimensions ({', '.join(dims) or 'none'}); curves need one and maps two")
+    return dims
+
+
+def _draw_curve(ax, ds, name, dim) -> None:
+    x, xlabel, ticks = _axis(ds, dim)
+    y = np.asarray(ds[name].squeeze().values, dtype=float)
+    order = np.argsort(x, kind="stable")
+    ax.plot(x[order], y[order], "o" if dim == "sample" else "o-", ms=3.5)
+    if ticks is not None:
+        ax.set_xticks(x, ticks, fontsize="x-small", rotation=30)
+    ax.set(xlabel=xlabel, ylabel=f"[{_units(ds, name)}]", title=name)
+    ax.grid(True, alpha=0.3)
+
+
+def _draw_map(fig, ax, ds, name, dims) -> None:
+    """The metric over two sweep axes, one cell per case (by index: grids need not be regular)."""
+    (ys, ylabel, _), (xs, xlabel, _) = _axis(ds, dims[0]), _axis(ds, dims[1])
+    z = np.ma.masked_invalid(np.asarray(ds[name].squeeze().transpose(*dims).values, dtype=float))
+    mesh = ax.pcolormesh(np.arange(xs.size), np.arange(ys.size), z, shading="nearest", cmap="viridis")
+    ax.set_xticks(np.arange(xs.size), [f"{v:.3g}" for v in xs], fontsize="x-small", rotation=30)
+    ax.set_yticks(np.arange(ys.size), [f"{v:.3g}" for v in ys], fontsize="x-small")
+    ax.set(xlabel=xlabel, ylabel=ylabel, title=name)
+    fig.colorbar(mesh, ax=ax, label=f"[{_units(ds, name)}]")
+
+
+def sweep_figure(ds, variables: Sequence[str] | None = None, title: str | None = None) -> Figure:
+    """A sweep's metrics (or the numeric ``variables`` matching the globs): one curve per metric
+    over a one-axis sweep, one map per metric over a two-axis one; a :class:`PlotError` otherwise."""
+    metrics = _sweep_metrics(ds, variables)
+    if not metrics:
+        raise PlotError("the sweep has no metric to plot (give --vars to choose its variables)")
+    dims = _sweep_dims(ds, metrics)
+    metrics = [m for m in metrics if [d for d in ds[m].dims if ds.sizes[d] > 1] == dims]
+    cols = min(3, len(metrics))
+    rows = math.ceil(len(metrics) / cols)
+    fig = Figure(figsize=(4.2 * cols, 3.4 * rows + 0.6), layout="constrained")
+    axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    for ax, name in zip(axes, metrics):
+        if len(dims) == 1:
+            _draw_curve(ax, ds, name, dims[0])
+        else:
+            _draw_map(fig, ax, ds, name, dims)
+    for ax in axes[len(metrics):]:
+        fig.delaxes(ax)
+    fig.suptitle(str(title or ds.attrs.get("title") or "sweep"))
+    return fig
+
+
+# -- the entry points -------------------------------------------------------------------------------
+
+def build_figure(ds, variables: Sequence[str] | None = None, title: str | None = None,
+                 window: tuple[float, float] | None = None) -> Figure:
+    """The figure of a results dataset (see the module docstring) without writing it.
+
+    Parameters
+    ----------
+    ds : xarray.Dataset
+        A run's results (as read by :func:`cosim.io.results.read_dataset` or ``open_results``) or
+        a sweep's.
+    variables : sequence of str, optional
+        Globs on variable names (``"gait.*"``); default: the panels chosen for the dataset.
+    title : str, optional
+        Default: the scene's name.
+    window : (float, float), optional
+        Only the times ``t0 <= t <= t1`` [s].
+    """
+    if is_sweep(ds):
+        if window is not None:
+            raise PlotError("a sweep result has no time: --window applies to a run's results")
+        return sweep_figure(ds, variables, title)
+    if "time" not in ds.dims:
+        raise PlotError("neither a run's time series nor a sweep's metrics: expected a file written by "
+                        "'cosim run' or 'cosim sweep'")
+    if window is not None:
+        ds = time_window(ds, window)
+    title = title if title is not None else ds.attrs.get("scene_name")
+    gait = robot_gait(ds)
+    if variables is not None:
+        return _time_figure(ds, _selected_panels(ds, select_variables(ds, variables)), None, title, "")
+    if gait is not None and f"{gait}.centre_x" in ds.data_vars and f"{gait}.centre_y" in ds.data_vars:
+        return _time_figure(ds, _robot_panels(ds, gait), gait, title, "")
+    panels, skipped = _default_panels(ds)
+    note = f"({skipped} more variables not shown: choose with --vars)" if skipped else ""
+    return _time_figure(ds, panels, None, title, note)
+
+
+def save_figure(fig: Figure, path, dpi: int = _DPI) -> Path:
+    """Write ``fig`` atomically in the format its suffix names (:func:`figure_format`)."""
+    path = Path(path)
+    fmt = figure_format(path)
+    FigureCanvasAgg(fig)
     try:
-        return _save_atomic(fig, png_path)
+        return atomic_write(path, lambda tmp: fig.savefig(tmp, format=fmt, dpi=dpi))
     finally:
         fig.clear()
 
 
-def _panels(pressure, others, modes) -> list[tuple[str, object, float]]:
-    """The panel layout: (kind, payload, height ratio) from the top."""
-    panels: list[tuple[str, object, float]] = []
-    if pressure:
-        panels.append(("pressure", pressure, 2.0))
-    panels.extend(("other", n, 1.0) for n in others)
-    if modes:
-        panels.append(("mode", modes, 0.6))
-    if not panels:
-        panels.append(("empty", None, 1.0))
-    return panels
-
-
-def _event_times(ds) -> list[float]:
-    """The dataset's finite event times (none without an ``event_time`` variable)."""
-    if "event_time" not in ds.variables:
-        return []
-    return [float(x) for x in np.asarray(ds["event_time"].values).ravel() if np.isfinite(x)]
-
-
-def _draw_panel(ax, kind: str, payload, ds, t, is_gauge: bool) -> None:
-    """Draw one panel of :func:`plot_dataset` (its kind and payload from :func:`_panels`)."""
-    if kind == "pressure":
-        for n in payload:
-            ax.plot(t, np.asarray(ds[n].values, dtype=float) / 1e3, label=_label(ds[n]))
-        ax.set_ylabel("gauge pressure [kPa]" if is_gauge
-                      else "pressure [kPa, absolute]")
-        ax.legend(loc="best", fontsize="small")
-    elif kind == "other":
-        var = ds[payload]
-        ax.plot(t, np.asarray(var.values, dtype=float))
-        ax.set_ylabel(f"{payload} [{var.attrs.get('units', '')}]", fontsize="small")
-    elif kind == "mode":
-        _draw_modes(ax, payload, ds, t)
-    else:
-        ax.text(0.5, 0.5, "no variables to plot", ha="center", va="center",
-                transform=ax.transAxes)
-
-
-def _draw_modes(ax, names, ds, t) -> None:
-    """Mode variables as steps; their flag meanings label the axis when all share them."""
-    meanings = None
-    for n in names:
-        ax.step(t, np.asarray(ds[n].values), where="post", label=n)
-        fm = str(ds[n].attrs.get("flag_meanings", ""))
-        meanings = fm.split() if meanings is None else (
-            meanings if meanings == fm.split() else [])
-    if meanings:
-        ax.set_yticks(range(len(meanings)), meanings, fontsize="small")
-    ax.set_ylabel("mode", fontsize="small")
-    ax.legend(loc="best", fontsize="x-small")
+def plot_dataset(ds, path, variables: Sequence[str] | None = None, title: str | None = None,
+                 window: tuple[float, float] | None = None) -> Path:
+    """Draw :func:`build_figure` to ``path`` (png, svg or pdf, by its suffix) and return the path.
+    The format is checked before anything is drawn."""
+    figure_format(path)
+    return save_figure(build_figure(ds, variables, title, window), path)
 
 
 def main_plot(nc_path, png_path=None) -> Path:
-    """CLI helper for ``cosim plot OUT.nc``: read the file, write OUT.png."""
+    """``cosim plot OUT.nc`` without options: read the file, write OUT.png (or ``png_path``)."""
     nc_path = Path(nc_path)
     png_path = nc_path.with_suffix(".png") if png_path is None else Path(png_path)
+    figure_format(png_path)
     ds = read_dataset(nc_path)
     return plot_dataset(ds, png_path, title=ds.attrs.get("scene_name") or nc_path.name)
 
@@ -177,9 +488,10 @@ def plot_traces(traces: dict, png_path, *, ylabel: str, scale: float = 1.0, titl
                 hlines: dict | None = None, zoom: tuple[float, float] | None = None,
                 xlabel: str = "time [s]") -> Path:
     """Overlay several (time, values) traces: the whole run on top and, if ``zoom`` is given,
-    the interval (t0, t1) below. ``scale`` multiplies the values (e.g. 1e-3 for Pa -> kPa)."""
+    the interval (t0, t1) below. ``scale`` multiplies the values (e.g. 1e-3 for Pa -> kPa).
+    The format follows ``png_path``'s suffix (png, svg or pdf)."""
+    figure_format(png_path)
     fig = Figure(figsize=(10, 6.5 if zoom else 3.8), constrained_layout=True)
-    FigureCanvasAgg(fig)
     axes = fig.subplots(2 if zoom else 1, 1, squeeze=False)[:, 0]
     for ax, window in zip(axes, [None, zoom] if zoom else [None]):
         for label, (t, y) in traces.items():
@@ -196,4 +508,4 @@ def plot_traces(traces: dict, png_path, *, ylabel: str, scale: float = 1.0, titl
     axes[-1].set_xlabel(xlabel)
     if title:
         axes[0].set_title(title, fontsize=10)
-    return _save_atomic(fig, Path(png_path))
+    return save_figure(fig, Path(png_path))
