@@ -30,7 +30,8 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", nargs="?", default=None,
                    help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
     r.add_argument("-o", "--output", help="netCDF file to write (default: <scene name>.nc in the current folder)")
-    r.add_argument("--png", help="PNG file to write (default: next to the netCDF file)")
+    r.add_argument("--png", type=_figure_target, metavar="FIGURE",
+                   help="plot to write, .png, .svg or .pdf (default: OUT.png next to the netCDF file)")
     r.add_argument("--no-plot", action="store_true", help="do not draw the PNG")
     r.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -39,12 +40,17 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", action="store_true", help="print the solver statistics")
     r.add_argument("--max-wall", type=float, metavar="SECONDS",
                    help="stop cleanly after this much wall-clock time (partial results kept)")
-    pl = sub.add_parser("plot", help="draw a results file")
-    pl.add_argument("netcdf", help="a file written by 'cosim run'")
-    pl.add_argument("-o", "--output", help="PNG file (default: next to the netCDF file)")
+    pl = sub.add_parser("plot", help="draw a results file (a run's, or a sweep's)")
+    pl.add_argument("netcdf", help="a file written by 'cosim run' or 'cosim sweep'")
+    pl.add_argument("-o", "--output", help="figure to write, .png, .svg or .pdf (default: next to the netCDF "
+                    "file, .png; a robot's trajectory figure beside it, OUT.trajectory.SUFFIX)")
+    pl.add_argument("--vars", nargs="+", metavar="GLOB", help="the variables to draw, by name or glob, e.g. "
+                    "'gait.*' '*.mass' (default: the panels chosen for the scene)")
+    pl.add_argument("--window", nargs=2, type=float, metavar=("T0", "T1"),
+                    help="draw only the times T0 <= t <= T1 [s]")
     an = sub.add_parser("animate", help="draw the robot's crawl (a planar_gait scene) as a GIF")
     an.add_argument("netcdf", help="a file written by 'cosim run'")
-    an.add_argument("-o", "--output", help="GIF file (default: next to the netCDF file, .gif)")
+    an.add_argument("-o", "--output", help="GIF file, .gif (default: next to the netCDF file)")
     an.add_argument("--fps", type=float, default=20.0, help="frames per second of the GIF (1-50, default 20)")
     an.add_argument("--speed", type=float, default=1.0,
                     help="simulated seconds per second of GIF (default 1; at most 300 frames: a longer run plays "
@@ -293,37 +299,70 @@ def _cmd_export_fmu(args) -> int:
     return 0
 
 
+def _figure_target(text: str) -> Path:
+    """``run --png``: a figure name whose suffix is a format the plot writes, checked as the command
+    line is read (before anything is solved)."""
+    from cosim.io.plot import figure_format   # deferred: matplotlib (only a run that plots needs it)
+    try:
+        figure_format(text)
+    except CosimError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return Path(text)
+
+
 def _cmd_plot(args) -> int:
-    from cosim.io.plot import plot_dataset
-    from cosim.io.results import read_dataset
+    from cosim.io.plot import figure_format, plot_dataset
+    from cosim.io.results import open_results
     nc = Path(args.netcdf)
+    target = nc.with_suffix(".png") if args.output is None else Path(args.output)
+    figure_format(target)                 # before anything is read or drawn
     if not nc.is_file():
         raise CosimError(f"cannot plot {nc}: no such file")
+    if same_file(target, nc):
+        raise CosimError(f"cannot plot {nc} onto itself; give -o another name")
+    check_target(target, "plot")
     try:
-        ds = read_dataset(nc)
+        ds = open_results(nc)             # lazily: only what is drawn is read
     except (OSError, ValueError) as exc:
         raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
-    png = nc.with_suffix(".png") if args.output is None else Path(args.output)
-    if same_file(png, nc):
-        raise CosimError(f"cannot plot {nc} onto itself; give -o another name")
-    check_target(png, "plot")
-    try:
-        out = plot_dataset(ds, png, title=ds.attrs.get("scene_name") or nc.name)
-    except OSError as exc:
-        raise CosimError(f"cannot write {png}: {exc}") from None
-    except (ValueError, KeyError) as exc:
-        raise CosimError(f"cannot plot {nc}: {exc} (expected a results file written by 'cosim run')") from None
-    print(f"wrote {out}")
+    with ds:
+        try:
+            out = plot_dataset(ds, target, variables=args.vars, window=args.window,
+                               title=ds.attrs.get("scene_name") or nc.name)
+        except CosimError:
+            raise
+        except OSError as exc:
+            raise CosimError(f"cannot write {target}: {exc}") from None
+        except (ValueError, KeyError) as exc:
+            raise CosimError(f"cannot plot {nc}: {exc} (expected a results file written by 'cosim run' or "
+                             f"'cosim sweep')") from None
+        print(f"wrote {out}")
+        if args.vars is None:
+            _replot_trajectory(ds, target, args.window, nc)
     return 0
 
 
+def _replot_trajectory(ds, target: Path, window, nc: Path) -> None:
+    """``cosim plot`` of a robot's run also redraws its trajectory figure, OUT.trajectory.SUFFIX."""
+    from cosim.io.plot import robot_gait, time_window
+    if robot_gait(ds) is None:
+        return
+    path = target.with_suffix(".trajectory" + target.suffix)
+    if same_file(path, nc):
+        raise CosimError(f"the trajectory figure and {nc} would be the same file; give -o another name")
+    check_target(path, "trajectory figure")
+    _write_trajectory(time_window(ds, window) if window else ds, path, ds.attrs.get("scene_name") or nc.name, nc)
+
+
 def _cmd_animate(args) -> int:
+    from cosim.io.plot import figure_format
     from cosim.io.results import open_results
     from cosim.robot.view import animate
     nc = Path(args.netcdf)
+    gif = nc.with_suffix(".gif") if args.output is None else Path(args.output)
+    figure_format(gif, ("gif",), "animation")   # before anything is read or drawn
     if not nc.is_file():
         raise CosimError(f"cannot animate {nc}: no such file")
-    gif = nc.with_suffix(".gif") if args.output is None else Path(args.output)
     if same_file(gif, nc):
         raise CosimError(f"cannot animate {nc} onto itself; give -o another name")
     try:

@@ -82,9 +82,8 @@ def figure_format(path, accepted: Sequence[str] = FIGURE_FORMATS, what: str = "p
     suffix = Path(path).suffix.lower().lstrip(".")
     if suffix in accepted:
         return suffix
-    named = f"its suffix '.{suffix}'" if suffix else "it has no suffix"
-    raise PlotError(f"cannot write the {what} to {path}: {named} is not a format this writes "
-                    f"(use {', '.join('.' + a for a in accepted)})")
+    why = f"the suffix '.{suffix}' is not a format this writes" if suffix else "no suffix names its format"
+    raise PlotError(f"cannot write the {what} to {path}: {why} (use {', '.join('.' + a for a in accepted)})")
 
 
 def _time_names(ds) -> list[str]:

@@ -58,6 +58,7 @@ from PIL import Image
 from cosim.components.gait import PlanarGait, arc_point
 from cosim.core.errors import CosimError
 from cosim.io.files import atomic_write
+from cosim.io.plot import figure_format
 
 __all__ = ["ViewError", "RobotTrack", "Stimulus", "robot_track", "centreline", "outline", "outline_indices",
            "frame_times", "trajectory_figure", "animate", "AnimationInfo", "DEFAULT_WIDTH", "MAX_FRAMES"]
@@ -450,7 +451,9 @@ def _far_note(far):
 
 
 def trajectory_figure(ds, png, *, source: str | None = None, title: str | None = None) -> Path:
-    """Draw the robot's trajectory (module docstring) to ``png`` (written atomically); returns the path."""
+    """Draw the robot's trajectory (module docstring) to ``png`` (written atomically, in the format its
+    suffix names: png, svg or pdf); returns the path."""
+    fmt = figure_format(png, what="trajectory figure")
     track = robot_track(ds, source or str(png))
     indices, caption = outline_indices(track)
     last = len(track.time) - 1
@@ -489,7 +492,7 @@ def trajectory_figure(ds, png, *, source: str | None = None, title: str | None =
         notes.append(f"not in view: {_far_note(far)}")
     fig.supxlabel("\n".join(notes), fontsize="x-small", color="0.35")   # inside the constrained layout
     try:
-        return atomic_write(Path(png), lambda tmp: fig.savefig(tmp, format="png", dpi=TRAJECTORY_DPI))
+        return atomic_write(Path(png), lambda tmp: fig.savefig(tmp, format=fmt, dpi=TRAJECTORY_DPI))
     finally:
         fig.clear()
 
@@ -519,6 +522,7 @@ class _GifWriter(PillowWriter):
 def animate(ds, gif, fps: float = 20.0, speed: float = 1.0, *, source: str | None = None,
             max_frames: int = MAX_FRAMES) -> AnimationInfo:
     """Write the crawl as a GIF (module docstring); returns what was written."""
+    figure_format(gif, ("gif",), "animation")
     _check_rate(fps, speed)
     track = robot_track(ds, source or str(gif))
     t = track.time
