@@ -314,12 +314,12 @@ def _cmd_plot(args) -> int:
     from cosim.io.plot import figure_format, plot_dataset
     from cosim.io.results import open_results
     nc = Path(args.netcdf)
-    target = nc.with_suffix(".png") if args.output is None else Path(args.output)
-    figure_format(target)                 # before anything is read or drawn
     if not nc.is_file():
         raise CosimError(f"cannot plot {nc}: no such file")
+    target = nc.with_suffix(".png") if args.output is None else Path(args.output)
     if same_file(target, nc):
         raise CosimError(f"cannot plot {nc} onto itself; give -o another name")
+    figure_format(target)                 # before anything is read or drawn
     check_target(target, "plot")
     try:
         ds = open_results(nc)             # lazily: only what is drawn is read
@@ -359,12 +359,12 @@ def _cmd_animate(args) -> int:
     from cosim.io.results import open_results
     from cosim.robot.view import animate
     nc = Path(args.netcdf)
-    gif = nc.with_suffix(".gif") if args.output is None else Path(args.output)
-    figure_format(gif, ("gif",), "animation")   # before anything is read or drawn
     if not nc.is_file():
         raise CosimError(f"cannot animate {nc}: no such file")
+    gif = nc.with_suffix(".gif") if args.output is None else Path(args.output)
     if same_file(gif, nc):
         raise CosimError(f"cannot animate {nc} onto itself; give -o another name")
+    figure_format(gif, ("gif",), "animation")   # before anything is read or drawn
     try:
         ds = open_results(nc)      # lazily: only the pose and shape variables are read
     except (OSError, ValueError) as exc:

@@ -7,7 +7,9 @@ import os
 import subprocess
 import sys
 
+import numpy as np
 import pytest
+import xarray as xr
 
 from cosim.io import scene
 
@@ -140,3 +142,39 @@ def test_run_prints_the_components_findings(env, tmp_path):
     proc = cosim(env, tmp_path, "run", "ramp.toml", "--no-plot")
     assert proc.returncode == 0, proc.stderr
     assert "warning: component 'actuator'" in proc.stderr and "buckling pressure 25 kPa" in proc.stderr
+
+
+@pytest.mark.slow
+def test_plot_formats_selection_and_refusals(env, tmp_path):
+    proc = cosim(env, tmp_path, "run", "default", "-o", "never.nc", "--png", "x.jpg", "--set", SHORT)
+    assert proc.returncode == 2 and "'.jpg'" in proc.stderr and ".png, .svg, .pdf" in proc.stderr
+    assert not (tmp_path / "never.nc").exists()                 # refused before anything was solved
+    proc = cosim(env, tmp_path, "run", "default", "-o", "out.nc", "--png", "x.svg", "--set", SHORT)
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "x.svg").read_bytes().startswith(b"<?xml")
+    proc = cosim(env, tmp_path, "plot", "out.nc", "-o", "y.pdf", "--vars", "valve.*", "--window", "0", "2")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "y.pdf").read_bytes().startswith(b"%PDF")
+    for args, says in [(("-o", "y.jpg"), "'.jpg' is not a format"), (("-o", "y"), "no suffix"),
+                       (("--vars", "nothing.*"), "no variable matches 'nothing.*'"),
+                       (("--window", "50", "60"), "holds no sample")]:
+        proc = cosim(env, tmp_path, "plot", "out.nc", *args)
+        assert_clean_failure(proc)
+        assert says in proc.stderr, proc.stderr
+    assert not (tmp_path / "y.jpg").exists() and not (tmp_path / "y").exists()
+
+
+@pytest.mark.slow
+def test_plot_of_a_sweep_result(env, tmp_path):
+    grid = xr.Dataset({"speed": (("pressure",), np.array([1.0, 2.0, np.nan]), {"units": "m/s"})},
+                      coords={"pressure": (("pressure",), np.array([1e3, 2e3, 3e3]), {"units": "Pa"})},
+                      attrs={"sweep_name": "grid", "metrics": "speed"})
+    grid.to_netcdf(tmp_path / "sweep.nc")
+    proc = cosim(env, tmp_path, "plot", "sweep.nc", "-o", "sweep.png")
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / "sweep.png").read_bytes().startswith(b"\x89PNG")
+    cube = grid.expand_dims(a=[1.0, 2.0], b=[1.0, 2.0])
+    cube.to_netcdf(tmp_path / "cube.nc")
+    proc = cosim(env, tmp_path, "plot", "cube.nc")
+    assert_clean_failure(proc)
+    assert "3 dimensions" in proc.stderr and not (tmp_path / "cube.png").exists()

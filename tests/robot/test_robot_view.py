@@ -24,6 +24,7 @@ from PIL import Image
 import cosim
 from cosim import cli
 from cosim.core import registry
+from cosim.core.errors import CosimError
 from cosim.io.results import read_dataset
 from cosim.robot.view import (GIF_DPI, GIF_SIZE, MAX_FRAMES, OUTLINE_POINTS, ViewError, _view, animate,
                               centreline, frame_times, outline, outline_indices, robot_track, trajectory_figure)
@@ -269,3 +270,24 @@ def test_unrecorded_shape_and_corrupt_attributes(ds, tmp_path):
         robot_track(bad)
     one = robot_track(ds.isel(time=slice(0, 1)))                # one sample: still a figure
     assert trajectory_figure(ds.isel(time=slice(0, 1)), tmp_path / "one.png").is_file() and len(one.time) == 1
+
+
+def test_figures_follow_their_suffix_or_are_refused(runs, ds, tmp_path, capsys):
+    assert trajectory_figure(ds, tmp_path / "t.svg").read_bytes().startswith(b"<?xml")
+    assert trajectory_figure(ds, tmp_path / "t.pdf").read_bytes().startswith(b"%PDF")
+    with pytest.raises(CosimError, match=r"'\.jpg'.*\.png, \.svg, \.pdf"):
+        trajectory_figure(ds, tmp_path / "t.jpg")
+    with pytest.raises(CosimError, match=r"'\.png'.*\.gif"):
+        animate(ds, tmp_path / "a.png")
+    _fails(capsys, "animate", runs / "turning.nc", "-o", tmp_path / "a.mp4", says="'.mp4' is not a format")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.pdf", "t.svg"]
+
+
+def test_plot_redraws_the_trajectory_figure(runs, tmp_path, capsys):
+    assert cli.main(["plot", str(runs / "turning.nc"), "-o", str(tmp_path / "p.svg"), "--window", "1", "3"]) == 0
+    assert (tmp_path / "p.svg").read_bytes().startswith(b"<?xml")
+    assert (tmp_path / "p.trajectory.svg").read_bytes().startswith(b"<?xml")
+    assert cli.main(["plot", str(runs / "turning.nc"), "-o", str(tmp_path / "q.png"), "--vars", "gait.*"]) == 0
+    assert not (tmp_path / "q.trajectory.png").exists()        # variables asked for: only them
+    assert cli.main(["plot", str(runs / "valve.nc"), "-o", str(tmp_path / "v.png")]) == 0
+    assert not (tmp_path / "v.trajectory.png").exists()        # no gait: no trajectory figure
