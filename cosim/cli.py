@@ -30,7 +30,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("scene", nargs="?", default=None,
                    help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
     r.add_argument("-o", "--output", help="netCDF file to write (default: <scene name>.nc in the current folder)")
-    r.add_argument("--png", type=_figure_target, metavar="FIGURE",
+    r.add_argument("--png", metavar="FIGURE",
                    help="plot to write, .png, .svg or .pdf (default: OUT.png next to the netCDF file)")
     r.add_argument("--no-plot", action="store_true", help="do not draw the PNG")
     r.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
@@ -126,7 +126,7 @@ def _print_warnings(caught) -> None:
 def _cmd_run(args) -> int:
     from cosim.io import scene as scene_io
     from cosim.io.results import from_dataset, partial_path, read_dataset
-    from cosim.io.plot import plot_dataset
+    from cosim.io.plot import figure_format, plot_dataset
     from cosim.solver.simulate import diagnose, run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
@@ -140,6 +140,7 @@ def _cmd_run(args) -> int:
         raise CosimError(f"the PNG and the netCDF file would be the same file ({out}); give --png another name")
     check_target(out, "netCDF file")     # before anything is solved
     if png is not None:
+        figure_format(png)               # png, svg or pdf, before anything is solved
         check_target(png, "plot")
     trajectory = _trajectory_path(sc, png, out)
     caught: list = []
@@ -297,17 +298,6 @@ def _cmd_export_fmu(args) -> int:
     path = export_fmu(sc, out, components=args.component or None, fmi_version=args.fmi_version, identifier=ident)
     print(f"wrote {path} (FMI {args.fmi_version}.0, Model Exchange and Co-Simulation, model identifier {ident})")
     return 0
-
-
-def _figure_target(text: str) -> Path:
-    """``run --png``: a figure name whose suffix is a format the plot writes, checked as the command
-    line is read (before anything is solved)."""
-    from cosim.io.plot import figure_format   # deferred: matplotlib (only a run that plots needs it)
-    try:
-        figure_format(text)
-    except CosimError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-    return Path(text)
 
 
 def _cmd_plot(args) -> int:
