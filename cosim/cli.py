@@ -13,7 +13,6 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from cosim.analysis.oscillation import cycle_summary
 from cosim.core.errors import CosimError, Interrupted
 from cosim.io.files import check_target, safe_name, same_file
 
@@ -119,9 +118,7 @@ def _print_warnings(caught) -> None:
 
 def _cmd_run(args) -> int:
     from cosim.io import scene as scene_io
-    from cosim.io.results import from_dataset, partial_path, read_dataset
-    from cosim.io.plot import plot_dataset
-    from cosim.solver.simulate import diagnose, run
+    from cosim.solver.simulate import run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
     with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol, an ambient mismatch
@@ -144,37 +141,46 @@ def _cmd_run(args) -> int:
                 result = run(sc, backend=args.backend, output=out,   # streamed to the file as computed
                              max_wall=args.max_wall, progress=progress)
     except CosimError as exc:
-        _print_warnings(caught)  # e.g. a chatter warning before the run was stopped
-        partial = getattr(exc, "partial", None)
-        if partial is not None and args.stats:
-            _print_stats(partial)
-        kept = partial_path(out)
-        if kept.exists():
-            print(f"partial results written to {kept}", file=sys.stderr)
+        _report_stopped(exc, out, args.stats, caught)
         raise
     _print_warnings(caught)
     print(f"wrote {out}")
     rows = int(result.attrs["stats"].get("n_done", 0))
-    if rows <= READ_BACK_ROWS:   # small enough to read back for the plot and the summaries
-        ds = read_dataset(out)
-        if png is not None:
-            print(f"wrote {plot_dataset(ds, png, title=sc.name)}")
-        if trajectory is not None:
-            _write_trajectory(ds, trajectory, sc.name, out)
-        finished = from_dataset(ds)
-        with warnings.catch_warnings(record=True) as found:   # components' findings (a stall, a lost mode)
-            warnings.simplefilter("always")
-            diagnose(sc.components, finished)
-        _print_warnings(found)
-        _print_summaries(sc, finished)
-    else:
-        print(f"{rows} rows: no plot or summary drawn from the file (use 'cosim plot')")
+    if png is not None and rows <= READ_BACK_ROWS:
+        _draw(sc, out, png, trajectory)
+    elif png is not None:
+        print(f"{rows} rows: no plot drawn from the file (use 'cosim plot')")
+    _print_summaries(sc, out)
     if args.stats:
         _print_stats(result)
     return 0
 
 
-#: above this many output rows `cosim run` does not read its file back for the plot and summaries
+def _report_stopped(exc, out, stats, caught) -> None:
+    """A run stopped or failed: its warnings (e.g. a chatter warning before it stopped), its statistics
+    if asked, and where its partial results are."""
+    from cosim.io.results import partial_path   # deferred: the results module imports netCDF4
+    _print_warnings(caught)
+    partial = getattr(exc, "partial", None)
+    if partial is not None and stats:
+        _print_stats(partial)
+    kept = partial_path(out)
+    if kept.exists():
+        print(f"partial results written to {kept}", file=sys.stderr)
+
+
+def _draw(sc, out, png, trajectory) -> None:
+    """The plot (and a gait's trajectory figure) of the written file, opened lazily: the figures read
+    the variables they draw."""
+    from cosim.io.plot import plot_dataset       # deferred: matplotlib, only when a plot is drawn
+    from cosim.io.results import open_results    # deferred: xarray
+    with open_results(out) as ds:
+        print(f"wrote {plot_dataset(ds, png, title=sc.name)}")
+        if trajectory is not None:
+            _write_trajectory(ds, trajectory, sc.name, out)
+
+
+#: above this many output rows `cosim run` draws no plot of its file (the summaries are always printed)
 READ_BACK_ROWS = 2_000_000
 
 
@@ -216,12 +222,20 @@ def _progress(t_end: float):
         bar.close()
 
 
-def _print_summaries(sc, result) -> None:
-    """Each component's own lines about the run (``Component.summary``: the gait's distance, ...), and a
-    bistable valve's cycles (the analysis layer's)."""
-    for c in sc.components:
-        for line in (*c.summary(result), *cycle_summary(result, c)):
-            print(f"{c.name}: {line}")
+def _print_summaries(sc, out) -> None:
+    """The components' findings about the run (warnings: a stall, a lost mode), then their lines about
+    it (a gait's distance, a bistable valve's cycles), read from the written file ``out`` a variable at
+    a time (a long run is never loaded whole)."""
+    from cosim.analysis.oscillation import summaries   # deferred: it reads the file with netCDF4
+    from cosim.io.results import StoredResult           # deferred: netCDF4
+    from cosim.solver.simulate import diagnose
+    stored = StoredResult(out)
+    with warnings.catch_warnings(record=True) as found:
+        warnings.simplefilter("always")
+        diagnose(sc.components, stored)
+    _print_warnings(found)
+    for name, line in summaries(sc.components, stored):
+        print(f"{name}: {line}")
 
 
 def _cmd_sweep(args) -> int:

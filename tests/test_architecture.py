@@ -6,6 +6,8 @@
 * No import cycle between modules of ``cosim`` (module-level imports, ``TYPE_CHECKING`` blocks excluded).
 * Function-local imports only to defer a heavy dependency (pint, scipy, xarray, matplotlib, dask, fmpy,
   sksundae, ...), directly or through the cosim module that loads it: start-up time and optional extras.
+  The entry points (``cosim``, ``cosim.cli``) may also defer the layers below them: ``cosim --help`` and
+  ``import cosim`` must not pay for numpy and the model stack.
 * No function over 80 lines or with cyclomatic complexity over 25 in ``cosim/`` and ``components/``,
   C included (measured by lizard, the tool the README names).
 """
@@ -35,6 +37,8 @@ LAYERS = [
 #: heavy or optional dependencies a function may import late (start-up time, optional extras), directly or
 #: through a cosim module that imports one of them at its top
 HEAVY = {"fmpy", "dask", "distributed", "matplotlib", "xarray", "netCDF4", "scipy", "sksundae", "tqdm", "pint"}
+#: the entry points, whose start-up a user waits for (numpy alone takes most of `cosim --help`'s 0.2 s)
+ENTRY_POINTS = {"cosim", "cosim.cli", "cosim.__main__"}
 #: what the physics may import of cosim
 COMPONENT_ALLOWED = ("cosim.core.component", "cosim.core.expr", "cosim.components")
 
@@ -145,7 +149,8 @@ HEAVY_MODULES = _heavy_modules()
 @pytest.mark.parametrize("module", sorted(MODULES))
 def test_function_local_imports_only_defer_heavy_dependencies(module):
     bad = [(line, target or top) for line, target, module_level, top in _imports(module)
-           if not module_level and top not in HEAVY and target not in HEAVY_MODULES]
+           if not module_level and top not in HEAVY and target not in HEAVY_MODULES
+           and not (module in ENTRY_POINTS and target)]
     assert not bad, f"{module}: function-local imports of {bad} (nothing heavy deferred: import at the top)"
 
 

@@ -1,6 +1,8 @@
 """Measures of a solved oscillation: period, trough, peak, rise and fall times.
 
-Works on a :class:`cosim.io.results.RunResult` (no file or plotting code). Cycles are
+Works on a :class:`cosim.io.results.RunResult`, or on a results file through
+:class:`cosim.io.results.StoredResult`, which reads only the columns measured (a long streamed run
+is never loaded whole). Cycles are
 delimited by the valve's logged ``snap_open`` / ``snap_close`` events, which both valve
 fidelities record (the switch at its mode changes, the membrane when its position passes
 through the midpoint).
@@ -8,11 +10,13 @@ through the midpoint).
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 
 from cosim.components.valve import BistableValve
+from cosim.io.results import StoredResult
 
 
 @dataclass(frozen=True)
@@ -38,6 +42,19 @@ class CycleMetrics:
         ])
 
 
+def summaries(components, result) -> list[tuple[str, str]]:
+    """What ``cosim run`` prints about a finished run, as (component name, line): each component's own
+    lines (``Component.summary``: the gait's distance, ...) and a bistable valve's cycles. ``result``
+    is a RunResult, a StoredResult or the path of a results file."""
+    result = _as_result(result)
+    return [(c.name, line) for c in components for line in (*c.summary(result), *cycle_summary(result, c))]
+
+
+def _as_result(result):
+    """A path of a results file read as a StoredResult; anything else as it is."""
+    return StoredResult(result) if isinstance(result, (str, os.PathLike)) else result
+
+
 def cycle_summary(result, component) -> list[str]:
     """The command line's lines about ``component`` if it is a bistable valve that cycled: period, rise
     and fall times, range of the sensed pressure ([] for any other component, or no complete cycle)."""
@@ -54,7 +71,9 @@ def cycle_summary(result, component) -> list[str]:
 def cycle_metrics(result, valve: str, pressure: str | None = None) -> CycleMetrics:
     """Metrics over the complete cycles (opening to opening) after the first opening of the
     component named ``valve``; peak and trough are those of the variable ``pressure`` (a gauge
-    pressure; default: the valve's own ``sensed_pressure``)."""
+    pressure; default: the valve's own ``sensed_pressure``). ``result``: a RunResult, a StoredResult or
+    the path of a results file; its time must not decrease (as every run's does)."""
+    result = _as_result(result)
     if pressure is None:
         pressure = f"{valve}.sensed_pressure"
     comp = np.array(result.event_component)
@@ -71,11 +90,12 @@ def cycle_metrics(result, valve: str, pressure: str | None = None) -> CycleMetri
     t = np.asarray(result.time)
     p = result[pressure]
     peaks, troughs = [], []
-    for a, b in zip(opens[:-1], opens[1:]):
-        window = (t >= a) & (t <= b)
-        if window.any():
-            peaks.append(p[window].max())
-            troughs.append(p[window].min())
+    # the rows with a <= t <= b of each cycle, found by bisection (time is sorted): the same rows as
+    # a mask over the whole run, without a pass over it per cycle
+    for lo, hi in zip(np.searchsorted(t, opens[:-1], "left"), np.searchsorted(t, opens[1:], "right")):
+        if hi > lo:
+            peaks.append(p[lo:hi].max())
+            troughs.append(p[lo:hi].min())
     return CycleMetrics(cycles=len(periods), period=float(periods.mean()),
                         period_spread=float(periods.max() - periods.min()),
                         rise_time=float(np.nanmean(rise)), fall_time=float(np.nanmean(fall[:-1] if len(fall) > 1 else fall)),

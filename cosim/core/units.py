@@ -2,21 +2,100 @@
 
 Scene values are SI numbers or quoted quantities ("25 kPa", "10 mL", "2 mL/s", "20 degC");
 inside the package everything is an SI float in the unit its parameter declares.
+
+Importing pint and building its registry takes ~0.5 s, longer than a short run's solve. So pint is
+imported only when a question has no stored answer: every answer pint gives here (a quantity string
+in SI, two units of one dimension, a known unit) is kept in ``units-<hash>.json`` in the cache folder
+(``$COSIM_CACHE_DIR``, as the native builds), keyed by the installed pint, and read back by the next
+process. Errors are never stored (pint is asked again and words its own message), and the registry,
+when it is built, uses pint's own definition cache in the same folder.
 """
 
 from __future__ import annotations
 
+import atexit
 import functools
+import hashlib
+import importlib.util
+import json
 import math
+import os
 import re
-
-import pint
+import tempfile
+from pathlib import Path
 
 
 @functools.lru_cache(maxsize=1)
-def registry() -> pint.UnitRegistry:
-    ureg = pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
-    return ureg
+def registry():
+    """pint's unit registry (offset units converted to base units), built once per process."""
+    import pint   # deferred: pint and its registry cost ~0.5 s; most runs find every answer stored
+    cache = _answers().folder / "pint"
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        return pint.UnitRegistry(autoconvert_offset_to_baseunit=True, cache_folder=cache)
+    except OSError:   # a read-only cache folder: build the registry without pint's cache
+        return pint.UnitRegistry(autoconvert_offset_to_baseunit=True)
+
+
+class _Answers:
+    """pint's answers of earlier processes (``{kind: {key: answer}}``), and the new ones to store."""
+
+    def __init__(self, folder: Path, stamp: str):
+        self.folder = folder
+        self.path = folder / f"units-{hashlib.sha256(stamp.encode()).hexdigest()[:16]}.json"
+        try:
+            self.table = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            self.table = {}
+        if not isinstance(self.table, dict):
+            self.table = {}
+        self.dirty = False
+
+    def get(self, kind: str, key: str):
+        return self.table.get(kind, {}).get(key)
+
+    def put(self, kind: str, key: str, answer) -> None:
+        self.table.setdefault(kind, {})[key] = answer
+        if not self.dirty:
+            self.dirty = True
+            atexit.register(self.save)
+
+    def save(self) -> None:
+        """Write the table (with what another process stored meanwhile) under a temporary name and
+        rename it: readers see the old file or the new one, never half of one."""
+        try:
+            merged = json.loads(self.path.read_text())
+        except (OSError, ValueError):
+            merged = {}
+        if isinstance(merged, dict):
+            for kind, entries in self.table.items():
+                merged.setdefault(kind, {}).update(entries)
+        else:
+            merged = self.table
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".units.", suffix=".tmp")
+            with os.fdopen(fd, "w") as f:
+                json.dump(merged, f)
+            os.chmod(tmp, 0o644)   # shared like the native builds, not private as mkstemp makes it
+            os.replace(tmp, self.path)
+        except OSError:   # a read-only cache: the next process asks pint again
+            pass
+
+
+@functools.lru_cache(maxsize=1)
+def _answers() -> _Answers:
+    """The stored answers for the installed pint (its location and modification time: an upgrade
+    starts a new table)."""
+    root = os.environ.get("COSIM_CACHE_DIR")
+    folder = Path(root) if root else Path.home() / ".cache" / "cosim" / "native"   # the native builds' folder
+    spec = importlib.util.find_spec("pint")
+    origin = spec.origin if spec is not None and spec.origin else ""
+    try:
+        stamp = f"{origin} {os.stat(origin).st_mtime_ns}"
+    except OSError:
+        stamp = origin
+    return _Answers(folder, stamp)
 
 
 class UnitProblem(ValueError):
@@ -30,15 +109,26 @@ def _unit(text: str):
 
 def check_unit(text: str) -> None:
     """Raise UnitProblem if ``text`` is not a unit pint understands."""
+    answers = _answers()
+    if answers.get("unit", text):
+        return
     try:
         _unit(text)
     except Exception as exc:  # pint raises several types
         raise UnitProblem(f"unknown unit {text!r} ({exc})") from None
+    answers.put("unit", text, True)
 
 
 @functools.lru_cache(maxsize=1024)   # pure; the scene loader's wiring check calls it per connection
 def same_dimension(a: str, b: str) -> bool:
-    return _unit(a).dimensionality == _unit(b).dimensionality
+    answers = _answers()
+    key = f"{a}\n{b}"
+    known = answers.get("dimension", key)
+    if known is not None:
+        return known
+    same = _unit(a).dimensionality == _unit(b).dimensionality
+    answers.put("dimension", key, same)
+    return same
 
 
 def to_si(value, unit: str) -> float:
@@ -70,6 +160,18 @@ def _to_si(value, unit: str) -> float:
     if not _NUMBER_FIRST.match(text):
         raise UnitProblem(f"cannot read {value!r} as a quantity: expected a number followed by a unit, "
                           f"e.g. \"{_example(unit)}\"")
+    answers = _answers()
+    key = f"{unit}\n{value}"
+    known = answers.get("quantity", key)
+    if known is not None:
+        return float(known)   # stored as repr(): the same float, bit for bit
+    out = _quantity_to_si(value, text, unit, expected)
+    answers.put("quantity", key, repr(out))
+    return out
+
+
+def _quantity_to_si(value: str, text: str, unit: str, expected: str) -> float:
+    """pint's reading of the quantity string ``text`` in ``unit`` (UnitProblem if it does not fit)."""
     ureg = registry()
     try:
         q = ureg.Quantity(text)

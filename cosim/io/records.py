@@ -3,6 +3,7 @@ and the run's attributes. :mod:`cosim.io.results` turns it into an xarray Datase
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -45,9 +46,34 @@ class RunResult:
     event_name: tuple[str, ...]  # (ne,)
     attrs: dict = field(default_factory=dict)
 
+    @property
+    def variable_names(self) -> tuple[str, ...]:
+        """The recorded variables' names, in order (as :class:`cosim.io.results.StoredResult` has them)."""
+        return tuple(v.name for v in self.variables)
+
     def __getitem__(self, name: str) -> np.ndarray:
         """The data of variable ``name`` ("component.variable")."""
         for v in self.variables:
             if v.name == name:
                 return v.data
         raise KeyError(f"no variable {name!r} (has: {', '.join(v.name for v in self.variables)})")
+
+
+class ComponentColumns(Mapping):
+    """One component's recorded variables by their own names (``"pressure"`` for
+    ``"actuator.pressure"``), each taken from ``result`` (a RunResult, or a StoredResult that reads
+    it from the file) only when asked: what :meth:`Component.diagnose` is given."""
+
+    def __init__(self, result, component: str):
+        prefix = f"{component}."
+        self._result = result
+        self._names = {n[len(prefix):]: n for n in result.variable_names if n.startswith(prefix)}
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._result[self._names[key]]
+
+    def __iter__(self):
+        return iter(self._names)
+
+    def __len__(self) -> int:
+        return len(self._names)

@@ -1,6 +1,8 @@
 """Run results: in-memory records, conversion to xarray, netCDF I/O (streamed and atomic).
 
-This is the only module of :mod:`cosim` that imports xarray / netCDF4.
+This is the only module of :mod:`cosim` that imports xarray / netCDF4. Writing a file and reading
+one back a variable at a time (:class:`StoredResult`) need netCDF4 only; xarray (~0.3 s to import)
+is imported by the functions that make or open a Dataset.
 
 Every results file is written by one writer, :class:`StreamWriter`, with the netCDF4 library
 directly: a long run appends its rows as they come (memory does not grow with the duration),
@@ -29,14 +31,16 @@ import os
 import re
 import weakref
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any, Iterable, Mapping, Sequence
 
 import netCDF4
 import numpy as np
-import xarray as xr
 
 from cosim.io.files import check_target, discard, publish, temporary_path
 from cosim.io.records import RunResult, VariableRecord, VariableSpec  # noqa: F401  (re-exported)
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 __all__ = [
     "VariableRecord",
@@ -47,6 +51,7 @@ __all__ = [
     "write_netcdf",
     "read_dataset",
     "open_results",
+    "StoredResult",
     "partial_path",
     "flatten_attrs",
     "CONVENTIONS",
@@ -567,6 +572,7 @@ def _spec_of(rec: VariableRecord) -> VariableSpec:
 def to_dataset(run: RunResult) -> xr.Dataset:
     """Convert a :class:`RunResult` to a CF-style :class:`xarray.Dataset` (the layout of the
     files: see the module documentation)."""
+    import xarray as xr   # deferred: heavy, and a streamed run needs no Dataset
     time = _check_run(run)
     data_vars: dict[str, xr.Variable] = {}
     for rec in run.variables:
@@ -648,6 +654,7 @@ def write_netcdf(data: xr.Dataset | RunResult, path: str | os.PathLike, *,
     the same as a streamed one), ``chunk`` rows at a time (a lazily opened Dataset is never
     loaded whole; a run shorter than ``chunk`` is stored in one chunk of its length). On any failure nothing is left: no temporary file, no partial file, and an
     existing ``path`` is untouched."""
+    import xarray as xr   # deferred: heavy, and a streamed run needs no Dataset
     if isinstance(data, RunResult):
         time, specs, block, events, attrs, var_attrs = _plan_run(data)
     elif isinstance(data, xr.Dataset):
@@ -677,11 +684,13 @@ def open_results(path: str | os.PathLike, chunks=None) -> xr.Dataset:
     ``chunks`` gives dask arrays (needs dask): ``{}`` the chunks stored in the file,
     ``{"time": n}`` with n a multiple of the stored ``chunk`` rows (xarray warns otherwise).
     The event strings come back as object arrays of str."""
+    import xarray as xr   # deferred: heavy, and a streamed run needs no Dataset
     return xr.open_dataset(Path(path), engine="netcdf4", chunks=chunks)
 
 
 def read_dataset(path: str | os.PathLike) -> xr.Dataset:
     """Read a results file fully into memory and close it (the event strings as unicode arrays)."""
+    import xarray as xr   # deferred: heavy, and a streamed run needs no Dataset
     with xr.open_dataset(Path(path), engine="netcdf4") as ds:
         ds = ds.load()
     strings = {name: ds[name].astype(str) for name in ds.data_vars if ds[name].dtype == object}
@@ -703,3 +712,49 @@ def from_dataset(ds: xr.Dataset) -> RunResult:
     names = tuple(str(x) for x in np.asarray(ds["event_name"].values)) if "event_name" in ds else ()
     return RunResult(time=np.asarray(ds["time"].values, dtype=float), variables=tuple(records), event_time=ev_t,
                      event_component=comps, event_name=names, attrs=dict(ds.attrs))
+
+
+class StoredResult:
+    """A results file read the way a :class:`RunResult` is used, one variable at a time: ``time``,
+    the event log and ``attrs`` are read when it is opened, ``result[name]`` reads that variable's
+    column when asked (each read opens and closes the file). The summaries and findings of
+    ``cosim run`` come from it, so memory holds a few columns of a long run, never all of them.
+
+    Values are as :func:`read_dataset` then :func:`from_dataset` give them (float64 and int32
+    columns, NaN where nothing was written, the event strings as str).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        with self._open() as ds:
+            self.time = np.asarray(ds.variables["time"][:], dtype=float)
+            self.variable_names = tuple(name for name, var in ds.variables.items()
+                                        if name not in _RESERVED_NAMES and "time" in var.dimensions)
+            self.event_time, self.event_component, self.event_name = _stored_events(ds)
+            self.attrs = {name: ds.getncattr(name) for name in ds.ncattrs()}
+
+    def _open(self) -> netCDF4.Dataset:
+        ds = netCDF4.Dataset(self.path, "r")
+        ds.set_auto_mask(False)   # the NaN fill stays NaN, as xarray decodes it
+        return ds
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        """The data of variable ``name`` ("component.variable"), read from the file."""
+        if name not in self.variable_names:
+            raise KeyError(f"no variable {name!r} (has: {', '.join(self.variable_names)})")
+        with self._open() as ds:
+            return np.asarray(ds.variables[name][:])
+
+    def __repr__(self) -> str:
+        return f"<StoredResult {self.path} ({len(self.variable_names)} variables, {self.time.size} rows)>"
+
+
+def _stored_events(ds: netCDF4.Dataset) -> tuple[np.ndarray, tuple[str, ...], tuple[str, ...]]:
+    """The event log of an open results file (times in s, components, names)."""
+    def strings(name):
+        if name not in ds.variables:
+            return ()
+        return tuple(str(x) for x in np.asarray(ds.variables[name][:]).reshape(-1))
+    times = (np.asarray(ds.variables["event_time"][:], dtype=float) if "event_time" in ds.variables
+             else np.zeros(0))
+    return times, strings("event_component"), strings("event_name")

@@ -29,7 +29,7 @@ from cosim.core.errors import Interrupted, SceneError, SolverError
 from cosim.io.files import OutputError
 from cosim.solver.native import build as native_build
 from cosim.solver.problem import Problem, make_problem
-from cosim.io.records import RunResult, VariableRecord, VariableSpec
+from cosim.io.records import ComponentColumns, RunResult, VariableRecord, VariableSpec
 
 BACKENDS = ("native", "reference")
 _ARRAY_NAME = re.compile(r"^(.*)\[(\d+)\]$")
@@ -462,12 +462,12 @@ def _diagnose(system, result) -> None:
 
 def diagnose(components, result) -> None:
     """Warn (RuntimeWarning) about what each of ``components`` finds in the finished run ``result``
-    (a RunResult, e.g. read back from a streamed file: ``cosim run`` calls this after reading)."""
+    (a RunResult, or a :class:`cosim.io.results.StoredResult` of a streamed file, which ``cosim run``
+    passes: each component reads only the variables it looks at)."""
     if len(result.time) < 3:
         return
     for comp in components:
-        prefix = f"{comp.name}."
-        values = {v.name[len(prefix):]: v.data for v in result.variables if v.name.startswith(prefix)}
+        values = ComponentColumns(result, comp.name)
         try:
             findings = comp.diagnose(result.time, values)
         except KeyError:   # a variable it needs was not recorded
