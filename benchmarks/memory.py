@@ -1,70 +1,99 @@
-"""Memory of long runs: results are streamed to the netCDF file chunk by chunk.
+"""Memory of long runs, end to end: ``cosim run`` streams its results to the netCDF file and draws its
+summaries (and plots) from the file without loading all of it.
 
-For 10^3, 10^4 and 4x10^4 valve cycles of the bundled `oscillator_benchmark` scene (docs/performance.md
-§1 without the feet; period 1.3872 s), recorded every 10 ms with every variable, each run in a
-fresh process: peak resident memory, wall time, rows and file size; then the file is opened
-lazily with xarray (dask chunks) and one variable's mean is computed chunk by chunk.
+Each case is one ``cosim run`` in a fresh process; its peak resident memory is the child's own
+(``os.wait4``'s resource usage), next to its wall time, rows and file size and the issue's target
+(< 300 MB):
 
-    python benchmarks/memory.py [--cycles 1000 10000 40000] [--out DIR]
+- ``oscillator_benchmark`` (period 1.3872 s) over 10^3 and 10^4 valve cycles, every variable every
+  10 ms, with its summaries (``--no-plot``), and over 10^4 cycles with its plot;
+- ``phototaxis`` over 2 000 s at 10 ms, with its plots and without.
+
+    python benchmarks/memory.py [--cycles 1000 10000] [--phototaxis 2000] [--out DIR] [--docs]
+
+``--docs`` writes the table into docs/startup.md, between its ``<!-- memory.py -->`` marks.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-PERIOD = 1.3872   # s, the switch valve's period in this scene (README, docs/performance.md §1)
+from startup import DOCS, write_block   # beside this script (on sys.path when run as one)
 
-CHILD = r"""
-import json, resource, sys, time
-from cosim.io import scene as scene_io
-from cosim.solver.simulate import run
-cycles, out = float(sys.argv[1]), sys.argv[2]
-sc = scene_io.load(scene_io.bundled("oscillator_benchmark"),
-                   {"experiment": {"duration": cycles * %r, "output_interval": 0.01}})
-t0 = time.perf_counter()
-r = run(sc, output=out)
-wall = time.perf_counter() - t0
-print(json.dumps({"wall": wall, "rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                  "rows": r.attrs["stats"]["n_done"], "steps": r.attrs["stats"]["steps"],
-                  "solve": r.attrs["stats"]["solve_time"]}))
-""" % PERIOD
+PERIOD = 1.3872   # s, the switch valve's period in this scene (docs/performance.md §1)
+TARGET_MB = 300
+
+
+def _cosim() -> list[str]:
+    script = Path(sys.executable).with_name("cosim")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "cosim"]
+
+
+def cases(cycles: list[float], phototaxis: float) -> list[tuple[str, list[str]]]:
+    """(label, arguments of ``cosim run`` without -o)."""
+    out = []
+    for n in cycles:
+        duration = f"experiment.duration={n * PERIOD:.6g}"
+        out.append((f"oscillator_benchmark, {n:.0f} cycles, summaries",
+                    ["oscillator_benchmark", "--no-plot", "--set", duration, "--set", "experiment.output_interval=0.01"]))
+    if cycles:
+        n = max(cycles)
+        out.append((f"oscillator_benchmark, {n:.0f} cycles, summaries and plot",
+                     ["oscillator_benchmark", "--set", f"experiment.duration={n * PERIOD:.6g}",
+                      "--set", "experiment.output_interval=0.01"]))
+    if phototaxis:
+        span = ["--set", f"experiment.duration={phototaxis:g}", "--set", "experiment.output_interval=0.01"]
+        out.append((f"phototaxis, {phototaxis:g} s, summaries and plots", ["phototaxis", *span]))
+        out.append((f"phototaxis, {phototaxis:g} s, summaries", ["phototaxis", "--no-plot", *span]))
+    return out
+
+
+def measure(args: list[str], nc: Path) -> dict:
+    """Run ``cosim run ARGS -o NC`` in a child; its wall time, peak RSS (MB) and what it wrote."""
+    log = nc.with_suffix(".log")
+    t0 = time.perf_counter()
+    with open(log, "w") as sink:
+        proc = subprocess.Popen([*_cosim(), "run", *args, "-o", str(nc)], stdout=sink, stderr=subprocess.STDOUT)
+        _, status, usage = os.wait4(proc.pid, 0)   # the child's own resource usage, its peak RSS
+        proc.returncode = os.waitstatus_to_exitcode(status)
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"cosim run {' '.join(args)} failed:\n{log.read_text()}")
+    return {"wall": wall, "rss_mb": usage.ru_maxrss / 1024,
+            "file_mb": nc.stat().st_size / 2 ** 20 if nc.exists() else 0.0}
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--cycles", type=float, nargs="+", default=[1e3, 1e4, 4e4])
+    ap.add_argument("--cycles", type=float, nargs="*", default=[1e3, 1e4])
+    ap.add_argument("--phototaxis", type=float, default=2000.0, help="simulated s of phototaxis (0: none)")
     ap.add_argument("--out", default=None, help="folder for the files (default: a temporary one, removed)")
+    ap.add_argument("--docs", action="store_true", help="write the table into docs/startup.md")
     args = ap.parse_args(argv)
     folder = Path(args.out or tempfile.mkdtemp(prefix="cosim-memory-"))
     folder.mkdir(parents=True, exist_ok=True)
-    print("| cycles | simulated s | rows | steps | wall s | solve s | peak RSS MB | file MB | lazy mean of actuator.pressure |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    import xarray as xr
-    for cycles in args.cycles:
-        nc = folder / f"memory_{int(cycles)}.nc"
-        proc = subprocess.run([sys.executable, "-c", CHILD, str(cycles), str(nc)], capture_output=True, text=True)
-        if proc.returncode != 0:
-            print(proc.stderr, file=sys.stderr)
-            return 1
-        m = json.loads(proc.stdout.strip().splitlines()[-1])
-        t0 = time.perf_counter()
-        with xr.open_dataset(nc, engine="netcdf4", chunks={"time": 1 << 18}) as ds:
-            lazy = ds["actuator.pressure"].mean().compute().item()
-        lazy_s = time.perf_counter() - t0
-        size = nc.stat().st_size / 2 ** 20
-        print(f"| {int(cycles)} | {cycles * PERIOD:.0f} | {m['rows']} | {m['steps']} | {m['wall']:.2f} | "
-              f"{m['solve']:.2f} | {m['rss_mb']:.0f} | {size:.0f} | {lazy:.1f} Pa ({lazy_s:.2f} s) |")
-        if args.out is None:
-            nc.unlink()
+    lines = [f"load average {os.getloadavg()[0]:.2f} at the start; target: peak RSS < {TARGET_MB} MB", "",
+             "| case | wall s | peak RSS MB | file MB |", "|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
+    for k, (label, run_args) in enumerate(cases(args.cycles, args.phototaxis)):
+        nc = folder / f"case{k}.nc"
+        m = measure(run_args, nc)
+        lines.append(f"| {label} | {m['wall']:.1f} | {m['rss_mb']:.0f} | {m['file_mb']:.0f} |")
+        print(lines[-1], flush=True)
+        for path in folder.glob(f"case{k}*"):
+            if args.out is None:
+                path.unlink()
     if args.out is None:
-        os.rmdir(folder)
+        shutil.rmtree(folder, ignore_errors=True)
+    if args.docs:
+        write_block(DOCS, "memory.py", lines)
     return 0
 
 
