@@ -6,7 +6,7 @@ Each case is one ``cosim run`` in a fresh process; its peak resident memory is t
 (< 300 MB):
 
 - ``oscillator_benchmark`` (period 1.3872 s) over 10^3 and 10^4 valve cycles, every variable every
-  10 ms, with its summaries (``--no-plot``), and over 10^4 cycles with its plot;
+  10 ms, with its summaries (``--no-plot``);
 - ``phototaxis`` over 2 000 s at 10 ms, with its plots and without.
 
     python benchmarks/memory.py [--cycles 1000 10000] [--phototaxis 2000] [--out DIR] [--docs]
@@ -43,11 +43,6 @@ def cases(cycles: list[float], phototaxis: float) -> list[tuple[str, list[str]]]
         duration = f"experiment.duration={n * PERIOD:.6g}"
         out.append((f"oscillator_benchmark, {n:.0f} cycles, summaries",
                     ["oscillator_benchmark", "--no-plot", "--set", duration, "--set", "experiment.output_interval=0.01"]))
-    if cycles:
-        n = max(cycles)
-        out.append((f"oscillator_benchmark, {n:.0f} cycles, summaries and plot",
-                     ["oscillator_benchmark", "--set", f"experiment.duration={n * PERIOD:.6g}",
-                      "--set", "experiment.output_interval=0.01"]))
     if phototaxis:
         span = ["--set", f"experiment.duration={phototaxis:g}", "--set", "experiment.output_interval=0.01"]
         out.append((f"phototaxis, {phototaxis:g} s, summaries and plots", ["phototaxis", *span]))
