@@ -117,6 +117,7 @@ def _print_warnings(caught) -> None:
 
 
 def _cmd_run(args) -> int:
+    # deferred, as every command's layers: numpy and the model stack are not for `cosim --help`
     from cosim.io import scene as scene_io
     from cosim.solver.simulate import run
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
@@ -228,7 +229,7 @@ def _print_summaries(sc, out) -> None:
     a time (a long run is never loaded whole)."""
     from cosim.analysis.oscillation import summaries   # deferred: it reads the file with netCDF4
     from cosim.io.results import StoredResult           # deferred: netCDF4
-    from cosim.solver.simulate import diagnose
+    from cosim.solver.simulate import diagnose          # deferred: the model stack (numpy)
     stored = StoredResult(out)
     with warnings.catch_warnings(record=True) as found:
         warnings.simplefilter("always")
