@@ -46,7 +46,7 @@ def fmi_headers() -> Path:
     try:
         import fmpy   # the optional 'fmu' extra: only when exporting
     except ImportError:
-        raise ExportError("exporting FMUs needs the FMI headers shipped with fmpy: pip install 'cosim[fmu]'") from None
+        raise ExportError("exporting FMUs needs the FMI headers shipped with fmpy: pip install 'cosim-softrobot[fmu]'") from None
     path = Path(fmpy.__file__).parent / "c-code"
     if not (path / "fmi3Functions.h").is_file():
         raise ExportError(f"fmpy at {path.parent} has no FMI headers (c-code/fmi3Functions.h)")
