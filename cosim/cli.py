@@ -194,8 +194,8 @@ READ_BACK_ROWS = 2_000_000
 
 
 def _trajectory_path(sc, png, out) -> Path | None:
-    """A scene with a planar_gait gets a trajectory figure beside its plot: OUT.trajectory.png (the
-    plot's name with .trajectory.png); none with --no-plot."""
+    """A scene with a planar_gait gets a trajectory figure beside its plot, in the plot's format:
+    OUT.trajectory.png for OUT.png (svg, pdf alike); none with --no-plot."""
     if png is None or not any(c.type_name == "planar_gait" for c in sc.components):
         return None
     path = png.with_suffix(".trajectory" + png.suffix)   # the plot's format (png, svg or pdf)
