@@ -21,7 +21,7 @@ from cosim.solver.simulate import build, run
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "experiments"))   # sibling scripts by bare name
 import fmu_valve  # noqa: E402
 
-DURATION = 265.5   # s: 100 cycles of the default scene's 2.655 s period
+DURATION = 265.5   # s: 100 cycles of the oscillator scene's 2.655 s period
 
 
 def measure_pair(scenes: dict, backend: str, repeats: int) -> dict:
@@ -61,7 +61,7 @@ def main(argv=None) -> list[dict]:
         n = args.repeats if backend == "native" else max(1, args.repeats // 3)
         for label, m in measure_pair(scenes, backend, n).items():
             rows.append({"valve": label, "backend": backend, "repeats": n, **m})
-    print(f"Fig. 7 oscillator (default scene), {DURATION:g} s simulated, rtol 1e-6, integration only, runs of the "
+    print(f"Fig. 7 oscillator (oscillator scene), {DURATION:g} s simulated, rtol 1e-6, integration only, runs of the "
           f"two valves interleaved (median; min in brackets)\n")
     print("| valve | backend | runs | wall s | steps | residual calls | Jacobians | events | µs/step | µs/residual |")
     print("|---|---|---|---|---|---|---|---|---|---|")

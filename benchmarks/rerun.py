@@ -1,5 +1,5 @@
 """Rerun cost: the per-run overhead outside IDA after System.bind (new parameter values, same
-structure) for the bundled default scene, on the native backend.
+structure) for the bundled oscillator scene, on the native backend.
 
 overhead = (bind + run wall time) - time inside the solver loop; median of many reruns.
 
@@ -22,7 +22,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=200)
     args = ap.parse_args(argv)
-    sc = scene_io.load(scene_io.bundled("default"), {"experiment": {"duration": "10 s", "output_interval": "50 ms"}})
+    sc = scene_io.load(scene_io.bundled("oscillator"), {"experiment": {"duration": "10 s", "output_interval": "50 ms"}})
     t0 = time.perf_counter()
     base = assemble(sc.components, sc.connections)
     assembly = time.perf_counter() - t0
@@ -39,7 +39,7 @@ def main(argv=None) -> int:
         solves.append(r.attrs["stats"]["solve_time"])
         overheads.append((t2 - t0) - r.attrs["stats"]["solve_time"])
     ms = lambda xs: 1e3 * statistics.median(xs)  # noqa: E731
-    print("| default scene, 10 s | median ms |")
+    print("| oscillator scene, 10 s | median ms |")
     print("|---|---|")
     print(f"| assemble (for comparison) | {1e3 * assembly:.2f} |")
     print(f"| bind | {ms(binds):.3f} |")

@@ -1,5 +1,5 @@
 """Sweep throughput on Dask: the bundled 200-case oscillator sweep (``oscillator_benchmark``: the
-Fig. 7 oscillator of the default scene, 30 s, snap pressure x supply flow) in this process one case
+Fig. 7 oscillator of the oscillator scene, 30 s, snap pressure x supply flow) in this process one case
 after another, then on a LocalCluster of 1 and of 2 worker processes.
 
 Throughput = cases / wall time of ``run_sweep`` (every case computed: ``resume=False``) on a warm

@@ -1,6 +1,6 @@
 """The robot crawling straight ([SM] Fig. S2: about 1 cm per actuation cycle), no modules.
 
-The bundled ``crawler`` scene: the pump and bistable valve of the default scene drive the
+The bundled ``crawler`` scene: the pump and bistable valve of the oscillator scene drive the
 force-balance actuator (HGO tube), which stretches the 4 x 14 kirigami body on two anisotropic
 frictional contacts (planar gait). Runs the body as a table and as the lattice in the DAE, side by
 side, writes ``crawl_straight_<fidelity>.nc`` and ``crawl_straight.png`` and prints, per fidelity,

@@ -27,14 +27,14 @@ FMU_VALVE = ('[components.valve]\ntype = "fmu"\nparams = {{ path = "{path}", int
 
 def export_valve(folder: Path, fmi_version: int) -> Path:
     from cosim.fmi.exporter import export_fmu
-    return export_fmu(scenes.bundled("default"), folder / f"valve{fmi_version}.fmu", components=["valve"],
+    return export_fmu(scenes.bundled("oscillator"), folder / f"valve{fmi_version}.fmu", components=["valve"],
                       fmi_version=fmi_version)
 
 
 def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30.0, rtol=1e-6) -> scenes.Scene:
-    """The default scene with its valve replaced by the FMU at ``path``, the connections renamed to the
+    """The oscillator scene with its valve replaced by the FMU at ``path``, the connections renamed to the
     FMU's variables (the atmosphere's pressure, an output of parameters only, is held by the block)."""
-    text = scenes.bundled("default").read_text()
+    text = scenes.bundled("oscillator").read_text()
     extra = f', communication_step = "{step} s"' if step else ""
     text = re.sub(r'\[components\.valve\]\ntype = "bistable_valve"\nparams = \{[^\n]*\}\n',
                   FMU_VALVE.format(path=path, interface=interface, extra=extra), text)
@@ -46,7 +46,7 @@ def with_fmu_valve(path: Path, interface="ModelExchange", step=None, duration=30
 
 def export_oscillator(folder: Path, fmi_version: int) -> Path:
     from cosim.fmi.exporter import export_fmu
-    return export_fmu(scenes.bundled("default"), folder / f"oscillator{fmi_version}.fmu", fmi_version=fmi_version)
+    return export_fmu(scenes.bundled("oscillator"), folder / f"oscillator{fmi_version}.fmu", fmi_version=fmi_version)
 
 
 def oscillator_fmu_scene(path: Path, interface="ModelExchange", step=None, duration=30.0, rtol=1e-6):
@@ -62,7 +62,7 @@ def oscillator_fmu_scene(path: Path, interface="ModelExchange", step=None, durat
 
 
 def native_scene(duration=30.0, rtol=1e-6) -> scenes.Scene:
-    return scenes.load(scenes.bundled("default"), overrides={"solver": {"rtol": rtol},
+    return scenes.load(scenes.bundled("oscillator"), overrides={"solver": {"rtol": rtol},
                                                             "experiment": {"duration": f"{duration} s"}})
 
 

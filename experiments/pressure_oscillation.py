@@ -2,7 +2,7 @@
 
 A constant air supply (pump, ~1.5 mL/s) inflates the actuator until the bistable valve snaps
 open at P_c = 22 kPa and vents it down to P_r = 12 kPa: a sawtooth with a slow rise and a fast
-fall. Runs the bundled default scene with both valve fidelities, writes
+fall. Runs the bundled oscillator scene with both valve fidelities, writes
 ``pressure_oscillation_<fidelity>.nc`` and ``pressure_oscillation.png`` (in the current folder,
 or --out DIR) and prints period, trough, peak, rise and fall times.
 
@@ -30,7 +30,7 @@ def main(argv=None) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results, metrics = {}, {}
     for fidelity in ("switch", "membrane"):
-        scene = load(bundled("default"), {
+        scene = load(bundled("oscillator"), {
             "experiment": {"duration": args.duration, "output_interval": "1 ms"},
             "components": {"valve": {"params": {"fidelity": fidelity}}}})
         res = cosim.run(scene)

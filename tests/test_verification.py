@@ -127,7 +127,7 @@ def test_hysteresis_oscillator_period_is_the_sum_of_two_quadratures(backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
-@pytest.mark.parametrize("scene_name, fidelity", [("default", "switch"), ("oscillator_benchmark", "switch"),
+@pytest.mark.parametrize("scene_name, fidelity", [("oscillator", "switch"), ("oscillator_benchmark", "switch"),
                                                   ("oscillator_benchmark", "membrane")],
                          ids=["pump-switch", "source-switch", "source-membrane"])
 def test_air_mass_is_conserved(backend, scene_name, fidelity):
@@ -138,7 +138,7 @@ def test_air_mass_is_conserved(backend, scene_name, fidelity):
                                     "components": {"valve": {"params": {"fidelity": fidelity}}}})
     res = cosim.run(sc, backend=backend)
     m = series(res, "actuator.mass")
-    supplied = series(res, "pump.mass_supplied" if scene_name == "default" else "supply.mass_supplied")
+    supplied = series(res, "pump.mass_supplied" if scene_name == "oscillator" else "supply.mass_supplied")
     vented = series(res, "atmosphere.mass_received")
     assert vented[-1] > 0.5 * supplied[-1] > 0  # several cycles of real through-flow
     imbalance = (m - m[0]) - (supplied - vented)
@@ -148,7 +148,7 @@ def test_air_mass_is_conserved(backend, scene_name, fidelity):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_actuator_gas_law_holds_at_every_output(backend):
-    res = solve(cosim.io.scene.bundled("default").read_text(), backend)
+    res = solve(cosim.io.scene.bundled("oscillator").read_text(), backend)
     p, m, vol = (series(res, n) for n in ("actuator.pressure", "actuator.mass", "actuator.volume"))
     # isothermal: p V = m R T (residual row of the DAE, satisfied to the Newton tolerance)
     assert np.abs(p * vol - m * R * T).max() / (PA * 13e-6) < 1e-6

@@ -104,11 +104,15 @@ class Scene:
     data: dict = field(default_factory=dict)    # the scene as read, with the overrides merged in
 
 
+#: bundled names that stand for another bundled scene: ``default`` is the scene ``make run`` runs
+ALIASES = {"default": "phototaxis"}
+
+
 def bundled(name: str = "default") -> Path:
-    """Path of a scene shipped with the package (``cosim/scenes/NAME.toml``)."""
-    path = BUNDLED / f"{name}.toml"
+    """Path of a scene shipped with the package (``cosim/scenes/NAME.toml``, or an alias of one)."""
+    path = BUNDLED / f"{ALIASES.get(name, name)}.toml"
     if not path.exists():
-        choices = ", ".join(sorted(p.stem for p in BUNDLED.glob("*.toml")))
+        choices = ", ".join(sorted([*ALIASES, *(p.stem for p in BUNDLED.glob("*.toml"))]))
         raise SceneError([("scene", f"no bundled scene {name!r} (bundled: {choices})")])
     return path
 

@@ -4,7 +4,7 @@ on a Dask cluster; one labelled xarray Dataset of per-case metrics.
 A sweep file (TOML)::
 
     [sweep]
-    scene = "default"                 # a bundled scene, or a scene file (relative to this file)
+    scene = "oscillator"              # a bundled scene, or a scene file (relative to this file)
     metrics = ["period", "rise_time", "fall_time", "peak", "trough"]   # cosim.analysis.metrics
     series = false                    # true: keep each case's time series ([experiment] record), or a list
     imports = []                      # modules registering more metrics (imported by every worker too)

@@ -206,7 +206,7 @@ def _strings(problems, key, value) -> list[str]:
 
 def _base_scene(problems, table, overrides, folder, connect=None):
     """The base scene with [set] merged in and the [[connect]] connections added, loaded (so checked)."""
-    name = table.get("scene", "default")
+    name = table.get("scene", "oscillator")
     if not isinstance(name, str) or not name.strip():
         problems.append(("sweep.scene", f"{name!r}: expected a bundled scene name or a scene file"))
         return None, "", ""

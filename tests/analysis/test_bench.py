@@ -18,7 +18,7 @@ from cosim.io.scene import bundled, load
 
 
 def oscillator():
-    return load(bundled("default"), {"experiment": {"duration": "10 s"}})
+    return load(bundled("oscillator"), {"experiment": {"duration": "10 s"}})
 
 
 def test_errors_fall_with_the_tolerance():

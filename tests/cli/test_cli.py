@@ -11,7 +11,7 @@ import pytest
 
 from cosim.io import scene
 
-DEFAULT = scene.bundled("default").read_text()
+DEFAULT = scene.bundled("oscillator").read_text()
 SHORT = 'experiment.duration="3 s"'
 
 
@@ -80,11 +80,11 @@ def test_bad_wiring_and_bad_set_exit_cleanly(env, tmp_path):
     assert_clean_failure(proc)
     assert "valve.p_out" in proc.stderr and "not connected" in proc.stderr
 
-    proc = cosim(env, tmp_path, "run", "default", "--set", 'components.valve.params.snap_pressure="25 m"')
+    proc = cosim(env, tmp_path, "run", "oscillator", "--set", 'components.valve.params.snap_pressure="25 m"')
     assert_clean_failure(proc)
     assert "components.valve.params.snap_pressure: '25 m'" in proc.stderr
 
-    proc = cosim(env, tmp_path, "run", "default", "--set", "solver.rtol=1", "--set", "solver.rtol.x=2")
+    proc = cosim(env, tmp_path, "run", "oscillator", "--set", "solver.rtol=1", "--set", "solver.rtol.x=2")
     assert_clean_failure(proc)
 
     proc = cosim(env, tmp_path, "run", "no_such_scene")
@@ -94,7 +94,7 @@ def test_bad_wiring_and_bad_set_exit_cleanly(env, tmp_path):
 
 @pytest.mark.slow
 def test_run_with_stats_then_plot(env, tmp_path):
-    proc = cosim(env, tmp_path, "run", scene.bundled("default"), "-o", "out.nc", "--stats", "--set", SHORT)
+    proc = cosim(env, tmp_path, "run", scene.bundled("oscillator"), "-o", "out.nc", "--stats", "--set", SHORT)
     assert proc.returncode == 0, proc.stderr
     assert "Traceback" not in proc.stderr
     assert (tmp_path / "out.nc").is_file() and (tmp_path / "out.png").is_file()
@@ -121,7 +121,7 @@ def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
 
 @pytest.mark.slow
 def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
-    proc = cosim(env, tmp_path, "run", "default", "-o", "stop.nc", "--stats", "--no-plot",
+    proc = cosim(env, tmp_path, "run", "oscillator", "-o", "stop.nc", "--stats", "--no-plot",
                  "--set", SHORT, "--set", "solver.max_num_steps=2")
     assert proc.returncode == 2, proc.stderr
     assert "Traceback" not in proc.stderr

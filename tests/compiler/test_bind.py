@@ -15,7 +15,7 @@ NEW = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "pump.flow_rat
 
 
 def _default(overrides=None):
-    return scene_io.load(scene_io.bundled("default"), overrides)
+    return scene_io.load(scene_io.bundled("oscillator"), overrides)
 
 
 def _fresh():

@@ -267,7 +267,7 @@ def test_fig_s18_strain_is_steady_about_100_s_after_on_and_zero_within_160_s_aft
 # -- structure and refusals -------------------------------------------------------------------
 
 def test_a_scene_without_materials_has_no_thermal_states():
-    plain = build(load(bundled("default")))
+    plain = build(load(bundled("oscillator")))
     assert not [v.name for v in plain.variables if v.name.endswith(".temperature") and v.kind == "state"]
     assert not [v.name for v in plain.variables if "uptake" in v.name]
     with_film = build(bench())

@@ -149,14 +149,14 @@ def test_unconnected_temperature_input_is_the_environment_temperature():
 
 
 TEMPERATURE_WIRING = {
-    "default": [("actuator.temperature", "valve.temperature_in"), ("atmosphere.temperature", "valve.temperature_out")],
+    "oscillator": [("actuator.temperature", "valve.temperature_in"), ("atmosphere.temperature", "valve.temperature_out")],
     "oscillator_benchmark": [("actuator.temperature", "valve.temperature_in"),
                              ("atmosphere.temperature", "valve.temperature_out"),
                              ("supply.temperature", "inlet.temperature_a"), ("actuator.temperature", "inlet.temperature_b")],
 }
 
 
-@pytest.mark.parametrize("name", ["default", "oscillator_benchmark"])
+@pytest.mark.parametrize("name", ["oscillator", "oscillator_benchmark"])
 def test_bundled_scenes_keep_their_results_with_the_temperature_wiring(name):
     # Everything at one temperature: the unconnected temperature inputs are the environment's
     # 20 degC, and wiring the chambers' and nodes' gas temperatures into the ISO 6358 law instead

@@ -35,7 +35,7 @@ RAMP = 2.0   # valve test: 0 -> 30 kPa -> 0 gauge over 2 RAMP
 
 def _oscillator(fidelity):
     over = {"components": {"valve": {"params": {"fidelity": fidelity}}}}
-    return load(bundled("default"), over)
+    return load(bundled("oscillator"), over)
 
 
 def _valve_scene(fidelity="switch"):
@@ -206,7 +206,7 @@ def test_parameters_set_before_initialisation_are_the_bound_native_run(built):
     scene, path = built["osc-switch-3"]
     values = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "actuator.half_pressure": 13e3,
               "valve.open_conductance": 2.5e-10}
-    ref = cosim.run(load(bundled("default"), {"components": {
+    ref = cosim.run(load(bundled("oscillator"), {"components": {
         "valve": {"params": {"fidelity": "switch", "snap_pressure": 20e3, "reset_pressure": 11e3,
                              "open_conductance": 2.5e-10}},
         "actuator": {"params": {"half_pressure": 13e3}}}}))

@@ -167,7 +167,7 @@ def test_without_fmpy_the_cli_says_what_to_install_and_other_scenes_run(good, tm
                        capture_output=True, text=True, env=env, cwd=tmp_path, timeout=120)
     assert p.returncode == 2, p.stderr
     assert "pip install '.[fmu]'" in p.stderr and "Traceback" not in p.stderr
-    q = subprocess.run([sys.executable, "-m", "cosim", "run", "default", "-o", str(tmp_path / "d.nc"),
+    q = subprocess.run([sys.executable, "-m", "cosim", "run", "oscillator", "-o", str(tmp_path / "d.nc"),
                         "--set", 'experiment.duration="1 s"'], capture_output=True, text=True, env=env,
                        cwd=tmp_path, timeout=120)
     assert q.returncode == 0, q.stderr

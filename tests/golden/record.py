@@ -43,7 +43,7 @@ GOLDEN = HERE / "golden.json"
 # folder), {record} (this file); every command runs in the repository root
 
 SCENE_HORIZONS = {   # bundled scene -> (duration native, duration reference) in s (TOML floats)
-    "default": (10.0, 10.0),                # covers the first valve openings (period ~ 4 s)
+    "oscillator": (10.0, 10.0),             # covers the first valve openings (period ~ 4 s)
     "crawler": (3.0, 3.0),                  # two valve events
     "lce_kinetics": (260.0, 260.0),         # covers the lamps switching off at 240 s
     "oscillator_benchmark": (3.0, 3.0),     # one full valve cycle (period 1.39 s)
@@ -76,7 +76,7 @@ SKIPPED = {
 
 #: FMU cases: (scene, FMI version, stop time s, output grid s)
 FMUS = [("oscillator_benchmark", 3, 3.0, 0.01), ("oscillator_benchmark", 2, 3.0, 0.01),
-        ("default", 3, 10.0, 0.01)]
+        ("oscillator", 3, 10.0, 0.01)]
 
 # numeric attributes left out: wall clocks, the compile cache, anything about dates, hosts and paths
 ATTR_EXCLUDE = re.compile(r"wall|elapsed|cpu|clock|assembly_time|solve_time|record_time|build_time|"

@@ -1,4 +1,4 @@
-"""Property-based attack on the scene boundary (hypothesis): the bundled default scene with random
+"""Property-based attack on the scene boundary (hypothesis): the bundled oscillator scene with random
 mutations -- any key, any depth, any kind of value -- run through the command line.
 
 Invariants, whatever the mutation: the command returns 0 or 2 (never a traceback), a refused scene
@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings, strategies as st
 from cosim.cli import main
 from cosim.io.scene import bundled
 
-BASE = tomllib.loads(bundled("default").read_text())
+BASE = tomllib.loads(bundled("oscillator").read_text())
 
 
 def _paths(table, prefix=()):

@@ -17,7 +17,7 @@ from cosim.compiler.assembly import assemble
 from cosim.core.component import Component, Equations, param
 from cosim.core.errors import SceneError
 
-DEFAULT = scene.bundled("default").read_text()
+DEFAULT = scene.bundled("oscillator").read_text()
 BENCHMARK = scene.bundled("oscillator_benchmark").read_text()
 
 VALVE = "components.valve.params"
@@ -49,7 +49,7 @@ def _assert_reported(problems, key: str, fragments) -> None:
 
 # -- happy path --------------------------------------------------------------------------
 
-@pytest.mark.parametrize("name", ["default", "oscillator_benchmark"])
+@pytest.mark.parametrize("name", ["oscillator", "oscillator_benchmark"])
 def test_bundled_scenes_load_and_assemble(name):
     sc = scene.load(scene.bundled(name))
     assert sc.components and sc.connections
@@ -60,9 +60,9 @@ def test_bundled_scenes_load_and_assemble(name):
 
 
 def test_default_scene_values_are_si():
-    sc = scene.load(scene.bundled("default"))
+    sc = scene.load(scene.bundled("oscillator"))
     comps = {c.name: c for c in sc.components}
-    assert sc.name == "pressure_oscillation"
+    assert sc.name == "oscillator"
     assert comps["actuator"].params.rest_volume == 1e-05          # "10 mL"
     assert comps["actuator"].params.rest_length == 0.14            # "14 cm"
     assert comps["pump"].params.flow_rate == 1.5e-06               # "1.5 mL/s"

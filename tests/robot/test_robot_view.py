@@ -75,13 +75,13 @@ to = "{b}"
 
 @pytest.fixture(scope="module")
 def runs(tmp_path_factory):
-    """The turning robot and the default scene (no gait), both through ``cosim run``."""
+    """The turning robot and the oscillator scene (no gait), both through ``cosim run``."""
     d = tmp_path_factory.mktemp("robot_view")
     (d / "turning.toml").write_text(SCENE)
     with pytest.MonkeyPatch.context() as mp:
         mp.setitem(registry.COMPONENTS, "prescribed_stroke", PrescribedStroke)
         assert cli.main(["run", str(d / "turning.toml"), "-o", str(d / "turning.nc")]) == 0
-    assert cli.main(["run", "default", "--set", 'experiment.duration="0.2 s"', "-o", str(d / "valve.nc")]) == 0
+    assert cli.main(["run", "oscillator", "--set", 'experiment.duration="0.2 s"', "-o", str(d / "valve.nc")]) == 0
     return d
 
 

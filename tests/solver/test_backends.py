@@ -13,8 +13,8 @@ from cosim.io.scene import bundled, load, loads
 import scenes
 
 CASES = {
-    "default-switch": lambda: load(bundled("default"), {"experiment": {"duration": 15.0}}),
-    "default-membrane": lambda: load(bundled("default"), {
+    "default-switch": lambda: load(bundled("oscillator"), {"experiment": {"duration": 15.0}}),
+    "default-membrane": lambda: load(bundled("oscillator"), {
         "experiment": {"duration": 15.0}, "components": {"valve": {"params": {"fidelity": "membrane"}}}}),
     "benchmark-switch-rtol1e-4": lambda: load(bundled("oscillator_benchmark"), {"solver": {"rtol": 1e-4}}),
     "benchmark-membrane": lambda: load(bundled("oscillator_benchmark"), {
@@ -49,7 +49,7 @@ def test_backends_take_the_same_steps_and_agree(case):
 
 
 def test_scene_outputs_are_the_same_expression_in_both_backends():
-    sc = load(bundled("default"), {"experiment": {"duration": 5.0}})
+    sc = load(bundled("oscillator"), {"experiment": {"duration": 5.0}})
     native = cosim.run(sc, backend="native")
     ref = cosim.run(sc, backend="reference")
     for name in ("valve.mass_flow", "actuator.gauge_pressure", "valve.is_open"):
@@ -64,7 +64,7 @@ def test_inconsistent_algebraic_guesses_are_made_consistent_by_calc_ic(backend):
     # algebraics (pressure, extension) and all derivatives: a 30 % wrong pressure guess and a zero
     # extension guess at 20 kPa must come back as the gas law and the extension law say.
     from cosim.solver.simulate import build
-    sc = load(bundled("default"), {"experiment": {"duration": 0.5},
+    sc = load(bundled("oscillator"), {"experiment": {"duration": 0.5},
                                    "components": {"actuator": {"params": {"initial_pressure": "121.325 kPa"}}}})
     system = build(sc)
     good = cosim.run(sc, system=system, backend=backend)

@@ -71,7 +71,7 @@ def test_auto_takes_it_for_the_lattice_only(lattice):
     table = build(load(bundled("crawler"), {"components": {"gait": {"params": POINT_FEET}}}))
     assert block_plan.for_system(table) is None and choose_linear_solver(table)[0] == "dense"
     with pytest.raises(SceneError, match="solver.linear_solver.*'block'"):
-        cosim.run(load(bundled("default"), {"solver": {"linear_solver": "block"}}))
+        cosim.run(load(bundled("oscillator"), {"solver": {"linear_solver": "block"}}))
 
 
 def _jacobian_values(system, seed, cj=50.0):

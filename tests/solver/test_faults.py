@@ -189,7 +189,7 @@ def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, caps
     (tmp_path / "binary.toml").write_bytes(bytes(range(256)) * 8)
     (tmp_path / "latin1.toml").write_bytes('[meta]\nname = "caf\xe9"\n'.encode("latin-1"))
     (tmp_path / "deep.toml").write_text("x = " + "[" * 5000 + "]" * 5000)
-    (tmp_path / "utf16.toml").write_text(bundled("default").read_text(), encoding="utf-16")
+    (tmp_path / "utf16.toml").write_text(bundled("oscillator").read_text(), encoding="utf-16")
     for name, fragment in (("binary.toml", "not UTF-8"), ("latin1.toml", "not UTF-8"), ("deep.toml", "too deeply")):
         assert main(["run", str(tmp_path / name), "-o", str(tmp_path / "o.nc")]) == 2
         err = capsys.readouterr().err
@@ -254,7 +254,7 @@ def test_bind_applies_the_same_plausibility():
     from cosim.io import scene as scene_io
     from cosim.compiler.assembly import assemble
     from cosim.core.errors import SceneError
-    sc = scene_io.load(scene_io.bundled("default"))
+    sc = scene_io.load(scene_io.bundled("oscillator"))
     system = assemble(sc.components, sc.connections)
     with pytest.raises(SceneError, match="plausible range"):
         system.bind({"valve.snap_pressure": 22e6})
@@ -278,7 +278,7 @@ def test_an_unknown_backend_is_refused_by_the_python_api():
     from cosim.core.errors import SceneError
     from cosim.solver.simulate import run
     with pytest.raises(SceneError, match="solver.backend"):
-        run(scene_io.load(scene_io.bundled("default")), backend="fortran")
+        run(scene_io.load(scene_io.bundled("oscillator")), backend="fortran")
 
 
 def test_the_progress_bar_shows_on_a_terminal_only(monkeypatch, capsys):
@@ -294,7 +294,7 @@ def test_the_progress_bar_shows_on_a_terminal_only(monkeypatch, capsys):
 def test_a_loose_rtol_is_warned_about():
     from cosim.io import scene as scene_io
     with pytest.warns(UserWarning, match="above 1e-3"):
-        scene_io.load(scene_io.bundled("default"), {"solver": {"rtol": 0.01}})
+        scene_io.load(scene_io.bundled("oscillator"), {"solver": {"rtol": 0.01}})
 
 
 @pytest.mark.slow
@@ -312,7 +312,7 @@ def test_the_membrane_crossings_count_for_the_chatter_guard():
     from cosim.io import scene as scene_io
     from cosim.compiler.assembly import assemble
     from cosim.solver.problem import make_problem
-    sc = scene_io.load(scene_io.bundled("default"), {"components": {"valve": {"params": {"fidelity": "membrane"}}}})
+    sc = scene_io.load(scene_io.bundled("oscillator"), {"components": {"valve": {"params": {"fidelity": "membrane"}}}})
     system = assemble(sc.components, sc.connections)
     pb = make_problem(system, sc.solver, 1.0, 0.1)
     groups = {ev.name: int(g) for ev, g in zip(system.events, pb.chatter_groups) if ev.component == "valve"}

@@ -988,7 +988,7 @@ def test_a_damaged_cached_driver_object_is_rebuilt(tmp_path, monkeypatch):
     from cosim.solver.native import backend as native_backend
     from cosim.io.scene import bundled, load
     monkeypatch.setenv("COSIM_CACHE_DIR", str(tmp_path))
-    scene = load(bundled("default"), {"experiment": {"duration": "1 s"}})
+    scene = load(bundled("oscillator"), {"experiment": {"duration": "1 s"}})
     first = cosim.run(scene)
     assert first.attrs["stats"]["backend"] == "native"
     objects = sorted(tmp_path.rglob("driver_*.o"))

@@ -106,4 +106,4 @@ def test_a_failure_after_restarts_names_them():
 @pytest.mark.parametrize("bad", [-1, 1.5, True, "ten"])
 def test_max_recoveries_must_be_a_count(bad):
     with pytest.raises(SceneError, match="solver.max_recoveries"):
-        load(bundled("default"), {"solver": {"max_recoveries": bad}})
+        load(bundled("oscillator"), {"solver": {"max_recoveries": bad}})

@@ -15,7 +15,7 @@ from cosim.io.scene import bundled, load
 
 
 def short_default(**extra):
-    return load(bundled("default"), {"experiment": {"duration": 6.0}, **extra})
+    return load(bundled("oscillator"), {"experiment": {"duration": 6.0}, **extra})
 
 
 def test_dataset_has_units_long_names_modes_events_and_stats(tmp_path):
@@ -69,7 +69,7 @@ def test_pressure_oscillation_experiment_runs(tmp_path, monkeypatch, capsys):
 
 def test_fig7_oscillator_is_a_sawtooth_between_reset_and_snap():
     from cosim.analysis.oscillation import cycle_metrics
-    res = cosim.run(load(bundled("default"), {"experiment": {"output_interval": "1 ms"}}))
+    res = cosim.run(load(bundled("oscillator"), {"experiment": {"output_interval": "1 ms"}}))
     m = cycle_metrics(res, "valve", "actuator.gauge_pressure")
     # [SM] "Operational principle": the pressure oscillates with a 12 kPa minimum; P_c = 22 kPa (docs/facts.md Gaps 4)
     assert m.trough == pytest.approx(12e3, abs=20) and m.peak == pytest.approx(22e3, abs=20)

@@ -67,7 +67,7 @@ def _entry_nodes(system):
 
 @pytest.fixture(scope="module")
 def serial():
-    sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
+    sc = cosim.io.scene.load(cosim.io.scene.bundled("oscillator"))
     system = cosim.compiler.assembly.assemble(sc.components, sc.connections)
     assert system.functions.jacobian, "the default scene has Jacobian entries"
     return sc, system, system.c_source, jacobian_entries(system)
@@ -94,7 +94,7 @@ def test_concurrent_loads_and_assemblies_equal_the_serial_one(serial, round_):
     _, system0, c_source, jac = serial
 
     def load_and_assemble(k):
-        sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
+        sc = cosim.io.scene.load(cosim.io.scene.bundled("oscillator"))
         return cosim.compiler.assembly.assemble(sc.components, sc.connections)
 
     for system in run_together(load_and_assemble):
@@ -104,7 +104,7 @@ def test_concurrent_loads_and_assemblies_equal_the_serial_one(serial, round_):
 @pytest.mark.slow
 def test_concurrent_assemblies_without_a_serial_system_alive_agree():
     # nothing keeps the nodes alive between rounds: the threads race to create every node afresh
-    sc = cosim.io.scene.load(cosim.io.scene.bundled("default"))
+    sc = cosim.io.scene.load(cosim.io.scene.bundled("oscillator"))
     for _ in range(3):
         gc.collect()
         systems = run_together(lambda k: cosim.compiler.assembly.assemble(sc.components, sc.connections))
