@@ -1,4 +1,4 @@
-# Quick start: `make run` solves the bundled phototaxis scene (the robot turning toward a lamp), `make test` runs the
+# Quick start: `make run` solves the bundled default scene (phototaxis: the robot turning toward a lamp), `make test` runs the
 # whole test suite (and lists the 20 slowest tests), `make test-fast` skips the tests marked slow (under a minute).
 # Both create the local virtual environment (.venv) on first use.
 PYTHON ?= python3
@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/cosim run phototaxis --stats
+	$(BIN)/cosim run --stats
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q --durations=20

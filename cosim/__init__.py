@@ -1,11 +1,32 @@
-"""cosim: lumped-parameter co-simulation of electronics-free soft robots (SUNDIALS IDA)."""
+"""cosim: lumped-parameter co-simulation of electronics-free soft robots (SUNDIALS IDA).
+
+The Python API (:mod:`cosim.api`, docs/api.md)::
+
+    import cosim
+    result = cosim.run("phototaxis", set={"experiment.duration": "20 s"})
+    result.dataset, result.events, result.stats
+    result.plot("phototaxis.png")
+    result.save("phototaxis.nc")
+    cosim.scenes(), cosim.component_types(), cosim.load_scene("oscillator", set={"solver.rtol": 1e-8})
+
+(The component types are ``cosim.component_types()``: ``cosim.components`` is the package of the physics.)
+"""
 
 from cosim.core.version import __version__
 
-__all__ = ["__version__", "run"]
+#: the names of cosim.api offered here, imported on first use
+API = ("run", "load_scene", "scenes", "component_types", "component_type", "Result", "RecordedEvent",
+       "ComponentInfo", "ParameterInfo")
+
+__all__ = ["__version__", *API]
 
 
-def run(scene, **kwargs):
-    """Solve a scene (a path or a :class:`cosim.io.scene.Scene`); see :func:`cosim.solver.simulate.run`."""
-    from cosim.solver.simulate import run as _run
-    return _run(scene, **kwargs)
+def __getattr__(name: str):
+    if name in API:
+        from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
+        return getattr(api, name)
+    raise AttributeError(f"module 'cosim' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *API})

@@ -1,5 +1,6 @@
 """The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim animate OUT.nc``,
-``cosim sweep SWEEP.toml``, ``cosim bench [SCENE]``, ``cosim export-fmu``."""
+``cosim sweep SWEEP.toml``, ``cosim bench [SCENE]``, ``cosim export-fmu``; and what there is: ``cosim scenes``,
+``cosim components``, ``cosim info TYPE``, ``cosim check [SCENE]``, ``cosim --version``."""
 
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ from pathlib import Path
 
 from cosim.analysis.oscillation import cycle_summary
 from cosim.core.errors import CosimError, Interrupted
+from cosim.core.version import __version__
 from cosim.io.files import check_target, safe_name, same_file
 
 STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters", "nonlin_conv_fails",
@@ -25,6 +27,9 @@ STATS_ORDER = ("steps", "res_evals", "jac_evals", "lin_res_evals", "nonlin_iters
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description="Simulate electronics-free soft robots "
                                 "(one DAE per scene, solved with SUNDIALS IDA).")
+    p.epilog = EXIT_CODES
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+    p.add_argument("--version", action="version", version=f"cosim {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
     r = sub.add_parser("run", help="solve a scene and write a netCDF file and a PNG plot")
     r.add_argument("scene", nargs="?", default=None,
@@ -49,7 +54,8 @@ def _parser() -> argparse.ArgumentParser:
     an.add_argument("--speed", type=float, default=1.0,
                     help="simulated seconds per second of GIF (default 1; at most 300 frames: a longer run plays "
                          "faster)")
-    sub.add_parser("scenes", help="list the bundled scenes")
+    sub.add_parser("scenes", help="list the bundled scenes with their descriptions")
+    _add_discovery_commands(sub)
     sw = sub.add_parser("sweep", help="run a design sweep (grids, Monte Carlo) on Dask: one results dataset")
     sw.add_argument("sweep", help="sweep TOML file, or the name of a bundled sweep (cosim/scenes/sweeps/)")
     sw.add_argument("-o", "--output", help="netCDF file of the results (default: <sweep name>.nc in the current "
@@ -87,15 +93,31 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+EXIT_CODES = """exit codes:
+  0    done
+  2    a usage error, bad input (a scene or --set problem, a missing or unwritable file), a failed solve
+       ("error: solver stopped ...", partial results kept) or a run stopped by --max-wall
+  130  interrupted by Ctrl-C or SIGTERM (partial results kept)"""
+
+
+def _add_discovery_commands(sub) -> None:
+    """The commands that tell what there is: component types, one type's declarations, a scene checked."""
+    sub.add_parser("components", help="list the component types a scene may name, with one line each")
+    info = sub.add_parser("info", help="one component type: its parameters (unit, default, bounds, source), "
+                          "inputs and outputs")
+    info.add_argument("type", metavar="TYPE", help="a component type, as a scene's type = \"...\"")
+    ck = sub.add_parser("check", help="validate and assemble a scene without solving it: its unknowns, events "
+                        "and what would be recorded")
+    ck.add_argument("scene", nargs="?", default=None,
+                    help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
+    ck.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scene value (VALUE is TOML), as for 'cosim run'")
+
+
 def _scene_path(arg: str | None) -> Path:
     """A scene file (a .toml name, an existing file or a path), else the name of a bundled scene."""
-    from cosim.io import scene as scene_io
-    if arg is None:
-        return scene_io.bundled("default")
-    path = Path(arg)
-    if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
-        return path
-    return scene_io.bundled(arg)
+    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
+    return api.scene_path(arg)
 
 
 def _print_stats(result) -> None:
@@ -293,6 +315,78 @@ def _cmd_export_fmu(args) -> int:
     return 0
 
 
+def _cmd_scenes(args) -> int:
+    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
+    listed = api.scenes()
+    width = max(map(len, listed))
+    for name, description in listed.items():
+        print(f"{name:<{width}}  {description}")
+    return 0
+
+
+def _cmd_components(args) -> int:
+    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
+    listed = api.component_types()
+    width = max(map(len, listed))
+    for name, info in listed.items():
+        print(f"{name:<{width}}  {info.summary}")
+    print("\n'cosim info TYPE' lists a type's parameters, inputs and outputs")
+    return 0
+
+
+def _cmd_info(args) -> int:
+    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
+    info = api.component_type(args.type)
+    print(f"{info.type}: {info.summary}")
+    if info.note:
+        print(f"  ({info.note})")
+    print("parameters (SI units):" if info.parameters else "parameters: none")
+    for p in info.parameters.values():
+        default = "required" if p.required else f"default {p.default!r}"
+        limits = "; " + (f"one of {', '.join(map(repr, p.choices))}" if p.choices else p.bounds) \
+            if p.choices or p.bounds else ""
+        print(f"  {p.name} [{p.unit or 'text'}]: {default}{limits}: {p.doc}"
+              + (f" (source: {p.source})" if p.source else ""))
+    for title, items in (("inputs", info.inputs), ("outputs", info.outputs)):
+        if not info.note:
+            print(f"{title}:" if items else f"{title}: none")
+        for v in items:
+            print(f"  {v.name} [{v.unit}]: {v.description}")
+    return 0
+
+
+def _cmd_check(args) -> int:
+    from cosim.io import scene as scene_io   # deferred: the scene loader imports the unit registry
+    from cosim.solver.simulate import build, columns   # deferred: the solver is heavy
+    with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol
+        warnings.simplefilter("always")
+        sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
+    _print_warnings(load_warnings)
+    system = build(sc)
+    kinds = [v.kind for v in system.variables]
+    print(f"scene {sc.name} ({sc.path}): {sc.description}")
+    print(f"  {len(sc.components)} components, {len(sc.connections)} connections")
+    print(f"  {system.n} unknowns: {kinds.count('state')} states, {kinds.count('algebraic')} algebraic")
+    _print_events(system)
+    recorded = columns(system, sc.experiment.record)
+    print(f"  {len(recorded)} variables recorded every {sc.experiment.output_interval:g} s over "
+          f"{sc.experiment.duration:g} s:")
+    for c in recorded:
+        size = f"[{c.spec.size}]" if c.spec.size is not None else ""
+        print(f"    {c.spec.name}{size} [{c.spec.unit}] ({c.spec.kind})")
+    print("ok: the scene is valid and assembles (nothing was solved)")
+    return 0
+
+
+def _print_events(system) -> None:
+    """The events a run watches: each component's root events (with their direction) and scheduled ones."""
+    print(f"  {system.n_root_events} events, {len(system.events) - system.n_root_events} scheduled:")
+    direction = {1: "rising", -1: "falling", 0: "either way"}
+    for ev in system.events:
+        when = f"at t = {ev.time:g} s" if ev.time is not None else direction.get(ev.direction, str(ev.direction))
+        print(f"    {ev.component}.{ev.name} ({when})")
+
+
 def _cmd_plot(args) -> int:
     from cosim.io.plot import plot_dataset
     from cosim.io.results import read_dataset
@@ -377,24 +471,12 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _dispatch(args) -> int:
+    commands = {"run": _cmd_run, "plot": _cmd_plot, "animate": _cmd_animate, "sweep": _cmd_sweep,
+                "export-fmu": _cmd_export_fmu, "bench": _cmd_bench, "scenes": _cmd_scenes,
+                "components": _cmd_components, "info": _cmd_info, "check": _cmd_check}
     try:
-        if args.command == "run":
-            return _cmd_run(args)
-        if args.command == "plot":
-            return _cmd_plot(args)
-        if args.command == "animate":
-            return _cmd_animate(args)
-        if args.command == "sweep":
-            return _cmd_sweep(args)
-        if args.command == "export-fmu":
-            return _cmd_export_fmu(args)
-        if args.command == "bench":
-            return _cmd_bench(args)
-        if args.command == "scenes":
-            from cosim.io.scene import BUNDLED
-            for p in sorted(BUNDLED.glob("*.toml")):
-                print(p.stem)
-            return 0
+        if args.command in commands:
+            return commands[args.command](args)
     except Interrupted as exc:
         if exc.by_signal:
             _exiting()

@@ -30,7 +30,7 @@ LAYERS = [
     ("cosim.fmi",),
     ("cosim.sweep",),
     ("cosim.robot",),
-    ("cosim.cli", "cosim.__main__", "cosim"),
+    ("cosim.cli", "cosim.api", "cosim.__main__", "cosim"),
 ]
 #: heavy or optional dependencies a function may import late (start-up time, optional extras), directly or
 #: through a cosim module that imports one of them at its top
