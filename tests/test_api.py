@@ -107,7 +107,7 @@ def test_a_result_in_memory_and_one_streamed_to_a_file_hold_the_same_numbers(tmp
     from cosim.io.results import read_dataset
     saved = read_dataset(memory.save(tmp_path / "m.nc"))
     np.testing.assert_array_equal(saved["actuator.pressure"].values, read_dataset(copy)["actuator.pressure"].values)
-    assert "'oscillator'" in repr(memory) and "streamed to" in repr(streamed)
+    assert "'pressure_oscillation'" in repr(memory) and "streamed to" in repr(streamed)
 
 
 def test_a_result_plots_beside_its_file(tmp_path):

@@ -62,7 +62,7 @@ def test_bundled_scenes_load_and_assemble(name):
 def test_default_scene_values_are_si():
     sc = scene.load(scene.bundled("oscillator"))
     comps = {c.name: c for c in sc.components}
-    assert sc.name == "oscillator"
+    assert sc.name == "pressure_oscillation"
     assert comps["actuator"].params.rest_volume == 1e-05          # "10 mL"
     assert comps["actuator"].params.rest_length == 0.14            # "14 cm"
     assert comps["pump"].params.flow_rate == 1.5e-06               # "1.5 mL/s"
