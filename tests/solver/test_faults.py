@@ -156,7 +156,7 @@ def test_non_regular_and_clashing_targets_are_refused_before_solving(tmp_path, c
         err = capsys.readouterr().err
         assert err.startswith("error:") and "Traceback" not in err
     assert (tmp_path / "fifo.nc").is_fifo() and (tmp_path / "folder.nc").is_dir()
-    assert main(["run", "--no-plot", "-o", "r.nc"]) == 0
+    assert main(["run", "oscillator", "--no-plot", "-o", "r.nc"]) == 0
     assert main(["plot", "r.nc", "-o", "r.nc"]) == 2 and "onto itself" in capsys.readouterr().err
     assert xr.open_dataset(tmp_path / "r.nc").sizes["time"] > 10   # the input survived
 
@@ -166,7 +166,7 @@ def test_default_names_are_sanitised(tmp_path, capsys, monkeypatch):
     sub.mkdir()
     monkeypatch.chdir(sub)
     for name, expected in (("../../evil", "evil.nc"), ("", "cosim.nc"), (".hidden", "hidden.nc"), ("a/b", "a_b.nc")):
-        assert main(["run", "--no-plot", "--set", f"meta.name={name!r}".replace("'", '"'),
+        assert main(["run", "oscillator", "--no-plot", "--set", f"meta.name={name!r}".replace("'", '"'),
                      "--set", 'experiment.duration="1 s"']) == 0
         assert (sub / expected).is_file(), (name, sorted(p.name for p in sub.iterdir()))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["work"]   # nothing written outside
@@ -178,7 +178,7 @@ def test_stale_temporaries_of_dead_processes_are_removed(tmp_path, monkeypatch):
                           text=True).stdout.strip()
     stale = tmp_path / f".r.nc.{dead}.abc123{TEMP_SUFFIX}"
     stale.write_bytes(b"x" * 100)
-    assert main(["run", "--no-plot", "-o", "r.nc", "--set", 'experiment.duration="1 s"']) == 0
+    assert main(["run", "oscillator", "--no-plot", "-o", "r.nc", "--set", 'experiment.duration="1 s"']) == 0
     assert not stale.exists()
 
 
@@ -196,7 +196,7 @@ def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, caps
         assert fragment in err and "Traceback" not in err
     assert main(["run", str(tmp_path / "utf16.toml"), "--no-plot", "-o", str(tmp_path / "u.nc")]) == 0  # BOM honoured
     for value, fragment in (('"2 kPa**99999"', "OverflowError"), ("[" * 3000 + "]" * 3000, "too deeply")):
-        assert main(["run", "--set", f"components.valve.params.snap_pressure={value}", "-o",
+        assert main(["run", "oscillator", "--set", f"components.valve.params.snap_pressure={value}", "-o",
                      str(tmp_path / "o.nc")]) == 2
         err = capsys.readouterr().err
         assert fragment in err and "Traceback" not in err
@@ -208,9 +208,9 @@ def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, caps
     ("solver.atol=1e-300", "usable range"), ("solver.calc_init_dt=1e-300", "usable range"),
 ])
 def test_solver_settings_beyond_what_the_driver_accepts_are_refused(tmp_path, capsys, setting, fragment):
-    assert main(["run", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
+    assert main(["run", "oscillator", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
     assert fragment in capsys.readouterr().err
-    assert main(["run", "--set", "solver.min_step=0.5", "--set", "solver.max_step=0.1", "-o",
+    assert main(["run", "oscillator", "--set", "solver.min_step=0.5", "--set", "solver.max_step=0.1", "-o",
                  str(tmp_path / "o.nc")]) == 2
     assert "must not exceed max_step" in capsys.readouterr().err
 
@@ -245,7 +245,7 @@ def test_a_write_failure_mid_run_is_a_clear_error_and_keeps_what_was_written(tmp
     ('environment.temperature="20 delta_degC"', "temperature difference"),
 ])
 def test_implausible_values_and_temperature_differences_are_refused(tmp_path, capsys, setting, fragment):
-    assert main(["run", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
+    assert main(["run", "oscillator", "--set", setting, "-o", str(tmp_path / "o.nc")]) == 2
     err = capsys.readouterr().err
     assert (fragment or "unknown key") in err and "Traceback" not in err
 
@@ -268,7 +268,7 @@ def test_bind_applies_the_same_plausibility():
 ])
 def test_tables_that_would_break_the_interpolant_are_refused(tmp_path, capsys, setting):
     args = [x for s in setting for x in ("--set", s)]
-    assert main(["run", *args, "-o", str(tmp_path / "o.nc")]) == 2
+    assert main(["run", "oscillator", *args, "-o", str(tmp_path / "o.nc")]) == 2
     err = capsys.readouterr().err
     assert "components.actuator.params.table_pressure" in err and "Traceback" not in err
 
