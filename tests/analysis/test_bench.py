@@ -49,7 +49,7 @@ def test_bad_tolerances_are_refused_before_solving(rtols, reference, key):
 
 @pytest.mark.slow
 def test_the_command_prints_the_table():
-    out = subprocess.run([sys.executable, "-m", "cosim", "bench", "--rtol", "1e-5", "--rtol", "1e-7", "--repeats", "1",
+    out = subprocess.run([sys.executable, "-m", "cosim", "bench", "oscillator", "--rtol", "1e-5", "--rtol", "1e-7", "--repeats", "1",
                           "--set", 'experiment.duration="5 s"'], capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr
     assert "1e-05" in out.stdout and "1e-07" in out.stdout and "worst variable" in out.stdout

@@ -580,14 +580,14 @@ def test_bad_requests_are_refused_before_building(tmp_path):
 @pytest.mark.slow
 def test_command_line_export(tmp_path):
     out = tmp_path / "valve.fmu"
-    run = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "--component", "valve", "--fmi-version", "2",
+    run = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "oscillator", "--component", "valve", "--fmi-version", "2",
                           "--set", 'components.valve.params.fidelity="membrane"', "-o", str(out)],
                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr
     assert validate_fmu(str(out)) == []
     md = read_model_description(str(out))
     assert md.fmiVersion == "2.0" and {"valve.position", "valve.p_in"} <= {v.name for v in md.modelVariables}
-    bad = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "--component", "pipe", "-o",
+    bad = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "oscillator", "--component", "pipe", "-o",
                           str(tmp_path / "x.fmu")], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert bad.returncode == 2 and "no component named 'pipe'" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "x.fmu").exists()
