@@ -35,7 +35,7 @@ RAMP = 2.0   # valve test: 0 -> 30 kPa -> 0 gauge over 2 RAMP
 
 def _oscillator(fidelity):
     over = {"components": {"valve": {"params": {"fidelity": fidelity}}}}
-    return load(bundled("default"), over)
+    return load(bundled("oscillator"), over)
 
 
 def _valve_scene(fidelity="switch"):
@@ -206,7 +206,7 @@ def test_parameters_set_before_initialisation_are_the_bound_native_run(built):
     scene, path = built["osc-switch-3"]
     values = {"valve.snap_pressure": 20e3, "valve.reset_pressure": 11e3, "actuator.half_pressure": 13e3,
               "valve.open_conductance": 2.5e-10}
-    ref = cosim.run(load(bundled("default"), {"components": {
+    ref = cosim.run(load(bundled("oscillator"), {"components": {
         "valve": {"params": {"fidelity": "switch", "snap_pressure": 20e3, "reset_pressure": 11e3,
                              "open_conductance": 2.5e-10}},
         "actuator": {"params": {"half_pressure": 13e3}}}}))
@@ -580,14 +580,14 @@ def test_bad_requests_are_refused_before_building(tmp_path):
 @pytest.mark.slow
 def test_command_line_export(tmp_path):
     out = tmp_path / "valve.fmu"
-    run = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "--component", "valve", "--fmi-version", "2",
+    run = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "oscillator", "--component", "valve", "--fmi-version", "2",
                           "--set", 'components.valve.params.fidelity="membrane"', "-o", str(out)],
                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert run.returncode == 0, run.stderr
     assert validate_fmu(str(out)) == []
     md = read_model_description(str(out))
     assert md.fmiVersion == "2.0" and {"valve.position", "valve.p_in"} <= {v.name for v in md.modelVariables}
-    bad = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "--component", "pipe", "-o",
+    bad = subprocess.run([sys.executable, "-m", "cosim", "export-fmu", "oscillator", "--component", "pipe", "-o",
                           str(tmp_path / "x.fmu")], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert bad.returncode == 2 and "no component named 'pipe'" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "x.fmu").exists()
