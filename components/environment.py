@@ -28,7 +28,7 @@ Beam profile (a reflector lamp): I(theta) = eta_r P (m + 1)/(2 pi) cos^m(theta) 
 exponent follows from the beam's half-intensity half-angle theta_h, cos^m(theta_h) = 1/2, i.e.
 m = ln 2 / (-ln cos theta_h) (the Lambertian m = 1 is theta_h = 60 deg). Source: the generalised
 Lambertian (Phong) emitter, e.g. Moreno & Sun, Opt. Express 16, 1808 (2008); calibration of the
-lamp in docs/facts.md Gaps 9 and README "Responsive materials and the environment".
+lamp in docs/facts.md Gaps 9 and docs/robot.md "Responsive materials and the environment".
 """
 
 from __future__ import annotations
@@ -132,7 +132,7 @@ class StimuliParams:
     lamp_target_z: tuple = _list(doc="point the lamp aims at, z (default: the lamp's height, a level beam)",
                                  **_POSITION)
     lamp_half_angle: tuple = _list("rad", "half-intensity half-angle of the beam (default 30 deg, a reflector "
-                                   "lamp)", "Est. calibrated with Fig. S18 (README)", minimum=1e-3, maximum=1.5)
+                                   "lamp)", "Est. calibrated with Fig. S18 (docs/robot.md)", minimum=1e-3, maximum=1.5)
     lamp_efficiency: tuple = _list("1", "radiated fraction of the electrical power (default 0.85)",
                                    "Lit. (L) halogen/incandescent lamps radiate 80-90 % of their input",
                                    positive=True, maximum=1.0)

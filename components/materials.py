@@ -2,7 +2,7 @@
 and the swelling strips (hydrogel in water, PDMS in toluene).
 
 Sources: [SM] = the supplement of He et al. 2023 (Figs. S14-S30), docs/facts.md §§8-9 and Gaps 8-10;
-the calibrated numbers and their sources are tabulated in README "Responsive materials and the
+the calibrated numbers and their sources are tabulated in docs/robot.md "Responsive materials and the
 environment". Every equation below is written once, with :mod:`cosim.core.expr` (the functions work on
 floats too), and used by the components at the end of the file.
 
@@ -106,7 +106,7 @@ def mask_transmittance(temperature, cold, hot, centre, width, reference):
     return cold + (hot - cold) * transition_fraction(temperature, centre, width, reference)
 
 
-# -- calibrated material data (README table) ---------------------------------------------------
+# -- calibrated material data (docs/robot.md table) ---------------------------------------------------
 
 @dataclass(frozen=True)
 class _Material:
@@ -146,7 +146,7 @@ class FilmParams:
                                         "with radiation, 25 + 21 (at 100 degC) ~ docs/facts.md Gaps 8's combined 36")
     absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
                                       doc="absorptance eta of the irradiated face (default: the material's)",
-                                      source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; README)")
+                                      source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; docs/robot.md)")
     radiation: bool = param(True, unit="", doc="explicit radiation eps sigma n (T^4 - T_amb^4) from both faces "
                             "(structural); off, the linear law: give h as convection plus linearised radiation "
                             "(40 W/(m^2 K) fits Fig. S18 as well)",

@@ -9,7 +9,7 @@ with its exact rate, and the body length L = L0 (1 + eps) and rate for the plana
 the study is the modules, the environment and the gait rather than the pneumatics (truth tables,
 trajectories), or while a pneumatic scene cannot run. Defaults (docs/facts.md): the stroke from the 12 kPa
 trough (< 10 % elongation, §2; Gaps 3: 7-9 %) to the snap pressure (Gaps 3: about 19 % at 25 kPa, 17 %
-near P_c = 22 kPa), the period of the bundled oscillator (1.6 s, README "The Fig. 7 oscillator"; Gaps
+near P_c = 22 kPa), the period of the bundled oscillator (1.6 s, docs/results.md "The Fig. 7 oscillator"; Gaps
 5: 2-6 s), L0 = 14 cm (Gaps 2). The sawtooth's slow rise and fast fall are not reproduced (a cosine),
 which changes the timing within a cycle, not the stroke per cycle.
 """
@@ -30,7 +30,7 @@ class StrokeDriveParams:
     max_extension: float = param(0.17, unit="1", minimum=-0.2, maximum=0.8, doc="extension at the stroke's top",
                                  source="docs/facts.md Gaps 3 (about 14-19 % at 22-25 kPa)")
     period: float = param(1.6, unit="s", positive=True, doc="duration T of one stroke",
-                          source="the bundled oscillator's 1.60 s (README); docs/facts.md Gaps 5 (2-6 s)")
+                          source="the bundled oscillator's 1.60 s (docs/results.md); docs/facts.md Gaps 5 (2-6 s)")
     rest_length: float = param(0.14, unit="m", positive=True, doc="body length L0 at zero extension",
                                source="docs/facts.md Gaps 2 (14-15 cm)")
 

@@ -6,7 +6,7 @@
 * No import cycle between modules of ``cosim`` (module-level imports, ``TYPE_CHECKING`` blocks excluded).
 * Function-local imports only to defer a heavy dependency (pint, scipy, xarray, matplotlib, dask, fmpy,
   sksundae, ...), directly or through the cosim module that loads it: start-up time and optional extras.
-  The entry points (``cosim``, ``cosim.cli``) may also defer the layers below them: ``cosim --help`` and
+  The entry points (``cosim``, ``cosim.api``, ``cosim.cli``) may also defer the layers below them: ``cosim --help`` and
   ``import cosim`` must not pay for numpy and the model stack.
 * No function over 80 lines or with cyclomatic complexity over 25 in ``cosim/`` and ``components/``,
   C included (measured by lizard, the tool the README names).
@@ -38,7 +38,7 @@ LAYERS = [
 #: through a cosim module that imports one of them at its top
 HEAVY = {"fmpy", "dask", "distributed", "matplotlib", "xarray", "netCDF4", "scipy", "sksundae", "tqdm", "pint"}
 #: the entry points, whose start-up a user waits for (numpy alone takes most of `cosim --help`'s 0.2 s)
-ENTRY_POINTS = {"cosim", "cosim.cli", "cosim.__main__"}
+ENTRY_POINTS = {"cosim", "cosim.api", "cosim.cli", "cosim.__main__"}
 #: what the physics may import of cosim
 COMPONENT_ALLOWED = ("cosim.core.component", "cosim.core.expr", "cosim.components")
 

@@ -52,7 +52,7 @@ def param(default: Any = _MISSING, *, unit: str, doc: str, source: str = "",
 
 
 #: Physical plausibility by SI unit, for every parameter without bounds of its own: values outside
-#: are typing errors (a forgotten prefix, a wrong unit), not robots. Documented in the README.
+#: are typing errors (a forgotten prefix, a wrong unit), not robots. Documented in docs/guide.md.
 PLAUSIBLE = {"Pa": (-10e6, 10e6, "±10 MPa"), "K": (100.0, 1000.0, "100-1000 K"),
              "m^3": (0.0, 1.0, "up to 1 m^3"), "m": (0.0, 100.0, "up to 100 m"),
              "rad/s": (0.0, 1e8, "up to 1e8 rad/s"), "s": (-1e9, 1e9, "±1e9 s")}

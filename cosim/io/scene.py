@@ -265,7 +265,7 @@ def _solver(problems, table) -> SolverSettings:
     out = SolverSettings(**values)
     if out.rtol > 1e-3 and "rtol" in values and "rtol" not in _failed(problems, "solver"):
         warnings.warn(f"solver.rtol = {out.rtol:g} is above 1e-3: expect errors of a percent or more (the "
-                      f"oscillator's period is 1 % off at 1e-3; README, Stress)", UserWarning, stacklevel=4)
+                      f"oscillator's period is 1 % off at 1e-3; docs/results.md, Stress)", UserWarning, stacklevel=4)
     _solver_consistency(problems, out)
     return out
 

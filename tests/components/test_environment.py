@@ -67,7 +67,7 @@ def test_on_axis_irradiance_is_the_beam_peak_over_distance_squared(d):
     # the lamp at (0, d) aims at the origin (default target), the site there faces it
     out = sense(one_site(lamp_y=(d,)))
     assert out["irradiance_0"] == pytest.approx(on_axis(d), rel=1e-14)
-    # inverse square: 600 W at 320 mm gives 4.59 kW/m^2 (README calibration table)
+    # inverse square: 600 W at 320 mm gives 4.59 kW/m^2 (docs/robot.md calibration table)
     assert on_axis(0.32) == pytest.approx(4612.40, rel=1e-6)
 
 

@@ -92,7 +92,7 @@ def test_phototaxis_finds_the_left_lamp_then_turns_right_to_the_other():
 def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_the_table():
     """The same robot with the full 4 x 14 lattice in the DAE (fidelity = "lattice", the block solver),
     at the scene's own settings (rtol 2e-7, 50 ms output): no recovery restart (a stalled step at a
-    front-foot breakaway would need one, README), and the heading track of the table body's run within
+    front-foot breakaway would need one, docs/robot.md), and the heading track of the table body's run within
     0.1 deg (the two fidelities' bodies agree to 0.03 deg in bending; tests/robot/test_robot.py)."""
     import warnings
     text = bundled("phototaxis").read_text()

@@ -1,5 +1,5 @@
 """Faults and interrupts: real signals during a streamed run, a corrupted compiled-model cache,
-and output targets that must never be written (README: "What happens to bad input and faults")."""
+and output targets that must never be written (docs/guide.md: "What happens to bad input and faults")."""
 
 import os
 import signal
