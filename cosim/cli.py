@@ -338,21 +338,22 @@ def _cmd_export_fmu(args) -> int:
     return 0
 
 
-def _cmd_scenes(args) -> int:
-    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
-    listed = api.scenes()
+def _print_listing(listed: dict) -> None:
+    """One line per name: the name, padded, then its one-line description."""
     width = max(map(len, listed))
     for name, description in listed.items():
         print(f"{name:<{width}}  {description}")
+
+
+def _cmd_scenes(args) -> int:
+    from cosim import api   # deferred: the API loads the model stack (numpy, the scene loader)
+    _print_listing(api.scenes())
     return 0
 
 
 def _cmd_components(args) -> int:
-    from cosim import api   # deferred: the API loads the scene loader, hence the unit registry (pint)
-    listed = api.component_types()
-    width = max(map(len, listed))
-    for name, info in listed.items():
-        print(f"{name:<{width}}  {info.summary}")
+    from cosim import api   # deferred: the API loads the model stack (numpy, the scene loader)
+    _print_listing({name: info.summary for name, info in api.component_types().items()})
     print("\n'cosim info TYPE' lists a type's parameters, inputs and outputs")
     return 0
 
