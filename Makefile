@@ -11,6 +11,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip uninstall --quiet --yes cosim >/dev/null 2>&1 || true   # the distribution was named cosim before cosim-softrobot
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
