@@ -43,16 +43,29 @@ class _Answers:
     def __init__(self, folder: Path, stamp: str):
         self.folder = folder
         self.path = folder / f"units-{hashlib.sha256(stamp.encode()).hexdigest()[:16]}.json"
-        try:
-            self.table = json.loads(self.path.read_text())
-        except (OSError, ValueError):
-            self.table = {}
-        if not isinstance(self.table, dict):
-            self.table = {}
+        self.table = self._read()
         self.dirty = False
 
+    @staticmethod
+    def _digest(table: dict) -> str:
+        return hashlib.sha256(json.dumps(table, sort_keys=True).encode()).hexdigest()
+
+    def _read(self) -> dict:
+        """The stored table if it is whole and its checksum holds; else an empty one (pint is asked again:
+        a damaged or edited file can cost time, never a wrong number)."""
+        try:
+            stored = json.loads(self.path.read_text())
+        except (OSError, ValueError, RecursionError):
+            return {}
+        table = stored.get("answers") if isinstance(stored, dict) else None
+        if not isinstance(table, dict) or stored.get("sha256") != self._digest(table):
+            return {}
+        return {kind: entries for kind, entries in table.items() if isinstance(entries, dict)}
+
     def get(self, kind: str, key: str):
-        return self.table.get(kind, {}).get(key)
+        answer = self.table.get(kind, {}).get(key)
+        wanted = str if kind == "quantity" else bool   # a quantity is stored as repr(float)
+        return answer if isinstance(answer, wanted) else None
 
     def put(self, kind: str, key: str, answer) -> None:
         self.table.setdefault(kind, {})[key] = answer
@@ -63,20 +76,14 @@ class _Answers:
     def save(self) -> None:
         """Write the table (with what another process stored meanwhile) under a temporary name and
         rename it: readers see the old file or the new one, never half of one."""
-        try:
-            merged = json.loads(self.path.read_text())
-        except (OSError, ValueError):
-            merged = {}
-        if isinstance(merged, dict):
-            for kind, entries in self.table.items():
-                merged.setdefault(kind, {}).update(entries)
-        else:
-            merged = self.table
+        merged = self._read()
+        for kind, entries in self.table.items():
+            merged.setdefault(kind, {}).update(entries)
         try:
             self.folder.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(dir=self.folder, prefix=".units.", suffix=".tmp")
             with os.fdopen(fd, "w") as f:
-                json.dump(merged, f)
+                json.dump({"sha256": self._digest(merged), "answers": merged}, f)
             os.chmod(tmp, 0o644)   # shared like the native builds, not private as mkstemp makes it
             os.replace(tmp, self.path)
         except OSError:   # a read-only cache: the next process asks pint again
@@ -164,7 +171,10 @@ def _to_si(value, unit: str) -> float:
     key = f"{unit}\n{value}"
     known = answers.get("quantity", key)
     if known is not None:
-        return float(known)   # stored as repr(): the same float, bit for bit
+        try:
+            return float(known)   # stored as repr(): the same float, bit for bit
+        except ValueError:
+            pass                  # not a number (a table written by hand): ask pint
     out = _quantity_to_si(value, text, unit, expected)
     answers.put("quantity", key, repr(out))
     return out

@@ -29,7 +29,7 @@ def test_a_second_process_answers_without_pint(tmp_path):
     assert first[0] == second[0] == "25000.0 1e-05 293.15 True False"
     assert first[2] == second[2] and "has dimension [length], expected a quantity in Pa" in second[2]
     (table,) = tmp_path.glob("units-*.json")
-    stored = json.loads(table.read_text())
+    stored = json.loads(table.read_text())["answers"]
     assert stored["quantity"]["Pa\n25 kPa"] == "25000.0"
     assert not any("3 m" in key for key in stored["quantity"])
 
@@ -40,7 +40,34 @@ def test_a_damaged_table_is_asked_again(tmp_path):
     table.write_text("{not json")
     lines = _ask(tmp_path)
     assert lines[0] == "25000.0 1e-05 293.15 True False" and lines[1] == "True"
-    assert json.loads(table.read_text())["dimension"]["Pa\nkPa"] is True
+    assert json.loads(table.read_text())["answers"]["dimension"]["Pa\nkPa"] is True
+
+
+@pytest.mark.parametrize("forged", ["25001.0", "not a number", 7])
+def test_an_edited_table_is_not_trusted(tmp_path, forged):
+    """A table whose content no longer matches its checksum (a flipped digit, a hand edit) is dropped:
+    pint is asked again, the run never sees a wrong number or a traceback."""
+    _ask(tmp_path)
+    (table,) = tmp_path.glob("units-*.json")
+    stored = json.loads(table.read_text())
+    stored["answers"]["quantity"]["Pa\n25 kPa"] = forged
+    table.write_text(json.dumps(stored))
+    lines = _ask(tmp_path)
+    assert lines[0] == "25000.0 1e-05 293.15 True False" and lines[1] == "True"   # pint asked again
+    assert json.loads(table.read_text())["answers"]["quantity"]["Pa\n25 kPa"] == "25000.0"   # and rewritten
+
+
+def test_a_checksummed_entry_of_the_wrong_type_is_asked_again(tmp_path):
+    """Even a consistent table (its checksum recomputed) cannot hand a non-number to a run."""
+    from cosim.core.units import _Answers
+    _ask(tmp_path)
+    (table,) = tmp_path.glob("units-*.json")
+    answers = json.loads(table.read_text())["answers"]
+    answers["quantity"]["Pa\n25 kPa"] = "garbage"
+    answers["dimension"]["Pa\nkPa"] = "yes"
+    table.write_text(json.dumps({"sha256": _Answers._digest(answers), "answers": answers}))
+    lines = _ask(tmp_path)
+    assert lines[0] == "25000.0 1e-05 293.15 True False"
 
 
 @pytest.mark.parametrize("value", [3, 2.5])
