@@ -47,6 +47,9 @@ def scene_path(scene: str | Path | None) -> Path:
     the name of a bundled scene (None: the bundled ``default``)."""
     if scene is None:
         return scene_io.bundled("default")
+    if not isinstance(scene, (str, Path)):
+        raise SceneError([("scene", f"{scene!r}: expected the name of a bundled scene, a scene file or a Scene "
+                                    f"(cosim.load_scene), got a {type(scene).__name__}")])
     path = Path(scene)
     if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
         return path

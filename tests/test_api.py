@@ -82,6 +82,12 @@ def test_unknown_scenes_and_a_set_on_a_loaded_scene_are_refused():
         cosim.run(sc, set=SHORT)
 
 
+@pytest.mark.parametrize("scene", [42, 3.5, ["oscillator"], {"name": "oscillator"}])
+def test_a_scene_of_another_kind_is_a_scene_error_not_a_traceback(scene):
+    with pytest.raises(SceneError, match="expected the name of a bundled scene, a scene file or a Scene"):
+        cosim.run(scene)
+
+
 def test_default_is_the_scene_make_run_runs():
     assert scene_io.bundled("default") == scene_io.bundled("phototaxis")
     listed = cosim.scenes()
