@@ -30,7 +30,7 @@ from typing import Callable
 import numpy as np
 
 from cosim.analysis.oscillation import cycle_metrics
-from cosim.core.registry import _Lazy
+from cosim.core.registry import LazyRegistry
 
 __all__ = ["Metric", "MetricContext", "METRICS", "ARGUMENTS", "register", "register_argument", "parse",
            "needed_variables", "evaluate", "variable_names", "MetricUnavailable"]
@@ -63,7 +63,7 @@ class Metric:
 
 #: name -> Metric; an entry may be a ``"module:attribute"`` string until first read: the robot's
 #: locomotion metrics live in the application (:mod:`cosim.robot.metrics`), which the framework only names
-METRICS = _Lazy({
+METRICS = LazyRegistry({
     "speed": "cosim.robot.metrics:SPEED",
     "final_heading": "cosim.robot.metrics:FINAL_HEADING",
 })

@@ -23,7 +23,7 @@ import importlib
 from collections.abc import Callable, Iterator, MutableMapping
 
 
-class _Lazy(MutableMapping):
+class LazyRegistry(MutableMapping):
     """A name -> object mapping whose values are ``"module:attribute"`` strings until first read."""
 
     def __init__(self, entries: dict[str, str]):
@@ -55,7 +55,7 @@ class _Lazy(MutableMapping):
 _PHYSICS = "cosim.components"
 
 #: scene ``type`` -> component class (each class's ``type_name`` is its key: tests check it)
-COMPONENTS = _Lazy({
+COMPONENTS = LazyRegistry({
     "atmosphere": f"{_PHYSICS}.sources:Atmosphere",
     "pressure_source": f"{_PHYSICS}.sources:PressureSource",
     "prescribed_pressure": f"{_PHYSICS}.sources:PrescribedPressure",
@@ -78,10 +78,10 @@ COMPONENTS = _Lazy({
 })
 
 #: types whose declarations come from a file (an FMU), not from physics written here
-ADAPTERS = _Lazy({"fmu": "cosim.fmi.importer.component:FmuComponent"})
+ADAPTERS = LazyRegistry({"fmu": "cosim.fmi.importer.component:FmuComponent"})
 
 #: top-level scene tables handled by a plug-in: name -> ``expand(problems, data) -> data``
-SECTIONS = _Lazy({"modules": "cosim.robot.builder:expand"})
+SECTIONS = LazyRegistry({"modules": "cosim.robot.builder:expand"})
 
 
 def register_component(cls_or_path, type_name: str | None = None) -> None:
@@ -101,7 +101,7 @@ def register_section(name: str, expand: Callable | str) -> None:
 
 #: component type -> ``prepare(component)``: hands a component what the application computes for it
 #: before its equations are built (the kirigami body's statics: cosim.robot.prepare)
-PREPARERS = _Lazy({"kirigami_body": "cosim.robot.prepare:prepare_body",
+PREPARERS = LazyRegistry({"kirigami_body": "cosim.robot.prepare:prepare_body",
                    "control_module": "cosim.robot.prepare:prepare_module"})
 
 
