@@ -1,12 +1,14 @@
 # Quick start: `make run` solves the bundled default scene (phototaxis: the robot turning toward a lamp), `make test` runs the
 # whole test suite (and lists the 20 slowest tests), `make test-fast` skips the tests marked slow (under a minute).
+# `make docs` builds the documentation site into site/ (offline), `make gallery` re-runs the experiments
+# behind docs/gallery.md.
 # Both create the local virtual environment (.venv) on first use.
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test test-fast bench clean
+.PHONY: run test test-fast bench docs gallery clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -27,5 +29,12 @@ test-fast: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/oscillator.py
 
+docs: $(STAMP)
+	$(BIN)/python docs/gen/components.py
+	$(BIN)/mkdocs build --strict -d site
+
+gallery: $(STAMP)
+	$(BIN)/python docs/gen/gallery.py
+
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) build site *.egg-info
