@@ -4,6 +4,7 @@ declarations, and every citation in a parameter's ``source`` resolves to an entr
 from __future__ import annotations
 
 import importlib.util
+import sys
 from pathlib import Path
 
 import pytest
@@ -16,6 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def _generator():
     spec = importlib.util.spec_from_file_location("docs_gen_components", ROOT / "docs" / "gen" / "components.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module   # its dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
