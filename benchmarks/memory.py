@@ -9,9 +9,9 @@ Each case is one ``cosim run`` in a fresh process; its peak resident memory is t
   10 ms, with its summaries (``--no-plot``);
 - ``phototaxis`` over 2 000 s at 10 ms, with its plots and without.
 
-    python benchmarks/memory.py [--cycles 1000 10000] [--phototaxis 2000] [--out DIR] [--docs]
+    python benchmarks/memory.py [--cycles 1000 10000] [--phototaxis 2000] [--out DIR] [--write-docs]
 
-``--docs`` writes the table into docs/startup.md, between its ``<!-- memory.py -->`` marks.
+``--write-docs`` writes the table into docs/startup.md (its ``generated:memory`` block).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from startup import DOCS, write_block   # beside this script (on sys.path when run as one)
+from docs_tables import write_generated   # beside this script (on sys.path when run as one)
 
 PERIOD = 1.3872   # s, the switch valve's period in this scene (docs/performance.md §1)
 TARGET_MB = 300
@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     ap.add_argument("--cycles", type=float, nargs="*", default=[1e3, 1e4])
     ap.add_argument("--phototaxis", type=float, default=2000.0, help="simulated s of phototaxis (0: none)")
     ap.add_argument("--out", default=None, help="folder for the files (default: a temporary one, removed)")
-    ap.add_argument("--docs", action="store_true", help="write the table into docs/startup.md")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/startup.md")
     args = ap.parse_args(argv)
     folder = Path(args.out or tempfile.mkdtemp(prefix="cosim-memory-"))
     folder.mkdir(parents=True, exist_ok=True)
@@ -87,8 +87,8 @@ def main(argv=None) -> int:
                 path.unlink()
     if args.out is None:
         shutil.rmtree(folder, ignore_errors=True)
-    if args.docs:
-        write_block(DOCS, "memory.py", lines)
+    if args.write_docs:
+        write_generated("memory", lines)
     return 0
 
 

@@ -5,7 +5,9 @@ membrane valve. Prints, per backend: wall time of the integration (median of 5; 
 built and cached first), IDA steps, residual calls, us per step and per residual call, the
 period and the crawl per cycle ((xf(end) - xf(0)) / complete cycles, as docs/performance.md §1), and the time to a first result in a fresh Python process with a cold and a warm compile cache.
 
-    python benchmarks/oscillator.py [--repeats 5] [--skip-cold]
+    python benchmarks/oscillator.py [--repeats 5] [--skip-cold] [--write-docs]
+
+``--write-docs`` writes the tables into docs/results.md (its ``generated:oscillator`` block).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import cosim
 from cosim.analysis.oscillation import cycle_metrics
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import build
+from docs_tables import write_generated   # beside this script (on sys.path when run as one)
 
 DURATION = 141.0  # s: 101 openings = 100 cycles of the discrete valve (docs/performance.md §1)
 
@@ -63,33 +66,41 @@ def first_result(cache_dir: str) -> float:
     return total, float(inside), float(build_s), hit == "True"
 
 
+def table(rows: list[dict], repeats: int) -> list[str]:
+    lines = [f"{DURATION:g} s simulated, rtol 1e-6, integration only, median of {repeats}; load average "
+             f"{os.getloadavg()[0]:.2f}, {os.cpu_count()} cores, Python {sys.version.split()[0]}", "",
+             "| valve | backend | wall s | steps | residual calls | Jacobians | events | µs/step | µs/residual | "
+             "period s | crawl mm/cycle |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['fidelity']} | {r['backend']} | {r['wall']:.4f} | {r['steps']} | {r['res']} | {r['jac']} | "
+              f"{r['events']} | {r['us_step']:.2f} | {r['us_res']:.2f} | {r['period']:.5f} | {1e3 * r['crawl']:.3f} |"
+              for r in rows]
+    for f in ("switch", "membrane"):
+        nat, ref = (next(r for r in rows if r["fidelity"] == f and r["backend"] == b) for b in ("native", "reference"))
+        lines.append(f"\n{f}: reference / native wall = {ref['wall'] / nat['wall']:.1f}x; "
+                     f"same steps: {nat['steps'] == ref['steps']}")
+    return lines
+
+
 def main(argv=None) -> list[dict]:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--skip-cold", action="store_true", help="skip the fresh-process timings")
+    ap.add_argument("--write-docs", action="store_true", help="write the tables into docs/results.md")
     args = ap.parse_args(argv)
     rows = [measure(f, b, args.repeats) for f in ("switch", "membrane") for b in ("native", "reference")]
-    print(f"Oscillator of docs/performance.md §1 with the lumped feet, {DURATION:g} s simulated, rtol 1e-6, "
-          f"median of {args.repeats} (integration only)\n")
-    print("| valve | backend | wall s | steps | residual calls | Jacobians | events | us/step | us/residual | period s "
-          "| crawl mm/cycle |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['fidelity']} | {r['backend']} | {r['wall']:.4f} | {r['steps']} | {r['res']} | {r['jac']} | "
-              f"{r['events']} | {r['us_step']:.2f} | {r['us_res']:.2f} | {r['period']:.5f} | {1e3 * r['crawl']:.3f} |")
-    for f in ("switch", "membrane"):
-        nat, ref = (next(r for r in rows if r["fidelity"] == f and r["backend"] == b) for b in ("native", "reference"))
-        print(f"\n{f}: reference / native wall = {ref['wall'] / nat['wall']:.1f}x; "
-              f"same steps: {nat['steps'] == ref['steps']}")
+    lines = table(rows, args.repeats)
     if not args.skip_cold:
         with tempfile.TemporaryDirectory() as cache:
             cold = first_result(cache)
             warm = first_result(cache)
-        print("\nTime to a first result in a fresh process (import + load + assemble + build + solve, 20 s scene):")
-        print("| cache | process wall s | inside Python s | compile s |")
-        print("|---|---|---|---|")
-        for name, (total, inside, build_s, hit) in (("cold", cold), ("warm", warm)):
-            print(f"| {name} (cache hit: {hit}) | {total:.2f} | {inside:.2f} | {build_s:.3f} |")
+        lines += ["", "Time to a first result in a fresh process (import + load + assemble + build + solve, "
+                  "the 20 s scene):", "", "| compile cache | process wall s | inside Python s | compiling s |",
+                  "|---|---|---|---|"]
+        lines += [f"| {name} (cache hit: {hit}) | {total:.2f} | {inside:.2f} | {build_s:.3f} |"
+                  for name, (total, inside, build_s, hit) in (("cold", cold), ("warm", warm))]
+    print("\n".join(lines))
+    if args.write_docs:
+        write_generated("oscillator", lines)
     return rows
 
 

@@ -6,9 +6,9 @@ and the summaries), next to the issue's targets (0.3 s, 0.2 s, 1.0 s). The machi
 average is printed before and after, and the spread (min to max) beside each median. Then the ten
 slowest imports of the run (``python -X importtime``), to show where the remaining time goes.
 
-    python benchmarks/startup.py [--repeats 7] [--docs]
+    python benchmarks/startup.py [--repeats 7] [--write-docs]
 
-``--docs`` writes the table into docs/startup.md, between its ``<!-- startup.py -->`` marks.
+``--write-docs`` writes the table into docs/startup.md (its ``generated:startup`` block).
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import tempfile
 import time
 from pathlib import Path
 
-DOCS = Path(__file__).resolve().parents[1] / "docs" / "startup.md"
+from docs_tables import write_generated   # beside this script (on sys.path when run as one)
 
 TARGETS = {"import cosim": 0.3, "cosim --help": 0.2, "cosim run oscillator_benchmark --no-plot": 1.0}
 
@@ -62,19 +62,10 @@ def slowest_imports(cmd: list[str], env: dict, n: int = 10) -> list[tuple[float,
     return sorted(rows, reverse=True)[:n]
 
 
-def write_block(page: Path, mark: str, lines: list[str]) -> None:
-    """Replace what lies between ``<!-- mark -->`` and ``<!-- /mark -->`` in ``page`` (the measured
-    tables of the docs are written by their scripts, never by hand)."""
-    text = page.read_text()
-    head, rest = text.split(f"<!-- {mark} -->\n", 1)
-    _, tail = rest.split(f"<!-- /{mark} -->", 1)
-    page.write_text(f"{head}<!-- {mark} -->\n" + "\n".join(lines) + f"\n<!-- /{mark} -->{tail}")
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=7)
-    ap.add_argument("--docs", action="store_true", help="write the table into docs/startup.md")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/startup.md")
     args = ap.parse_args(argv)
     folder = Path(tempfile.mkdtemp(prefix="cosim-startup-"))
     env = dict(os.environ)
@@ -97,8 +88,8 @@ def main(argv=None) -> int:
     lines += [f"    {s:.3f}  {name}" for s, name in slowest_imports(cmds["cosim run oscillator_benchmark "
                                                                         "--no-plot"], env)]
     print("\n".join(lines))
-    if args.docs:
-        write_block(DOCS, "startup.py", lines)
+    if args.write_docs:
+        write_generated("startup", lines)
     shutil.rmtree(folder, ignore_errors=True)
     return 0
 

@@ -18,18 +18,22 @@ valve fidelity and rtol (atol = rtol x each variable's nominal), on the native b
 
 Writes work_precision.png (wall against err p, log-log, with the anchor) into --out.
 
-    python benchmarks/work_precision.py [--repeats 3] [--reference] [--out DIR]
+    python benchmarks/work_precision.py [--repeats 3] [--reference] [--out DIR] [--write-docs]
+
+``--write-docs`` writes the table into docs/results.md (its ``generated:work_precision`` block).
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 import oscillator   # benchmarks/oscillator.py: the same scene
+from docs_tables import write_generated   # beside this script
 from cosim.analysis import work_precision as bench
 from cosim.analysis.oscillation import cycle_metrics
 from cosim.core.errors import CosimError
@@ -71,14 +75,17 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--reference", action="store_true", help="also scikit-sundae's IDA (slow: ~20x)")
     ap.add_argument("--out", default=".", help="folder for work_precision.png")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/results.md")
     args = ap.parse_args(argv)
     if args.repeats < 1:
         ap.error("--repeats must be at least 1")
     backends = ("native", "reference") if args.reference else ("native",)
     rows = []
-    print("| backend | valve | rtol | wall s | err x_f | err period | err p kPa | steps | residual calls | "
-          "Jacobians | x C+jac @ matched err p |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    lines = [f"wall: the integration, median of {args.repeats} (reference rows: 1 run); load average "
+             f"{os.getloadavg()[0]:.2f} at the start, {os.cpu_count()} cores", "",
+             "| backend | valve | rtol | wall s | err x_f | err period | err p kPa | steps | residual calls | "
+             "Jacobians | x C+jac @ matched err p |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+    print("\n".join(lines), flush=True)
     for fidelity in ("switch", "membrane"):
         ref, _ = solve(fidelity, 1e-10, "native", 1)
         for backend in backends:
@@ -86,7 +93,8 @@ def main(argv=None) -> list[dict]:
                 try:
                     res, wall = solve(fidelity, rtol, backend, args.repeats if backend == "native" else 1)
                 except CosimError as exc:
-                    print(f"| {backend} | {fidelity} | {rtol:g} | failed: {exc} | | | | | | | |")
+                    lines.append(f"| {backend} | {fidelity} | {rtol:g} | failed: {exc} | | | | | | | |")
+                    print(lines[-1], flush=True)
                     continue
                 e, st = errors(res, ref), res.attrs["stats"]
                 calls = st["res_evals"] + (st.get("lin_res_evals") or 0)
@@ -94,8 +102,11 @@ def main(argv=None) -> list[dict]:
                        "steps": st["steps"], "res": calls, "jac": st["jac_evals"]}
                 row["x_anchor"] = anchor_ratio(fidelity, e["p"], wall)
                 rows.append(row)
-                print(f"| {backend} | {fidelity} | {rtol:g} | {wall:.4g} | {e['x']:.1e} | {e['period']:.1e} | "
-                      f"{e['p']:.1e} | {st['steps']} | {calls} | {st['jac_evals']} | {row['x_anchor']} |")
+                lines.append(f"| {backend} | {fidelity} | {rtol:g} | {wall:.4g} | {e['x']:.1e} | {e['period']:.1e} | "
+                             f"{e['p']:.1e} | {st['steps']} | {calls} | {st['jac_evals']} | {row['x_anchor']} |")
+                print(lines[-1], flush=True)
+    if args.write_docs:
+        write_generated("work_precision", lines)
     plot(rows, Path(args.out) / "work_precision.png")
     return rows
 

@@ -12,9 +12,6 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
-pytest.importorskip("mkdocs", reason="mkdocs is in the test and docs extras")
-
-
 def _build(config: Path, site: Path) -> subprocess.CompletedProcess:
     # not --quiet: it hides the warnings that --strict counts, and the build then passes anything
     return subprocess.run([sys.executable, "-m", "mkdocs", "build", "--strict", "-f", str(config),

@@ -56,11 +56,14 @@ def test_the_sources_do_cite():
     assert any(link.startswith("../facts.md#gaps-") for link in links)
 
 
+DOCS = "docs/"   # spelled apart, so that tests/test_docs_citations.py does not take these for the tree's citations
+
+
 @pytest.mark.parametrize("source, bad", [
     ("[XY] Fig. 3", "[XY]"),                          # a reference key docs/references.md does not hold
-    ("docs/facts.md §99", "docs/facts.md §99"),       # a section that does not exist
-    ("docs/facts.md Gaps 42", "docs/facts.md Gaps 42"),
-    ("docs/nowhere.md", "docs/nowhere.md"),
+    (f"{DOCS}facts.md §99", f"{DOCS}facts.md §99"),   # a section that does not exist
+    (f"{DOCS}facts.md Gaps 42", f"{DOCS}facts.md Gaps 42"),
+    (f"{DOCS}nowhere.md", f"{DOCS}nowhere.md"),
     ("as ISO 1234 says", "ISO 1234"),                 # a standard with no entry
     ("(Gaps 77: a bare gap)", "Gaps 77"),
 ])

@@ -1,6 +1,8 @@
 """Every shell example of the README and the docs runs: each command a user could type (``cosim ...``,
 ``python experiments/...``), in a fresh folder, with this environment's ``cosim`` first on PATH, exits 0
-or the code its comment says (``cosim run nope.toml   # exit 2``).
+or the code its comment says (``cosim run nope.toml   # exit 2``). A page's examples run in its order in
+one folder, its Python blocks too (as ``python block.py``; those of the README and docs/api.md run in
+tests/test_api.py).
 
 What a block holds:
 
@@ -16,12 +18,12 @@ A long example is shortened the same way for every command of its block by an an
 just before the block, ``<!-- test: SUBCOMMAND ARGS -->``: ARGS are appended to each ``cosim SUBCOMMAND``
 of the block (``<!-- test: run --set experiment.duration="5 s" -->``; a later ``--set`` wins).
 ``<!-- test: skip REASON -->`` skips a block that cannot run on one machine, with its reason. Pages this
-suite's docs do not own (the README, plots.md) carry their annotations in ``ANNOTATIONS`` below, keyed
+suite's docs helpers do not own (the README, plots.md) carry their annotations in ``ANNOTATIONS`` below, keyed
 by the block's first line, until they carry them inline.
 
-The folder holds what the examples name as a user's own files: ``my_scene.toml`` (the bundled crawler,
-6 s), and copies of ``cosim/scenes/`` and
-``experiments/`` for examples that name them by their path in a checkout.
+The folder holds what the examples name as a user's own files, ``my_scene.toml`` (the bundled crawler
+over 6 s), and copies of ``cosim/scenes/`` and ``experiments/`` for examples that name them by their path
+in a checkout.
 """
 
 from __future__ import annotations
@@ -39,7 +41,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
-FENCE = re.compile(r"^```(sh|bash|shell|console)\s*$")
+FENCE = re.compile(r"^```(sh|bash|shell|console|python)\s*$")
+SHELL = {"sh", "bash", "shell", "console"}
+# their python blocks run in-process in tests/test_api.py
+PYTHON_ELSEWHERE = {"README.md", "api.md"}
 ANNOTATION = re.compile(r"^<!--\s*test:\s*(?P<body>.*?)\s*-->\s*$")
 PLACEHOLDER = re.compile(r"(?<![\w.-])[A-Z][A-Z_]+(?![\w-])|\.\.\.")
 EXIT = re.compile(r"\bexit (\d+)\b")
@@ -119,6 +124,8 @@ def _split_comment(line: str) -> tuple[str, str]:
 
 def commands(block: Block) -> list[tuple[list[str], int]]:
     """(argv, expected exit code) of each command a user would type, synopses and ``make`` left out."""
+    if block.kind not in SHELL:
+        return []
     extra = {}
     for note in block.notes:
         sub, *args = shlex.split(note)
@@ -164,20 +171,38 @@ def _env() -> dict:
     return env
 
 
+def _runs(block: Block) -> bool:
+    if block.notes and block.notes[0].startswith("skip"):
+        return False
+    if block.kind == "python":
+        return block.page.name not in PYTHON_ELSEWHERE
+    return bool(commands(block))
+
+
+RUN_PAGES = sorted({b.page for b in ALL_BLOCKS if _runs(b)})
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("block", [b for b in ALL_BLOCKS if commands(b) and not (b.notes and b.notes[0].startswith("skip"))],
-                         ids=lambda b: b.id)
-def test_the_shell_example_runs(block, workdir):
+@pytest.mark.parametrize("page", RUN_PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_the_examples_of_the_page_run_in_order(page, workdir):
+    # in the order a reader meets them, in one folder: a later example may use what an earlier one wrote
     env = _env()
-    for argv, code in commands(block):
-        proc = subprocess.run(argv, cwd=workdir, env=env, capture_output=True, text=True, timeout=300)
-        assert proc.returncode == code, (f"{block.id}: `{shlex.join(argv)}` exited {proc.returncode}, the text "
-                                         f"says {code}:\n{proc.stdout[-1500:]}\n{proc.stderr[-3000:]}")
+    for block in (b for b in ALL_BLOCKS if b.page == page and _runs(b)):
+        if block.kind == "python":
+            script = workdir / f"example_{block.line}.py"
+            script.write_text("\n".join(block.lines) + "\n", encoding="utf-8")
+            todo = [([sys.executable, script.name], 0)]
+        else:
+            todo = commands(block)
+        for argv, code in todo:
+            proc = subprocess.run(argv, cwd=workdir, env=env, capture_output=True, text=True, timeout=300)
+            assert proc.returncode == code, (f"{block.id}: `{shlex.join(argv)}` exited {proc.returncode}, the "
+                                             f"text says {code}:\n{proc.stdout[-1500:]}\n{proc.stderr[-3000:]}")
 
 
 def test_the_examples_are_found():
     # the test above must see the examples (a parser that finds none passes everything)
-    runnable = [c for b in ALL_BLOCKS for c in commands(b)]
+    runnable = [c for b in ALL_BLOCKS if b.kind in SHELL for c in commands(b)]
     assert len(runnable) >= 20
     typed = {shlex.join(argv[:2]) for argv, _ in runnable}
     assert {"cosim run", "cosim plot", "cosim info", "cosim sweep", "cosim export-fmu"} <= typed
