@@ -14,6 +14,12 @@ refused before anything is drawn.  The panels follow what the dataset is:
 ``variables`` (globs such as ``"gait.*"``) picks the variables instead and ``window`` a time
 interval.  Events are one rug of ticks on the top panel, however many there are.
 
+A line never needs more points than the figure has pixels: each variable is read from the file a
+chunk of rows at a time (a lazily opened file is never loaded whole) and reduced to the first,
+last, smallest and largest sample of each of ``buckets`` equal time intervals (:func:`decimate`).
+The extremes of every interval are kept, so the envelope of fast cycles, the axis limits and the
+steps of the modes are those of the full-resolution figure.
+
 This and :mod:`cosim.robot.view` are the modules of :mod:`cosim` that import matplotlib.  They use
 the Agg canvas and the Figure API directly (no pyplot), so they never touch a display and leave no
 global figure state behind.
@@ -38,7 +44,7 @@ from cosim.io.results import read_dataset
 
 __all__ = ["FIGURE_FORMATS", "PlotError", "SelectionError", "figure_format", "select_variables", "time_window",
            "robot_gait", "is_sweep", "build_figure", "sweep_figure", "save_figure", "plot_dataset", "main_plot",
-           "plot_traces"]
+           "plot_traces", "decimate", "Columns", "BUCKETS"]
 
 #: figure formats written, by file suffix
 FIGURE_FORMATS = ("png", "svg", "pdf")
@@ -48,6 +54,9 @@ _PLOT_KINDS = ("state", "algebraic", "output")
 _GAIT_TYPE = "planar_gait"
 _DPI = 120
 _ZERO_CELSIUS = 273.15   # K
+#: time intervals a line is reduced to (about the widest figure's width in pixels: 13 in at 120 dpi)
+BUCKETS = 1600
+_CHUNK_ROWS = 1 << 17    # rows read from the file at a time (1 MB of float64)
 
 
 class PlotError(CosimError, ValueError):
@@ -72,6 +81,128 @@ class Panel:
     scale: float = 1.0
     offset: float = 0.0
     zoom: tuple[float, float] | None = None
+
+
+# -- decimation -------------------------------------------------------------------------------------
+
+def _bucket_ids(t: np.ndarray, buckets: int) -> np.ndarray:
+    """The time interval of each sample: ``buckets`` equal intervals from t[0] to t[-1]."""
+    span = float(t[-1] - t[0]) if t.size else 0.0
+    if not (span > 0.0 and math.isfinite(span)):
+        return np.zeros(t.size, dtype=np.int64)
+    ids = np.floor((t - t[0]) * (buckets / span)).astype(np.int64)
+    return np.clip(ids, 0, buckets - 1)
+
+
+def _first_where(mask: np.ndarray, segment: np.ndarray) -> np.ndarray:
+    """The first index of each segment at which ``mask`` holds (segments without one: none)."""
+    idx = np.flatnonzero(mask)
+    _, first = np.unique(segment[idx], return_index=True)
+    return idx[first]
+
+
+def _kept(ids: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Sorted indices of the samples kept of ``y`` (one row per sample; a 2-D ``y`` keeps the union
+    over its columns), ``ids`` the non-decreasing interval of each sample: in each interval its
+    first and last sample, the first smallest and largest finite value and the first non-finite
+    one (a gap in the line stays a gap)."""
+    n = ids.size
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    segment = np.repeat(np.arange(starts.size), np.diff(np.r_[starts, n]))
+    picks = [starts, np.r_[starts[1:] - 1, n - 1]]
+    for col in np.asarray(y, dtype=float).reshape(n, -1).T:
+        finite = np.isfinite(col)
+        low, high = np.where(finite, col, np.inf), np.where(finite, col, -np.inf)
+        lo, hi = np.minimum.reduceat(low, starts), np.maximum.reduceat(high, starts)
+        picks += [_first_where(finite & (low == lo[segment]), segment),
+                  _first_where(finite & (high == hi[segment]), segment), _first_where(~finite, segment)]
+    return np.unique(np.concatenate(picks))
+
+
+def decimate(t, y, buckets: int = BUCKETS) -> np.ndarray:
+    """Indices of the samples of ``y(t)`` a line of ``buckets`` pixels needs: of each of ``buckets``
+    equal time intervals from t[0] to t[-1], its first and last sample and the first of its
+    smallest and largest finite values (and its first non-finite one). A 2-D ``y`` (one row per
+    sample) keeps the union over its columns, as a path drawn from two variables needs.
+
+    The interval's extremes are kept, so the decimated line has the same envelope (and axis
+    limits) as the full one; samples in between that draw on the same pixel column are dropped.
+    """
+    t = np.asarray(t, dtype=float)
+    if not (isinstance(buckets, (int, np.integer)) and buckets >= 1):
+        raise PlotError(f"buckets {buckets!r}: expected a positive integer")
+    return _kept(_bucket_ids(t, int(buckets)), np.asarray(y, dtype=float).reshape(t.size, -1))
+
+
+class Columns:
+    """The time series a figure draws, read from ``ds`` (lazily opened or in memory) a chunk of rows
+    at a time and decimated (:func:`decimate`) to ``buckets`` intervals of the time span or of a
+    zoom's; ``buckets=None`` reads every sample. Only the time coordinate is held whole; what was
+    read is remembered (it is a few thousand points a variable)."""
+
+    def __init__(self, ds, buckets: int | None = BUCKETS):
+        if buckets is not None and not (isinstance(buckets, (int, np.integer)) and buckets >= 1):
+            raise PlotError(f"buckets {buckets!r}: expected a positive integer or None")
+        self.ds = ds
+        self.buckets = buckets
+        self.time = np.asarray(ds["time"].values, dtype=float)
+        self._read: dict = {}
+
+    def _rows(self, zoom) -> tuple[int, int]:
+        if zoom is None:
+            return 0, self.time.size
+        return (int(np.searchsorted(self.time, zoom[0], "left")),
+                int(np.searchsorted(self.time, zoom[1], "right")))
+
+    def _chunk(self, name: str, a: int, b: int) -> np.ndarray:
+        return np.asarray(self.ds[name].isel(time=slice(a, b)).values, dtype=float)
+
+    def read(self, names: Sequence[str], zoom: tuple[float, float] | None = None):
+        """(time, {name: values}) of the samples kept for ``names`` together (the union of each
+        one's), within the times ``zoom`` if given."""
+        key = (tuple(names), zoom)
+        if key not in self._read:
+            self._read[key] = self._decimated(tuple(names), *self._rows(zoom))
+        return self._read[key]
+
+    def line(self, name: str, zoom: tuple[float, float] | None = None):
+        """(time, values) of one variable, decimated on its own."""
+        t, values = self.read((name,), zoom)
+        return t, values[name]
+
+    def _decimated(self, names, a: int, b: int):
+        t = self.time[a:b]
+        if self.buckets is None or t.size <= 4 * self.buckets:   # as many points as pixels: all of them
+            return t, {n: self._chunk(n, a, b) for n in names}
+        ids = _bucket_ids(t, self.buckets)
+        rows, parts = [], {n: [] for n in names}
+        for start in range(0, t.size, _CHUNK_ROWS):
+            stop = min(start + _CHUNK_ROWS, t.size)
+            chunk = {n: self._chunk(n, a + start, a + stop) for n in names}
+            keep = _kept(ids[start:stop], np.column_stack([chunk[n] for n in names]))
+            rows.append(start + keep)
+            for n in names:
+                parts[n].append(chunk[n][keep])
+        return t[np.concatenate(rows)], {n: np.concatenate(parts[n]) for n in names}
+
+    def constant(self, name: str) -> bool:
+        """Whether the variable has one value throughout (its extremes are kept, so this is exact)."""
+        values = self.line(name)[1]
+        return values.size == 0 or bool(np.all(values == values[0]))
+
+    def rises(self, name: str) -> np.ndarray:
+        """Times at which the variable (a mode) steps up, every one: read in chunks, not decimated."""
+        out, last = [], None
+        for start in range(0, self.time.size, _CHUNK_ROWS):
+            stop = min(start + _CHUNK_ROWS, self.time.size)
+            values = self._chunk(name, start, stop)
+            joined = values if last is None else np.r_[last, values]
+            up = np.flatnonzero(np.diff(joined) > 0) + (start + (0 if last is None else -1) + 1)
+            out.append(self.time[up])
+            last = values[-1:] if values.size else last
+        return np.concatenate(out) if out else np.zeros(0)
 
 
 # -- what is asked ----------------------------------------------------------------------------------
@@ -157,11 +288,6 @@ def _is_float(var) -> bool:
     return np.issubdtype(var.dtype, np.floating)
 
 
-def _constant(var) -> bool:
-    values = np.asarray(var.values, dtype=float)
-    return values.size == 0 or bool(np.all(values == values.flat[0]))
-
-
 def _pressures(ds, names) -> tuple[list[str], bool]:
     """The gauge pressures among ``names`` if any (True), else the absolute ones in Pa (False)."""
     gauge = [n for n in names if n.endswith(".gauge_pressure") and _is_float(ds[n])]
@@ -199,7 +325,7 @@ def _selected_panels(ds, names) -> list[Panel]:
     return pressure + others + _mode_panels(ds, names)
 
 
-def _default_panels(ds) -> tuple[list[Panel], int]:
+def _default_panels(ds, cols: Columns) -> tuple[list[Panel], int]:
     """Pressures, the other varying variables but cumulative masses (at most 8), the modes; and
     how many were left out."""
     names = _time_names(ds)
@@ -209,31 +335,30 @@ def _default_panels(ds) -> tuple[list[Panel], int]:
     others = [n for n in names
               if n not in drawn and not (gauge and _units(ds, n) == "Pa") and _is_float(ds[n])
               and ds[n].attrs.get("kind", "output") in _PLOT_KINDS and _units(ds, n) != "kg"
-              and not _constant(ds[n])]
+              and not cols.constant(n)]
     panels = pressure + [Panel("lines", (n,), f"{n} [{_units(ds, n)}]") for n in others[:MAX_OTHER_PANELS]]
     return panels + _mode_panels(ds, names), max(0, len(others) - MAX_OTHER_PANELS)
 
 
-def _cycle_zoom(ds, names) -> tuple[float, float] | None:
+def _cycle_zoom(ds, names, cols: Columns) -> tuple[float, float] | None:
     """The last :data:`ZOOM_CYCLES` cycles of the mode that switches most (the valve's), if the run
     has more than that."""
-    t = np.asarray(ds["time"].values, dtype=float)
-    best = np.zeros(0, dtype=int)
+    best = np.zeros(0)
     for n in names:
         if ds[n].attrs.get("kind") == "mode":
-            rising = np.flatnonzero(np.diff(np.asarray(ds[n].values, dtype=float)) > 0) + 1
+            rising = cols.rises(n)
             best = rising if rising.size > best.size else best
     if best.size <= ZOOM_CYCLES:
         return None
-    return float(t[best[-ZOOM_CYCLES - 1]]), float(t[best[-1]])
+    return float(best[-ZOOM_CYCLES - 1]), float(best[-1])
 
 
-def _robot_panels(ds, gait: str) -> list[Panel]:
+def _robot_panels(ds, gait: str, cols: Columns) -> list[Panel]:
     """Pressure (with a zoom on its last cycles), extension, heading, module temperatures, light
     and each component's modes."""
     names = _time_names(ds)
     floats = [n for n in names if _is_float(ds[n])]
-    zoom = _cycle_zoom(ds, names)
+    zoom = _cycle_zoom(ds, names, cols)
     panels = _pressure_panel(ds, floats) + (_pressure_panel(ds, floats, zoom) if zoom else [])
     extension = [n for n in floats if n.endswith(".extension")]
     if extension:
@@ -244,7 +369,7 @@ def _robot_panels(ds, gait: str) -> list[Panel]:
     temperatures = [n for n in floats if _units(ds, n) == "K" and ds[n].attrs.get("kind") == "state"]
     if temperatures:
         panels.append(Panel("lines", tuple(temperatures), "temperature [degC]", offset=-_ZERO_CELSIUS))
-    light = [n for n in floats if _units(ds, n) == "W/m^2" and not _constant(ds[n])]
+    light = [n for n in floats if _units(ds, n) == "W/m^2" and not cols.constant(n)]
     if light:
         panels.append(Panel("lines", tuple(light), "irradiance [W/m^2]"))
     return panels + _mode_panels(ds, names)
@@ -252,11 +377,10 @@ def _robot_panels(ds, gait: str) -> list[Panel]:
 
 # -- drawing ----------------------------------------------------------------------------------------
 
-def _draw_lines(ax, panel: Panel, ds, t) -> None:
-    sel = slice(None) if panel.zoom is None else (t >= panel.zoom[0]) & (t <= panel.zoom[1])
+def _draw_lines(ax, panel: Panel, ds, cols: Columns) -> None:
     for n in panel.names:
-        values = np.asarray(ds[n].values, dtype=float)[sel]
-        ax.plot(t[sel], values * panel.scale + panel.offset, label=_label(ds[n]) if len(panel.names) > 1 else None)
+        t, values = cols.line(n, panel.zoom)   # a zoom reads only its window
+        ax.plot(t, values * panel.scale + panel.offset, label=_label(ds[n]) if len(panel.names) > 1 else None)
     ax.set_ylabel(panel.ylabel, fontsize="small")
     if panel.zoom is not None:
         ax.set_title(f"last {ZOOM_CYCLES} cycles ({panel.zoom[0]:.4g} to {panel.zoom[1]:.4g} s)",
@@ -265,11 +389,11 @@ def _draw_lines(ax, panel: Panel, ds, t) -> None:
         ax.legend(loc="best", fontsize="x-small")
 
 
-def _draw_modes(ax, panel: Panel, ds, t) -> None:
+def _draw_modes(ax, panel: Panel, ds, cols: Columns) -> None:
     """Each mode in its own lane of steps, its ticks named by its flag meanings."""
     ticks, labels, base = [], [], 0.0
     for n in panel.names:
-        values = np.asarray(ds[n].values, dtype=float)
+        t, values = cols.line(n)
         meanings = str(ds[n].attrs.get("flag_meanings", "")).split()
         flags = np.asarray(ds[n].attrs.get("flag_values", np.arange(len(meanings))), dtype=float).ravel()
         if len(flags) != len(meanings) or not meanings:
@@ -297,10 +421,11 @@ def _event_rug(ax, ds) -> None:
                   label=f"{te.size} events")
 
 
-def _draw_path(ax, ds, gait: str) -> None:
-    """The robot's centre seen from above, in cm."""
-    x = np.asarray(ds[f"{gait}.centre_x"].values, dtype=float) * 100.0
-    y = np.asarray(ds[f"{gait}.centre_y"].values, dtype=float) * 100.0
+def _draw_path(ax, cols: Columns, gait: str) -> None:
+    """The robot's centre seen from above, in cm (decimated in x and y together: the path's extent
+    is kept)."""
+    _, xy = cols.read((f"{gait}.centre_x", f"{gait}.centre_y"))
+    x, y = xy[f"{gait}.centre_x"] * 100.0, xy[f"{gait}.centre_y"] * 100.0
     ax.plot(x, y, color="k", lw=1.0)
     ax.plot(x[:1], y[:1], "o", color="0.5", label="start")
     ax.plot(x[-1:], y[-1:], "o", color="tab:orange", label="end")
@@ -310,10 +435,9 @@ def _draw_path(ax, ds, gait: str) -> None:
     ax.grid(True, alpha=0.3)
 
 
-def _time_figure(ds, panels: list[Panel], path_of: str | None, title, note: str) -> Figure:
+def _time_figure(ds, cols: Columns, panels: list[Panel], path_of: str | None, title, note: str) -> Figure:
     """The panels stacked over a shared time axis; the path (if ``path_of``) in a column beside."""
     panels = panels or [Panel("empty")]
-    t = np.asarray(ds["time"].values, dtype=float)
     height = min(1.0 + sum(1.6 * p.height for p in panels), 24.0)
     fig = Figure(figsize=(13.0 if path_of else 10.0, height), layout="constrained")
     grid = fig.add_gridspec(len(panels), 2 if path_of else 1, height_ratios=[p.height for p in panels],
@@ -323,9 +447,9 @@ def _time_figure(ds, panels: list[Panel], path_of: str | None, title, note: str)
         ax = fig.add_subplot(grid[i, 0], sharex=first if panel.zoom is None else None)
         first = ax if first is None and panel.zoom is None else first
         if panel.kind == "lines":
-            _draw_lines(ax, panel, ds, t)
+            _draw_lines(ax, panel, ds, cols)
         elif panel.kind == "modes":
-            _draw_modes(ax, panel, ds, t)
+            _draw_modes(ax, panel, ds, cols)
         else:
             ax.text(0.5, 0.5, "no variables to plot", ha="center", va="center", transform=ax.transAxes)
         ax.grid(True, alpha=0.3)
@@ -333,7 +457,7 @@ def _time_figure(ds, panels: list[Panel], path_of: str | None, title, note: str)
     _event_rug(axes[0], ds)
     axes[-1].set_xlabel("time [s]")
     if path_of:
-        _draw_path(fig.add_subplot(grid[: max(1, min(len(panels), 3)), 1]), ds, path_of)
+        _draw_path(fig.add_subplot(grid[: max(1, min(len(panels), 3)), 1]), cols, path_of)
     if note:
         fig.text(0.995, 0.005, note, ha="right", va="bottom", fontsize="x-small", color="0.4")
     if title:
@@ -420,7 +544,7 @@ def sweep_figure(ds, variables: Sequence[str] | None = None, title: str | None =
 # -- the entry points -------------------------------------------------------------------------------
 
 def build_figure(ds, variables: Sequence[str] | None = None, title: str | None = None,
-                 window: tuple[float, float] | None = None) -> Figure:
+                 window: tuple[float, float] | None = None, buckets: int | None = BUCKETS) -> Figure:
     """The figure of a results dataset (see the module docstring) without writing it.
 
     Parameters
@@ -434,6 +558,9 @@ def build_figure(ds, variables: Sequence[str] | None = None, title: str | None =
         Default: the scene's name.
     window : (float, float), optional
         Only the times ``t0 <= t <= t1`` [s].
+    buckets : int or None, optional
+        Each line is reduced to the extremes of this many equal time intervals (:func:`decimate`;
+        a zoom panel: of its own span); None draws every sample.
     """
     if is_sweep(ds):
         if window is not None:
@@ -446,13 +573,14 @@ def build_figure(ds, variables: Sequence[str] | None = None, title: str | None =
         ds = time_window(ds, window)
     title = title if title is not None else ds.attrs.get("scene_name")
     gait = robot_gait(ds)
+    cols = Columns(ds, buckets)
     if variables is not None:
-        return _time_figure(ds, _selected_panels(ds, select_variables(ds, variables)), None, title, "")
+        return _time_figure(ds, cols, _selected_panels(ds, select_variables(ds, variables)), None, title, "")
     if gait is not None and f"{gait}.centre_x" in ds.data_vars and f"{gait}.centre_y" in ds.data_vars:
-        return _time_figure(ds, _robot_panels(ds, gait), gait, title, "")
-    panels, skipped = _default_panels(ds)
+        return _time_figure(ds, cols, _robot_panels(ds, gait, cols), gait, title, "")
+    panels, skipped = _default_panels(ds, cols)
     note = f"({skipped} more variables not shown: choose with --vars)" if skipped else ""
-    return _time_figure(ds, panels, None, title, note)
+    return _time_figure(ds, cols, panels, None, title, note)
 
 
 def save_figure(fig: Figure, path, dpi: int = _DPI) -> Path:
@@ -467,11 +595,11 @@ def save_figure(fig: Figure, path, dpi: int = _DPI) -> Path:
 
 
 def plot_dataset(ds, path, variables: Sequence[str] | None = None, title: str | None = None,
-                 window: tuple[float, float] | None = None) -> Path:
+                 window: tuple[float, float] | None = None, buckets: int | None = BUCKETS) -> Path:
     """Draw :func:`build_figure` to ``path`` (png, svg or pdf, by its suffix) and return the path.
     The format is checked before anything is drawn."""
     figure_format(path)
-    return save_figure(build_figure(ds, variables, title, window), path)
+    return save_figure(build_figure(ds, variables, title, window, buckets), path)
 
 
 def main_plot(nc_path, png_path=None) -> Path:

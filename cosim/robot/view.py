@@ -58,7 +58,7 @@ from PIL import Image
 from cosim.components.gait import PlanarGait, arc_point
 from cosim.core.errors import CosimError
 from cosim.io.files import atomic_write
-from cosim.io.plot import figure_format
+from cosim.io.plot import decimate, figure_format
 
 __all__ = ["ViewError", "RobotTrack", "Stimulus", "robot_track", "centreline", "outline", "outline_indices",
            "frame_times", "trajectory_figure", "animate", "AnimationInfo", "DEFAULT_WIDTH", "MAX_FRAMES"]
@@ -158,11 +158,18 @@ def _json_attr(ds, key, source):
                         f"'cosim run')") from None
 
 
+def _values(ds, name) -> np.ndarray:
+    """A variable's values, read without keeping a copy in ``ds`` (a lazily opened file's columns
+    would otherwise stay in memory as long as the dataset is open)."""
+    var = ds[name]
+    return np.asarray(var.isel({d: slice(None) for d in var.dims}).values)
+
+
 def _series(ds, name, source, n, why):
     if name not in ds.variables:
         raise ViewError(f"{source}: no variable '{name}' ({why}); expected it recorded (check [experiment] "
                         f"record)")
-    values = np.asarray(ds[name].values, dtype=float)
+    values = np.asarray(_values(ds, name), dtype=float)
     if values.shape != (n,):
         raise ViewError(f"{source}: '{name}' has shape {values.shape}, expected one value per time sample ({n})")
     return values
@@ -235,8 +242,9 @@ def _stimuli(ds, components, parameters, time, source, notes):
                 if family != "lamp" else [None] * count
             for k in range(count):
                 mode = f"{name}.{family}_{k}"
-                if mode in ds.variables and np.asarray(ds[mode].values).shape == time.shape:
-                    active = np.asarray(ds[mode].values) == 1          # components.environment.Switch.ON
+                recorded = _values(ds, mode) if mode in ds.variables else None
+                if recorded is not None and recorded.shape == time.shape:
+                    active = recorded == 1          # components.environment.Switch.ON
                 else:
                     active = (time >= on[k]) & (time < off[k])
                 extra = {}
@@ -269,7 +277,7 @@ def robot_track(ds, source: str = "results") -> RobotTrack:
     gait = gaits[0]
     if "time" not in ds.variables:
         raise ViewError(f"{source}: no 'time' coordinate; expected a results file written by 'cosim run'")
-    time = np.asarray(ds["time"].values, dtype=float)
+    time = np.asarray(_values(ds, "time"), dtype=float)
     n = time.size
     if n == 0:
         raise ViewError(f"{source}: no time samples recorded: nothing to draw")
@@ -290,9 +298,10 @@ def robot_track(ds, source: str = "results") -> RobotTrack:
     parameters = parameters if isinstance(parameters, dict) else None
     width, width_from = _width(components, parameters, bending_from, source)
     stimuli = _stimuli(ds, components, parameters, time, source, notes)
-    stimuli = [replace(s, active=s.active[good]) for s in stimuli]
-    return RobotTrack(source=source, scene=name, gait=gait, time=time[good], length=length[good],
-                      bending=bending[good], **{k: v[good] for k, v in pose.items()}, width=width,
+    keep = slice(None) if good.all() else good    # no copies of a long run's columns when all are finite
+    stimuli = [replace(s, active=s.active[keep]) for s in stimuli]
+    return RobotTrack(source=source, scene=name, gait=gait, time=time[keep], length=length[keep],
+                      bending=bending[keep], **{k: v[keep] for k, v in pose.items()}, width=width,
                       width_from=width_from, length_from=length_from, bending_from=bending_from,
                       stimuli=stimuli, notes=notes)
 
@@ -474,9 +483,11 @@ def trajectory_figure(ds, png, *, source: str | None = None, title: str | None =
     ax.add_patch(Polygon(track.outline(last) * CM, closed=True, facecolor="tab:orange", alpha=0.5,
                          edgecolor="tab:orange", lw=1.2, zorder=4))
     _arrow(ax, track, last, "tab:orange")
-    ax.plot(track.centre_x * CM, track.centre_y * CM, color="k", lw=1.2, zorder=4)
-    ax.plot(track.x * CM, track.y * CM, color="0.6", lw=0.6, zorder=2)
-    ax.plot(track.front_x * CM, track.front_y * CM, color="0.6", lw=0.6, ls=":", zorder=2)
+    for xs, ys, style in ((track.centre_x, track.centre_y, dict(color="k", lw=1.2, zorder=4)),
+                          (track.x, track.y, dict(color="0.6", lw=0.6, zorder=2)),
+                          (track.front_x, track.front_y, dict(color="0.6", lw=0.6, ls=":", zorder=2))):
+        drawn = decimate(track.time, np.column_stack([xs, ys]))   # the path's extent kept, a point per pixel
+        ax.plot(xs[drawn] * CM, ys[drawn] * CM, **style)
     _finish_axes(ax, xlim, ylim)
     ax.legend(handles=_legend_handles(track, near), loc="best", fontsize="small")
     moved = math.hypot(track.centre_x[-1] - track.centre_x[0], track.centre_y[-1] - track.centre_y[0])
