@@ -7,7 +7,9 @@ Each case is one ``cosim run`` in a fresh process; its peak resident memory is t
 
 - ``oscillator_benchmark`` (period 1.3872 s) over 10^3 and 10^4 valve cycles, every variable every
   10 ms, with its summaries (``--no-plot``);
-- ``phototaxis`` over 2 000 s at 10 ms, with its plots and without.
+- ``phototaxis`` over 2 000 s at 10 ms, with its plots and without, and ``cosim plot`` of that file
+  (its figure and its trajectory figure: every line decimated to the extremes of each pixel-wide
+  time interval, read from the file a chunk at a time).
 
     python benchmarks/memory.py [--cycles 1000 10000] [--phototaxis 2000] [--out DIR] [--docs]
 
@@ -37,7 +39,8 @@ def _cosim() -> list[str]:
 
 
 def cases(cycles: list[float], phototaxis: float) -> list[tuple[str, list[str]]]:
-    """(label, arguments of ``cosim run`` without -o)."""
+    """(label, arguments of ``cosim run`` without -o); ``plot`` first: ``cosim plot`` of the file
+    the case before wrote."""
     out = []
     for n in cycles:
         duration = f"experiment.duration={n * PERIOD:.6g}"
@@ -47,20 +50,24 @@ def cases(cycles: list[float], phototaxis: float) -> list[tuple[str, list[str]]]
         span = ["--set", f"experiment.duration={phototaxis:g}", "--set", "experiment.output_interval=0.01"]
         out.append((f"phototaxis, {phototaxis:g} s, summaries and plots", ["phototaxis", *span]))
         out.append((f"phototaxis, {phototaxis:g} s, summaries", ["phototaxis", "--no-plot", *span]))
+        out.append(("cosim plot of that file (and its trajectory figure)", ["plot"]))
     return out
 
 
-def measure(args: list[str], nc: Path) -> dict:
-    """Run ``cosim run ARGS -o NC`` in a child; its wall time, peak RSS (MB) and what it wrote."""
+def measure(args: list[str], nc: Path, before: Path | None = None) -> dict:
+    """Run ``cosim run ARGS -o NC`` (``cosim plot BEFORE -o NC.png`` for ``["plot"]``) in a child; its
+    wall time, peak RSS (MB) and what it wrote."""
     log = nc.with_suffix(".log")
+    command = ["plot", str(before), "-o", str(nc.with_suffix(".png"))] if args == ["plot"] \
+        else ["run", *args, "-o", str(nc)]
     t0 = time.perf_counter()
     with open(log, "w") as sink:
-        proc = subprocess.Popen([*_cosim(), "run", *args, "-o", str(nc)], stdout=sink, stderr=subprocess.STDOUT)
+        proc = subprocess.Popen([*_cosim(), *command], stdout=sink, stderr=subprocess.STDOUT)
         _, status, usage = os.wait4(proc.pid, 0)   # the child's own resource usage, its peak RSS
         proc.returncode = os.waitstatus_to_exitcode(status)
     wall = time.perf_counter() - t0
     if proc.returncode != 0:
-        raise RuntimeError(f"cosim run {' '.join(args)} failed:\n{log.read_text()}")
+        raise RuntimeError(f"cosim {' '.join(command)} failed:\n{log.read_text()}")
     return {"wall": wall, "rss_mb": usage.ru_maxrss / 1024,
             "file_mb": nc.stat().st_size / 2 ** 20 if nc.exists() else 0.0}
 
@@ -79,10 +86,10 @@ def main(argv=None) -> int:
     print("\n".join(lines), flush=True)
     for k, (label, run_args) in enumerate(cases(args.cycles, args.phototaxis)):
         nc = folder / f"case{k}.nc"
-        m = measure(run_args, nc)
+        m = measure(run_args, nc, folder / f"case{k - 1}.nc")
         lines.append(f"| {label} | {m['wall']:.1f} | {m['rss_mb']:.0f} | {m['file_mb']:.0f} |")
         print(lines[-1], flush=True)
-        for path in folder.glob(f"case{k}*"):
+        for path in folder.glob(f"case{k - 1}.*"):   # kept until now: a plot case draws its file
             if args.out is None:
                 path.unlink()
     if args.out is None:
