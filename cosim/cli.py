@@ -11,10 +11,11 @@ import signal
 import sys
 import threading
 import warnings
+import zipfile
 from dataclasses import replace
 from pathlib import Path
 
-from cosim.core.errors import CosimError, Interrupted
+from cosim.core.errors import CosimError, Interrupted, SolverError
 from cosim.core.version import __version__
 from cosim.io.files import check_target, safe_name, same_file
 
@@ -44,6 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", action="store_true", help="print the solver statistics")
     r.add_argument("--max-wall", type=float, metavar="SECONDS",
                    help="stop cleanly after this much wall-clock time (partial results kept)")
+    _add_force(r)
     pl = sub.add_parser("plot", help="draw a results file (a run's, or a sweep's)")
     pl.add_argument("netcdf", help="a file written by 'cosim run' or 'cosim sweep'")
     pl.add_argument("-o", "--output", help="figure to write, .png, .svg or .pdf (default: next to the netCDF "
@@ -52,6 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                     "'gait.*' '*.mass' (default: the panels chosen for the scene)")
     pl.add_argument("--window", nargs=2, type=float, metavar=("T0", "T1"),
                     help="draw only the times T0 <= t <= T1 [s]")
+    _add_force(pl)
     an = sub.add_parser("animate", help="draw the robot's crawl (a planar_gait scene) as a GIF")
     an.add_argument("netcdf", help="a file written by 'cosim run'")
     an.add_argument("-o", "--output", help="GIF file, .gif (default: next to the netCDF file)")
@@ -59,6 +62,7 @@ def _parser() -> argparse.ArgumentParser:
     an.add_argument("--speed", type=float, default=1.0,
                     help="simulated seconds per second of GIF (default 1; at most 300 frames: a longer run plays "
                          "faster)")
+    _add_force(an)
     sub.add_parser("scenes", help="list the bundled scenes with their descriptions")
     _add_discovery_commands(sub)
     sw = sub.add_parser("sweep", help="run a design sweep (grids, Monte Carlo) on Dask: one results dataset")
@@ -73,6 +77,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="change the base scene for every case, as the sweep file's [set] (VALUE is TOML), "
                          "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
+    _add_force(sw)
     bn = sub.add_parser("bench", help="work-precision of a scene: run time against error over a tolerance sweep")
     bn.add_argument("scene", nargs="?", default=None,
                     help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
@@ -95,14 +100,74 @@ def _parser() -> argparse.ArgumentParser:
     fx.add_argument("--identifier", help="model identifier (a C name; default from the scene or the components)")
     fx.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scene value before exporting (VALUE is TOML)")
+    _add_force(fx)
     return p
 
 
+def _add_force(parser) -> None:
+    parser.add_argument("--force", action="store_true", help="replace an existing file of another kind (a "
+                        "run's or a sweep's results, an FMU) that an output would overwrite")
+
+
+#: kinds of file an output may replace only with --force when it writes another kind
+RUN_RESULTS, SWEEP_RESULTS, FMU, FIGURE = "a run's results", "a sweep's results", "an FMU", "a figure"
+_NETCDF_MAGIC = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02", b"CDF\x05")
+
+
+def _netcdf_kind(path: Path) -> str:
+    import netCDF4   # deferred: only when an existing target is a netCDF file
+    try:
+        with netCDF4.Dataset(path) as nc:
+            attrs = set(nc.ncattrs())
+            if "sweep_name" in attrs or "metrics" in attrs:
+                return SWEEP_RESULTS
+            return RUN_RESULTS if "time" in nc.dimensions else "a netCDF file"
+    except (OSError, RuntimeError, ValueError):
+        return "a netCDF file"
+
+
+def existing_kind(path) -> str | None:
+    """What an existing file holds, when it is a kind an output must not silently replace: a
+    run's or a sweep's results (by the file's contents, not its name), another netCDF file, an
+    FMU; None for anything else (a figure, a missing file)."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as fh:
+            head = fh.read(8)
+    except OSError:
+        return None
+    if head.startswith(_NETCDF_MAGIC):
+        return _netcdf_kind(path)
+    if head.startswith(b"PK\x03\x04"):
+        try:
+            with zipfile.ZipFile(path) as z:
+                return FMU if "modelDescription.xml" in z.namelist() else None
+        except (OSError, zipfile.BadZipFile):
+            return None
+    return None
+
+
+def _guard(path, writing: str, force: bool) -> Path:
+    """Refuse (unless ``force``) to write ``writing`` over an existing file of another kind
+    (:func:`existing_kind`), before anything is computed."""
+    kind = existing_kind(path)
+    if kind is not None and kind != writing and not force:
+        raise CosimError(f"{path} exists and holds {kind}; writing {writing} over it would lose it "
+                         f"(give --force to replace it, or -o another name)")
+    return Path(path)
+
+
+#: what ``cosim`` exits with (``main``'s return value)
+EXIT_OK, EXIT_INPUT, EXIT_SOLVER, EXIT_INTERRUPT = 0, 2, 3, 130
+
 EXIT_CODES = """exit codes:
   0    done
-  2    a usage error, bad input (a scene or --set problem, a missing or unwritable file), a failed solve
-       ("error: solver stopped ...", partial results kept) or a run stopped by --max-wall
-  130  interrupted by Ctrl-C or SIGTERM (partial results kept)"""
+  2    a usage error or bad input: a scene or --set problem, a missing, unreadable or unwritable file,
+       an output that would replace another kind of results file (give --force)
+  3    the run did not finish: the solver failed ("error: solver stopped in component ... at t = ...")
+       or --max-wall was reached; the rows computed are kept in OUT.partial.nc
+  130  interrupted by Ctrl-C (SIGINT) or SIGTERM: a run keeps OUT.partial.nc, a sweep its finished cases
+       (an ignored SIGINT, as a background job of a non-interactive shell inherits, stays ignored)"""
 
 
 def _add_discovery_commands(sub) -> None:
@@ -159,11 +224,14 @@ def _cmd_run(args) -> int:
     if png is not None and same_file(png, out):
         raise CosimError(f"the PNG and the netCDF file would be the same file ({out}); give --png another name")
     check_target(out, "netCDF file")     # before anything is solved
+    _guard(out, RUN_RESULTS, args.force)
     if png is not None:
         from cosim.io.plot import figure_format   # deferred: matplotlib, only when a plot is drawn
         figure_format(png)               # png, svg or pdf, before anything is solved
-        check_target(png, "plot")
+        _guard(check_target(png, "plot"), FIGURE, args.force)
     trajectory = _trajectory_path(sc, png, out)
+    if trajectory is not None:
+        _guard(trajectory, FIGURE, args.force)
     caught: list = []
     try:
         with warnings.catch_warnings(record=True) as caught:
@@ -277,7 +345,7 @@ def _cmd_sweep(args) -> int:
     from cosim.io.scene import overrides_from
     spec = sweep.load(sweep.sweep_path(args.sweep), overrides_from(args.set))   # every problem before anything runs
     out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(spec.name)}.nc"
-    check_target(out, "sweep results")
+    _guard(check_target(out, "sweep results"), SWEEP_RESULTS, args.force)
     print(f"sweep {spec.name}: {len(spec.cases)} cases over {' x '.join(map(str, spec.shape)) or '1'} "
           f"({', '.join(spec.dim_names) or 'no axes'})")
     with _case_progress() as progress:
@@ -333,6 +401,7 @@ def _cmd_export_fmu(args) -> int:
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     ident = args.identifier or model_identifier(sc, args.component or None)
     out = Path(args.output) if args.output else Path.cwd() / f"{ident}.fmu"
+    _guard(out, FMU, args.force)
     path = export_fmu(sc, out, components=args.component or None, fmi_version=args.fmi_version, identifier=ident)
     print(f"wrote {path} (FMI {args.fmi_version}.0, Model Exchange and Co-Simulation, model identifier {ident})")
     return 0
@@ -421,7 +490,7 @@ def _cmd_plot(args) -> int:
     if same_file(target, nc):
         raise CosimError(f"cannot plot {nc} onto itself; give -o another name")
     figure_format(target)                 # before anything is read or drawn
-    check_target(target, "plot")
+    _guard(check_target(target, "plot"), FIGURE, args.force)
     try:
         ds = open_results(nc)             # lazily: only what is drawn is read
     except (OSError, ValueError) as exc:
@@ -439,11 +508,11 @@ def _cmd_plot(args) -> int:
                              f"'cosim sweep')") from None
         print(f"wrote {out}")
         if args.vars is None:
-            _replot_trajectory(ds, target, args.window, nc)
+            _replot_trajectory(ds, target, args.window, nc, args.force)
     return 0
 
 
-def _replot_trajectory(ds, target: Path, window, nc: Path) -> None:
+def _replot_trajectory(ds, target: Path, window, nc: Path, force: bool) -> None:
     """``cosim plot`` of a robot's run also redraws its trajectory figure, OUT.trajectory.SUFFIX."""
     from cosim.io.plot import robot_gait, time_window
     if robot_gait(ds) is None:
@@ -451,7 +520,7 @@ def _replot_trajectory(ds, target: Path, window, nc: Path) -> None:
     path = target.with_suffix(".trajectory" + target.suffix)
     if same_file(path, nc):
         raise CosimError(f"the trajectory figure and {nc} would be the same file; give -o another name")
-    check_target(path, "trajectory figure")
+    _guard(check_target(path, "trajectory figure"), FIGURE, force)
     _write_trajectory(time_window(ds, window) if window else ds, path, ds.attrs.get("scene_name") or nc.name, nc)
 
 
@@ -470,7 +539,7 @@ def _cmd_animate(args) -> int:
         ds = open_results(nc)      # lazily: only the pose and shape variables are read
     except (OSError, ValueError) as exc:
         raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
-    check_target(gif, "animation")
+    _guard(check_target(gif, "animation"), "an animation", args.force)
     try:
         with ds:
             info = animate(ds, gif, fps=args.fps, speed=args.speed, source=str(nc))
@@ -493,11 +562,16 @@ def _exiting() -> None:
 
 def _on_signal(signum, frame):
     """Ctrl-C and SIGTERM: a running solve stops after its chunk (partial results kept, exit 130), a
-    running sweep after the results in hand are stored; before or after them, the command stops at once."""
-    from cosim.solver.simulate import request_stop
-    sweep_stop = getattr(sys.modules.get("cosim.sweep"), "request_stop", None)   # only if a sweep was imported
-    if not request_stop() and not (sweep_stop is not None and sweep_stop()):
-        raise KeyboardInterrupt
+    running sweep after the results in hand are stored; before or after them, the command stops at once.
+
+    Nothing is imported here: a signal that lands while a command imports its layers would import
+    them again from inside the half-initialised ones (a circular ImportError, not an interrupt). A
+    solve or a sweep runs only once its module is imported, so a module not there has none running."""
+    for module in ("cosim.solver.simulate", "cosim.sweep.runner"):
+        stop = getattr(sys.modules.get(module), "request_stop", None)   # None: not (fully) imported
+        if stop is not None and stop():
+            return
+    raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -527,17 +601,20 @@ def _dispatch(args) -> int:
         if exc.by_signal:
             _exiting()
         print(f"stopped: {exc}", file=sys.stderr)
-        return 130 if exc.by_signal else 2
+        return EXIT_INTERRUPT if exc.by_signal else EXIT_SOLVER
     except KeyboardInterrupt:
         _exiting()
         print("interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPT
+    except SolverError as exc:   # the input was accepted: the integration failed
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_SOLVER
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     except OSError as exc:  # e.g. an output folder that cannot be written
         print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return EXIT_INPUT
     return 1
 
 

@@ -125,7 +125,7 @@ def test_plot_of_a_bad_file_exits_cleanly(env, tmp_path):
 def test_stats_are_printed_for_a_stopped_run(env, tmp_path):
     proc = cosim(env, tmp_path, "run", "oscillator", "-o", "stop.nc", "--stats", "--no-plot",
                  "--set", SHORT, "--set", "solver.max_num_steps=2")
-    assert proc.returncode == 2, proc.stderr
+    assert proc.returncode == 3, proc.stderr            # a failed solve: not bad input (2), not an interrupt (130)
     assert "Traceback" not in proc.stderr
     assert "error: solver stopped" in proc.stderr
     assert "solver statistics" in proc.stdout and "steps" in proc.stdout

@@ -117,7 +117,7 @@ def test_mutated_scenes_never_crash_hang_or_write_out_of_place(mutations):
                 code = main(["run", str(scene), "--no-plot", "--max-wall", "3"])
         finally:
             os.chdir(cwd)
-        assert code in (0, 2), err.getvalue()
+        assert code in (0, 2, 3), err.getvalue()           # done, refused, or a solve that failed
         assert time.perf_counter() - t0 < 60
         outside = sorted(p.name for p in Path(root).iterdir())
         assert outside == ["work"], outside                     # nothing beside the working folder

@@ -71,7 +71,7 @@ def test_repeated_interrupts_while_closing_still_leave_the_partial_file(tmp_path
 
 def test_the_wall_clock_limit_stops_cleanly(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main([*LONG, "--max-wall", "0.5"]) == 2
+    assert main([*LONG, "--max-wall", "0.5"]) == 3          # the run did not finish: not bad input
     err = capsys.readouterr().err
     assert "wall-clock limit" in err and "partial results written" in err
     with xr.open_dataset(tmp_path / "long.partial.nc") as ds:
