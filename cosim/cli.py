@@ -244,6 +244,7 @@ def _cmd_run(args) -> int:
         raise
     _print_warnings(caught)
     print(f"wrote {out}")
+    _stop_if_signalled()       # not on to the plots and summaries
     rows = int(result.attrs["stats"].get("n_done", 0))
     if png is not None and rows <= READ_BACK_ROWS:
         _draw(sc, out, png, trajectory)
@@ -566,12 +567,27 @@ def _on_signal(signum, frame):
 
     Nothing is imported here: a signal that lands while a command imports its layers would import
     them again from inside the half-initialised ones (a circular ImportError, not an interrupt). A
-    solve or a sweep runs only once its module is imported, so a module not there has none running."""
+    solve or a sweep runs only once its module is imported, so a module not there has none running.
+
+    The signal is remembered before anything else: the KeyboardInterrupt raised here can land where
+    Python drops it (a weakref callback, a finaliser), and a solve handed the request can end first."""
+    _signalled.set()
     for module in ("cosim.solver.simulate", "cosim.sweep.runner"):
         stop = getattr(sys.modules.get(module), "request_stop", None)   # None: not (fully) imported
         if stop is not None and stop():
             return
     raise KeyboardInterrupt
+
+
+#: SIGINT or SIGTERM arrived during the command
+_signalled = threading.Event()
+
+
+def _stop_if_signalled() -> None:
+    """A signal that was not acted on (a solve or a sweep handed it ended first, or its
+    KeyboardInterrupt was dropped by Python): what was computed is complete and closed; stop now."""
+    if _signalled.is_set():
+        raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -594,9 +610,12 @@ def _dispatch(args) -> int:
     commands = {"run": _cmd_run, "plot": _cmd_plot, "animate": _cmd_animate, "sweep": _cmd_sweep,
                 "export-fmu": _cmd_export_fmu, "bench": _cmd_bench, "scenes": _cmd_scenes,
                 "components": _cmd_components, "info": _cmd_info, "check": _cmd_check}
+    _signalled.clear()
     try:
         if args.command in commands:
-            return commands[args.command](args)
+            code = commands[args.command](args)
+            _stop_if_signalled()
+            return code
     except Interrupted as exc:
         if exc.by_signal:
             _exiting()

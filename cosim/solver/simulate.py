@@ -348,8 +348,7 @@ def _advance(setup: _Setup, max_wall, progress):
     session, system, problem = setup.session, setup.system, setup.problem
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
     t0 = time.perf_counter()
-    _stop.clear()
-    _running.set()
+    _running.set()      # a stop requested during another run's last chunk stops this one: it was not lost
     try:
         status = session.start(system.z0, np.zeros(system.n), system.mode0)
         rows = _chunk_rows(system.n)
@@ -401,6 +400,7 @@ def _check_limits(status, message, wall0, max_wall):
     if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
         status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
     if _stop.is_set() and status == 0:
+        _stop.clear()   # acted on
         status, message = STOP_INTERRUPT, "interrupted"
     return status, message
 
