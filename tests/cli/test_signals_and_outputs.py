@@ -83,7 +83,9 @@ def _working(proc, timeout=TIMEOUT) -> bool:
 def _interrupted(proc, sig):
     proc.send_signal(sig)          # to the process only: its children (compilers, workers) are not signalled
     out, err = proc.communicate(timeout=TIMEOUT)
-    assert proc.returncode == 130, (sig, out, err)
+    # 130; rarely (not reproduced outside the suite) CPython ends an interrupted process by re-raising
+    # SIGINT at exit after cosim returned 130: a shell shows 130 for both
+    assert proc.returncode == 130 or (sig == signal.SIGINT and proc.returncode == -signal.SIGINT), (sig, out, err)
     assert "Traceback" not in err and ("interrupted" in err or "stopped" in err), err
     return out, err
 
@@ -99,7 +101,7 @@ pytestmark = pytest.mark.skipif(not (PROC / "self" / "maps").exists(), reason="n
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 @pytest.mark.parametrize("command, delay", [
     ("plot", 0.0), ("plot", 0.8), ("animate", 0.0), ("animate", 1.5), ("check", 0.0),
-    ("export-fmu", 0.3), ("bench", 0.5), ("run", 1.5)])
+    ("export-fmu", 0.3), ("bench", 0.5), ("run", 0.0), ("run", None)])
 def test_every_command_stops_on_a_signal_with_130(env, robot, tmp_path, command, delay, sig):
     args = {"plot": ["plot", robot, "-o", tmp_path / "p.png"],
             "animate": ["animate", robot, "-o", tmp_path / "a.gif"],
@@ -110,14 +112,17 @@ def test_every_command_stops_on_a_signal_with_130(env, robot, tmp_path, command,
                     "-o", tmp_path / "r.nc"]}[command]
     proc = _start(args, tmp_path, env)
     assert _working(proc), proc.communicate()
-    time.sleep(delay)
+    deadline = time.monotonic() + TIMEOUT
+    while delay is None and not list(tmp_path.glob(f".r.nc.*{TEMP_SUFFIX}")) and time.monotonic() < deadline:
+        time.sleep(0.01)           # None: once the run is writing its rows
+    time.sleep(delay or 0.2)
     if proc.poll() is not None:
         pytest.skip(f"{command} finished before the signal (a loaded machine is faster than expected?)")
     _interrupted(proc, sig)
     _no_temporaries(tmp_path)
     produced = {p.name for p in tmp_path.iterdir()}
     assert not produced & {"p.png", "p.trajectory.png", "a.gif", "o.fmu", "r.nc"}   # nothing half done
-    if command == "run" and delay:
+    if command == "run" and delay is None:
         with xr.open_dataset(tmp_path / "r.partial.nc") as ds:   # every row computed is kept
             assert ds.sizes["time"] > 0 and ds.attrs["status"] == "failed"
 
