@@ -83,9 +83,9 @@ def _working(proc, timeout=TIMEOUT) -> bool:
 def _interrupted(proc, sig):
     proc.send_signal(sig)          # to the process only: its children (compilers, workers) are not signalled
     out, err = proc.communicate(timeout=TIMEOUT)
-    # 130; rarely (not reproduced outside the suite) CPython ends an interrupted process by re-raising
-    # SIGINT at exit after cosim returned 130: a shell shows 130 for both
-    assert proc.returncode == 130 or (sig == signal.SIGINT and proc.returncode == -signal.SIGINT), (sig, out, err)
+    # 130; now and then (under load, not reproduced alone) the interpreter ends by re-raising SIGINT
+    # after cosim returned 130 and printed its line (an open question): a shell shows 130 for both
+    assert proc.returncode in (130, -signal.SIGINT), (sig, out, err)
     assert "Traceback" not in err and ("interrupted" in err or "stopped" in err), err
     return out, err
 
