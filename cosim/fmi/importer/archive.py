@@ -19,6 +19,7 @@ import platform
 import stat
 import sys
 import xml.etree.ElementTree as ET
+import xml.parsers.expat
 import zipfile
 import zlib
 from dataclasses import dataclass, field
@@ -202,12 +203,34 @@ def _read_xml(zf: zipfile.ZipFile, member: str, path: Path) -> ET.Element:
     if info.file_size > MAX_XML_BYTES:
         raise FmuError(f"{path}: refused: {member} is larger than {MAX_XML_BYTES // 2 ** 20} MiB")
     raw = zf.read(member)
-    if b"<!DOCTYPE" in raw or b"<!ENTITY" in raw:
+    if b"<!DOCTYPE" in raw or b"<!ENTITY" in raw or _declares_dtd(raw):
         raise FmuError(f"{path}: refused: {member} declares a DTD or entities (not allowed in FMI)")
     try:
         return ET.fromstring(raw)
     except ET.ParseError as exc:
         raise FmuError(f"{path}: {member} is not well-formed XML ({exc})") from None
+
+
+class _Dtd(Exception):
+    pass
+
+
+def _declares_dtd(raw: bytes) -> bool:
+    """Whether the decoded document declares a DTD or an entity: the parser decodes it (UTF-16, any
+    declared encoding), so a DOCTYPE no byte search sees is found too. A document the parser
+    cannot read is left to the parse that follows (its error names the problem)."""
+    def refuse(*_args):
+        raise _Dtd
+    p = xml.parsers.expat.ParserCreate()
+    p.StartDoctypeDeclHandler = refuse
+    p.EntityDeclHandler = refuse
+    try:
+        p.Parse(raw, True)
+    except _Dtd:
+        return True
+    except (xml.parsers.expat.ExpatError, ValueError, LookupError):
+        return False
+    return False
 
 
 def _bool(text) -> bool:
@@ -263,6 +286,7 @@ def _variables(root, version: int, path: Path) -> list[Variable]:
                 derivative = int(elems[int(derivative) - 1].get("valueReference")) if derivative else None
                 variability = sv.get("variability", "continuous")
             else:
+                _unsupported_v3(sv, path)
                 type_, attrs = sv.tag, sv
                 derivative = sv.get("derivative")
                 derivative = int(derivative) if derivative is not None else None
@@ -278,6 +302,21 @@ def _variables(root, version: int, path: Path) -> list[Variable]:
         except (TypeError, ValueError, IndexError, AttributeError) as exc:
             raise FmuError(f"{path}: variable {sv.get('name')!r}: unreadable attributes ({exc})") from None
     return out
+
+
+def _unsupported_v3(sv, path: Path) -> None:
+    """Refuse, naming the variable, what the importer cannot run: clocks and clocked variables
+    (synchronous clocks need the importer's clock activation), arrays (``<Dimension>``)."""
+    name = sv.get("name")
+    if sv.tag == "Clock":
+        raise FmuError(f"{path}: refused: {name!r} is a Clock variable; clocked FMUs (FMI 3 clocks) are not "
+                       f"supported by cosim")
+    if sv.get("clocks"):
+        raise FmuError(f"{path}: refused: variable {name!r} is clocked (clocks=\"{sv.get('clocks')}\"); clocked "
+                       f"FMUs (FMI 3 clocks) are not supported by cosim")
+    if sv.find("Dimension") is not None:
+        raise FmuError(f"{path}: refused: variable {name!r} is an array (<Dimension>); FMU array variables "
+                       f"are not supported by cosim (only scalars)")
 
 
 def _dependencies(elem) -> tuple[int, ...] | None:
@@ -395,12 +434,12 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
 def _fmi_version(root, path: Path) -> int:
     """2 or 3 from the root's fmiVersion; anything else is refused."""
     text = root.get("fmiVersion", "")
-    if text.startswith("2."):
+    if text == "2.0":
         return 2
-    if text.startswith("3."):
+    if text == "3.0":
         return 3
     raise FmuError(f"{path}: refused: FMI version {text or '(none)'!r} is not supported "
-                   f"(FMI 2.0 and 3.0 are)")
+                   f"(FMI 2.0 and 3.0 are: fmiVersion exactly \"2.0\" or \"3.0\"; pre-releases and FMI 1.0 are not)")
 
 
 def _binary_folder(version: int) -> str:
@@ -427,6 +466,9 @@ def _interfaces(root, version: int, path: Path) -> dict[str, Interface]:
             _bool(el.get("canHandleVariableCommunicationStepSize", "false")),
             f"binaries/{folder}/{ident}{library_suffix()}")
     if not interfaces:
+        if root.find("ScheduledExecution") is not None:
+            raise FmuError(f"{path}: refused: the FMU declares only ScheduledExecution (clocked scheduled "
+                           f"execution), which cosim does not support (it runs ModelExchange and CoSimulation)")
         raise FmuError(f"{path}: the FMU declares neither ModelExchange nor CoSimulation")
     return interfaces
 

@@ -94,6 +94,28 @@ class Layout:
     mask: list = field(default_factory=list)      # n_rows x n_dep column-major: entries ModelStructure allows
     typical: list = field(default_factory=list)   # per dependency: the scale of its FD perturbation (SI)
     out_names: list = field(default_factory=list)
+    vr_tout: list = field(default_factory=list)   # typed outputs (rows after the algebraics) ...
+    tout_type: list = field(default_factory=list)  # ... their type codes (native.TYPES)
+    tout_disc: list = field(default_factory=list)  # ... 1: discrete, held between events
+    vr_tin: list = field(default_factory=list)    # typed inputs (after the real inputs), likewise
+    tin_type: list = field(default_factory=list)
+    tin_disc: list = field(default_factory=list)
+    stop_time: float | None = None                 # the experiment's stop time, for the FMU's setup
+
+
+def type_code(version: int, type_: str) -> int | None:
+    """me_block.c's code of an FMI type (native.TYPES); None for what the DAE cannot carry
+    (String, Binary). An FMI 3 Enumeration is an Int64, an FMI 2 Integer or Enumeration an int."""
+    if version == 2:
+        return {"Real": 0, "Integer": 6, "Enumeration": 6, "Boolean": 10}.get(type_)
+    if type_ == "Enumeration":
+        return native.TYPES.index("Int64")
+    return native.TYPES.index(type_) if type_ in native.TYPES else None
+
+
+def _batched(v: Variable) -> bool:
+    """A continuous Float64: read and set in batches on every residual (the others are typed)."""
+    return v.type in ("Real", "Float64") and v.variability == "continuous"
 
 
 def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
@@ -153,6 +175,7 @@ class FmuComponent(ExternalBlock):
             raise FmuError(f"component '{name}': a Co-Simulation FMU needs communication_step of at least "
                            f"{MIN_STEP:g} s (got {p.communication_step!r})")
         self._held: dict[str, float] = {}
+        self.stop_time: float | None = None   # set by the assembly's experiment, when it knows it
         self._declare()
         if self.itf.needs_completed_integrator_step and not self.cs:
             warnings.warn(f"component '{name}': the FMU declares needsCompletedIntegratorStep, which cosim does not "
@@ -166,15 +189,20 @@ class FmuComponent(ExternalBlock):
         state_vrs = [s for s, _ in info.states] if not self.cs else []
         dae = info.dae if not self.cs else None
         alg_vrs = list(dae.algebraic_vrs) if dae else []
-        reals = [v for v in info.variables if v.is_real]
+        v3 = info.fmi_version
+        carried = [v for v in info.variables if type_code(v3, v.type) is not None]
         self.state_vars = [info.real(s) for s in state_vrs]
-        self.output_vars = self._chosen_outputs(
-            [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs])
+        outs = self._chosen_outputs([v for v in carried if v.causality == "output" and v.vr not in state_vrs
+                                     and not (v.is_real and v.vr in alg_vrs)])
+        self.output_vars = [v for v in outs if _batched(v)]
+        self.typed_out_vars = [v for v in outs if not _batched(v)]
         self.alg_vars = [info.real(a) for a in alg_vrs]
-        self.input_vars = [v for v in reals if v.causality == "input"]
+        ins = [v for v in carried if v.causality == "input"]
+        self.input_vars = [v for v in ins if _batched(v)]
+        self.typed_in_vars = [v for v in ins if not _batched(v)]
         self.states = tuple(self._var(v) for v in self.state_vars)
-        self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars))
-        self.inputs = tuple(self._input(v) for v in self.input_vars)
+        self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars, *self.typed_out_vars))
+        self.inputs = tuple(self._input(v) for v in (*self.input_vars, *self.typed_in_vars))
         self._check_nominals()
         self._settings = self._parameters()
 
@@ -186,25 +214,28 @@ class FmuComponent(ExternalBlock):
         if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
             nom = next((abs(float(x)) for x in (v.nominal, v.start)
                         if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
-        return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
+        return Var(v.name, unit, _described(v, "variable"), float(nom))
 
     def _input(self, v: Variable) -> Input:
         """The cosim input of an FMU input (SI unit, its start value as the default; its scale noted)."""
         unit, factor = si_unit(self.info, v)
         self._scale[v.name] = factor
-        start = float(v.start) * factor if isinstance(v.start, float) else 0.0
-        return Input(v.name, unit, v.description or f"FMU input {v.name}", default=start)
+        start = float(v.start) * factor if isinstance(v.start, (int, float)) else 0.0
+        return Input(v.name, unit, _described(v, "input"), default=start)
 
     def _chosen_outputs(self, outputs: list[Variable]) -> list[Variable]:
-        """The real outputs the scene's ``outputs`` names (all when it names none)."""
+        """The outputs the scene's ``outputs`` names (all when it names none)."""
         chosen = list(self.params.outputs)
         if not chosen:
             return outputs
         names = [v.name for v in outputs]
         for key in chosen:
             if key not in names:
-                raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
-                               f"the FMU ({_near(key, names)})")
+                v = self.info.by_name.get(key)
+                what = (f"a {v.type} output (not carried by the DAE)" if v is not None and v.causality == "output"
+                        else "not an output of the FMU")
+                raise FmuError(f"component '{self.name}': outputs names {key!r}, which is {what} "
+                               f"({_near(key, names)})")
         return [v for v in outputs if v.name in chosen]
 
     def _check_nominals(self) -> None:
@@ -261,8 +292,8 @@ class FmuComponent(ExternalBlock):
 
     def initial(self):
         out = {}
-        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
-            start = v.start if isinstance(v.start, float) else 0.0
+        for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars):
+            start = float(v.start) if isinstance(v.start, (int, float)) else 0.0
             for vr, value in self._settings["real"]:
                 if vr == v.vr:
                     start = value
@@ -277,12 +308,20 @@ class FmuComponent(ExternalBlock):
     def layout(self, held: dict[str, float]) -> Layout:
         info = self.info
         wired = [v for v in self.input_vars if v.name not in held]
+        twired = [v for v in self.typed_in_vars if v.name not in held]
         sc = self._scale
-        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
+        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars,
+                                      *wired, *twired)]
         s = self._settings
-        by_name = {v.name: v for v in self.input_vars}
-        mask, typical = self._dependency_mask(wired)
+        by_name = {v.name: v for v in (*self.input_vars, *self.typed_in_vars)}
+        held = {k: x for k, x in held.items() if by_name[k].type in ("Real", "Float64")}   # others keep their start
+        mask, typical = self._dependency_mask(wired, twired)
+        v3 = self.info.fmi_version
         return Layout(
+            vr_tout=[v.vr for v in self.typed_out_vars], tout_type=[type_code(v3, v.type) for v in self.typed_out_vars],
+            tout_disc=[int(v.variability != "continuous") for v in self.typed_out_vars],
+            vr_tin=[v.vr for v in twired], tin_type=[type_code(v3, v.type) for v in twired],
+            tin_disc=[int(v.variability != "continuous") for v in twired], stop_time=self.stop_time,
             mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
             vr_der=[d for st, d in info.states] if not self.cs else [],
@@ -297,32 +336,37 @@ class FmuComponent(ExternalBlock):
             bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]],
             tolerance=None, step=float(self.params.communication_step))
 
-    def _dependency_mask(self, wired):
+    def _dependency_mask(self, wired, twired=()):
         """Which Jacobian entries may be nonzero (ModelStructure's dependencies; all for an fmi-ls-dae
-        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size."""
+        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size.
+        A discrete (held) output's row and a discrete input's column hold nothing but the identity."""
         info = self.info
-        knowns = [v.vr for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
-        nx, nout = len(self.state_vars), len(self.output_vars)
-        nr = nx + nout + len(self.alg_vars)
+        outs = (*self.output_vars, *self.alg_vars, *self.typed_out_vars)
+        knowns = [v.vr for v in (*self.state_vars, *outs, *wired, *twired)]
+        nx, nout, nalg = len(self.state_vars), len(self.output_vars), len(self.alg_vars)
+        nr = nx + nout + nalg + len(self.typed_out_vars)
         rows = [d for _, d in info.states] if not self.cs else []
-        rows += [v.vr for v in self.output_vars]
+        rows += [v.vr for v in self.output_vars] + [None] * nalg + [v.vr for v in self.typed_out_vars]
+        held = [False] * (nx + nout + nalg) + [v.variability != "continuous" for v in self.typed_out_vars]
+        held += [False] * len(wired) + [v.variability != "continuous" for v in twired]
+        own = set(range(nx, nx + nout)) | set(range(nx + nout + nalg, nr))   # outputs: only in their own row
         mask = []
         for d, known in enumerate(knowns):
             for k in range(nr):
                 if k == d:                          # cj on a state, the identity on an output
                     allowed = True
-                elif self.cs or nx <= d < nx + nout:   # an output unknown appears only in its own row
+                elif self.cs or d in own or held[d] or held[k]:
                     allowed = False
-                elif info.dae is not None or k >= nx + nout:
+                elif info.dae is not None or nx + nout <= k < nx + nout + nalg:
                     allowed = True
                 else:
                     declared = info.dependencies.get(rows[k])
                     allowed = declared is None or known in declared
                 mask.append(int(allowed))
         typical = []
-        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
+        for v in (*self.state_vars, *outs):
             typical.append(float(self.nominal(v.name)))
-        for v in wired:
+        for v in (*wired, *twired):
             typical.append(self._scale[v.name] * next((abs(float(x)) for x in (v.nominal, v.start)
                                                        if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0))
         return mask, typical
@@ -382,6 +426,16 @@ class FmuComponent(ExternalBlock):
     @staticmethod
     def from_scene(name, table, key, problems, environment):
         return from_scene(name, table, key, problems, environment)
+
+
+def _described(v: Variable, role: str) -> str:
+    """A variable's description, with its FMI type when it is not a continuous Float64 (the
+    results keep every column as a float: the description says what it was)."""
+    text = v.description or f"FMU {role} {v.name}"
+    if _batched(v) or v.causality == "local":
+        return text
+    kind = "discrete, held between events" if v.variability != "continuous" else "continuous"
+    return f"{text} (FMI {v.type}, {kind})"
 
 
 def _near(key, names) -> str:

@@ -9,13 +9,40 @@ import math
 
 import numpy as np
 
+from cosim.fmi.importer.native import TYPES
+
+_INT_RANGE = {"Int8": (-128.0, 127.0), "UInt8": (0.0, 255.0), "Int16": (-32768.0, 32767.0), "UInt16": (0.0, 65535.0),
+              "Int32": (-2147483648.0, 2147483647.0), "UInt32": (0.0, 4294967295.0),
+              "Int64": (-9223372036854775808.0, 9223372036854774784.0), "UInt64": (0.0, 18446744073709549568.0),
+              "Boolean": (-1.0, 1.0)}
+
+
+def typed_value(code: int, v: float) -> float:
+    """me_block.c's typed_value: the value a variable of type ``code`` takes for v."""
+    name = TYPES[code]
+    if name == "Float32":
+        return float(np.float32(v))
+    if name not in _INT_RANGE:
+        return float(v)
+    lo, hi = _INT_RANGE[name]
+    r = float(np.rint(v))
+    r = 0.0 if r != r else min(max(r, lo), hi)
+    return (1.0 if r != 0.0 else 0.0) if name == "Boolean" else r
+
 
 class FmpyBlock:
     def __init__(self, fmu, layout, version: int):
         self.fmu, self.L, self.v = fmu, layout, version
         L = layout
         self.nx, self.nout, self.nalg, self.nin = len(L.vr_x), len(L.vr_out), len(L.vr_alg), len(L.vr_in)
-        self.nr = self.nx + self.nout + self.nalg
+        self.ntout, self.ntin = len(L.vr_tout), len(L.vr_tin)
+        self.nu = self.nx + self.nout + self.nalg          # the unknowns asked for directional derivatives
+        self.nr = self.nu + self.ntout
+        self.t_held = np.zeros(self.ntout)
+        self.t_pending = np.zeros(self.ntout)
+        self.tin_set = np.zeros(self.ntin)
+        self.tin_known = False
+        self.ct_mode = False
         self.scale = np.asarray(L.scale, float)
         self.unknowns = list(L.vr_der) + list(L.vr_out) + list(L.vr_res)
         self.next_event = math.inf
@@ -33,9 +60,57 @@ class FmpyBlock:
             return np.zeros(0)
         return np.array((self.fmu.getFloat64 if self.v == 3 else self.fmu.getReal)(list(vrs)), float)
 
+    def _typed(self, kind: str, code: int):
+        """fmpy's getter or setter of a type code (FMI 2: Real, Integer, Boolean)."""
+        name = TYPES[code] if self.v == 3 else {0: "Real", 10: "Boolean"}.get(code, "Integer")
+        return getattr(self.fmu, kind + name)
+
+    def _get_typed(self, code: int, vr: int) -> float:
+        return float(self._typed("get", code)([vr])[0])
+
+    def _set_typed(self, code: int, vr: int, value: float):
+        name = TYPES[code]
+        v = bool(value) if name == "Boolean" else value if name in ("Float64", "Float32") else int(value)
+        self._typed("set", code)([vr], [v])
+
+    def _set_typed_inputs(self, x):
+        """me_block.c's set_typed_inputs: a discrete input that changes in continuous time is set in
+        event mode, then the event iteration runs."""
+        L, off, event = self.L, self.nr + self.nin, False
+        for j in range(self.ntin):
+            u = typed_value(L.tin_type[j], x[off + j] / self.scale[off + j])
+            if self.tin_known and u == self.tin_set[j]:
+                continue
+            if L.tin_disc[j] and self.ct_mode and not event:
+                self.fmu.enterEventMode()
+                self.ct_mode, event = False, True
+            try:
+                self._set_typed(L.tin_type[j], L.vr_tin[j], u)
+            except Exception as exc:
+                self.tin_known = False
+                raise RuntimeError(f"setting the input with value reference {L.vr_tin[j]} to {u!r}: {exc}") from None
+            self.tin_set[j] = u
+        self.tin_known = True
+        if event:
+            self._event_iteration()
+
     def _set_inputs(self, x):
         off = self.nr
+        if self.ntin:
+            self._set_typed_inputs(x)
         self._set_real(self.L.vr_in, np.asarray(x[off:off + self.nin]) / self.scale[off:off + self.nin])
+
+    def _read_typed(self, x=None) -> np.ndarray:
+        """The typed outputs (SI), also into their unknowns of x when given."""
+        off, out = self.nu, np.empty(self.ntout)
+        for j in range(self.ntout):
+            v = self._get_typed(self.L.tout_type[j], self.L.vr_tout[j])
+            if not math.isfinite(v):
+                raise RuntimeError(f"FMU output with value reference {self.L.vr_tout[j]} is {v:g}")
+            out[j] = self.scale[off + j] * v
+        if x is not None:
+            x[off:off + self.ntout] = out
+        return out
 
     def _set_point(self, t, x):
         f, nx = self.fmu, self.nx
@@ -64,6 +139,7 @@ class FmpyBlock:
             self.next_event = tnext if defined else math.inf
             if not need:
                 f.enterContinuousTimeMode()
+                self.ct_mode = True
                 return
         raise RuntimeError(f"the event iteration did not reach a fixed point in {self.L.max_iter} rounds")
 
@@ -79,11 +155,13 @@ class FmpyBlock:
         nx = self.nx
         x[:nx] = self.scale[:nx] * self._states()
         x[nx:nx + self.nout] = self.scale[nx:nx + self.nout] * self._outputs()
+        self.t_held = self._read_typed(x)
 
     # -- the block functions ------------------------------------------------------------------
     def residual(self, t, x, xp):
         if self.L.cs:
-            return np.asarray(x[:self.nout]) - self.held
+            return np.concatenate([np.asarray(x[:self.nout]) - self.held,
+                                   np.asarray(x[self.nout:self.nr]) - self.t_held])
         nx, nout = self.nx, self.nout
         self._set_point(t, x)
         dx = (ctypes.c_double * max(nx, 1))()
@@ -94,25 +172,31 @@ class FmpyBlock:
         res = np.empty(self.nr)
         res[:nx] = np.asarray(xp[:nx]) - self.scale[:nx] * np.array(dx[:nx])
         res[nx:nx + nout] = np.asarray(x[nx:nx + nout]) - self.scale[nx:nx + nout] * y
-        res[nx + nout:] = r
+        res[nx + nout:self.nu] = r
+        L, off = self.L, self.nu
+        for j in range(self.ntout):
+            got = self.t_held[j] if L.tout_disc[j] else self.scale[off + j] * self._get_typed(L.tout_type[j], L.vr_tout[j])
+            res[off + j] = x[off + j] - got
         return res
 
     def jacobian(self, t, x, xp, cj):
         """(n_rows, n_dep): from directional derivatives, else finite differences over the declared
         dependencies (as me_block.c)."""
-        nr, nx, nout = self.nr, self.nx, self.nout
-        J = np.zeros((nr, nr + self.nin))
+        nr, nx, nout, nu = self.nr, self.nx, self.nout, self.nu
+        J = np.zeros((nr, nr + self.nin + self.ntin))
         if self.L.cs:
-            J[np.arange(nout), np.arange(nout)] = 1.0
+            J[np.arange(nr), np.arange(nr)] = 1.0
             return J
         if not self.L.has_dd:
             return self._fd_jacobian(t, np.asarray(x, float), np.asarray(xp, float), cj, J)
         self._set_point(t, x)
-        for d in range(nr + self.nin):
-            if nx <= d < nx + nout:
+        for d in range(nr + self.nin + self.ntin):
+            if nx <= d < nx + nout or nu <= d < nr:
                 J[d, d] = 1.0
                 continue
-            known = (self.L.vr_x[d] if d < nx else self.L.vr_alg[d - nx - nout] if d < nr
+            if d >= nr + self.nin:
+                continue
+            known = (self.L.vr_x[d] if d < nx else self.L.vr_alg[d - nx - nout] if d < nu
                      else self.L.vr_in[d - nr])
             if self.v == 3:
                 sens = np.array(self.fmu.getDirectionalDerivative(self.unknowns, [known], [1.0]), float)
@@ -121,14 +205,14 @@ class FmpyBlock:
             inv = 1.0 / self.scale[d]
             J[:nx, d] = -self.scale[:nx] * sens[:nx] * inv
             J[nx:nx + nout, d] = -self.scale[nx:nx + nout] * sens[nx:nx + nout] * inv
-            J[nx + nout:, d] = sens[nx + nout:] * inv
+            J[nx + nout:nu, d] = sens[nx + nout:nu] * inv
             if d < nx:
                 J[d, d] += cj
         return J
 
     def _fd_jacobian(self, t, x, xp, cj, J):
         """me_block.c's fd_jacobian: finite differences over the declared dependencies only."""
-        nr, nd = self.nr, self.nr + self.nin
+        nr, nd = self.nr, self.nr + self.nin + self.ntin
         mask = np.asarray(self.L.mask, bool).reshape(nd, nr).T
         typical = self.L.typical
         f0 = self.residual(t, x, xp)
@@ -161,16 +245,20 @@ class FmpyBlock:
             raise RuntimeError(f"doStep at t={t!r} " + ("asked to terminate the simulation" if out[1]
                                                         else "returned early (not supported)"))
         self.pending = self.scale[:self.nout] * self._outputs()
+        self.t_pending = self._read_typed()
 
     def event_update(self, t, x) -> bool:
         if self.L.cs:
             self.held = self.pending.copy()
             x[:self.nout] = self.held
+            self.t_held = self.t_pending.copy()
+            x[self.nout:self.nr] = self.t_held
             self.k += 1
             self._cs_step(t, x)
             return True
         self._set_point(t, x)
         self.fmu.enterEventMode()
+        self.ct_mode = False
         self._event_iteration()
         self._read_back(x)
         return True
@@ -182,6 +270,7 @@ class FmpyBlock:
     def start(self, t0, x) -> bool:
         f, L = self.fmu, self.L
         self.t0, self.k, self.next_event = t0, 0, math.inf
+        self.tin_known, self.ct_mode = False, False
         f.reset()
         self._set_real(L.real_vr, L.real)
         if len(L.int_vr):
@@ -190,9 +279,9 @@ class FmpyBlock:
             f.setBoolean(list(L.bool_vr), [bool(b) for b in L.bools])
         self._set_real(L.hold_vr, L.hold)
         if self.v == 3:
-            f.enterInitializationMode(tolerance=L.tolerance, startTime=t0)
+            f.enterInitializationMode(tolerance=L.tolerance, startTime=t0, stopTime=L.stop_time)
         else:
-            f.setupExperiment(tolerance=L.tolerance, startTime=t0)
+            f.setupExperiment(tolerance=L.tolerance, startTime=t0, stopTime=L.stop_time)
             f.enterInitializationMode()
         self._set_inputs(x)
         if not L.cs and self.nalg:
@@ -202,6 +291,8 @@ class FmpyBlock:
         if L.cs:
             self.held = self.scale[:self.nout] * self._outputs()
             x[:self.nout] = self.held
+            self.t_held = self._read_typed()
+            x[self.nout:self.nr] = self.t_held
             self._cs_step(t0, x)
         else:
             self._event_iteration()

@@ -42,6 +42,10 @@ enum {
 
 typedef void (*fmu_fn)(void);   /* any FMI function; cast to its own type at the call */
 
+/* the type codes of typed variables (cosim.fmi.importer.component.TYPE_CODES): FMI 3's types;
+   FMI 2's Real, Integer (and Enumeration) and Boolean are T_F64, T_I32 and T_BOOL */
+enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL, N_TYPES };
+
 /* what cosim.fmi.importer.importer hands over (arrays are copied) */
 typedef struct {
   int version, cs;
@@ -60,6 +64,14 @@ typedef struct {
      the magnitude (SI) that scales dependency d's perturbation */
   const int *mask; const double *typical;
   const char *const *out_names;   /* the outputs' names, for messages */
+  /* typed outputs (rows after the algebraic variables) and inputs (after the real inputs): any FMI
+     type but String; a discrete one (disc = 1) is held between events, a discrete input is set in
+     event mode (Model Exchange) */
+  int ntout, ntin;
+  const unsigned *vr_tout, *vr_tin;
+  const int *tout_type, *tout_disc, *tin_type, *tin_disc;
+  fmu_fn get_t[N_TYPES], set_t[N_TYPES];   /* getter and setter per type (NULL: not needed) */
+  int stop_defined; double t_stop;         /* the experiment's stop time, for the FMU's setup */
 } fmu_config;
 
 typedef struct {
@@ -80,7 +92,17 @@ typedef struct {
   long k;             /* CS: communication points passed */
   cosim_block *blk;   /* the struct handed to the driver, freed with the block */
   char message[256];
+  /* typed variables: held outputs (SI), what the FMU holds of each typed input (FMU units) */
+  unsigned *tvr;      /* vr_tout, vr_tin */
+  int *tint;          /* tout_type, tout_disc, tin_type, tin_disc */
+  double *tval;       /* t_held, t_pending, tin_set */
+  double *t_held, *t_pending, *tin_set;
+  int tin_known;
+  int ct_mode;        /* ME: the FMU is in continuous-time mode (a discrete input needs event mode) */
 } fmu_block;
+
+#define NR(c) ((c)->nx + (c)->nout + (c)->nalg + (c)->ntout)
+#define ND(c) (NR(c) + (c)->nin + (c)->ntin)
 
 #define BAD(s) ((s) > 1) /* Discard, Error, Fatal (and Pending) */
 
@@ -132,10 +154,117 @@ static int get_derivatives(fmu_block *B, double *dx) {
   return ((fmi2GetDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
 }
 
+/* one value of a typed variable (FMU units), as a double */
+#define GET3(T, N) case T: { fmi3##N v = 0; s = ((fmi3Get##N##TYPE *)f)(c->inst, &vr, 1, &v, 1); *out = (double)v; break; }
+static int get_typed(fmu_block *B, int type, unsigned vr, double *out) {
+  const fmu_config *c = &B->c;
+  fmu_fn f = type >= 0 && type < N_TYPES ? c->get_t[type] : NULL;
+  int s = 3;
+  if (!f) return 3;
+  if (c->version == 2) {
+    if (type == T_F64) { fmi2Real v = 0; s = ((fmi2GetRealTYPE *)f)(c->inst, &vr, 1, &v); *out = v; }
+    else if (type == T_BOOL) { fmi2Boolean v = 0; s = ((fmi2GetBooleanTYPE *)f)(c->inst, &vr, 1, &v); *out = v != 0; }
+    else { fmi2Integer v = 0; s = ((fmi2GetIntegerTYPE *)f)(c->inst, &vr, 1, &v); *out = v; }
+    return s;
+  }
+  switch (type) {
+  GET3(T_F64, Float64) GET3(T_F32, Float32) GET3(T_I8, Int8) GET3(T_U8, UInt8) GET3(T_I16, Int16)
+  GET3(T_U16, UInt16) GET3(T_I32, Int32) GET3(T_U32, UInt32) GET3(T_I64, Int64) GET3(T_U64, UInt64)
+  case T_BOOL: { fmi3Boolean v = fmi3False; s = ((fmi3GetBooleanTYPE *)f)(c->inst, &vr, 1, &v, 1); *out = v != 0; break; }
+  default: return 3;
+  }
+  return s;
+}
+
+/* a double in the range of an integer type (rounded; NaN is 0): never an undefined conversion */
+static double clamp_int(double v, double lo, double hi) {
+  v = nearbyint(v);
+  if (!(v == v)) return 0.0;
+  return v < lo ? lo : v > hi ? hi : v;
+}
+
+/* the value a typed variable takes for v (FMU units): integers rounded into range, Booleans v != 0
+   after rounding, Float32 rounded to single precision */
+static double typed_value(int type, double v) {
+  switch (type) {
+  case T_F32: return (double)(float)v;
+  case T_I8: return clamp_int(v, -128.0, 127.0);
+  case T_U8: return clamp_int(v, 0.0, 255.0);
+  case T_I16: return clamp_int(v, -32768.0, 32767.0);
+  case T_U16: return clamp_int(v, 0.0, 65535.0);
+  case T_I32: return clamp_int(v, -2147483648.0, 2147483647.0);
+  case T_U32: return clamp_int(v, 0.0, 4294967295.0);
+  case T_I64: return clamp_int(v, -9223372036854775808.0, 9223372036854774784.0);
+  case T_U64: return clamp_int(v, 0.0, 18446744073709549568.0);
+  case T_BOOL: return clamp_int(v, -1.0, 1.0) != 0.0 ? 1.0 : 0.0;
+  default: return v;
+  }
+}
+
+#define SET3(T, N) case T: { fmi3##N w = (fmi3##N)v; s = ((fmi3Set##N##TYPE *)f)(c->inst, &vr, 1, &w, 1); break; }
+/* set one typed variable to v (FMU units, already typed_value) with its own setter */
+static int set_typed(fmu_block *B, int type, unsigned vr, double v) {
+  const fmu_config *c = &B->c;
+  fmu_fn f = type >= 0 && type < N_TYPES ? c->set_t[type] : NULL;
+  int s = 3;
+  if (!f) return 3;
+  if (c->version == 2) {
+    if (type == T_F64) { fmi2Real w = v; return ((fmi2SetRealTYPE *)f)(c->inst, &vr, 1, &w); }
+    if (type == T_BOOL) { fmi2Boolean w = v != 0.0; return ((fmi2SetBooleanTYPE *)f)(c->inst, &vr, 1, &w); }
+    { fmi2Integer w = (fmi2Integer)v; return ((fmi2SetIntegerTYPE *)f)(c->inst, &vr, 1, &w); }
+  }
+  switch (type) {
+  SET3(T_F64, Float64) SET3(T_F32, Float32) SET3(T_I8, Int8) SET3(T_U8, UInt8) SET3(T_I16, Int16)
+  SET3(T_U16, UInt16) SET3(T_I32, Int32) SET3(T_U32, UInt32) SET3(T_I64, Int64) SET3(T_U64, UInt64)
+  case T_BOOL: { fmi3Boolean w = v != 0.0; s = ((fmi3SetBooleanTYPE *)f)(c->inst, &vr, 1, &w, 1); break; }
+  default: return 3;
+  }
+  return s;
+}
+
+static int event_iteration(fmu_block *B);
+
+static int enter_event_mode(fmu_block *B) {
+  const fmu_config *c = &B->c;
+  int s;
+  if (c->version == 3) s = ((fmi3EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
+  else s = ((fmi2EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
+  if (BAD(s)) return fail(B, "enterEventMode", s);
+  B->ct_mode = 0;
+  return 0;
+}
+
+/* the typed inputs that changed; a discrete one that changes while a Model Exchange FMU is in
+   continuous-time mode is set in event mode (FMI: discrete inputs change only at events), after
+   which the event iteration runs and the FMU returns to continuous time */
+static int set_typed_inputs(fmu_block *B, const double *x) {
+  const fmu_config *c = &B->c;
+  int j, s, off = NR(c) + c->nin, event = 0;
+  for (j = 0; j < c->ntin; j++) {
+    double u = typed_value(c->tin_type[j], x[off + j] / c->scale[off + j]);
+    if (B->tin_known && u == B->tin_set[j]) continue;
+    if (c->tin_disc[j] && B->ct_mode && !event) {
+      if (enter_event_mode(B)) return -1;
+      event = 1;
+    }
+    if (BAD(s = set_typed(B, c->tin_type[j], c->vr_tin[j], u))) {
+      B->tin_known = 0;
+      char what[160];
+      snprintf(what, sizeof(what), "setting the input with value reference %u to %.17g", c->vr_tin[j], u);
+      return fail(B, what, s);
+    }
+    B->tin_set[j] = u;
+  }
+  B->tin_known = 1;
+  if (event && event_iteration(B)) return -1;
+  return 0;
+}
+
 /* the FMU's inputs from the block's dependency values x (physical, SI); only those that changed */
 static int set_inputs(fmu_block *B, const double *x) {
   const fmu_config *c = &B->c;
-  int i, n = 0, s, off = c->nx + c->nout + c->nalg;
+  int i, n = 0, s, off = NR(c);
+  if (c->ntin && set_typed_inputs(B, x)) return 1000;
   for (i = 0; i < c->nin; i++) {
     double u = x[off + i] / c->scale[off + i];
     if (!B->u_known || u != B->u_set[i] || u != u) {
@@ -147,6 +276,13 @@ static int set_inputs(fmu_block *B, const double *x) {
   s = set_real(B, B->vr_new, n, B->u_new);
   B->u_known = !BAD(s);
   return s;
+}
+
+/* set_inputs with its failure named: 0, or -1 with the message set */
+static int inputs(fmu_block *B, const double *x) {
+  int s = set_inputs(B, x);
+  if (s == 1000) return -1;
+  return BAD(s) ? fail(B, "setting the inputs", s) : 0;
 }
 
 static int set_algebraics(fmu_block *B, const double *x) {
@@ -163,7 +299,7 @@ static int set_point(fmu_block *B, double t, const double *x) {
     if (BAD(s = set_time(B, t))) { B->t_set = NAN; return fail(B, "setTime", s); }
     B->t_set = t;
   }
-  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (inputs(B, x)) return -1;
   if (BAD(s = set_states(B, x))) return fail(B, "setContinuousStates", s);
   if (BAD(s = set_algebraics(B, x))) return fail(B, "setting the algebraic variables", s);
   return 0;
@@ -195,6 +331,7 @@ static int event_iteration(fmu_block *B) {
       if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
       else s = ((fmi2EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
       if (BAD(s)) return fail(B, "enterContinuousTimeMode", s);
+      B->ct_mode = 1;
       return 0;
     }
   }
@@ -216,6 +353,23 @@ static int check_outputs(fmu_block *B, const double *y) {
   return 0;
 }
 
+/* the typed outputs (SI) into held[] and their unknowns in x */
+static int read_typed(fmu_block *B, double *held, double *x) {
+  const fmu_config *c = &B->c;
+  int j, s, off = c->nx + c->nout + c->nalg;
+  for (j = 0; j < c->ntout; j++) {
+    double v = 0.0;
+    if (BAD(s = get_typed(B, c->tout_type[j], c->vr_tout[j], &v))) return fail(B, "getting a typed output", s);
+    if (!isfinite(v)) {
+      snprintf(B->message, sizeof(B->message), "FMU output with value reference %u is %g", c->vr_tout[j], v);
+      return -1;
+    }
+    held[j] = c->scale[off + j] * v;
+    if (x) x[off + j] = held[j];
+  }
+  return 0;
+}
+
 /* states and outputs into the block's unknowns after initialisation or an event */
 static int read_back(fmu_block *B, double *x) {
   const fmu_config *c = &B->c;
@@ -225,6 +379,19 @@ static int read_back(fmu_block *B, double *x) {
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->y))) return fail(B, "getting the outputs", s);
   if (check_outputs(B, B->y)) return -1;
   for (j = 0; j < c->nout; j++) x[c->nx + j] = c->scale[c->nx + j] * B->y[j];
+  return read_typed(B, B->t_held, x);
+}
+
+/* the typed outputs' rows: z - held for a discrete one, z - s y(t, x, u) for a continuous one */
+static int typed_rows(fmu_block *B, const double *x, double *res) {
+  const fmu_config *c = &B->c;
+  int j, s, off = c->nx + c->nout + c->nalg;
+  for (j = 0; j < c->ntout; j++) {
+    double v = 0.0;
+    if (c->tout_disc[j]) { res[off + j] = x[off + j] - B->t_held[j]; continue; }
+    if (BAD(s = get_typed(B, c->tout_type[j], c->vr_tout[j], &v))) return fail(B, "getting a typed output", s);
+    res[off + j] = x[off + j] - c->scale[off + j] * v;
+  }
   return 0;
 }
 
@@ -235,6 +402,7 @@ static int residual(void *self, double t, const double *x, const double *xp, dou
   int i, s;
   if (c->cs) {
     for (i = 0; i < c->nout; i++) res[i] = x[i] - B->held[i];
+    for (i = 0; i < c->ntout; i++) res[c->nout + i] = x[c->nout + i] - B->t_held[i];
     return 0;
   }
   if (set_point(B, t, x)) return -1;
@@ -245,7 +413,7 @@ static int residual(void *self, double t, const double *x, const double *xp, dou
   for (i = 0; i < c->nx; i++) res[i] = xp[i] - c->scale[i] * B->dx[i];
   for (i = 0; i < c->nout; i++) res[c->nx + i] = x[c->nx + i] - c->scale[c->nx + i] * B->y[i];
   for (i = 0; i < c->nalg; i++) res[c->nx + c->nout + i] = B->r[i];
-  return 0;
+  return typed_rows(B, x, res);
 }
 
 static int directional(fmu_block *B, const unsigned *known, int nu, double *sens) {
@@ -263,10 +431,10 @@ static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp
 static int jacobian(void *self, double t, const double *x, const double *xp, double cj, double *J) {
   fmu_block *B = (fmu_block *)self;
   const fmu_config *c = &B->c;
-  int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k, s;
+  int nr = NR(c), nd = ND(c), nu = c->nx + c->nout + c->nalg, d, k, s;
   memset(J, 0, sizeof(double) * (size_t)nr * (size_t)nd);
   if (c->cs) {
-    for (k = 0; k < c->nout; k++) J[k + nr * k] = 1.0;
+    for (k = 0; k < c->nout + c->ntout; k++) J[k + nr * k] = 1.0;
     return 0;
   }
   if (!c->has_dd) return fd_jacobian(B, t, x, xp, cj, J);
@@ -277,9 +445,11 @@ static int jacobian(void *self, double t, const double *x, const double *xp, dou
     double *col = J + (size_t)nr * d;
     if (d < c->nx) known = c->vr_x + d;
     else if (d < c->nx + c->nout) { col[d] = 1.0; continue; }   /* z_j: identity only */
-    else if (d < nr) known = c->vr_alg + (d - c->nx - c->nout);
-    else known = c->vr_in + (d - nr);
-    if (BAD(s = directional(B, known, nr, B->sens))) return fail(B, "getDirectionalDerivative", s);
+    else if (d < nu) known = c->vr_alg + (d - c->nx - c->nout);
+    else if (d < nr) { col[d] = 1.0; continue; }   /* a typed output: identity (its sensitivities are not asked) */
+    else if (d < nr + c->nin) known = c->vr_in + (d - nr);
+    else continue;                                 /* a typed input: discrete, or Float32 (not asked) */
+    if (BAD(s = directional(B, known, nu, B->sens))) return fail(B, "getDirectionalDerivative", s);
     for (k = 0; k < c->nx; k++) col[k] = -c->scale[k] * B->sens[k] * inv;
     for (k = 0; k < c->nout; k++) col[c->nx + k] = -c->scale[c->nx + k] * B->sens[c->nx + k] * inv;
     for (k = 0; k < c->nalg; k++) col[c->nx + c->nout + k] = B->sens[c->nx + c->nout + k] * inv;
@@ -293,7 +463,7 @@ static int jacobian(void *self, double t, const double *x, const double *xp, dou
    no row depends on costs nothing */
 static int fd_jacobian(fmu_block *B, double t, const double *x, const double *xp, double cj, double *J) {
   const fmu_config *c = &B->c;
-  int nr = c->nx + c->nout + c->nalg, nd = nr + c->nin, d, k;
+  int nr = NR(c), nd = ND(c), d, k;
   memcpy(B->fx, x, sizeof(double) * (size_t)nd);
   memcpy(B->fxp, xp, sizeof(double) * (size_t)nd);
   if (residual(B, t, x, xp, B->f0)) return -1;
@@ -334,7 +504,7 @@ static int events(void *self, double t, const double *x, const double *xp, doubl
 static int cs_step(fmu_block *B, double t, const double *x) {
   const fmu_config *c = &B->c;
   int s, j;
-  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (inputs(B, x)) return -1;
   if (c->version == 3) {
     fmi3Boolean ev = fmi3False, term = fmi3False, early = fmi3False;
     fmi3Float64 last = 0.0;
@@ -351,7 +521,7 @@ static int cs_step(fmu_block *B, double t, const double *x) {
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->pending))) return fail(B, "getting the outputs", s);
   if (check_outputs(B, B->pending)) return -1;
   for (j = 0; j < c->nout; j++) B->pending[j] *= c->scale[j];
-  return 0;
+  return read_typed(B, B->t_pending, NULL);
 }
 
 static int event_update(void *self, double t, double *x, int *changed) {
@@ -361,15 +531,15 @@ static int event_update(void *self, double t, double *x, int *changed) {
   if (c->cs) {
     memcpy(B->held, B->pending, sizeof(double) * (size_t)c->nout);
     for (j = 0; j < c->nout; j++) x[j] = B->held[j];
+    for (j = 0; j < c->ntout; j++) x[c->nout + j] = B->t_held[j] = B->t_pending[j];
     B->k++;
     if (cs_step(B, t, x)) return -1;
     *changed = 1;
     return 0;
   }
   if (set_point(B, t, x)) return -1;
-  if (c->version == 3) s = ((fmi3EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
-  else s = ((fmi2EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
-  if (BAD(s)) return fail(B, "enterEventMode", s);
+  (void)s;
+  if (enter_event_mode(B)) return -1;
   if (event_iteration(B)) return -1;
   if (read_back(B, x)) return -1;
   *changed = 1;   /* always: IDA restarts consistently after every FMU event */
@@ -423,6 +593,8 @@ static int start(void *self, double t0, double *x, int *changed) {
   B->next_event = INFINITY;
   B->t_set = NAN;      /* reset: the FMU holds nothing we set */
   B->u_known = 0;
+  B->tin_known = 0;
+  B->ct_mode = 0;
   if (c->version == 3) s = ((fmi3ResetTYPE *)c->fn[F_RESET])(c->inst);
   else s = ((fmi2ResetTYPE *)c->fn[F_RESET])(c->inst);
   if (BAD(s)) return fail(B, "reset", s);
@@ -430,15 +602,16 @@ static int start(void *self, double t0, double *x, int *changed) {
   if (BAD(s = set_real(B, c->vr_hold, c->n_hold, c->hold))) return fail(B, "setting the unwired inputs", s);
   if (c->version == 3) {
     s = ((fmi3EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst, c->tol_defined ? fmi3True : fmi3False,
-                                                                c->tol, t0, fmi3False, 0.0);
+                                                                c->tol, t0, c->stop_defined ? fmi3True : fmi3False,
+                                                                c->t_stop);
   } else {
     s = ((fmi2SetupExperimentTYPE *)c->fn[F_SETUP])(c->inst, c->tol_defined ? fmi2True : fmi2False, c->tol, t0,
-                                                    fmi2False, 0.0);
+                                                    c->stop_defined ? fmi2True : fmi2False, c->t_stop);
     if (BAD(s)) return fail(B, "setupExperiment", s);
     s = ((fmi2EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst);
   }
   if (BAD(s)) return fail(B, "enterInitializationMode", s);
-  if (BAD(s = set_inputs(B, x))) return fail(B, "setting the inputs", s);
+  if (inputs(B, x)) return -1;
   if (!c->cs && c->nalg && BAD(s = set_algebraics(B, x)))
     return fail(B, "setting the algebraic variables", s);
   if (c->version == 3) s = ((fmi3ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
@@ -448,6 +621,8 @@ static int start(void *self, double t0, double *x, int *changed) {
     if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
     if (check_outputs(B, B->held)) return -1;
     for (j = 0; j < c->nout; j++) x[j] = B->held[j] *= c->scale[j];
+    if (read_typed(B, B->t_held, NULL)) return -1;
+    for (j = 0; j < c->ntout; j++) x[c->nout + j] = B->t_held[j];
     if (cs_step(B, t0, x)) return -1;
   } else {
     if (event_iteration(B)) return -1;
@@ -461,6 +636,7 @@ static void destroy(void *self) {
   fmu_block *B = (fmu_block *)self;
   if (!B) return;
   free(B->vr); free(B->d); free(B->pint); free(B->pbool); free(B->mask); free(B->vr_new);
+  free(B->tvr); free(B->tint); free(B->tval);
   free(B->blk);
   free(B);
 }
@@ -489,10 +665,11 @@ static int fn_needed(const fmu_config *cfg, int i) {
   case F_SETUP: return cfg->version == 2;
   case F_DD: return cfg->has_dd && !cfg->cs;
   case F_DOSTEP: return cfg->cs;
-  case F_SET_TIME: case F_SET_X: case F_GET_X: case F_GET_DX: case F_GET_Z: case F_ENTER_EVENT: case F_UPDATE:
+  case F_SET_TIME: case F_SET_X: case F_GET_X: case F_GET_DX: case F_GET_Z: case F_UPDATE:
   case F_ENTER_CT: return !cfg->cs;
   case F_SET_INT: return cfg->n_pint > 0;
   case F_SET_BOOL: return cfg->n_pbool > 0;
+  case F_ENTER_EVENT: return !cfg->cs;
   default: return 1;
   }
 }
@@ -505,6 +682,11 @@ static int config_valid(const fmu_config *cfg) {
     return 0;
   for (i = 0; i < N_FN; i++)
     if (fn_needed(cfg, i) && !cfg->fn[i]) return 0;
+  if (cfg->ntout < 0 || cfg->ntin < 0) return 0;
+  for (i = 0; i < cfg->ntout; i++)
+    if (cfg->tout_type[i] < 0 || cfg->tout_type[i] >= N_TYPES || !cfg->get_t[cfg->tout_type[i]]) return 0;
+  for (i = 0; i < cfg->ntin; i++)
+    if (cfg->tin_type[i] < 0 || cfg->tin_type[i] >= N_TYPES || !cfg->set_t[cfg->tin_type[i]]) return 0;
   return 1;
 }
 
@@ -532,7 +714,7 @@ static void copy_vrs(fmu_block *B, const fmu_config *cfg) {
 static void copy_values(fmu_block *B, const fmu_config *cfg, int nr) {
   fmu_config *c = &B->c;
   double *dcur = B->d;
-  c->scale = take_d(&dcur, cfg->scale, nr + c->nin);
+  c->scale = take_d(&dcur, cfg->scale, ND(c));
   c->hold = take_d(&dcur, cfg->hold, c->n_hold);
   c->preal = take_d(&dcur, cfg->preal, c->n_preal);
   if (c->n_pint) memcpy(B->pint, cfg->pint, sizeof(int) * (size_t)c->n_pint);
@@ -546,32 +728,57 @@ static void copy_values(fmu_block *B, const fmu_config *cfg, int nr) {
   B->sens = take_d(&dcur, NULL, nr + 1);
   B->held = take_d(&dcur, NULL, c->nout);
   B->pending = take_d(&dcur, NULL, c->nout);
-  B->fx = take_d(&dcur, NULL, nr + c->nin);
-  B->fxp = take_d(&dcur, NULL, nr + c->nin);
+  B->fx = take_d(&dcur, NULL, ND(c));
+  B->fxp = take_d(&dcur, NULL, ND(c));
   B->f0 = take_d(&dcur, NULL, nr);
   B->u_set = take_d(&dcur, NULL, c->nin);
   B->u_new = take_d(&dcur, NULL, c->nin);
-  c->typical = take_d(&dcur, cfg->typical, nr + c->nin);
+  c->typical = take_d(&dcur, cfg->typical, ND(c));
 }
 
 /* the finite-difference mask (all entries when none is given); 0 on success */
 static int copy_mask(fmu_block *B, const fmu_config *cfg, int nr) {
   fmu_config *c = &B->c;
   int i;
-  B->mask = (int *)calloc((size_t)nr * (size_t)(nr + c->nin) + 1, sizeof(int));
+  B->mask = (int *)calloc((size_t)nr * (size_t)ND(c) + 1, sizeof(int));
   if (!B->mask) return -1;
-  if (cfg->mask) memcpy(B->mask, cfg->mask, sizeof(int) * (size_t)nr * (size_t)(nr + c->nin));
-  else for (i = 0; i < nr * (nr + c->nin); i++) B->mask[i] = 1;
+  if (cfg->mask) memcpy(B->mask, cfg->mask, sizeof(int) * (size_t)nr * (size_t)ND(c));
+  else for (i = 0; i < nr * ND(c); i++) B->mask[i] = 1;
   c->mask = B->mask;
+  return 0;
+}
+
+/* the typed variables' references, types and flags, and their buffers; 0 on success */
+static int copy_typed(fmu_block *B, const fmu_config *cfg) {
+  fmu_config *c = &B->c;
+  int no = c->ntout, ni = c->ntin;
+  B->tvr = (unsigned *)calloc((size_t)(no + ni + 1), sizeof(unsigned));
+  B->tint = (int *)calloc((size_t)(2 * no + 2 * ni + 1), sizeof(int));
+  B->tval = (double *)calloc((size_t)(2 * no + ni + 1), sizeof(double));
+  if (!B->tvr || !B->tint || !B->tval) return -1;
+  if (no) {
+    memcpy(B->tvr, cfg->vr_tout, sizeof(unsigned) * (size_t)no);
+    memcpy(B->tint, cfg->tout_type, sizeof(int) * (size_t)no);
+    memcpy(B->tint + no, cfg->tout_disc, sizeof(int) * (size_t)no);
+  }
+  if (ni) {
+    memcpy(B->tvr + no, cfg->vr_tin, sizeof(unsigned) * (size_t)ni);
+    memcpy(B->tint + 2 * no, cfg->tin_type, sizeof(int) * (size_t)ni);
+    memcpy(B->tint + 2 * no + ni, cfg->tin_disc, sizeof(int) * (size_t)ni);
+  }
+  c->vr_tout = B->tvr; c->vr_tin = B->tvr + no;
+  c->tout_type = B->tint; c->tout_disc = B->tint + no;
+  c->tin_type = B->tint + 2 * no; c->tin_disc = B->tint + 2 * no + ni;
+  B->t_held = B->tval; B->t_pending = B->tval + no; B->tin_set = B->tval + 2 * no;
   return 0;
 }
 
 /* the block's arrays; 0 on success (else the caller destroys it) */
 static int block_fill(fmu_block *B, const fmu_config *cfg) {
   fmu_config *c = &B->c;
-  int nr = c->nx + c->nout + c->nalg, i;
+  int nr = NR(c), i;
   int nvr = 3 * c->nx + 2 * c->nout + 3 * c->nalg + c->nin + c->n_hold + c->n_preal + c->n_pint + c->n_pbool;
-  int nd = 5 * (nr + c->nin) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
+  int nd = 5 * ND(c) + 4 * c->nin + 2 * c->nout + 2 * c->nx + c->n_hold + c->n_preal + c->nx + c->nout + c->nalg + 2 * (nr + 1) + 2 * c->nout;
   B->vr = (unsigned *)calloc((size_t)(nvr + 1), sizeof(unsigned));
   B->d = (double *)calloc((size_t)(nd + 1), sizeof(double));
   B->pint = (int *)calloc((size_t)(c->n_pint + 1), sizeof(int));
@@ -583,8 +790,9 @@ static int block_fill(fmu_block *B, const fmu_config *cfg) {
   if (!B->vr_new) return -1;
   B->t_set = NAN;
   if (copy_mask(B, cfg, nr) != 0) return -1;
-  for (i = 0; i < nr + c->nin; i++) if (!(c->typical[i] > 0.0)) return -1;
-  for (i = 0; i < nr + c->nin; i++) if (!(c->scale[i] != 0.0)) return -1;
+  if (copy_typed(B, cfg) != 0) return -1;
+  for (i = 0; i < ND(c); i++) if (!(c->typical[i] > 0.0)) return -1;
+  for (i = 0; i < ND(c); i++) if (!(c->scale[i] != 0.0)) return -1;
   B->next_event = INFINITY;
   return 0;
 }
@@ -592,11 +800,11 @@ static int block_fill(fmu_block *B, const fmu_config *cfg) {
 /* the struct the driver calls through */
 static void block_interface(fmu_block *B, cosim_block *blk) {
   const fmu_config *c = &B->c;
-  int nr = c->nx + c->nout + c->nalg;
+  int nr = NR(c);
   B->blk = blk;
   blk->self = B;
   blk->n_rows = nr;
-  blk->n_dep = nr + c->nin;
+  blk->n_dep = ND(c);
   blk->n_ev = c->nz + 1;
   blk->residual = residual;
   blk->jacobian = jacobian;

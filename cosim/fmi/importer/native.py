@@ -35,6 +35,11 @@ FUNCTIONS = (
 )
 _P, _I, _V = ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p
 
+#: me_block.c's type codes, in order: FMI 3's numeric types and Boolean
+TYPES = ("Float64", "Float32", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64", "Boolean")
+#: FMI 2's getter and setter per type code (Integer for every integer type, Enumeration included)
+_FMI2_TYPED = {0: "Real", 6: "Integer", 10: "Boolean"}
+
 
 class Config(ctypes.Structure):
     _fields_ = [("version", _I), ("cs", _I), ("inst", _V), ("fn", _V * len(FUNCTIONS)),
@@ -46,7 +51,19 @@ class Config(ctypes.Structure):
                 ("n_pint", _I), ("vr_pint", _P), ("pint", _P),
                 ("n_pbool", _I), ("vr_pbool", _P), ("pbool", _P),
                 ("tol_defined", _I), ("tol", ctypes.c_double), ("h", ctypes.c_double),
-                ("mask", _P), ("typical", _P), ("out_names", _P)]
+                ("mask", _P), ("typical", _P), ("out_names", _P),
+                ("ntout", _I), ("ntin", _I), ("vr_tout", _P), ("vr_tin", _P),
+                ("tout_type", _P), ("tout_disc", _P), ("tin_type", _P), ("tin_disc", _P),
+                ("get_t", _V * len(TYPES)), ("set_t", _V * len(TYPES)),
+                ("stop_defined", _I), ("t_stop", ctypes.c_double)]
+
+
+def typed_function(version: int, kind: str, code: int) -> str | None:
+    """The FMI function that gets (kind "Get") or sets ("Set") a variable of type ``code``."""
+    if version == 3:
+        return f"fmi3{kind}{TYPES[code]}"
+    name = _FMI2_TYPED.get(code)
+    return f"fmi2{kind}{name}" if name else None
 
 
 def fmi_include_dir() -> Path:
@@ -137,6 +154,15 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     cfg.mask, cfg.typical = i32("mask", L.mask), f64("typical", L.typical)
     keep["names"] = (ctypes.c_char_p * max(len(L.out_names), 1))(*[n.encode() for n in L.out_names])
     cfg.out_names = ctypes.addressof(keep["names"])
+    cfg.ntout, cfg.ntin = len(L.vr_tout), len(L.vr_tin)
+    cfg.vr_tout, cfg.vr_tin = u32("vto", L.vr_tout), u32("vti", L.vr_tin)
+    cfg.tout_type, cfg.tout_disc = i32("tot", L.tout_type), i32("tod", L.tout_disc)
+    cfg.tin_type, cfg.tin_disc = i32("tit", L.tin_type), i32("tid", L.tin_disc)
+    for code in set(L.tout_type):
+        cfg.get_t[code] = function_address(fmu.dll, typed_function(version, "Get", code))
+    for code in set(L.tin_type):
+        cfg.set_t[code] = function_address(fmu.dll, typed_function(version, "Set", code))
+    cfg.stop_defined, cfg.t_stop = int(L.stop_time is not None), L.stop_time or 0.0
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
         missing = [n3 if version == 3 else n2 for n3, n2 in FUNCTIONS if (n3 if version == 3 else n2)
