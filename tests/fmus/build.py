@@ -81,7 +81,31 @@ MODELS = {
                    ("y", 3, "Real", "output", "continuous", None, None, "", None),
                    ("c", 4, "Real", "parameter", "fixed", "exact", 2.0, "", None)],
         units={}),
+    # no continuous states: time events and discrete updates only (FMI 3 adds a UInt64 output)
+    "counter": dict(
+        token="{cosim-test-counter}", states=[], indicators=[], outputs=[2, 3, 5, 20],
+        variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
+                   ("period", 1, "Real", "parameter", "fixed", "exact", 1.0, "s", None),
+                   ("level", 2, "Real", "output", "discrete", None, None, "", None),
+                   ("count", 3, "Integer", "output", "discrete", None, None, "", None),
+                   ("stop_at", 4, "Integer", "parameter", "fixed", "exact", 0, "", None),
+                   ("odd", 5, "Boolean", "output", "discrete", None, None, "", None),
+                   ("total", 20, "UInt64", "output", "discrete", None, None, "", None)],
+        units={"s": ({"s": 1}, 1.0)}),
+    # FMI 3 only: a Float32 input, a discrete Int32 input, a Float32 output
+    "typed": dict(
+        token="{cosim-test-typed}", states=[(1, 2)], indicators=[], outputs=[101],
+        variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
+                   ("x", 1, "Real", "local", "continuous", "exact", 0.0, "", None),
+                   ("der(x)", 2, "Real", "local", "continuous", None, None, "", 1),
+                   ("k", 4, "Integer", "input", "discrete", None, 1, "", None),
+                   ("u", 100, "Float32", "input", "continuous", None, 1.0, "", None),
+                   ("y", 101, "Float32", "output", "continuous", None, None, "", None)],
+        deps={2: [4, 100], 101: [1]}, units={}),
 }
+
+#: FMI 3 types FMI 2 lacks: such variables are left out of an FMI 2 description
+FMI3_ONLY = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
 
 
 def _fmt(x) -> str:
@@ -152,9 +176,10 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
     if "CoSimulation" in interfaces:
         itf.append(f'  <CoSimulation modelIdentifier="{identifier}" canHandleVariableCommunicationStepSize="true" '
                    f'providesDirectionalDerivative="{_fmt(dd)}"/>')
-    index = {v[1]: k + 1 for k, v in enumerate(spec["variables"])}
+    variables = [v for v in spec["variables"] if v[2] not in FMI3_ONLY]
+    index = {v[1]: k + 1 for k, v in enumerate(variables)}
     rows = []
-    for name, vr, typ, caus, var, init, start, unit, der in spec["variables"]:
+    for name, vr, typ, caus, var, init, start, unit, der in variables:
         a = [f"name={quoteattr(name)}", f'valueReference="{vr}"', f'causality="{caus}"', f'variability="{var}"']
         if caus == "structuralParameter":
             a[2] = 'causality="parameter"'
@@ -171,11 +196,11 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
         rows.append(f"    <ScalarVariable {' '.join(a)}><{typ} {' '.join(t)}/></ScalarVariable>")
 
     def dep2(vr):
-        return f' dependencies="{" ".join(str(index[k]) for k in deps[vr])}"' if vr in deps else ""
-    outs = "".join(f'      <Unknown index="{index[vr]}"{dep2(vr)}/>\n' for vr in spec["outputs"])
+        return f' dependencies="{" ".join(str(index[k]) for k in deps[vr] if k in index)}"' if vr in deps else ""
+    outs = "".join(f'      <Unknown index="{index[vr]}"{dep2(vr)}/>\n' for vr in spec["outputs"] if vr in index)
     ders = "".join(f'      <Unknown index="{index[d]}"{dep2(d)}/>\n' for _, d in spec["states"])
     init_vrs = sorted((index[vr] for vr in set(spec["outputs"]) | {d for _, d in spec["states"]}
-                       if next(v[5] for v in spec["variables"] if v[1] == vr) != "exact"))
+                       if vr in index and next(v[5] for v in variables if v[1] == vr) != "exact"))
     inits = "".join(f'      <Unknown index="{i}"/>\n' for i in init_vrs)
     struct = (("    <Outputs>\n" + outs + "    </Outputs>\n") if outs else "") + \
         (("    <Derivatives>\n" + ders + "    </Derivatives>\n") if ders else "") + \

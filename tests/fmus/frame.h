@@ -51,6 +51,13 @@ static Model *create(int cs) {
   return m;
 }
 
+#ifndef MODEL_TERMINATE
+#define MODEL_TERMINATE(m) 0   /* a model may ask the importer to end the simulation */
+#endif
+#ifndef MODEL_SET_INT_OK
+#define MODEL_SET_INT_OK(m, vr) 1   /* a model may refuse an integer set in the wrong mode */
+#endif
+
 #ifndef MODEL_FAILS
 #define MODEL_FAILS(m) 0   /* a model may declare a condition under which its getters return Error */
 #endif
@@ -91,8 +98,10 @@ static int set_ints(Model *m, const unsigned *vr, size_t n, const int *v) {
   size_t k;
   for (k = 0; k < n; k++) {
     if (vr[k] < NR || vr[k] >= NR + NI) return 3;
+    if (!MODEL_SET_INT_OK(m, vr[k])) return 3;
     m->i[vr[k] - NR] = v[k];
   }
+  model_calc(m);
   return 0;
 }
 
@@ -304,7 +313,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance c, fmi3Boolean *need, fmi3Boole
   Model *m = (Model *)c;
   int changed = 0;
   *need = update(m, &changed) != 0;
-  *term = fmi3False;
+  *term = MODEL_TERMINATE(m) ? fmi3True : fmi3False;
   *nc = fmi3False;
   *vc = changed != 0;
   *defined = m->next_defined != 0;
@@ -347,7 +356,7 @@ fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean 
   (void)np;
   if (fabs(t - m->r[0]) > 1e-9 * (1.0 + fabs(t))) return fmi3Error;
   do_step(m, t, h);
-  *ev = fmi3False; *term = fmi3False; *early = fmi3False; *last = t + h;
+  *ev = fmi3False; *term = MODEL_TERMINATE(m) ? fmi3True : fmi3False; *early = fmi3False; *last = t + h;
   return fmi3OK;
 }
 
@@ -423,7 +432,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *info) {
   Model *m = (Model *)c;
   int changed = 0;
   info->newDiscreteStatesNeeded = update(m, &changed) != 0;
-  info->terminateSimulation = fmi2False;
+  info->terminateSimulation = MODEL_TERMINATE(m) ? fmi2True : fmi2False;
   info->nominalsOfContinuousStatesChanged = fmi2False;
   info->valuesOfContinuousStatesChanged = changed != 0;
   info->nextEventTimeDefined = m->next_defined != 0;
@@ -462,6 +471,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean np) {
   (void)np;
   if (fabs(t - m->r[0]) > 1e-9 * (1.0 + fabs(t))) return fmi2Error;
   do_step(m, t, h);
+  return MODEL_TERMINATE(m) ? fmi2Discard : fmi2OK;   /* FMI 2: Discard, then fmi2Terminated says why */
+}
+fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
+  if (s != fmi2Terminated) return fmi2Discard;
+  *value = MODEL_TERMINATE((Model *)c) ? fmi2True : fmi2False;
   return fmi2OK;
 }
 #endif
