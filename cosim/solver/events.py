@@ -237,6 +237,17 @@ def handle_stop_time(pb, st: EventState, block_events: list, due: list, t_before
     return Outcome(changed=True, stop=stop)
 
 
+def handle_end_points(pb, st: EventState, block_events: list, due: list, t_before: float, t: float,
+                      y: np.ndarray, yp: np.ndarray, actions: Actions, log: EventLog) -> Outcome | None:
+    """IDA reached t_end: a sampled block's communication point there still acts (the last row shows
+    the step that ends at t_end); no other scheduled event does. None when none is due."""
+    quiet = [tb if actions.block_quiet(b) else math.inf for b, tb in enumerate(due)]
+    if not any(t_before < tb <= t for tb in quiet):
+        return None
+    stop = _block_times(pb, st, block_events, quiet, t_before, t, y, yp, actions, log)
+    return Outcome(changed=True, stop=stop)
+
+
 # -- the step around them --------------------------------------------------------------------------
 
 def stop_time(pb, te_next: int, due: list, t_before: float) -> float:

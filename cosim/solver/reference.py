@@ -289,6 +289,12 @@ class ReferenceSession:
             y = np.array(r.y)
             outcome = events.handle_stop_time(pb, self.events, self._block_events, due, t_before, self.t, y,
                                               self.yp, self._actions, log)
+        elif r.status == events.TSTOP_RETURN and self.t == tstop == pb.t_end and pb.blocks:
+            y = np.array(r.y)
+            outcome = events.handle_end_points(pb, self.events, self._block_events, due, t_before, self.t, y,
+                                               self.yp, self._actions, log)
+            if outcome is None:
+                return None
         else:
             return None
         self.y = y

@@ -102,6 +102,14 @@ MODELS = {
                    ("u", 100, "Float32", "input", "continuous", None, 1.0, "", None),
                    ("y", 101, "Float32", "output", "continuous", None, None, "", None)],
         deps={2: [4, 100], 101: [1]}, units={}),
+    "dahlquist": dict(
+        token="{cosim-test-dahlquist}", states=[(1, 2)], indicators=[], outputs=[1],
+        variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
+                   ("x", 1, "Real", "output", "continuous", "exact", 1.0, "", None),
+                   ("der(x)", 2, "Real", "local", "continuous", None, None, "", 1),
+                   ("lambda", 3, "Real", "parameter", "fixed", "exact", 1.0, "1/s", None),
+                   ("stop_at", 4, "Integer", "parameter", "fixed", "exact", 0, "", None)],
+        deps={2: [1], 1: []}, units={"1/s": ({"s": -1}, 1.0)}),
 }
 
 #: FMI 3 types FMI 2 lacks: such variables are left out of an FMI 2 description

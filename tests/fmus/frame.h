@@ -198,6 +198,13 @@ static int do_step(Model *m, double t, double h) {
     int event = 0, changed = 0;
     if (m->next_defined && t0 + dt > m->next_event) dt = m->next_event - t0;  /* stop at the time event */
     for (k = 0; k < NX; k++) x[k] = m->r[X_VR[k]];
+#ifdef CS_EULER   /* one explicit Euler step per sub-step: a closed form for the CS tests */
+    if (NX > 0) {
+      derivs(m, x, k1);
+      for (k = 0; k < NX; k++) m->r[X_VR[k]] = x[k] + dt * k1[k];
+      (void)k2; (void)k3; (void)k4; (void)tmp;
+    }
+#else
     if (NX > 0) {
       derivs(m, x, k1);
       for (k = 0; k < NX; k++) tmp[k] = x[k] + 0.5 * dt * k1[k];
@@ -208,6 +215,7 @@ static int do_step(Model *m, double t, double h) {
       m->r[0] = t0 + dt; derivs(m, tmp, k4);
       for (k = 0; k < NX; k++) m->r[X_VR[k]] = x[k] + dt / 6.0 * (k1[k] + 2 * k2[k] + 2 * k3[k] + k4[k]);
     }
+#endif
     m->r[0] = t0 + dt;
     model_calc(m);
     model_z(m, z);

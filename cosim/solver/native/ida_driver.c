@@ -731,31 +731,52 @@ static int solve_failed(cosim_handle *h, int flag, sunrealtype tret) {
   return fail(h, flag, tc, NULL);
 }
 
-/* the blocks' scheduled events reached at tret (each applies its block's last indicator's action) */
-static void block_time_events(cosim_handle *h, double t_before, const cosim_event_point *at, int *stop) {
+/* the blocks' scheduled events reached at tret (each applies its block's last indicator's action);
+   quiet_only: only the communication points of sampled blocks (quiet_next_time); returns how many acted */
+static int block_time_events(cosim_handle *h, double t_before, const cosim_event_point *at, int *stop,
+                             int quiet_only) {
   const cosim_problem *pb = &h->pb;
-  int b, off = h->n_gen_events;
+  int b, off = h->n_gen_events, n = 0;
   for (b = 0; b < pb->n_blocks && !*stop; b++) {
     const cosim_block *B = pb->blocks[b];
-    if (B->next_time && B->n_ev > 0) {
+    if (B->next_time && B->n_ev > 0 && (!quiet_only || B->quiet_next_time)) {
       double tb = B->next_time(B->self, t_before);
       if (tb > t_before && tb <= at->t) {
         int id = off + B->n_ev - 1, c;
         c = cosim_event_act(&h->ev, id, pb->ev_action[id], at, stop);
         h->ev.time_events++;
+        n++;
         if (c >= 0 && *stop != COSIM_EVENT_LOG_FULL && !B->quiet_next_time)
           cosim_event_log(&h->ev, id, 0, at->t, c);
       }
     }
     off += B->n_ev;
   }
+  return n;
 }
 
 /* IDA stopped on a scheduled time: the time events due and the blocks' */
 static void at_stop_time(cosim_handle *h, double t_before, sunrealtype tret, int *stop) {
   cosim_event_point at = here(h, tret);
   cosim_time_events_handle(&h->ev, &h->te_next, tret, INFINITY, &at, 1, stop);
-  block_time_events(h, t_before, &at, stop);
+  block_time_events(h, t_before, &at, stop, 0);
+}
+
+/* IDA reached t_end: a sampled block's communication point there still acts (the last row shows the
+   step that ends at t_end); no other scheduled event does, as in the simulator. 1 if one acted. */
+static int at_end_points(cosim_handle *h, double t_before, sunrealtype tret, int *stop) {
+  int b, due = 0;
+  cosim_event_point at;
+  for (b = 0; b < h->pb.n_blocks; b++) {
+    const cosim_block *B = h->pb.blocks[b];
+    if (B->quiet_next_time && B->next_time && B->n_ev > 0) {
+      double tb = B->next_time(B->self, t_before);
+      due |= tb > t_before && tb <= tret;
+    }
+  }
+  if (!due) return 0;
+  at = here(h, tret);
+  return block_time_events(h, t_before, &at, stop, 1) > 0;
 }
 
 static int at_roots(cosim_handle *h, sunrealtype tret, int *stop) {
@@ -807,6 +828,8 @@ static int advance_step(cosim_handle *h, cosim_chunk *c) {
     at_stop_time(h, t_before, tret, &stop);
     changed = 1;  /* a scheduled time is a restart: the forcing may have a kink there */
     at_event = 1;
+  } else if (flag == IDA_TSTOP_RETURN && tret == tstop && tstop == pb->t_end && pb->n_blocks) {
+    changed = at_event = at_end_points(h, t_before, tret, &stop);
   }
   if (stop) {
     add_counters(h);
