@@ -160,7 +160,7 @@ class PythonHooks:
         self.rnom = np.asarray(problem.row_nominal, float)
 
     def _gather(self, spec, y, yp):
-        d = np.asarray(spec.deps)
+        d = np.asarray(spec.deps, dtype=np.intp)
         y, yp = np.asarray(y, float), np.asarray(yp, float)
         return np.ascontiguousarray(y[d] * self.nom[d]), np.ascontiguousarray(yp[d] * self.nom[d])
 
@@ -232,7 +232,7 @@ def _update_deps(problem, b: int, t: float, y: np.ndarray, method: str, fn_type)
     if spec.python is None and not fn:
         return method == "start", False
     nom = np.asarray(problem.nominal, float)
-    d = np.asarray(spec.deps)
+    d = np.asarray(spec.deps, dtype=np.intp)
     x = np.ascontiguousarray(y[d] * nom[d])
     changed = _c_int(0)
     if spec.python is not None:

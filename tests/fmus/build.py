@@ -90,7 +90,15 @@ MODELS = {
                    ("count", 3, "Integer", "output", "discrete", None, None, "", None),
                    ("stop_at", 4, "Integer", "parameter", "fixed", "exact", 0, "", None),
                    ("odd", 5, "Boolean", "output", "discrete", None, None, "", None),
-                   ("total", 20, "UInt64", "output", "discrete", None, None, "", None)],
+                   ("total", 20, "UInt64", "output", "discrete", None, None, "", None),
+                   ("label", 21, "String", "output", "discrete", None, None, "", None)],
+        units={"s": ({"s": 1}, 1.0)}),
+    # the counter's binary with nothing the DAE can carry: no states, a String output only
+    "silent": dict(
+        source="counter", token="{cosim-test-counter}", states=[], indicators=[], outputs=[21],
+        variables=[("time", 0, "Real", "independent", "continuous", None, None, "", None),
+                   ("period", 1, "Real", "parameter", "fixed", "exact", 1.0, "s", None),
+                   ("label", 21, "String", "output", "discrete", None, None, "", None)],
         units={"s": ({"s": 1}, 1.0)}),
     # FMI 3 only: a Float32 input, a discrete Int32 input, a Float32 output
     "typed": dict(
@@ -257,12 +265,13 @@ def build(model: str, version: int, folder: str | Path, identifier: str | None =
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     identifier = identifier or f"{model}{version}"
-    source = (HERE / f"{model}.c").read_text() + (HERE / "frame.h").read_text()
+    src = HERE / f"{MODELS[model].get('source', model)}.c"
+    source = src.read_text() + (HERE / "frame.h").read_text()
     stub = folder / f"{identifier}_stubs.c"
     stub.write_text(stubs(version, source))
     so = folder / f"{identifier}.so"
     cmd = ["gcc", "-O2", "-fPIC", "-shared", "-std=gnu2x", f"-DFMI_VERSION={version}", f"-I{HERE}",
-           f"-I{include_dir()}", "-fvisibility=hidden", "-o", str(so), str(HERE / f"{model}.c"), str(stub), "-lm"]
+           f"-I{include_dir()}", "-fvisibility=hidden", "-o", str(so), str(src), str(stub), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     platform = "x86_64-linux" if version == 3 else "linux64"
     fmu = folder / f"{identifier}.fmu"

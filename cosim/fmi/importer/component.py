@@ -51,6 +51,7 @@ from cosim.fmi.importer.fmpy_block import FmpyBlock
 INTERFACES = ("auto", "ModelExchange", "CoSimulation")
 MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
+TIME_ROW = "fmu_time"   # the one unknown of an FMU the DAE carries nothing of
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,6 +102,7 @@ class Layout:
     tin_type: list = field(default_factory=list)
     tin_disc: list = field(default_factory=list)
     stop_time: float | None = None                 # the experiment's stop time, for the FMU's setup
+    time_row: bool = False                         # the FMU's time as the one unknown (nothing else carried)
 
 
 def type_code(version: int, type_: str) -> int | None:
@@ -202,6 +204,11 @@ class FmuComponent(ExternalBlock):
         self.typed_in_vars = [v for v in ins if not _batched(v)]
         self.states = tuple(self._var(v) for v in self.state_vars)
         self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars, *self.typed_out_vars))
+        self.time_row = not (self.states or self.algebraics)
+        if self.time_row:   # the FMU still runs (its events act, rows are recorded): its time is the unknown
+            self._scale[TIME_ROW] = 1.0
+            self.algebraics = (Var(TIME_ROW, "s", "the FMU's time (the FMU has no state or output the DAE "
+                                   "carries)", 1.0),)
         self.inputs = tuple(self._input(v) for v in (*self.input_vars, *self.typed_in_vars))
         self._check_nominals()
         self._settings = self._parameters()
@@ -298,6 +305,8 @@ class FmuComponent(ExternalBlock):
                 if vr == v.vr:
                     start = value
             out[v.name] = self._scale[v.name] * start
+        if self.time_row:
+            out[TIME_ROW] = 0.0   # the start hook writes t0
         return out
 
     # -- the block ------------------------------------------------------------------------------
@@ -310,8 +319,8 @@ class FmuComponent(ExternalBlock):
         wired = [v for v in self.input_vars if v.name not in held]
         twired = [v for v in self.typed_in_vars if v.name not in held]
         sc = self._scale
-        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars,
-                                      *wired, *twired)]
+        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars)]
+        scale += [1.0] * self.time_row + [sc[v.name] for v in (*wired, *twired)]
         s = self._settings
         by_name = {v.name: v for v in (*self.input_vars, *self.typed_in_vars)}
         held = {k: x for k, x in held.items() if by_name[k].type in ("Real", "Float64")}   # others keep their start
@@ -322,6 +331,7 @@ class FmuComponent(ExternalBlock):
             tout_disc=[int(v.variability != "continuous") for v in self.typed_out_vars],
             vr_tin=[v.vr for v in twired], tin_type=[type_code(v3, v.type) for v in twired],
             tin_disc=[int(v.variability != "continuous") for v in twired], stop_time=self.stop_time,
+            time_row=self.time_row,
             mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
             vr_der=[d for st, d in info.states] if not self.cs else [],
@@ -342,12 +352,14 @@ class FmuComponent(ExternalBlock):
         A discrete (held) output's row and a discrete input's column hold nothing but the identity."""
         info = self.info
         outs = (*self.output_vars, *self.alg_vars, *self.typed_out_vars)
-        knowns = [v.vr for v in (*self.state_vars, *outs, *wired, *twired)]
+        knowns = [v.vr for v in (*self.state_vars, *outs)] + [None] * self.time_row
+        knowns += [v.vr for v in (*wired, *twired)]
         nx, nout, nalg = len(self.state_vars), len(self.output_vars), len(self.alg_vars)
-        nr = nx + nout + nalg + len(self.typed_out_vars)
+        nr = nx + nout + nalg + len(self.typed_out_vars) + self.time_row
         rows = [d for _, d in info.states] if not self.cs else []
         rows += [v.vr for v in self.output_vars] + [None] * nalg + [v.vr for v in self.typed_out_vars]
         held = [False] * (nx + nout + nalg) + [v.variability != "continuous" for v in self.typed_out_vars]
+        held += [True] * self.time_row
         held += [False] * len(wired) + [v.variability != "continuous" for v in twired]
         own = set(range(nx, nx + nout)) | set(range(nx + nout + nalg, nr))   # outputs: only in their own row
         mask = []
@@ -366,6 +378,7 @@ class FmuComponent(ExternalBlock):
         typical = []
         for v in (*self.state_vars, *outs):
             typical.append(float(self.nominal(v.name)))
+        typical += [1.0] * self.time_row
         for v in (*wired, *twired):
             typical.append(self._scale[v.name] * next((abs(float(x)) for x in (v.nominal, v.start)
                                                        if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0))

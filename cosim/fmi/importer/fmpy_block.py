@@ -37,7 +37,7 @@ class FmpyBlock:
         self.nx, self.nout, self.nalg, self.nin = len(L.vr_x), len(L.vr_out), len(L.vr_alg), len(L.vr_in)
         self.ntout, self.ntin = len(L.vr_tout), len(L.vr_tin)
         self.nu = self.nx + self.nout + self.nalg          # the unknowns asked for directional derivatives
-        self.nr = self.nu + self.ntout
+        self.nr = self.nu + self.ntout + int(L.time_row)
         self.t_held = np.zeros(self.ntout)
         self.t_pending = np.zeros(self.ntout)
         self.tin_set = np.zeros(self.ntin)
@@ -160,8 +160,11 @@ class FmpyBlock:
     # -- the block functions ------------------------------------------------------------------
     def residual(self, t, x, xp):
         if self.L.cs:
-            return np.concatenate([np.asarray(x[:self.nout]) - self.held,
-                                   np.asarray(x[self.nout:self.nr]) - self.t_held])
+            res = np.concatenate([np.asarray(x[:self.nout]) - self.held,
+                                  np.asarray(x[self.nout:self.nout + self.ntout]) - self.t_held, [0.0] * self.L.time_row])
+            if self.L.time_row:
+                res[-1] = x[self.nr - 1] - t
+            return res
         nx, nout = self.nx, self.nout
         self._set_point(t, x)
         dx = (ctypes.c_double * max(nx, 1))()
@@ -177,6 +180,8 @@ class FmpyBlock:
         for j in range(self.ntout):
             got = self.t_held[j] if L.tout_disc[j] else self.scale[off + j] * self._get_typed(L.tout_type[j], L.vr_tout[j])
             res[off + j] = x[off + j] - got
+        if L.time_row:
+            res[-1] = x[self.nr - 1] - t
         return res
 
     def jacobian(self, t, x, xp, cj):
@@ -252,7 +257,7 @@ class FmpyBlock:
             self.held = self.pending.copy()
             x[:self.nout] = self.held
             self.t_held = self.t_pending.copy()
-            x[self.nout:self.nr] = self.t_held
+            x[self.nout:self.nout + self.ntout] = self.t_held
             self.k += 1
             self._cs_step(t, x)
             return True
@@ -271,6 +276,8 @@ class FmpyBlock:
         f, L = self.fmu, self.L
         self.t0, self.k, self.next_event = t0, 0, math.inf
         self.tin_known, self.ct_mode = False, False
+        if L.time_row:
+            x[self.nr - 1] = t0
         f.reset()
         self._set_real(L.real_vr, L.real)
         if len(L.int_vr):
@@ -292,7 +299,7 @@ class FmpyBlock:
             self.held = self.scale[:self.nout] * self._outputs()
             x[:self.nout] = self.held
             self.t_held = self._read_typed()
-            x[self.nout:self.nr] = self.t_held
+            x[self.nout:self.nout + self.ntout] = self.t_held
             self._cs_step(t0, x)
         else:
             self._event_iteration()

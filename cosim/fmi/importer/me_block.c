@@ -72,6 +72,7 @@ typedef struct {
   const int *tout_type, *tout_disc, *tin_type, *tin_disc;
   fmu_fn get_t[N_TYPES], set_t[N_TYPES];   /* getter and setter per type (NULL: not needed) */
   int stop_defined; double t_stop;         /* the experiment's stop time, for the FMU's setup */
+  int time_row;   /* 1: an FMU the DAE carries nothing of has one row z - t (its time), last */
 } fmu_config;
 
 typedef struct {
@@ -101,7 +102,7 @@ typedef struct {
   int ct_mode;        /* ME: the FMU is in continuous-time mode (a discrete input needs event mode) */
 } fmu_block;
 
-#define NR(c) ((c)->nx + (c)->nout + (c)->nalg + (c)->ntout)
+#define NR(c) ((c)->nx + (c)->nout + (c)->nalg + (c)->ntout + (c)->time_row)
 #define ND(c) (NR(c) + (c)->nin + (c)->ntin)
 
 #define BAD(s) ((s) > 1) /* Discard, Error, Fatal (and Pending) */
@@ -403,6 +404,7 @@ static int residual(void *self, double t, const double *x, const double *xp, dou
   if (c->cs) {
     for (i = 0; i < c->nout; i++) res[i] = x[i] - B->held[i];
     for (i = 0; i < c->ntout; i++) res[c->nout + i] = x[c->nout + i] - B->t_held[i];
+    if (c->time_row) res[NR(c) - 1] = x[NR(c) - 1] - t;
     return 0;
   }
   if (set_point(B, t, x)) return -1;
@@ -413,6 +415,7 @@ static int residual(void *self, double t, const double *x, const double *xp, dou
   for (i = 0; i < c->nx; i++) res[i] = xp[i] - c->scale[i] * B->dx[i];
   for (i = 0; i < c->nout; i++) res[c->nx + i] = x[c->nx + i] - c->scale[c->nx + i] * B->y[i];
   for (i = 0; i < c->nalg; i++) res[c->nx + c->nout + i] = B->r[i];
+  if (c->time_row) res[NR(c) - 1] = x[NR(c) - 1] - t;
   return typed_rows(B, x, res);
 }
 
@@ -434,7 +437,7 @@ static int jacobian(void *self, double t, const double *x, const double *xp, dou
   int nr = NR(c), nd = ND(c), nu = c->nx + c->nout + c->nalg, d, k, s;
   memset(J, 0, sizeof(double) * (size_t)nr * (size_t)nd);
   if (c->cs) {
-    for (k = 0; k < c->nout + c->ntout; k++) J[k + nr * k] = 1.0;
+    for (k = 0; k < nr; k++) J[k + nr * k] = 1.0;
     return 0;
   }
   if (!c->has_dd) return fd_jacobian(B, t, x, xp, cj, J);
@@ -617,6 +620,7 @@ static int start(void *self, double t0, double *x, int *changed) {
   if (c->version == 3) s = ((fmi3ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
   else s = ((fmi2ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
   if (BAD(s)) return fail(B, "exitInitializationMode", s);
+  if (c->time_row) x[NR(c) - 1] = t0;
   if (c->cs) {
     if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
     if (check_outputs(B, B->held)) return -1;

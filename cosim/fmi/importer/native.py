@@ -55,7 +55,7 @@ class Config(ctypes.Structure):
                 ("ntout", _I), ("ntin", _I), ("vr_tout", _P), ("vr_tin", _P),
                 ("tout_type", _P), ("tout_disc", _P), ("tin_type", _P), ("tin_disc", _P),
                 ("get_t", _V * len(TYPES)), ("set_t", _V * len(TYPES)),
-                ("stop_defined", _I), ("t_stop", ctypes.c_double)]
+                ("stop_defined", _I), ("t_stop", ctypes.c_double), ("time_row", _I)]
 
 
 def typed_function(version: int, kind: str, code: int) -> str | None:
@@ -163,6 +163,7 @@ def create(layout, fmu, version: int, keep: dict) -> int:
     for code in set(L.tin_type):
         cfg.set_t[code] = function_address(fmu.dll, typed_function(version, "Set", code))
     cfg.stop_defined, cfg.t_stop = int(L.stop_time is not None), L.stop_time or 0.0
+    cfg.time_row = int(L.time_row)
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
         missing = [n3 if version == 3 else n2 for n3, n2 in FUNCTIONS if (n3 if version == 3 else n2)
