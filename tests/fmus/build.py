@@ -186,6 +186,12 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
                 f'instantiationToken="{spec["token"]}">\n' + "\n".join(itf) + "\n" + _units_xml(spec["units"])
                 + "  <ModelVariables>\n" + "\n".join(rows) + "\n  </ModelVariables>\n  <ModelStructure>\n"
                 + "\n".join(struct) + "\n  </ModelStructure>\n</fmiModelDescription>\n")
+    return _description2(model, spec, identifier, dd, deps, interfaces, head)
+
+
+def _description2(model, spec, identifier, dd, deps, interfaces, head) -> str:
+    """The FMI 2.0 modelDescription.xml of a model (the FMI 3 types FMI 2 lacks left out)."""
+    itf = []
     # FMI 2.0: Real/Integer/Boolean children, indices (1-based) instead of value references
     if "ModelExchange" in interfaces:
         itf.append(f'  <ModelExchange modelIdentifier="{identifier}" providesDirectionalDerivative="{_fmt(dd)}"/>')
@@ -194,6 +200,26 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
                    f'providesDirectionalDerivative="{_fmt(dd)}"/>')
     variables = [v for v in spec["variables"] if v[2] not in FMI3_ONLY]
     index = {v[1]: k + 1 for k, v in enumerate(variables)}
+    rows = _rows2(variables, index)
+
+    def dep2(vr):
+        return f' dependencies="{" ".join(str(index[k]) for k in deps[vr] if k in index)}"' if vr in deps else ""
+    outs = "".join(f'      <Unknown index="{index[vr]}"{dep2(vr)}/>\n' for vr in spec["outputs"] if vr in index)
+    ders = "".join(f'      <Unknown index="{index[d]}"{dep2(d)}/>\n' for _, d in spec["states"])
+    init_vrs = sorted((index[vr] for vr in set(spec["outputs"]) | {d for _, d in spec["states"]}
+                       if vr in index and next(v[5] for v in variables if v[1] == vr) != "exact"))
+    inits = "".join(f'      <Unknown index="{i}"/>\n' for i in init_vrs)
+    struct = (("    <Outputs>\n" + outs + "    </Outputs>\n") if outs else "") + \
+        (("    <Derivatives>\n" + ders + "    </Derivatives>\n") if ders else "") + \
+        (("    <InitialUnknowns>\n" + inits + "    </InitialUnknowns>\n") if inits else "")
+    return (head + f'<fmiModelDescription fmiVersion="2.0" modelName="{model}" guid="{spec["token"]}" '
+            f'numberOfEventIndicators="{len(spec["indicators"])}">\n' + "\n".join(itf) + "\n"
+            + _units_xml(spec["units"]) + "  <ModelVariables>\n" + "\n".join(rows)
+            + "\n  </ModelVariables>\n  <ModelStructure>\n" + struct + "  </ModelStructure>\n</fmiModelDescription>\n")
+
+
+def _rows2(variables, index) -> list[str]:
+    """FMI 2 <ScalarVariable> elements of the variable table."""
     rows = []
     for name, vr, typ, caus, var, init, start, unit, der in variables:
         a = [f"name={quoteattr(name)}", f'valueReference="{vr}"', f'causality="{caus}"', f'variability="{var}"']
@@ -210,21 +236,7 @@ def model_description(model: str, version: int, identifier: str, dd: bool | None
         if der is not None:
             t.append(f'derivative="{index[der]}"')
         rows.append(f"    <ScalarVariable {' '.join(a)}><{typ} {' '.join(t)}/></ScalarVariable>")
-
-    def dep2(vr):
-        return f' dependencies="{" ".join(str(index[k]) for k in deps[vr] if k in index)}"' if vr in deps else ""
-    outs = "".join(f'      <Unknown index="{index[vr]}"{dep2(vr)}/>\n' for vr in spec["outputs"] if vr in index)
-    ders = "".join(f'      <Unknown index="{index[d]}"{dep2(d)}/>\n' for _, d in spec["states"])
-    init_vrs = sorted((index[vr] for vr in set(spec["outputs"]) | {d for _, d in spec["states"]}
-                       if vr in index and next(v[5] for v in variables if v[1] == vr) != "exact"))
-    inits = "".join(f'      <Unknown index="{i}"/>\n' for i in init_vrs)
-    struct = (("    <Outputs>\n" + outs + "    </Outputs>\n") if outs else "") + \
-        (("    <Derivatives>\n" + ders + "    </Derivatives>\n") if ders else "") + \
-        (("    <InitialUnknowns>\n" + inits + "    </InitialUnknowns>\n") if inits else "")
-    return (head + f'<fmiModelDescription fmiVersion="2.0" modelName="{model}" guid="{spec["token"]}" '
-            f'numberOfEventIndicators="{len(spec["indicators"])}">\n' + "\n".join(itf) + "\n"
-            + _units_xml(spec["units"]) + "  <ModelVariables>\n" + "\n".join(rows)
-            + "\n  </ModelVariables>\n  <ModelStructure>\n" + struct + "  </ModelStructure>\n</fmiModelDescription>\n")
+    return rows
 
 
 def dae_manifest(model: str) -> str | None:

@@ -120,6 +120,28 @@ def _batched(v: Variable) -> bool:
     return v.type in ("Real", "Float64") and v.variability == "continuous"
 
 
+def _split(variables: list[Variable]) -> tuple[list[Variable], list[Variable]]:
+    """(the batched, the typed) of a list of variables, in order."""
+    return [v for v in variables if _batched(v)], [v for v in variables if not _batched(v)]
+
+
+def _settings_layout(s: dict) -> dict:
+    """The Layout fields of the parameters set before initialisation, by type."""
+    return dict(real_vr=[vr for vr, _ in s["real"]], real=[x for _, x in s["real"]],
+                int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
+                bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]])
+
+
+def _typed_layout(version: int, outs: list[Variable], ins: list[Variable]) -> dict:
+    """The Layout fields of the typed outputs and wired typed inputs: references, type codes, and
+    whether each is discrete."""
+    def disc(vs):
+        return [int(v.variability != "continuous") for v in vs]
+    return dict(vr_tout=[v.vr for v in outs], tout_type=[type_code(version, v.type) for v in outs],
+                tout_disc=disc(outs), vr_tin=[v.vr for v in ins], tin_type=[type_code(version, v.type) for v in ins],
+                tin_disc=disc(ins))
+
+
 def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
     """(unit of the cosim variable, SI per FMU unit) for an FMU variable."""
     name = var.unit
@@ -191,17 +213,13 @@ class FmuComponent(ExternalBlock):
         state_vrs = [s for s, _ in info.states] if not self.cs else []
         dae = info.dae if not self.cs else None
         alg_vrs = list(dae.algebraic_vrs) if dae else []
-        v3 = info.fmi_version
-        carried = [v for v in info.variables if type_code(v3, v.type) is not None]
+        carried = [v for v in info.variables if type_code(info.fmi_version, v.type) is not None]
         self.state_vars = [info.real(s) for s in state_vrs]
         outs = self._chosen_outputs([v for v in carried if v.causality == "output" and v.vr not in state_vrs
                                      and not (v.is_real and v.vr in alg_vrs)])
-        self.output_vars = [v for v in outs if _batched(v)]
-        self.typed_out_vars = [v for v in outs if not _batched(v)]
+        self.output_vars, self.typed_out_vars = _split(outs)
         self.alg_vars = [info.real(a) for a in alg_vrs]
-        ins = [v for v in carried if v.causality == "input"]
-        self.input_vars = [v for v in ins if _batched(v)]
-        self.typed_in_vars = [v for v in ins if not _batched(v)]
+        self.input_vars, self.typed_in_vars = _split([v for v in carried if v.causality == "input"])
         self.states = tuple(self._var(v) for v in self.state_vars)
         self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars, *self.typed_out_vars))
         self.time_row = not (self.states or self.algebraics)
@@ -325,12 +343,8 @@ class FmuComponent(ExternalBlock):
         by_name = {v.name: v for v in (*self.input_vars, *self.typed_in_vars)}
         held = {k: x for k, x in held.items() if by_name[k].type in ("Real", "Float64")}   # others keep their start
         mask, typical = self._dependency_mask(wired, twired)
-        v3 = self.info.fmi_version
         return Layout(
-            vr_tout=[v.vr for v in self.typed_out_vars], tout_type=[type_code(v3, v.type) for v in self.typed_out_vars],
-            tout_disc=[int(v.variability != "continuous") for v in self.typed_out_vars],
-            vr_tin=[v.vr for v in twired], tin_type=[type_code(v3, v.type) for v in twired],
-            tin_disc=[int(v.variability != "continuous") for v in twired], stop_time=self.stop_time,
+            **_typed_layout(info.fmi_version, self.typed_out_vars, twired), stop_time=self.stop_time,
             time_row=self.time_row,
             mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
@@ -341,9 +355,7 @@ class FmuComponent(ExternalBlock):
             has_dd=self.itf.provides_directional_derivatives and not self.cs,
             max_iter=int(self.params.max_event_iterations), scale=scale,
             hold_vr=[by_name[k].vr for k in held], hold=[held[k] / sc[k] for k in held],
-            real_vr=[vr for vr, _ in s["real"]], real=[x for _, x in s["real"]],
-            int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
-            bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]],
+            **_settings_layout(s),
             tolerance=None, step=float(self.params.communication_step))
 
     def _dependency_mask(self, wired, twired=()):

@@ -586,11 +586,23 @@ static int set_parameters(fmu_block *B) {
   return 0;
 }
 
+/* CS after initialisation: the outputs at t0 held, the first step run */
+static int start_cs(fmu_block *B, double t0, double *x) {
+  const fmu_config *c = &B->c;
+  int s, j;
+  if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
+  if (check_outputs(B, B->held)) return -1;
+  for (j = 0; j < c->nout; j++) x[j] = B->held[j] *= c->scale[j];
+  if (read_typed(B, B->t_held, NULL)) return -1;
+  for (j = 0; j < c->ntout; j++) x[c->nout + j] = B->t_held[j];
+  return cs_step(B, t0, x);
+}
+
 /* every start and restart: reset, parameters, initialisation, event iteration, states read back */
 static int start(void *self, double t0, double *x, int *changed) {
   fmu_block *B = (fmu_block *)self;
   const fmu_config *c = &B->c;
-  int s, j;
+  int s;
   B->t0 = t0;
   B->k = 0;
   B->next_event = INFINITY;
@@ -621,17 +633,7 @@ static int start(void *self, double t0, double *x, int *changed) {
   else s = ((fmi2ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
   if (BAD(s)) return fail(B, "exitInitializationMode", s);
   if (c->time_row) x[NR(c) - 1] = t0;
-  if (c->cs) {
-    if (BAD(s = get_real(B, c->vr_out, c->nout, B->held))) return fail(B, "getting the outputs", s);
-    if (check_outputs(B, B->held)) return -1;
-    for (j = 0; j < c->nout; j++) x[j] = B->held[j] *= c->scale[j];
-    if (read_typed(B, B->t_held, NULL)) return -1;
-    for (j = 0; j < c->ntout; j++) x[c->nout + j] = B->t_held[j];
-    if (cs_step(B, t0, x)) return -1;
-  } else {
-    if (event_iteration(B)) return -1;
-    if (read_back(B, x)) return -1;
-  }
+  if (c->cs ? start_cs(B, t0, x) : (event_iteration(B) || read_back(B, x))) return -1;
   *changed = 1;
   return 0;
 }
@@ -678,6 +680,17 @@ static int fn_needed(const fmu_config *cfg, int i) {
   }
 }
 
+/* the typed variables' codes are known and their getters and setters given */
+static int typed_valid(const fmu_config *cfg) {
+  int i;
+  if (cfg->ntout < 0 || cfg->ntin < 0 || (cfg->time_row != 0 && cfg->time_row != 1)) return 0;
+  for (i = 0; i < cfg->ntout; i++)
+    if (cfg->tout_type[i] < 0 || cfg->tout_type[i] >= N_TYPES || !cfg->get_t[cfg->tout_type[i]]) return 0;
+  for (i = 0; i < cfg->ntin; i++)
+    if (cfg->tin_type[i] < 0 || cfg->tin_type[i] >= N_TYPES || !cfg->set_t[cfg->tin_type[i]]) return 0;
+  return 1;
+}
+
 static int config_valid(const fmu_config *cfg) {
   int i;
   if (!cfg || (cfg->version != 2 && cfg->version != 3) || cfg->nx < 0 || cfg->nout < 0 || cfg->nalg < 0 ||
@@ -686,12 +699,7 @@ static int config_valid(const fmu_config *cfg) {
     return 0;
   for (i = 0; i < N_FN; i++)
     if (fn_needed(cfg, i) && !cfg->fn[i]) return 0;
-  if (cfg->ntout < 0 || cfg->ntin < 0) return 0;
-  for (i = 0; i < cfg->ntout; i++)
-    if (cfg->tout_type[i] < 0 || cfg->tout_type[i] >= N_TYPES || !cfg->get_t[cfg->tout_type[i]]) return 0;
-  for (i = 0; i < cfg->ntin; i++)
-    if (cfg->tin_type[i] < 0 || cfg->tin_type[i] >= N_TYPES || !cfg->set_t[cfg->tin_type[i]]) return 0;
-  return 1;
+  return typed_valid(cfg);
 }
 
 /* the value references, copied into one allocation */
