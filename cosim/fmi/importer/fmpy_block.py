@@ -46,7 +46,7 @@ class FmpyBlock:
         self.scale = np.asarray(L.scale, float)
         self.unknowns = list(L.vr_der) + list(L.vr_out) + list(L.vr_res)
         self.next_event = math.inf
-        self.t0, self.k = 0.0, 0
+        self.t0, self.k, self.t_set = 0.0, 0, 0.0
         self.held = np.zeros(self.nout)
         self.pending = np.zeros(self.nout)
 
@@ -115,12 +115,20 @@ class FmpyBlock:
     def _set_point(self, t, x):
         f, nx = self.fmu, self.nx
         f.setTime(t)
+        self.t_set = t
         self._set_inputs(x)
         if nx:
             xs = (ctypes.c_double * nx)(*(np.asarray(x[:nx]) / self.scale[:nx]))
             f.setContinuousStates(xs, nx)
         a = self.nx + self.nout
         self._set_real(self.L.vr_alg, np.asarray(x[a:a + self.nalg]) / self.scale[a:a + self.nalg])
+
+    def _fmi2_terminated(self) -> bool:
+        """FMI 2 CS: whether a discarded step is the FMU asking to end the run (fmi2Terminated)."""
+        try:
+            return self.fmu.getBooleanStatus(3)   # fmi2StatusKind fmi2Terminated
+        except Exception:
+            return False
 
     def _states(self) -> np.ndarray:
         nx = self.nx
@@ -135,7 +143,8 @@ class FmpyBlock:
             need, term, _nc, _vc, defined, tnext = (f.updateDiscreteStates() if self.v == 3
                                                     else f.newDiscreteStates())
             if term:
-                raise RuntimeError("the FMU asked to terminate the simulation")
+                raise RuntimeError(f"the FMU asked to terminate the simulation at t={self.t_set!r} "
+                                   f"(terminateSimulation); cosim cannot end a run early yet")
             self.next_event = tnext if defined else math.inf
             if not need:
                 f.enterContinuousTimeMode()
@@ -245,9 +254,16 @@ class FmpyBlock:
 
     def _cs_step(self, t, x):
         self._set_inputs(x)
-        out = self.fmu.doStep(t, self.L.step)
+        try:
+            out = self.fmu.doStep(t, self.L.step)
+        except Exception as exc:
+            if self.v == 2 and getattr(exc, "status", None) == 2 and self._fmi2_terminated():
+                raise RuntimeError(f"doStep at t={t!r}: the FMU asked to terminate the simulation (fmi2Terminated); "
+                                   f"cosim cannot end a run early yet") from None
+            raise
         if self.v == 3 and out is not None and (out[1] or out[2]):
-            raise RuntimeError(f"doStep at t={t!r} " + ("asked to terminate the simulation" if out[1]
+            raise RuntimeError(f"doStep at t={t!r} " + ("asked to terminate the simulation (terminateSimulation); "
+                                                        "cosim cannot end a run early yet" if out[1]
                                                         else "returned early (not supported)"))
         self.pending = self.scale[:self.nout] * self._outputs()
         self.t_pending = self._read_typed()
@@ -274,7 +290,7 @@ class FmpyBlock:
 
     def start(self, t0, x) -> bool:
         f, L = self.fmu, self.L
-        self.t0, self.k, self.next_event = t0, 0, math.inf
+        self.t0, self.k, self.next_event, self.t_set = t0, 0, math.inf, t0
         self.tin_known, self.ct_mode = False, False
         if L.time_row:
             x[self.nr - 1] = t0

@@ -37,7 +37,7 @@
 enum {
   F_RESET, F_ENTER_INIT, F_EXIT_INIT, F_SETUP, F_SET_REAL, F_GET_REAL, F_SET_INT, F_SET_BOOL,
   F_SET_TIME, F_SET_X, F_GET_X, F_GET_DX, F_GET_Z, F_ENTER_EVENT, F_UPDATE, F_ENTER_CT, F_DD,
-  F_DOSTEP, N_FN
+  F_DOSTEP, F_BSTATUS, N_FN
 };
 
 typedef void (*fmu_fn)(void);   /* any FMI function; cast to its own type at the call */
@@ -326,7 +326,11 @@ static int event_iteration(fmu_block *B) {
       defined = info.nextEventTimeDefined; tnext = info.nextEventTime;
     }
     if (BAD(s)) return fail(B, "updateDiscreteStates", s);
-    if (term) { snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation"); return -1; }
+    if (term) {
+      snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation at t=%.17g "
+               "(terminateSimulation); cosim cannot end a run early yet", B->t_set == B->t_set ? B->t_set : B->t0);
+      return -1;
+    }
     B->next_event = defined ? tnext : INFINITY;
     if (!need) {
       if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
@@ -514,11 +518,20 @@ static int cs_step(fmu_block *B, double t, const double *x) {
     s = ((fmi3DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi3True, &ev, &term, &early, &last);
     if (!BAD(s) && (term || early)) {
       snprintf(B->message, sizeof(B->message), "doStep at t=%.17g %s", t,
-               term ? "asked to terminate the simulation" : "returned early (not supported)");
+               term ? "asked to terminate the simulation (terminateSimulation); cosim cannot end a run early yet"
+                    : "returned early (not supported)");
       return -1;
     }
   } else {
     s = ((fmi2DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi2True);
+    if (s == fmi2Discard && c->fn[F_BSTATUS]) {   /* FMI 2: Discard, and fmi2Terminated says if it ends the run */
+      fmi2Boolean term = fmi2False;
+      if (((fmi2GetBooleanStatusTYPE *)c->fn[F_BSTATUS])(c->inst, fmi2Terminated, &term) == fmi2OK && term) {
+        snprintf(B->message, sizeof(B->message), "doStep at t=%.17g: the FMU asked to terminate the simulation "
+                 "(fmi2Terminated); cosim cannot end a run early yet", t);
+        return -1;
+      }
+    }
   }
   if (BAD(s)) return fail(B, "doStep", s);
   if (BAD(s = get_real(B, c->vr_out, c->nout, B->pending))) return fail(B, "getting the outputs", s);
@@ -671,6 +684,7 @@ static int fn_needed(const fmu_config *cfg, int i) {
   case F_SETUP: return cfg->version == 2;
   case F_DD: return cfg->has_dd && !cfg->cs;
   case F_DOSTEP: return cfg->cs;
+  case F_BSTATUS: return 0;   /* optional: FMI 2 CS says with it why a step was discarded */
   case F_SET_TIME: case F_SET_X: case F_GET_X: case F_GET_DX: case F_GET_Z: case F_UPDATE:
   case F_ENTER_CT: return !cfg->cs;
   case F_SET_INT: return cfg->n_pint > 0;

@@ -32,6 +32,7 @@ FUNCTIONS = (
     ("fmi3EnterEventMode", "fmi2EnterEventMode"), ("fmi3UpdateDiscreteStates", "fmi2NewDiscreteStates"),
     ("fmi3EnterContinuousTimeMode", "fmi2EnterContinuousTimeMode"),
     ("fmi3GetDirectionalDerivative", "fmi2GetDirectionalDerivative"), ("fmi3DoStep", "fmi2DoStep"),
+    (None, "fmi2GetBooleanStatus"),
 )
 _P, _I, _V = ctypes.c_void_p, ctypes.c_int, ctypes.c_void_p
 
