@@ -169,3 +169,16 @@ def test_a_utf16_description_without_a_dtd_is_read(counter3, tmp_path):
         return ('<?xml version="1.0" encoding="UTF-16"?>' + t.split("?>", 1)[1]).encode("utf-16")
     info = inspect(_with_description(counter3, tmp_path / "utf16ok.fmu", edit))
     assert info.fmi_version == 3 and info.by_name["count"].type == "Int32"
+
+
+def test_the_docs_table_lists_every_case_within_its_bound():
+    """docs/fmu.md carries tests/fmus/cases.py's printed table: every case has its row, and the
+    errors written there are within the bounds these tests enforce."""
+    from pathlib import Path
+    text = (Path(__file__).resolve().parents[2] / "docs" / "fmu.md").read_text()
+    for c in cases.CASES:
+        head = f"| {c.name} | {c.types} | {c.interface} | {c.version}.0 | "
+        assert head in text, head
+        row = text[text.index(head) + len(head):].split("\n", 1)[0]
+        errs = [float(x) for x in row.strip(" |").split(" | ")]
+        assert len(errs) == 2 and max(errs) <= c.bound, (c.name, errs)
