@@ -46,6 +46,15 @@ class _Block(ctypes.Structure):
                 ("message", _c_void_p)]
 
 
+#: event_update's return value (cosim_model.h's COSIM_BLOCK_TERMINATE): the block ends the run here
+BLOCK_TERMINATE = 2
+
+
+class BlockTerminate(Exception):
+    """Raised by a block's Python twin from ``event_update``: the run ends here, completed (an FMU's
+    terminateSimulation); the message says why."""
+
+
 @contextlib.contextmanager
 def _evaluating(b: int, spec):
     """Any failure inside block b's evaluation becomes a BlockError naming it (the reference
@@ -79,6 +88,7 @@ class BlockSpec:
     #: None: the struct
     python: object = None
     error: str = ""          # the reference path's last failure, quoted in the message
+    terminated: str = ""     # why the block ended the run at its last event (BlockTerminate), or ""
 
     def pointer(self) -> int:
         return ctypes.addressof(self._struct)
@@ -238,11 +248,20 @@ def _update_deps(problem, b: int, t: float, y: np.ndarray, method: str, fn_type)
     if spec.python is not None:
         try:
             changed.value = int(bool(getattr(spec.python, method)(t, x)))
+        except BlockTerminate as exc:
+            if method != "event_update":
+                spec.error = str(exc)
+                return False, False
+            spec.terminated, changed.value = str(exc), 1
         except Exception as exc:
             spec.error = str(exc)
             return False, False
-    elif fn_type(fn)(s.self, t, _ptr(x), ctypes.byref(changed)) != 0:
-        return False, False
+    else:
+        rc = fn_type(fn)(s.self, t, _ptr(x), ctypes.byref(changed))
+        if rc == BLOCK_TERMINATE and method == "event_update":
+            spec.terminated = "the block ended the run"
+        elif rc != 0:
+            return False, False
     if changed.value:
         y[d] = x / nom[d]
     return True, bool(changed.value)

@@ -239,11 +239,32 @@ class ReferenceSession:
             return self._fail(int(r.status), float(r.t), r.message, r)
         self.y, self.yp = r.y, r.yp
         outcome = self._events_at(r, tstop, due, t_before, chunk.log)
+        ended = next(((b, spec) for b, spec in enumerate(pb.blocks) if spec.terminated), None)
+        if outcome is not None and not outcome.stop and ended is not None:
+            return self._terminated(outcome, ended, chunk)
         if outcome is None:
             chunk.store(tout, self.y, self.yp, self.modes)
             self.k += 1
             return None
         return self._after_events(outcome, tout, chunk)
+
+    def _terminated(self, outcome: events.Outcome, ended, chunk: _Chunk) -> int:
+        """A block ended the run at its event (the driver's ``terminated``): the consistent state there
+        is the last row, and the run is complete."""
+        b, spec = ended
+        if outcome.changed:
+            self.counters["reinits"] += 1
+            r2, err = self._init(self.t, self.y, self.yp)
+            if err:
+                return self._fail(INIT_FAILED, self.t, f"consistent initialisation failed at t={self.t!r}: {err}", r2)
+            self.y, self.yp = r2.y, r2.yp
+        chunk.store(self.t, self.y, self.yp, self.modes)
+        self.k = self.pb.n_out
+        self._add_counters()
+        self.probe, self.finished = None, True
+        self.counters.update(status=FINISHED, message=f"terminated at t = {self.t:.9g} s by external block {b}: "
+                                                      f"{spec.terminated}")
+        return FINISHED
 
     def _solve(self, tout: float, tstop: float):
         """IDASolve towards tout, stopping at tstop: (result, None), or (None, a failure status)."""

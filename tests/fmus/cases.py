@@ -36,6 +36,7 @@ class Case:
     interface: str     # ModelExchange | CoSimulation
     version: int       # FMI 2 or 3
     bound: float       # the largest error the tests accept
+    stop_at: int = 0   # > 0: the FMU asks to terminate at t = stop_at s (the run must end there, completed)
 
 
 def _fmu(name, path, **kw):
@@ -52,17 +53,28 @@ def _staircase(t):
     return k
 
 
-def counter_error(path, interface, backend, version) -> float:
+def _ended(r, stop_at: int) -> float:
+    """0 if the run ended as it should: completed at stop_at with the FMU's reason (when stop_at > 0),
+    else at its stop time; inf otherwise."""
+    if not stop_at:
+        return 0.0
+    ok = r.attrs["status"] == "ok" and "terminate the simulation" in r.attrs["message"]
+    return abs(float(r.time[-1]) - stop_at) if ok else math.inf
+
+
+def counter_error(path, interface, backend, version, stop_at=0) -> float:
     """count = floor(t), odd = count mod 2, level = count / 2, total = count 2^40 (FMI 3): the largest
     difference over every row (0 when exact)."""
     kw = dict(interface="CoSimulation", communication_step=0.25) if interface == "CoSimulation" else {}
+    if stop_at:
+        kw["parameters"] = (("stop_at", stop_at),)
     r = run(_scene([_fmu("c", path, **kw)]), backend=backend)
     k = _staircase(r.time)
     err = [np.abs(np.asarray(r["c.count"]) - k), np.abs(np.asarray(r["c.odd"]) - k % 2),
            np.abs(np.asarray(r["c.level"]) - 0.5 * k)]
     if version == 3:
         err.append(np.abs(np.asarray(r["c.total"]) - k * 2.0 ** 40) / 2.0 ** 40)
-    return float(max(e.max() for e in err))
+    return float(max(max(e.max() for e in err), _ended(r, stop_at)))
 
 
 def typed_error(path, counter, backend) -> float:
@@ -78,17 +90,17 @@ def typed_error(path, counter, backend) -> float:
                      np.max(np.abs(np.asarray(r["ty.y"]) - x) / scale)))
 
 
-def dahlquist_error(path, interface, backend) -> float:
+def dahlquist_error(path, interface, backend, stop_at=0) -> float:
     """CS, explicit Euler at h = 0.1: x(t_n) = 0.9^n at every row, the last one 0.9^100, the largest
     relative error; ME: x = e^-t, the largest absolute error (x0 = 1)."""
     if interface == "CoSimulation":
-        r = run(_scene([_fmu("d", path, interface="CoSimulation", communication_step=0.1)], duration=10.0,
+        kw = dict(parameters=(("stop_at", stop_at),)) if stop_at else {}
+        r = run(_scene([_fmu("d", path, interface="CoSimulation", communication_step=0.1, **kw)], duration=10.0,
                        interval=0.1), backend=backend)
         exact = 0.9 ** np.rint(np.asarray(r.time) / 0.1)
-    else:
-        r = run(_scene([_fmu("d", path)], duration=10.0, interval=0.1, rtol=1e-10), backend=backend)
-        return float(np.max(np.abs(np.asarray(r["d.x"]) - np.exp(-np.asarray(r.time)))))   # absolute: x0 = 1
-    return float(np.max(np.abs(np.asarray(r["d.x"]) - exact) / exact))
+        return float(max(np.max(np.abs(np.asarray(r["d.x"]) - exact) / exact), _ended(r, stop_at)))
+    r = run(_scene([_fmu("d", path)], duration=10.0, interval=0.1, rtol=1e-10), backend=backend)
+    return float(np.max(np.abs(np.asarray(r["d.x"]) - np.exp(-np.asarray(r.time)))))   # absolute: x0 = 1
 
 
 def silent_error(path, backend) -> float:
@@ -112,6 +124,14 @@ CASES = (
     Case("Dahlquist, explicit Euler, h = 0.1: x(10) = 0.9^100", "Real", "dahlquist", "CoSimulation", 2, 1e-13),
     Case("Dahlquist, x = exp(-t), rtol 1e-10 (absolute error)", "Float64", "dahlquist", "ModelExchange", 3, 1e-8),
     Case("nothing the DAE carries (String output only)", "String", "silent", "ModelExchange", 3, 1e-12),
+    Case("terminateSimulation at t = 2 s (event iteration): ends there, completed", "Int32, Boolean", "counter",
+         "ModelExchange", 3, 0.0, stop_at=2),
+    Case("terminateSimulation at t = 2 s (event iteration): ends there, completed", "Integer, Boolean", "counter",
+         "ModelExchange", 2, 0.0, stop_at=2),
+    Case("terminateSimulation in doStep to t = 2 s: ends there, completed, x = 0.9^20", "Float64", "dahlquist",
+         "CoSimulation", 3, 1e-13, stop_at=2),
+    Case("terminateSimulation (Discard, fmi2Terminated) in doStep to t = 2 s: ends there, x = 0.9^20", "Real",
+         "dahlquist", "CoSimulation", 2, 1e-13, stop_at=2),
 )
 
 
@@ -119,11 +139,11 @@ def run_case(case: Case, backend: str, folder) -> float:
     """The case's error on ``backend``, its FMUs built into ``folder``."""
     path = fmu_build.build(case.model, case.version, folder)
     if case.model == "counter":
-        return counter_error(path, case.interface, backend, case.version)
+        return counter_error(path, case.interface, backend, case.version, case.stop_at)
     if case.model == "typed":
         return typed_error(path, fmu_build.build("counter", 3, folder), backend)
     if case.model == "dahlquist":
-        return dahlquist_error(path, case.interface, backend)
+        return dahlquist_error(path, case.interface, backend, case.stop_at)
     return silent_error(path, backend)
 
 

@@ -10,6 +10,7 @@ import math
 import numpy as np
 
 from cosim.fmi.importer.native import TYPES
+from cosim.solver.blocks import BlockTerminate
 
 _INT_RANGE = {"Int8": (-128.0, 127.0), "UInt8": (0.0, 255.0), "Int16": (-32768.0, 32767.0), "UInt16": (0.0, 65535.0),
               "Int32": (-2147483648.0, 2147483647.0), "UInt32": (0.0, 4294967295.0),
@@ -43,6 +44,7 @@ class FmpyBlock:
         self.tin_set = np.zeros(self.ntin)
         self.tin_known = False
         self.ct_mode = False
+        self.term_pending = ""
         self.scale = np.asarray(L.scale, float)
         self.unknowns = list(L.vr_der) + list(L.vr_out) + list(L.vr_res)
         self.next_event = math.inf
@@ -91,8 +93,8 @@ class FmpyBlock:
                 raise RuntimeError(f"setting the input with value reference {L.vr_tin[j]} to {u!r}: {exc}") from None
             self.tin_set[j] = u
         self.tin_known = True
-        if event:
-            self._event_iteration()
+        if event and (why := self._event_iteration()):
+            raise RuntimeError(why)   # a discrete input's event cannot end the run
 
     def _set_inputs(self, x):
         off = self.nr
@@ -137,19 +139,18 @@ class FmpyBlock:
             self.fmu.getContinuousStates(buf, nx)
         return np.array(buf[:nx])
 
-    def _event_iteration(self):
+    def _event_iteration(self) -> str:
+        """me_block.c's event_iteration: to a fixed point, then continuous time; why the FMU ends the
+        run, or "" """
         f = self.fmu
         for _ in range(self.L.max_iter):
             need, term, _nc, _vc, defined, tnext = (f.updateDiscreteStates() if self.v == 3
                                                     else f.newDiscreteStates())
-            if term:
-                raise RuntimeError(f"the FMU asked to terminate the simulation at t={self.t_set!r} "
-                                   f"(terminateSimulation); cosim cannot end a run early yet")
             self.next_event = tnext if defined else math.inf
-            if not need:
+            if term or not need:   # term: the run ends here (event_update raises BlockTerminate)
                 f.enterContinuousTimeMode()
                 self.ct_mode = True
-                return
+                return f"the FMU asked to terminate the simulation at t={self.t_set!r} (terminateSimulation)" if term else ""
         raise RuntimeError(f"the event iteration did not reach a fixed point in {self.L.max_iter} rounds")
 
     def _outputs(self) -> np.ndarray:
@@ -257,14 +258,16 @@ class FmpyBlock:
         try:
             out = self.fmu.doStep(t, self.L.step)
         except Exception as exc:
-            if self.v == 2 and getattr(exc, "status", None) == 2 and self._fmi2_terminated():
-                raise RuntimeError(f"doStep at t={t!r}: the FMU asked to terminate the simulation (fmi2Terminated); "
-                                   f"cosim cannot end a run early yet") from None
-            raise
+            if not (self.v == 2 and getattr(exc, "status", None) == 2 and self._fmi2_terminated()):
+                raise
+            out = None
+            self.term_pending = f"the FMU asked to terminate the simulation in doStep from t={t!r} (fmi2Terminated)"
         if self.v == 3 and out is not None and (out[1] or out[2]):
-            raise RuntimeError(f"doStep at t={t!r} " + ("asked to terminate the simulation (terminateSimulation); "
-                                                        "cosim cannot end a run early yet" if out[1]
-                                                        else "returned early (not supported)"))
+            if out[1]:   # the run ends when this step does
+                self.term_pending = (f"the FMU asked to terminate the simulation in doStep from t={t!r} "
+                                     f"(terminateSimulation)")
+            else:
+                raise RuntimeError(f"doStep at t={t!r} returned early (not supported)")
         self.pending = self.scale[:self.nout] * self._outputs()
         self.t_pending = self._read_typed()
 
@@ -275,13 +278,17 @@ class FmpyBlock:
             self.t_held = self.t_pending.copy()
             x[self.nout:self.nout + self.ntout] = self.t_held
             self.k += 1
+            if self.term_pending:   # the step that asked for it has ended
+                raise BlockTerminate(self.term_pending)
             self._cs_step(t, x)
             return True
         self._set_point(t, x)
         self.fmu.enterEventMode()
         self.ct_mode = False
-        self._event_iteration()
+        why = self._event_iteration()
         self._read_back(x)
+        if why:
+            raise BlockTerminate(why)
         return True
 
     def next_time(self, t) -> float:
@@ -291,7 +298,7 @@ class FmpyBlock:
     def start(self, t0, x) -> bool:
         f, L = self.fmu, self.L
         self.t0, self.k, self.next_event, self.t_set = t0, 0, math.inf, t0
-        self.tin_known, self.ct_mode = False, False
+        self.tin_known, self.ct_mode, self.term_pending = False, False, ""
         if L.time_row:
             x[self.nr - 1] = t0
         f.reset()
@@ -318,6 +325,7 @@ class FmpyBlock:
             x[self.nout:self.nout + self.ntout] = self.t_held
             self._cs_step(t0, x)
         else:
-            self._event_iteration()
+            if why := self._event_iteration():
+                raise RuntimeError(f"{why}, at its start")
             self._read_back(x)
         return True

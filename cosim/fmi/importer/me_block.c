@@ -100,6 +100,7 @@ typedef struct {
   double *t_held, *t_pending, *tin_set;
   int tin_known;
   int ct_mode;        /* ME: the FMU is in continuous-time mode (a discrete input needs event mode) */
+  int term_pending;   /* CS: a step asked to terminate; the run ends at its end */
 } fmu_block;
 
 #define NR(c) ((c)->nx + (c)->nout + (c)->nalg + (c)->ntout + (c)->time_row)
@@ -326,18 +327,16 @@ static int event_iteration(fmu_block *B) {
       defined = info.nextEventTimeDefined; tnext = info.nextEventTime;
     }
     if (BAD(s)) return fail(B, "updateDiscreteStates", s);
-    if (term) {
-      snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation at t=%.17g "
-               "(terminateSimulation); cosim cannot end a run early yet", B->t_set == B->t_set ? B->t_set : B->t0);
-      return -1;
-    }
     B->next_event = defined ? tnext : INFINITY;
-    if (!need) {
+    if (term || !need) {   /* the FMU ends the run here (2: event_update returns COSIM_BLOCK_TERMINATE) */
       if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
       else s = ((fmi2EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
       if (BAD(s)) return fail(B, "enterContinuousTimeMode", s);
-      B->ct_mode = 1;
-      return 0;
+      B->ct_mode = 1;   /* after terminate too: the last row's consistent initialisation evaluates the FMU */
+      if (!term) return 0;
+      snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation at t=%.17g "
+               "(terminateSimulation)", B->t_set == B->t_set ? B->t_set : B->t0);
+      return 2;
     }
   }
   snprintf(B->message, sizeof(B->message), "the event iteration did not reach a fixed point in %d rounds",
@@ -516,10 +515,12 @@ static int cs_step(fmu_block *B, double t, const double *x) {
     fmi3Boolean ev = fmi3False, term = fmi3False, early = fmi3False;
     fmi3Float64 last = 0.0;
     s = ((fmi3DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi3True, &ev, &term, &early, &last);
-    if (!BAD(s) && (term || early)) {
-      snprintf(B->message, sizeof(B->message), "doStep at t=%.17g %s", t,
-               term ? "asked to terminate the simulation (terminateSimulation); cosim cannot end a run early yet"
-                    : "returned early (not supported)");
+    if (!BAD(s) && term) {   /* the run ends when this step does */
+      snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation in doStep from "
+               "t=%.17g (terminateSimulation)", t);
+      B->term_pending = 1;
+    } else if (!BAD(s) && early) {
+      snprintf(B->message, sizeof(B->message), "doStep at t=%.17g returned early (not supported)", t);
       return -1;
     }
   } else {
@@ -527,9 +528,10 @@ static int cs_step(fmu_block *B, double t, const double *x) {
     if (s == fmi2Discard && c->fn[F_BSTATUS]) {   /* FMI 2: Discard, and fmi2Terminated says if it ends the run */
       fmi2Boolean term = fmi2False;
       if (((fmi2GetBooleanStatusTYPE *)c->fn[F_BSTATUS])(c->inst, fmi2Terminated, &term) == fmi2OK && term) {
-        snprintf(B->message, sizeof(B->message), "doStep at t=%.17g: the FMU asked to terminate the simulation "
-                 "(fmi2Terminated); cosim cannot end a run early yet", t);
-        return -1;
+        snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation in doStep from "
+                 "t=%.17g (fmi2Terminated)", t);
+        B->term_pending = 1;
+        s = fmi2OK;
       }
     }
   }
@@ -549,17 +551,16 @@ static int event_update(void *self, double t, double *x, int *changed) {
     for (j = 0; j < c->nout; j++) x[j] = B->held[j];
     for (j = 0; j < c->ntout; j++) x[c->nout + j] = B->t_held[j] = B->t_pending[j];
     B->k++;
-    if (cs_step(B, t, x)) return -1;
     *changed = 1;
-    return 0;
+    if (B->term_pending) return COSIM_BLOCK_TERMINATE;   /* the step that asked for it has ended */
+    return cs_step(B, t, x) ? -1 : 0;
   }
   if (set_point(B, t, x)) return -1;
-  (void)s;
   if (enter_event_mode(B)) return -1;
-  if (event_iteration(B)) return -1;
+  if ((s = event_iteration(B)) < 0) return -1;
   if (read_back(B, x)) return -1;
   *changed = 1;   /* always: IDA restarts consistently after every FMU event */
-  return 0;
+  return s == 2 ? COSIM_BLOCK_TERMINATE : 0;
 }
 
 static double next_time(void *self, double t) {
@@ -623,6 +624,7 @@ static int start(void *self, double t0, double *x, int *changed) {
   B->u_known = 0;
   B->tin_known = 0;
   B->ct_mode = 0;
+  B->term_pending = 0;
   if (c->version == 3) s = ((fmi3ResetTYPE *)c->fn[F_RESET])(c->inst);
   else s = ((fmi2ResetTYPE *)c->fn[F_RESET])(c->inst);
   if (BAD(s)) return fail(B, "reset", s);

@@ -68,6 +68,9 @@ void cosim_reset(const cosim_ctx *c, int k, double t, double *y, const double *y
  * A block owns some rows of the DAE. The driver hands it the physical values (not scaled) of
  * the variables it depends on, x = nominal * z, and their derivatives, and scales what comes
  * back. Functions return 0 on success, nonzero on failure. */
+/* event_update's return value for a block that ends the run (completed) at this event */
+#define COSIM_BLOCK_TERMINATE 2
+
 typedef struct cosim_block {
   void *self;
   int n_rows;        /* rows the block fills */
@@ -83,7 +86,9 @@ typedef struct cosim_block {
                   double *J);
   /* optional when n_ev == 0: g[i], i < n_ev */
   int (*events)(void *self, double t, const double *x, const double *xp, double *g);
-  /* after one of its indicators fired: may change x (its own states); *changed = 1 if so */
+  /* after one of its indicators fired: may change x (its own states); *changed = 1 if so.
+     Returns 0, COSIM_BLOCK_TERMINATE (the block ends the run here, completed: an FMU's
+     terminateSimulation; message() says why) or another nonzero value (a failure) */
   int (*event_update)(void *self, double t, double *x, int *changed);
   void (*free)(void *self);
   /* optional (NULL: none): the block's next scheduled event after time t (INFINITY: none).

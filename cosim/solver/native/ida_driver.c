@@ -245,9 +245,14 @@ static cosim_event_point here(cosim_handle *h, double t) {
 static int block_update(void *owner, int b, const cosim_event_point *at) {
   cosim_handle *h = (cosim_handle *)owner;
   const cosim_block *B = h->pb.blocks[b];
-  int d, bchanged = 0;
+  int d, bchanged = 0, rc;
   gather(h, B, at->y, at->yp);
-  if (B->event_update(B->self, at->t, h->bx, &bchanged) != 0) {
+  rc = B->event_update(B->self, at->t, h->bx, &bchanged);
+  if (rc == COSIM_BLOCK_TERMINATE && h->term_block < 0) {   /* the run ends here, completed */
+    h->term_block = b;
+    rc = 0;
+  }
+  if (rc != 0) {
     h->st.fail_block = b;
     snprintf(h->st.message, sizeof(h->st.message), "external block %d: event update failed: %.400s", b,
              block_message(B));
@@ -554,6 +559,7 @@ static void reset_run(cosim_handle *h) {
   h->st.fail_var = h->st.fail_event = h->st.warn_event = h->st.fail_block = -1;
   h->st.t_fail = h->st.warn_time = h->st.recovery_time = NAN;
   h->t_recovered = h->pb.t0;   /* a failure at the start itself is not recovered (no progress) */
+  h->term_block = -1;
   cosim_events_restart(&h->ev);
   h->k = 0;
   h->te_next = 0;
@@ -803,6 +809,25 @@ static int after_event(cosim_handle *h, cosim_chunk *c, int changed, double tout
   return COSIM_RUNNING;
 }
 
+/* a block ended the run at its event at tret: the consistent state there is the last row, and the
+   run is complete (its message says which block and why) */
+static int terminated(cosim_handle *h, cosim_chunk *c, int changed, sunrealtype tret) {
+  const cosim_block *B = h->pb.blocks[h->term_block];
+  if (changed && cosim_reinit(h, tret) < 0) {
+    h->st.n_done = h->k;
+    return fail(h, COSIM_INIT_FAILED, tret, "consistent initialisation failed");
+  }
+  store(h, c, tret);
+  h->k = h->pb.n_out;
+  add_counters(h);
+  h->st.n_done = h->k;
+  h->finished = 1;
+  h->st.status = COSIM_FINISHED;
+  snprintf(h->st.message, sizeof(h->st.message), "terminated at t = %.9g s by external block %d: %.400s",
+           (double)tret, h->term_block, block_message(B));
+  return COSIM_FINISHED;
+}
+
 /* one IDASolve towards output row k: COSIM_RUNNING to go on, or the stop status */
 static int advance_step(cosim_handle *h, cosim_chunk *c) {
   const cosim_problem *pb = &h->pb;
@@ -836,6 +861,7 @@ static int advance_step(cosim_handle *h, cosim_chunk *c) {
     h->st.n_done = h->k;
     return fail(h, stop, tret, NULL);
   }
+  if (h->term_block >= 0) return terminated(h, c, changed, tret);
   if (at_event) return after_event(h, c, changed, tout, tret);
   store(h, c, tout);
   h->k++;

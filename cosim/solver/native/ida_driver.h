@@ -91,6 +91,7 @@ typedef struct cosim_handle {
   int te_next;   /* next time event */
   int started, finished;
   double t_recovered;   /* time of the last recovery restart (or t0) */
+  int term_block;       /* a block that ended the run at its event (COSIM_BLOCK_TERMINATE), or -1 */
   double *ck_y, *ck_yp; /* the state IDA last returned (an output row, an event, a restart): a recovery
                            that cannot re-initialise at the failed step's start goes back there */
 } cosim_handle;
