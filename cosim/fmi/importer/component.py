@@ -21,7 +21,10 @@ communication points, the step at ``t_k`` runs with the inputs sampled at ``t_k`
 
 Variables are named as in the FMU; units come from ``modelDescription.xml`` (``<BaseUnit>`` or
 the unit's name) and everything inside cosim is SI: a variable in kPa is scaled by 1000 at the
-boundary. Real inputs that no connection feeds keep their start values.
+boundary. Real inputs that no connection feeds keep their start values. Every FMI type but String
+crosses the boundary with its own getter and setter: discrete outputs (integers, Booleans,
+enumerations, discrete Float64) are algebraics held between events, discrete inputs are set in
+event mode (me_block.c).
 
 Safety: the archive and its model description are checked (cosim.fmi.importer.archive) when the scene is
 loaded; native code is loaded only when the scene is assembled for solving, and an FMU runs with

@@ -20,6 +20,13 @@
  * communication point t_k = t0 + k h the outputs computed by the step that ends there are applied
  * and the next step runs with the inputs sampled at t_k (held over the step).
  *
+ * Typed variables (any FMI type but String, and discrete Float64): rows after the algebraic
+ * variables, each read with its own getter -- a discrete one held between events (z - held), a
+ * continuous Float32 re-read at every residual; typed inputs after the real inputs, each set with its
+ * own setter, a discrete one that changes in continuous time set in event mode. An FMU that carries
+ * nothing (no state, no typed or real output) has one row z - t. terminateSimulation: event_update
+ * returns COSIM_BLOCK_TERMINATE (CS: at the end of the step that asked for it).
+ *
  * Jacobian: from fmiGetDirectionalDerivative when the FMU provides it (one call per known:
  * states, algebraic variables, inputs); otherwise the block has none and the driver takes finite
  * differences over the block's dependencies.
