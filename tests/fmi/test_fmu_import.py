@@ -246,7 +246,7 @@ def test_co_simulation_fmu_is_a_sampled_component_with_first_order_error_in_the_
     assert errors[0] > errors[1] > errors[2] > 0
     np.testing.assert_allclose(np.array(errors[:2]) / np.array(errors[1:]), 2.0, rtol=0.15)
     r, _ = _cs_error(fmus["linear", 3], 0.04)
-    assert r.attrs["stats"]["time_events"] == 99    # communication points 0.04 k inside (0, 4)
+    assert r.attrs["stats"]["time_events"] == 100   # communication points 0.04 k in (0, 4]: the one at t_end too
     ref, _ = _cs_error(fmus["linear", 3], 0.04, backend="reference")
     np.testing.assert_allclose(r["osc.y"], ref["osc.y"], rtol=1e-12, atol=1e-12)
     two, _ = _cs_error(fmus["linear", 2], 0.04)
