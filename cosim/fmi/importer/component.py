@@ -21,7 +21,10 @@ communication points, the step at ``t_k`` runs with the inputs sampled at ``t_k`
 
 Variables are named as in the FMU; units come from ``modelDescription.xml`` (``<BaseUnit>`` or
 the unit's name) and everything inside cosim is SI: a variable in kPa is scaled by 1000 at the
-boundary. Real inputs that no connection feeds keep their start values.
+boundary. Real inputs that no connection feeds keep their start values. Every FMI type but String
+crosses the boundary with its own getter and setter: discrete outputs (integers, Booleans,
+enumerations, discrete Float64) are algebraics held between events, discrete inputs are set in
+event mode (me_block.c).
 
 Safety: the archive and its model description are checked (cosim.fmi.importer.archive) when the scene is
 loaded; native code is loaded only when the scene is assembled for solving, and an FMU runs with
@@ -51,6 +54,7 @@ from cosim.fmi.importer.fmpy_block import FmpyBlock
 INTERFACES = ("auto", "ModelExchange", "CoSimulation")
 MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
+TIME_ROW = "fmu_time"   # the one unknown of an FMU the DAE carries nothing of
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -94,6 +98,51 @@ class Layout:
     mask: list = field(default_factory=list)      # n_rows x n_dep column-major: entries ModelStructure allows
     typical: list = field(default_factory=list)   # per dependency: the scale of its FD perturbation (SI)
     out_names: list = field(default_factory=list)
+    vr_tout: list = field(default_factory=list)   # typed outputs (rows after the algebraics) ...
+    tout_type: list = field(default_factory=list)  # ... their type codes (native.TYPES)
+    tout_disc: list = field(default_factory=list)  # ... 1: discrete, held between events
+    vr_tin: list = field(default_factory=list)    # typed inputs (after the real inputs), likewise
+    tin_type: list = field(default_factory=list)
+    tin_disc: list = field(default_factory=list)
+    stop_time: float | None = None                 # the experiment's stop time, for the FMU's setup
+    time_row: bool = False                         # the FMU's time as the one unknown (nothing else carried)
+
+
+def type_code(version: int, type_: str) -> int | None:
+    """me_block.c's code of an FMI type (native.TYPES); None for what the DAE cannot carry
+    (String, Binary). An FMI 3 Enumeration is an Int64, an FMI 2 Integer or Enumeration an int."""
+    if version == 2:
+        return {"Real": 0, "Integer": 6, "Enumeration": 6, "Boolean": 10}.get(type_)
+    if type_ == "Enumeration":
+        return native.TYPES.index("Int64")
+    return native.TYPES.index(type_) if type_ in native.TYPES else None
+
+
+def _batched(v: Variable) -> bool:
+    """A continuous Float64: read and set in batches on every residual (the others are typed)."""
+    return v.type in ("Real", "Float64") and v.variability == "continuous"
+
+
+def _split(variables: list[Variable]) -> tuple[list[Variable], list[Variable]]:
+    """(the batched, the typed) of a list of variables, in order."""
+    return [v for v in variables if _batched(v)], [v for v in variables if not _batched(v)]
+
+
+def _settings_layout(s: dict) -> dict:
+    """The Layout fields of the parameters set before initialisation, by type."""
+    return dict(real_vr=[vr for vr, _ in s["real"]], real=[x for _, x in s["real"]],
+                int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
+                bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]])
+
+
+def _typed_layout(version: int, outs: list[Variable], ins: list[Variable]) -> dict:
+    """The Layout fields of the typed outputs and wired typed inputs: references, type codes, and
+    whether each is discrete."""
+    def disc(vs):
+        return [int(v.variability != "continuous") for v in vs]
+    return dict(vr_tout=[v.vr for v in outs], tout_type=[type_code(version, v.type) for v in outs],
+                tout_disc=disc(outs), vr_tin=[v.vr for v in ins], tin_type=[type_code(version, v.type) for v in ins],
+                tin_disc=disc(ins))
 
 
 def si_unit(info: FmuInfo, var: Variable) -> tuple[str, float]:
@@ -153,6 +202,7 @@ class FmuComponent(ExternalBlock):
             raise FmuError(f"component '{name}': a Co-Simulation FMU needs communication_step of at least "
                            f"{MIN_STEP:g} s (got {p.communication_step!r})")
         self._held: dict[str, float] = {}
+        self.stop_time: float | None = None   # set by the assembly's experiment, when it knows it
         self._declare()
         if self.itf.needs_completed_integrator_step and not self.cs:
             warnings.warn(f"component '{name}': the FMU declares needsCompletedIntegratorStep, which cosim does not "
@@ -166,15 +216,21 @@ class FmuComponent(ExternalBlock):
         state_vrs = [s for s, _ in info.states] if not self.cs else []
         dae = info.dae if not self.cs else None
         alg_vrs = list(dae.algebraic_vrs) if dae else []
-        reals = [v for v in info.variables if v.is_real]
+        carried = [v for v in info.variables if type_code(info.fmi_version, v.type) is not None]
         self.state_vars = [info.real(s) for s in state_vrs]
-        self.output_vars = self._chosen_outputs(
-            [v for v in reals if v.causality == "output" and v.vr not in state_vrs and v.vr not in alg_vrs])
+        outs = self._chosen_outputs([v for v in carried if v.causality == "output" and v.vr not in state_vrs
+                                     and not (v.is_real and v.vr in alg_vrs)])
+        self.output_vars, self.typed_out_vars = _split(outs)
         self.alg_vars = [info.real(a) for a in alg_vrs]
-        self.input_vars = [v for v in reals if v.causality == "input"]
+        self.input_vars, self.typed_in_vars = _split([v for v in carried if v.causality == "input"])
         self.states = tuple(self._var(v) for v in self.state_vars)
-        self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars))
-        self.inputs = tuple(self._input(v) for v in self.input_vars)
+        self.algebraics = tuple(self._var(v) for v in (*self.output_vars, *self.alg_vars, *self.typed_out_vars))
+        self.time_row = not (self.states or self.algebraics)
+        if self.time_row:   # the FMU still runs (its events act, rows are recorded): its time is the unknown
+            self._scale[TIME_ROW] = 1.0
+            self.algebraics = (Var(TIME_ROW, "s", "the FMU's time (the FMU has no state or output the DAE "
+                                   "carries)", 1.0),)
+        self.inputs = tuple(self._input(v) for v in (*self.input_vars, *self.typed_in_vars))
         self._check_nominals()
         self._settings = self._parameters()
 
@@ -186,25 +242,28 @@ class FmuComponent(ExternalBlock):
         if nom is None:   # the FMU's nominal, else |start|, else 1 (in its unit), always finite and > 0
             nom = next((abs(float(x)) for x in (v.nominal, v.start)
                         if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0) * factor
-        return Var(v.name, unit, v.description or f"FMU variable {v.name}", float(nom))
+        return Var(v.name, unit, _described(v, "variable"), float(nom))
 
     def _input(self, v: Variable) -> Input:
         """The cosim input of an FMU input (SI unit, its start value as the default; its scale noted)."""
         unit, factor = si_unit(self.info, v)
         self._scale[v.name] = factor
-        start = float(v.start) * factor if isinstance(v.start, float) else 0.0
-        return Input(v.name, unit, v.description or f"FMU input {v.name}", default=start)
+        start = float(v.start) * factor if isinstance(v.start, (int, float)) else 0.0
+        return Input(v.name, unit, _described(v, "input"), default=start)
 
     def _chosen_outputs(self, outputs: list[Variable]) -> list[Variable]:
-        """The real outputs the scene's ``outputs`` names (all when it names none)."""
+        """The outputs the scene's ``outputs`` names (all when it names none)."""
         chosen = list(self.params.outputs)
         if not chosen:
             return outputs
         names = [v.name for v in outputs]
         for key in chosen:
             if key not in names:
-                raise FmuError(f"component '{self.name}': outputs names {key!r}, which is not a real output of "
-                               f"the FMU ({_near(key, names)})")
+                v = self.info.by_name.get(key)
+                what = (f"a {v.type} output (not carried by the DAE)" if v is not None and v.causality == "output"
+                        else "not an output of the FMU")
+                raise FmuError(f"component '{self.name}': outputs names {key!r}, which is {what} "
+                               f"({_near(key, names)})")
         return [v for v in outputs if v.name in chosen]
 
     def _check_nominals(self) -> None:
@@ -261,12 +320,14 @@ class FmuComponent(ExternalBlock):
 
     def initial(self):
         out = {}
-        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
-            start = v.start if isinstance(v.start, float) else 0.0
+        for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars):
+            start = float(v.start) if isinstance(v.start, (int, float)) else 0.0
             for vr, value in self._settings["real"]:
                 if vr == v.vr:
                     start = value
             out[v.name] = self._scale[v.name] * start
+        if self.time_row:
+            out[TIME_ROW] = 0.0   # the start hook writes t0
         return out
 
     # -- the block ------------------------------------------------------------------------------
@@ -277,12 +338,17 @@ class FmuComponent(ExternalBlock):
     def layout(self, held: dict[str, float]) -> Layout:
         info = self.info
         wired = [v for v in self.input_vars if v.name not in held]
+        twired = [v for v in self.typed_in_vars if v.name not in held]
         sc = self._scale
-        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
+        scale = [sc[v.name] for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *self.typed_out_vars)]
+        scale += [1.0] * self.time_row + [sc[v.name] for v in (*wired, *twired)]
         s = self._settings
-        by_name = {v.name: v for v in self.input_vars}
-        mask, typical = self._dependency_mask(wired)
+        by_name = {v.name: v for v in (*self.input_vars, *self.typed_in_vars)}
+        held = {k: x for k, x in held.items() if by_name[k].type in ("Real", "Float64")}   # others keep their start
+        mask, typical = self._dependency_mask(wired, twired)
         return Layout(
+            **_typed_layout(info.fmi_version, self.typed_out_vars, twired), stop_time=self.stop_time,
+            time_row=self.time_row,
             mask=mask, typical=typical, out_names=[v.name for v in self.output_vars],
             cs=self.cs, vr_x=[v.vr for v in self.state_vars],
             vr_der=[d for st, d in info.states] if not self.cs else [],
@@ -292,37 +358,43 @@ class FmuComponent(ExternalBlock):
             has_dd=self.itf.provides_directional_derivatives and not self.cs,
             max_iter=int(self.params.max_event_iterations), scale=scale,
             hold_vr=[by_name[k].vr for k in held], hold=[held[k] / sc[k] for k in held],
-            real_vr=[vr for vr, _ in s["real"]], real=[x for _, x in s["real"]],
-            int_vr=[vr for vr, _ in s["int"]], ints=[x for _, x in s["int"]],
-            bool_vr=[vr for vr, _ in s["bool"]], bools=[x for _, x in s["bool"]],
+            **_settings_layout(s),
             tolerance=None, step=float(self.params.communication_step))
 
-    def _dependency_mask(self, wired):
+    def _dependency_mask(self, wired, twired=()):
         """Which Jacobian entries may be nonzero (ModelStructure's dependencies; all for an fmi-ls-dae
-        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size."""
+        FMU, whose DAE-mode dependencies live in its manifest) and each dependency's typical size.
+        A discrete (held) output's row and a discrete input's column hold nothing but the identity."""
         info = self.info
-        knowns = [v.vr for v in (*self.state_vars, *self.output_vars, *self.alg_vars, *wired)]
-        nx, nout = len(self.state_vars), len(self.output_vars)
-        nr = nx + nout + len(self.alg_vars)
+        outs = (*self.output_vars, *self.alg_vars, *self.typed_out_vars)
+        knowns = [v.vr for v in (*self.state_vars, *outs)] + [None] * self.time_row
+        knowns += [v.vr for v in (*wired, *twired)]
+        nx, nout, nalg = len(self.state_vars), len(self.output_vars), len(self.alg_vars)
+        nr = nx + nout + nalg + len(self.typed_out_vars) + self.time_row
         rows = [d for _, d in info.states] if not self.cs else []
-        rows += [v.vr for v in self.output_vars]
+        rows += [v.vr for v in self.output_vars] + [None] * nalg + [v.vr for v in self.typed_out_vars]
+        held = [False] * (nx + nout + nalg) + [v.variability != "continuous" for v in self.typed_out_vars]
+        held += [True] * self.time_row
+        held += [False] * len(wired) + [v.variability != "continuous" for v in twired]
+        own = set(range(nx, nx + nout)) | set(range(nx + nout + nalg, nr))   # outputs: only in their own row
         mask = []
         for d, known in enumerate(knowns):
             for k in range(nr):
                 if k == d:                          # cj on a state, the identity on an output
                     allowed = True
-                elif self.cs or nx <= d < nx + nout:   # an output unknown appears only in its own row
+                elif self.cs or d in own or held[d] or held[k]:
                     allowed = False
-                elif info.dae is not None or k >= nx + nout:
+                elif info.dae is not None or nx + nout <= k < nx + nout + nalg:
                     allowed = True
                 else:
                     declared = info.dependencies.get(rows[k])
                     allowed = declared is None or known in declared
                 mask.append(int(allowed))
         typical = []
-        for v in (*self.state_vars, *self.output_vars, *self.alg_vars):
+        for v in (*self.state_vars, *outs):
             typical.append(float(self.nominal(v.name)))
-        for v in wired:
+        typical += [1.0] * self.time_row
+        for v in (*wired, *twired):
             typical.append(self._scale[v.name] * next((abs(float(x)) for x in (v.nominal, v.start)
                                                        if isinstance(x, float) and math.isfinite(x) and x != 0.0), 1.0))
         return mask, typical
@@ -382,6 +454,16 @@ class FmuComponent(ExternalBlock):
     @staticmethod
     def from_scene(name, table, key, problems, environment):
         return from_scene(name, table, key, problems, environment)
+
+
+def _described(v: Variable, role: str) -> str:
+    """A variable's description, with its FMI type when it is not a continuous Float64 (the
+    results keep every column as a float: the description says what it was)."""
+    text = v.description or f"FMU {role} {v.name}"
+    if _batched(v) or v.causality == "local":
+        return text
+    kind = "discrete, held between events" if v.variability != "continuous" else "continuous"
+    return f"{text} (FMI {v.type}, {kind})"
 
 
 def _near(key, names) -> str:
