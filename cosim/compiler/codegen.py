@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cosim.core import deadline
 from cosim.core.expr import Expr
 from cosim.core.operations import OPERATIONS, PRODUCT_POWERS, names_of_kind
 
@@ -189,26 +190,41 @@ class _Emitter:
         return f"t{self.count}"
 
     def value(self, node: Expr, scopes: list[dict], depth: int) -> str:
-        op = node.op
-        if op == "num":
+        """The name (or literal) holding ``node``'s value, emitting what it needs first.
+
+        The plain operations below ``node`` are emitted in post-order (arguments left to right, then
+        the node) from an explicit stack, not by recursion: a sum over thousands of terms (a scene
+        with 5 000 lamps) is a chain thousands of levels deep. A ``where`` is emitted by
+        :meth:`_where` as it is reached, in the same order as a recursive walk would.
+        """
+        stack = [(node, False)]
+        while stack:
+            cur, ready = stack.pop()
+            if ready:
+                args = [self._ready(a, scopes) for a in cur.args]
+                name = self._new()
+                self._line(depth, self.d.define(name, self._spelling(cur).format(*args)))
+                scopes[-1][id(cur)] = name
+                continue
+            if self._ready(cur, scopes) is not None:
+                continue
+            if cur.is_condition:
+                raise TypeError("a condition was used as a value; wrap it in where()")
+            if cur.op == "where":
+                scopes[-1][id(cur)] = self._where(cur, scopes, depth)
+                continue
+            stack.append((cur, True))
+            stack.extend((a, False) for a in reversed(cur.args))
+        return self._ready(node, scopes)
+
+    def _ready(self, node: Expr, scopes: list[dict]) -> str | None:
+        """A leaf's spelling, or the name of a value already emitted in ``scopes``; else None."""
+        if node.op == "num":
             return self.d.num(node.payload)
-        if op == "sym":
+        if node.op == "sym":
             self.used.add(node.payload)
             return self.d.leaf(node.payload)
-        got = self._lookup(node, scopes)
-        if got is not None:
-            return got
-        if node.is_condition:
-            raise TypeError("a condition was used as a value; wrap it in where()")
-        if op == "where":
-            name = self._where(node, scopes, depth)
-        else:
-            args = [self.value(a, scopes, depth) for a in node.args]
-            code = self._spelling(node).format(*args)
-            name = self._new()
-            self._line(depth, self.d.define(name, code))
-        scopes[-1][id(node)] = name
-        return name
+        return self._lookup(node, scopes)
 
     def _spelling(self, node: Expr) -> str:
         """The template of a value operation in this dialect (constant small powers as products)."""
@@ -300,7 +316,11 @@ class _Emitter:
 
     def values(self, exprs) -> list[str]:
         scopes: list[dict] = [{}]
-        return [self.value(e, scopes, 0) for e in exprs]
+        out = []
+        for e in exprs:
+            deadline.check(f"generating the model's code ({self.d.name})")
+            out.append(self.value(e, scopes, 0))
+        return out
 
 
 # ---------------------------------------------------------------------------------------------

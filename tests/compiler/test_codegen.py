@@ -641,3 +641,18 @@ def test_condition_used_as_value_is_rejected():
                                  jacobian=(), nnz=0, events=(), outputs=())
     with pytest.raises(TypeError, match="where"):
         codegen.c_source(fns)
+
+
+@pytest.mark.parametrize("n", [1000, 5000])
+def test_a_sum_of_thousands_of_terms_is_generated_without_recursion(n):
+    # a scene with thousands of lamps sums their irradiance: an expression chain n levels deep, beyond
+    # Python's recursion limit (1000); before, code generation raised RecursionError
+    row = y(0)
+    for k in range(n):
+        row = row + float(k + 1) * y(1)
+    model = model_functions([row, y(1)], n_modes=0)
+    c_text = codegen.c_source(model.fns)
+    assert c_text.count("*") >= n                                  # every term emitted once
+    value = PyModel(model).residual(0.0, [0.5, 0.25], [0.0, 0.0], [])[0]
+    assert value == E.evaluate(row, {("y", 0): 0.5, ("y", 1): 0.25})   # the same operations, in order
+    assert value == 0.5 + 0.25 * (n * (n + 1) // 2)                 # exact: every partial sum is a dyadic
