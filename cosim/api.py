@@ -30,6 +30,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from cosim.core.component import param_fields
+from cosim.core.deadline import wall_limit
 from cosim.core.errors import CosimError, SceneError
 from cosim.core.registry import ADAPTERS, COMPONENTS
 from cosim.io import scene as scene_io
@@ -270,9 +271,10 @@ def run(scene: Any = "default", set: Mapping[str, Any] | None = None, *,  # noqa
         The integration failed; it names the component and the time, with the partial results.
     """
     from cosim.solver.simulate import run as solve   # deferred: the solver imports the unit registry
-    sc = load_scene(scene, set)
-    raw = solve(sc, backend=backend, system=system, output=output, record=record, max_wall=max_wall,
-                progress=progress)
+    with wall_limit(max_wall):   # loading, the body's statics, assembly, compilation and the solve
+        sc = load_scene(scene, set)
+        raw = solve(sc, backend=backend, system=system, output=output, record=record, max_wall=max_wall,
+                    progress=progress)
     path = Path(raw.attrs["output"]) if output is not None and raw.attrs.get("output") else None
     kept = {f.name: getattr(raw, f.name) for f in dataclasses.fields(RunResult)}
     return Result(**kept, scene=sc, path=path)

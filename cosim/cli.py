@@ -14,6 +14,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
+from cosim.core.deadline import wall_limit
 from cosim.core.errors import CosimError, Interrupted
 from cosim.core.version import __version__
 from cosim.io.files import check_target, safe_name, same_file
@@ -522,7 +523,8 @@ def _dispatch(args) -> int:
                 "components": _cmd_components, "info": _cmd_info, "check": _cmd_check}
     try:
         if args.command in commands:
-            return commands[args.command](args)
+            with wall_limit(getattr(args, "max_wall", None)):   # --max-wall bounds loading and assembly too
+                return commands[args.command](args)
     except Interrupted as exc:
         if exc.by_signal:
             _exiting()

@@ -32,6 +32,7 @@ from cosim.compiler.parameters import ParameterSlots, evaluate_params
 from cosim.compiler.system import ElementTable, EventInfo, Parts, System, VarInfo, build_system
 from cosim.compiler.wiring import Connection, check_wiring
 from cosim.core.component import Component
+from cosim.core import deadline
 from cosim.core.errors import SceneError
 from cosim.core.registry import prepare
 from cosim.core.expr import Expr, as_expr, substitute
@@ -43,7 +44,7 @@ __all__ = ["BlockError", "Connection", "ElementTable", "EventInfo", "System", "V
 def assemble(components: list[Component], connections: list[Connection], exposed=frozenset()) -> System:
     """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem.
     ``exposed``: variables read from outside (an exported FMU's outputs), which feed something."""
-    components = [prepare(c) for c in components]   # what an application computes for a component (registry)
+    components = [_prepared(c) for c in components]   # what an application computes for a component (registry)
     problems = wiring.duplicate_names(components)
     if any(c.external for c in components):   # blocks read variables: outputs feeding them get copies
         components, connections = external.copy_inputs(components, connections)
@@ -56,6 +57,11 @@ def assemble(components: list[Component], connections: list[Connection], exposed
     resolver = wiring.Resolver(components, built, symbols, wired, declared_vars, declared_inputs)
     parts = _model(components, built, symbols, params, resolver, (variables, z0))
     return build_system(components, connections, params, parts)
+
+
+def _prepared(component: Component) -> Component:
+    deadline.check(f"preparing components.{component.name}")
+    return prepare(component)
 
 
 def _model(components, built, symbols, params: ParameterSlots, resolver: wiring.Resolver, layout_of_y) -> Parts:
@@ -73,11 +79,13 @@ def _model(components, built, symbols, params: ParameterSlots, resolver: wiring.
     root_events, time_events, event_exprs, resets = layout.model_events(components, built, slots, index, finish,
                                                                         leaves)
     outputs, out_exprs = layout.model_outputs(components, built, finish)
+    deadline.check("laying out the model's rows, events and outputs")
     kernels, tables = element_kernels(components, symbols, index)
     problems: list[tuple[str, str]] = []
     blocks = external.block_specs(components, index, resolver, problems, params.values)
     _raise_any(problems)
     colptr, rowidx, jac, tables = jacobian.sparse_pattern(len(variables), rows, kernels, tables, blocks)
+    deadline.check("building the model's Jacobian pattern")
     runtime = {c.name for c in components if c.runtime_params}
     hoisted, (rows, jac, event_exprs, out_exprs, resets) = fold_parameters(
         params, {k for k, label in enumerate(params.labels) if label.split(".", 1)[0] in runtime},

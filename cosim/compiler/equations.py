@@ -4,6 +4,7 @@ declarations (one residual row per state and algebraic, every output and event g
 from __future__ import annotations
 
 from cosim.compiler.parameters import ParameterSlots
+from cosim.core import deadline
 from cosim.core.component import Component, Equations, Row, Symbols
 from cosim.core.expr import Expr
 
@@ -14,6 +15,7 @@ def build_equations(components, params: ParameterSlots, problems: list):
     built: dict[str, Equations] = {}
     symbols: dict[str, Symbols] = {}
     for c in components:
+        deadline.check(f"building the equations of components.{c.name}")
         s = Symbols(c, params.allocate)
         symbols[c.name] = s
         if c.external:

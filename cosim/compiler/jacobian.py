@@ -11,6 +11,7 @@ import dataclasses
 
 import numpy as np
 
+from cosim.core import deadline
 from cosim.core.expr import Expr, as_expr, derivative, symbol, symbols_of
 
 
@@ -23,6 +24,7 @@ def scalar_entries(rows: list, n: int) -> list[tuple[int, int, Expr]]:
     for i, row in enumerate(rows):
         if row is None:
             continue
+        deadline.check("differentiating the model (its Jacobian)")
         columns = sorted({s.payload[1] for s in symbols_of([row], ("y", "yp"))})
         for j in columns:
             entry = as_expr(derivative(row, symbol("y", j), memo_y.setdefault(j, {}))

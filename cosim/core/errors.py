@@ -45,3 +45,16 @@ class Interrupted(CosimError):
         self.partial = partial
         self.by_signal = by_signal   # False: the wall-clock limit
         super().__init__(message if time is None else f"{message} at t = {time:.9g} s")
+
+
+class WallTimeExceeded(Interrupted):
+    """The wall-clock limit (``--max-wall``, ``cosim.run(max_wall=...)``) passed before the solve began:
+    while loading, computing the body's table or statics, assembling or compiling. Names the stage and
+    the time spent; nothing was solved, so there are no partial results."""
+
+    def __init__(self, stage: str, elapsed: float, limit: float):
+        self.stage = stage
+        self.elapsed = elapsed
+        self.limit = limit
+        super().__init__(f"wall-clock limit of {limit:g} s reached while {stage} (after {elapsed:.1f} s; "
+                         f"nothing was solved)", by_signal=False)

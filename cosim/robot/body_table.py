@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from cosim.components.kirigami import Constraint, Lattice
+from cosim.core.errors import WallTimeExceeded
 from cosim.io.files import atomic_write
 from cosim.robot.statics import LatticeStatics
 from cosim.solver.native.backend import cache_dir
@@ -44,12 +45,18 @@ def table_folder() -> Path:
 
 
 def compute(params: dict) -> BodyTable:
-    """The table of ``params`` (see :meth:`cosim.components.body.BodyGeometry.curve_key`), solved now."""
+    """The table of ``params`` (see :meth:`cosim.components.body.BodyGeometry.curve_key`), solved now.
+
+    Raises WallTimeExceeded naming the table if the current wall-clock limit passes meanwhile."""
     lattice = Lattice(int(params["n_width"]), int(params["n_length"]), theta0=float(params["theta0"]), side=1.0,
                       constraints=tuple(Constraint(*c) for c in params["constraints"]))
-    statics = LatticeStatics(lattice, (1.0, float(params["k1"]), float(params["k2"])))
     eps = np.linspace(0.0, float(params["max_extension"]), int(params["points"]))
-    force, alpha, _ = statics.stretch_path(eps)
+    try:
+        statics = LatticeStatics(lattice, (1.0, float(params["k1"]), float(params["k2"])))
+        force, alpha, _ = statics.stretch_path(eps)
+    except WallTimeExceeded as exc:
+        raise WallTimeExceeded(f"computing the body's force-extension table ({lattice.n_width} x "
+                               f"{lattice.n_length} squares, {len(eps)} extensions)", exc.elapsed, exc.limit) from None
     return BodyTable(eps, np.asarray(force), np.asarray(alpha), table_key(params))
 
 

@@ -22,7 +22,7 @@ import numpy as np
 from cosim.components.body import BodyCurve, KirigamiBody, LatticeEquilibrium
 from cosim.components.kirigami import physical_stiffness
 from cosim.components.modules import ControlModule
-from cosim.core.errors import SceneError
+from cosim.core.errors import SceneError, WallTimeExceeded
 from cosim.robot.body_table import body_table
 from cosim.robot.statics import LatticeStatics, StaticsError
 
@@ -70,9 +70,12 @@ def lattice_equilibrium(body: KirigamiBody) -> LatticeEquilibrium:
 
 
 def _solved(component, solve):
-    """Run a statics solve; a failure is a scene error naming the component."""
+    """Run a statics solve; a failure is a scene error naming the component, a wall-clock limit passed
+    names it too."""
     try:
         return solve()
+    except WallTimeExceeded as exc:
+        raise WallTimeExceeded(f"{exc.stage} for components.{component.name}", exc.elapsed, exc.limit) from None
     except StaticsError as exc:
         raise SceneError([(f"components.{component.name}", f"the lattice's statics failed ({exc}); check the "
                            "hinge, constraint and table parameters")]) from None

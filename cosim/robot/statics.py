@@ -25,6 +25,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from cosim.components.kirigami import HINGE_EXPRESSIONS, steering_angle
+from cosim.core import deadline
 from cosim.core.errors import CosimError
 from cosim.core.expr import Expr, as_expr, derivative, symbol, walk
 from cosim.core.operations import OPERATIONS
@@ -32,6 +33,10 @@ from cosim.core.operations import OPERATIONS
 
 class StaticsError(CosimError):
     """The equilibrium iteration did not converge."""
+
+
+#: the stage a wall-clock limit names when it passes inside these solves (:mod:`cosim.core.deadline`)
+STAGE = "solving the kirigami lattice's statics"
 
 
 def numpy_function(roots, leaves):
@@ -87,6 +92,7 @@ def newton(residual, jacobian, y0, *, tol=1e-10, max_iter=30, scale=None):
     for it in range(1, max_iter + 1):
         if not np.isfinite(norm):
             break
+        deadline.check(STAGE)   # one sparse solve per iteration: a 40 x 200 lattice takes seconds
         step = _solve(jacobian(y), -r)
         t = 1.0
         while True:
@@ -149,6 +155,7 @@ def arc_length(residual, jacobian, y0, lam0, lam_end, *, step=0.05, min_step=1e-
     n = len(y)
     ds = step
     while len(lams) < max_points:
+        deadline.check(STAGE)
         jy, jl = jacobian(y, lam)
         t = _tangent(jy, jl, prev_t, direction, y_scale)
         while True:
@@ -204,6 +211,7 @@ def _bordered(jy, jl, border, y_scale):
 def _corrector(residual, jacobian, x_pred, t, y_scale, n, tol, max_iter=12):
     x = x_pred.copy()
     for it in range(1, max_iter + 1):
+        deadline.check(STAGE)
         y, lam = x[:n] * y_scale, x[n]
         r = np.r_[residual(y, lam), t @ (x - x_pred)]
         if not np.all(np.isfinite(r)):
@@ -367,6 +375,7 @@ class LatticeStatics:
         deltas = np.asarray(extensions, dtype=float) * self.lattice.length
         path = load_stepping(residual, jacobian, np.zeros(len(self.free) + 1), deltas)
         nf = len(self.free)
+        deadline.check(STAGE)
         states = np.array([self.full(y) for y in path.states])
         return path.states[:, nf], np.array([self.angle(q)[0] for q in states]), states
 

@@ -25,6 +25,7 @@ import numpy as np
 from cosim.core.version import __version__
 from cosim.io import scene as scene_io
 from cosim.compiler.assembly import System, assemble
+from cosim.core.deadline import wall_limit
 from cosim.core.errors import Interrupted, SceneError, SolverError
 from cosim.io.files import OutputError
 from cosim.solver.native import build as native_build
@@ -248,9 +249,10 @@ def run(scene, *, backend: str | None = None, system: System | None = None, outp
         record=None, max_wall: float | None = None, progress=None) -> RunResult:
     """Solve ``scene`` (a Scene or a path). With ``output`` the results stream into that netCDF
     file and the returned RunResult carries the attributes only (``attrs['output']``)."""
-    setup = _setup(scene, backend, system, output, record)
+    with wall_limit(max_wall) as limit:   # with the caller's (the CLI's, from loading): the earlier end
+        setup = _setup(scene, backend, system, output, record)
     try:
-        status, message, t_integrate, t_record, t_now = _advance(setup, max_wall, progress)
+        status, message, t_integrate, t_record, t_now = _advance(setup, limit, progress)
     except BaseException:
         if isinstance(setup.sink, FileSink):
             setup.sink.abort()
@@ -341,9 +343,9 @@ def request_stop() -> bool:
     return True
 
 
-def _advance(setup: _Setup, max_wall, progress):
+def _advance(setup: _Setup, limit, progress):
     """Start the session and advance it chunk by chunk into the sink until it finishes, fails, is
-    interrupted (Ctrl-C; SIGTERM where the CLI maps it) or passes ``max_wall`` seconds.
+    interrupted (Ctrl-C; SIGTERM where the CLI maps it) or passes its deadline ``limit``.
     Returns (status, message, seconds integrating, seconds recording, last time reached)."""
     session, system, problem = setup.session, setup.system, setup.problem
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
@@ -369,7 +371,7 @@ def _advance(setup: _Setup, max_wall, progress):
                 break
             if progress is not None:
                 progress(t_now, problem.t_end)
-            status, message = _check_limits(status, message, setup.wall0, max_wall)
+            status, message = _check_limits(status, message, limit)
     except KeyboardInterrupt:
         status, message = STOP_INTERRUPT, "interrupted"
     finally:
@@ -396,10 +398,10 @@ def _record(setup: _Setup, chunk: dict, values) -> None:
                                  [system.events[i].name for i in idx])
 
 
-def _check_limits(status, message, wall0, max_wall):
+def _check_limits(status, message, limit):
     """(status, message) after a chunk: the wall-clock limit or a stop request end a running run."""
-    if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
-        status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
+    if limit is not None and limit.expired() and status == 0:
+        status, message = STOP_WALL, f"wall-clock limit of {limit.seconds:g} s reached"
     if _stop.is_set() and status == 0:
         status, message = STOP_INTERRUPT, "interrupted"
     return status, message

@@ -23,6 +23,7 @@ import threading
 import time
 from pathlib import Path
 
+from cosim.core import deadline
 from cosim.solver.native.library import NativeUnavailable, load
 from cosim.solver.native.session import NativeModel
 
@@ -128,8 +129,9 @@ _OBJECT_FLAGS = tuple(f for f in CFLAGS if f != "-shared" and not f.startswith("
 
 def _run_compiler(cmd) -> subprocess.CompletedProcess:
     try:
-        return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=deadline.timeout(600))
     except (OSError, subprocess.TimeoutExpired) as exc:
+        deadline.check("compiling the model")   # the wall-clock limit cut it short: no fallback
         raise NativeUnavailable(f"compiler failed to run: {exc}") from exc
 
 
