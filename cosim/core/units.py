@@ -122,7 +122,7 @@ def check_unit(text: str) -> None:
     try:
         _unit(text)
     except Exception as exc:  # pint raises several types
-        raise UnitProblem(f"unknown unit {text!r} ({exc})") from None
+        raise UnitProblem(f"unknown unit {text!r} ({_said(exc)})") from None
     answers.put("unit", text, True)
 
 
@@ -146,8 +146,8 @@ def to_si(value, unit: str) -> float:
     try:
         return _to_si(value, unit)
     except (ArithmeticError, RecursionError, MemoryError) as exc:   # "2 kPa**99999" and the like
-        raise UnitProblem(f"cannot read {value!r} as a quantity in {describe(unit)}: "
-                          f"{type(exc).__name__} ({exc})") from None
+        raise UnitProblem(f"cannot read {shorten(value)} as a quantity in {describe(unit)}: "
+                          f"{type(exc).__name__} ({_said(exc)})") from None
 
 
 def _to_si(value, unit: str) -> float:
@@ -159,13 +159,13 @@ def _to_si(value, unit: str) -> float:
         try:
             return float(value)
         except OverflowError:
-            raise UnitProblem(f"{value!r} is too large for a floating-point number ({expected})") from None
+            raise UnitProblem(f"{shorten(value)} is too large for a floating-point number ({expected})") from None
     if not isinstance(value, str):
-        raise UnitProblem(f"{value!r}: expected a number in {expected} or a quantity string such as "
+        raise UnitProblem(f"{shorten(value)}: expected a number in {expected} or a quantity string such as "
                           f"\"{_example(unit)}\", got a {type(value).__name__}")
     text = value.strip()
     if not _NUMBER_FIRST.match(text):
-        raise UnitProblem(f"cannot read {value!r} as a quantity: expected a number followed by a unit, "
+        raise UnitProblem(f"cannot read {shorten(value)} as a quantity: expected a number followed by a unit, "
                           f"e.g. \"{_example(unit)}\"")
     answers = _answers()
     key = f"{unit}\n{value}"
@@ -186,31 +186,63 @@ def _quantity_to_si(value: str, text: str, unit: str, expected: str) -> float:
     try:
         q = ureg.Quantity(text)
     except Exception as exc:  # pint raises several types (undefined unit, syntax, dimensionality)
-        raise UnitProblem(f"cannot read {value!r} as a quantity ({exc}); expected a number followed by "
+        raise UnitProblem(f"cannot read {shorten(value)} as a quantity ({_said(exc)}); expected a number followed by "
                           f"a unit, e.g. \"{_example(unit)}\"") from None
+    try:
+        powers = list(q.unit_items())
+    except Exception as exc:  # pint raises several types
+        raise UnitProblem(f"cannot read {shorten(value)} as a quantity ({_said(exc)})") from None
+    for name, power in powers:
+        if not (math.isfinite(power) and abs(power) <= MAX_EXPONENT):
+            raise UnitProblem(f"{shorten(value)}: {name} is raised to the power {power:g}; expected a unit "
+                              f"exponent between -{MAX_EXPONENT} and {MAX_EXPONENT}")
     target = _unit(unit)
     if unit == "K" and any(name.startswith("delta_") for name, _ in q.unit_items()):
-        raise UnitProblem(f"{value!r} is a temperature difference; expected an absolute temperature such as "
+        raise UnitProblem(f"{shorten(value)} is a temperature difference; expected an absolute temperature such as "
                           f"\"20 degC\" or \"293.15 K\"")
     if q.dimensionality != target.dimensionality:
         if q.dimensionless:
-            raise UnitProblem(f"{value!r} has no unit: expected a quantity in {expected} "
+            raise UnitProblem(f"{shorten(value)} has no unit: expected a quantity in {expected} "
                               f"(or an unquoted number, taken as {expected})")
-        raise UnitProblem(f"{value!r} has dimension {q.dimensionality}, expected a quantity in {expected}")
+        raise UnitProblem(f"{shorten(value)} has dimension {q.dimensionality}, expected a quantity in {expected}")
     if any("hertz" in name for name, _ in q.unit_items()) and \
             any(name == "radian" for name, _ in ureg.Quantity(1.0, target).unit_items()):
-        raise UnitProblem(f"{value!r} is ambiguous for an angular frequency in {expected} (1 Hz is "
+        raise UnitProblem(f"{shorten(value)} is ambiguous for an angular frequency in {expected} (1 Hz is "
                           f"2 pi rad/s, but a unit conversion would take it as 1 rad/s); give it in rad/s "
                           f"or turn/s")
     try:
         out = float(q.to(target).magnitude)
     except Exception as exc:
-        raise UnitProblem(f"cannot convert {value!r} to {expected} ({exc})") from None
+        raise UnitProblem(f"cannot convert {shorten(value)} to {expected} ({_said(exc)})") from None
     if math.isnan(out):
-        raise UnitProblem(f"{value!r} is not a number")
+        raise UnitProblem(f"{shorten(value)} is not a number")
     if math.isfinite(out):
         out = float(f"{out:.15g}")  # drop conversion round-off: "10 mL" is exactly 1e-05 m^3
     return out
+
+
+#: the largest unit exponent a quantity may carry: physical units need a few (m^3/(s*Pa)); a power of
+#: 1e400 is a typo or an attack, and pint's dimension arithmetic would turn it into inf and NaN
+MAX_EXPONENT = 12
+#: the longest value a message repeats in full (a 10 MB string is shown by its start and its length)
+SHOWN_CHARACTERS = 60
+
+
+def shorten(value) -> str:
+    """``repr(value)`` for a message, cut to :data:`SHOWN_CHARACTERS` with the full length said."""
+    try:
+        text = repr(value)
+    except (ValueError, RecursionError):   # an int beyond Python's digit limit, a nested list too deep
+        text = f"<{type(value).__name__}>"
+    if len(text) <= SHOWN_CHARACTERS:
+        return text
+    return f"{text[:SHOWN_CHARACTERS - 20]}...{text[-12:]} ({len(text)} characters)"
+
+
+def _said(exc: BaseException) -> str:
+    """pint's own words, cut as :func:`shorten` cuts a value (pint repeats the whole input)."""
+    text = str(exc)
+    return text if len(text) <= 3 * SHOWN_CHARACTERS else f"{text[:3 * SHOWN_CHARACTERS]}..."
 
 
 _NUMBER_FIRST = re.compile(r"[-+]?\s*(\d|\.\d|inf|nan)", re.IGNORECASE)

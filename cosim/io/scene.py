@@ -23,12 +23,13 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import re
 import tomllib
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from cosim.core import units
+from cosim.core import deadline, units
 from cosim.compiler.assembly import Connection, check_wiring
 from cosim.core.component import Component, Environment, param_fields, range_problem
 from cosim.core.errors import SceneError
@@ -157,6 +158,8 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
         raise SceneError([("scene", f"{source} is not valid TOML: {exc}")]) from None
     except RecursionError:
         raise SceneError([("scene", f"{source} nests arrays or tables too deeply to be a scene")]) from None
+    except ValueError:   # tomllib refuses an integer of more than 4300 digits (Python's conversion limit)
+        raise SceneError([_long_integer(text, source)]) from None
     if overrides:
         data = _merge(data, overrides)
     problems: list[tuple[str, str]] = []
@@ -178,9 +181,31 @@ def loads(text: str, overrides: dict | None = None, source: str = "<string>") ->
     problems += _scene_checks(components)
     if problems:
         raise SceneError(problems)
+    deadline.check("loading the scene")
     return Scene(name=str(meta.get("name", Path(source).stem)), description=str(meta.get("description", "")),
                  components=components, connections=connections, solver=solver, experiment=experiment,
                  environment=environment, text=text, path=source, data=data)
+
+
+_INT_DIGITS = 4300   # Python's limit on converting a decimal string to an int (sys.get_int_max_str_digits)
+_LONG_DIGITS = re.compile(r"\d[\d_]{%d,}" % (_INT_DIGITS - 1))
+_TABLE_HEADER = re.compile(r"^\s*\[+([^\]\n]+)\]+", re.MULTILINE)
+
+
+def _long_integer(text: str, source: str) -> tuple[str, str]:
+    """The problem of a TOML text with an integer too long to convert: its line and its key."""
+    found = _LONG_DIGITS.search(text)
+    if found is None:
+        return "scene", f"{source} holds a number TOML cannot convert"
+    line_start = text.rfind("\n", 0, found.start()) + 1
+    line = text[line_start:found.start()]
+    key = line.split("=", 1)[0].strip() if "=" in line else ""
+    table = _TABLE_HEADER.findall(text, 0, line_start)
+    if key and table:
+        key = f"{table[-1].strip()}.{key}"
+    return (units.shorten(key)[1:-1] if key else "scene",
+            f"line {text.count(chr(10), 0, found.start()) + 1}: an integer of {found.end() - found.start()} digits; "
+            f"expected a number a scene can use (at most {_INT_DIGITS} digits)")
 
 
 def overrides_from(items: list[str]) -> dict:
@@ -190,24 +215,27 @@ def overrides_from(items: list[str]) -> dict:
     for item in items:
         key, sep, value = item.partition("=")
         if not sep or not key.strip():
-            raise SceneError([("--set", f"{item!r}: expected KEY=VALUE")])
+            raise SceneError([("--set", f"{units.shorten(item)}: expected KEY=VALUE")])
         try:
             parsed = tomllib.loads(f"v = {value}")["v"]
         except RecursionError:
             raise SceneError([("--set", f"{key.strip()}: the value nests arrays too deeply")]) from None
+        except ValueError:   # an integer of more than 4300 digits
+            raise SceneError([("--set", f"{units.shorten(key.strip())}: an integer of more than "
+                               f"{_INT_DIGITS} digits; expected a number a scene can use")]) from None
         except tomllib.TOMLDecodeError:
             parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
         parts = [part.strip() for part in key.strip().split(".")]
         if not all(parts):
-            raise SceneError([("--set", f"{item!r}: {key.strip()!r} is not a dotted key such as solver.rtol")])
+            raise SceneError([("--set", f"{units.shorten(item)}: {key.strip()!r} is not a dotted key such as solver.rtol")])
         node = out
         for depth, part in enumerate(parts[:-1]):
             node = node.setdefault(part, {})
             if not isinstance(node, dict):
-                raise SceneError([("--set", f"{item!r}: {'.'.join(parts[:depth + 1])} was already set to a "
+                raise SceneError([("--set", f"{units.shorten(item)}: {'.'.join(parts[:depth + 1])} was already set to a "
                                   f"value, so it cannot hold {'.'.join(parts[depth + 1:])}")])
         if isinstance(node.get(parts[-1]), dict):
-            raise SceneError([("--set", f"{item!r}: {key.strip()} already holds keys set by another --set")])
+            raise SceneError([("--set", f"{units.shorten(item)}: {key.strip()} already holds keys set by another --set")])
         node[parts[-1]] = parsed
     return out
 
@@ -221,7 +249,7 @@ def _merge(base: dict, extra: dict) -> dict:
 
 def _unknown(problems, prefix: str, table, allowed) -> None:
     if not isinstance(table, dict):
-        problems.append((prefix or "scene", f"expected a table, got {table!r}"))
+        problems.append((prefix or "scene", f"expected a table, got {units.shorten(table)}"))
         return
     for key in table:
         if key not in allowed:
@@ -242,7 +270,7 @@ def _number(problems, key: str, value, unit: str, *, positive=False, nonnegative
     except units.UnitProblem as exc:
         problems.append((key, str(exc)))  # the message repeats the value and says what is expected
         return None
-    shown = f"{value!r}" if isinstance(value, str) else f"{x:g}"
+    shown = f"{units.shorten(value)}" if isinstance(value, str) else f"{x:g}"
     problem = range_problem(x, shown, units.describe(unit), positive=positive, nonnegative=nonnegative,
                             minimum=minimum, maximum=maximum, allow_inf=allow_inf,
                             si_unit=unit if plausible else None)
@@ -279,7 +307,7 @@ def _solver_value(problems, key: str, value):
     choices = {"backend": BACKENDS, "linear_solver": LINEAR_SOLVERS}.get(key)
     if choices is not None:
         if value not in choices:
-            problems.append((k, f"{value!r}: expected one of {', '.join(choices)}"))
+            problems.append((k, f"{units.shorten(value)}: expected one of {', '.join(choices)}"))
             return _REFUSED
         return value
     if key in _SOLVER_INTS:
@@ -303,11 +331,11 @@ def _solver_int(problems, key: str, value):
     lowest = 0 if key in ("chatter_warn", "max_recoveries") else 1
     if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
         what = "a non-negative" if lowest == 0 else "a positive"
-        problems.append((k, f"{value!r}: expected {what} integer"))
+        problems.append((k, f"{units.shorten(value)}: expected {what} integer"))
     elif key == "max_order" and not 1 <= value <= 5:
         problems.append((k, f"{value}: IDA's BDF order must be between 1 and 5"))
     elif value > _INT_LIMITS.get(key, _C_INT_MAX):
-        problems.append((k, f"{value}: expected at most {_INT_LIMITS.get(key, _C_INT_MAX)} "
+        problems.append((k, f"{units.shorten(value)}: expected at most {_INT_LIMITS.get(key, _C_INT_MAX)} "
                          f"(the solver's integer range)"))
     else:
         return value
@@ -379,7 +407,7 @@ def _environment(problems, table) -> Environment:
         if x is None:
             continue
         if not low <= x <= high:
-            shown = f"{raw!r}" if isinstance(raw, str) else f"{x:g}"
+            shown = f"{units.shorten(raw)}" if isinstance(raw, str) else f"{x:g}"
             problems.append((k, f"{shown} = {x:g} {unit} is outside the plausible range {text}"))
             continue
         values[key] = x
@@ -405,7 +433,7 @@ def _warn_ambient(key: str, comp: Component, table: dict, environment: Environme
 def _components(problems, table, environment: Environment | None = None) -> list[Component]:
     environment = environment or Environment()
     if not isinstance(table, dict):
-        problems.append(("components", f"expected a table of components ([components.NAME]), got {table!r}"))
+        problems.append(("components", f"expected a table of components ([components.NAME]), got {units.shorten(table)}"))
         return []
     if not table:
         problems.append(("components", "the scene defines no components (add [components.NAME] tables)"))
@@ -413,11 +441,12 @@ def _components(problems, table, environment: Environment | None = None) -> list
     out = []
     for name, spec in table.items():
         key = f"components.{name}"
+        deadline.check(f"reading {units.shorten(key)[1:-1]}")
         if "." in name:
             problems.append((key, "component names must not contain '.'"))
             continue
         if not isinstance(spec, dict):
-            problems.append((key, f"expected a table with 'type' and 'params', got {spec!r}"))
+            problems.append((key, f"expected a table with 'type' and 'params', got {units.shorten(spec)}"))
             continue
         _unknown(problems, key, spec, ("type", "params"))
         type_name = spec.get("type")
@@ -431,7 +460,7 @@ def _components(problems, table, environment: Environment | None = None) -> list
         if cls is None:
             near = difflib.get_close_matches(str(type_name), types, n=1)
             hint = f"did you mean {near[0]!r}? " if near else ""
-            problems.append((f"{key}.type", f"{type_name!r} is not a component type ({hint}known: "
+            problems.append((f"{key}.type", f"{units.shorten(type_name)} is not a component type ({hint}known: "
                              f"{', '.join(sorted(types))})"))
             continue
         loader = getattr(cls, "from_scene", None)
@@ -469,17 +498,17 @@ def _params(problems, key: str, params_type, table):
         default = _default_of(f)
         if meta["choices"]:
             if raw not in meta["choices"]:
-                problems.append((k, f"{raw!r}: expected one of {', '.join(map(repr, meta['choices']))}"))
+                problems.append((k, f"{units.shorten(raw)}: expected one of {', '.join(map(repr, meta['choices']))}"))
             else:
                 values[name] = raw
         elif isinstance(default, bool):
             if not isinstance(raw, bool):
-                problems.append((k, f"{raw!r}: expected true or false"))
+                problems.append((k, f"{units.shorten(raw)}: expected true or false"))
             else:
                 values[name] = raw
         elif isinstance(default, tuple):
             if not isinstance(raw, list):
-                problems.append((k, f"{raw!r}: expected a list of values in {units.describe(meta['unit'])}"))
+                problems.append((k, f"{units.shorten(raw)}: expected a list of values in {units.describe(meta['unit'])}"))
                 continue
             items = [_number(problems, f"{k}[{i}]", v, meta["unit"], positive=meta["positive"],
                              nonnegative=meta["nonnegative"], minimum=meta["minimum"], maximum=meta["maximum"],
@@ -516,7 +545,7 @@ def _connections(problems, items) -> list[Connection]:
     for i, item in enumerate(items):
         key = f"connections[{i}]"
         if not isinstance(item, dict):
-            problems.append((key, f"expected a table with 'from' and 'to', got {item!r}"))
+            problems.append((key, f"expected a table with 'from' and 'to', got {units.shorten(item)}"))
             continue
         _unknown(problems, key, item, ("from", "to"))
         src, dst = item.get("from"), item.get("to")
