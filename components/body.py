@@ -73,8 +73,8 @@ from cosim.core.component import Component, ElementSet, Equations, Input, Row, V
 from cosim.core.expr import derivative
 from cosim.components.actuator import pchip_coefficients, piecewise_cubic
 from cosim.components.bending import module_bending, sector_bending
-from cosim.components.kirigami import (Constraint, Lattice, arm_of, end_angle, hinge_kernel, normalised_stiffness,
-                                       physical_stiffness)
+from cosim.components.kirigami import (Constraint, Lattice, arm_of, end_angle, geometry_problems, hinge_kernel,
+                                       normalised_stiffness, physical_stiffness)
 
 CONSTRAINT_SIDES = ("none", "left", "right")
 
@@ -372,7 +372,9 @@ class KirigamiBodyParams:
                            source="[SM] Fig. S12: 4 x 14 bends most")
     n_length: int = param(14, structural=True, unit="1", minimum=2, maximum=200, doc="squares along the body",
                             source="[SM] Fig. S12")
-    square_side: float = param(10e-3, structural=True, unit="m", positive=True, doc="side a of a square",
+    square_side: float = param(10e-3, structural=True, unit="m", positive=True,
+                               doc="side a of a square (printable: 1 mm to 0.2 m, components/kirigami.py "
+                                   "SQUARE_SIDE_RANGE says why; a hinge at most half of it)",
                                source="docs/facts.md Gaps 2 (Est. 9-12 mm)")
     opening_angle: float = param(math.radians(5.0), structural=True, unit="rad", minimum=0.0, maximum=math.pi / 2 - 1e-3,
                                  doc="opening phi0 between neighbouring squares as moulded",
@@ -510,7 +512,7 @@ class KirigamiBody(Component):
                if getattr(p, name) != int(getattr(p, name))]
         if out:
             return out
-        out += self.lattice.problems()
+        out += self.lattice.problems() + geometry_problems(p.square_side, p.hinge_thickness, p.hinge_length)
         if p.opening_angle >= math.pi / 2:
             out.append(("opening_angle", "must be below 90 deg (fully open squares)"))
         return out

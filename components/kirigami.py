@@ -330,6 +330,40 @@ def steering_angle(lattice: Lattice, dof_value):
                      float(xt) + dof_value(3 * top), float(yt) + dof_value(3 * top + 1))
 
 
+#: the square side a [m] a printed body may have. Below 1 mm a square and its hinges (a tenth of it, or
+#: thinner) fall under the ~0.1 mm features a printed mould resolves; above 0.2 m one square outgrows a
+#: printer's build plate (the supplement's squares are 10 mm, docs/facts.md Gaps 2).
+SQUARE_SIDE_RANGE = (1e-3, 0.2)
+#: the thinnest and shortest hinge [m]: the ~0.1 mm a printed mould resolves (the supplement's are 1 mm)
+HINGE_MINIMUM = 1e-4
+#: the largest hinge, as a fraction of the square's side: the four hinges of a square sit at its corners,
+#: and one thicker or longer than half the side would reach the next corner's (the rigid-square model
+#: treats hinges as joints small against their squares)
+HINGE_FRACTION = 0.5
+
+
+def geometry_problems(square_side, hinge_thickness, hinge_length) -> list[tuple[str, str]]:
+    """What cannot be made of a square and its hinges, as (parameter, reason): a square outside the
+    printable :data:`SQUARE_SIDE_RANGE`, a hinge below :data:`HINGE_MINIMUM` or not fitting within its
+    square (:data:`HINGE_FRACTION`)."""
+    low, high = SQUARE_SIDE_RANGE
+    if not low <= square_side <= high:
+        return [("square_side", f"{square_side * 1e3:g} mm squares: expected 1 mm to 200 mm (a printed mould "
+                                f"resolves ~0.1 mm, a tenth of a 1 mm square; a larger square outgrows a "
+                                f"printer's build plate)")]
+    out = []
+    most = HINGE_FRACTION * square_side
+    for name, size in (("hinge_thickness", hinge_thickness), ("hinge_length", hinge_length)):
+        if size < HINGE_MINIMUM:
+            out.append((name, f"{size * 1e3:g} mm hinges: expected at least 0.1 mm (the smallest feature a "
+                              f"printed mould resolves)"))
+        elif size > most:
+            out.append((name, f"{size * 1e3:g} mm hinges on {square_side * 1e3:g} mm squares: a hinge must fit "
+                              f"within its square (expected at most half the side, {most * 1e3:g} mm: the "
+                              f"hinges at a square's corners would meet)"))
+    return out
+
+
 def physical_stiffness(c10, layer_thickness, hinge_thickness, hinge_length):
     """(K_l, K_s, K_theta) of a rectangular hinge ([SM] Eq. 9) with E = 6 C10 (incompressible
     neo-Hookean small-strain modulus, docs/facts.md §5: C10 = 20 kPa); expressions or floats."""
@@ -352,5 +386,6 @@ def arm_of(side, theta0):
     return d * cos(theta0), d * sin(theta0)
 
 
-__all__ = ["HINGE_EXPRESSIONS", "Constraint", "Lattice", "hinge_energy", "end_angle",
+__all__ = ["HINGE_EXPRESSIONS", "HINGE_FRACTION", "HINGE_MINIMUM", "SQUARE_SIDE_RANGE", "Constraint", "Lattice",
+           "hinge_energy", "geometry_problems", "end_angle",
            "steering_angle", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernel"]

@@ -63,6 +63,7 @@ from cosim.core.component import Component, Equations, Input, Row, Var, param
 from cosim.core.expr import derivative
 from cosim.components.bending import pitch
 from cosim.components.body import BodyCurve, BodyGeometry, KirigamiBodyParams, whole_counts
+from cosim.components.kirigami import geometry_problems
 
 KINDS = (1, 2, 3, 4, 5, 6, 7)
 STRIP_KINDS = (1, 2, 3, 4, 5, 7)
@@ -201,10 +202,33 @@ class ControlModule(Component):
             v = getattr(p, name)
             if v != int(v):
                 out.append((name, f"{v!r}: expected a whole number"))
+        out += geometry_problems(p.square_side, p.hinge_thickness, p.hinge_length)
         if not out and p.first + p.squares > p.n_length:
             out.append(("squares", f"{int(p.squares)} squares from square {int(p.first)} run past the body's "
                         f"{int(p.n_length)} columns (expected first + squares <= n_length)"))
         return out
+
+    def held_squares(self) -> tuple[str, int, int]:
+        """(edge, first, last) of the squares its strip is pinned across (:func:`constrained_edge`)."""
+        p = self.params
+        return constrained_edge(p.kind, p.side), int(p.first), int(p.first + p.squares - 1)
+
+    def scene_checks(self, components):
+        """Two modules' strips on the same squares of one edge are refused: each module solves its own
+        local extension of those squares and the body sums their shortenings, so the squares would be
+        held short twice (stacked strips share one extension; that is not modelled)."""
+        edge, first, last = self.held_squares()
+        for other in components:
+            if other is self:
+                return []      # each pair is reported once, by the later of the two
+            if not isinstance(other, ControlModule) or other.check():
+                continue
+            o_edge, o_first, o_last = other.held_squares()
+            if o_edge == edge and o_first <= last and first <= o_last:
+                return [("first", f"squares {first}-{last} of the {edge} edge are already held by "
+                                  f"{other.name!r} (squares {o_first}-{o_last}): expected modules on distinct "
+                                  f"squares (stacked strips would hold the same squares short twice)")]
+        return []
 
     def rest_pitch(self) -> float:
         q = self.params

@@ -184,6 +184,28 @@ def _bad_placement(problems, key: str, spec: dict, first, squares) -> bool:
     return bad
 
 
+#: what the shorthand sets in each control module itself: its own keys, and the body's geometry
+_SET_BY_SHORTHAND = ("kind", "side", "first", "squares")
+
+
+def _overridden(problems, key: str, table) -> bool:
+    """Report a ``module = {...}`` table that sets what the shorthand sets (``module = {kind = 1}`` inside
+    a kind-3 module would silently make it another module); True if any."""
+    if not isinstance(table, dict):
+        return False
+    bad = False
+    for k in table:
+        if k in _SET_BY_SHORTHAND:
+            problems.append((f"{key}.module.{k}", f"set by the shorthand itself: give it as {key}.{k}, not in "
+                             f"its module table"))
+            bad = True
+        elif k in GEOMETRY:
+            problems.append((f"{key}.module.{k}", "the module's squares are the body's: set it in the body's "
+                             "params (the shorthand copies it)"))
+            bad = True
+    return bad
+
+
 def _module_spec(problems, name: str, spec) -> ModuleSpec | None:
     """The checked ``[modules.NAME]`` table; None (and problems naming ``modules.NAME.key``) if unusable."""
     key = f"modules.{name}"
@@ -202,6 +224,8 @@ def _module_spec(problems, name: str, spec) -> ModuleSpec | None:
         return None
     first, squares = spec.get("first", 5), spec.get("squares", 4)
     if _bad_placement(problems, key, spec, first, squares):
+        return None
+    if _overridden(problems, key, spec.get("module")):
         return None
     normal = None
     if "site_normal" in spec:
