@@ -220,11 +220,11 @@ def overrides_from(items: list[str]) -> dict:
             parsed = tomllib.loads(f"v = {value}")["v"]
         except RecursionError:
             raise SceneError([("--set", f"{key.strip()}: the value nests arrays too deeply")]) from None
-        except ValueError:   # an integer of more than 4300 digits
-            raise SceneError([("--set", f"{units.shorten(key.strip())}: an integer of more than "
-                               f"{_INT_DIGITS} digits; expected a number a scene can use")]) from None
         except tomllib.TOMLDecodeError:
             parsed = value  # a bare word or quantity: take it as a string ("25 kPa")
+        except ValueError:   # (after its subclass TOMLDecodeError) an integer of more than 4300 digits
+            raise SceneError([("--set", f"{units.shorten(key.strip())}: an integer of more than "
+                               f"{_INT_DIGITS} digits; expected a number a scene can use")]) from None
         parts = [part.strip() for part in key.strip().split(".")]
         if not all(parts):
             raise SceneError([("--set", f"{units.shorten(item)}: {key.strip()!r} is not a dotted key such as solver.rtol")])

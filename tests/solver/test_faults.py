@@ -195,7 +195,7 @@ def test_undecodable_deep_and_overflowing_scenes_are_scene_errors(tmp_path, caps
         err = capsys.readouterr().err
         assert fragment in err and "Traceback" not in err
     assert main(["run", str(tmp_path / "utf16.toml"), "--no-plot", "-o", str(tmp_path / "u.nc")]) == 0  # BOM honoured
-    for value, fragment in (('"2 kPa**99999"', "OverflowError"), ("[" * 3000 + "]" * 3000, "too deeply")):
+    for value, fragment in (('"2 kPa**99999"', "raised to the power 99999"), ("[" * 3000 + "]" * 3000, "too deeply")):
         assert main(["run", "oscillator", "--set", f"components.valve.params.snap_pressure={value}", "-o",
                      str(tmp_path / "o.nc")]) == 2
         err = capsys.readouterr().err
