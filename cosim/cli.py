@@ -15,6 +15,7 @@ import zipfile
 from dataclasses import replace
 from pathlib import Path
 
+from cosim.core.deadline import wall_limit
 from cosim.core.errors import CosimError, Interrupted, SolverError
 from cosim.core.version import __version__
 from cosim.io.files import check_target, safe_name, same_file
@@ -613,7 +614,8 @@ def _dispatch(args) -> int:
     _signalled.clear()
     try:
         if args.command in commands:
-            code = commands[args.command](args)
+            with wall_limit(getattr(args, "max_wall", None)):   # --max-wall bounds loading and assembly too
+                code = commands[args.command](args)
             _stop_if_signalled()
             return code
     except Interrupted as exc:
