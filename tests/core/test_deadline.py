@@ -1,6 +1,6 @@
 """One wall-clock limit over every stage before the solve (cosim/core/deadline.py): the table and
 statics of the kirigami lattice, the assembly, code generation and compilation stop with
-WallTimeExceeded naming the stage; the CLI and cosim.run map it to a stopped run (exit 2)."""
+WallTimeExceeded naming the stage; the CLI and cosim.run map it to a stopped run (exit 3: the input was accepted, the run did not finish)."""
 
 import contextlib
 import io
@@ -30,7 +30,7 @@ def test_no_limit_never_stops_and_a_passed_limit_names_its_stage():
             deadline.check("counting sheep")
         assert deadline.timeout(600) == 1e-3            # a subprocess started now times out at once
     exc = info.value
-    assert isinstance(exc, Interrupted) and not exc.by_signal     # the CLI's exit 2, as --max-wall in a solve
+    assert isinstance(exc, Interrupted) and not exc.by_signal     # the CLI's exit 3, as --max-wall in a solve
     assert exc.stage == "counting sheep" and exc.limit == 0.0 and exc.elapsed > 0.0
     assert "wall-clock limit of 0 s reached while counting sheep" in str(exc)
     assert deadline.current() is None                 # the limit ends with its block
@@ -75,14 +75,14 @@ def test_cosim_run_max_wall_bounds_loading_and_assembly(tmp_path, monkeypatch):
     assert "nothing was solved" in str(info.value)
 
 
-def test_the_cli_stops_a_slow_table_with_exit_2_naming_the_stage(tmp_path):
+def test_the_cli_stops_a_slow_table_with_exit_3_naming_the_stage(tmp_path):
     # a fresh cache: the 6 x 30 table is computed; a limit of 10 ms passes before the solve
     env = {"COSIM_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin"}
     proc = subprocess.run([sys.executable, "-m", "cosim", "run", "phototaxis_stroke", "--no-plot", "-o",
                            str(tmp_path / "out.nc"), "--max-wall", "0.01",
                            "--set", f"components.body.params={LATTICE}"],
                           capture_output=True, text=True, timeout=600, env=env, cwd=tmp_path)
-    assert proc.returncode == 2, proc.stderr
+    assert proc.returncode == 3, proc.stderr
     assert "Traceback" not in proc.stderr
     assert "stopped: wall-clock limit of 0.01 s reached while " in proc.stderr
     assert not (tmp_path / "out.nc").exists()
