@@ -408,8 +408,9 @@ def test_directional_derivatives_are_exact(built):
 
 
 def test_fmu_state_get_set_and_serialise(built):
-    """Co-Simulation: a state saved at t1, serialised and restored, continues to the same results
-    (within the solver's tolerance: IDA restarts at the restored point); foreign bytes are refused."""
+    """Co-Simulation: a state saved at t1, serialised and restored, continues bit for bit as the run
+    that went on from t1 (a taken state is a restart point of IDA on both paths); foreign bytes are
+    refused."""
     scene, path = built["osc-switch-3"]
     md, f, d = _instance(path, "CS")
     try:
@@ -440,10 +441,8 @@ def test_fmu_state_get_set_and_serialise(built):
             t = (k + 1) * h
             again.append(f.getFloat64(want))
         first, again = np.array(first), np.array(again)
-        assert np.array_equal(first[:, 1], again[:, 1])          # the same events (2 more cycles)
-        assert first[-1, 1] > first[0, 1]
-        rtol = scene.solver.rtol
-        assert np.all(np.abs(first[:, 0] - again[:, 0]) <= 10 * rtol * np.abs(first[:, 0]))
+        assert first[-1, 1] > first[0, 1]                         # 2 more valve cycles, with events
+        assert np.array_equal(first, again)                       # bit for bit
         bad = bytearray(blob)
         bad[12] ^= 0xFF                                           # byte-order marker
         with pytest.raises(Exception):

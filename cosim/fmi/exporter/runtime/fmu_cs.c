@@ -149,11 +149,12 @@ int fmu_cs_start(fmu_inst *m) {
   cosim_get_state(d->h, &t, m->z, m->zp, m->mode);
   m->solved = 1;
   m->inputs_changed = 0;
+  m->state_taken = 0;
   return 0;
 }
 
-/* IDA restarted at the FMU's current point (new inputs or a restored FMU state) */
-int fmu_cs_restart(fmu_inst *m) {
+/* IDA restarted at the FMU's current point (new inputs, or an FMU state taken or restored here) */
+int fmu_cs_restart(fmu_inst *m, int fresh) {
   cs_data *d = (cs_data *)m->cs;
   cosim_handle *h;
   if (!d || !d->h) return fmu_cs_start(m);
@@ -165,6 +166,8 @@ int fmu_cs_restart(fmu_inst *m) {
   h->finished = 0;
   h->st.status = 0;
   h->te_next = m->te_next;
+  if (fresh) cosim_events_restart(&h->ev);
+  m->state_taken = 0;
   if (cosim_reinit(h, m->t) < 0) return cs_fail(m, "IDA restart (consistent initial conditions)");
   h->st.t = m->t;
   cosim_get_state(h, &m->t, m->z, m->zp, m->mode);
@@ -195,7 +198,10 @@ int fmu_cs_step(fmu_inst *m, double t, double hstep) {
   int guard;
   if (!d || !d->h) return cs_fail(m, "doStep before initialization");
   if (hstep == 0.0) return 0;
-  if (m->inputs_changed && fmu_cs_restart(m) != 0) return -1;
+  /* A state taken at t is a restart point: the run that goes on from here and every run restored to
+     here restart IDA from the same values, so they are the same computation, bit for bit (IDA's
+     history, its order and step size, is not part of the state). */
+  if ((m->inputs_changed || m->state_taken) && fmu_cs_restart(m, m->state_taken) != 0) return -1;
   h = d->h;
   h->pb.t0 = t;
   h->pb.dt = hstep;

@@ -64,7 +64,10 @@ static void load_starts(fmu_inst *m) {
   memset(m->zp, 0, sizeof(double) * at_least1(fmu_n));
   memcpy(m->mode, fmu_mode0, sizeof(int) * at_least1(fmu_n_modes));
   m->solved = 0;
+  m->have_good = 0;
+  m->newton_rescues = 0;
   m->inputs_changed = 0;
+  m->state_taken = 0;
   m->n_events = 0;
   m->te_next = 0;
   m->last_event = 0.0;   /* the start time until the first event (set again by fmu_enter_init) */
@@ -138,6 +141,11 @@ fmu_inst *fmu_new(fmu_kind kind, const char *name) {
   ALLOC(m->M, double, n * n);
   ALLOC(m->rhs, double, n);
   ALLOC(m->w_old, double, n);
+  ALLOC(m->z_good, double, n);
+  ALLOC(m->zp_good, double, n);
+  ALLOC(m->z_aim, double, n);
+  ALLOC(m->z_back, double, n);
+  ALLOC(m->zp_back, double, n);
   ALLOC(m->seed_z, double, n);
   ALLOC(m->dz, double, n);
   ALLOC(m->dzp, double, n);
@@ -169,7 +177,8 @@ void fmu_free(fmu_inst *m) {
   if (!m) return;
   fmu_cs_free(m);
   free(m->p); free(m->z); free(m->zp); free(m->g_ref); free(m->g_max); free(m->hit); free(m->g); free(m->out); free(m->res);
-  free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->w_old); free(m->seed_z); free(m->dz); free(m->dzp);
+  free(m->jv); free(m->J0); free(m->M); free(m->rhs); free(m->w_old); free(m->seed_z);
+  free(m->z_good); free(m->zp_good); free(m->z_aim); free(m->z_back); free(m->zp_back); free(m->dz); free(m->dzp);
   free(m->dres_du); free(m->dy); free(m->dyp); free(m->du); free(m->u_seed); free(m->mode);
   free(m->piv); free(m->want); free(m->cs_atol); free(m->found);
   cosim_events_free(&m->ev);
@@ -217,32 +226,26 @@ static double residual_norm(const double *res, int n) {
   return worst;
 }
 
-/* z' of the differential and z of the algebraic variables from F = 0. A step that does not lower the
-   residual (a friction law saturating where a foot breaks away: a full Newton step overshoots onto
-   the flat tail) is halved, up to 8 times, and the matrix is refreshed at the next iteration. */
-static int solve(fmu_inst *m) {
-  int n = fmu_n, i, it, refresh = 1;
-  double last = INFINITY;
-  if (m->solved) return 0;
-  for (i = 0; i < n; i++)
-    if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
+enum { NEWTON_OK = 0, NEWTON_NOT_FINITE = 1, NEWTON_SINGULAR = 2, NEWTON_NO_CONVERGENCE = 3 };
+
+/* One Newton solve of F = 0 for the unknowns w from their current values. A step that does not lower
+   the residual (a friction law saturating where a foot breaks away: a full step overshoots onto the
+   flat tail of its sigmoid) or makes it non-finite is halved, up to 8 times, and the matrix refreshed
+   at the next iteration; in between the matrix is kept for up to 4 iterations (chord steps). damped:
+   a rescue (below): the matrix is refreshed at every iteration and a step is halved up to 30 times.
+   Returns a NEWTON_* code; *last is the last step relative to the tolerance. */
+static int newton(fmu_inst *m, int damped, double *last) {
+  int n = fmu_n, i, it, refresh = 1, max_halvings = damped ? 30 : 8;
+  *last = INFINITY;
   cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
   for (it = 0; it < NEWTON_MAX_ITERS; it++) {
     double worst = 0.0, loose = 0.0;   /* max_i |step_i| / (rtol |w_i| + atol), per unknown (scaled) */
     double norm0, lambda;
     int stalled, ls;
     for (i = 0; i < n; i++)
-      if (!isfinite(m->res[i])) {
-        fmu_logf(m, FMU_ERROR, "logStatusError", "residual row %d is not finite at t=%.17g", i, m->t);
-        return -1;
-      }
+      if (!isfinite(m->res[i])) { m->newton_row = i; return NEWTON_NOT_FINITE; }
     norm0 = residual_norm(m->res, n);
-    /* the matrix is refreshed every few iterations (a chord step in between) */
-    if ((refresh || it % 4 == 0) && newton_matrix(m) != 0) {
-      fmu_logf(m, FMU_ERROR, "logStatusError",
-               "singular Newton matrix at t=%.17g (the DAE is not index 1 at this point)", m->t);
-      return -1;
-    }
+    if ((refresh || damped || it % 4 == 0) && newton_matrix(m) != 0) return NEWTON_SINGULAR;
     refresh = 0;
     for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
     cosim_lu_solve(m->M, n, m->piv, m->rhs);
@@ -256,28 +259,121 @@ static int solve(fmu_inst *m) {
       r = fabs(m->rhs[i]) / (NEWTON_STALL_TOL * fabs(*w) + NEWTON_STALL_ATOL);
       if (!(r <= loose)) loose = r;
     }
-    if (!isfinite(worst)) break;
+    if (!isfinite(worst)) return NEWTON_SINGULAR;
     /* converged, or stalled at round-off: the step no longer shrinks and is within the looser bound
        (rows that subtract large terms, e.g. absolute pressures, carry round-off of ~1e-15 of them) */
-    stalled = it > 0 && worst > 0.25 * last && loose <= 1.0;
-    if (worst <= 1.0 || stalled) {
-      m->solved = 1;
-      return 0;
-    }
-    last = worst;
-    /* the full step's residual; halve the step while it does not decrease */
+    stalled = it > 0 && worst > 0.25 * *last && loose <= 1.0;
+    if (worst <= 1.0 || stalled) return NEWTON_OK;
+    *last = worst;
+    /* the full step's residual; halve the step while it does not decrease (a NaN never does) */
     cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
-    for (ls = 0, lambda = 1.0; ls < 8 && !(residual_norm(m->res, n) < norm0); ls++) {
+    for (ls = 0, lambda = 1.0; ls < max_halvings && !(residual_norm(m->res, n) < norm0); ls++) {
       lambda *= 0.5;
       for (i = 0; i < n; i++) *unknown(m, i) = m->w_old[i] + lambda * m->rhs[i];
       cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
     }
     if (ls > 0) refresh = 1;
   }
-  fmu_logf(m, FMU_ERROR, "logStatusError",
-           "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g (step %g "
-           "times the tolerance)", m->t, last);
-  return -1;
+  return NEWTON_NO_CONVERGENCE;
+}
+
+/* the unknowns from zsrc (algebraic z) and zpsrc (differential z', NULL: 0) at the target's states */
+static void load_unknowns(fmu_inst *m, const double *zsrc, const double *zpsrc) {
+  int i;
+  for (i = 0; i < fmu_n; i++) {
+    m->z[i] = fmu_id[i] != 0.0 ? m->z_aim[i] : zsrc[i];
+    m->zp[i] = fmu_id[i] != 0.0 && zpsrc ? zpsrc[i] : 0.0;
+  }
+}
+
+/* Natural-parameter continuation from the last converged point (t_good, z_good) to the target
+   (t_aim, z_aim's states): the states and time move along the segment between them in sub-steps,
+   each solved by damped Newton from the previous one's unknowns; a failed sub-step is halved (down to
+   1/4096 of the way), a converged one lets the next double (up to half the way). */
+static int continuation(fmu_inst *m, double t_aim, double *last) {
+  int n = fmu_n, i, rc = NEWTON_NO_CONVERGENCE;
+  double s = 0.0, ds = 0.25;
+  memcpy(m->z, m->z_good, sizeof(double) * (size_t)n);
+  memcpy(m->zp, m->zp_good, sizeof(double) * (size_t)n);
+  while (s < 1.0 && ds >= 1.0 / 4096.0) {
+    double s1 = s + ds >= 1.0 ? 1.0 : s + ds;
+    memcpy(m->z_back, m->z, sizeof(double) * (size_t)n);
+    memcpy(m->zp_back, m->zp, sizeof(double) * (size_t)n);
+    for (i = 0; i < n; i++)
+      if (fmu_id[i] != 0.0) m->z[i] = s1 == 1.0 ? m->z_aim[i] : m->z_good[i] + s1 * (m->z_aim[i] - m->z_good[i]);
+    m->t = s1 == 1.0 ? t_aim : m->t_good + s1 * (t_aim - m->t_good);
+    rc = newton(m, 1, last);
+    if (rc == NEWTON_OK) {
+      s = s1;
+      if (ds < 0.5) ds *= 2.0;
+    } else {
+      memcpy(m->z, m->z_back, sizeof(double) * (size_t)n);
+      memcpy(m->zp, m->zp_back, sizeof(double) * (size_t)n);
+      ds *= 0.5;
+    }
+  }
+  m->t = t_aim;
+  return s == 1.0 ? NEWTON_OK : rc;
+}
+
+/* When Newton from the current unknowns fails (a poor guess after a large change of the states, an
+   iterate on a flat law's tail where the matrix is singular, or a non-finite residual there): damped
+   Newton from the last converged unknowns, then the continuation from the last converged point, then
+   damped Newton from the start guesses. On failure the unknowns are left at the last converged ones
+   (the next call starts from there, not from the failed iterate). */
+static int rescue(fmu_inst *m, int rc, double *last) {
+  double t_aim = m->t;
+  m->newton_rescues++;
+  if (m->have_good) {
+    load_unknowns(m, m->z_good, m->zp_good);
+    rc = newton(m, 1, last);
+    if (rc != NEWTON_OK) rc = continuation(m, t_aim, last);
+  }
+  if (rc != NEWTON_OK) {
+    load_unknowns(m, fmu_z0, NULL);
+    rc = newton(m, 1, last);
+  }
+  if (rc != NEWTON_OK && m->have_good) load_unknowns(m, m->z_good, m->zp_good);
+  if (rc == NEWTON_OK)
+    fmu_logf(m, FMU_OK, "logNewton", "t=%.17g: Newton from the current unknowns failed, rescued (%ld so far)",
+             m->t, m->newton_rescues);
+  return rc;
+}
+
+static void newton_failed(fmu_inst *m, int rc, double last) {
+  if (rc == NEWTON_NOT_FINITE)
+    fmu_logf(m, FMU_ERROR, "logStatusError", "residual row %d is not finite at t=%.17g", m->newton_row, m->t);
+  else if (rc == NEWTON_SINGULAR)
+    fmu_logf(m, FMU_ERROR, "logStatusError",
+             "singular Newton matrix at t=%.17g (the DAE is not index 1 at this point)", m->t);
+  else
+    fmu_logf(m, FMU_ERROR, "logStatusError",
+             "Newton iteration for the derivatives and algebraic variables did not converge at t=%.17g (step %g "
+             "times the tolerance)", m->t, last);
+}
+
+/* z' of the differential and z of the algebraic variables from F = 0 at (t, states, inputs, modes):
+   Newton from the current unknowns, rescued when it fails (globalised: damped restarts and a
+   continuation from the last converged point). */
+static int solve(fmu_inst *m) {
+  int n = fmu_n, i, rc;
+  double last;
+  if (m->solved) return 0;
+  for (i = 0; i < n; i++)
+    if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
+  memcpy(m->z_aim, m->z, sizeof(double) * at_least1(n));
+  rc = newton(m, 0, &last);
+  if (rc != NEWTON_OK) rc = rescue(m, rc, &last);
+  if (rc != NEWTON_OK) {
+    newton_failed(m, rc, last);
+    return -1;
+  }
+  memcpy(m->z_good, m->z, sizeof(double) * at_least1(n));
+  memcpy(m->zp_good, m->zp, sizeof(double) * at_least1(n));
+  m->t_good = m->t;
+  m->have_good = 1;
+  m->solved = 1;
+  return 0;
 }
 
 static int outputs(fmu_inst *m) {
@@ -717,6 +813,7 @@ fmu_state *fmu_state_get(fmu_inst *m, fmu_state *s) {
   memcpy(s->g_ref, m->g_ref, sizeof(double) * at_least1(fmu_n_events));
   memcpy(s->g_max, m->g_max, sizeof(double) * at_least1(fmu_n_events));
   memcpy(s->mode, m->mode, sizeof(int) * at_least1(fmu_n_modes));
+  if (m->kind == FMU_CS && m->phase == PH_STEP) m->state_taken = 1;   /* fmu_cs_step: a restart point */
   return s;
 }
 
@@ -734,9 +831,14 @@ int fmu_state_set(fmu_inst *m, const fmu_state *s) {
   memcpy(m->g_ref, s->g_ref, sizeof(double) * at_least1(fmu_n_events));
   memcpy(m->g_max, s->g_max, sizeof(double) * at_least1(fmu_n_events));
   memcpy(m->mode, s->mode, sizeof(int) * at_least1(fmu_n_modes));
+  /* the Newton rescue's last converged point is the restored one, never the discarded path's */
+  m->have_good = m->solved;
+  memcpy(m->z_good, m->z, sizeof(double) * at_least1(fmu_n));
+  memcpy(m->zp_good, m->zp, sizeof(double) * at_least1(fmu_n));
+  m->t_good = m->t;
   if (m->kind == FMU_CS && fmu_n > 0 && m->phase == PH_STEP) {
     /* the integrator restarts from the restored point (IDAReInit + consistent initialisation) */
-    int rc = before == PH_STEP && m->cs ? fmu_cs_restart(m) : fmu_cs_start(m);
+    int rc = before == PH_STEP && m->cs ? fmu_cs_restart(m, 1) : fmu_cs_start(m);
     if (rc != 0) return FMU_ERROR;
   }
   return FMU_OK;

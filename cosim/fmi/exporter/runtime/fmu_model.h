@@ -68,9 +68,14 @@ typedef struct fmu_inst {
   int stop_defined;
   double *p, *z, *zp, *g_ref, *g_max, *g, *out, *res, *jv, *J0, *M, *rhs, *seed_z, *dz, *dzp, *dres_du, *dy,
       *dyp, *du, *u_seed, *w_old;
+  /* the globalised Newton (fmu_model.c, solve): the last converged point, the target's states, a backup */
+  double *z_good, *zp_good, *z_aim, *z_back, *zp_back, t_good;
+  int have_good, newton_row;
+  long newton_rescues;      /* solves that needed a restart or the continuation (logged) */
   int *mode, *piv, *want, *hit, *found;
   int solved;               /* z, zp consistent with t, states, inputs, modes */
   int inputs_changed;       /* CS: an input moved since the last step */
+  int state_taken;          /* CS: an FMU state was taken here: the next step restarts IDA from it */
   long n_events;
   int te_next;              /* next scheduled (time) event */
   double last_event;        /* time of the latest event that acted or was logged (none yet: the start time) */
@@ -123,7 +128,8 @@ fmu_state *fmu_state_deserialize(fmu_inst *m, const char *buf, size_t size);
 /* fmu_cs.c */
 int fmu_cs_start(fmu_inst *m);
 int fmu_cs_step(fmu_inst *m, double t, double h);
-int fmu_cs_restart(fmu_inst *m);
+/* fresh: also forget the event interpreter's history (chatter windows), as a restored state does */
+int fmu_cs_restart(fmu_inst *m, int fresh);
 void fmu_cs_free(fmu_inst *m);
 
 #endif
