@@ -227,15 +227,18 @@ static double residual_norm(const double *res, int n) {
 }
 
 enum { NEWTON_OK = 0, NEWTON_NOT_FINITE = 1, NEWTON_SINGULAR = 2, NEWTON_NO_CONVERGENCE = 3 };
+enum { NEWTON_PLAIN = 0, NEWTON_DAMPED = 1, NEWTON_FULL = 2 };
 
-/* One Newton solve of F = 0 for the unknowns w from their current values. A step that does not lower
-   the residual (a friction law saturating where a foot breaks away: a full step overshoots onto the
-   flat tail of its sigmoid) or makes it non-finite is halved, up to 8 times, and the matrix refreshed
-   at the next iteration; in between the matrix is kept for up to 4 iterations (chord steps). damped:
-   a rescue (below): the matrix is refreshed at every iteration and a step is halved up to 30 times.
-   Returns a NEWTON_* code; *last is the last step relative to the tolerance. */
-static int newton(fmu_inst *m, int damped, double *last) {
-  int n = fmu_n, i, it, refresh = 1, max_halvings = damped ? 30 : 8;
+/* One Newton solve of F = 0 for the unknowns w from their current values. NEWTON_PLAIN: a step that
+   does not lower the residual (a friction law saturating where a foot breaks away: a full step
+   overshoots onto the flat tail of its sigmoid) or makes it non-finite is halved, up to 8 times, and
+   the matrix refreshed at the next iteration; in between the matrix is kept for up to 4 iterations
+   (chord steps). The rescues (below) refresh the matrix at every iteration; NEWTON_DAMPED halves a
+   step up to 30 times while the residual does not decrease, NEWTON_FULL only while it is not finite
+   (the max-norm of rows of unlike scales can forbid the steps that converge: a foot's bending rate
+   crossing its friction valley). Returns a NEWTON_* code; *last: the last step over the tolerance. */
+static int newton(fmu_inst *m, int how, double *last) {
+  int n = fmu_n, i, it, refresh = 1, max_halvings = how == NEWTON_PLAIN ? 8 : 30;
   *last = INFINITY;
   cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
   for (it = 0; it < NEWTON_MAX_ITERS; it++) {
@@ -245,7 +248,7 @@ static int newton(fmu_inst *m, int damped, double *last) {
     for (i = 0; i < n; i++)
       if (!isfinite(m->res[i])) { m->newton_row = i; return NEWTON_NOT_FINITE; }
     norm0 = residual_norm(m->res, n);
-    if ((refresh || damped || it % 4 == 0) && newton_matrix(m) != 0) return NEWTON_SINGULAR;
+    if ((refresh || how != NEWTON_PLAIN || it % 4 == 0) && newton_matrix(m) != 0) return NEWTON_SINGULAR;
     refresh = 0;
     for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
     cosim_lu_solve(m->M, n, m->piv, m->rhs);
@@ -267,7 +270,8 @@ static int newton(fmu_inst *m, int damped, double *last) {
     *last = worst;
     /* the full step's residual; halve the step while it does not decrease (a NaN never does) */
     cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
-    for (ls = 0, lambda = 1.0; ls < max_halvings && !(residual_norm(m->res, n) < norm0); ls++) {
+    for (ls = 0, lambda = 1.0; ls < max_halvings && !(residual_norm(m->res, n) < (how == NEWTON_FULL ? INFINITY : norm0));
+         ls++) {
       lambda *= 0.5;
       for (i = 0; i < n; i++) *unknown(m, i) = m->w_old[i] + lambda * m->rhs[i];
       cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
@@ -286,9 +290,19 @@ static void load_unknowns(fmu_inst *m, const double *zsrc, const double *zpsrc) 
   }
 }
 
+/* damped, then full Newton from a guess */
+static int from_guess(fmu_inst *m, const double *zsrc, const double *zpsrc, double *last) {
+  int rc;
+  load_unknowns(m, zsrc, zpsrc);
+  rc = newton(m, NEWTON_DAMPED, last);
+  if (rc == NEWTON_OK) return rc;
+  load_unknowns(m, zsrc, zpsrc);
+  return newton(m, NEWTON_FULL, last);
+}
+
 /* Natural-parameter continuation from the last converged point (t_good, z_good) to the target
    (t_aim, z_aim's states): the states and time move along the segment between them in sub-steps,
-   each solved by damped Newton from the previous one's unknowns; a failed sub-step is halved (down to
+   each solved by full Newton from the previous one's unknowns; a failed sub-step is halved (down to
    1/4096 of the way), a converged one lets the next double (up to half the way). */
 static int continuation(fmu_inst *m, double t_aim, double *last) {
   int n = fmu_n, i, rc = NEWTON_NO_CONVERGENCE;
@@ -302,7 +316,7 @@ static int continuation(fmu_inst *m, double t_aim, double *last) {
     for (i = 0; i < n; i++)
       if (fmu_id[i] != 0.0) m->z[i] = s1 == 1.0 ? m->z_aim[i] : m->z_good[i] + s1 * (m->z_aim[i] - m->z_good[i]);
     m->t = s1 == 1.0 ? t_aim : m->t_good + s1 * (t_aim - m->t_good);
-    rc = newton(m, 1, last);
+    rc = newton(m, NEWTON_FULL, last);
     if (rc == NEWTON_OK) {
       s = s1;
       if (ds < 0.5) ds *= 2.0;
@@ -317,22 +331,18 @@ static int continuation(fmu_inst *m, double t_aim, double *last) {
 }
 
 /* When Newton from the current unknowns fails (a poor guess after a large change of the states, an
-   iterate on a flat law's tail where the matrix is singular, or a non-finite residual there): damped
-   Newton from the last converged unknowns, then the continuation from the last converged point, then
-   damped Newton from the start guesses. On failure the unknowns are left at the last converged ones
+   iterate on a flat law's tail where the matrix is singular, or a non-finite residual there): damped,
+   then full Newton from the last converged unknowns, the continuation from the last converged point,
+   then damped and full Newton from the start guesses. On failure the unknowns are left at the last converged ones
    (the next call starts from there, not from the failed iterate). */
 static int rescue(fmu_inst *m, int rc, double *last) {
   double t_aim = m->t;
   m->newton_rescues++;
   if (m->have_good) {
-    load_unknowns(m, m->z_good, m->zp_good);
-    rc = newton(m, 1, last);
+    rc = from_guess(m, m->z_good, m->zp_good, last);
     if (rc != NEWTON_OK) rc = continuation(m, t_aim, last);
   }
-  if (rc != NEWTON_OK) {
-    load_unknowns(m, fmu_z0, NULL);
-    rc = newton(m, 1, last);
-  }
+  if (rc != NEWTON_OK) rc = from_guess(m, fmu_z0, NULL, last);
   if (rc != NEWTON_OK && m->have_good) load_unknowns(m, m->z_good, m->zp_good);
   if (rc == NEWTON_OK)
     fmu_logf(m, FMU_OK, "logNewton", "t=%.17g: Newton from the current unknowns failed, rescued (%ld so far)",
@@ -362,7 +372,7 @@ static int solve(fmu_inst *m) {
   for (i = 0; i < n; i++)
     if (fmu_id[i] == 0.0) m->zp[i] = 0.0;
   memcpy(m->z_aim, m->z, sizeof(double) * at_least1(n));
-  rc = newton(m, 0, &last);
+  rc = newton(m, NEWTON_PLAIN, &last);
   if (rc != NEWTON_OK) rc = rescue(m, rc, &last);
   if (rc != NEWTON_OK) {
     newton_failed(m, rc, last);
