@@ -26,6 +26,7 @@ from cosim.fmi.exporter import export_fmu  # noqa: E402
 from cosim.io.scene import bundled, load, loads  # noqa: E402
 
 import scenes  # noqa: E402  (tests/scenes.py)
+from fmu_host.run import compile_host, run_host  # noqa: E402  (tests/fmu_host/run.py)
 
 if native_backend.compiler() is None:
     pytest.skip("no C compiler: FMUs cannot be built", allow_module_level=True)
@@ -305,7 +306,7 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     assert np.all(np.abs(_events(r) - ref.event_time) <= 10 * rtol * ref.event_time)
     pos = np.interp(ref.time, r["time"], r["valve.position"])
     assert np.max(np.abs(pos - ref["valve.position"])) <= 10 * rtol * 1e2   # position nominal 1; fast snap
-    # the ramp in the C host (RK4, 0.2 ms) against the native run
+    # the ramp in the C host (CVode at rtol 1e-8, output every 0.2 ms) against the native run
     ramp = native["valve-membrane-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
     me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4,
@@ -518,33 +519,16 @@ def test_strict_mode_refuses_wrong_calls(built):
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    from cosim.fmi.exporter.build import fmi_headers
-    exe = tmp_path_factory.mktemp("host") / "host"
-    src = Path(__file__).resolve().parents[1] / "fmu_host" / "host.c"
-    cc = native_backend.compiler()
-    subprocess.run([cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", "-o", str(exe), str(src),
-                    "-ldl", "-lm"], check=True, capture_output=True, text=True)
-    return exe
+    return compile_host(tmp_path_factory.mktemp("host"))
 
 
-def _run_host(host, path, tmp, mode, stop, step, names, inp=None):
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    with zipfile.ZipFile(path) as z:
-        z.extractall(tmp)
-    so = tmp / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
-    cmd = [str(host), str(so), md.guid, mode, repr(stop), repr(step)] + [str(vr[n]) for n in names]
-    if inp:
-        name, table = inp
-        cmd += ["--input", str(vr[name])] + [repr(float(x)) for row in table for x in row]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    return np.loadtxt(out.stdout.splitlines(), delimiter=",", ndmin=2)
+def _run_host(host, path, tmp, mode, stop, step, names, inp=None, rtol=1e-8):
+    return run_host(host, path, mode, stop, step, names, rtol=rtol, inp=inp, folder=tmp, timeout=120)
 
 
 def test_c_host_without_python_matches_fmpy(built, host, tmp_path):
     """The C host (dlopen, no Python) runs the FMU's binary: Co-Simulation equals fmpy's to the bit;
-    its own Runge-Kutta 4 Model Exchange loop gives the same event times within 10 x rtol."""
+    its CVode Model Exchange loop gives the same event times within 10 x rtol."""
     scene, path = built["osc-switch-3"]
     names = ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"]
     cs = _run_host(host, path, tmp_path / "cs", "cs", 30.0, 0.005, names)
@@ -614,16 +598,11 @@ def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
                                "sunmatrixsparse", "nvecserial", "core")), f"-Wl,-rpath,{libs['libdir']}", "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     shutil.copy(tmp_path / "fmu" / "modelDescription.xml", tmp_path / "rebuilt" / "modelDescription.xml")
-    md = read_model_description(str(path))
-    vr = str(next(v.valueReference for v in md.modelVariables if v.name == "actuator.pressure"))
     runs = []
     for root in (tmp_path / "fmu", tmp_path / "rebuilt"):
         so = root / "binaries" / "x86_64-linux" / f"{ident}.so"
-        out = subprocess.run([str(host), str(so), md.guid, "cs", "3.0", "0.005", vr], capture_output=True, text=True,
-                             timeout=120)
-        assert out.returncode == 0, out.stderr
-        runs.append(out.stdout)
-    assert runs[0] == runs[1] and len(runs[0].splitlines()) == 601
+        runs.append(run_host(host, path, "cs", 3.0, 0.005, ["actuator.pressure"], binary=so, folder=tmp_path / "x"))
+    assert np.array_equal(runs[0], runs[1]) and len(runs[0]) == 601
 
 
 def _declared(path):

@@ -27,6 +27,7 @@
 #define NEWTON_ATOL 1e-14  /* absolute, scaled unknowns (z ~ 1; z' ~ 1/s) */
 #define NEWTON_STALL_TOL 1e-8
 #define NEWTON_STALL_ATOL 1e-10
+#define NEWTON_ROUNDOFF 1e-12   /* a rescue's residual at round-off: rows scaled by their nominals */
 
 static size_t at_least1(int k) { return (size_t)(k > 0 ? k : 1); }
 
@@ -237,13 +238,29 @@ enum { NEWTON_PLAIN = 0, NEWTON_DAMPED = 1, NEWTON_FULL = 2 };
    step up to 30 times while the residual does not decrease, NEWTON_FULL only while it is not finite
    (the max-norm of rows of unlike scales can forbid the steps that converge: a foot's bending rate
    crossing its friction valley). Returns a NEWTON_* code; *last: the last step over the tolerance. */
+/* w += the Newton step in rhs (w_old: before); worst, loose: max_i |step_i| / (rtol |w_i| + atol) for
+   the tolerance and the looser stall bound, per unknown (scaled); NaN propagates */
+static void take_step(fmu_inst *m, double *worst, double *loose) {
+  int i;
+  *worst = *loose = 0.0;
+  for (i = 0; i < fmu_n; i++) {
+    double *w = unknown(m, i);
+    double r;
+    m->w_old[i] = *w;
+    *w += m->rhs[i];
+    r = fabs(m->rhs[i]) / (NEWTON_TOL * fabs(*w) + NEWTON_ATOL);
+    if (!(r <= *worst)) *worst = r;
+    r = fabs(m->rhs[i]) / (NEWTON_STALL_TOL * fabs(*w) + NEWTON_STALL_ATOL);
+    if (!(r <= *loose)) *loose = r;
+  }
+}
+
 static int newton(fmu_inst *m, int how, double *last) {
   int n = fmu_n, i, it, refresh = 1, max_halvings = how == NEWTON_PLAIN ? 8 : 30;
   *last = INFINITY;
   cosim_residual(&m->ctx, m->t, m->z, m->zp, m->res);
   for (it = 0; it < NEWTON_MAX_ITERS; it++) {
-    double worst = 0.0, loose = 0.0;   /* max_i |step_i| / (rtol |w_i| + atol), per unknown (scaled) */
-    double norm0, lambda;
+    double worst, loose, norm0, lambda;
     int stalled, ls;
     for (i = 0; i < n; i++)
       if (!isfinite(m->res[i])) { m->newton_row = i; return NEWTON_NOT_FINITE; }
@@ -252,20 +269,15 @@ static int newton(fmu_inst *m, int how, double *last) {
     refresh = 0;
     for (i = 0; i < n; i++) m->rhs[i] = -m->res[i];
     cosim_lu_solve(m->M, n, m->piv, m->rhs);
-    for (i = 0; i < n; i++) {
-      double *w = unknown(m, i);
-      double r;
-      m->w_old[i] = *w;
-      *w += m->rhs[i];
-      r = fabs(m->rhs[i]) / (NEWTON_TOL * fabs(*w) + NEWTON_ATOL);
-      if (!(r <= worst)) worst = r;   /* NaN propagates */
-      r = fabs(m->rhs[i]) / (NEWTON_STALL_TOL * fabs(*w) + NEWTON_STALL_ATOL);
-      if (!(r <= loose)) loose = r;
-    }
+    take_step(m, &worst, &loose);
     if (!isfinite(worst)) return NEWTON_SINGULAR;
     /* converged, or stalled at round-off: the step no longer shrinks and is within the looser bound
        (rows that subtract large terms, e.g. absolute pressures, carry round-off of ~1e-15 of them) */
     stalled = it > 0 && worst > 0.25 * *last && loose <= 1.0;
+    /* a rescue also stops where the residual itself is at round-off and the step no longer shrinks:
+       near a breakaway the matrix's condition reaches 1e8 and more, and the steps then circle
+       within 1e-7 of the solution (a foot's bending rate at fmpy's rtol 1e-8, t = 0.139 s) */
+    if (how != NEWTON_PLAIN && it > 0 && worst > 0.25 * *last && norm0 <= NEWTON_ROUNDOFF) stalled = 1;
     if (worst <= 1.0 || stalled) return NEWTON_OK;
     *last = worst;
     /* the full step's residual; halve the step while it does not decrease (a NaN never does) */
