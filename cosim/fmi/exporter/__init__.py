@@ -2,6 +2,6 @@
 and Co-Simulation, generated from the simulator's own equations (cosim.compiler.codegen's C model, the same
 Jacobian, events and IDA driver). See :func:`export_fmu`."""
 
-from cosim.fmi.exporter.build import ExportError, export_fmu
+from cosim.fmi.exporter.build import ExportError, export_fmu, export_fmus
 
-__all__ = ["export_fmu", "ExportError"]
+__all__ = ["export_fmu", "export_fmus", "ExportError"]

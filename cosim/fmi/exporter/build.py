@@ -86,14 +86,30 @@ def _load(scene):
     return scene_io.load(path)
 
 
+#: stands for the instantiation token in the generated data until each version's token is known
+TOKEN_SLOT = "@@COSIM-FMU-TOKEN@@"
+
+
 def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifier: str | None = None) -> Path:
     """Export ``components`` of ``scene`` (all when None) as an FMI ``fmi_version`` (3 or 2) FMU with
     Model Exchange and Co-Simulation, written atomically to ``output``; returns its path."""
-    if fmi_version not in (2, 3):
-        raise SceneError([("fmi_version", f"{fmi_version!r}: expected 2 or 3")])
-    output = check_target(output, "FMU")
-    if output.suffix.lower() != ".fmu":
-        raise SceneError([("output", f"{str(output)!r}: expected a file name ending in .fmu")])
+    return export_fmus(scene, {fmi_version: output}, components=components, identifier=identifier)[fmi_version]
+
+
+def export_fmus(scene, outputs: dict, *, components=None, identifier: str | None = None) -> dict:
+    """Export the same ``components`` of ``scene`` as several FMUs, ``outputs`` = {FMI version (2, 3):
+    path}: the scene is assembled and its generated data (the symbolic derivatives of outputs and
+    residuals) made once for all versions. Returns {version: path}."""
+    if not isinstance(outputs, dict) or not outputs:
+        raise SceneError([("outputs", f"{outputs!r}: expected a mapping {{FMI version: path}}")])
+    for version in outputs:
+        if version not in (2, 3):
+            raise SceneError([("fmi_version", f"{version!r}: expected 2 or 3")])
+    targets = {}
+    for version, output in outputs.items():
+        targets[version] = check_target(output, "FMU")
+        if targets[version].suffix.lower() != ".fmu":
+            raise SceneError([("output", f"{str(output)!r}: expected a file name ending in .fmu")])
     scene = _load(scene)
     sub = subsystem.select(scene, components)
     _check(sub)
@@ -101,12 +117,19 @@ def export_fmu(scene, output, *, components=None, fmi_version: int = 3, identifi
     if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]{0,63}", ident):
         raise SceneError([("identifier", f"{ident!r}: expected a C identifier (letters, digits, _)")])
     variables = build_variables(sub)
+    data_c = csource.data_source(sub, variables, TOKEN_SLOT, scene.solver)
+    deps = dependencies(sub, variables)
+    return {version: _package(scene, sub, variables, deps, data_c, ident, version, out)
+            for version, out in targets.items()}
+
+
+def _package(scene, sub, variables, deps, data_c: str, ident: str, fmi_version: int, output: Path) -> Path:
+    """One FMU of the prepared export: its token, sources, description, binary and licences, zipped."""
     model_c = sub.system.c_source
     digest = hashlib.sha256("\0".join([model_c, ident, str(fmi_version), *(f"{v.name}:{v.vr}:{v.start}" for v in variables)])
                             .encode()).hexdigest()
     token = "{" + str(uuid.UUID(digest[:32])) + "}"
-    data_c = csource.data_source(sub, variables, token, scene.solver)
-    deps = dependencies(sub, variables)
+    data_c = data_c.replace(TOKEN_SLOT, token)
     api = "fmi3_api.c" if fmi_version == 3 else "fmi2_api.c"
     compiled = ["model.c", "fmu_data.c", "fmu_model.c", "fmu_cs.c", api, native_backend.DRIVER_PATH.name,
                 *native_backend.DRIVER_EXTRA_C]
@@ -162,13 +185,14 @@ def _run(cmd: list[str], what: str) -> None:
 
 
 def _object(cc: str, src: Path, name: str, headers: Path, tmp: Path) -> Path:
-    """The object file of a scene-independent unit, from the cache (keyed by every input of the
-    compilation), compiled into it when missing."""
+    """The object file of a scene-independent unit (or of the scene's model.c, identical for FMI 2 and
+    3 and across exports), from the cache (keyed by every input of the compilation), compiled into it
+    when missing."""
     h = hashlib.sha256()
     for part in (cc, " ".join(CFLAGS), name):
         h.update(part.encode() + b"\0")
     for f in sorted(src.glob("*.[ch]")) + sorted(headers.glob("*.h")):
-        if f.name in ("model.c", "fmu_data.c"):
+        if f.name in ("model.c", "fmu_data.c") and f.name != name:
             continue
         h.update(f.name.encode() + b"\0" + f.read_bytes() + b"\0")
     cdir = native_backend.cache_dir() / "fmu-objects"
@@ -195,7 +219,7 @@ def _compile(src: Path, files: list[str], out: Path, libs: list[Path]) -> None:
     with tempfile.TemporaryDirectory(prefix="cosim-fmu-obj-") as tmp:
         objects = []
         for f in files:
-            if f in FIXED:
+            if f in FIXED or f == "model.c":   # the scene's model: the same for FMI 2 and 3, keyed by its text
                 objects.append(_object(cc, src, f, headers, Path(tmp)))
             else:
                 obj = Path(tmp) / f"{Path(f).stem}.o"
