@@ -2,7 +2,8 @@
 as one FMU: exported by cosim (``cosim.fmi.exporter``), then imported back (``type = "fmu"``), as
 Model Exchange inside the DAE (native and reference backends, FMI 3.0 and 2.0) and as Co-Simulation
 at several communication steps. Prints the period, the event times and the pressure trace against
-the native components.
+the native components; writes ``fmu_valve.nc`` (per run: period, its error, the event-time and
+pressure errors, and the pressure trace on the native run's grid) and ``fmu_valve.png`` into --out.
 
     python experiments/fmu_valve.py [--out DIR] [--duration 30] [--rtol 1e-6]
 """
@@ -17,7 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+import cosim
 from cosim.io import scene as scenes
+from cosim.io.files import atomic_write
 from cosim.solver.simulate import run
 
 P_ATM = 101325.0
@@ -100,14 +103,58 @@ def compare(fmu_result, ref, rtol) -> dict:
     return out
 
 
+def dataset(labels, backends, metrics, traces, ref):
+    """The runs' metrics and pressure traces (on the built-in valve's grid) as one dataset."""
+    import xarray as xr   # deferred: writing the dataset only
+    t = np.asarray(ref.time)
+    names = ("period", "period_error", "event_error", "pressure_error")
+    units = {"period": "s", "period_error": "1", "event_error": "1", "pressure_error": "1"}
+    long = {"period": "mean period of the actuator's gauge pressure rising through 17 kPa",
+            "period_error": "relative period error against the built-in valve",
+            "event_error": "max |event time error| / event time (Model Exchange: the valve's own events)",
+            "pressure_error": "max |dp| / (|p| + |p'| t) against the built-in valve"}
+    data = {k: (("run",), np.array([m.get(k, np.nan) for m in metrics]), {"units": units[k], "long_name": long[k]})
+            for k in names}
+    data["pressure"] = (("run", "time"), np.array([np.interp(t, tt, pp) for tt, pp in traces]),
+                        {"units": "Pa", "long_name": "actuator absolute pressure"})
+    data["pressure_builtin"] = (("time",), pressure(ref), {"units": "Pa", "long_name": "built-in valve"})
+    return xr.Dataset(data, coords={"run": ("run", list(labels)), "backend": ("run", list(backends)),
+                                    "time": ("time", t, {"units": "s"})},
+                      attrs={"title": "the oscillator's valve as an FMU, and the whole oscillator as one",
+                             "source": "experiments/fmu_valve.py", "cosim_version": cosim.__version__})
+
+
+def save_figure(ds, path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg   # deferred: plotting only
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(11, 3.8), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax, bx = fig.subplots(1, 2)
+    t = ds.time.values
+    ax.plot(t, (ds.pressure_builtin.values - P_ATM) / 1e3, "k", lw=2, label="built-in valve")
+    for k, label in enumerate(ds.run.values):
+        if ds.backend.values[k] == "native":
+            ax.plot(t, (ds.pressure.values[k] - P_ATM) / 1e3, lw=0.8, label=str(label))
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("actuator gauge pressure [kPa]")
+    ax.legend(fontsize=6)
+    y = np.arange(len(ds.run))
+    bx.barh(y, np.maximum(ds.pressure_error.values, 1e-17), color="C0")
+    bx.set_yticks(y, [f"{r} ({b})" for r, b in zip(ds.run.values, ds.backend.values)], fontsize=6)
+    bx.set_xscale("log")
+    bx.set_xlabel("pressure error against the built-in valve")
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=110))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default=None, help="folder for the exported FMUs (default: a temporary one)")
+    ap.add_argument("--out", default=".", help="output folder (the dataset and the figure)")
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--rtol", type=float, default=1e-6)
     args = ap.parse_args(argv)
-    folder = Path(args.out or tempfile.mkdtemp(prefix="fmu-valve-"))
-    folder.mkdir(parents=True, exist_ok=True)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    folder = Path(tempfile.mkdtemp(prefix="fmu-valve-"))   # the exported FMUs
     fmus = {v: export_valve(folder, v) for v in (3, 2)}
     whole = export_oscillator(folder, 3)
     ref = run(native_scene(args.duration, args.rtol))
@@ -122,15 +169,23 @@ def main(argv=None):
     rows += [("oscillator FMU ME, FMI 3", b, dict(path=whole, whole=True)) for b in ("native", "reference")]
     rows += [("oscillator FMU CS, FMI 3, h = 1 ms", "native", dict(path=whole, interface="CoSimulation", step=1e-3,
                                                                    whole=True))]
+    metrics, traces = [], []
     for label, backend, kw in rows:
         t0 = time.perf_counter()
         make = oscillator_fmu_scene if kw.pop("whole", False) else with_fmu_valve
         r = run(make(duration=args.duration, rtol=args.rtol, **kw), backend=backend)
         wall = time.perf_counter() - t0
         m = compare(r, ref, args.rtol)
+        metrics.append(m)
+        traces.append((np.asarray(r.time), pressure(r)))
         print(f"| {label} | {backend} | {m.get('period', float('nan')):.6f} | {m.get('period_error', float('nan')):.1e} | "
               f"{m.get('event_error', float('nan')):.1e} | {m['pressure_error']:.1e} | {wall:.2f} |")
     print(f"(10 x rtol = {10 * args.rtol:.0e}; CS runs log no valve events: the valve switches inside the FMU)")
+    ds = dataset([r[0] for r in rows], [r[1] for r in rows], metrics, traces, ref)
+    nc = atomic_write(out / "fmu_valve.nc", lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+    png = save_figure(ds, out / "fmu_valve.png")
+    print(f"wrote {nc} and {png}")
+    return ds
 
 
 if __name__ == "__main__":
