@@ -24,6 +24,7 @@ from cosim.solver.native import backend as native_backend  # noqa: E402
 from cosim.core.errors import SceneError  # noqa: E402
 from cosim.fmi.exporter import export_fmu  # noqa: E402
 from cosim.io.scene import bundled, load, loads  # noqa: E402
+from cosim.solver.simulate import build  # noqa: E402
 
 import scenes  # noqa: E402  (tests/scenes.py)
 from fmu_host.run import compile_host, run_host  # noqa: E402  (tests/fmu_host/run.py)
@@ -158,6 +159,32 @@ def test_last_event_time_is_the_start_time_before_the_first_event(built, key, ki
     assert n[0] == 0 and le[0] == 0.25
     first = np.argmax(n > 0)
     assert first > 0 and np.all(le[:first] == 0.25) and np.all(le[first:] > 0.25)
+
+
+@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2"])
+def test_calculated_parameters_have_readable_names(built, key):
+    """The actuator's residual-row scales, computed from its parameters, are named for what they are
+    (no compiler slot labels such as actuator:row0:nominal) and their values are the system's."""
+    scene, path = built[key]
+    md = read_model_description(str(path))
+    calc = {v.name: v for v in md.modelVariables if v.causality == "calculatedParameter"}
+    assert calc and not any(":" in n for n in calc)
+    system = build(scene)
+    expect = {f"actuator.row_nominal[{k}]": system.params[system.param_labels.index(f"actuator:row{k}:nominal")]
+              for k in (0, 1)}
+    assert set(expect) <= set(calc)
+    if key.endswith("-2"):
+        return   # the values through FMI 3 below
+    md_, f, d = _instance(path, "CS")
+    try:
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        for name, value in expect.items():
+            assert f.getFloat64([calc[name].valueReference])[0] == value
+    finally:
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def test_the_fmu_model_is_the_simulators_generated_c(built):

@@ -8,6 +8,7 @@ the calculated parameters and the event indicators. Every Float64 in SI units: t
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 from cosim.core.component import param_fields
@@ -68,6 +69,24 @@ def user_parameters(sub) -> list[tuple[int, str, str, str]]:
     return sorted(out)
 
 
+_ROW_NOMINAL = re.compile(r"^(?P<c>[^:]+):row(?P<k>\d+):nominal$")
+_SCALE = re.compile(r"^(?P<v>[^:]+):(?P<what>nominal|row_nominal)$")
+
+
+def readable(label: str) -> tuple[str, str]:
+    """An FMI name and description for a calculated parameter's slot label (the compiler's
+    ``comp:row4:nominal`` -> ``comp.row_nominal[4]``, ``comp.var:nominal`` -> ``comp.var.nominal``)."""
+    m = _ROW_NOMINAL.match(label)
+    if m:
+        return (f"{m['c']}.row_nominal[{m['k']}]",
+                f"scale of {m['c']}'s residual row {m['k']} (its tolerance's unit), computed from the parameters")
+    m = _SCALE.match(label)
+    if m:
+        what = "typical magnitude (nominal)" if m["what"] == "nominal" else "scale of the residual row"
+        return f"{m['v']}.{m['what']}", f"{what} of {m['v']}, computed from the parameters"
+    return label.replace(":", "."), "computed from the parameters"
+
+
 def build_variables(sub) -> list[FmuVar]:
     system = sub.system
     taken: set[str] = set()
@@ -118,10 +137,10 @@ def build_variables(sub) -> list[FmuVar]:
         add(name, kind=PARAM, index=slot, causality="parameter", variability="fixed", initial="exact",
             start=float(system.params[slot]), unit=_unit(unit), description=doc)
     for slot, _expr in system.derived:
-        label = system.param_labels[slot]
-        add(label if label not in taken else label + "(calculated)", kind=CALC_PARAM, index=slot,
+        name, doc = readable(system.param_labels[slot])
+        add(name if name not in taken else name + "(calculated)", kind=CALC_PARAM, index=slot,
             causality="calculatedParameter", variability="fixed", initial="calculated", start=None, unit="",
-            description="computed from the parameters")
+            description=doc)
     for e, ev in enumerate(system.events[:system.n_root_events]):
         add(f"{ev.component}.{ev.name}.indicator", kind=INDICATOR, index=e, causality="local",
             variability="continuous", initial="calculated", start=None, unit="",
