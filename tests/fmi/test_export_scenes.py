@@ -26,7 +26,7 @@ from cosim.solver.native import backend as native_backend  # noqa: E402
 from cosim.solver.simulate import run  # noqa: E402
 
 import fmu_exchange as fx  # noqa: E402  (experiments/fmu_exchange.py)
-from fmu_host.run import compile_host  # noqa: E402  (tests/fmu_host/run.py)
+from fmu_host.run import compile_host, run_host  # noqa: E402  (tests/fmu_host/run.py)
 
 if native_backend.compiler() is None:
     pytest.skip("no C compiler: FMUs cannot be built", allow_module_level=True)
@@ -48,7 +48,6 @@ def exported(tmp_path_factory):
 
 
 def _host(host, name, path, mode, rtol):
-    from fmu_host.run import run_host
     stop, dt, outs = fx.CASES[name]
     rows = run_host(host, path, mode, stop, dt, outs, rtol=rtol)
     keep = fx._grid_rows(rows[:, 0], dt)
@@ -86,7 +85,7 @@ def test_fmpy_model_exchange_at_its_defaults_follows_the_native_run(exported, na
 def test_the_robot_integrates_in_fmpy_at_every_tolerance(exported, name, rtol):
     """The issue's failures: phototaxis stopped at t = 0.139 s at rtol 1e-8 ("Newton did not converge"),
     phototaxis_stroke at 1.5 s ("singular Newton matrix"): the runtime's Newton is now globalised."""
-    from fmpy import simulate_fmu
+    from fmpy import simulate_fmu   # deferred: the optional fmu extra (skipped above without it)
     native, paths = exported[name]
     stop, dt, outs = fx.CASES[name]
     r = simulate_fmu(str(paths[2 if rtol == 1e-7 else 3]), fmi_type="ModelExchange", stop_time=stop,
