@@ -24,8 +24,10 @@ from cosim.solver.native import backend as native_backend  # noqa: E402
 from cosim.core.errors import SceneError  # noqa: E402
 from cosim.fmi.exporter import export_fmu  # noqa: E402
 from cosim.io.scene import bundled, load, loads  # noqa: E402
+from cosim.solver.simulate import build  # noqa: E402
 
 import scenes  # noqa: E402  (tests/scenes.py)
+from fmu_host.run import compile_host, run_host  # noqa: E402  (tests/fmu_host/run.py)
 
 if native_backend.compiler() is None:
     pytest.skip("no C compiler: FMUs cannot be built", allow_module_level=True)
@@ -157,6 +159,32 @@ def test_last_event_time_is_the_start_time_before_the_first_event(built, key, ki
     assert n[0] == 0 and le[0] == 0.25
     first = np.argmax(n > 0)
     assert first > 0 and np.all(le[:first] == 0.25) and np.all(le[first:] > 0.25)
+
+
+@pytest.mark.parametrize("key", ["osc-switch-3", "osc-switch-2"])
+def test_calculated_parameters_have_readable_names(built, key):
+    """The actuator's residual-row scales, computed from its parameters, are named for what they are
+    (no compiler slot labels such as actuator:row0:nominal) and their values are the system's."""
+    scene, path = built[key]
+    md = read_model_description(str(path))
+    calc = {v.name: v for v in md.modelVariables if v.causality == "calculatedParameter"}
+    assert calc and not any(":" in n for n in calc)
+    system = build(scene)
+    expect = {f"actuator.row_nominal[{k}]": system.params[system.param_labels.index(f"actuator:row{k}:nominal")]
+              for k in (0, 1)}
+    assert set(expect) <= set(calc)
+    if key.endswith("-2"):
+        return   # the values through FMI 3 below
+    md_, f, d = _instance(path, "CS")
+    try:
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        for name, value in expect.items():
+            assert f.getFloat64([calc[name].valueReference])[0] == value
+    finally:
+        f.terminate()
+        f.freeInstance()
+        shutil.rmtree(d, ignore_errors=True)
 
 
 def test_the_fmu_model_is_the_simulators_generated_c(built):
@@ -305,7 +333,7 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     assert np.all(np.abs(_events(r) - ref.event_time) <= 10 * rtol * ref.event_time)
     pos = np.interp(ref.time, r["time"], r["valve.position"])
     assert np.max(np.abs(pos - ref["valve.position"])) <= 10 * rtol * 1e2   # position nominal 1; fast snap
-    # the ramp in the C host (RK4, 0.2 ms) against the native run
+    # the ramp in the C host (CVode at rtol 1e-8, output every 0.2 ms) against the native run
     ramp = native["valve-membrane-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
     me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4,
@@ -408,8 +436,9 @@ def test_directional_derivatives_are_exact(built):
 
 
 def test_fmu_state_get_set_and_serialise(built):
-    """Co-Simulation: a state saved at t1, serialised and restored, continues to the same results
-    (within the solver's tolerance: IDA restarts at the restored point); foreign bytes are refused."""
+    """Co-Simulation: a state saved at t1, serialised and restored, continues bit for bit as the run
+    that went on from t1 (a taken state is a restart point of IDA on both paths); foreign bytes are
+    refused."""
     scene, path = built["osc-switch-3"]
     md, f, d = _instance(path, "CS")
     try:
@@ -440,10 +469,8 @@ def test_fmu_state_get_set_and_serialise(built):
             t = (k + 1) * h
             again.append(f.getFloat64(want))
         first, again = np.array(first), np.array(again)
-        assert np.array_equal(first[:, 1], again[:, 1])          # the same events (2 more cycles)
-        assert first[-1, 1] > first[0, 1]
-        rtol = scene.solver.rtol
-        assert np.all(np.abs(first[:, 0] - again[:, 0]) <= 10 * rtol * np.abs(first[:, 0]))
+        assert first[-1, 1] > first[0, 1]                         # 2 more valve cycles, with events
+        assert np.array_equal(first, again)                       # bit for bit
         bad = bytearray(blob)
         bad[12] ^= 0xFF                                           # byte-order marker
         with pytest.raises(Exception):
@@ -519,33 +546,16 @@ def test_strict_mode_refuses_wrong_calls(built):
 
 @pytest.fixture(scope="module")
 def host(tmp_path_factory):
-    from cosim.fmi.exporter.build import fmi_headers
-    exe = tmp_path_factory.mktemp("host") / "host"
-    src = Path(__file__).resolve().parents[1] / "fmu_host" / "host.c"
-    cc = native_backend.compiler()
-    subprocess.run([cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{fmi_headers()}", "-o", str(exe), str(src),
-                    "-ldl", "-lm"], check=True, capture_output=True, text=True)
-    return exe
+    return compile_host(tmp_path_factory.mktemp("host"))
 
 
-def _run_host(host, path, tmp, mode, stop, step, names, inp=None):
-    md = read_model_description(str(path))
-    vr = {v.name: v.valueReference for v in md.modelVariables}
-    with zipfile.ZipFile(path) as z:
-        z.extractall(tmp)
-    so = tmp / "binaries" / "x86_64-linux" / f"{md.coSimulation.modelIdentifier}.so"
-    cmd = [str(host), str(so), md.guid, mode, repr(stop), repr(step)] + [str(vr[n]) for n in names]
-    if inp:
-        name, table = inp
-        cmd += ["--input", str(vr[name])] + [repr(float(x)) for row in table for x in row]
-    out = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr
-    return np.loadtxt(out.stdout.splitlines(), delimiter=",", ndmin=2)
+def _run_host(host, path, tmp, mode, stop, step, names, inp=None, rtol=1e-8):
+    return run_host(host, path, mode, stop, step, names, rtol=rtol, inp=inp, folder=tmp, timeout=120)
 
 
 def test_c_host_without_python_matches_fmpy(built, host, tmp_path):
     """The C host (dlopen, no Python) runs the FMU's binary: Co-Simulation equals fmpy's to the bit;
-    its own Runge-Kutta 4 Model Exchange loop gives the same event times within 10 x rtol."""
+    its CVode Model Exchange loop gives the same event times within 10 x rtol."""
     scene, path = built["osc-switch-3"]
     names = ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"]
     cs = _run_host(host, path, tmp_path / "cs", "cs", 30.0, 0.005, names)
@@ -615,16 +625,11 @@ def test_sources_alone_rebuild_the_binary(built, host, tmp_path):
                                "sunmatrixsparse", "nvecserial", "core")), f"-Wl,-rpath,{libs['libdir']}", "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     shutil.copy(tmp_path / "fmu" / "modelDescription.xml", tmp_path / "rebuilt" / "modelDescription.xml")
-    md = read_model_description(str(path))
-    vr = str(next(v.valueReference for v in md.modelVariables if v.name == "actuator.pressure"))
     runs = []
     for root in (tmp_path / "fmu", tmp_path / "rebuilt"):
         so = root / "binaries" / "x86_64-linux" / f"{ident}.so"
-        out = subprocess.run([str(host), str(so), md.guid, "cs", "3.0", "0.005", vr], capture_output=True, text=True,
-                             timeout=120)
-        assert out.returncode == 0, out.stderr
-        runs.append(out.stdout)
-    assert runs[0] == runs[1] and len(runs[0].splitlines()) == 601
+        runs.append(run_host(host, path, "cs", 3.0, 0.005, ["actuator.pressure"], binary=so, folder=tmp_path / "x"))
+    assert np.array_equal(runs[0], runs[1]) and len(runs[0]) == 601
 
 
 def _declared(path):
