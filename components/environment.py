@@ -27,8 +27,17 @@ Beam profile (a reflector lamp): I(theta) = eta_r P (m + 1)/(2 pi) cos^m(theta) 
 0 behind the lamp, so that the radiated power over the forward hemisphere is eta_r P exactly; the
 exponent follows from the beam's half-intensity half-angle theta_h, cos^m(theta_h) = 1/2, i.e.
 m = ln 2 / (-ln cos theta_h) (the Lambertian m = 1 is theta_h = 60 deg). Source: the generalised
-Lambertian (Phong) emitter, e.g. Moreno & Sun, Opt. Express 16, 1808 (2008); calibration of the
-lamp in docs/facts.md Gaps 9 and docs/robot.md "Responsive materials and the environment".
+Lambertian (Phong) emitter, e.g. Moreno & Sun, Opt. Express 16, 1808 (2008).
+
+The lamp from its electrical power up (docs/facts.md Gaps 12): eta_r P is what it radiates (the radiant
+efficiency of a halogen lamp), and the one calibration factor is the beam's on-axis gain over an
+isotropic lamp of the same radiated power, G = I(0) 4 pi / (eta_r P) = 2 (m + 1) (:func:`beam_gain`):
+11.6 for the 30 deg half-angle of the Fig. S18 calibration, bounded by 4 (a bare lamp before a flat
+mirror, m = 1) and 42 (a 15 deg spot): :data:`GAIN_BOUNDS`. Near the lamp the inverse-square law is
+replaced by the finite aperture's (radius R_a): E = I(theta) cos(incidence) / (r^2 + R_e^2) with
+R_e^2 = R_a^2 (m + 1)/2, which is inverse square far away (relative change R_e^2/r^2) and at r -> 0
+the mean exitance eta_r P/(pi R_a^2) of the aperture, the most a passive reflector can deliver; for the
+Lambertian m = 1 it is the exact on-axis irradiance of a uniform disc, M R_a^2/(r^2 + R_a^2).
 """
 
 from __future__ import annotations
@@ -67,6 +76,21 @@ def beam_exponent(half_angle):
     return math.log(2.0) / -E.log(E.cos(half_angle))
 
 
+#: the beam gain 2 (m + 1) of a reflector lamp: from a bare lamp before a flat mirror (Lambertian,
+#: m = 1) to a 15 deg half-angle spot (docs/facts.md Gaps 12)
+GAIN_BOUNDS = (4.0, 42.0)
+
+
+def beam_gain(half_angle):
+    """On-axis intensity over that of an isotropic lamp radiating the same power, G = 2 (m + 1)."""
+    return 2.0 * (beam_exponent(half_angle) + 1.0)
+
+
+def near_field_radius2(aperture, exponent):
+    """R_e^2 = R_a^2 (m + 1)/2: E(r = 0) on the axis is then the aperture's mean exitance eta_r P/(pi R_a^2)."""
+    return aperture * aperture * (exponent + 1.0) / 2.0
+
+
 def lamp_intensity(power, efficiency, exponent, cos_theta):
     """Radiant intensity [W/sr] at angle theta off the lamp's axis:
     I = eta_r P (m + 1)/(2 pi) cos^m theta for cos theta > 0, else 0 (the back of the reflector)."""
@@ -74,22 +98,24 @@ def lamp_intensity(power, efficiency, exponent, cos_theta):
     return E.where(E.gt(cos_theta, 0.0), peak * E.power(E.maximum(cos_theta, 1e-12), exponent), 0.0)
 
 
-def irradiance(power, efficiency, half_angle, lamp, target, site, normal, min_distance):
+def irradiance(power, efficiency, half_angle, lamp, target, site, normal, aperture):
     """Irradiance [W/m^2] of one lamp on a site facing the horizontal unit vector ``normal``.
 
     lamp, target, site: (x, y, z) [m] of the lamp, the point it aims at and the site.
-    E = I(theta) max(0, n . u) / r^2: inverse square with r the lamp-site distance, u = (lamp - site)/r,
-    cos theta = a . (site - lamp)/r with a the lamp's unit axis. r is floored at r_min (the reflector's
-    size), which only keeps a site inside the lamp finite (and its derivatives too)."""
+    E = I(theta) max(0, n . u) / (r^2 + R_e^2): r the lamp-site distance, u = (lamp - site)/r,
+    cos theta = a . (site - lamp)/r with a the lamp's unit axis, R_e the aperture's near-field radius
+    (module docstring: inverse square far from the aperture, its exitance at it). The directions use r
+    softened by 1e-3 R_a, which only keeps a site at the lamp's centre finite (and its derivatives too)."""
     dx, dy, dz = (lamp[k] - site[k] for k in range(3))
-    r2 = E.maximum(dx * dx + dy * dy + dz * dz, min_distance * min_distance)
-    r = E.sqrt(r2)
+    r2 = dx * dx + dy * dy + dz * dz
+    r = E.sqrt(r2 + (1e-3 * aperture) ** 2)
     ax, ay, az = (target[k] - lamp[k] for k in range(3))
     a = E.sqrt(ax * ax + ay * ay + az * az)
     cos_theta = -(ax * dx + ay * dy + az * dz) / (a * r)
     facing = E.maximum((normal[0] * dx + normal[1] * dy) / r, 0.0)
-    intensity = lamp_intensity(power, efficiency, beam_exponent(half_angle), cos_theta)
-    return intensity * facing / r2
+    exponent = beam_exponent(half_angle)
+    intensity = lamp_intensity(power, efficiency, exponent, cos_theta)
+    return intensity * facing / (r2 + near_field_radius2(aperture, exponent))
 
 
 def heat_profile(dx, dy, radius):
@@ -132,15 +158,17 @@ class StimuliParams:
     lamp_target_z: tuple = _list(doc="point the lamp aims at, z (default: the lamp's height, a level beam)",
                                  **_POSITION)
     lamp_half_angle: tuple = _list("rad", "half-intensity half-angle of the beam (default 30 deg, a reflector "
-                                   "lamp)", "Est. calibrated with Fig. S18 (docs/robot.md)", minimum=1e-3, maximum=1.5)
+                                   "lamp; beam gain 2 (m + 1) = 11.6)", "calibrated to Fig. S18 within docs/facts.md "
+                                   "Gaps 12's bounds (gain 4-42)", minimum=1e-3, maximum=1.5)
     lamp_efficiency: tuple = _list("1", "radiated fraction of the electrical power (default 0.85)",
                                    "Lit. (L) halogen/incandescent lamps radiate 80-90 % of their input",
                                    positive=True, maximum=1.0)
     lamp_on: tuple = _list("s", "time each lamp switches on (default 0: on from the start)", nonnegative=True)
     lamp_off: tuple = _list("s", "time each lamp switches off (omitted: never)", nonnegative=True)
-    lamp_min_distance: float = param(0.05, unit="m", positive=True,
-                                     doc="reflector size: the inverse-square law is floored at this distance",
-                                     source="Est. (a reflector lamp's radius)")
+    lamp_aperture: float = param(0.05, unit="m", positive=True, maximum=1.0,
+                                 doc="radius R_a of the lamps' exit aperture (reflector opening): near it the "
+                                     "irradiance tends to the aperture's exitance instead of the inverse-square law",
+                                 source="Est. (docs/facts.md Gaps 12: a 600 W reflector lamp opens about 100 mm)")
     heat_temperature: tuple = _list("K", "ambient temperature at the centre of each heat source",
                                     "Est.: the modules were tested up to 145 degC ([SM] Figs. S21-S23)")
     heat_x: tuple = _list(doc="heat source centre x (world frame)", **_POSITION)
@@ -386,7 +414,7 @@ class Stimuli(Component):
         light = 0.0
         for k, lamp in enumerate(lamps(p, self.count("lamp"))):
             e = irradiance(lamp.power, lamp.efficiency, lamp.half_angle, lamp.position, lamp.target,
-                           (px, py, zb), normal, p.lamp_min_distance)
+                           (px, py, zb), normal, p.lamp_aperture)
             light = light + E.where(on("lamp", k), e, 0.0)
         temperature = s.env.temperature
         for k, heat in enumerate(heat_sources(p, self.count("heat"))):

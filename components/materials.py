@@ -9,13 +9,29 @@ floats too), and used by the components at the end of the file.
 * Lumped film temperature (one temperature per strip: a 1 mm film has a Biot number h t / k of
   about 40 * 0.001 / 0.2 = 0.2, a uniform temperature within a few per cent), per unit of the
   irradiated face area A:
-      rho c t dT/dt = eta tau_m E + h (T_amb - T) [- eps sigma (T^4 - T_amb^4) n_faces]
+      rho c t dT/dt = eta tau_m E + (h + g) (T_amb - T) [- eps sigma (T^4 - T_amb^4) n_faces]
   i.e. m c dT/dt = eta A I_eff + h A (T_amb - T) (docs/design.md §3) with m = rho A t and I_eff = tau_m E
-  (E the irradiance on the module's side, tau_m a mask's transmittance). h is the combined
-  coefficient of both faces referred to A: convection, with radiation explicit (the default), or
-  convection and linearised radiation (radiation = false).
-  Closed form for constant E and radiation = false: T = T_amb + dT_ss (1 - exp(-t/tau)),
-  tau = rho c t / h, dT_ss = eta tau_m E / h.
+  (E the irradiance on the module's side, tau_m a mask's transmittance). What bounds the temperature
+  (docs/facts.md Gaps 12): radiation from both faces (explicit, the default); natural convection from
+  both faces, h = 2 C (dT/H)^(1/4) with C = 1.42 W/(m^(7/4) K^(5/4)) the laminar vertical-plate law for
+  air (Holman, Heat Transfer, table of simplified free-convection relations; valid for
+  1e4 < Gr Pr < 1e9: about 1.7e4 for a 15 mm film 100 K above the room) and H the film's height,
+  dT softened to sqrt(dT^2 + 1 K^2) (h = 25.7 W/(m^2 K) at 100 K, the value Fig. S18 was first fitted
+  with); or a fixed h (``heat_transfer``: convection, with linearised radiation if radiation = false);
+  and conduction to the body through the strip's two clamped ends, g = 2 k t m tanh(m L/2)/L per
+  irradiated area, m = sqrt(h_0/(k t)) (two fins from the mid-point; h_0 = 25 W/(m^2 K), k the film's
+  conductivity: g = 3.1 W/(m^2 K) for the 45 x 15 x 1 mm strip; the mask is not clamped, g = 0), the
+  body at the local ambient temperature ([SM] Fig. S16: under the lamp the body stays cooler than the
+  strips).
+  Closed form for constant E, radiation = false and a fixed h: T = T_amb + dT_ss (1 - exp(-t/tau)),
+  tau = rho c t / (h + g), dT_ss = eta tau_m E / (h + g).
+* Rated temperatures (docs/facts.md Gaps 12, estimates): ``rated_temperature`` 150 degC, the top of the
+  range where the films were characterised ([SM] Figs. S19-S22, 145-150 degC), above the
+  nematic-isotropic range (Gaps 8: saturated by about 120 degC): beyond it the material law is
+  extrapolated; ``degradation_temperature`` 250 degC, below the thermal-decomposition onset of
+  thiol-acrylate LCE networks: beyond it a real strip is damaged. Crossing either upward is an event of
+  the run's log (``over_rated``, ``degrading``; logged, no mode change) and the finished run warns
+  (:meth:`_LumpedFilm.diagnose`): a flag, never an exception.
 * Nematic-isotropic transition fraction f(T) = (s(T) - s(T_ref))/(1 - s(T_ref)),
   s(T) = 1/(1 + exp(-(T - T_NI)/w)): 0 at the reference temperature (where the strip's length L is
   measured, [SM] Fig. S15: epsilon = (L - l)/L), 1 far above T_NI, smooth and saturating
@@ -44,8 +60,10 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+import numpy as np
+
 from cosim.core import expr as E
-from cosim.core.component import Component, Equations, Input, Row, Var, param
+from cosim.core.component import Component, Equations, Event, Input, Row, Var, param
 from cosim.core.expr import derivative
 from cosim.components.ambient import UsesEnvironment
 
@@ -53,14 +71,32 @@ STEFAN_BOLTZMANN = 5.670374419e-8   # W/(m^2 K^4), CODATA 2018 (exact in the 201
 _TAUT_WIDTH = 1e-4                  # m, the smooth ramp's width (0.1 mm against a 45 mm strip)
 _T_NOMINAL = 300.0
 _FLUX_NOMINAL = 2e3                 # W/m^2: rho c t dT/dt of a film heating by ~1 K/s
+#: W/(m^(7/4) K^(5/4)): h = C (dT/H)^(1/4) a face, laminar free convection of a vertical plate in air
+#: (Holman, Heat Transfer, simplified relations for air; docs/facts.md Gaps 12)
+NATURAL_CONVECTION = 1.42
+_FIN_SURFACE = 25.0                 # W/(m^2 K): both faces' convection at ~100 K, the fins' surface loss
 
 
 # -- the physics -------------------------------------------------------------------------------
 
+def natural_convection(excess, height, coefficient=NATURAL_CONVECTION, faces: int = 2):
+    """Natural-convection coefficient of a vertical film of height H per irradiated area [W/(m^2 K)]:
+    n_faces C (sqrt(dT^2 + 1 K^2)/H)^(1/4) (module docstring; smooth through dT = 0)."""
+    return faces * coefficient * E.power(E.sqrt(excess * excess + 1.0) / height, 0.25)
+
+
+def end_conduction(conductivity, thickness, length, surface=_FIN_SURFACE):
+    """Conduction to the body through the two clamped ends per irradiated area [W/(m^2 K)]:
+    g = 2 k t m tanh(m L/2)/L, m = sqrt(h_0/(k t)) (two fins from the strip's mid-point)."""
+    m = E.sqrt(surface / (conductivity * thickness))
+    return 2.0 * conductivity * thickness * m * E.tanh(0.5 * m * length) / length
+
+
 def film_heat_rate(absorptance, irradiance, transmittance, h, ambient, temperature,
                    emissivity=0.0, faces: int = 2):
     """Net heat flux into a lumped film per unit irradiated area [W/m^2] (= rho c t dT/dt):
-    eta tau_m E + h (T_amb - T) - eps sigma n_faces (T^4 - T_amb^4)."""
+    eta tau_m E + h (T_amb - T) - eps sigma n_faces (T^4 - T_amb^4) (h: every linear loss, the
+    convection and the conduction to the body)."""
     out = absorptance * transmittance * irradiance + h * (ambient - temperature)
     if not (isinstance(emissivity, (int, float)) and emissivity == 0.0):
         out = out - emissivity * STEFAN_BOLTZMANN * faces * (temperature ** 4 - ambient ** 4)
@@ -139,11 +175,22 @@ class FilmParams:
                            source="docs/facts.md Gaps 8 (Est., LCE elastomers 1000-1200)")
     heat_capacity: float = param(1500.0, unit="J/(kg*K)", positive=True, doc="specific heat c",
                                  source="docs/facts.md Gaps 8 (Est.)")
-    heat_transfer: float = param(25.0, unit="W/(m^2*K)", positive=True,
-                                 doc="heat-transfer coefficient h of both faces per irradiated area: convection "
-                                     "(with radiation = true, the default), or convection and linearised radiation",
-                                 source="calibrated to [SM] Fig. S18 (natural convection ~12 W/(m^2 K) a face); "
-                                        "with radiation, 25 + 21 (at 100 degC) ~ docs/facts.md Gaps 8's combined 36")
+    heat_transfer: float | None = param(None, unit="W/(m^2*K)", positive=True,
+                                        doc="fixed heat-transfer coefficient h of both faces per irradiated area: "
+                                            "convection (with radiation = true), or convection and linearised "
+                                            "radiation; default: natural convection from the film's height",
+                                        source="docs/facts.md Gaps 12 (natural convection 2 x 1.42 (dT/H)^(1/4) = "
+                                               "25.7 W/(m^2 K) at 100 K; the linear law fits Fig. S18 with 40)")
+    height: float = param(0.015, unit="m", positive=True, doc="vertical extent H of the film (natural convection)",
+                          source="Est.: the 15 mm test films ([SM] Figs. S19-S20) standing on edge, faces horizontal")
+    rated_temperature: float = param(423.15, unit="K", positive=True,
+                                     doc="highest temperature of the material law (an event and a warning above)",
+                                     source="Est. docs/facts.md Gaps 12: [SM] Figs. S19-S22 characterise the films "
+                                            "to 145-150 degC, above the nematic-isotropic range")
+    degradation_temperature: float = param(523.15, unit="K", positive=True,
+                                           doc="temperature above which the film degrades (an event and a warning)",
+                                           source="Est. (L) docs/facts.md Gaps 12: thiol-acrylate LCE networks "
+                                                  "decompose from about 300 degC; 250 degC with a margin")
     absorptance: float | None = param(None, unit="1", minimum=0.0, maximum=1.0,
                                       doc="absorptance eta of the irradiated face (default: the material's)",
                                       source="CNT-LCE 0.9, pristine/polydomain LCE 0.15 (Est.; docs/robot.md)")
@@ -179,11 +226,42 @@ class _LumpedFilm(UsesEnvironment, Component):
                 Input("ambient_temperature", "K", "local ambient temperature (stimuli.temperature_k)",
                       default=293.15, env_default="temperature"))
 
+    events = (Event("over_rated", +1), Event("degrading", +1))
+
+    def _conduction(self, p):
+        """Conduction to the body per irradiated area (a clamped strip's ends; none for a film that is not)."""
+        return 0.0
+
     def _heat_flux(self, s, transmittance):
         p = s.p
         emissivity = p.emissivity if self.params.radiation else 0.0   # structural: the radiation term or not
-        return film_heat_rate(p.absorptance, s.u.irradiance, transmittance, p.heat_transfer,
+        excess = s.x.temperature - s.u.ambient_temperature
+        # structural too: a fixed coefficient, or natural convection from the film's height
+        h = natural_convection(excess, p.height) if self.params.heat_transfer is None else p.heat_transfer
+        return film_heat_rate(p.absorptance, s.u.irradiance, transmittance, h + self._conduction(p),
                               s.u.ambient_temperature, s.x.temperature, emissivity)
+
+    def rating_events(self, s) -> dict:
+        """The roots of the rated and degradation temperatures (logged events, no mode change)."""
+        return {"over_rated": s.x.temperature - s.p.rated_temperature,
+                "degrading": s.x.temperature - s.p.degradation_temperature}
+
+    def diagnose(self, time, values):
+        """A film that passed its rated or its degradation temperature (module docstring): when it first
+        did, how hot it got and for how long it stayed above."""
+        p, temperature = self.params, np.asarray(values["temperature"], dtype=float)
+        out = []
+        for limit, what in ((p.rated_temperature, "its rated temperature (the top of the tested range: "
+                             "the material law is extrapolated beyond)"),
+                            (p.degradation_temperature, "its estimated degradation temperature (a real film "
+                             "would be damaged)")):
+            above = temperature > limit
+            if above.any():
+                dt = np.diff(time, append=time[-1])
+                out.append(f"temperature {temperature.max() - 273.15:.0f} degC at t = "
+                           f"{time[int(np.argmax(temperature))]:.1f} s passed {what}, {limit - 273.15:g} degC, "
+                           f"first at t = {time[int(np.argmax(above))]:.1f} s, for {float(dt[above].sum()):.1f} s in all")
+        return out
 
     def heat_row(self, s, transmittance=1.0) -> Row:
         p = s.p
@@ -207,11 +285,15 @@ class _LumpedFilm(UsesEnvironment, Component):
         return {"temperature": self.params.initial_temperature}
 
     def check(self):
-        p = self.params
+        p, out = self.params, []
         if p.reference_temperature is not None and p.transition_temperature <= p.reference_temperature:
-            return [("transition_temperature", f"{p.transition_temperature:g} K must lie above the reference "
-                     f"temperature {p.reference_temperature:g} K (the strip is nematic at room temperature)")]
-        return []
+            out.append(("transition_temperature", f"{p.transition_temperature:g} K must lie above the reference "
+                        f"temperature {p.reference_temperature:g} K (the strip is nematic at room temperature)"))
+        if p.degradation_temperature < p.rated_temperature:
+            out.append(("degradation_temperature", f"{p.degradation_temperature:g} K lies below the rated "
+                        f"temperature {p.rated_temperature:g} K (expected the material to be rated below where "
+                        f"it degrades)"))
+        return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -236,6 +318,9 @@ class LceStripParams(FilmParams):
     hot_temperature: float | None = param(None, unit="K", positive=True,
                                           doc="temperature of the hot stiffness point (default: the material's)",
                                           source="[SM] Figs. S19A (145 degC), S20A (150 degC)")
+    conductivity: float = param(0.2, unit="W/(m*K)", positive=True,
+                                doc="thermal conductivity k of the film (conduction to the body through its ends)",
+                                source="Lit. (L): elastomers 0.15-0.25 W/(m K); a few per cent of CNT adds little")
     solvent_time_constant: float = param(120.0, unit="s", positive=True,
                                          doc="first-order toluene uptake of pristine LCE (tau_up = tau_release)",
                                          source="Est. (L): a 1 mm film, diffusion time t^2/D with D ~ 1e-8 m^2/s")
@@ -287,6 +372,9 @@ class LceStrip(_LumpedFilm):
                Var("tension_slope", "N/m", "d tension/d span at the present temperature (a module's balance)", 1e3),
                Var("tension_rate", "N/s", "d tension/dt at a fixed span (temperature and uptake changing)", 0.1))
 
+    def _conduction(self, p):
+        return end_conduction(p.conductivity, p.thickness, p.length)
+
     def check(self):
         if self.material is None:
             return [("material", f"{self.params.material!r}: expected one of {', '.join(map(repr, LCE_MATERIALS))}")]
@@ -327,7 +415,7 @@ class LceStrip(_LumpedFilm):
         rate = derivative(tension, s.x.temperature) * self.temperature_rate(s, s.u.transmittance)
         if self.material.solvent:
             rate = rate + derivative(tension, uptake) * uptake_now
-        return Equations(rows=rows, outputs={
+        return Equations(rows=rows, events=self.rating_events(s), outputs={
             "actuation_strain": strain, "rest_length": rest, "stiffness_scale": scale,
             "max_force": self.material.cold_force * scale, "stiffness": stiffness,
             "tension": tension, "tension_slope": slope, "tension_rate": rate})
@@ -370,7 +458,7 @@ class LceMask(_LumpedFilm):
 
     def equations(self, s):
         p = s.p
-        return Equations(rows=[self.heat_row(s)], outputs={"transmittance": mask_transmittance(
+        return Equations(rows=[self.heat_row(s)], events=self.rating_events(s), outputs={"transmittance": mask_transmittance(
             s.x.temperature, p.transmittance_cold, p.transmittance_hot, p.transition_temperature,
             p.transition_width, p.reference_temperature)})
 
