@@ -105,10 +105,10 @@ def irradiance(power, efficiency, half_angle, lamp, target, site, normal, apertu
     E = I(theta) max(0, n . u) / (r^2 + R_e^2): r the lamp-site distance, u = (lamp - site)/r,
     cos theta = a . (site - lamp)/r with a the lamp's unit axis, R_e the aperture's near-field radius
     (module docstring: inverse square far from the aperture, its exitance at it). The directions use r
-    softened by 1e-3 R_a, which only keeps a site at the lamp's centre finite (and its derivatives too)."""
+    softened by 1e-6 R_a, which only keeps a site at the lamp's centre finite (and its derivatives too)."""
     dx, dy, dz = (lamp[k] - site[k] for k in range(3))
     r2 = dx * dx + dy * dy + dz * dz
-    r = E.sqrt(r2 + (1e-3 * aperture) ** 2)
+    r = E.sqrt(r2 + (1e-6 * aperture) ** 2)
     ax, ay, az = (target[k] - lamp[k] for k in range(3))
     a = E.sqrt(ax * ax + ay * ay + az * az)
     cos_theta = -(ax * dx + ay * dy + az * dz) / (a * r)

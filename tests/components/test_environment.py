@@ -28,11 +28,17 @@ from test_components import Allocator
 P, EFF, HALF = 600.0, 0.85, math.radians(30.0)
 M = math.log(2.0) / -math.log(math.cos(HALF))          # cos^m(30 deg) = 1/2
 PEAK = EFF * P * (M + 1.0) / (2.0 * math.pi)           # W/sr on the axis
+APERTURE = 0.05                                        # m, the lamps' default aperture radius R_a
 LEFT = math.pi / 2
 
 
+def near2(m=M):
+    """R_e^2 = R_a^2 (m + 1)/2 of the finite aperture (components/environment.py)."""
+    return APERTURE ** 2 * (m + 1.0) / 2.0
+
+
 def on_axis(d):
-    return PEAK / d ** 2
+    return PEAK / (d ** 2 + near2())
 
 
 def world(**params) -> Stimuli:
@@ -66,18 +72,44 @@ def one_site(normal=LEFT, **lamp):
 def test_on_axis_irradiance_is_the_beam_peak_over_distance_squared(d):
     # the lamp at (0, d) aims at the origin (default target), the site there faces it
     out = sense(one_site(lamp_y=(d,)))
-    assert out["irradiance_0"] == pytest.approx(on_axis(d), rel=1e-14)
-    # inverse square: 600 W at 320 mm gives 4.59 kW/m^2 (docs/robot.md calibration table)
-    assert on_axis(0.32) == pytest.approx(4612.40, rel=1e-6)
+    assert out["irradiance_0"] == pytest.approx(on_axis(d), rel=1e-12)   # the directions' 1e-6 R_a softening
+    # far from the aperture, the inverse square of the beam peak: I(0)/d^2 to within R_e^2/d^2
+    assert out["irradiance_0"] * d ** 2 / PEAK == pytest.approx(1.0, abs=1.01 * near2() / d ** 2)
+    # 600 W at 320 mm: 4.31 kW/m^2, 0.934 of the bare inverse square's 4.61 (docs/facts.md Gaps 12)
+    assert on_axis(0.32) == pytest.approx(4306.5, rel=1e-5)
+
+
+def test_irradiance_is_the_beam_gain_times_the_isotropic_lamp():
+    # the calibration factor stated: E d^2 = G eta_r P / (4 pi) far away, G = 2 (m + 1) = 11.6 at 30 deg
+    from cosim.components.environment import GAIN_BOUNDS, beam_gain
+    assert beam_gain(HALF) == pytest.approx(2.0 * (M + 1.0), rel=1e-15) == pytest.approx(11.64, abs=0.01)
+    far = sense(one_site(lamp_y=(30.0,)))["irradiance_0"]
+    assert far * 30.0 ** 2 == pytest.approx(beam_gain(HALF) * EFF * P / (4.0 * math.pi), rel=1e-5)
+    assert GAIN_BOUNDS[0] <= beam_gain(HALF) <= GAIN_BOUNDS[1]
+    # the bounds: a Lambertian (60 deg) lamp is 4, a 15 deg spot 42
+    assert beam_gain(math.radians(60.0)) == pytest.approx(4.0, rel=1e-12)
+    assert beam_gain(math.radians(15.0)) == pytest.approx(41.99, abs=0.005)
+
+
+def test_at_the_aperture_the_irradiance_is_its_exitance():
+    # on the axis at r -> 0 the finite aperture delivers its mean exitance eta_r P/(pi R_a^2) (65 kW/m^2),
+    # for every beam; a Lambertian beam is the uniform disc's exact law M R^2/(r^2 + R^2) at every distance
+    exitance = EFF * P / (math.pi * APERTURE ** 2)
+    for half in (HALF, math.radians(15.0), math.radians(60.0)):
+        near = sense(one_site(lamp_y=(1e-4,), lamp_half_angle=(half,)))["irradiance_0"]   # 0.1 mm away
+        assert near == pytest.approx(exitance, rel=1e-5)
+    for d in (0.01, 0.05, 0.2):
+        lam = sense(one_site(lamp_y=(d,), lamp_half_angle=(math.radians(60.0),)))["irradiance_0"]
+        assert lam == pytest.approx(exitance * APERTURE ** 2 / (d ** 2 + APERTURE ** 2), rel=1e-6)
 
 
 def test_inverse_square_between_two_distances_and_superposition():
     near, far = (sense(one_site(lamp_y=(d,)))["irradiance_0"] for d in (0.27, 0.42))
-    assert near / far == pytest.approx((0.42 / 0.27) ** 2, rel=1e-14)
+    assert near / far == pytest.approx((0.42 ** 2 + near2()) / (0.27 ** 2 + near2()), rel=1e-12)
     # two lamps add: the same two lamps as one scene's two entries, both aimed at the site
     both = sense(world(lamp_power=(P, P), lamp_x=(0.0, 0.0), lamp_y=(0.27, 0.42), site_x=(0.0,),
                        site_y=(0.0,), site_z=(0.0,), site_normal=(LEFT,)))["irradiance_0"]
-    assert both == pytest.approx(near + far, rel=1e-14)
+    assert both == pytest.approx(near + far, rel=1e-12)
 
 
 def test_a_site_senses_only_from_its_own_side():
@@ -86,7 +118,7 @@ def test_a_site_senses_only_from_its_own_side():
     assert sense(one_site(normal=LEFT, **lamp_left))["irradiance_0"] > 0.0
     # oblique incidence: the normal 60 deg off the ray gives cos 60 = 1/2 of the facing value
     tilted = sense(one_site(normal=LEFT - math.radians(60.0), **lamp_left))["irradiance_0"]
-    assert tilted == pytest.approx(0.5 * on_axis(0.32), rel=1e-14)
+    assert tilted == pytest.approx(0.5 * on_axis(0.32), rel=1e-12)
     # a normal exactly perpendicular to the ray (grazing): nothing
     assert sense(one_site(normal=0.0, **lamp_left))["irradiance_0"] == pytest.approx(0.0, abs=1e-9)
 
@@ -103,7 +135,8 @@ def test_beam_spread_halves_the_intensity_at_the_half_angle_and_is_dark_behind()
     # a narrower beam concentrates the same power: the on-axis value grows with m + 1
     narrow = sense(one_site(lamp_half_angle=(math.radians(15.0),)))["irradiance_0"]
     m15 = math.log(2.0) / -math.log(math.cos(math.radians(15.0)))
-    assert narrow / on_axis(0.32) == pytest.approx((m15 + 1.0) / (M + 1.0), rel=1e-13)
+    assert narrow / on_axis(0.32) == pytest.approx((m15 + 1.0) / (M + 1.0) * (0.32 ** 2 + near2())
+                                                   / (0.32 ** 2 + near2(m15)), rel=1e-13)
 
 
 def test_the_beam_carries_the_radiated_power():
@@ -117,7 +150,7 @@ def test_the_beam_carries_the_radiated_power():
 def test_lamp_height_enters_the_distance_but_not_the_side():
     # a lamp 0.24 m above a site 0.32 m away horizontally, aimed at it: r = 0.4, incidence 0.32/0.4
     comp = one_site(lamp_z=(0.24,), lamp_target_z=(0.0,))
-    assert sense(comp)["irradiance_0"] == pytest.approx(on_axis(0.4) * 0.32 / 0.4, rel=1e-14)
+    assert sense(comp)["irradiance_0"] == pytest.approx(on_axis(0.4) * 0.32 / 0.4, rel=1e-12)
 
 
 # -- pose, heat, regions ----------------------------------------------------------------------
@@ -140,15 +173,15 @@ def test_the_pose_moves_the_sites_and_swaps_the_sides():
     assert turned["irradiance_1"] == pytest.approx(on_axis(0.30), rel=1e-13)
     # translation: the robot 0.1 m nearer the lamp
     near = sense(comp, pose=(0.0, 0.1, 0.0))
-    assert near["irradiance_0"] == pytest.approx(on_axis(0.20), rel=1e-13)
+    assert near["irradiance_0"] == pytest.approx(on_axis(0.20), rel=1e-12)
 
 
 def test_heat_source_raises_the_local_ambient_with_a_gaussian_profile():
     comp = world(heat_temperature=(418.15,), heat_x=(0.1,), heat_y=(0.0,), heat_radius=(0.05,),
                  site_x=(0.0, 0.0), site_y=(0.0, 0.05), site_z=(0.0, 0.0), site_normal=(LEFT, LEFT))
     out = sense(comp, pose=(0.05, 0.0, 0.0))      # site 0 at the distance R from the centre
-    assert out["temperature_0"] == pytest.approx(297.15 + 121.0 * math.exp(-0.5), rel=1e-14)
-    assert out["temperature_1"] == pytest.approx(297.15 + 121.0 * math.exp(-1.0), rel=1e-14)   # d = R sqrt 2
+    assert out["temperature_0"] == pytest.approx(297.15 + 121.0 * math.exp(-0.5), rel=1e-12)
+    assert out["temperature_1"] == pytest.approx(297.15 + 121.0 * math.exp(-1.0), rel=1e-12)   # d = R sqrt 2
     assert sense(comp, pose=(0.1, 0.0, 0.0))["temperature_0"] == pytest.approx(418.15, rel=1e-15)
     # off: the environment's temperature exactly
     assert sense(comp, modes={"heat_0": 0})["temperature_0"] == 297.15
@@ -189,7 +222,7 @@ def test_schedules_switch_exactly_at_their_times(backend):
     assert list(r.event_name) == ["lamp_0_on", "heat_0_on", "lamp_0_off", "lamp_1_off"]
     t, e = r.time, r["world.irradiance_0"]
     expected = np.where((t >= 1.25) & (t < 3.7), on_axis(0.32), 0.0) + np.where(t < 6.123456789, on_axis(0.42), 0.0)
-    np.testing.assert_allclose(e, expected, rtol=1e-14)
+    np.testing.assert_allclose(e, expected, rtol=1e-12)
     np.testing.assert_array_equal(r["world.temperature_0"], np.where(t >= 2.5, 400.0, 297.15))
 
 
@@ -277,19 +310,21 @@ def test_bind_moves_a_lamp_switch_and_its_power_without_recompiling():
     assert list(r.event_time) == [1.0, 2.25]
     t = r.time
     np.testing.assert_allclose(r["world.irradiance_0"], np.where((t >= 1.0) & (t < 2.25), on_axis(0.32) / 2, 0.0),
-                               rtol=1e-14)
+                               rtol=1e-12)
     # a switch moved to t = 0 removes the 'on' event: a structural change, refused with the component named
     with pytest.raises(SceneError, match="components.world"):
         base.bind({"world.lamp_on": (0.0,)})
 
 
 def test_a_site_inside_the_lamp_stays_finite():
-    # the robot driven into the lamp: the distance is floored at the reflector size (50 mm)
+    # the robot driven into the lamp: finite, and never above the aperture's exitance (65 kW/m^2)
     comp = one_site()
-    out = sense(comp, pose=(0.0, 0.32, 0.0))
-    assert math.isfinite(out["irradiance_0"]) and 0.0 <= out["irradiance_0"] <= PEAK / 0.05 ** 2
-    # just outside the floor the law is exact again
-    assert sense(comp, pose=(0.0, 0.32 - 0.06, 0.0))["irradiance_0"] == pytest.approx(on_axis(0.06), rel=1e-13)
+    exitance = EFF * P / (math.pi * APERTURE ** 2)
+    for dy in (0.0, 1e-9, 1e-4, 0.01):
+        out = sense(comp, pose=(0.0, 0.32 - dy, 0.0))
+        assert math.isfinite(out["irradiance_0"]) and 0.0 <= out["irradiance_0"] <= exitance * (1.0 + 1e-12)
+    # 6 cm away the aperture law holds as anywhere else
+    assert sense(comp, pose=(0.0, 0.32 - 0.06, 0.0))["irradiance_0"] == pytest.approx(on_axis(0.06), rel=1e-6)
 
 
 def test_a_scene_of_stimuli_alone_is_refused_before_solving():
@@ -305,8 +340,8 @@ def test_sites_ride_the_bent_body_and_their_normals_turn_with_it():
     kappa = alpha / L
     x, y, phi = arc_point(L, alpha, s, b)
     assert phi == pytest.approx(kappa * s, rel=1e-15)
-    assert x == pytest.approx(math.sin(kappa * s) / kappa - b * math.sin(kappa * s), rel=1e-14)
-    assert y == pytest.approx((1 - math.cos(kappa * s)) / kappa + b * math.cos(kappa * s), rel=1e-14)
+    assert x == pytest.approx(math.sin(kappa * s) / kappa - b * math.sin(kappa * s), rel=1e-12)
+    assert y == pytest.approx((1 - math.cos(kappa * s)) / kappa + b * math.cos(kappa * s), rel=1e-12)
     # the series branch joins the exact one, and a straight body is the rigid frame
     for a in (0.9e-4 * L / s, 1.1e-4 * L / s):
         xs, ys, _ = arc_point(L, a, s, b)
@@ -322,5 +357,5 @@ def test_sites_ride_the_bent_body_and_their_normals_turn_with_it():
     r = math.hypot(dx, dy)
     n = (math.cos(LEFT + kappa * s), math.sin(LEFT + kappa * s))
     cos_theta = dy / r                      # the beam points along -y
-    expected = PEAK * cos_theta ** M * (n[0] * dx + n[1] * dy) / r / r ** 2
+    expected = PEAK * cos_theta ** M * (n[0] * dx + n[1] * dy) / r / (r ** 2 + near2())
     assert sense(comp, pose=(0.0, 0.0, 0.0, alpha, L))["irradiance_0"] == pytest.approx(expected, rel=1e-13)
