@@ -79,7 +79,8 @@ def main(argv=None) -> list[Kinetics]:
     rows = [kinetics(res, d) for d in DISTANCES_MM]
     print(f"Fig. S18A: CNT-LCE film, 600 W lamp on for {LIGHT_OFF:g} s ({res.attrs['backend']} backend, "
           f"{res.attrs['stats']['steps']} steps) -> {nc}")
-    print("default: convection h = 25 W/(m^2 K) and radiation (eps 0.9, both faces)")
+    print("default: natural convection 2 x 1.42 (dT/H)^(1/4), conduction to the body 3.1 W/(m^2 K) and radiation "
+          "(eps 0.9, both faces)")
     print(table(rows))
     linear = {f"film_{d}": {"params": {"radiation": False, "heat_transfer": 40.0}} for d in DISTANCES_MM}
     lin = cosim.run(load(bundled("lce_kinetics"), {"components": linear}))

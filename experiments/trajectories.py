@@ -24,7 +24,8 @@ The liquid regions are 50 m discs whose edge runs 8 mm left of the centre line (
 is immersed); they run 300 s (PDMS takes toluene up with tau 4 min, pristine LCE with 2 min). Writes
 ``trajectories.nc`` (a group per case: time, centre x/y, heading, the strips' temperatures) and
 ``trajectories.png``, and prints per case the
-heading change (from 0 and from 50 s), the distance crawled and the largest strip temperature, and
+heading change (from 0 and from 50 s), the distance crawled, the largest strip temperature and whether a
+strip passed its rated or degradation temperature (components/materials.py: a logged event), and
 checks the turn's direction (beyond 5 deg from 50 s on; 2 deg in the liquids, whose edge the robot
 crosses as it turns: self-limiting).
 
@@ -99,15 +100,21 @@ def run_case(text: str, overrides: dict | None = None):
             "heading": np.asarray(res["gait.mean_heading"])}
     for name in strips:
         data[name.replace(".", "_")] = np.asarray(res[name])
+    # the strips' rating flags (components/materials.py: logged events; the run also warned)
+    data["flags"] = sorted({f"{c} {n}" for c, n in zip(res.event_component, res.event_name)
+                            if n in ("over_rated", "degrading")})
     return t, data
 
 
 def summary(t, d) -> dict:
     psi = d["heading"]
     temps = [v for k, v in d.items() if k.endswith("_temperature")]
+    flags = d.get("flags", [])
     return {"turn": math.degrees(psi[-1] - psi[0]), "turn_late": math.degrees(psi[-1] - np.interp(50.0, t, psi)),
             "distance_cm": 100.0 * float(np.sum(np.hypot(np.diff(d["x"]), np.diff(d["y"])))),
-            "t_max_c": max((float(np.max(v)) - 273.15 for v in temps), default=float("nan"))}
+            "t_max_c": max((float(np.max(v)) - 273.15 for v in temps), default=float("nan")),
+            "flags": ("degraded" if any(f.endswith("degrading") for f in flags) else
+                      "over rated" if flags else "-")}
 
 
 def main(argv=None) -> dict:
@@ -128,15 +135,17 @@ def main(argv=None) -> dict:
     for k, (name, (t, d)) in enumerate(runs.items()):
         ds = xr.Dataset({key: (("time",), v, {"units": "rad" if key == "heading" else ("K" if "temperature" in key
                                                                                        else "m")})
-                         for key, v in d.items()}, coords={"time": ("time", t, {"units": "s"})},
-                        attrs={"case": name, "source": "experiments/trajectories.py"})
+                         for key, v in d.items() if key != "flags"}, coords={"time": ("time", t, {"units": "s"})},
+                        attrs={"case": name, "source": "experiments/trajectories.py",
+                               "rating_flags": ", ".join(d["flags"]) or "none"})
         truth_table.save_group(nc, ds, name, append=k > 0)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=(11, 4.2), constrained_layout=True)
     FigureCanvasAgg(fig)
     ax1, ax2 = fig.subplots(1, 2)
-    print("case           | what                     | turn 0-end | turn 50 s-end | crawled | strip T max | expected")
+    print("case           | what                     | turn 0-end | turn 50 s-end | crawled | strip T max | flag       "
+          "| expected")
     ok = True
     for k, (name, (t, d)) in enumerate(runs.items()):
         s = summary(t, d)
@@ -156,7 +165,7 @@ def main(argv=None) -> dict:
             expect = {1: "left", -1: "right", 0: "straight"}[sign]
         ok &= verdict
         print(f"{name:14s} | {what:24s} | {s['turn']:+8.1f}   | {s['turn_late']:+9.1f}     | {s['distance_cm']:5.1f} cm"
-              f" | {s['t_max_c']:7.0f} C  | {expect}: {'yes' if verdict else 'NO'}")
+              f" | {s['t_max_c']:7.0f} C  | {s['flags']:10s} | {expect}: {'yes' if verdict else 'NO'}")
         ax1.plot(100 * d["x"], 100 * d["y"], color=f"C{k}", label=name)
         ax2.plot(t, np.degrees(d["heading"]), color=f"C{k}", label=name)
     ax1.set_xlabel("x [cm]")
