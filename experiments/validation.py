@@ -21,17 +21,32 @@ the same rows.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
+import tomllib
+import warnings
 from dataclasses import dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
 import cosim
+import kirigami_steering as ks
+import kirigami_tensile as kt
+import lce_kinetics as lk
+import strip_length as sl
+import truth_tables as tt
 from cosim.analysis.oscillation import cycle_metrics
+from cosim.components.body import BodyGeometry, KirigamiBodyParams
+from cosim.components.environment import GAIN_BOUNDS, beam_gain
+from cosim.components.materials import LCE_MATERIALS, STEFAN_BOLTZMANN, end_conduction, stiffness_scale
 from cosim.io.files import atomic_write
 from cosim.io.scene import bundled, load, loads
+from cosim.robot import truth_table
+from cosim.robot.prepare import curve_of
+from crawl_straight import crawl_metrics
+from ramp_scenes import ramp_scene
 
 INF = math.inf
 
@@ -81,7 +96,6 @@ def valve_rows(quick: bool) -> list[Row]:
 
 
 def actuator_rows(quick: bool) -> list[Row]:
-    from ramp_scenes import ramp_scene
     res = cosim.run(loads(ramp_scene("actuator_extension", rtol=1e-8, interval="50 ms", body='fidelity = "table"')))
     eps = float(np.interp(12e3, res["actuator.gauge_pressure"], res["actuator.extension"]))
     return [_row("elongation_12kPa", "below 10 % at 12 kPa", "[SM] 'Operational principle'", 100 * eps, "%",
@@ -89,7 +103,6 @@ def actuator_rows(quick: bool) -> list[Row]:
 
 
 def crawl_rows(quick: bool) -> list[Row]:
-    from crawl_straight import crawl_metrics
     out = []
     # (forward, backward, lateral = the coupled law's isotropic part mu_0, the least it accepts)
     for mu, kind, basis in (((0.1, 0.8, 0.0821), "calibrated", "feet friction 0.1 / 0.8 chosen (docs/performance.md §1)"),
@@ -109,9 +122,6 @@ def critical_strain(hinge_thickness: float) -> float:
     """The rotation-to-stretch transition of the body's force-strain curve: where the tangent of the
     rotation branch (at eps = 0) meets the tangent of the stretch branch (at the table's last point,
     45 %)."""
-    import dataclasses
-    from cosim.components.body import BodyGeometry, KirigamiBodyParams
-    from cosim.robot.prepare import curve_of
     geometry = BodyGeometry.of(dataclasses.replace(KirigamiBodyParams(), hinge_thickness=hinge_thickness))
     curve = curve_of(geometry.curve_key())
     e, f = np.asarray(curve.extension), np.asarray(curve.force)
@@ -129,8 +139,6 @@ def body_rows(quick: bool) -> list[Row]:
 
 
 def lattice_rows(quick: bool) -> list[Row]:
-    import kirigami_steering as ks
-    import kirigami_tensile as kt
     force = 0.02
 
     def alpha(k1, k2):
@@ -155,7 +163,6 @@ def lattice_rows(quick: bool) -> list[Row]:
 
 
 def strip_rows(quick: bool) -> list[Row]:
-    import lce_kinetics as lk
     res = cosim.run(load(bundled("lce_kinetics")))
     rows = {d: lk.kinetics(res, d) for d in lk.DISTANCES_MM}
     basis = ("lamp 600 W, radiant 0.85, beam half-angle 30 deg (gain 11.6); natural convection, radiation, "
@@ -171,7 +178,6 @@ def strip_rows(quick: bool) -> list[Row]:
                 "predicted", basis),
            _row("fig_s18_plateau_320mm", "30-40 % actuation strain (Est.)", "docs/facts.md Gaps 8",
                 100 * rows[320].plateau, "%", (30.0, 40.0), "Gaps 8 estimate", "estimate", "eps_max 0.35 (Est.)")]
-    from cosim.components.materials import LCE_MATERIALS, stiffness_scale
     m = LCE_MATERIALS["cnt_lce"]
     ratio = stiffness_scale(m.hot_temperature, m.hot_force / m.cold_force, m.hot_temperature, 353.15, 16.0, 297.15)
     out.append(_row("fig_s19_force_ratio", "50 N -> 10 N from 24 to 145 degC", "[SM] Fig. S19A", m.cold_force * ratio,
@@ -180,7 +186,6 @@ def strip_rows(quick: bool) -> list[Row]:
 
 
 def strip_force_rows(quick: bool) -> list[Row]:
-    import strip_length as sl
     force = {}
     for length, temp in ((35.0, 24.0), (45.0, 24.0), (45.0, 145.0), (55.0, 145.0)):
         force[(length, temp)] = sl.run_case(length, temp)[1]
@@ -200,9 +205,6 @@ def strip_force_rows(quick: bool) -> list[Row]:
 
 
 def logic_rows(quick: bool) -> list[Row]:
-    import tomllib
-    import truth_tables as tt
-    from cosim.robot import truth_table
     gates = ("OR", "NAND") if quick else tuple(tt.GATES)
     rows = [r for gate in gates for r in tt.run_gate(gate)]
     differ = sum(not r.matches for r in rows)
@@ -234,15 +236,13 @@ def phototaxis_rows(quick: bool) -> list[Row]:
 
 
 def lamp_rows(quick: bool) -> list[Row]:
-    from cosim.components.environment import GAIN_BOUNDS, beam_gain
-    from cosim.components.materials import STEFAN_BOLTZMANN
     gain = beam_gain(math.radians(30.0))
     # the least gain that brings a CNT-LCE film at 420 mm to T_NI (Fig. S18A: it actuates there), from the
-    # steady balance of the default losses (natural convection, conduction g = 3.14, radiation)
-    from scipy.optimize import brentq
+    # steady balance of the default losses (natural convection, conduction, radiation)
+    from scipy.optimize import brentq   # deferred: heavy
     t_a, t_ni, d = 297.15, 353.15, 0.42
     dt = t_ni - t_a
-    loss = (2 * 1.42 * (math.sqrt(dt * dt + 1) / 0.015) ** 0.25 + 3.1427) * dt \
+    loss = (2 * 1.42 * (math.sqrt(dt * dt + 1) / 0.015) ** 0.25 + end_conduction(0.2, 1e-3, 0.045)) * dt \
         + 2 * 0.9 * STEFAN_BOLTZMANN * (t_ni ** 4 - t_a ** 4)
     m_of = brentq(lambda m: 0.9 * 0.85 * 600 * (m + 1) / (2 * math.pi) / (d * d + 0.05 ** 2 * (m + 1) / 2) - loss,
                   0.0, 500.0)
@@ -267,7 +267,6 @@ type = "lce_strip"
 from = "world.irradiance_0"
 to = "film.irradiance"
 """)
-    import warnings
     with warnings.catch_warnings():   # it passes its rated temperature: this row reports it
         warnings.simplefilter("ignore", RuntimeWarning)
         res = cosim.run(bench)
