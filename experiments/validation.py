@@ -220,6 +220,12 @@ def logic_rows(quick: bool) -> list[Row]:
     res = cosim.run(loads(text, overrides))
     psi = np.asarray(res["gait.mean_heading"])
     turn = math.degrees(psi[-1] - np.interp(tt.SETTLE, res.time, psi))
+    out.append(_row("nand_both_pneumatic", "NAND A = B = 1: straight", "[SM] Figs. S37-S38", turn, "deg",
+                    (-5.0, 5.0), "the +-5 deg 'straight' band", "predicted",
+                    "the pneumatic robot of `make run` (table body, body-wide feet), the stroke robot's modules"))
+    return out
+
+
 def phototaxis_rows(quick: bool) -> list[Row]:
     res = cosim.run(load(bundled("phototaxis")))
     t, psi = res.time, np.degrees(res["gait.mean_heading"])
@@ -289,6 +295,23 @@ KEYS = ("valve_trough_switch", "valve_period", "valve_peak", "valve_trough_membr
         "nand_both_pneumatic")
 
 
+#: what is known about a row that does not hold (shown only while it does not)
+WHY = {
+    "valve_trough_membrane": "the membrane valve closes below the 12 kPa that the switch valve imposes",
+    "crawl_per_cycle_mu_0.1_0.8": "set by feet friction that was chosen, not measured (issue 18 item 3)",
+    "crawl_per_cycle_mu_0.3_1": "the supplement-suggested friction with this actuator (issue 18 item 3)",
+    "critical_strain_1.0mm": "rigid squares with hinge springs stiffen near 35 % whatever the hinge (item 2)",
+    "critical_strain_1.7mm": "rigid squares with hinge springs stiffen near 35 % whatever the hinge (item 2)",
+    "steering_K1_spread": "the lattice's corner pattern mirrors the printed equations (item 1)",
+    "fig_s18_zero_1pc": "natural convection weakens near the room's temperature: the last per cent cools slowly",
+    "fig_s23c_force": "the module's own pinned layers are not modelled; the strip alone is slack when cold",
+    "nand_both_pneumatic": "the modules do not cancel the lock on the pneumatic robot's body-wide feet (item 5)",
+    "truth_tables_stroke": "a truth-table row changed class (lamp or heat model)",
+    "phototaxis_strip_peak": "the phototaxis spots heat the strips past the degradation estimate",
+    "overheating_200mm": "the Fig. S18 lamp at 200 mm heats a film past the degradation estimate",
+}
+
+
 # -- the table -------------------------------------------------------------------------------------
 
 def _number(v: float) -> str:
@@ -320,13 +343,10 @@ def markdown(rows: list[Row], seconds: float, quick: bool) -> str:
     for r in rows:
         lines.append(f"| {r.paper} | {r.where} | {_number(r.model)} {r.unit} | {_band(r)} {r.unit}: {r.tolerance} | "
                      f"{r.kind}: {r.basis} | {'yes' if r.holds else '**no**'} |")
-    lines += ["", "Rows that fail today and why (issue 18):", "",
-              "- lattice steering and its K1 trend: the project's corner pattern is the mirror of the printed "
-              "equations (issue 18 item 1);",
-              "- critical strain: rigid squares with hinge springs stiffen near 35 % whatever the hinge (item 2);",
-              "- crawl per cycle: set by feet friction that was chosen, not measured (item 3);",
-              "- Fig. S23C's 1.8 N: the module's own pinned layers are not modelled, the strip alone is slack cold;",
-              "- NAND with both inputs on the pneumatic robot (item 5); the membrane valve's trough.", ""]
+    failing = [r for r in rows if not r.holds]
+    lines += ["", "Rows that do not hold, and why (issue 18):", ""]
+    lines += [f"- {r.paper} ({r.where}): {WHY.get(r.key, 'not explained yet')}" for r in failing] or ["- none"]
+    lines.append("")
     return "\n".join(lines)
 
 
