@@ -120,5 +120,7 @@ def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
     text = bundled(name).read_text()
     with_module, turned = _lamp_distance(text, lamp)
     without, straight = _lamp_distance(_without_module(text), lamp)
-    assert turned > math.radians(2.0) and abs(straight) < math.radians(0.1)
+    # 1 deg: ten times the drift without the module (the lamp's aperture near field, docs/facts.md Gaps 12,
+    # dims these 10 deg spots at 0.7 m: 1.7 deg in 150 s, 5 deg under the bare inverse-square law)
+    assert turned > math.radians(1.0) and abs(straight) < math.radians(0.1)
     assert with_module < without - closer
