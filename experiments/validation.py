@@ -299,7 +299,7 @@ KEYS = ("valve_trough_switch", "valve_period", "valve_peak", "valve_trough_membr
 WHY = {
     "valve_trough_membrane": "the membrane valve closes below the 12 kPa that the switch valve imposes",
     "crawl_per_cycle_mu_0.1_0.8": "set by feet friction that was chosen, not measured (issue 18 item 3)",
-    "crawl_per_cycle_mu_0.3_1": "the supplement-suggested friction with this actuator (issue 18 item 3)",
+    "crawl_per_cycle_mu_0.3_1": "docs/facts.md Gaps 6's suggested 0.3 / 1.0 (not measured) with this actuator (item 3)",
     "critical_strain_1.0mm": "rigid squares with hinge springs stiffen near 35 % whatever the hinge (item 2)",
     "critical_strain_1.7mm": "rigid squares with hinge springs stiffen near 35 % whatever the hinge (item 2)",
     "steering_K1_spread": "the lattice's corner pattern mirrors the printed equations (item 1)",
