@@ -28,7 +28,7 @@ def test_a_row_holds_exactly_when_its_number_lies_in_its_band():
 
 
 @pytest.mark.slow
-@pytest.mark.filterwarnings("ignore:component '[a-z_]*strip'.*passed its:RuntimeWarning")   # hot strips: reported rows
+@pytest.mark.filterwarnings("ignore:component '[a-z_0-9]*'.*passed its:RuntimeWarning")   # hot films: reported rows
 def test_quick_table_has_every_row_and_each_verdict_matches_its_numbers(tmp_path):
     import xarray as xr
     v.main(["--quick", "--out", str(tmp_path)])

@@ -15,9 +15,9 @@ from cosim.io.scene import bundled, loads
 
 import truth_tables as gates
 
-# the truth-table lamps at 200 mm and the phototaxis spots heat strips past their rated temperature: each
+# the truth-table lamps at 200 mm and the phototaxis spots heat strips (and masks) past their rated temperature: each
 # such run warns (components/materials.py), as it should; these tests judge the logic, not the rating
-RATING = "ignore:component '[a-z_]*strip'.*passed its:RuntimeWarning"
+RATING = "ignore:component '[a-z_0-9]*'.*passed its:RuntimeWarning"
 pytestmark = pytest.mark.filterwarnings(RATING)
 
 _ROWS: dict = {}
@@ -103,7 +103,7 @@ def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_
     text = bundled("phototaxis").read_text()
     with warnings.catch_warnings():
         warnings.simplefilter("error")      # a recovery restart warns
-        warnings.filterwarnings("ignore", message=r"component '[a-z_]*strip'.*passed its", category=RuntimeWarning)
+        warnings.filterwarnings("ignore", message=r"component '[a-z_0-9]*'.*passed its", category=RuntimeWarning)
         table = cosim.run(loads(text))
         lattice = cosim.run(loads(text, {"components": {"body": {"params": {"fidelity": "lattice"}}}}))
     assert lattice.attrs["stats"]["recoveries"] == 0 and lattice.attrs["stats"]["linear_solver"] == "block"
