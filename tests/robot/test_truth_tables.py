@@ -15,6 +15,11 @@ from cosim.io.scene import bundled, loads
 
 import truth_tables as gates
 
+# the truth-table lamps at 200 mm and the phototaxis spots heat strips (and masks) past their rated temperature: each
+# such run warns (components/materials.py), as it should; these tests judge the logic, not the rating
+RATING = "ignore:component '[a-z_0-9]*'.*passed its:RuntimeWarning"
+pytestmark = pytest.mark.filterwarnings(RATING)
+
 _ROWS: dict = {}
 
 
@@ -98,6 +103,7 @@ def test_phototaxis_with_the_lattice_body_runs_without_restarts_and_agrees_with_
     text = bundled("phototaxis").read_text()
     with warnings.catch_warnings():
         warnings.simplefilter("error")      # a recovery restart warns
+        warnings.filterwarnings("ignore", message=r"component '[a-z_0-9]*'.*passed its", category=RuntimeWarning)
         table = cosim.run(loads(text))
         lattice = cosim.run(loads(text, {"components": {"body": {"params": {"fidelity": "lattice"}}}}))
     assert lattice.attrs["stats"]["recoveries"] == 0 and lattice.attrs["stats"]["linear_solver"] == "block"
@@ -114,5 +120,7 @@ def test_closed_loop_module_3_ends_closer_to_the_lamp(name, lamp, closer):
     text = bundled(name).read_text()
     with_module, turned = _lamp_distance(text, lamp)
     without, straight = _lamp_distance(_without_module(text), lamp)
-    assert turned > math.radians(2.0) and abs(straight) < math.radians(0.1)
+    # 1 deg: ten times the drift without the module (the lamp's aperture near field, docs/facts.md Gaps 12,
+    # dims these 10 deg spots at 0.7 m: 1.7 deg in 150 s, 5 deg under the bare inverse-square law)
+    assert turned > math.radians(1.0) and abs(straight) < math.radians(0.1)
     assert with_module < without - closer
