@@ -61,6 +61,11 @@ class SolverSettings:
     chatter_max: int = 50               # ... stop with an error
     max_events: int = 200_000           # capacity of the event log
     linear_solver: str = "auto"         # "auto" (from the Jacobian pattern), "dense", "band", "sparse", "block"
+    # Newton's convergence test of IDA's corrector (native backend; docs/verification.md, "Robustness"):
+    # IDASetNonlinConvCoef (0 = IDA's 0.33), and a floor of the rate constant rate / (1 - rate) that
+    # IDA carries from step to step (0 = IDA's own test)
+    nonlin_conv_coef: float = 0.0
+    newton_rate_floor: float = 0.0
 
     @property
     def atol_fraction(self) -> float:
@@ -68,7 +73,7 @@ class SolverSettings:
 
 
 _SOLVER_UNITS = {"rtol": "1", "atol": "1", "max_step": "s", "first_step": "s", "min_step": "s",
-                 "calc_init_dt": "s", "chatter_window": "s"}
+                 "calc_init_dt": "s", "chatter_window": "s", "nonlin_conv_coef": "1", "newton_rate_floor": "1"}
 _SOLVER_INTS = ("max_order", "max_num_steps", "max_nonlin_iters", "max_conv_fails", "chatter_warn",
                 "chatter_max", "max_events", "max_recoveries")
 BACKENDS = ("native", "reference")
@@ -78,7 +83,9 @@ _INT_LIMITS = {"max_num_steps": 2 ** 62,     # a C long
 # (low, high, reason): outside these the numbers stop meaning anything
 _SOLVER_RANGES = {"rtol": (1e-14, 0.1, ""),
                   "atol": (1e-16, 1.0, " (a fraction of each variable's nominal value)"),
-                  "calc_init_dt": (1e-9, 1e6, " s (IDACalcIC's look-ahead)")}
+                  "calc_init_dt": (1e-9, 1e6, " s (IDACalcIC's look-ahead)"),
+                  "nonlin_conv_coef": (0.0, 1.0, " (0: IDA's default 0.33)"),
+                  "newton_rate_floor": (0.0, 1e3, " (0: IDA's own convergence test)")}
 LINEAR_SOLVERS = ("auto", "dense", "band", "sparse", "block")
 
 

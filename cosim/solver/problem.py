@@ -72,6 +72,8 @@ class Problem:
     n_chatter_groups: int | None = None
     block_plan: object = None               # cosim.solver.block_plan.BlockPlan for linear_solver "block"
     max_recoveries: int = 0                 # recovery restarts allowed (SolverSettings.max_recoveries)
+    nonlin_conv_coef: float = 0.0           # IDASetNonlinConvCoef (0: IDA's default, 0.33)
+    newton_rate_floor: float = 0.0          # floor of Newton's rate constant (0: IDA's own test)
 
     @property
     def nnz(self) -> int:
@@ -153,7 +155,9 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
         act_chatter=np.asarray(groups, dtype=np.int32),
         n_chatter_groups=max([len(system.mode0) - 1] + groups) + 1,
         block_plan=_block_plan(system) if solver == "block" else None,
-        max_recoveries=getattr(settings, "max_recoveries", 0))
+        max_recoveries=getattr(settings, "max_recoveries", 0),
+        nonlin_conv_coef=getattr(settings, "nonlin_conv_coef", 0.0),
+        newton_rate_floor=getattr(settings, "newton_rate_floor", 0.0))
 
 
 def _plan_of(system):

@@ -138,6 +138,7 @@ static int jac_wrapper(sunrealtype t, sunrealtype cj, N_Vector yy, N_Vector yp, 
   const cosim_problem *pb = &h->pb;
   int j, q;
   (void)rr; (void)t1; (void)t2; (void)t3;
+  h->nl_rate_ss = 20.0;   /* IDA's own test restarts its rate estimate with a new iteration matrix */
   if (model_jacobian(h, t, N_VGetArrayPointer(yy), N_VGetArrayPointer(yp), cj) != 0) return -1;
   if (pb->linsol == 3) {   /* the block solver reads the values in pattern order */
     memcpy(SUNSparseMatrix_Data(J), h->jv, sizeof(double) * (size_t)pb->nnz);
@@ -318,6 +319,7 @@ static int consistent_ic(cosim_handle *h, double t) {
   for (i = 0; i < COSIM_IC_STEP_COUNT; i++) {
     flag = IDAReInit(h->mem, t, h->yy, h->yp);
     h->counted = 0;
+    h->nl_rate_ss = 20.0;
     if (flag >= 0) flag = IDACalcIC(h->mem, IDA_YA_YDP_INIT, t + h->pb.calc_init_dt * IC_STEP_SCALES[i]);
     if (flag >= 0) flag = IDAGetConsistentIC(h->mem, h->yy, h->yp);
     if (flag >= 0) {
@@ -342,6 +344,7 @@ void cosim_free(cosim_handle *h) {
   if (!h) return;
   if (h->mem) IDAFree(&h->mem);
   if (h->LS) SUNLinSolFree(h->LS);
+  if (h->NLS) SUNNonlinSolFree(h->NLS);
   if (h->A) SUNMatDestroy(h->A);
   if (h->yy) N_VDestroy(h->yy);
   if (h->yp) N_VDestroy(h->yp);
@@ -581,6 +584,31 @@ static int blocks_start(cosim_handle *h) {
   return 0;
 }
 
+/* Newton convergence test of IDA's corrector where [solver] newton_rate_floor > 0: IDA's own test
+   (converged when ss |del| <= tol, ss = rate / (1 - rate) from the iteration's contraction rate,
+   diverging when rate > 0.9), except that ss is never taken below the floor. IDA carries ss from the
+   previous step into the next step's first iteration, so after an easy step (ss ~ 1e-3) a first
+   correction of hundreds of tolerances passes; where an algebraic unknown must jump (a foot breaking
+   away: Newton crawls up the friction law's saturation at a rate of ~0.8) the corrector accepts an
+   unconverged point, and from it no step size converges (benchmarks/robustness.py, docs/verification.md). */
+static int conv_test(SUNNonlinearSolver NLS, N_Vector ycor, N_Vector del, sunrealtype tol, N_Vector ewt,
+                     void *data) {
+  cosim_handle *h = (cosim_handle *)data;
+  double delnrm = N_VWrmsNorm(del, ewt), floor_ss = h->pb.newton_rate_floor;
+  int m = 0;
+  (void)ycor;
+  SUNNonlinSolGetCurIter(NLS, &m);
+  if (m == 0) {
+    h->nl_oldnrm = delnrm;
+    if (delnrm <= 1e-4 * tol) return 0;   /* the predictor was already the solution */
+  } else {
+    double rate = pow(delnrm / h->nl_oldnrm, 1.0 / m);
+    if (rate > 0.9) return SUN_NLS_CONV_RECVR;
+    h->nl_rate_ss = rate / (1.0 - rate);
+  }
+  return (h->nl_rate_ss > floor_ss ? h->nl_rate_ss : floor_ss) * delnrm <= tol ? 0 : SUN_NLS_CONTINUE;
+}
+
 /* IDA's setup, once per handle */
 static int ida_setup(cosim_handle *h) {
   const cosim_problem *pb = &h->pb;
@@ -601,8 +629,14 @@ static int ida_setup(cosim_handle *h) {
   CHECK(IDASVtolerances(h->mem, pb->rtol, h->atol));
   CHECK(IDASetLinearSolver(h->mem, h->LS, h->A));
   CHECK(IDASetJacFn(h->mem, jac_wrapper));
+  if (pb->newton_rate_floor > 0.0) {   /* else IDA's own Newton solver and test, untouched */
+    if (!(h->NLS = SUNNonlinSol_Newton(h->yy, h->sctx))) CHECK(IDA_MEM_FAIL);
+    CHECK(IDASetNonlinearSolver(h->mem, h->NLS));
+    CHECK(SUNNonlinSolSetConvTestFn(h->NLS, conv_test, h));
+  }
   CHECK(IDASetMaxNonlinIters(h->mem, pb->max_nonlin_iters));
   CHECK(IDASetMaxConvFails(h->mem, pb->max_conv_fails));
+  if (pb->nonlin_conv_coef > 0.0) CHECK(IDASetNonlinConvCoef(h->mem, pb->nonlin_conv_coef));
   if (pb->n_events > 0) {
     CHECK(IDARootInit(h->mem, pb->n_events, root_wrapper));
     CHECK(IDASetRootDirection(h->mem, (int *)pb->ev_direction));

@@ -47,6 +47,9 @@ typedef struct {
   /* recovery restarts: after a convergence or error-test failure at a later time than the last
      one, re-initialise consistently at IDA's last step and go on, at most max_recoveries times */
   int max_recoveries;
+  /* Newton's convergence test: IDASetNonlinConvCoef (0: IDA's 0.33) and the floor of the rate
+     constant rate / (1 - rate) (0: IDA's own test; > 0: conv_test in ida_driver.c) */
+  double nonlin_conv_coef, newton_rate_floor;
 } cosim_problem;
 
 typedef struct {
@@ -82,6 +85,8 @@ typedef struct cosim_handle {
   N_Vector yy, yp, atol, idv, ele, ewt;
   SUNMatrix A;
   SUNLinearSolver LS;
+  SUNNonlinearSolver NLS;
+  double nl_rate_ss, nl_oldnrm;   /* the Newton convergence test's rate estimate (conv_test) */
   void *mem;
   double *p, *nominal, *row_nominal, *jv, *bx, *bxp, *br, *bJ, *bg;
   int *mode, *rootsfound, *block_jac_off;

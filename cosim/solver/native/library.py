@@ -54,6 +54,7 @@ class _Problem(ctypes.Structure):
         ("n_blocks", _c_int), ("blocks", _c_void_p), ("block_jac", _c_void_p),
         ("act_chatter", _c_void_p), ("n_chatter", _c_int),
         ("bplan", _c_void_p), ("max_recoveries", _c_int),
+        ("nonlin_conv_coef", _c_double), ("newton_rate_floor", _c_double),
     ]
 
 
@@ -232,4 +233,5 @@ def problem_struct(pb, keep: dict) -> _Problem:
         block_jac=buf("bjac", np.concatenate([b.jac_slots for b in pb.blocks]) if pb.blocks else [],
                       np.int32),
         act_chatter=buf("ach", pb.chatter_groups, np.int32), n_chatter=pb.n_chatter,
-        bplan=ctypes.addressof(bplan) if bplan is not None else None, max_recoveries=pb.max_recoveries)
+        bplan=ctypes.addressof(bplan) if bplan is not None else None, max_recoveries=pb.max_recoveries,
+        nonlin_conv_coef=pb.nonlin_conv_coef, newton_rate_floor=pb.newton_rate_floor)

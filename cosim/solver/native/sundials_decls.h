@@ -20,6 +20,9 @@ typedef struct _SUNContext *SUNContext;
 typedef struct _generic_N_Vector *N_Vector;
 typedef struct _generic_SUNMatrix *SUNMatrix;
 typedef struct _generic_SUNLinearSolver *SUNLinearSolver;
+typedef struct _generic_SUNNonlinearSolver *SUNNonlinearSolver;
+typedef int (*SUNNonlinSolConvTestFn)(SUNNonlinearSolver NLS, N_Vector y, N_Vector del,
+                                      sunrealtype tol, N_Vector ewt, void *ctest_data);
 
 typedef void (*SUNErrHandlerFn)(int line, const char *func, const char *file,
                                 const char *msg, SUNErrCode err_code,
@@ -84,6 +87,7 @@ int IDASetJacFn(void *ida_mem, IDALsJacFn jac);
 int IDASetUserData(void *ida_mem, void *user_data);
 int IDASetMaxNonlinIters(void *ida_mem, int maxcor);
 int IDASetMaxConvFails(void *ida_mem, int maxncf);
+int IDASetNonlinConvCoef(void *ida_mem, sunrealtype epcon);
 int IDARootInit(void *ida_mem, int nrtfn, IDARootFn g);
 int IDASetRootDirection(void *ida_mem, int *rootdir);
 int IDASetId(void *ida_mem, N_Vector id);
@@ -111,6 +115,17 @@ int IDAGetErrWeights(void *ida_mem, N_Vector eweight);
 int IDAGetEstLocalErrors(void *ida_mem, N_Vector ele);
 int IDAGetCurrentTime(void *ida_mem, sunrealtype *tcur);
 void IDAFree(void **ida_mem);
+
+/* the Newton solver IDA iterates with (its convergence test replaced: ida_driver.c) */
+SUNNonlinearSolver SUNNonlinSol_Newton(N_Vector y, SUNContext sunctx);
+SUNErrCode SUNNonlinSolSetConvTestFn(SUNNonlinearSolver NLS, SUNNonlinSolConvTestFn CTestFn,
+                                     void *ctest_data);
+SUNErrCode SUNNonlinSolGetCurIter(SUNNonlinearSolver NLS, int *iter);
+SUNErrCode SUNNonlinSolFree(SUNNonlinearSolver NLS);
+int IDASetNonlinearSolver(void *ida_mem, SUNNonlinearSolver NLS);
+sunrealtype N_VWrmsNorm(N_Vector x, N_Vector w);
+#define SUN_NLS_CONTINUE (+901)
+#define SUN_NLS_CONV_RECVR (+902)
 
 
 
