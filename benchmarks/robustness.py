@@ -10,7 +10,8 @@ Prints one Markdown row per run: completed or stopped (time, component, reason),
 restarts, consistent-initialisation retries and the wall time of the run. The default grid is every
 rtol at a 10 ms output interval plus every output interval at rtol 1e-4 (the issue's failing
 tolerance); ``--full`` runs the whole product. The scenes' own [solver] sections are kept except for
-rtol (and its atol) so that what is measured is what a user who loosens rtol gets.
+rtol (and its atol) so that what is measured is what a user who loosens rtol gets; ``--solver
+newton_rate_floor=5`` adds a [solver] value to every run (docs/verification.md, "Robustness").
 """
 
 from __future__ import annotations
@@ -89,12 +90,15 @@ def main(argv=None):
     ap.add_argument("--bodies", default="table,lattice")
     ap.add_argument("--laws", default="coupled,axes")
     ap.add_argument("--rtols", default="", help="comma-separated rtols (default: the grid's)")
+    ap.add_argument("--solver", action="append", default=[], metavar="KEY=VALUE",
+                    help="a further [solver] value for every run, e.g. newton_rate_floor=5 (repeatable)")
     args = ap.parse_args(argv)
     pairs = grid(args.full)
+    solver = {k: float(v) if k != "backend" else v for k, v in (kv.split("=", 1) for kv in args.solver)}
     if args.rtols:
         wanted = [float(r) for r in args.rtols.split(",")]
         pairs = [(r, 1e-2) for r in wanted]
-    print(f"## Robot robustness ({args.horizon:g} s horizon, native backend)\n")
+    print(f"## Robot robustness ({args.horizon:g} s horizon, native backend{''.join(f', {k} = {v:g}' for k, v in solver.items())})\n")
     print("| scene | body | feet law | rtol | output s | result | steps | recoveries | IC retries | wall s | "
           "heading deg | distance mm |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
@@ -103,9 +107,11 @@ def main(argv=None):
         for body in args.bodies.split(","):
             for law in args.laws.split(","):
                 for rtol, dt in pairs:
-                    r = run_one(name, overrides(body, law, rtol, dt, args.horizon))
+                    over = overrides(body, law, rtol, dt, args.horizon)
+                    over["solver"].update(solver)
+                    r = run_one(name, over)
                     totals[r["status"]] += 1
-                    totals["recovered"] += r["recoveries"] > 0
+                    totals["recovered"] += r["status"] == "completed" and r["recoveries"] > 0
                     result = r["status"] if r["status"] == "completed" else f"{r['status']}: {r['why']}"
                     print(f"| {name} | {body} | {law} | {rtol:g} | {dt:g} | {result} | {r['steps']} | "
                           f"{r['recoveries']} | {r['ic_retries']} | {r['wall']:.2f} | {r['heading']:+.3f} | "
