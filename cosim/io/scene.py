@@ -63,7 +63,7 @@ class SolverSettings:
     linear_solver: str = "auto"         # "auto" (from the Jacobian pattern), "dense", "band", "sparse", "block"
     # Newton's convergence test of IDA's corrector (native backend; docs/verification.md, "Robustness"):
     # IDASetNonlinConvCoef (0 = IDA's 0.33), and a floor of the rate constant rate / (1 - rate) that
-    # IDA carries from step to step (0 = IDA's own test)
+    # IDA carries from step to step (0 = IDA's own test; > 0 also gives IDACalcIC more iterations)
     nonlin_conv_coef: float = 0.0
     newton_rate_floor: float = 0.0
 

@@ -633,6 +633,11 @@ static int ida_setup(cosim_handle *h) {
     if (!(h->NLS = SUNNonlinSol_Newton(h->yy, h->sctx))) CHECK(IDA_MEM_FAIL);
     CHECK(IDASetNonlinearSolver(h->mem, h->NLS));
     CHECK(SUNNonlinSolSetConvTestFn(h->NLS, conv_test, h));
+    /* and IDACalcIC's Newton more room than its 10 iterations x 4 Jacobians x 5 steps: the valve's
+       events re-initialise the feet at rtol 1e-8 where those run out (benchmarks/robustness.py) */
+    CHECK(IDASetMaxNumItersIC(h->mem, 30));
+    CHECK(IDASetMaxNumJacsIC(h->mem, 10));
+    CHECK(IDASetMaxNumStepsIC(h->mem, 20));
   }
   CHECK(IDASetMaxNonlinIters(h->mem, pb->max_nonlin_iters));
   CHECK(IDASetMaxConvFails(h->mem, pb->max_conv_fails));

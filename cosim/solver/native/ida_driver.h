@@ -48,7 +48,8 @@ typedef struct {
      one, re-initialise consistently at IDA's last step and go on, at most max_recoveries times */
   int max_recoveries;
   /* Newton's convergence test: IDASetNonlinConvCoef (0: IDA's 0.33) and the floor of the rate
-     constant rate / (1 - rate) (0: IDA's own test; > 0: conv_test in ida_driver.c) */
+     constant rate / (1 - rate) (0: IDA's own test; > 0: conv_test in ida_driver.c, and IDACalcIC's
+     iteration limits raised) */
   double nonlin_conv_coef, newton_rate_floor;
 } cosim_problem;
 
