@@ -8,8 +8,9 @@ import numpy as np
 import pytest
 
 from cosim.core import expr as E
-from cosim.components.friction import (AXIS_LAWS, CONTACT_LAWS, SIGMOIDS, CoupledContact, RegularisedContact,
-                                       SwitchedContact, contact_law_name, regularised_law)
+from cosim.components.friction import (AXIS_LAWS, CONTACT_LAWS, SIGMOIDS, SMOOTH_ABS, CoupledContact, RegularisedContact,
+                                       SwitchedContact, contact_law_name, coupled_coulomb, coupled_parts,
+                                       regularised_law)
 from cosim.components.gait import PlanarGait, PlanarGaitParams
 
 N, MU_POS, MU_NEG, WIDTH = 0.98, 0.3, 1.0, 1e-4
@@ -94,3 +95,56 @@ def test_the_product_law_is_isotropic_atanh_for_equal_coefficients():
     v = np.linspace(-5e-4, 5e-4, 11)
     f = np.array([law.force(float(x), 1.0, 0.4, 0.4, WIDTH) for x in v])
     assert np.allclose(f, -f[::-1], rtol=0, atol=1e-15)
+
+
+def test_the_coupled_law_s_ratchet_has_a_continuous_slope_of_closed_form():
+    # d/dv of the axial force at v_l = 0: -N [mu_0 v_s^2 / (v_s^2 + v^2)^1.5 + Delta_b g'(T) T'(v)], with
+    # g'(T) = (1 - T / sqrt(T^2 + d^2)) / 2 and T' = v_s^2 / (v_s^2 + v^2)^1.5 / v_s: smooth through the ratchet
+    # (g' goes from 1 to 0 over |T| ~ d); central differences match it on both sides and at v = 0
+    normal, mu_f, mu_b, mu_l, vs = 0.49, 0.1, 0.8, 0.0821, 1e-4
+    iso, ratchet, _ = coupled_parts(mu_f, mu_b, mu_l)
+    d = SMOOTH_ABS
+    for v in (-3e-4, -5e-6, -1e-7, 0.0, 1e-7, 5e-6, 3e-4):
+        t = v / math.sqrt(vs * vs + v * v)
+        dt_dv = vs * vs / (vs * vs + v * v) ** 1.5
+        slope = -normal * (iso * dt_dv + ratchet * 0.5 * (1.0 - t / math.sqrt(t * t + d * d)) * dt_dv)
+        e = 1e-10
+        fd = (coupled_coulomb(v + e, 0.0, normal, mu_f, mu_b, mu_l, vs)[0]
+              - coupled_coulomb(v - e, 0.0, normal, mu_f, mu_b, mu_l, vs)[0]) / (2 * e)
+        assert fd == pytest.approx(slope, rel=1e-5)
+    # at v = 0 the slope is -N (mu_0 + Delta_b / 2) / v_s, the same from either side
+    assert slope_at_zero(normal, iso, ratchet, vs) == pytest.approx(-normal * (iso + 0.5 * ratchet) / vs)
+
+
+def slope_at_zero(normal, iso, ratchet, vs):
+    e = 1e-12
+    f = [coupled_coulomb(x, 0.0, normal, 0.1, 0.8, 0.0821, vs)[0] for x in (-e, 0.0, e)]
+    left, right = (f[1] - f[0]) / e, (f[2] - f[1]) / e
+    assert left == pytest.approx(right, rel=1e-6)
+    return 0.5 * (left + right)
+
+
+def test_the_coupled_law_anchors_a_foot_below_breakaway():
+    # a foot pushed backward by a share r of mu_b N creeps at T = S(v / v_s) solving
+    # mu_0 T + Delta_b g(T) = -r mu_b, g(T) = (T - sqrt(T^2 + d^2) + d) / 2; squared, with A = mu_0 + Delta_b / 2
+    # and k = Delta_b d / 2 + r mu_b: (A^2 - Delta_b^2 / 4) T^2 + 2 A k T + k^2 - Delta_b^2 d^2 / 4 = 0 (the
+    # root with A T + k >= 0), then v = v_s T / sqrt(1 - T^2). Bisection on the law finds that creep, a
+    # few v_s below breakaway (the static friction holds the foot), and the saturated limits are mu_b N, mu_f N
+    normal, mu_f, mu_b, mu_l, vs = 0.49, 0.1, 0.8, 0.0821, 1e-4
+    iso, ratchet, _ = coupled_parts(mu_f, mu_b, mu_l)
+    d = SMOOTH_ABS
+    assert coupled_coulomb(-1e3, 0.0, normal, mu_f, mu_b, mu_l, vs)[0] == pytest.approx(mu_b * normal, rel=1e-6)
+    assert coupled_coulomb(1e3, 0.0, normal, mu_f, mu_b, mu_l, vs)[0] == pytest.approx(-mu_f * normal, rel=1e-6)
+    for share, most in ((0.5, 1.0), (0.9, 3.0)):
+        a, k = iso + 0.5 * ratchet, 0.5 * ratchet * d + share * mu_b
+        qa, qb, qc = a * a - 0.25 * ratchet ** 2, 2.0 * a * k, k * k - 0.25 * (ratchet * d) ** 2
+        roots = [(-qb + sign * math.sqrt(qb * qb - 4.0 * qa * qc)) / (2.0 * qa) for sign in (1.0, -1.0)]
+        t = next(r for r in roots if -1.0 < r < 0.0 and a * r + k >= 0.0)
+        creep = vs * t / math.sqrt(1.0 - t * t)
+        lo, hi = -1.0, 0.0
+        for _ in range(200):
+            mid = 0.5 * (lo + hi)
+            pushed = coupled_coulomb(mid, 0.0, normal, mu_f, mu_b, mu_l, vs)[0] > share * mu_b * normal
+            lo, hi = (mid, hi) if pushed else (lo, mid)
+        assert lo == pytest.approx(creep, rel=1e-9)
+        assert -most * vs < creep < 0.0
