@@ -1,10 +1,12 @@
 """Stress: the docs/performance.md §1 oscillator (with the lumped feet) at tolerance extremes, with a very stiff
-membrane, with the snap pressure close to the supply, and over 10^4 cycles (native backend).
+membrane, with the snap pressure close to the supply, and over 10^4 cycles (native backend); and the
+whole robot (the bundled crawler, table body) with friction widths down to 1e-6 m/s and a membrane valve
+up to 10^4 x stiffer, each completed or stopped with its diagnosis (component, time, reason).
 
 Prints tables (no assertions): steps, wall time, period and its error against a tight
 reference (rtol 1e-11) -- a first work-precision view.
 
-    python benchmarks/stress.py [--cycles 10000]
+    python benchmarks/stress.py [--cycles 10000] [--robot-only]
 """
 
 from __future__ import annotations
@@ -88,10 +90,44 @@ def long_run(cycles: int):
           f"{1e6 * st['solve_time'] / st['steps']:.2f} | {first:.7f} | {last:.7f} |")
 
 
+def robot_run(solver: dict, components: dict, duration: float = 10.0) -> str:
+    """One crawler run: 'completed: steps, recoveries, crawl' or 'stopped: where, component, why'."""
+    over = {"solver": {"rtol": 1e-6, "max_recoveries": 0, **solver}, "components": components,
+            "experiment": {"duration": duration, "output_interval": 0.01}}
+    t0 = time.perf_counter()
+    try:
+        res = cosim.run(load(bundled("crawler"), over))
+    except CosimError as exc:
+        where = f"t = {exc.time:.4g} s" if getattr(exc, "time", None) is not None else "before solving"
+        return f"stopped: {where}, {getattr(exc, 'component', None) or '?'}: {str(exc).split(': ', 1)[-1][:110]} |  |  |"
+    st = res.attrs["stats"]
+    cx = res["gait.centre_x"]
+    return (f"completed | {st['steps']} | {time.perf_counter() - t0:.2f} | "
+            f"{1e3 * float(cx[-1] - cx[0]):.3f} mm")
+
+
+def robot_stress():
+    print("\n## Whole robot (crawler, table body, rtol 1e-6, 10 s, newton_rate_floor 5 vs IDA's own test)\n")
+    print("| case | Newton test | result | steps | wall s | crawl |")
+    print("|---|---|---|---|---|---|")
+    omega0 = 2 * math.pi * 100.0
+    cases = [(f"slip_velocity {w:g} m/s", {"gait": {"params": {"slip_velocity": w}}}) for w in (1e-4, 1e-5, 1e-6)]
+    cases += [(f"membrane valve, stiffness x {k:g}",
+               {"valve": {"params": {"fidelity": "membrane", "natural_frequency": omega0 * math.sqrt(k)}}})
+              for k in (1.0, 10.0, 1e2, 1e3, 1e4)]
+    for label, components in cases:
+        for test, solver in (("floored", {"newton_rate_floor": 5.0}), ("IDA's", {})):
+            print(f"| {label} | {test} | {robot_run(solver, components)} |", flush=True)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=10_000)
+    ap.add_argument("--robot-only", action="store_true", help="only the whole-robot stress table")
     args = ap.parse_args(argv)
+    robot_stress()
+    if args.robot_only:
+        return
     tolerance_sweep()
     stiff_membrane()
     near_supply()
