@@ -116,11 +116,9 @@ class ReferenceSession:
         if n_ev:
             options.update(eventsfn=ev, num_events=n_ev)
         self._options = options
-        if pb.newton_rate_floor > 0.0 or pb.nonlin_conv_coef > 0.0:
-            # scikit-sundae exposes neither IDASetNonlinConvCoef nor the Newton solver's convergence test
-            warnings.warn("reference backend: [solver] newton_rate_floor and nonlin_conv_coef are native-only; "
-                          "this run uses IDA's own Newton convergence test (docs/verification.md, Robustness)",
-                          RuntimeWarning, stacklevel=2)
+        # [solver] newton_rate_floor and nonlin_conv_coef are native-only: scikit-sundae exposes neither
+        # IDASetNonlinConvCoef nor the Newton solver's convergence test, so IDA's own test runs here
+        # (docs/verification.md, "Robustness")
         self._ic_solvers = {}             # IC step scale -> an IDA of that calc_init_dt (consistent_ic)
         self.solver = self._ida(1.0)
         self.probe = None

@@ -95,10 +95,3 @@ def test_the_crawler_runs_at_loose_tolerances_and_converges(reference_distance, 
     assert errors[1e-6] < 10 * 1e-6
     assert errors[1e-6] < 0.1 * errors[1e-4]
 
-
-def test_the_reference_backend_says_it_uses_idas_own_test():
-    # scikit-sundae has no hook for the convergence test: the run goes on with IDA's, and says so
-    sc = load(bundled("oscillator"), {"solver": {"newton_rate_floor": 5.0, "backend": "reference"},
-                                      "experiment": {"duration": 0.5}})
-    with pytest.warns(RuntimeWarning, match="native-only"):
-        cosim.run(sc)
