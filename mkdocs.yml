@@ -40,6 +40,7 @@ nav:
       - Examples gallery: gallery.md
   - Results:
       - Results and benchmarks: results.md
+      - Validation against the paper: validation.md
       - Verification: verification.md
       - Start-up and memory: startup.md
   - Background:
