@@ -18,7 +18,7 @@ A long example is shortened the same way for every command of its block by an an
 just before the block, ``<!-- test: SUBCOMMAND ARGS -->``: ARGS are appended to each ``cosim SUBCOMMAND``
 of the block (``<!-- test: run --set experiment.duration="5 s" -->``; a later ``--set`` wins).
 ``<!-- test: skip REASON -->`` skips a block that cannot run on one machine, with its reason. Pages this
-suite's docs helpers do not own (the README, plots.md) carry their annotations in ``ANNOTATIONS`` below, keyed
+suite's docs helpers do not own (plots.md) carry their annotations in ``ANNOTATIONS`` below, keyed
 by the block's first line, until they carry them inline.
 
 The folder holds what the examples name as a user's own files, ``my_scene.toml`` (the bundled crawler
@@ -51,9 +51,6 @@ EXIT = re.compile(r"\bexit (\d+)\b")
 NOT_RUN = {("make", "run"), ("make", "test"), ("make", "test-fast")}
 
 ANNOTATIONS = {
-    ("README.md", "cosim scenes                                   # the bundled scenes, with descriptions"): [
-        'run --set experiment.duration="6 s"', "sweep --set experiment.duration=\"2 s\" --workers 1",
-        'bench --rtol 1e-5 --repeats 1 --set experiment.duration="5 s"', "animate --fps 5"],
     ("plots.md", "cosim run phototaxis --set experiment.duration='\"20 s\"' -o photo.nc   # photo.nc, photo.png, "
                  "photo.trajectory.png"): ['run --set experiment.duration="6 s"', "animate --fps 5"],
 }
