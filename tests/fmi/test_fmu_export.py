@@ -86,10 +86,11 @@ def _events(result):
     return np.unique(le[n > 0])
 
 
-def _host_events(rows, count, last):
-    """The same from the C host's columns (event count, last event time)."""
+def _host_events(rows, last):
+    """The same from the C host's column of cosim.last_event_time (the host reads Float64 only, not the
+    Int64 count): the scenes it runs have no event at the start time 0, so a positive value is one."""
     assert np.all(np.isfinite(rows[:, last]))
-    return np.unique(rows[rows[:, count] > 0, last])
+    return np.unique(rows[rows[:, last] > 0, last])
 
 
 def _sim(path, kind, scene, **kw):
@@ -122,27 +123,35 @@ def test_fmpy_validate_finds_no_problem(built, key):
 
 @pytest.mark.parametrize("key,comps", [("osc-membrane-3", None), ("osc-switch-2", None), ("valve-2", ["valve"]),
                                        ("lce-film-3", ["film_270"])])
-def test_nominals_are_the_components_on_continuous_variables_only(built, key, comps):
-    """Every continuous Real the simulator scales (states, algebraics, outputs, inputs) carries the
-    component's nominal, > 0 as FMI requires; derivatives, parameters, indicators and the discrete
-    event outputs carry none."""
+def test_nominals_are_the_components_scales_on_every_float(built, key, comps):
+    """Every Float the simulator scales carries that scale as its nominal (> 0, as FMI requires): the
+    compiler's layout for states, their derivatives (z' is scaled as z) and algebraics, the declared
+    magnitude of outputs and inputs, a nonzero parameter's own magnitude; time, indicators, calculated
+    parameters and the discrete event outputs carry none (the Boolean and integer ones cannot)."""
     from cosim.fmi.exporter.subsystem import select
     scene, path = built[key]
     sub = select(scene, comps)
     system = sub.system
     expected = {v.name: float(system.nominal[i]) for i, v in enumerate(system.variables)}
+    expected.update({f"der({v.name})": float(system.nominal[i]) for i, v in enumerate(system.variables)
+                     if v.kind == "state"})
     expected.update({v.name: float(v.nominal) for v in system.outputs if not v.integer})
     expected.update({p.target: float(p.outputs[0].nominal) for p in sub.ports})
     md = read_model_description(str(path))
-    seen = 0
+    seen = params = 0
     for v in md.modelVariables:
-        nominal = None if v.nominal is None else float(v.nominal)
-        if v.variability == "continuous" and v.name in expected and not v.name.startswith("der("):
+        nominal = None if getattr(v, "nominal", None) is None else float(v.nominal)
+        if v.name in expected:
             assert nominal == expected[v.name] and nominal > 0, v.name
             seen += 1
+        elif v.causality == "parameter":
+            start = float(v.start)
+            assert nominal == (abs(start) if start != 0.0 and np.isfinite(start) else None), v.name
+            params += nominal is not None
         else:
             assert nominal is None, v.name
-    assert seen >= len(system.variables)
+    n_states = sum(v.kind == "state" for v in system.variables)
+    assert seen >= len(system.variables) + n_states and params > 0
     assert any(v.causality == "output" and v.nominal is not None and float(v.nominal) != 1.0
                for v in md.modelVariables)   # e.g. a mass flow's 1e-5 or a temperature's 300
 
@@ -337,8 +346,8 @@ def test_membrane_valve_alone(built, native, tmp_path, host):
     ramp = native["valve-membrane-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
     me = _run_host(host, path, tmp_path / "ramp", "me", 2 * RAMP, 2e-4,
-                   ["valve.position", "cosim.event_count", "cosim.last_event_time"], ("valve.p_in", table))
-    ev = _host_events(me, 2, 3)
+                   ["valve.position", "cosim.last_event_time"], ("valve.p_in", table))
+    ev = _host_events(me, 2)
     snaps = ramp.event_time[np.array([n.startswith("snap") for n in ramp.event_name])]
     assert len(ev) == 2 and np.all(np.abs(ev - snaps) <= 1e-6 * snaps)
     # Co-Simulation in fmpy on the ramp: the inputs are held over each step, so the snaps lag by
@@ -419,7 +428,7 @@ def test_directional_derivatives_are_exact(built):
         f.setFloat64([vr["valve.p_in"]], [101325.0 + 26e3])
         f.updateDiscreteStates()
         f.enterContinuousTimeMode()
-        assert f.getFloat64([vr["valve.is_open"]]) == [1.0]
+        assert f.getBoolean([vr["valve.is_open"]]) == [True]
         for p in (101325.0 + 20e3, 101325.0 + 5e3):
             f.setFloat64([vr["valve.p_in"]], [p])
             got = f.getDirectionalDerivative([vr["valve.mass_flow"]], [vr["valve.p_in"]], [1.0])[0]
@@ -443,7 +452,9 @@ def test_fmu_state_get_set_and_serialise(built):
     md, f, d = _instance(path, "CS")
     try:
         vr = {v.name: v.valueReference for v in md.modelVariables}
-        want = [vr["actuator.pressure"], vr["cosim.event_count"]]
+        def want():
+            return f.getFloat64([vr["actuator.pressure"]]) + f.getInt64([vr["cosim.event_count"]])
+
         f.enterInitializationMode(startTime=0.0, stopTime=10.0)
         f.exitInitializationMode()
         h, t = 0.005, 0.0
@@ -457,7 +468,7 @@ def test_fmu_state_get_set_and_serialise(built):
         for k in range(600, 1400):
             f.doStep(t, h)
             t = (k + 1) * h
-            first.append(f.getFloat64(want))
+            first.append(want())
         restored = f.deserializeFMUState(blob)
         f.setFMUState(restored)
         f.freeFMUState(restored)
@@ -467,7 +478,7 @@ def test_fmu_state_get_set_and_serialise(built):
         for k in range(600, 1400):
             f.doStep(t, h)
             t = (k + 1) * h
-            again.append(f.getFloat64(want))
+            again.append(want())
         first, again = np.array(first), np.array(again)
         assert first[-1, 1] > first[0, 1]                         # 2 more valve cycles, with events
         assert np.array_equal(first, again)                       # bit for bit
@@ -557,22 +568,23 @@ def test_c_host_without_python_matches_fmpy(built, host, tmp_path):
     """The C host (dlopen, no Python) runs the FMU's binary: Co-Simulation equals fmpy's to the bit;
     its CVode Model Exchange loop gives the same event times within 10 x rtol."""
     scene, path = built["osc-switch-3"]
-    names = ["actuator.pressure", "cosim.event_count", "cosim.last_event_time"]
+    names = ["actuator.pressure", "cosim.last_event_time"]
     cs = _run_host(host, path, tmp_path / "cs", "cs", 30.0, 0.005, names)
     ref = _sim(path, "CoSimulation", scene)
     assert np.array_equal(cs[:, 0], ref["time"])
     assert np.array_equal(cs[:, 1], ref["actuator.pressure"])
     me = _run_host(host, path, tmp_path / "me", "me", 30.0, 0.005, names)
-    ev = _host_events(me, 2, 3)
+    ev = _host_events(me, 2)
     ref_ev = _events(ref)
+    assert ref_ev.min() > 0.0
     rtol = scene.solver.rtol
     assert len(ev) == len(ref_ev) and np.all(np.abs(ev - ref_ev) <= 10 * rtol * ref_ev)
     # the valve alone, its upstream pressure fed by the host
     scene, path = built["valve-3"]
     table = [(0.0, 101325.0), (RAMP, 101325.0 + 30e3), (2 * RAMP, 101325.0)]
     me = _run_host(host, path, tmp_path / "valve", "me", 2 * RAMP, 0.01,
-                   ["valve.mass_flow", "cosim.event_count", "cosim.last_event_time"], ("valve.p_in", table))
-    ev = _host_events(me, 2, 3)
+                   ["valve.mass_flow", "cosim.last_event_time"], ("valve.p_in", table))
+    ev = _host_events(me, 2)
     assert np.allclose(ev, [25.0 / 30.0 * RAMP, RAMP + 18.0 / 30.0 * RAMP], rtol=0, atol=1e-11)
 
 
@@ -740,7 +752,7 @@ def test_two_instances_do_not_share_state(built):
             step = (k + 1) * h - t          # communication points k * h, as fmpy's
             for f, out in zip((a, b), rows):
                 f.doStep(t, step)
-                out.append(f.getFloat64([vr["actuator.pressure"], vr["cosim.event_count"]]))
+                out.append(f.getFloat64([vr["actuator.pressure"]]) + f.getInt64([vr["cosim.event_count"]]))
             t = (k + 1) * h
         runs = [np.array(r) for r in rows]
     finally:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from cosim.compiler import codegen
 from cosim.core.expr import as_expr, derivative, symbol, symbols_of
+from cosim.fmi.exporter.variables import TYPE_CODE
 from cosim.solver.problem import make_problem
 
 _SIG = "const cosim_ctx *c, double t, const double *y, const double *yp"
@@ -81,6 +82,7 @@ def _tables(sub, variables, token: str, settings, pb) -> list[str]:
              _array("double", "fmu_te_time", pb.te_time), _array("int", "fmu_te_action", pb.te_action),
              _array("int", "fmu_input_slot", sub.input_slots),
              _array("int", "fmu_vr_kind", vr_kind), _array("int", "fmu_vr_index", vr_index),
+             _array("int", "fmu_vr_type", [TYPE_CODE[v.type] for v in variables]),
              f"const double fmu_rtol = {settings.rtol!r}, fmu_atol_fraction = {settings.atol_fraction!r};",
              f"const double fmu_first_step = {settings.first_step!r}, fmu_min_step = {settings.min_step!r};",
              f"const double fmu_max_step = {settings.max_step!r}, fmu_calc_init_dt = {settings.calc_init_dt!r};",

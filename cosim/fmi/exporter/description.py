@@ -30,17 +30,14 @@ def _num(x: float) -> str:
     return repr(x)
 
 
-_NOMINAL_KINDS = (V.STATE, V.ALG, V.OUTPUT, V.INPUT)
-
-
 def _nominal(v) -> str | None:
-    """The ``nominal`` attribute of a variable: the component's declared typical magnitude (the scale
-    of its tolerance in the simulator), on the continuous Real variables that have one -- states,
-    algebraics, outputs and inputs; FMI 2.0 and 3.0 require nominal > 0, and a value outside a
-    finite positive range is left out (the importer's default, 1). Derivatives get none (their scale
-    would need a time scale the model does not declare), nor do parameters, event indicators and
-    the discrete cosim.event_count / cosim.last_event_time."""
-    if v.kind not in _NOMINAL_KINDS or v.variability != "continuous" or v.nominal is None:
+    """The ``nominal`` attribute of a Float64 variable: the scale the compiler's layout gives the
+    unknown (states, their derivatives -- z' is scaled as z, per second --, algebraics), the declared
+    typical magnitude of an output or input, a parameter's own magnitude. FMI 2.0 and 3.0 require
+    nominal > 0: a zero, infinite or missing scale is left out (the importer's default, 1), as it is
+    for time, the event indicators (their scale is the crossing function's, which the model does not
+    declare), the calculated parameters and cosim.last_event_time."""
+    if v.type != V.FLOAT or v.nominal is None:
         return None
     x = float(v.nominal)
     return _num(x) if 0.0 < x < float("inf") else None
@@ -63,7 +60,7 @@ def base_units(unit: str) -> dict[str, str]:
 
 
 def _unit_definitions(variables) -> str:
-    used = sorted({v.unit for v in variables if v.unit})
+    used = sorted({v.unit for v in variables if v.unit and v.type == V.FLOAT})
     lines = ["  <UnitDefinitions>"]
     for u in used:
         lines.append(f"    <Unit{_attrs(name=u)}><BaseUnit{_attrs(**base_units(u))}/></Unit>")
@@ -106,11 +103,7 @@ def model_description_3(scene, sub, variables, ident: str, token: str, deps=None
              f"  <ModelExchange{_attrs(modelIdentifier=ident, needsCompletedIntegratorStep='false', providesDirectionalDerivatives='true', **caps)}/>",
              f"  <CoSimulation{_attrs(modelIdentifier=ident, canHandleVariableCommunicationStepSize='true', hasEventMode='false', providesDirectionalDerivatives='false', **caps)}/>",
              _unit_definitions(variables), _log_categories(), _experiment(scene), "  <ModelVariables>"]
-    for v in variables:
-        extra = {}
-        if v.kind == V.DER:
-            extra["derivative"] = v.state_vr
-        lines.append(f"    <Float64{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=v.initial, unit=v.unit or None, nominal=_nominal(v), start=_num(v.start) if v.start is not None else None, **extra)}/>")
+    lines += [_variable_3(v) for v in variables]
     lines.append("  </ModelVariables>")
     lines.append("  <ModelStructure>")
     for v in variables:
@@ -128,6 +121,20 @@ def model_description_3(scene, sub, variables, ident: str, token: str, deps=None
     lines.append("  </ModelStructure>")
     lines.append("</fmiModelDescription>")
     return "\n".join(line for line in lines if line) + "\n"
+
+
+#: the FMI 3 element of each value type (integers: Int64, wide enough for any event count)
+_TAG_3 = {V.FLOAT: "Float64", V.BOOLEAN: "Boolean", V.INTEGER: "Int64"}
+
+
+def _variable_3(v) -> str:
+    """One FMI 3 variable element; only Float64 carries a unit, a nominal and a derivative."""
+    common = dict(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality,
+                  variability=v.variability, initial=v.initial)
+    if v.type != V.FLOAT:
+        return f"    <{_TAG_3[v.type]}{_attrs(**common)}/>"
+    extra = {"derivative": v.state_vr} if v.kind == V.DER else {}
+    return f"    <Float64{_attrs(**common, unit=v.unit or None, nominal=_nominal(v), start=_num(v.start) if v.start is not None else None, **extra)}/>"
 
 
 def model_description_2(scene, sub, variables, ident: str, token: str, sources: list[str], deps=None) -> str:
@@ -149,15 +156,18 @@ def model_description_2(scene, sub, variables, ident: str, token: str, sources: 
 
 
 def _scalar_variable_2(v, index: dict[int, int]) -> str:
-    """One <ScalarVariable> (always Real); ``index``: vr -> its 1-based position in the list."""
+    """One <ScalarVariable> (Real, Boolean or Integer); ``index``: vr -> its 1-based position in the list."""
+    initial = v.initial if v.causality not in ("input",) else None
+    if v.causality == "parameter":
+        initial = None   # exact is the default (and the only choice) for a fixed parameter
+    head = f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=initial)}>"
+    if v.type != V.FLOAT:   # FMI 2's Boolean and Integer have no unit or nominal
+        return head + ("<Boolean/>" if v.type == V.BOOLEAN else "<Integer/>") + "</ScalarVariable>"
     real = dict(unit=v.unit or None,
                 nominal=_nominal(v),
                 start=_num(v.start) if v.start is not None else None,
                 derivative=index[v.state_vr] if v.kind == V.DER else None)
-    initial = v.initial if v.causality not in ("input",) else None
-    if v.causality == "parameter":
-        initial = None   # exact is the default (and the only choice) for a fixed parameter
-    return f"    <ScalarVariable{_attrs(name=v.name, valueReference=v.vr, description=v.description or None, causality=v.causality, variability=v.variability, initial=initial)}><Real{_attrs(**real)}/></ScalarVariable>"
+    return head + f"<Real{_attrs(**real)}/></ScalarVariable>"
 
 
 def _model_structure_2(listed, index: dict[int, int], deps) -> list[str]:

@@ -3,7 +3,10 @@
 Value references: 0 is time; then the continuous states (the system's differential variables, in
 solver order), their derivatives, the algebraic variables, the outputs, the inputs, the parameters,
 the calculated parameters and the event indicators. Every Float64 in SI units: the physical values
-``nominal * z`` of the solver's scaled variables.
+``nominal * z`` of the solver's scaled variables. Modes and counters are not Float64: an integer
+output whose expression only takes the values 0 and 1 (a mode flag such as ``valve.is_open``) is a
+Boolean, any other integer output and ``cosim.event_count`` an integer (FMI 3 Int64, FMI 2
+Integer), all of discrete variability.
 """
 
 from __future__ import annotations
@@ -12,9 +15,13 @@ import re
 from dataclasses import dataclass
 
 from cosim.core.component import param_fields
+from cosim.core.expr import as_expr
 
 # kinds (must match fmu_model.h)
 TIME, STATE, DER, ALG, OUTPUT, PARAM, INPUT, INDICATOR, CALC_PARAM, EVENT_COUNT, LAST_EVENT = range(11)
+# value types (must match fmu_model.h's VT_*): the generated fmu_vr_type table
+FLOAT, BOOLEAN, INTEGER = "Float64", "Boolean", "Integer"
+TYPE_CODE = {FLOAT: 0, BOOLEAN: 1, INTEGER: 2}
 
 
 @dataclass
@@ -31,6 +38,15 @@ class FmuVar:
     description: str
     nominal: float | None = None
     state_vr: int | None = None   # DER: the state's value reference
+    type: str = FLOAT             # FLOAT, BOOLEAN or INTEGER (FMI 3 Int64, FMI 2 Integer)
+
+
+def is_flag(expr) -> bool:
+    """True when ``expr`` can only be 0 or 1: the constant 0 or 1, or a ``where`` whose branches are."""
+    e = as_expr(expr)
+    if e.op == "num":
+        return e.payload in (0.0, 1.0)
+    return e.op == "where" and is_flag(e.args[1]) and is_flag(e.args[2])
 
 
 def _unit(u: str) -> str:
@@ -114,7 +130,7 @@ def build_variables(sub) -> list[FmuVar]:
         v = system.variables[i]
         add(f"der({v.name})", kind=DER, index=i, causality="local", variability="continuous", initial="calculated",
             start=None, unit=per_second(v.unit), description=f"time derivative of {v.name}",
-            nominal=float(system.nominal[i]), state_vr=state_vr[i])
+            nominal=float(system.nominal[i]), state_vr=state_vr[i])   # z' is scaled as z (per second)
     for i, v in enumerate(system.variables):
         if v.kind != "algebraic":
             continue
@@ -125,17 +141,22 @@ def build_variables(sub) -> list[FmuVar]:
     for k, v in enumerate(system.outputs):
         if v.component in port_names:
             continue
+        if v.integer:   # a mode or a count: changes only at events, and has no scale
+            typ = BOOLEAN if is_flag(system.functions.outputs[k]) else INTEGER
+            add(v.name, kind=OUTPUT, index=k, causality="output", variability="discrete", initial="calculated",
+                start=None, unit="" if typ == BOOLEAN else _unit(v.unit), description=v.description, type=typ)
+            continue
         add(v.name, kind=OUTPUT, index=k, causality="output", variability="continuous", initial="calculated",
-            start=None, unit=_unit(v.unit), description=v.description,
-            nominal=None if v.integer else float(v.nominal))   # a mode indicator has no scale
+            start=None, unit=_unit(v.unit), description=v.description, nominal=float(v.nominal))
     for q, (port, slot) in enumerate(zip(sub.ports, sub.input_slots)):
         add(port.target, kind=INPUT, index=q, causality="input", variability="continuous", initial=None,
             start=float(system.params[slot]), unit=_unit(port.outputs[0].unit), description=port.outputs[0].description,
             nominal=float(port.outputs[0].nominal))
     for slot, label, unit, doc in user_parameters(sub):
         name = label if label not in taken else label.replace(".", ".params.", 1)
+        value = float(system.params[slot])
         add(name, kind=PARAM, index=slot, causality="parameter", variability="fixed", initial="exact",
-            start=float(system.params[slot]), unit=_unit(unit), description=doc)
+            start=value, unit=_unit(unit), description=doc, nominal=abs(value))   # its own magnitude
     for slot, _expr in system.derived:
         name, doc = readable(system.param_labels[slot])
         add(name if name not in taken else name + "(calculated)", kind=CALC_PARAM, index=slot,
@@ -146,7 +167,7 @@ def build_variables(sub) -> list[FmuVar]:
             variability="continuous", initial="calculated", start=None, unit="",
             description=f"event indicator of {ev.component}.{ev.name} (direction {ev.direction:+d})")
     add("cosim.event_count", kind=EVENT_COUNT, index=0, causality="output", variability="discrete",
-        initial="calculated", start=None, unit="", description="number of events so far (mode switches, resets and "
+        initial="calculated", start=None, unit="", type=INTEGER, description="number of events so far (mode switches, resets and "
         "logged crossings, as in the simulator's event log)")
     add("cosim.last_event_time", kind=LAST_EVENT, index=0, causality="output", variability="discrete",
         initial="calculated", start=None, unit="s", description="time of the latest event (the start time before the first; cosim.event_count tells them apart)")

@@ -2,6 +2,7 @@
  * fmi2_api.c -- the FMI 2.0 layer of an exported cosim FMU (Model Exchange and Co-Simulation),
  * strict like fmi3_api.c: calls are checked against the FMI 2.0 state machine and their arguments.
  */
+#include <limits.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -143,17 +144,44 @@ fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nv
   return st(fmu_set_real(m, vr, nvr, value));
 }
 
+/* the discrete outputs: modes as Boolean, counters as Integer (saturated to its 32 bits) */
+static fmi2Status get_discrete(fmi2Component c, int type, const char *f, const fmi2ValueReference vr[], size_t nvr,
+                               fmi2Integer *ints, fmi2Boolean *bools) {
+  long long buf[64];
+  size_t k0, k;
+  CHECK(f, ANY_BUT_ERROR | B(PH_ERROR));
+  if (nvr > 0 && (!vr || (!ints && !bools))) return fmi2Error;
+  for (k0 = 0; k0 < nvr; k0 += 64) {
+    size_t n = nvr - k0 < 64 ? nvr - k0 : 64;
+    fmi2Status s = st(fmu_get_discrete(m, type, f, vr + k0, n, buf));
+    if (s != fmi2OK) return s;
+    for (k = 0; k < n; k++) {
+      long long x = buf[k] > INT_MAX ? INT_MAX : buf[k] < INT_MIN ? INT_MIN : buf[k];
+      if (ints) ints[k0 + k] = (fmi2Integer)x;
+      else bools[k0 + k] = x != 0 ? fmi2True : fmi2False;
+    }
+  }
+  return fmi2OK;
+}
+
+fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Integer value[]) {
+  return get_discrete(c, VT_INTEGER, "fmi2GetInteger", vr, nvr, value, NULL);
+}
+
+fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Boolean value[]) {
+  return get_discrete(c, VT_BOOLEAN, "fmi2GetBoolean", vr, nvr, NULL, value);
+}
+
+/* none of the other types, and nothing but Real can be set */
 #define NO_VARIABLES(name, ctype, qual)                                                                  \
   fmi2Status name(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, qual ctype value[]) {       \
     CHECK(#name, ANY_BUT_ERROR | B(PH_ERROR));                                                           \
     (void)value;                                                                                         \
     if (nvr == 0) return fmi2OK;                                                                         \
-    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: this FMU has no variables of this type (vr %u)", #name, \
+    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: no variable of this FMU is accessed with this function (vr %u)", #name, \
              vr ? vr[0] : 0u);                                                                           \
     return fmi2Error;                                                                                    \
   }
-NO_VARIABLES(fmi2GetInteger, fmi2Integer, )
-NO_VARIABLES(fmi2GetBoolean, fmi2Boolean, )
 NO_VARIABLES(fmi2GetString, fmi2String, )
 NO_VARIABLES(fmi2SetInteger, fmi2Integer, const)
 NO_VARIABLES(fmi2SetBoolean, fmi2Boolean, const)

@@ -167,14 +167,49 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
   return st(fmu_set_real(m, valueReferences, nValueReferences, values));
 }
 
-/* no variables of the other types: any value reference is unknown */
+/* the discrete outputs: modes as Boolean, counters as Int64 (read through fmu_get_discrete) */
+static fmi3Status get_discrete(fmi3Instance instance, int type, const char *f, const fmi3ValueReference vr[],
+                               size_t nvr, fmi3Int64 *ints, fmi3Boolean *bools, size_t nValues) {
+  long long buf[64];
+  size_t k0, k;
+  CHECK(f, ANY_BUT_ERROR | B(PH_ERROR));
+  if (nValues != nvr) {
+    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: %zu values for %zu scalar variables", f, nValues, nvr);
+    return fmi3Error;
+  }
+  if (nvr > 0 && (!vr || (!ints && !bools))) return fmi3Error;
+  for (k0 = 0; k0 < nvr; k0 += 64) {
+    size_t n = nvr - k0 < 64 ? nvr - k0 : 64;
+    fmi3Status s = st(fmu_get_discrete(m, type, f, vr + k0, n, buf));
+    if (s != fmi3OK) return s;
+    for (k = 0; k < n; k++) {
+      if (ints) ints[k0 + k] = (fmi3Int64)buf[k];
+      else bools[k0 + k] = buf[k] != 0;
+    }
+  }
+  return fmi3OK;
+}
+
+fmi3Status fmi3GetInt64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
+                        fmi3Int64 values[], size_t nValues) {
+  return get_discrete(instance, VT_INTEGER, "fmi3GetInt64", valueReferences, nValueReferences, values, NULL,
+                      nValues);
+}
+
+fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[],
+                          size_t nValueReferences, fmi3Boolean values[], size_t nValues) {
+  return get_discrete(instance, VT_BOOLEAN, "fmi3GetBoolean", valueReferences, nValueReferences, NULL, values,
+                      nValues);
+}
+
+/* no variables of the other types, and none of any type but Float64 can be set */
 #define NO_VARIABLES(name, ctype, qual)                                                                    \
   fmi3Status name(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
                   qual ctype values[], size_t nValues) {                                                  \
     CHECK(#name, ANY_BUT_ERROR | B(PH_ERROR));                                                             \
     (void)valueReferences; (void)values; (void)nValues;                                                   \
     if (nValueReferences == 0) return fmi3OK;                                                             \
-    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: this FMU has no variables of this type (vr %u)", #name, \
+    fmu_logf(m, FMU_ERROR, "logStatusError", "%s: no variable of this FMU is accessed with this function (vr %u)", #name, \
              valueReferences[0]);                                                                         \
     return fmi3Error;                                                                                     \
   }
@@ -185,9 +220,7 @@ NO_VARIABLES(fmi3GetInt16, fmi3Int16, )
 NO_VARIABLES(fmi3GetUInt16, fmi3UInt16, )
 NO_VARIABLES(fmi3GetInt32, fmi3Int32, )
 NO_VARIABLES(fmi3GetUInt32, fmi3UInt32, )
-NO_VARIABLES(fmi3GetInt64, fmi3Int64, )
 NO_VARIABLES(fmi3GetUInt64, fmi3UInt64, )
-NO_VARIABLES(fmi3GetBoolean, fmi3Boolean, )
 NO_VARIABLES(fmi3GetString, fmi3String, )
 NO_VARIABLES(fmi3SetFloat32, fmi3Float32, const)
 NO_VARIABLES(fmi3SetInt8, fmi3Int8, const)

@@ -419,11 +419,27 @@ static int check_vr(fmu_inst *m, unsigned vr) {
   return 0;
 }
 
-int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value) {
+static const char *const TYPE_NAME[] = {"a Float64", "a Boolean", "an integer"};
+
+/* every value reference known and of the type its getter reads */
+static int check_types(fmu_inst *m, int type, const char *getter, const unsigned *vr, size_t nvr) {
+  size_t k;
+  for (k = 0; k < nvr; k++) {
+    if (check_vr(m, vr[k]) != 0) return -1;
+    if (fmu_vr_type[vr[k]] != type) {
+      fmu_logf(m, FMU_ERROR, "logStatusError", "%s: value reference %u is %s variable, not %s one", getter,
+               vr[k], TYPE_NAME[fmu_vr_type[vr[k]]], TYPE_NAME[type]);
+      return -1;
+    }
+  }
+  return 0;
+}
+
+/* the values, as doubles, of known value references of any type */
+static int get_values(fmu_inst *m, const unsigned *vr, size_t nvr, double *value) {
   size_t k;
   int need_out = 0, need_g = 0;
   for (k = 0; k < nvr; k++) {
-    if (check_vr(m, vr[k]) != 0) return FMU_ERROR;
     if (fmu_vr_kind[vr[k]] == VR_OUTPUT) need_out = 1;
     if (fmu_vr_kind[vr[k]] == VR_INDICATOR) need_g = 1;
     if (fmu_vr_kind[vr[k]] == VR_DER || fmu_vr_kind[vr[k]] == VR_ALG) if (solve(m) != 0) return FMU_ERROR;
@@ -443,6 +459,32 @@ int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value) {
     case VR_EVENT_COUNT: value[k] = (double)m->n_events; break;
     case VR_LAST_EVENT: value[k] = m->last_event; break;
     default: return FMU_ERROR;
+    }
+  }
+  return FMU_OK;
+}
+
+int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value) {
+  if (check_types(m, VT_FLOAT, "Float64 getter", vr, nvr) != 0) return FMU_ERROR;
+  return get_values(m, vr, nvr, value);
+}
+
+int fmu_get_discrete(fmu_inst *m, int type, const char *getter, const unsigned *vr, size_t nvr, long long *value) {
+  double buf[64];   /* read in chunks: no allocation on the getter's path */
+  size_t k0, k;
+  if (check_types(m, type, getter, vr, nvr) != 0) return FMU_ERROR;
+  for (k0 = 0; k0 < nvr; k0 += 64) {
+    size_t n = nvr - k0 < 64 ? nvr - k0 : 64;
+    if (get_values(m, vr + k0, n, buf) != FMU_OK) return FMU_ERROR;
+    for (k = 0; k < n; k++) {
+      if (!isfinite(buf[k])) {
+        fmu_logf(m, FMU_ERROR, "logStatusError", "%s: value reference %u is not finite (%g)", getter, vr[k0 + k],
+                 buf[k]);
+        return FMU_ERROR;
+      }
+      /* an integer output is integral by construction (a mode's value); the Boolean is its being nonzero */
+      if (type == VT_BOOLEAN) value[k0 + k] = buf[k] != 0.0;
+      else value[k0 + k] = (long long)llround(buf[k]);
     }
   }
   return FMU_OK;

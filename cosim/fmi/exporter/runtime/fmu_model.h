@@ -31,7 +31,7 @@ extern const int fmu_act_block[], fmu_act_chatter[], fmu_n_chatter;
 extern const int fmu_n_time_events, fmu_te_action[];   /* scheduled events: time order */
 extern const double fmu_te_time[];
 extern const int fmu_input_slot[];
-extern const int fmu_vr_kind[], fmu_vr_index[];
+extern const int fmu_vr_kind[], fmu_vr_index[], fmu_vr_type[];
 extern const double fmu_rtol, fmu_atol_fraction, fmu_first_step, fmu_min_step, fmu_max_step;
 extern const double fmu_calc_init_dt, fmu_chatter_window;
 extern const int fmu_max_order, fmu_max_nonlin_iters, fmu_max_conv_fails, fmu_chatter_warn;
@@ -49,6 +49,9 @@ void fmu_dout(const cosim_ctx *c, double t, const double *y, const double *yp, d
 enum { VR_TIME = 0, VR_STATE = 1, VR_DER = 2, VR_ALG = 3, VR_OUTPUT = 4, VR_PARAM = 5, VR_INPUT = 6,
        VR_INDICATOR = 7, VR_CALC_PARAM = 8,
        VR_EVENT_COUNT = 9, VR_LAST_EVENT = 10 };
+
+/* ---- value types (fmu_vr_type): the getter a value reference is read with ---- */
+enum { VT_FLOAT = 0, VT_BOOLEAN = 1, VT_INTEGER = 2 };
 
 /* ---- instance ---- */
 typedef enum { FMU_ME = 0, FMU_CS = 1 } fmu_kind;
@@ -101,6 +104,8 @@ void fmu_reset(fmu_inst *m);
 void fmu_logf(fmu_inst *m, int status, const char *category, const char *fmt, ...);
 
 int fmu_get_real(fmu_inst *m, const unsigned *vr, size_t nvr, double *value);
+/* the Boolean (type VT_BOOLEAN: 0 or 1) or integer (VT_INTEGER) variables, each of that type */
+int fmu_get_discrete(fmu_inst *m, int type, const char *getter, const unsigned *vr, size_t nvr, long long *value);
 int fmu_set_real(fmu_inst *m, const unsigned *vr, size_t nvr, const double *value);
 int fmu_enter_init(fmu_inst *m, double t_start, int stop_defined, double t_stop);
 int fmu_exit_init(fmu_inst *m);
