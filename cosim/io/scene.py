@@ -11,7 +11,7 @@ Layout::
     [environment] pressure (absolute), temperature: the ambient state every component uses
                   unless its own parameter says otherwise
     [solver]      rtol, atol, backend, max_step, ... (SolverSettings)
-    [experiment]  duration, output_interval
+    [experiment]  start, duration, output_interval
     [components.NAME]  type = "...", params = { key = value, ... }
     [[connections]]    from = "component.variable", to = "component.input"
     [modules.NAME]     kind, side, first, squares, ...: control modules, expanded into components and
@@ -85,10 +85,17 @@ LINEAR_SOLVERS = ("auto", "dense", "band", "sparse", "block")
 
 @dataclass(frozen=True)
 class Experiment:
-    duration: float = 10.0          # s
+    duration: float = 10.0          # s: the length of the run, which ends at start + duration
     output_interval: float = 0.01   # s
     record: tuple[str, ...] = ("*",)   # variables to record: names or globs ("valve.*")
     compression: bool = False          # zlib-compress the netCDF variables
+    start: float = 0.0              # s: the time the run starts at (time events keep absolute times)
+    given: tuple[str, ...] = ()     # the keys the scene set (the rest are defaults)
+
+    @property
+    def end(self) -> float:
+        """The time the run ends at: ``start + duration``."""
+        return self.start + self.duration
 
 
 @dataclass
@@ -351,7 +358,7 @@ def _solver_consistency(problems, out: SolverSettings) -> None:
 
 
 def _experiment(problems, table) -> Experiment:
-    _unknown(problems, "experiment", table, ("duration", "output_interval", "record", "compression"))
+    _unknown(problems, "experiment", table, ("start", "duration", "output_interval", "record", "compression"))
     if not isinstance(table, dict):
         return Experiment()
     values = {}
@@ -374,9 +381,18 @@ def _experiment(problems, table) -> Experiment:
             x = _number(problems, f"experiment.{key}", table[key], "s", positive=True)
             if x is not None:
                 values[key] = x
-    out = Experiment(**values)
-    if {"duration", "output_interval"} & _failed(problems, "experiment"):
+    if "start" in table:   # any finite time, negative too (FMI's startTime may be)
+        x = _number(problems, "experiment.start", table["start"], "s", minimum=-1e12, maximum=1e12)
+        if x is not None:
+            values["start"] = x
+    out = Experiment(**values, given=tuple(k for k in ("start", "duration", "output_interval") if k in table))
+    if {"start", "duration", "output_interval"} & _failed(problems, "experiment"):
         return out  # already reported; comparing with a default would only confuse
+    if out.output_interval <= 1e-9 * abs(out.start):
+        problems.append(("experiment.start", f"{out.start:g} s: an output interval of {out.output_interval:g} s "
+                         f"is below 1e-9 of the start time, where the time grid loses its digits (expected a "
+                         f"start time of at most {out.output_interval * 1e9:g} s in magnitude)"))
+        return out
     if "output_interval" in values and out.output_interval > out.duration:
         problems.append(("experiment.output_interval",
                          f"{out.output_interval:g} s is longer than the duration {out.duration:g} s "

@@ -91,7 +91,7 @@ class Problem:
 
 
 def output_count(duration: float, interval: float) -> int:
-    """Number of output rows: every ``interval`` from 0, and ``duration`` itself at the end."""
+    """Number of output rows: every ``interval`` from the start, and the end (``duration`` after it)."""
     n = int(np.floor(duration / interval * (1 + 1e-12)))
     return n + 1 if duration - n * interval <= 1e-9 * interval else n + 2
 
@@ -118,6 +118,8 @@ def choose_linear_solver(system, requested: str = "auto") -> tuple[str, int, int
 
 
 def make_problem(system, settings, duration: float, interval: float, t0: float = 0.0) -> Problem:
+    """The solver's problem of ``system``: a run of ``duration`` seconds from ``t0`` (to ``t0 +
+    duration``), an output row every ``interval`` from ``t0`` and at the end."""
     events = system.events
     n_root = system.n_root_events
     slot, start, count, frm, to, reset, block = [], [], [], [], [], [], []
@@ -135,7 +137,7 @@ def make_problem(system, settings, duration: float, interval: float, t0: float =
     i32 = lambda a: np.asarray(a, dtype=np.int32)  # noqa: E731
     return Problem(
         n=system.n, n_modes=len(system.mode0), n_outputs=len(system.outputs), n_root_events=n_root,
-        n_out=output_count(duration, interval), t0=float(t0), dt=float(interval), t_end=float(duration),
+        n_out=output_count(duration, interval), t0=float(t0), dt=float(interval), t_end=float(t0) + float(duration),
         rtol=settings.rtol, atol=np.full(system.n, settings.atol_fraction), id=system.id,
         first_step=settings.first_step, min_step=settings.min_step, max_step=settings.max_step,
         calc_init_dt=settings.calc_init_dt, max_order=settings.max_order,

@@ -217,6 +217,33 @@ class _Setup:
     t_assembled: float
 
 
+def run_experiment(scene) -> scene_io.Experiment:
+    """The experiment a run of ``scene`` uses: the scene's own, except for a scene that is only a
+    wrapper around one FMU (a single component whose model description has a <DefaultExperiment>)
+    and sets neither ``start`` nor ``duration``: it runs from the FMU's startTime to its stopTime
+    (each only when given, finite and, for the stop, after the start), with an output every stepSize
+    when the scene sets no ``output_interval`` (and the step fits the run, with at most 1e8 rows)."""
+    exp = scene.experiment
+    if len(scene.components) != 1 or {"start", "duration"} & set(exp.given):
+        return exp
+    info = getattr(scene.components[0], "info", None)
+    start, stop, step = getattr(info, "default_experiment", (None, None, None))
+    if start is None and stop is None:
+        return exp
+    t0 = exp.start if start is None else start
+    duration = stop - t0 if stop is not None and stop > t0 else exp.duration
+    interval = exp.output_interval
+    if "output_interval" not in exp.given and step is not None and 0.0 < step <= duration \
+            and duration / step <= 1e8:
+        interval = step
+    interval = min(interval, duration)
+    if interval <= 1e-9 * abs(t0):   # the scene's own grid check, for the FMU's times
+        raise SceneError([("experiment.start", f"the FMU's DefaultExperiment startTime {t0:g} s with an output "
+                           f"interval of {interval:g} s: the time grid would lose its digits (set "
+                           f"[experiment] start, duration and output_interval)")])
+    return dataclasses.replace(exp, start=t0, duration=duration, output_interval=interval)
+
+
 def _setup(scene, backend, system, output, record) -> _Setup:
     """Assemble (unless given), make the problem, open the session and the sink."""
     if not isinstance(scene, scene_io.Scene):
@@ -224,10 +251,16 @@ def _setup(scene, backend, system, output, record) -> _Setup:
     settings = scene.solver
     chosen = backend or settings.backend
     wall0 = time.perf_counter()
+    exp = run_experiment(scene)
+    if system is None:   # an FMU is set up with the run's stop time (its start time reaches it at its start)
+        for c in scene.components:
+            # not a Co-Simulation FMU: its importer takes a step from the stop time itself (the
+            # communication point at the end acts), which an FMU told the stop time must refuse
+            if hasattr(c, "stop_time") and not getattr(c, "cs", False):
+                c.stop_time = exp.end
     system = system or assemble(scene.components, scene.connections)
     t_assembled = time.perf_counter()
-    exp = scene.experiment
-    problem = make_problem(system, settings, exp.duration, exp.output_interval)
+    problem = make_problem(system, settings, exp.duration, exp.output_interval, exp.start)
     info = {"requested": chosen, "fallback": ""}
     session = open_session(system, problem, chosen, info)
     cols = columns(system, tuple(record or exp.record))

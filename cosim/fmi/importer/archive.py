@@ -14,6 +14,7 @@ Nothing in this module loads or runs code from the FMU.
 
 from __future__ import annotations
 
+import math
 import os
 import platform
 import stat
@@ -105,6 +106,8 @@ class FmuInfo:
     dae: Dae | None = None
     default_tolerance: float | None = None
     indicator_vrs: list[int] = field(default_factory=list)   # FMI 3: the EventIndicator variables
+    #: the <DefaultExperiment>'s startTime, stopTime, stepSize (s; None where absent or not a finite number)
+    default_experiment: tuple[float | None, float | None, float | None] = (None, None, None)
     by_vr: dict[int, Variable] = field(default_factory=dict)
     by_name: dict[str, Variable] = field(default_factory=dict)
 
@@ -423,7 +426,8 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         dae = _dae(zf, path)
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
-                       states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators)
+                       states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators,
+                       default_experiment=_default_experiment(root))
     vrs = {v.vr for v in variables if v.is_real}
     for s, d in states:
         if s not in vrs or d not in vrs:
@@ -511,6 +515,19 @@ def _tolerance(root) -> float | None:
         return float(tol) if tol else None
     except ValueError:
         return None
+
+
+def _default_experiment(root) -> tuple[float | None, float | None, float | None]:
+    """The <DefaultExperiment>'s (startTime, stopTime, stepSize), each None when absent or not finite."""
+    de = root.find("DefaultExperiment")
+    out = []
+    for key in ("startTime", "stopTime", "stepSize"):
+        try:
+            x = float(de.get(key)) if de is not None and de.get(key) else None
+        except ValueError:
+            x = None
+        out.append(x if x is not None and math.isfinite(x) else None)
+    return tuple(out)
 
 
 def extract(info: FmuInfo, dest: str | os.PathLike) -> Path:
