@@ -75,7 +75,7 @@ def _log_categories() -> str:
 
 def _experiment(scene) -> str:
     e, s = scene.experiment, scene.solver
-    return (f"  <DefaultExperiment{_attrs(startTime='0.0', stopTime=_num(e.duration), tolerance=_num(s.rtol), stepSize=_num(e.output_interval))}/>")
+    return (f"  <DefaultExperiment{_attrs(startTime=_num(e.start), stopTime=_num(e.end), tolerance=_num(s.rtol), stepSize=_num(e.output_interval))}/>")
 
 
 def _now() -> str:
