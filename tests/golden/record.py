@@ -340,7 +340,7 @@ def fmpy_sim(argv) -> None:
     from fmpy import read_model_description, simulate_fmu
     md = read_model_description(a.fmu)
     names = [v.name for v in md.modelVariables
-             if v.causality in ("output", "local") and v.type in ("Real", "Float64", "Integer", "Int32", "Boolean")]
+             if v.causality in ("output", "local") and v.type in ("Real", "Float64", "Integer", "Int32", "Int64", "Boolean")]
     # ME: fmpy's CVode at a fixed tolerance and output grid; CS: one communication step per output point
     kw = {"relative_tolerance": 1e-8} if a.fmi_type == "ModelExchange" else {}
     r = simulate_fmu(a.fmu, fmi_type=a.fmi_type, start_time=0.0, stop_time=a.stop_time,
