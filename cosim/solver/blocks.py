@@ -46,6 +46,24 @@ class _Block(ctypes.Structure):
                 ("message", _c_void_p)]
 
 
+#: called with a run's wall-clock deadline (``time.monotonic()`` seconds, None: no limit) when it
+#: starts solving, and with None when it ends: blocks whose code runs in another process (an
+#: isolated FMU, cosim.fmi.importer.worker) bound their calls by it and watch for Ctrl-C / SIGTERM
+LIMIT_HOOKS: list = []
+
+
+@contextlib.contextmanager
+def call_limits(deadline: float | None):
+    """While a run solves: the LIMIT_HOOKS know its deadline (see there)."""
+    for hook in LIMIT_HOOKS:
+        hook(deadline if deadline is not None else math.inf)
+    try:
+        yield
+    finally:
+        for hook in LIMIT_HOOKS:
+            hook(None)
+
+
 #: event_update's return value (cosim_model.h's COSIM_BLOCK_TERMINATE): the block ends the run here
 BLOCK_TERMINATE = 2
 

@@ -29,6 +29,8 @@ from cosim.core.errors import Interrupted, SceneError, SolverError
 from cosim.io.files import OutputError
 from cosim.solver.native import build as native_build
 from cosim.solver.problem import Problem, make_problem
+from cosim.solver.abi import BLOCK_FAILED
+from cosim.solver.blocks import call_limits
 from cosim.io.records import ComponentColumns, RunResult, VariableRecord, VariableSpec
 
 BACKENDS = ("native", "reference")
@@ -349,26 +351,29 @@ def _advance(setup: _Setup, max_wall, progress):
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
     t0 = time.perf_counter()
     _running.set()      # a stop requested during another run's last chunk stops this one: it was not lost
+    # an isolated FMU's call that hangs is stopped by the deadline or a signal (cosim.solver.blocks)
+    deadline = None if max_wall is None else time.monotonic() + max_wall - (time.perf_counter() - setup.wall0)
     try:
-        status = session.start(system.z0, np.zeros(system.n), system.mode0)
-        rows = _chunk_rows(system.n)
-        while status == 0:
-            ta = time.perf_counter()
-            chunk = session.advance(rows)
-            t_integrate += time.perf_counter() - ta
-            status = chunk["status"]
-            values = None
-            if len(chunk["t"]):
-                t_now = float(chunk["t"][-1])
-                values = _chunk_values(setup, chunk)
-            try:
-                _record(setup, chunk, values)
-            except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
-                status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
-                break
-            if progress is not None:
-                progress(t_now, problem.t_end)
-            status, message = _check_limits(status, message, setup.wall0, max_wall)
+        with call_limits(deadline):
+            status = session.start(system.z0, np.zeros(system.n), system.mode0)
+            rows = _chunk_rows(system.n)
+            while status == 0:
+                ta = time.perf_counter()
+                chunk = session.advance(rows)
+                t_integrate += time.perf_counter() - ta
+                status = chunk["status"]
+                values = None
+                if len(chunk["t"]):
+                    t_now = float(chunk["t"][-1])
+                    values = _chunk_values(setup, chunk)
+                try:
+                    _record(setup, chunk, values)
+                except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
+                    status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
+                    break
+                if progress is not None:
+                    progress(t_now, problem.t_end)
+                status, message = _check_limits(status, message, setup.wall0, max_wall)
     except KeyboardInterrupt:
         status, message = STOP_INTERRUPT, "interrupted"
     finally:
@@ -397,11 +402,13 @@ def _record(setup: _Setup, chunk: dict, values) -> None:
 
 def _check_limits(status, message, wall0, max_wall):
     """(status, message) after a chunk: the wall-clock limit or a stop request end a running run."""
-    if max_wall is not None and time.perf_counter() - wall0 > max_wall and status == 0:
-        status, message = STOP_WALL, f"wall-clock limit of {max_wall:g} s reached"
-    if _stop.is_set() and status == 0:
+    # a block stopped by the limit or the signal (an isolated FMU's hung call) counts as stopped
+    stoppable = status in (0, BLOCK_FAILED)
+    if max_wall is not None and time.perf_counter() - wall0 > max_wall and stoppable:
+        status, message = STOP_WALL, "" if status else f"wall-clock limit of {max_wall:g} s reached"
+    if _stop.is_set() and status in (0, BLOCK_FAILED):
         _stop.clear()   # acted on
-        status, message = STOP_INTERRUPT, "interrupted"
+        status, message = STOP_INTERRUPT, "" if status else "interrupted"
     return status, message
 
 

@@ -107,6 +107,7 @@ class FmuInfo:
     indicator_vrs: list[int] = field(default_factory=list)   # FMI 3: the EventIndicator variables
     by_vr: dict[int, Variable] = field(default_factory=dict)
     by_name: dict[str, Variable] = field(default_factory=dict)
+    generation_tool: str = ""   # the description's generationTool (cosim's exports say "cosim X.Y")
 
     def __post_init__(self):
         self.by_vr = {v.vr: v for v in self.variables if v.is_real}
@@ -423,7 +424,8 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         dae = _dae(zf, path)
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
-                       states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators)
+                       states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators,
+                       generation_tool=root.get("generationTool", ""))
     vrs = {v.vr for v in variables if v.is_real}
     for s, d in states:
         if s not in vrs or d not in vrs:

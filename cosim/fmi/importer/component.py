@@ -47,11 +47,13 @@ from cosim.core import units
 from cosim.compiler.assembly import EventInfo
 from cosim.solver.blocks import BlockError, BlockSpec, ExternalBlock, _Block
 from cosim.core.component import Input, Var, param
-from cosim.fmi.importer import INSTALL_HINT, fmpy_available, native
+from cosim.fmi.importer import INSTALL_HINT, fmpy_available, native, worker
 from cosim.fmi.importer.archive import FmuError, FmuInfo, Variable, extract, inspect
-from cosim.fmi.importer.fmpy_block import FmpyBlock
+from cosim.fmi.importer.fmpy_block import FmpyBlock, instantiate
 
 INTERFACES = ("auto", "ModelExchange", "CoSimulation")
+#: where the FMU's code runs: "auto" (in a worker process unless cosim exported the FMU), "process", "inline"
+ISOLATIONS = ("auto", "process", "inline")
 MIN_STEP = 1e-6   # s: the shortest communication step (each point is a solver restart; 1e6 per simulated second)
 SETTABLE_CAUSALITIES = ("parameter", "structuralParameter")
 TIME_ROW = "fmu_time"   # the one unknown of an FMU the DAE carries nothing of
@@ -68,6 +70,9 @@ class FmuParams:
     outputs: tuple = param((), unit="", structural=True, doc="the real outputs to bring into the DAE (empty: all)")
     max_event_iterations: int = param(100, unit="1", positive=True, structural=True,
                                       doc="cap on the rounds of the event iteration after an event")
+    isolation: str = param("auto", unit="", structural=True, choices=ISOLATIONS,
+                           doc="where the FMU's code runs: a worker process, inline (trusted), or auto "
+                               "(a worker unless cosim exported the FMU)")
 
 
 @dataclass
@@ -408,14 +413,27 @@ class FmuComponent(ExternalBlock):
         except FmuError as exc:
             raise BlockError(str(exc)) from None
 
+    def isolated(self) -> bool:
+        """Whether the FMU's code runs in a worker process (``isolation``; auto: unless cosim made it)."""
+        mode = self.params.isolation
+        if mode == "auto":
+            return not self.info.generation_tool.startswith("cosim ")
+        return mode == "process"
+
+    def _where(self, folder: str) -> dict:
+        return dict(version=self.info.fmi_version, token=self.info.token, kind=self.itf.kind,
+                    identifier=self.itf.model_identifier, folder=folder, name=self.name, path=str(self.info.path))
+
     def _block_spec(self, rows, deps, number, held):
         L = self.layout(held)
         if len(deps) != len(L.scale):
             raise FmuError(f"component '{self.name}': {len(deps)} dependencies, the FMU layout has {len(L.scale)}")
         tmp = tempfile.mkdtemp(prefix="cosim-fmu-")
+        if self.isolated():
+            return self._isolated_spec(rows, deps, number, L, tmp)
         try:
             extract(self.info, tmp)
-            fmu = _instantiate(self.info, self.itf, tmp, self.name)
+            fmu = instantiate(self._where(tmp))
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -425,21 +443,45 @@ class FmuComponent(ExternalBlock):
         except BaseException:
             _release(fmu, tmp)
             raise
+        spec = self._spec(ptr, rows, deps, number, L, keep, native.library())
+        keep["fmu"] = fmu
+        spec.python = FmpyBlock(fmu, L, self.info.fmi_version)
+        weakref.finalize(spec, _release, fmu, tmp)
+        return spec
+
+    def _isolated_spec(self, rows, deps, number, L, tmp):
+        """The block in a worker process: the driver calls isolation.c's proxy."""
+        nr, nd = len(rows), len(deps)
+        label = f"FMU '{self.name}' ({self.info.path.name})"
+        try:
+            extract(self.info, tmp)
+            w = worker.Worker(dict(folder=tmp, instance=self._where(tmp), layout=L, version=self.info.fmi_version),
+                              nd, max(nr * nd, nr, L.nz + 1), label, tmp)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        try:
+            ptr = w.proxy(nr, nd, self.info.fmi_version)
+        except BaseException:
+            _release_worker(w, tmp)
+            raise
+        spec = self._spec(ptr, rows, deps, number, L, {"worker": w}, worker.library())
+        spec.python = worker.PythonProxy(spec._struct, nr, nd, int(spec._struct.n_ev), True)
+        weakref.finalize(spec, _release_worker, w, tmp)
+        return spec
+
+    def _spec(self, ptr, rows, deps, number, L, keep, lib) -> BlockSpec:
         struct = ctypes.cast(ptr, ctypes.POINTER(_Block)).contents
         keep["rows"] = (ctypes.c_int * len(rows))(*rows)
         keep["deps"] = (ctypes.c_int * len(deps))(*deps)
         struct.rows = ctypes.addressof(keep["rows"])
         struct.dep = ctypes.addressof(keep["deps"])
-        keep["fmu"] = fmu
         keep["address"] = ptr
-        spec = BlockSpec(self.name, list(rows), list(deps), int(struct.n_ev), _struct=struct, _lib=native.library(),
-                         _keep=keep)
+        spec = BlockSpec(self.name, list(rows), list(deps), int(struct.n_ev), _struct=struct, _lib=lib, _keep=keep)
         names = self._indicator_names()
         spec.events = [EventInfo(self.name, names[i], 0, -1, (), -1, number) for i in range(L.nz)]
         spec.events.append(EventInfo(self.name, "communication_point" if self.cs else "time_event", 0, -1, (), -1,
                                      number, math.inf))
-        spec.python = FmpyBlock(fmu, L, self.info.fmi_version)
-        weakref.finalize(spec, _release, fmu, tmp)
         return spec
 
     def _indicator_names(self) -> list[str]:
@@ -472,27 +514,16 @@ def _near(key, names) -> str:
     return (f"did you mean {close[0]!r}? " if close else "") + f"known: {shown or 'none'}"
 
 
-def _instantiate(info: FmuInfo, itf, folder: str, name: str):
-    """Load the FMU's binary and instantiate it (fmpy); the first native code of the FMU that runs."""
-    if info.fmi_version == 3:
-        from fmpy.fmi3 import FMU3Model, FMU3Slave   # fmpy: a heavy optional dependency, loaded when an FMU runs
-        cls = FMU3Slave if itf.kind == "CoSimulation" else FMU3Model
-    else:
-        from fmpy.fmi2 import FMU2Model, FMU2Slave   # likewise
-        cls = FMU2Slave if itf.kind == "CoSimulation" else FMU2Model
-    try:
-        fmu = cls(guid=info.token, unzipDirectory=folder, modelIdentifier=itf.model_identifier, instanceName=name)
-        fmu.instantiate()
-    except Exception as exc:
-        raise FmuError(f"{info.path}: cannot load or instantiate the FMU: {exc}") from None
-    return fmu
-
-
 def _release(fmu, folder):
     try:
         fmu.freeInstance()
     except Exception:
         pass
+    shutil.rmtree(folder, ignore_errors=True)
+
+
+def _release_worker(w, folder):
+    w.close()
     shutil.rmtree(folder, ignore_errors=True)
 
 
@@ -529,6 +560,11 @@ def _scene_values(table: dict, key: str, problems: list) -> dict:
         problems.append((f"{key}.outputs", f"{outs!r}: expected a list of output names"))
     else:
         values["outputs"] = tuple(outs)
+    iso = table.get("isolation", "auto")
+    if iso not in ISOLATIONS:
+        problems.append((f"{key}.isolation", f"{iso!r}: expected one of {', '.join(map(repr, ISOLATIONS))} "
+                         f"(where the FMU's code runs)"))
+    values["isolation"] = iso
     mi = table.get("max_event_iterations", 100)
     if isinstance(mi, bool) or not isinstance(mi, int) or mi < 1:
         problems.append((f"{key}.max_event_iterations", f"{mi!r}: expected a positive integer"))

@@ -9,6 +9,7 @@ import math
 
 import numpy as np
 
+from cosim.fmi.importer.archive import FmuError
 from cosim.fmi.importer.native import TYPES
 from cosim.solver.blocks import BlockTerminate
 
@@ -329,3 +330,26 @@ class FmpyBlock:
                 raise RuntimeError(f"{why}, at its start")
             self._read_back(x)
         return True
+
+
+def instantiate(where: dict, note=lambda what: None):
+    """Load the FMU's binary and instantiate it (fmpy); the first native code of the FMU that runs.
+    ``where``: version, token, kind, identifier, folder, name, path; ``note(call)`` is told each
+    phase before it runs (a worker's trace)."""
+    if where["version"] == 3:
+        from fmpy.fmi3 import FMU3Model, FMU3Slave   # fmpy: a heavy optional dependency, loaded when an FMU runs
+        cls = FMU3Slave if where["kind"] == "CoSimulation" else FMU3Model
+        call = "fmi3InstantiateCoSimulation" if where["kind"] == "CoSimulation" else "fmi3InstantiateModelExchange"
+    else:
+        from fmpy.fmi2 import FMU2Model, FMU2Slave   # likewise
+        cls = FMU2Slave if where["kind"] == "CoSimulation" else FMU2Model
+        call = "fmi2Instantiate"
+    try:
+        note("loading the FMU's binary (dlopen)")
+        fmu = cls(guid=where["token"], unzipDirectory=where["folder"], modelIdentifier=where["identifier"],
+                  instanceName=where["name"])
+        note(call)
+        fmu.instantiate()
+    except Exception as exc:
+        raise FmuError(f"{where['path']}: cannot load or instantiate the FMU: {exc}") from None
+    return fmu

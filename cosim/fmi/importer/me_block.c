@@ -80,7 +80,14 @@ typedef struct {
   fmu_fn get_t[N_TYPES], set_t[N_TYPES];   /* getter and setter per type (NULL: not needed) */
   int stop_defined; double t_stop;         /* the experiment's stop time, for the FMU's setup */
   int time_row;   /* 1: an FMU the DAE carries nothing of has one row z - t (its time), last */
+  /* where the index of the FMI function in progress is written before each call (a worker's shared
+     memory: its parent names the call a crash happened in); NULL: the block's own word */
+  int *trace;
 } fmu_config;
+
+/* the FMI function i of the table, its index noted first (typed getters N_FN + type, setters
+   N_FN + N_TYPES + type) */
+#define FN(c, i) (*(c)->trace = (i), (c)->fn[i])
 
 typedef struct {
   fmu_config c;
@@ -108,6 +115,7 @@ typedef struct {
   int tin_known;
   int ct_mode;        /* ME: the FMU is in continuous-time mode (a discrete input needs event mode) */
   int term_pending;   /* CS: a step asked to terminate; the run ends at its end */
+  int own_trace;      /* the trace word when the configuration gives none */
 } fmu_block;
 
 #define NR(c) ((c)->nx + (c)->nout + (c)->nalg + (c)->ntout + (c)->time_row)
@@ -124,20 +132,20 @@ static int fail(fmu_block *B, const char *what, int status) {
 static int set_real(fmu_block *B, const unsigned *vr, int n, const double *v) {
   if (n == 0) return 0;
   if (B->c.version == 3)
-    return ((fmi3SetFloat64TYPE *)B->c.fn[F_SET_REAL])(B->c.inst, vr, (size_t)n, v, (size_t)n);
-  return ((fmi2SetRealTYPE *)B->c.fn[F_SET_REAL])(B->c.inst, vr, (size_t)n, v);
+    return ((fmi3SetFloat64TYPE *)FN(&B->c, F_SET_REAL))(B->c.inst, vr, (size_t)n, v, (size_t)n);
+  return ((fmi2SetRealTYPE *)FN(&B->c, F_SET_REAL))(B->c.inst, vr, (size_t)n, v);
 }
 
 static int get_real(fmu_block *B, const unsigned *vr, int n, double *v) {
   if (n == 0) return 0;
   if (B->c.version == 3)
-    return ((fmi3GetFloat64TYPE *)B->c.fn[F_GET_REAL])(B->c.inst, vr, (size_t)n, v, (size_t)n);
-  return ((fmi2GetRealTYPE *)B->c.fn[F_GET_REAL])(B->c.inst, vr, (size_t)n, v);
+    return ((fmi3GetFloat64TYPE *)FN(&B->c, F_GET_REAL))(B->c.inst, vr, (size_t)n, v, (size_t)n);
+  return ((fmi2GetRealTYPE *)FN(&B->c, F_GET_REAL))(B->c.inst, vr, (size_t)n, v);
 }
 
 static int set_time(fmu_block *B, double t) {
-  if (B->c.version == 3) return ((fmi3SetTimeTYPE *)B->c.fn[F_SET_TIME])(B->c.inst, t);
-  return ((fmi2SetTimeTYPE *)B->c.fn[F_SET_TIME])(B->c.inst, t);
+  if (B->c.version == 3) return ((fmi3SetTimeTYPE *)FN(&B->c, F_SET_TIME))(B->c.inst, t);
+  return ((fmi2SetTimeTYPE *)FN(&B->c, F_SET_TIME))(B->c.inst, t);
 }
 
 static int set_states(fmu_block *B, const double *x) {
@@ -145,22 +153,22 @@ static int set_states(fmu_block *B, const double *x) {
   if (B->c.nx == 0) return 0;
   for (i = 0; i < B->c.nx; i++) B->xs[i] = x[i] / B->c.scale[i];
   if (B->c.version == 3)
-    return ((fmi3SetContinuousStatesTYPE *)B->c.fn[F_SET_X])(B->c.inst, B->xs, (size_t)B->c.nx);
-  return ((fmi2SetContinuousStatesTYPE *)B->c.fn[F_SET_X])(B->c.inst, B->xs, (size_t)B->c.nx);
+    return ((fmi3SetContinuousStatesTYPE *)FN(&B->c, F_SET_X))(B->c.inst, B->xs, (size_t)B->c.nx);
+  return ((fmi2SetContinuousStatesTYPE *)FN(&B->c, F_SET_X))(B->c.inst, B->xs, (size_t)B->c.nx);
 }
 
 static int get_states(fmu_block *B, double *x) {
   if (B->c.nx == 0) return 0;
   if (B->c.version == 3)
-    return ((fmi3GetContinuousStatesTYPE *)B->c.fn[F_GET_X])(B->c.inst, x, (size_t)B->c.nx);
-  return ((fmi2GetContinuousStatesTYPE *)B->c.fn[F_GET_X])(B->c.inst, x, (size_t)B->c.nx);
+    return ((fmi3GetContinuousStatesTYPE *)FN(&B->c, F_GET_X))(B->c.inst, x, (size_t)B->c.nx);
+  return ((fmi2GetContinuousStatesTYPE *)FN(&B->c, F_GET_X))(B->c.inst, x, (size_t)B->c.nx);
 }
 
 static int get_derivatives(fmu_block *B, double *dx) {
   if (B->c.nx == 0) return 0;
   if (B->c.version == 3)
-    return ((fmi3GetContinuousStateDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
-  return ((fmi2GetDerivativesTYPE *)B->c.fn[F_GET_DX])(B->c.inst, dx, (size_t)B->c.nx);
+    return ((fmi3GetContinuousStateDerivativesTYPE *)FN(&B->c, F_GET_DX))(B->c.inst, dx, (size_t)B->c.nx);
+  return ((fmi2GetDerivativesTYPE *)FN(&B->c, F_GET_DX))(B->c.inst, dx, (size_t)B->c.nx);
 }
 
 /* one value of a typed variable (FMU units), as a double */
@@ -170,6 +178,7 @@ static int get_typed(fmu_block *B, int type, unsigned vr, double *out) {
   fmu_fn f = type >= 0 && type < N_TYPES ? c->get_t[type] : NULL;
   int s = 3;
   if (!f) return 3;
+  *c->trace = N_FN + type;
   if (c->version == 2) {
     if (type == T_F64) { fmi2Real v = 0; s = ((fmi2GetRealTYPE *)f)(c->inst, &vr, 1, &v); *out = v; }
     else if (type == T_BOOL) { fmi2Boolean v = 0; s = ((fmi2GetBooleanTYPE *)f)(c->inst, &vr, 1, &v); *out = v != 0; }
@@ -217,6 +226,7 @@ static int set_typed(fmu_block *B, int type, unsigned vr, double v) {
   fmu_fn f = type >= 0 && type < N_TYPES ? c->set_t[type] : NULL;
   int s = 3;
   if (!f) return 3;
+  *c->trace = N_FN + N_TYPES + type;
   if (c->version == 2) {
     if (type == T_F64) { fmi2Real w = v; return ((fmi2SetRealTYPE *)f)(c->inst, &vr, 1, &w); }
     if (type == T_BOOL) { fmi2Boolean w = v != 0.0; return ((fmi2SetBooleanTYPE *)f)(c->inst, &vr, 1, &w); }
@@ -236,8 +246,8 @@ static int event_iteration(fmu_block *B);
 static int enter_event_mode(fmu_block *B) {
   const fmu_config *c = &B->c;
   int s;
-  if (c->version == 3) s = ((fmi3EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
-  else s = ((fmi2EnterEventModeTYPE *)c->fn[F_ENTER_EVENT])(c->inst);
+  if (c->version == 3) s = ((fmi3EnterEventModeTYPE *)FN(c, F_ENTER_EVENT))(c->inst);
+  else s = ((fmi2EnterEventModeTYPE *)FN(c, F_ENTER_EVENT))(c->inst);
   if (BAD(s)) return fail(B, "enterEventMode", s);
   B->ct_mode = 0;
   return 0;
@@ -324,20 +334,20 @@ static int event_iteration(fmu_block *B) {
     if (c->version == 3) {
       fmi3Boolean a = fmi3False, b = fmi3False, nc = fmi3False, vc = fmi3False, d = fmi3False;
       fmi3Float64 tn = 0.0;
-      s = ((fmi3UpdateDiscreteStatesTYPE *)c->fn[F_UPDATE])(c->inst, &a, &b, &nc, &vc, &d, &tn);
+      s = ((fmi3UpdateDiscreteStatesTYPE *)FN(c, F_UPDATE))(c->inst, &a, &b, &nc, &vc, &d, &tn);
       need = a; term = b; defined = d; tnext = tn;
     } else {
       fmi2EventInfo info;
       memset(&info, 0, sizeof(info));
-      s = ((fmi2NewDiscreteStatesTYPE *)c->fn[F_UPDATE])(c->inst, &info);
+      s = ((fmi2NewDiscreteStatesTYPE *)FN(c, F_UPDATE))(c->inst, &info);
       need = info.newDiscreteStatesNeeded; term = info.terminateSimulation;
       defined = info.nextEventTimeDefined; tnext = info.nextEventTime;
     }
     if (BAD(s)) return fail(B, "updateDiscreteStates", s);
     B->next_event = defined ? tnext : INFINITY;
     if (term || !need) {   /* the FMU ends the run here (2: event_update returns COSIM_BLOCK_TERMINATE) */
-      if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
-      else s = ((fmi2EnterContinuousTimeModeTYPE *)c->fn[F_ENTER_CT])(c->inst);
+      if (c->version == 3) s = ((fmi3EnterContinuousTimeModeTYPE *)FN(c, F_ENTER_CT))(c->inst);
+      else s = ((fmi2EnterContinuousTimeModeTYPE *)FN(c, F_ENTER_CT))(c->inst);
       if (BAD(s)) return fail(B, "enterContinuousTimeMode", s);
       B->ct_mode = 1;   /* after terminate too: the last row's consistent initialisation evaluates the FMU */
       if (!term) return 0;
@@ -433,9 +443,9 @@ static int directional(fmu_block *B, const unsigned *known, int nu, double *sens
   const fmu_config *c = &B->c;
   double one = 1.0;
   if (c->version == 3)
-    return ((fmi3GetDirectionalDerivativeTYPE *)c->fn[F_DD])(c->inst, B->vr_unknown, (size_t)nu, known, 1,
+    return ((fmi3GetDirectionalDerivativeTYPE *)FN(c, F_DD))(c->inst, B->vr_unknown, (size_t)nu, known, 1,
                                                              &one, 1, sens, (size_t)nu);
-  return ((fmi2GetDirectionalDerivativeTYPE *)c->fn[F_DD])(c->inst, B->vr_unknown, (size_t)nu, known, 1,
+  return ((fmi2GetDirectionalDerivativeTYPE *)FN(c, F_DD))(c->inst, B->vr_unknown, (size_t)nu, known, 1,
                                                           &one, sens);
 }
 
@@ -507,8 +517,8 @@ static int events(void *self, double t, const double *x, const double *xp, doubl
   g[c->nz] = 1.0;   /* the time-event slot never crosses zero */
   if (c->nz == 0) return 0;
   if (set_point(B, t, x)) return -1;
-  if (c->version == 3) s = ((fmi3GetEventIndicatorsTYPE *)c->fn[F_GET_Z])(c->inst, g, (size_t)c->nz);
-  else s = ((fmi2GetEventIndicatorsTYPE *)c->fn[F_GET_Z])(c->inst, g, (size_t)c->nz);
+  if (c->version == 3) s = ((fmi3GetEventIndicatorsTYPE *)FN(c, F_GET_Z))(c->inst, g, (size_t)c->nz);
+  else s = ((fmi2GetEventIndicatorsTYPE *)FN(c, F_GET_Z))(c->inst, g, (size_t)c->nz);
   if (BAD(s)) return fail(B, "getEventIndicators", s);
   return 0;
 }
@@ -521,7 +531,7 @@ static int cs_step(fmu_block *B, double t, const double *x) {
   if (c->version == 3) {
     fmi3Boolean ev = fmi3False, term = fmi3False, early = fmi3False;
     fmi3Float64 last = 0.0;
-    s = ((fmi3DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi3True, &ev, &term, &early, &last);
+    s = ((fmi3DoStepTYPE *)FN(c, F_DOSTEP))(c->inst, t, c->h, fmi3True, &ev, &term, &early, &last);
     if (!BAD(s) && term) {   /* the run ends when this step does */
       snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation in doStep from "
                "t=%.17g (terminateSimulation)", t);
@@ -531,10 +541,10 @@ static int cs_step(fmu_block *B, double t, const double *x) {
       return -1;
     }
   } else {
-    s = ((fmi2DoStepTYPE *)c->fn[F_DOSTEP])(c->inst, t, c->h, fmi2True);
-    if (s == fmi2Discard && c->fn[F_BSTATUS]) {   /* FMI 2: Discard, and fmi2Terminated says if it ends the run */
+    s = ((fmi2DoStepTYPE *)FN(c, F_DOSTEP))(c->inst, t, c->h, fmi2True);
+    if (s == fmi2Discard && FN(c, F_BSTATUS)) {   /* FMI 2: Discard, and fmi2Terminated says if it ends the run */
       fmi2Boolean term = fmi2False;
-      if (((fmi2GetBooleanStatusTYPE *)c->fn[F_BSTATUS])(c->inst, fmi2Terminated, &term) == fmi2OK && term) {
+      if (((fmi2GetBooleanStatusTYPE *)FN(c, F_BSTATUS))(c->inst, fmi2Terminated, &term) == fmi2OK && term) {
         snprintf(B->message, sizeof(B->message), "the FMU asked to terminate the simulation in doStep from "
                  "t=%.17g (fmi2Terminated)", t);
         B->term_pending = 1;
@@ -585,10 +595,10 @@ static int set_parameters(fmu_block *B) {
       fmi3Int32 *v = (fmi3Int32 *)malloc(sizeof(fmi3Int32) * (size_t)c->n_pint);
       if (!v) return fail(B, "malloc", -1);
       for (i = 0; i < c->n_pint; i++) v[i] = c->pint[i];
-      s = ((fmi3SetInt32TYPE *)c->fn[F_SET_INT])(c->inst, c->vr_pint, (size_t)c->n_pint, v, (size_t)c->n_pint);
+      s = ((fmi3SetInt32TYPE *)FN(c, F_SET_INT))(c->inst, c->vr_pint, (size_t)c->n_pint, v, (size_t)c->n_pint);
       free(v);
     } else {
-      s = ((fmi2SetIntegerTYPE *)c->fn[F_SET_INT])(c->inst, c->vr_pint, (size_t)c->n_pint, c->pint);
+      s = ((fmi2SetIntegerTYPE *)FN(c, F_SET_INT))(c->inst, c->vr_pint, (size_t)c->n_pint, c->pint);
     }
     if (BAD(s)) return fail(B, "setting integer parameters", s);
   }
@@ -597,10 +607,10 @@ static int set_parameters(fmu_block *B) {
       fmi3Boolean *v = (fmi3Boolean *)malloc(sizeof(fmi3Boolean) * (size_t)c->n_pbool);
       if (!v) return fail(B, "malloc", -1);
       for (i = 0; i < c->n_pbool; i++) v[i] = c->pbool[i] != 0;
-      s = ((fmi3SetBooleanTYPE *)c->fn[F_SET_BOOL])(c->inst, c->vr_pbool, (size_t)c->n_pbool, v, (size_t)c->n_pbool);
+      s = ((fmi3SetBooleanTYPE *)FN(c, F_SET_BOOL))(c->inst, c->vr_pbool, (size_t)c->n_pbool, v, (size_t)c->n_pbool);
       free(v);
     } else {
-      s = ((fmi2SetBooleanTYPE *)c->fn[F_SET_BOOL])(c->inst, c->vr_pbool, (size_t)c->n_pbool, c->pbool);
+      s = ((fmi2SetBooleanTYPE *)FN(c, F_SET_BOOL))(c->inst, c->vr_pbool, (size_t)c->n_pbool, c->pbool);
     }
     if (BAD(s)) return fail(B, "setting Boolean parameters", s);
   }
@@ -632,27 +642,27 @@ static int start(void *self, double t0, double *x, int *changed) {
   B->tin_known = 0;
   B->ct_mode = 0;
   B->term_pending = 0;
-  if (c->version == 3) s = ((fmi3ResetTYPE *)c->fn[F_RESET])(c->inst);
-  else s = ((fmi2ResetTYPE *)c->fn[F_RESET])(c->inst);
+  if (c->version == 3) s = ((fmi3ResetTYPE *)FN(c, F_RESET))(c->inst);
+  else s = ((fmi2ResetTYPE *)FN(c, F_RESET))(c->inst);
   if (BAD(s)) return fail(B, "reset", s);
   if (set_parameters(B)) return -1;
   if (BAD(s = set_real(B, c->vr_hold, c->n_hold, c->hold))) return fail(B, "setting the unwired inputs", s);
   if (c->version == 3) {
-    s = ((fmi3EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst, c->tol_defined ? fmi3True : fmi3False,
+    s = ((fmi3EnterInitializationModeTYPE *)FN(c, F_ENTER_INIT))(c->inst, c->tol_defined ? fmi3True : fmi3False,
                                                                 c->tol, t0, c->stop_defined ? fmi3True : fmi3False,
                                                                 c->t_stop);
   } else {
-    s = ((fmi2SetupExperimentTYPE *)c->fn[F_SETUP])(c->inst, c->tol_defined ? fmi2True : fmi2False, c->tol, t0,
+    s = ((fmi2SetupExperimentTYPE *)FN(c, F_SETUP))(c->inst, c->tol_defined ? fmi2True : fmi2False, c->tol, t0,
                                                     c->stop_defined ? fmi2True : fmi2False, c->t_stop);
     if (BAD(s)) return fail(B, "setupExperiment", s);
-    s = ((fmi2EnterInitializationModeTYPE *)c->fn[F_ENTER_INIT])(c->inst);
+    s = ((fmi2EnterInitializationModeTYPE *)FN(c, F_ENTER_INIT))(c->inst);
   }
   if (BAD(s)) return fail(B, "enterInitializationMode", s);
   if (inputs(B, x)) return -1;
   if (!c->cs && c->nalg && BAD(s = set_algebraics(B, x)))
     return fail(B, "setting the algebraic variables", s);
-  if (c->version == 3) s = ((fmi3ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
-  else s = ((fmi2ExitInitializationModeTYPE *)c->fn[F_EXIT_INIT])(c->inst);
+  if (c->version == 3) s = ((fmi3ExitInitializationModeTYPE *)FN(c, F_EXIT_INIT))(c->inst);
+  else s = ((fmi2ExitInitializationModeTYPE *)FN(c, F_EXIT_INIT))(c->inst);
   if (BAD(s)) return fail(B, "exitInitializationMode", s);
   if (c->time_row) x[NR(c) - 1] = t0;
   if (c->cs ? start_cs(B, t0, x) : (event_iteration(B) || read_back(B, x))) return -1;
@@ -860,6 +870,7 @@ cosim_block *cosim_fmu_block_create(const fmu_config *cfg) {
   B = (fmu_block *)calloc(1, sizeof(fmu_block));
   if (!blk || !B) { free(blk); free(B); return NULL; }
   B->c = *cfg;
+  if (!B->c.trace) B->c.trace = &B->own_trace;
   if (block_fill(B, cfg) != 0) { destroy(B); free(blk); return NULL; }
   block_interface(B, blk);
   return blk;

@@ -56,7 +56,7 @@ class Config(ctypes.Structure):
                 ("ntout", _I), ("ntin", _I), ("vr_tout", _P), ("vr_tin", _P),
                 ("tout_type", _P), ("tout_disc", _P), ("tin_type", _P), ("tin_disc", _P),
                 ("get_t", _V * len(TYPES)), ("set_t", _V * len(TYPES)),
-                ("stop_defined", _I), ("t_stop", ctypes.c_double), ("time_row", _I)]
+                ("stop_defined", _I), ("t_stop", ctypes.c_double), ("time_row", _I), ("trace", _P)]
 
 
 def typed_function(version: int, kind: str, code: int) -> str | None:
@@ -76,32 +76,38 @@ def fmi_include_dir() -> Path:
     return d
 
 
-@functools.lru_cache(maxsize=1)
-def library() -> ctypes.CDLL:
-    """The compiled adapter (built on first use, cached by the hash of its sources)."""
+def compiled(name: str, source: Path, headers: list[Path], includes: list[Path]) -> Path:
+    """The shared library of ``source`` (built on first use, cached by the hash of its sources)."""
     cc = compiler()
     if cc is None:
         raise FmuError("the native FMU adapter needs a C compiler (gcc or $COSIM_CC)")
-    inc = fmi_include_dir()
-    sources = [HERE / "me_block.c", NATIVE / "cosim_model.h", inc / "fmi2FunctionTypes.h", inc / "fmi3FunctionTypes.h"]
-    key = hashlib.sha256(b"".join(p.read_bytes() for p in sources) + cc.encode()).hexdigest()[:20]
+    key = hashlib.sha256(b"".join(p.read_bytes() for p in (source, *headers)) + cc.encode()).hexdigest()[:20]
     cdir = cache_dir()
     try:
         cdir.mkdir(parents=True, exist_ok=True)
         probe = cdir
     except OSError:
         probe = Path(tempfile.mkdtemp(prefix="cosim-fmu-"))
-    so = probe / f"cosim_fmu_block_{key}.so"
+    so = probe / f"{name}_{key}.so"
     if not so.exists():
-        fd, tmp = tempfile.mkstemp(prefix=".fmu-block-", suffix=".so", dir=probe)
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}-", suffix=".so", dir=probe)
         os.close(fd)
         cmd = [cc, "-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-ffp-contract=off",
-               f"-I{NATIVE}", f"-I{inc}", "-o", tmp, str(HERE / "me_block.c"), "-lm"]
+               *[f"-I{d}" for d in includes], "-o", tmp, str(source), "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
         if proc.returncode != 0:
             os.unlink(tmp)
             raise FmuError("cannot compile the native FMU adapter:\n" + " ".join(cmd) + "\n" + proc.stderr)
         os.replace(tmp, so)
+    return so
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> ctypes.CDLL:
+    """The compiled adapter me_block.c."""
+    inc = fmi_include_dir()
+    so = compiled("cosim_fmu_block", HERE / "me_block.c",
+                  [NATIVE / "cosim_model.h", inc / "fmi2FunctionTypes.h", inc / "fmi3FunctionTypes.h"], [NATIVE, inc])
     lib = ctypes.CDLL(str(so))
     lib.cosim_fmu_sizeof_block.restype = ctypes.c_int
     if lib.cosim_fmu_sizeof_block() != ctypes.sizeof(_Block):
@@ -120,9 +126,19 @@ def function_address(dll, name: str | None) -> int:
         return 0
 
 
-def create(layout, fmu, version: int, keep: dict) -> int:
+def call_names(version: int) -> list[str]:
+    """The FMI function of each index me_block.c's trace writes (FUNCTIONS, then the typed getters
+    and setters)."""
+    names = [(n3 if version == 3 else n2) or "?" for n3, n2 in FUNCTIONS]
+    for kind in ("Get", "Set"):
+        names += [typed_function(version, kind, code) or "?" for code in range(len(TYPES))]
+    return names
+
+
+def create(layout, fmu, version: int, keep: dict, trace: int = 0) -> int:
     """A cosim_block for the instance ``fmu`` (fmpy object: .dll, .component) with ``layout``
-    (cosim.fmi.importer.component.Layout); arrays are kept alive in ``keep``; returns its address."""
+    (cosim.fmi.importer.component.Layout); arrays are kept alive in ``keep``; ``trace``: the address
+    of the word the index of each FMI call is written to (0: the block's own); returns its address."""
     lib = library()
 
     def u32(name, values):
@@ -165,6 +181,7 @@ def create(layout, fmu, version: int, keep: dict) -> int:
         cfg.set_t[code] = function_address(fmu.dll, typed_function(version, "Set", code))
     cfg.stop_defined, cfg.t_stop = int(L.stop_time is not None), L.stop_time or 0.0
     cfg.time_row = int(L.time_row)
+    cfg.trace = trace or None
     ptr = lib.cosim_fmu_block_create(ctypes.byref(cfg))
     if not ptr:
         missing = [n3 if version == 3 else n2 for n3, n2 in FUNCTIONS if (n3 if version == 3 else n2)
