@@ -402,11 +402,12 @@ def _record(setup: _Setup, chunk: dict, values) -> None:
 
 def _check_limits(status, message, wall0, max_wall):
     """(status, message) after a chunk: the wall-clock limit or a stop request end a running run."""
-    # a block stopped by the limit or the signal (an isolated FMU's hung call) counts as stopped
-    stoppable = status in (0, BLOCK_FAILED)
+    # a run that failed once the limit or a signal came counts as stopped: an isolated FMU's hung
+    # call is killed then (cosim.solver.blocks.call_limits) and the block fails
+    stoppable = status == 0 or status == BLOCK_FAILED or status < 0
     if max_wall is not None and time.perf_counter() - wall0 > max_wall and stoppable:
         status, message = STOP_WALL, "" if status else f"wall-clock limit of {max_wall:g} s reached"
-    if _stop.is_set() and status in (0, BLOCK_FAILED):
+    elif _stop.is_set() and stoppable:
         _stop.clear()   # acted on
         status, message = STOP_INTERRUPT, "" if status else "interrupted"
     return status, message

@@ -119,6 +119,8 @@ MODELS = {
                    ("stop_at", 4, "Integer", "parameter", "fixed", "exact", 0, "", None)],
         deps={2: [1], 1: []}, units={"1/s": ({"s": -1}, 1.0)}),
 }
+# Van der Pol with a fault compiled in (hostile.c; build(..., defines={"HOSTILE": kind, "AFTER": n}))
+MODELS["hostile"] = dict(MODELS["vanderpol"], source="hostile")
 
 #: FMI 3 types FMI 2 lacks: such variables are left out of an FMI 2 description
 FMI3_ONLY = ("Float32", "Int8", "UInt8", "Int16", "UInt16", "UInt32", "Int64", "UInt64")
@@ -273,7 +275,7 @@ def stubs(version: int, source: str) -> str:
 
 
 def build(model: str, version: int, folder: str | Path, identifier: str | None = None, dd: bool | None = None,
-          interfaces=("ModelExchange", "CoSimulation")) -> Path:
+          interfaces=("ModelExchange", "CoSimulation"), defines: dict | None = None) -> Path:
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     identifier = identifier or f"{model}{version}"
@@ -283,7 +285,8 @@ def build(model: str, version: int, folder: str | Path, identifier: str | None =
     stub.write_text(stubs(version, source))
     so = folder / f"{identifier}.so"
     cmd = ["gcc", "-O2", "-fPIC", "-shared", "-std=gnu2x", f"-DFMI_VERSION={version}", f"-I{HERE}",
-           f"-I{include_dir()}", "-fvisibility=hidden", "-o", str(so), str(src), str(stub), "-lm"]
+           f"-I{include_dir()}", "-fvisibility=hidden", *[f"-D{k}={v}" for k, v in (defines or {}).items()],
+           "-o", str(so), str(src), str(stub), "-lm"]
     subprocess.run(cmd, check=True, capture_output=True, text=True)
     platform = "x86_64-linux" if version == 3 else "linux64"
     fmu = folder / f"{identifier}.fmu"

@@ -58,6 +58,18 @@ static Model *create(int cs) {
 #define MODEL_SET_INT_OK(m, vr) 1   /* a model may refuse an integer set in the wrong mode */
 #endif
 
+/* hooks of the hostile FMUs (hostile.c): code run on entry to instantiate, to the derivative call
+   and to a Co-Simulation step */
+#ifndef HOOK_INSTANTIATE
+#define HOOK_INSTANTIATE() ((void)0)
+#endif
+#ifndef HOOK_DERIVATIVES
+#define HOOK_DERIVATIVES() ((void)0)
+#endif
+#ifndef HOOK_DOSTEP
+#define HOOK_DOSTEP() ((void)0)
+#endif
+
 #ifndef MODEL_FAILS
 #define MODEL_FAILS(m) 0   /* a model may declare a condition under which its getters return Error */
 #endif
@@ -245,6 +257,7 @@ fmi3Status fmi3SetDebugLogging(fmi3Instance c, fmi3Boolean on, size_t n, const f
 fmi3Instance fmi3InstantiateModelExchange(fmi3String name, fmi3String token, fmi3String res, fmi3Boolean vis,
                                           fmi3Boolean log, fmi3InstanceEnvironment env, fmi3LogMessageCallback cb) {
   (void)name; (void)res; (void)vis; (void)log; (void)env; (void)cb;
+  HOOK_INSTANTIATE();
   if (!token || strcmp(token, TOKEN) != 0) return NULL;
   return create(0);
 }
@@ -254,6 +267,7 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String name, fmi3String token, fmi3
                                          fmi3LogMessageCallback cb, fmi3IntermediateUpdateCallback iu) {
   (void)name; (void)res; (void)vis; (void)log; (void)em; (void)early; (void)req; (void)nreq; (void)env;
   (void)cb; (void)iu;
+  HOOK_INSTANTIATE();
   if (!token || strcmp(token, TOKEN) != 0) return NULL;
   return create(1);
 }
@@ -338,6 +352,7 @@ fmi3Status fmi3SetContinuousStates(fmi3Instance c, const fmi3Float64 x[], size_t
   return fmi3OK;
 }
 fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance c, fmi3Float64 dx[], size_t n) {
+  HOOK_DERIVATIVES();
   get_derivatives((Model *)c, dx, n);
   return MODEL_FAILS((Model *)c) ? fmi3Error : fmi3OK;
 }
@@ -361,6 +376,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance c) { ((Model *)c)->mode = 4; return fm
 fmi3Status fmi3DoStep(fmi3Instance c, fmi3Float64 t, fmi3Float64 h, fmi3Boolean np, fmi3Boolean *ev,
                       fmi3Boolean *term, fmi3Boolean *early, fmi3Float64 *last) {
   Model *m = (Model *)c;
+  HOOK_DOSTEP();
   (void)np;
   if (fabs(t - m->r[0]) > 1e-9 * (1.0 + fabs(t))) return fmi3Error;
   do_step(m, t, h);
@@ -379,6 +395,7 @@ fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const 
 fmi2Component fmi2Instantiate(fmi2String name, fmi2Type type, fmi2String guid, fmi2String res,
                               const fmi2CallbackFunctions *f, fmi2Boolean vis, fmi2Boolean log) {
   (void)name; (void)res; (void)f; (void)vis; (void)log;
+  HOOK_INSTANTIATE();
   if (!guid || strcmp(guid, TOKEN) != 0) return NULL;
   return create(type == fmi2CoSimulation);
 }
@@ -457,6 +474,7 @@ fmi2Status fmi2SetContinuousStates(fmi2Component c, const fmi2Real x[], size_t n
   return fmi2OK;
 }
 fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real dx[], size_t n) {
+  HOOK_DERIVATIVES();
   get_derivatives((Model *)c, dx, n);
   return MODEL_FAILS((Model *)c) ? fmi2Error : fmi2OK;
 }
@@ -475,6 +493,7 @@ fmi2Status fmi2GetNominalsOfContinuousStates(fmi2Component c, fmi2Real x[], size
   return fmi2OK;
 }
 fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean np) {
+  HOOK_DOSTEP();
   Model *m = (Model *)c;
   (void)np;
   if (fabs(t - m->r[0]) > 1e-9 * (1.0 + fabs(t))) return fmi2Error;

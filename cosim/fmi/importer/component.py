@@ -452,7 +452,7 @@ class FmuComponent(ExternalBlock):
     def _isolated_spec(self, rows, deps, number, L, tmp):
         """The block in a worker process: the driver calls isolation.c's proxy."""
         nr, nd = len(rows), len(deps)
-        label = f"FMU '{self.name}' ({self.info.path.name})"
+        label = f"FMU '{self.name}' ({self.info.path.name})"   # the messages' subject
         try:
             extract(self.info, tmp)
             w = worker.Worker(dict(folder=tmp, instance=self._where(tmp), layout=L, version=self.info.fmi_version),

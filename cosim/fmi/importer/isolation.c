@@ -92,23 +92,35 @@ static const char *call_name(const iso_proxy *P, char *buf, size_t n) {
   return "the adapter, outside any FMI call";
 }
 
+static const char *signal_name(int sig) {
+  switch (sig) {
+  case SIGSEGV: return "SIGSEGV";
+  case SIGBUS: return "SIGBUS";
+  case SIGABRT: return "SIGABRT";
+  case SIGFPE: return "SIGFPE";
+  case SIGILL: return "SIGILL";
+  case SIGKILL: return "SIGKILL";
+  case SIGTERM: return "SIGTERM";
+  default: return "signal";
+  }
+}
+
+/* the worker is gone (or is killed, why != NULL): the block's message says how, in which call */
 static void end_worker(iso_proxy *P, const char *why) {
-  char buf[80], status[160];
+  char buf[80], status[96];
   int st = 0;
   const char *fn = call_name(P, buf, sizeof(buf));
   int cmd = P->shm->cmd;
   if (why) kill(P->pid, SIGKILL);
-  if (!P->reaped && waitpid(P->pid, &st, 0) == P->pid) {
-    P->reaped = 1;
-    if (why) snprintf(status, sizeof(status), "%s (its process was killed)", why);
-    else if (WIFSIGNALED(st)) snprintf(status, sizeof(status), "crashed: signal %d (%s)", WTERMSIG(st), strsignal(WTERMSIG(st)));
-    else if (WIFEXITED(st)) snprintf(status, sizeof(status), "exited with status %d", WEXITSTATUS(st));
-    else snprintf(status, sizeof(status), "ended");
-  } else {
-    snprintf(status, sizeof(status), "%s", why ? why : "ended");
-  }
-  snprintf(P->message, sizeof(P->message), "%s: the FMU's code %s in %s (cosim's %s call at t = %.9g s)",
-           P->name, status, fn, cmd > 0 && cmd <= C_QUIT ? CMD_NAMES[cmd] : "?", P->shm->t);
+  if (why) snprintf(status, sizeof(status), "%s", why);
+  else if (!P->reaped && waitpid(P->pid, &st, 0) == P->pid && WIFSIGNALED(st))
+    snprintf(status, sizeof(status), "crashed (%s, signal %d)", signal_name(WTERMSIG(st)), WTERMSIG(st));
+  else if (WIFEXITED(st)) snprintf(status, sizeof(status), "exited (status %d)", WEXITSTATUS(st));
+  else snprintf(status, sizeof(status), "ended");
+  if (why) waitpid(P->pid, &st, 0);
+  P->reaped = 1;
+  snprintf(P->message, sizeof(P->message), "%s %s in %s (%s, t = %.9g s)", P->name, status, fn,
+           cmd > 0 && cmd <= C_QUIT ? CMD_NAMES[cmd] : "?", P->shm->t);
   P->dead = 1;
 }
 
@@ -129,11 +141,11 @@ static int wait_answer(iso_proxy *P) {
     char c;
     if (r < 0 && errno == EINTR) continue;
     if (r == 0) {
-      end_worker(P, "did not return before the wall-clock limit (--max-wall)");
+      end_worker(P, "was killed at the wall-clock limit (--max-wall)");
       return 1;
     }
     if (r > 0 && cosim_iso_wakeup_fd >= 0 && (fds[1].revents & POLLIN) && interrupted()) {
-      end_worker(P, "was interrupted (SIGINT/SIGTERM)");
+      end_worker(P, "was killed: interrupted (SIGINT/SIGTERM)");
       return 1;
     }
     if (r > 0 && fds[0].revents) {

@@ -150,7 +150,7 @@ class Worker:
         self.proc.wait()
         status = _status(self.proc.returncode, time.monotonic() > end)
         self.close()
-        raise FmuCrash(f"{self.label}: the FMU's code {status} in {call}, before the run started")
+        raise FmuCrash(f"{self.label} {status} in {call}, before the run started")
 
     def proxy(self, n_rows: int, n_dep: int, version: int):
         """The proxy cosim_block's address (the driver calls it; its free() asks the worker to quit)."""
@@ -194,10 +194,10 @@ def _header(address: int) -> _Header:
 
 def _status(code: int | None, hung: bool) -> str:
     if hung:
-        return f"did not return within {SETUP_SECONDS:g} s (its process was killed)"
+        return f"was killed: no answer within {SETUP_SECONDS:g} s"
     if code is not None and code < 0:
-        return f"crashed: signal {-code} ({signal.Signals(-code).name})"
-    return f"exited with status {code}"
+        return f"crashed ({signal.Signals(-code).name}, signal {-code})"
+    return f"exited (status {code})"
 
 
 class PythonProxy:
