@@ -17,6 +17,7 @@ import math
 import os
 import pickle
 import select
+import shutil
 import signal
 import subprocess
 import sys
@@ -287,7 +288,8 @@ def _serve(argv: list[str]) -> int:
     size = os.fstat(fd).st_size
     shm = lib.cosim_iso_map(fd, size)
     hdr = _header(shm)
-    if not lib.cosim_iso_guard(setup["folder"].encode(), parent):
+    if not lib.cosim_iso_guard(setup["folder"].encode(), parent):   # the parent is gone already
+        shutil.rmtree(setup["folder"], ignore_errors=True)
         return 1
     reply, state = _build(setup, hdr, lib, shm)
     msg = pickle.dumps(reply).hex().encode()
@@ -299,6 +301,8 @@ def _serve(argv: list[str]) -> int:
         return 0
     callback = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_int)(functools.partial(_python_call, state, hdr, shm, lib))
     lib.cosim_iso_serve(state["struct"], shm, cmd_r, resp_w, ctypes.cast(callback, ctypes.c_void_p))
+    if os.getppid() != parent:   # the parent died (its pipe closed): nobody else removes the folder
+        shutil.rmtree(setup["folder"], ignore_errors=True)
     return 0
 
 
