@@ -466,7 +466,7 @@ class FmuComponent(ExternalBlock):
             _release_worker(w, tmp)
             raise
         spec = self._spec(ptr, rows, deps, number, L, {"worker": w}, worker.library())
-        spec.python = worker.PythonProxy(spec._struct, nr, nd, int(spec._struct.n_ev), True)
+        spec.python = worker.PythonProxy(spec._struct, L, nr, nd, int(spec._struct.n_ev))
         weakref.finalize(spec, _release_worker, w, tmp)
         return spec
 

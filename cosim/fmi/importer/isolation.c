@@ -172,9 +172,7 @@ static int round_trip(iso_proxy *P, int cmd, int path) {
     }
   }
   if (wait_answer(P)) return 1;
-  if (P->shm->rc != 0 && P->shm->rc != R_NO_JACOBIAN && P->shm->rc != COSIM_BLOCK_TERMINATE)
-    snprintf(P->message, sizeof(P->message), "%.*s", MSG, P->shm->message);
-  else if (P->shm->rc == COSIM_BLOCK_TERMINATE)
+  if (P->shm->rc != 0 && P->shm->rc != R_NO_JACOBIAN)   /* a failure or a terminate: the worker says why */
     snprintf(P->message, sizeof(P->message), "%.*s", MSG, P->shm->message);
   return P->shm->rc;
 }

@@ -204,9 +204,9 @@ def _status(code: int | None, hung: bool) -> str:
 class PythonProxy:
     """The reference backend's twin of the proxy: the worker answers with its FmpyBlock."""
 
-    def __init__(self, struct, n_rows: int, n_dep: int, n_ev: int, has_python_jacobian: bool):
+    def __init__(self, struct, layout, n_rows: int, n_dep: int, n_ev: int):
         self.s, self.nr, self.nd, self.nev = struct, n_rows, n_dep, n_ev
-        self.has_jac = has_python_jacobian
+        self.L = layout   # as FmpyBlock's
         self.lib = library()
 
     def _call(self, cmd, t, x, xp=None, cj=0.0, n_out=0):
@@ -234,8 +234,6 @@ class PythonProxy:
         return out
 
     def jacobian(self, t, x, xp, cj):
-        if not self.has_jac:
-            return None
         rc, out, _, _ = self._call(C_JACOBIAN, t, x, xp, cj, n_out=self.nr * self.nd)
         self._check(rc)
         return None if rc == R_NO_JACOBIAN else out.reshape((self.nr, self.nd), order="F")
