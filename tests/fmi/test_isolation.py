@@ -72,11 +72,16 @@ def _cli(tmp_path, fmu_path, extra="", args=(), interrupt_after=None):
     cmd = [sys.executable, "-m", "cosim", "run", "s.toml", "-o", "r.nc", "--no-plot", *args]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
     if interrupt_after is not None:
-        assert _wait_for(lambda: _workers(proc.pid), 120)
+        assert _wait_for(lambda: _solving(tmp_path), 300)
         time.sleep(interrupt_after)
         proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=300)
     return proc.returncode, err, tmpdir
+
+
+def _solving(folder: Path) -> bool:
+    """The run writes its rows (its temporary results file exists): the worker is set up."""
+    return any(p.name.startswith("r.nc") for p in folder.iterdir())
 
 
 def _workers(pid: int) -> list[int]:
@@ -149,7 +154,7 @@ def test_a_fault_mid_run_keeps_the_rows_computed_before_it(built, tmp_path, clea
 
 
 def test_sigint_stops_a_hung_call_with_exit_130(built, tmp_path, clean_rows):
-    rc, err, tmpdir = _cli(tmp_path, built["sleep_in_derivatives"], interrupt_after=4.0)
+    rc, err, tmpdir = _cli(tmp_path, built["sleep_in_derivatives"], interrupt_after=2.0)
     assert rc == 130, err
     assert "Traceback" not in err
     assert "was killed: interrupted (SIGINT/SIGTERM) in fmi3GetContinuousStateDerivatives" in err
@@ -174,10 +179,10 @@ def test_the_worker_dies_with_its_parent_and_removes_the_folder(built, tmp_path)
     (tmp_path / "s.toml").write_text(SCENE.format(path=built["sleep_in_derivatives"], extra=""))
     proc = subprocess.Popen([sys.executable, "-m", "cosim", "run", "s.toml", "-o", "r.nc", "--no-plot"], cwd=tmp_path,
                             env={**os.environ, "TMPDIR": str(tmpdir)}, stderr=subprocess.DEVNULL)
-    assert _wait_for(lambda: _workers(proc.pid), 120)
+    assert _wait_for(lambda: _solving(tmp_path), 300)
     worker = _workers(proc.pid)[0]
     assert [p.name.startswith("cosim-fmu-") for p in tmpdir.iterdir()] == [True]
-    time.sleep(4.0)   # into the sleep(1000)
+    time.sleep(2.0)   # into the sleep(1000)
     proc.kill()
     proc.wait()
     assert _wait_for(lambda: not Path(f"/proc/{worker}").exists() or

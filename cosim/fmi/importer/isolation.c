@@ -124,11 +124,14 @@ static void end_worker(iso_proxy *P, const char *why) {
   P->dead = 1;
 }
 
+/* Python writes the number of every signal it handles to its wakeup fd: SIGINT or SIGTERM among them */
 static int interrupted(void) {
-  char buf[64];
+  unsigned char buf[64];
+  ssize_t n, k;
   int seen = 0;
   if (cosim_iso_wakeup_fd < 0) return 0;
-  while (read(cosim_iso_wakeup_fd, buf, sizeof(buf)) > 0) seen = 1;   /* non-blocking: drained */
+  while ((n = read(cosim_iso_wakeup_fd, buf, sizeof(buf))) > 0)   /* non-blocking: drained */
+    for (k = 0; k < n; k++) seen |= buf[k] == SIGINT || buf[k] == SIGTERM;
   return seen;
 }
 

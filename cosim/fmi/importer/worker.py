@@ -120,7 +120,13 @@ class Worker:
             for f in (fd, cmd_r, resp_w):
                 os.close(f)
         self.cmd_w, self.resp_r = cmd_w, resp_r
-        self.reply = self._setup(setup)
+        try:
+            self.reply = self._setup(setup)
+        except BaseException:   # a refusal, a crash, or Ctrl-C while the FMU loads: no worker left behind
+            if self.proc.poll() is None:
+                self.proc.kill()
+            self.close()
+            raise
 
     def _setup(self, setup: dict) -> dict:
         """Hand the worker its FMU; its reply (sizes, flags), or FmuCrash / FmuError."""
