@@ -11,6 +11,8 @@ the slow reference backend). The results of the two are checked to be bitwise eq
 from __future__ import annotations
 
 import argparse
+import ctypes
+import os
 import statistics
 import sys
 import tempfile
@@ -18,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cosim.fmi.importer import worker
 from cosim.io import scene as scene_io
 from cosim.solver.simulate import build, run
 
@@ -70,18 +73,22 @@ def measure(pair: dict, backend: str, repeats: int) -> dict:
     last = {}
     for k, sc in pair.items():
         run(sc, system=systems[k], backend=backend)   # warm-up
+    trips = ctypes.c_long.in_dll(worker.library(), "cosim_iso_round_trips")
     for _ in range(repeats):
         for k, sc in pair.items():
+            before = trips.value
             last[k] = run(sc, system=systems[k], backend=backend)
             walls[k].append(last[k].attrs["stats"]["solve_time"])
+            if k == "process":
+                n_trips = trips.value - before
     a, b = last["inline"], last["process"]
     same = all(np.array_equal(x.data, y.data) for x, y in zip(a.variables, b.variables)) and np.array_equal(a.time,
                                                                                                           b.time)
     st = a.attrs["stats"]
     calls = st["res_evals"] + (st.get("lin_res_evals") or 0)
     med = {k: statistics.median(v) for k, v in walls.items()}
-    return {"steps": st["steps"], "res": calls, "same": same, "inline": 1e6 * med["inline"] / calls,
-            "process": 1e6 * med["process"] / calls, "extra": 1e6 * (med["process"] - med["inline"]) / calls}
+    return {"steps": st["steps"], "res": calls, "trips": n_trips, "same": same, "inline": 1e6 * med["inline"] / calls,
+            "process": 1e6 * med["process"] / calls, "extra": 1e6 * (med["process"] - med["inline"]) / n_trips}
 
 
 def main(argv=None) -> list[dict]:
@@ -94,12 +101,13 @@ def main(argv=None) -> list[dict]:
         for backend in ("native", "reference"):
             n = args.repeats if backend == "native" else max(1, args.repeats // 3)
             rows.append({"fmu": label, "backend": backend, "runs": n, **measure(pair, backend, n)})
-    print("| FMU | backend | runs | steps | residual calls | µs/residual inline | µs/residual worker | "
-          "extra µs per residual | bitwise equal |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| FMU | backend | runs | steps | residual calls | block calls to the worker | µs/residual inline | "
+          "µs/residual worker | extra µs per block call | bitwise equal |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['fmu']} | {r['backend']} | {r['runs']} | {r['steps']} | {r['res']} | {r['inline']:.2f} | "
-              f"{r['process']:.2f} | {r['extra']:.2f} | {'yes' if r['same'] else 'NO'} |")
+        print(f"| {r['fmu']} | {r['backend']} | {r['runs']} | {r['steps']} | {r['res']} | {r['trips']} | "
+              f"{r['inline']:.2f} | {r['process']:.2f} | {r['extra']:.1f} | {'yes' if r['same'] else 'NO'} |")
+    print(f"\nload average while measured: {', '.join(f'{x:.1f}' for x in os.getloadavg())} on {os.cpu_count()} cores")
     return rows
 
 

@@ -59,6 +59,7 @@ void *cosim_iso_map(int fd, size_t size) {
 /* ---- limits shared by every proxy of the process (set around a run by worker.py) ---- */
 double cosim_iso_deadline = INFINITY;   /* CLOCK_MONOTONIC seconds */
 int cosim_iso_wakeup_fd = -1;           /* Python's signal wakeup fd (read end), -1 none */
+long cosim_iso_round_trips = 0;         /* calls answered by workers (benchmarks/fmu_isolation.py) */
 
 static double now(void) {
   struct timespec ts;
@@ -175,6 +176,7 @@ static int round_trip(iso_proxy *P, int cmd, int path) {
     }
   }
   if (wait_answer(P)) return 1;
+  cosim_iso_round_trips++;
   if (P->shm->rc != 0 && P->shm->rc != R_NO_JACOBIAN)   /* a failure or a terminate: the worker says why */
     snprintf(P->message, sizeof(P->message), "%.*s", MSG, P->shm->message);
   return P->shm->rc;
