@@ -30,6 +30,8 @@ from cosim.core.errors import Interrupted, SceneError, SolverError
 from cosim.io.files import OutputError
 from cosim.solver.native import build as native_build
 from cosim.solver.problem import Problem, make_problem
+from cosim.solver.abi import BLOCK_FAILED
+from cosim.solver.blocks import call_limits
 from cosim.io.records import ComponentColumns, RunResult, VariableRecord, VariableSpec
 
 BACKENDS = ("native", "reference")
@@ -384,26 +386,29 @@ def _advance(setup: _Setup, limit, progress):
     status, message, t_integrate, t_now = 0, "", 0.0, problem.t0
     t0 = time.perf_counter()
     _running.set()      # a stop requested during another run's last chunk stops this one: it was not lost
+    # an isolated FMU's call that hangs is stopped by the deadline or a signal (cosim.solver.blocks)
+    deadline = None if limit is None else time.monotonic() + limit.remaining()
     try:
-        status = session.start(system.z0, np.zeros(system.n), system.mode0)
-        rows = _chunk_rows(system.n)
-        while status == 0:
-            ta = time.perf_counter()
-            chunk = session.advance(rows)
-            t_integrate += time.perf_counter() - ta
-            status = chunk["status"]
-            values = None
-            if len(chunk["t"]):
-                t_now = float(chunk["t"][-1])
-                values = _chunk_values(setup, chunk)
-            try:
-                _record(setup, chunk, values)
-            except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
-                status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
-                break
-            if progress is not None:
-                progress(t_now, problem.t_end)
-            status, message = _check_limits(status, message, limit)
+        with call_limits(deadline):
+            status = session.start(system.z0, np.zeros(system.n), system.mode0)
+            rows = _chunk_rows(system.n)
+            while status == 0:
+                ta = time.perf_counter()
+                chunk = session.advance(rows)
+                t_integrate += time.perf_counter() - ta
+                status = chunk["status"]
+                values = None
+                if len(chunk["t"]):
+                    t_now = float(chunk["t"][-1])
+                    values = _chunk_values(setup, chunk)
+                try:
+                    _record(setup, chunk, values)
+                except (OSError, RuntimeError) as exc:   # a full disk, a vanished folder, an HDF5 error
+                    status, message = STOP_WRITE, f"cannot write the results ({exc}; is the disk full?)"
+                    break
+                if progress is not None:
+                    progress(t_now, problem.t_end)
+                status, message = _check_limits(status, message, limit)
     except KeyboardInterrupt:
         status, message = STOP_INTERRUPT, "interrupted"
     finally:
@@ -432,11 +437,14 @@ def _record(setup: _Setup, chunk: dict, values) -> None:
 
 def _check_limits(status, message, limit):
     """(status, message) after a chunk: the wall-clock limit or a stop request end a running run."""
-    if limit is not None and limit.expired() and status == 0:
-        status, message = STOP_WALL, f"wall-clock limit of {limit.seconds:g} s reached"
-    if _stop.is_set() and status == 0:
+    # a run that failed once the limit or a signal came counts as stopped: an isolated FMU's hung
+    # call is killed then (cosim.solver.blocks.call_limits) and the block fails
+    stoppable = status == 0 or status == BLOCK_FAILED or status < 0
+    if limit is not None and limit.expired() and stoppable:
+        status, message = STOP_WALL, "" if status else f"wall-clock limit of {limit.seconds:g} s reached"
+    elif _stop.is_set() and stoppable:
         _stop.clear()   # acted on
-        status, message = STOP_INTERRUPT, "interrupted"
+        status, message = STOP_INTERRUPT, "" if status else "interrupted"
     return status, message
 
 

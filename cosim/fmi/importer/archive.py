@@ -110,6 +110,7 @@ class FmuInfo:
     default_experiment: tuple[float | None, float | None, float | None] = (None, None, None)
     by_vr: dict[int, Variable] = field(default_factory=dict)
     by_name: dict[str, Variable] = field(default_factory=dict)
+    generation_tool: str = ""   # the description's generationTool (cosim's exports say "cosim X.Y")
 
     def __post_init__(self):
         self.by_vr = {v.vr: v for v in self.variables if v.is_real}
@@ -427,7 +428,8 @@ def inspect(path: str | os.PathLike, needs_binary: bool = True) -> FmuInfo:
         token = root.get("guid" if version == 2 else "instantiationToken", "")
         info = FmuInfo(path, version, root.get("modelName", ""), token, interfaces, variables, units,
                        states, outputs, n_ev, deps, dae, tol, indicator_vrs=indicators,
-                       default_experiment=_default_experiment(root))
+                       default_experiment=_default_experiment(root),
+                       generation_tool=root.get("generationTool", ""))
     vrs = {v.vr for v in variables if v.is_real}
     for s, d in states:
         if s not in vrs or d not in vrs:
