@@ -26,6 +26,7 @@ import cosim.components.gait
 import cosim
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import build
+from docs_tables import machine_note, write_generated   # beside this script (on sys.path when run as one)
 
 
 def exact_cycles(make, cycles: int):
@@ -103,6 +104,7 @@ def main(argv=None) -> list[dict]:
     ap.add_argument("--cycles", type=int, default=100)
     ap.add_argument("--friction", default="regularised", choices=("switched", "regularised"))
     ap.add_argument("--no-lattice", action="store_true", help="only the feet-only oscillator and the table body")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/results.md (its block crawl)")
     args = ap.parse_args(argv)
     if args.repeats < 1 or args.cycles < 1:
         ap.error("--repeats and --cycles must be at least 1")
@@ -129,7 +131,24 @@ def main(argv=None) -> list[dict]:
         lattice = rows[3]
         print(f"lattice: {lattice['wall']:.2f} s for {args.cycles} cycles (target < 3 s), cold compile "
               f"{lattice['cold']:.2f} s (target < 3 s)")
+    if args.write_docs:
+        write_generated("crawl", docs_table(rows, args))
     return rows
+
+
+def docs_table(rows: list[dict], args) -> list[str]:
+    """The table of docs/results.md: every case, then the table body's cost over the oscillator's."""
+    lines = [f"{args.cycles} valve cycles after the first fill, native backend, rtol 1e-6, {args.friction} "
+             f"friction, median of {args.repeats}; {machine_note()}", "",
+             "| case | wall s | steps | µs/step | unknowns | linear solver | events | cold compile s |",
+             "|---|---|---|---|---|---|---|---|"]
+    lines += [f"| {r['case'].strip()} | {r['wall']:.3f} | {r['steps']} | {r['us_step']:.2f} | {r['unknowns']} | "
+              f"{r['solver']} | {r['events']} | {r['cold']:.2f} |" for r in rows]
+    lines += ["", "| table body / feet-only oscillator | median of the per-repeat ratios | range |", "|---|---|---|"]
+    for what, case in (("body-wide feet (the scene's)", rows[1]), ("two point feet", rows[2])):
+        ratios = sorted(t / b for t, b in zip(case["walls"], rows[0]["walls"]))
+        lines.append(f"| {what} | {statistics.median(ratios):.2f}x | {ratios[0]:.2f}-{ratios[-1]:.2f} |")
+    return lines
 
 
 if __name__ == "__main__":

@@ -8,7 +8,10 @@ beside the page, then one rename), so an interrupted run leaves the old page who
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -16,7 +19,52 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 #: every generated block: its name -> the docs page that holds it (tests/test_docs_tables.py checks both ways)
 BLOCKS = {"startup": "startup.md", "memory": "startup.md", "oscillator": "results.md",
-          "work_precision": "results.md"}
+          "work_precision": "results.md", "fig7_oscillator": "results.md", "actuator_extension": "results.md",
+          "bending_vs_pressure": "results.md", "crawl_straight": "results.md", "crawl": "results.md",
+          "stress": "results.md", "elements": "results.md", "rerun": "results.md",
+          "robustness": "verification.md"}
+
+
+def machine_note() -> str:
+    """The conditions a table was measured in (this machine is shared: its load moves the times)."""
+    return (f"load average {os.getloadavg()[0]:.2f} at the end, {os.cpu_count()} cores, "
+            f"Python {sys.version.split()[0]}")
+
+
+class _Tee(io.TextIOBase):
+    def __init__(self, out, kept: list[str]):
+        self.out, self.kept = out, kept
+
+    def write(self, s: str) -> int:
+        self.out.write(s)
+        self.kept.append(s)
+        return len(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+@contextlib.contextmanager
+def printed():
+    """Print as usual and keep what was printed: the list yielded holds its lines once the block exits
+    (for scripts whose printed tables are their result, so the docs carry exactly what they print)."""
+    kept: list[str] = []
+    lines: list[str] = []
+    with contextlib.redirect_stdout(_Tee(sys.stdout, kept)):
+        yield lines
+    lines.extend("".join(kept).splitlines())
+
+
+def write_printed(name: str, lines: list[str], fenced: bool = False, docs: Path = DOCS) -> Path:
+    """:func:`write_generated` of a script's printed ``lines`` under a line naming the machine's load;
+    ``fenced``: as a plain-text block (output that is not Markdown). Lines saying where files were
+    written are left out (they name the run's output folder, not a result)."""
+    body = [f"**{line.lstrip('#').strip()}**" if line.startswith("#") and not fenced else line
+            for line in lines if not line.startswith("wrote ")]   # a printed heading: no section of the page
+    while body and not body[-1].strip():
+        body.pop()
+    body = ["```text", *body, "```"] if fenced else body
+    return write_generated(name, [machine_note(), "", *body], docs=docs)
 
 
 def markers(name: str) -> tuple[str, str]:

@@ -25,6 +25,7 @@ from cosim.compiler.assembly import assemble  # noqa: E402
 from cosim.io.scene import Experiment, Scene, SolverSettings  # noqa: E402
 from cosim.solver.simulate import run  # noqa: E402
 from element_models import ChainElements, ChainParams, ChainScalar  # noqa: E402
+from docs_tables import printed, write_printed  # noqa: E402  (beside this script)
 
 
 def _cold_compile(system) -> float:
@@ -45,7 +46,16 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[10, 100, 1000, 10000])
     ap.add_argument("--scalar-max", type=int, default=1000, help="largest scalar-row chain to compile")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/results.md (its block elements)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        _table(args)
+    if args.write_docs:
+        write_printed("elements", lines)
+    return 0
+
+
+def _table(args) -> None:
     print("| form | unknowns | assemble s | C source kB | cold compile s | solver | steps | µs/step |")
     print("|---|---|---|---|---|---|---|---|")
     for form, cls in (("kernels", ChainElements), ("scalar rows", ChainScalar)):
@@ -66,7 +76,6 @@ def main(argv=None) -> int:
                 st = r.attrs["stats"]
                 print(f"| {form} | {n} | {t_asm:.3f} | {len(system.c_source) / 1024:.1f} | {compile_s:.2f} | "
                       f"{solver} | {st['steps']} | {1e6 * st['solve_time'] / max(st['steps'], 1):.1f} |")
-    return 0
 
 
 if __name__ == "__main__":

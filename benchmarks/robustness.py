@@ -24,6 +24,7 @@ import warnings
 import cosim
 from cosim.core.errors import CosimError, SolverError
 from cosim.io.scene import bundled, load
+from docs_tables import printed, write_printed   # beside this script (on sys.path when run as one)
 
 RTOLS = (1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
 INTERVALS = (1e-3, 1e-2, 0.1, 2.0)
@@ -92,7 +93,15 @@ def main(argv=None):
     ap.add_argument("--rtols", default="", help="comma-separated rtols (default: the grid's)")
     ap.add_argument("--solver", action="append", default=[], metavar="KEY=VALUE",
                     help="a further [solver] value for every run, e.g. newton_rate_floor=5 (repeatable)")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/verification.md (its block robustness)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        _sweep(args)
+    if args.write_docs:
+        write_printed("robustness", lines)
+
+
+def _sweep(args) -> None:
     pairs = grid(args.full)
     solver = {k: float(v) if k != "backend" else v for k, v in (kv.split("=", 1) for kv in args.solver)}
     if args.rtols:

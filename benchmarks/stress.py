@@ -19,6 +19,7 @@ import cosim
 from cosim.analysis.oscillation import cycle_metrics
 from cosim.core.errors import CosimError
 from cosim.io.scene import bundled, load
+from docs_tables import printed, write_printed   # beside this script (on sys.path when run as one)
 
 
 def scene(**over):
@@ -124,14 +125,19 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, default=10_000)
     ap.add_argument("--robot-only", action="store_true", help="only the whole-robot stress table")
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/results.md (its block stress)")
     args = ap.parse_args(argv)
-    robot_stress()
-    if args.robot_only:
-        return
-    tolerance_sweep()
-    stiff_membrane()
-    near_supply()
-    long_run(args.cycles)
+    with printed() as lines:
+        robot_stress()
+        if not args.robot_only:
+            tolerance_sweep()
+            stiff_membrane()
+            near_supply()
+            long_run(args.cycles)
+    if args.write_docs:
+        if args.robot_only:
+            ap.error("--write-docs writes every table: leave out --robot-only")
+        write_printed("stress", lines)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from cosim.io.plot import plot_traces
 from cosim.io.scene import loads
 from cosim.solver.simulate import save
 from ramp_scenes import ramp_scene
+from docs_block import printed, write_printed   # beside this script (on sys.path when run as one)
 
 def scene(with_body: bool) -> str:
     return ramp_scene("actuator_extension", rtol=1e-8, interval="20 ms",
@@ -32,7 +33,17 @@ def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=".", help="output folder")
     ap.add_argument("--no-body", action="store_true", help="the free actuator only")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="write what it prints into docs/results.md (its block actuator_extension)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        result = _run(args)
+    if args.write_docs:
+        write_printed("actuator_extension", lines, fenced=True)
+    return result
+
+
+def _run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     cases = {"free actuator": False} if args.no_body else {"free actuator": False, "actuator + body": True}

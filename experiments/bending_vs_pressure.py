@@ -32,6 +32,7 @@ import cosim
 from cosim.io.files import atomic_write
 from cosim.io.scene import loads
 from ramp_scenes import PEAK, RAMP, ramp_scene  # noqa: F401 (RAMP: strip_length's)
+from docs_block import printed, write_printed   # beside this script (on sys.path when run as one)
 
 PRESSURES = np.linspace(0.0, 24e3, 49)       # grid the runs are sampled on [Pa]
 BODIES = {"4x10": (4, 10), "4x14": (4, 14), "6x14": (6, 14)}
@@ -82,7 +83,17 @@ def main(argv=None) -> xr.Dataset:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=".", help="output folder")
     ap.add_argument("--quick", action="store_true", help="4 x 14 only, N_d = 2, 4, 6")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="write what it prints into docs/results.md (its block bending_vs_pressure)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        result = _run(args)
+    if args.write_docs:
+        write_printed("bending_vs_pressure", lines, fenced=True)
+    return result
+
+
+def _run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     bodies = {"4x14": BODIES["4x14"]} if args.quick else BODIES

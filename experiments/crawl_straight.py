@@ -32,6 +32,7 @@ from cosim.analysis.oscillation import cycle_metrics
 from cosim.io.plot import plot_traces
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import save
+from docs_block import printed, write_printed   # beside this script (on sys.path when run as one)
 
 
 def crawl_metrics(res, period: float) -> dict:
@@ -58,7 +59,17 @@ def main(argv=None) -> dict:
     ap.add_argument("--out", default=".", help="output folder")
     ap.add_argument("--cycles", type=int, default=20, help="valve cycles to simulate (about)")
     ap.add_argument("--friction", default="regularised", choices=("switched", "regularised"))
+    ap.add_argument("--write-docs", action="store_true",
+                    help="write what it prints into docs/results.md (its block crawl_straight)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        result = _run(args)
+    if args.write_docs:
+        write_printed("crawl_straight", lines, fenced=True)
+    return result
+
+
+def _run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, metrics = {}, {}

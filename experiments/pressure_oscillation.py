@@ -19,13 +19,24 @@ from cosim.analysis.oscillation import cycle_metrics
 from cosim.io.plot import plot_traces
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import save
+from docs_block import printed, write_printed   # beside this script (on sys.path when run as one)
 
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=".", help="output folder")
     ap.add_argument("--duration", type=float, default=30.0, help="simulated time [s]")
+    ap.add_argument("--write-docs", action="store_true",
+                    help="write what it prints into docs/results.md (its block fig7_oscillator)")
     args = ap.parse_args(argv)
+    with printed() as lines:
+        result = _run(args)
+    if args.write_docs:
+        write_printed("fig7_oscillator", lines, fenced=True)
+    return result
+
+
+def _run(args):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     results, metrics = {}, {}
