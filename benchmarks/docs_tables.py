@@ -24,6 +24,18 @@ BLOCKS = {"startup": "startup.md", "memory": "startup.md", "oscillator": "result
           "stress": "results.md", "elements": "results.md", "rerun": "results.md",
           "robustness": "verification.md"}
 
+#: the script that writes each block (``--write-docs``), relative to the repository; ``make docs-tables`` runs
+#: them all (tests/test_docs_tables.py checks that every block has one, that it takes --write-docs and that
+#: the Makefile runs it)
+SCRIPTS = {"startup": "benchmarks/startup.py", "memory": "benchmarks/memory.py",
+           "oscillator": "benchmarks/oscillator.py", "work_precision": "benchmarks/work_precision.py",
+           "rerun": "benchmarks/rerun.py", "elements": "benchmarks/elements.py", "crawl": "benchmarks/crawl.py",
+           "stress": "benchmarks/stress.py", "robustness": "benchmarks/robustness.py",
+           "fig7_oscillator": "experiments/pressure_oscillation.py",
+           "actuator_extension": "experiments/actuator_extension.py",
+           "bending_vs_pressure": "experiments/bending_vs_pressure.py",
+           "crawl_straight": "experiments/crawl_straight.py"}
+
 
 def machine_note() -> str:
     """The conditions a table was measured in (this machine is shared: its load moves the times)."""
@@ -55,15 +67,31 @@ def printed():
     lines.extend("".join(kept).splitlines())
 
 
+def _tidy(lines: list[str], markdown: bool = False) -> list[str]:
+    """``lines`` without the ones saying where files went, nor leading, trailing or doubled blank lines;
+    ``markdown``: a printed heading becomes a bold line between blank lines (no section of the page, and a
+    table above it ends)."""
+    out: list[str] = []
+    for line in lines:
+        if line.startswith("wrote "):
+            continue
+        heading = markdown and line.startswith("#")
+        if heading:
+            line = f"**{line.lstrip('#').strip()}**"
+        if (heading or not line.strip()) and out and out[-1].strip():
+            out.append("")
+        if line.strip():
+            out.append(line)
+            if heading:
+                out.append("")
+    return out[:-1] if out and not out[-1] else out
+
+
 def write_printed(name: str, lines: list[str], fenced: bool = False, docs: Path = DOCS) -> Path:
     """:func:`write_generated` of a script's printed ``lines`` under a line naming the machine's load;
     ``fenced``: as a plain-text block (output that is not Markdown). Lines saying where files were
     written are left out (they name the run's output folder, not a result)."""
-    body = [f"**{line.lstrip('#').strip()}**" if line.startswith("#") and not fenced else line
-            for line in lines if not line.startswith("wrote ")]   # a printed heading: no section of the page
-    while body and not body[-1].strip():
-        body.pop()
-    body = ["```text", *body, "```"] if fenced else body
+    body = ["```text", *_tidy(lines), "```"] if fenced else _tidy(lines, markdown=True)
     return write_generated(name, [machine_note(), "", *body], docs=docs)
 
 
