@@ -8,7 +8,10 @@ beside the page, then one rename), so an interrupted run leaves the old page who
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -16,7 +19,80 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 #: every generated block: its name -> the docs page that holds it (tests/test_docs_tables.py checks both ways)
 BLOCKS = {"startup": "startup.md", "memory": "startup.md", "oscillator": "results.md",
-          "work_precision": "results.md"}
+          "work_precision": "results.md", "fig7_oscillator": "results.md", "actuator_extension": "results.md",
+          "bending_vs_pressure": "results.md", "crawl_straight": "results.md", "crawl": "results.md",
+          "stress": "results.md", "elements": "results.md", "rerun": "results.md",
+          "robustness": "verification.md"}
+
+#: the script that writes each block (``--write-docs``), relative to the repository; ``make docs-tables`` runs
+#: them all (tests/test_docs_tables.py checks that every block has one, that it takes --write-docs and that
+#: the Makefile runs it)
+SCRIPTS = {"startup": "benchmarks/startup.py", "memory": "benchmarks/memory.py",
+           "oscillator": "benchmarks/oscillator.py", "work_precision": "benchmarks/work_precision.py",
+           "rerun": "benchmarks/rerun.py", "elements": "benchmarks/elements.py", "crawl": "benchmarks/crawl.py",
+           "stress": "benchmarks/stress.py", "robustness": "benchmarks/robustness.py",
+           "fig7_oscillator": "experiments/pressure_oscillation.py",
+           "actuator_extension": "experiments/actuator_extension.py",
+           "bending_vs_pressure": "experiments/bending_vs_pressure.py",
+           "crawl_straight": "experiments/crawl_straight.py"}
+
+
+def machine_note() -> str:
+    """The conditions a table was measured in (this machine is shared: its load moves the times)."""
+    return (f"load average {os.getloadavg()[0]:.2f} at the end, {os.cpu_count()} cores, "
+            f"Python {sys.version.split()[0]}")
+
+
+class _Tee(io.TextIOBase):
+    def __init__(self, out, kept: list[str]):
+        self.out, self.kept = out, kept
+
+    def write(self, s: str) -> int:
+        self.out.write(s)
+        self.kept.append(s)
+        return len(s)
+
+    def flush(self) -> None:
+        self.out.flush()
+
+
+@contextlib.contextmanager
+def printed():
+    """Print as usual and keep what was printed: the list yielded holds its lines once the block exits
+    (for scripts whose printed tables are their result, so the docs carry exactly what they print)."""
+    kept: list[str] = []
+    lines: list[str] = []
+    with contextlib.redirect_stdout(_Tee(sys.stdout, kept)):
+        yield lines
+    lines.extend("".join(kept).splitlines())
+
+
+def _tidy(lines: list[str], markdown: bool = False) -> list[str]:
+    """``lines`` without the ones saying where files went, nor leading, trailing or doubled blank lines;
+    ``markdown``: a printed heading becomes a bold line between blank lines (no section of the page, and a
+    table above it ends)."""
+    out: list[str] = []
+    for line in lines:
+        if line.startswith("wrote "):
+            continue
+        heading = markdown and line.startswith("#")
+        if heading:
+            line = f"**{line.lstrip('#').strip()}**"
+        if (heading or not line.strip()) and out and out[-1].strip():
+            out.append("")
+        if line.strip():
+            out.append(line)
+            if heading:
+                out.append("")
+    return out[:-1] if out and not out[-1] else out
+
+
+def write_printed(name: str, lines: list[str], fenced: bool = False, docs: Path = DOCS) -> Path:
+    """:func:`write_generated` of a script's printed ``lines`` under a line naming the machine's load;
+    ``fenced``: as a plain-text block (output that is not Markdown). Lines saying where files were
+    written are left out (they name the run's output folder, not a result)."""
+    body = ["```text", *_tidy(lines), "```"] if fenced else _tidy(lines, markdown=True)
+    return write_generated(name, [machine_note(), "", *body], docs=docs)
 
 
 def markers(name: str) -> tuple[str, str]:
