@@ -1,0 +1,355 @@
+"""The cycle-averaged robot: the slow state stepped one valve (or stroke) cycle at a time.
+
+A cycle runs from one anchor to the next: just before the valve snaps open (a pneumatic robot) or
+a whole period of a prescribed stroke. The slow state is the pose (rear end x, y, heading psi) and
+the states of the responsive parts (``lce_strip``, ``lce_mask``, ``swelling_strip``); the inputs at
+the robot are the stimuli's outputs (irradiance, ambient temperature, immersion per site) and the
+lamps' mode slots. One cycle of the full DAE from a slow state gives its map: the displacement in
+the body frame (forward, left, turn), the change of the slow states and the period. The map is
+cached under the slow state and the inputs quantised to tolerances and reused while they stay in
+one cell; the full model is run again on a miss (``computed``, stored) and always (``fallback``,
+not stored) where the averaging does not hold: a time event (a lamp switching) within the cycle,
+an input that moves by more than its tolerance over the cycle, a period that changes by more than
+``period_tol`` from the last one. Poses are stepped as ``p += R(psi) d_body``.
+
+The fast state (pressures, extension, contact velocities) between computed cycles is the last
+computed cycle's end, with the slow entries set: the robot's dynamics are invariant under a rigid
+motion of the plane, so a cycle from any pose is the rotated cycle from the origin.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from cosim.compiler.assembly import assemble
+from cosim.core.errors import SceneError, SolverError
+from cosim.solver.native import build as native_build
+from cosim.solver.problem import make_problem
+from cosim.solver.simulate import open_session
+
+MODELS = ("full", "averaged")
+#: component types whose states are slow (their time constants are tens of valve cycles)
+SLOW_TYPES = ("lce_strip", "lce_mask", "swelling_strip")
+SOURCES = ("computed", "reused", "fallback")
+MAX_CYCLES = 10 ** 6
+#: a cycle ends this many periods before its anchor event (the valve's snap is the next cycle's first act)
+EPS = 1e-7
+
+
+@dataclasses.dataclass(frozen=True)
+class Tolerances:
+    """Cell sizes of the cache and the fallback thresholds."""
+
+    state: float = 0.05        # slow states, in units of their nominals (0.05 x 1 K ... )
+    irradiance: float = 0.01   # relative (with a floor of 1 W/m^2)
+    period: float = 0.02       # relative change of the period that forces the full model
+
+    def check(self) -> None:
+        for name in ("state", "irradiance", "period"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise SceneError([(f"tolerances.{name}", f"{value!r}: expected a positive number")])
+
+
+@dataclasses.dataclass
+class _Cycle:
+    """One cycle's map: body-frame displacement, slow-state change, period, end fast state."""
+
+    d_body: np.ndarray
+    d_slow: np.ndarray
+    period: float
+    end: tuple            # (z, zp, modes) at the cycle's end
+    inputs_end: np.ndarray
+
+
+class _Robot:
+    """An assembled scene with its compiled model and the indices of the slow state."""
+
+    def __init__(self, scene, backend):
+        self.scene = scene
+        self.system = assemble(scene.components, scene.connections)
+        sysm = self.system
+        names = [v.name for v in sysm.variables]
+        gait = [c.name for c in scene.components if _kind(c) == "planar_gait"]
+        if not gait:
+            raise SceneError([("model", "'averaged': the scene has no planar_gait (no pose to step)")])
+        self.pose = np.array([names.index(f"{gait[0]}.{v}") for v in ("x", "y", "heading")])
+        slow_comps = {c.name for c in scene.components if _kind(c) in SLOW_TYPES}
+        self.slow = np.array([i for i, v in enumerate(sysm.variables)
+                              if v.component in slow_comps and v.kind == "state"], dtype=int)
+        self.slow_names = [names[i] for i in self.slow]
+        self.inputs = np.array([k for k, o in enumerate(sysm.outputs) if o.component in _stimuli(scene)
+                                and o.name.split(".")[-1].split("_")[0] in ("irradiance", "temperature",
+                                                                             "water", "solvent")], dtype=int)
+        self.input_names = [sysm.outputs[k].name for k in self.inputs]
+        self.irr = np.array(["irradiance" in n for n in self.input_names], dtype=bool)
+        self.strain = [k for k, o in enumerate(sysm.outputs) if o.component in slow_comps
+                       and o.name.endswith(("actuation_strain", "swelling_strain"))]
+        self.lamp_slots = [k for k, name in enumerate(sysm.mode_slot_names)
+                           if sysm.mode_components[k] in _stimuli(scene)]
+        self.anchor, self.stroke_period = _anchor(scene, sysm)
+        self.te_times = np.array([ev.time for ev in sysm.events[sysm.n_root_events:]], dtype=float)
+        settings = dataclasses.replace(scene.solver, backend=backend or scene.solver.backend)
+        self.base = make_problem(sysm, settings, 1.0, 1.0)
+        self.info: dict = {"requested": settings.backend, "fallback": ""}
+        self.session = open_session(sysm, self.base, settings.backend, self.info)
+        self.want = np.zeros(len(sysm.outputs), dtype=np.int32)
+        self.want[list(self.inputs) + self.strain] = 1
+        self.steps = 0
+
+    def outputs(self, t, state) -> np.ndarray:
+        z, zp, m = state
+        return self.session.outputs(np.array([t]), z[None, :], zp[None, :], m[None, :], self.want)[0]
+
+    def _run(self, t0, t_end, rows, state, stop_at_anchor):
+        """Integrate from ``state`` at t0 towards t_end; with ``stop_at_anchor``, the time of the first
+        anchor event after t0 (None if none) instead of the end state. A cycle starts just before
+        an anchor (``EPS`` periods): that one, within 1e-4 of (t_end - t0), is not the next."""
+        pb = dataclasses.replace(self.base, t0=t0, t_end=t_end, dt=(t_end - t0) / rows, n_out=rows + 1)
+        self.session.close()
+        self.session = open_session(self.system, pb, self.info["backend"], {})
+        status = self.session.start(*state)
+        while status == 0:
+            chunk = self.session.advance(8)
+            status = chunk["status"]
+            hit = chunk["event_time"][(chunk["event_index"] == self.anchor) & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
+            if stop_at_anchor and len(hit):
+                self.steps += int(self.session.stats().get("steps", 0))
+                return float(hit[0])
+        self.steps += int(self.session.stats().get("steps", 0))
+        if status != 1:
+            msg = self.session.stats().get("message", "")
+            raise SolverError(f"averaged model: the full model failed in the cycle from t = {t0:.6g} s ({msg})")
+        return None if stop_at_anchor else (self.session.state()[1:])
+
+    def cycle_end(self, t0, state, period_guess) -> tuple[float, tuple]:
+        """The next anchor after t0 and the state just before it."""
+        if self.anchor < 0:
+            t_next = t0 + self.stroke_period
+            return t_next, self._run(t0, t_next, 4, state, False)
+        span = 1.5 * period_guess
+        for _ in range(6):
+            t_next = self._run(t0, t0 + span, 16, state, True)
+            if t_next is not None:
+                break
+            span *= 2.0
+        else:
+            raise SolverError(f"averaged model: no valve cycle within {span:.3g} s from t = {t0:.6g} s "
+                              f"(the valve is stalled; run the full model)")
+        return t_next - EPS * period_guess, self._run(t0, t_next - EPS * period_guess, 4, state, False)
+
+
+def _kind(component) -> str:
+    return str(getattr(component, "type_name", ""))
+
+
+def _stimuli(scene):
+    return {c.name for c in scene.components if _kind(c) == "stimuli"}
+
+
+def _anchor(scene, system):
+    """(index of the valve's snap_open event, -1) or (-1, the stroke drive's period)."""
+    for k, ev in enumerate(system.events[:system.n_root_events]):
+        if ev.name == "snap_open":
+            return k, 0.0
+    for c in scene.components:
+        if _kind(c) == "stroke_drive":
+            return -1, float(c.params.period)
+    raise SceneError([("model", "'averaged': the scene has neither a valve that snaps open nor a stroke "
+                                "drive (no cycle to average over)")])
+
+
+def _rotate(vx, vy, angle):
+    c, s = math.cos(angle), math.sin(angle)
+    return c * vx - s * vy, s * vx + c * vy
+
+
+class _Stepper:
+    """The cycle-by-cycle loop over a :class:`_Robot`: the cache, the fallback tests, the rows."""
+
+    def __init__(self, robot: _Robot, tol: Tolerances):
+        self.r, self.tol = robot, tol
+        self.nom = robot.system.nominal
+        out_nom = np.array([o.nominal for o in robot.system.outputs])
+        self.in_cell = np.where(robot.irr, 0.0, tol.state * out_nom[robot.inputs])
+        self.cache: dict = {}
+        self.rows: list = []
+
+    def slow_of(self, state):
+        z = state[0]
+        return z[self.r.pose] * self.nom[self.r.pose], z[self.r.slow] * self.nom[self.r.slow]
+
+    def key(self, slow, inputs, modes):
+        cells = np.round(slow / (self.tol.state * self.nom[self.r.slow]))
+        irr = np.round(np.log1p(np.maximum(inputs[self.r.irr], 0.0)) / math.log1p(self.tol.irradiance))
+        rest = np.round(inputs[~self.r.irr] / self.in_cell[~self.r.irr])
+        return (tuple(cells.astype(int)), tuple(irr.astype(int)), tuple(rest.astype(int)),
+                tuple(int(m) for m in modes[self.r.lamp_slots]))
+
+    def moved(self, a, b) -> bool:
+        """Whether the inputs moved by more than one cell between ``a`` and ``b``."""
+        if a is None or b is None:
+            return False
+        ea, eb = a[self.r.irr], b[self.r.irr]
+        jump = np.abs(np.log1p(np.maximum(ea, 0.0)) - np.log1p(np.maximum(eb, 0.0))) > math.log1p(self.tol.irradiance)
+        other = np.abs(a[~self.r.irr] - b[~self.r.irr]) > self.in_cell[~self.r.irr]
+        return bool(jump.any() or other.any())
+
+    def switch_within(self, t0, t1) -> bool:
+        te = self.r.te_times
+        return bool(np.any((te > t0) & (te <= t1)))
+
+    def full(self, t, state, period):
+        """One cycle of the full model: (t_next, end state, the cycle's map)."""
+        t_next, end = self.r.cycle_end(t, state, period)
+        pose0, slow0 = self.slow_of(state)
+        pose1, slow1 = self.slow_of(end)
+        dx, dy = _rotate(pose1[0] - pose0[0], pose1[1] - pose0[1], -pose0[2])
+        inputs_end = self.r.outputs(t_next, end)[self.r.inputs]
+        return t_next, end, _Cycle(np.array([dx, dy, pose1[2] - pose0[2]]), slow1 - slow0, t_next - t, end,
+                                   inputs_end)
+
+    def reuse(self, state, cyc: _Cycle):
+        """The state after the cached cycle ``cyc`` from ``state``: the pose stepped by the rotated
+        displacement, the slow states by their change, the fast state the cycle's end."""
+        pose0, slow0 = self.slow_of(state)
+        z, zp, m = (a.copy() for a in cyc.end)
+        dx, dy = _rotate(cyc.d_body[0], cyc.d_body[1], pose0[2])
+        heading = pose0[2] + cyc.d_body[2]
+        ix, iy, ih = self.r.pose
+        turn = heading - z[ih] * self.nom[ih]          # the end's velocities turn with the heading
+        vx, vy = _rotate(zp[ix] * self.nom[ix], zp[iy] * self.nom[iy], turn)
+        zp[ix], zp[iy] = vx / self.nom[ix], vy / self.nom[iy]
+        z[ix], z[iy], z[ih] = (pose0[0] + dx) / self.nom[ix], (pose0[1] + dy) / self.nom[iy], heading / self.nom[ih]
+        z[self.r.slow] = (slow0 + cyc.d_slow) / self.nom[self.r.slow]
+        return z, zp, m
+
+    def record(self, t, state, source, period):
+        pose, slow = self.slow_of(state)
+        outs = self.r.outputs(t, state)
+        self.rows.append((t, *pose, period, SOURCES.index(source), *slow, *outs[self.r.strain],
+                          *outs[self.r.inputs]))
+
+    def step(self, t, state, period, inputs_prev):
+        """One cycle from (t, state): (t_next, state, source, period, inputs at the start)."""
+        pose, slow = self.slow_of(state)
+        inputs = self.r.outputs(t, state)[self.r.inputs]
+        forced = self.switch_within(t, t + 1.2 * period) or self.moved(inputs_prev, inputs)
+        key = self.key(slow, inputs, state[2])
+        if not forced and key in self.cache:
+            cyc = self.cache[key]
+            return t + cyc.period, self.reuse(state, cyc), "reused", cyc.period, inputs
+        t_next, end, cyc = self.full(t, state, period)
+        forced = (forced or abs(cyc.period - period) > self.tol.period * period
+                  or self.moved(inputs, cyc.inputs_end))
+        if not forced:
+            self.cache[key] = cyc
+        return t_next, end, "fallback" if forced else "computed", cyc.period, inputs
+
+
+def run(scene, cycles: int | None = None, *, backend: str | None = None,
+        tolerances: Tolerances | Mapping[str, Any] | None = None, progress=None):
+    """Run ``scene`` with the cycle-averaged model.
+
+    Parameters
+    ----------
+    scene : cosim.io.scene.Scene
+        A robot scene: a planar gait driven by a snapping valve or a prescribed stroke.
+    cycles : int, optional
+        Cycles to step after the first (the start from rest, run with the full model); default: as
+        many as fit in the scene's ``[experiment] duration``.
+    backend : str, optional
+        The full model's backend (default: the scene's).
+    tolerances : Tolerances or mapping, optional
+        Cache cells and fallback thresholds (``state``, ``irradiance``, ``period``).
+    progress : callable, optional
+        ``progress(t, t_end)`` after each cycle.
+
+    Returns
+    -------
+    xarray.Dataset
+        One row per cycle (dimension ``cycle``): ``time``, ``x``, ``y``, ``heading``, ``period``,
+        ``source`` (0 computed, 1 reused, 2 fallback), the slow states, strains and inputs at the
+        robot; attributes: counts per source, full-model steps, wall time.
+    """
+    tol = _tolerances(tolerances)
+    n = _cycles(cycles)
+    wall0 = time.perf_counter()
+    robot = _Robot(scene, backend)
+    try:
+        return _loop(robot, tol, n, scene.experiment.duration, progress, wall0)
+    finally:
+        robot.session.close()
+
+
+def _loop(robot, tol, n, duration, progress, wall0):
+    st = _Stepper(robot, tol)
+    sysm = robot.system
+    state = (sysm.z0.copy(), np.zeros(sysm.n), sysm.mode0.copy())
+    guess = robot.stroke_period or 2.0
+    t, state = robot.cycle_end(0.0, state, guess)     # from rest to the first anchor
+    period, inputs, k = t, None, 0
+    st.record(t, state, "computed", period)
+    while (k < n) if n is not None else (t + 0.5 * period < duration):
+        t, state, source, period, inputs = st.step(t, state, period, inputs)
+        st.record(t, state, source, period)
+        k += 1
+        if progress is not None:
+            progress(t, duration if n is None else float("nan"))
+    return _dataset(robot, st, time.perf_counter() - wall0)
+
+
+def _tolerances(value) -> Tolerances:
+    if value is None:
+        return Tolerances()
+    if isinstance(value, Tolerances):
+        tol = value
+    elif isinstance(value, Mapping):
+        known = {f.name for f in dataclasses.fields(Tolerances)}
+        bad = [k for k in value if k not in known]
+        if bad:
+            raise SceneError([(f"tolerances.{bad[0]}", f"unknown key: expected one of {', '.join(sorted(known))}")])
+        tol = Tolerances(**value)
+    else:
+        raise SceneError([("tolerances", f"{value!r}: expected a mapping of state, irradiance, period")])
+    tol.check()
+    return tol
+
+
+def _cycles(value) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 1 <= value <= MAX_CYCLES:
+        raise SceneError([("cycles", f"{value!r}: expected a whole number of cycles from 1 to {MAX_CYCLES}")])
+    return int(value)
+
+
+def check_model(model) -> str:
+    """``model`` if it names a model (``full``, ``averaged``), else a SceneError naming the key."""
+    if model not in MODELS:
+        raise SceneError([("model", f"{model!r}: expected one of {', '.join(MODELS)}")])
+    return model
+
+
+def _dataset(robot, st, wall):
+    import xarray as xr   # deferred: xarray is heavy
+    rows = np.array(st.rows, dtype=float)
+    names = (["time", "x", "y", "heading", "period", "source"] + robot.slow_names
+             + [robot.system.outputs[k].name for k in robot.strain] + robot.input_names)
+    data = {name: ("cycle", rows[:, j]) for j, name in enumerate(names)}
+    data["source"] = ("cycle", rows[:, 5].astype(np.int8))
+    ds = xr.Dataset(data)
+    ds["source"].attrs.update(flag_values=np.arange(len(SOURCES), dtype=np.int8), flag_meanings=" ".join(SOURCES))
+    for name, unit in (("time", "s"), ("x", "m"), ("y", "m"), ("heading", "rad"), ("period", "s")):
+        ds[name].attrs["units"] = unit
+    counts = {s: int(np.sum(rows[:, 5] == j)) for j, s in enumerate(SOURCES)}
+    ds.attrs.update(model="averaged", scene_name=robot.scene.name, full_model_steps=robot.steps,
+                    wall_time=wall, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
+                    **{f"n_{s}": c for s, c in counts.items()})
+    return ds
