@@ -35,6 +35,7 @@ from cosim.core.registry import ADAPTERS, COMPONENTS
 from cosim.io import scene as scene_io
 from cosim.io.files import safe_name, same_file
 from cosim.io.records import RunResult
+from cosim.robot import averaged
 
 __all__ = ["run", "load_scene", "scenes", "component_types", "component_type", "Result", "RecordedEvent",
            "ComponentInfo", "ParameterInfo", "scene_path", "overrides"]
@@ -234,8 +235,9 @@ class Result(RunResult):
 
 def run(scene: Any = "default", set: Mapping[str, Any] | None = None, *,  # noqa: A002 - the CLI's --set
         backend: str | None = None, output: str | Path | None = None, record=None,
-        max_wall: float | None = None, progress=None, system=None) -> Result:
-    """Solve a scene.
+        max_wall: float | None = None, progress=None, system=None, model: str = "full",
+        cycles: int | None = None):
+    """Solve a scene (``model="averaged"``: cycle by cycle, :mod:`cosim.robot.averaged`).
 
     Parameters
     ----------
@@ -257,10 +259,16 @@ def run(scene: Any = "default", set: Mapping[str, Any] | None = None, *,  # noqa
         ``progress(t, t_end)``, called after each chunk of output rows.
     system : cosim.compiler.system.System, optional
         An already assembled (or re-bound) system of this scene: skips the assembly.
+    model : {"full", "averaged"}, optional
+        ``"averaged"``: the cycle-averaged robot (one row per valve or stroke cycle); it takes
+        ``backend``, ``output``, ``progress`` and ``cycles`` (default: the cycles in the duration).
+    cycles : int, optional
+        Cycles the averaged model steps after the first.
 
     Returns
     -------
     Result
+        (``model="averaged"``: an xarray Dataset, written to ``output`` if given.)
 
     Raises
     ------
@@ -270,12 +278,29 @@ def run(scene: Any = "default", set: Mapping[str, Any] | None = None, *,  # noqa
         The integration failed; it names the component and the time, with the partial results.
     """
     from cosim.solver.simulate import run as solve   # deferred: the solver imports the unit registry
+    if averaged.check_model(model) == "averaged" or cycles is not None:
+        return _averaged(scene, set, model, cycles, backend=backend, output=output, progress=progress,
+                         record=record, max_wall=max_wall, system=system)
     sc = load_scene(scene, set)
     raw = solve(sc, backend=backend, system=system, output=output, record=record, max_wall=max_wall,
                 progress=progress)
     path = Path(raw.attrs["output"]) if output is not None and raw.attrs.get("output") else None
     kept = {f.name: getattr(raw, f.name) for f in dataclasses.fields(RunResult)}
     return Result(**kept, scene=sc, path=path)
+
+
+def _averaged(scene, set, model, cycles, *, backend, output, progress, **unsupported):  # noqa: A002
+    """:func:`run` with ``model="averaged"``: every unsupported argument refused by name first."""
+    given = [k for k, v in unsupported.items() if v is not None]
+    if model != "averaged":
+        raise SceneError([("cycles", f"{cycles!r}: only with model='averaged'")])
+    if given:
+        raise SceneError([(given[0], "not supported with model='averaged' (it records one row per cycle)")])
+    sc = load_scene(scene, set)
+    ds = averaged.run(sc, cycles, backend=backend, progress=progress)
+    if output is not None:
+        averaged.save(ds, output)
+    return ds
 
 
 # -- components -------------------------------------------------------------------------------------

@@ -45,6 +45,9 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", action="store_true", help="print the solver statistics")
     r.add_argument("--max-wall", type=float, metavar="SECONDS",
                    help="stop cleanly after this much wall-clock time (partial results kept)")
+    r.add_argument("--model", default="full", metavar="MODEL",
+                   help="full (default) or averaged: the robot stepped cycle by cycle, one row per cycle")
+    r.add_argument("--cycles", type=int, metavar="N", help="cycles for --model averaged (default: the duration's)")
     _add_force(r)
     pl = sub.add_parser("plot", help="draw a results file (a run's, or a sweep's)")
     pl.add_argument("netcdf", help="a file written by 'cosim run' or 'cosim sweep'")
@@ -213,6 +216,8 @@ def _cmd_run(args) -> int:
     # deferred, as every command's layers: numpy and the model stack are not for `cosim --help`
     from cosim.io import scene as scene_io
     from cosim.solver.simulate import run
+    from cosim.robot.averaged import check_model
+    check_model(args.model)               # before the scene is read
     if args.max_wall is not None and not (math.isfinite(args.max_wall) and args.max_wall > 0):
         raise CosimError(f"--max-wall {args.max_wall}: expected a positive number of seconds")
     with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol, an ambient mismatch
@@ -220,6 +225,8 @@ def _cmd_run(args) -> int:
         sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     _print_warnings(load_warnings)
     out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(sc.name)}.nc"
+    if args.model == "averaged" or args.cycles is not None:
+        return _run_averaged(args, sc, out)
     png = None if args.no_plot else (Path(args.png) if args.png else out.with_suffix(".png"))
     if png is not None and same_file(png, out):
         raise CosimError(f"the PNG and the netCDF file would be the same file ({out}); give --png another name")
@@ -253,6 +260,20 @@ def _cmd_run(args) -> int:
     _print_summaries(sc, out)
     if args.stats:
         _print_stats(result)
+    return 0
+
+
+def _run_averaged(args, sc, out) -> int:
+    """``cosim run --model averaged``: the cycle-averaged robot into the netCDF file ``out``."""
+    from cosim import api   # deferred, as every command's layers
+    if args.max_wall is not None:
+        raise CosimError("--max-wall: not supported with --model averaged")
+    check_target(out, "netCDF file")
+    _guard(out, RUN_RESULTS, args.force)
+    ds = api.run(sc, backend=args.backend, model=args.model, cycles=args.cycles, output=out)
+    print(f"wrote {out}: {ds.sizes['cycle']} cycles ({ds.attrs['n_computed']} computed, {ds.attrs['n_reused']} "
+          f"reused, {ds.attrs['n_fallback']} fallback) in {ds.attrs['wall_time']:.2f} s; final pose x "
+          f"{float(ds['x'][-1]):.4g} m, y {float(ds['y'][-1]):.4g} m, heading {math.degrees(float(ds['heading'][-1])):.4g} deg")
     return 0
 
 

@@ -21,8 +21,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -46,12 +48,13 @@ EPS = 1e-7
 class Tolerances:
     """Cell sizes of the cache and the fallback thresholds."""
 
-    state: float = 0.05        # slow states, in units of their nominals (0.05 x 1 K ... )
-    irradiance: float = 0.01   # relative (with a floor of 1 W/m^2)
+    state: float = 2e-4        # slow states, relative to their nominals (0.06 K of a strip's 300 K)
+    irradiance: float = 0.01   # relative, on log(1 + E / (1 W/m^2))
+    jump: float = 0.2          # inputs moving more than this (relative) within a cycle force the full model
     period: float = 0.02       # relative change of the period that forces the full model
 
     def check(self) -> None:
-        for name in ("state", "irradiance", "period"):
+        for name in ("state", "irradiance", "jump", "period"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise SceneError([(f"tolerances.{name}", f"{value!r}: expected a positive number")])
@@ -103,46 +106,59 @@ class _Robot:
         self.want[list(self.inputs) + self.strain] = 1
         self.steps = 0
 
+    def _session(self, pb):
+        """A session on ``pb``: the compiled model's (built once, in ``__init__``) or the reference."""
+        model = getattr(self.session, "model", None)
+        return model.session(pb) if model is not None else open_session(self.system, pb, "reference", {})
+
     def outputs(self, t, state) -> np.ndarray:
         z, zp, m = state
         return self.session.outputs(np.array([t]), z[None, :], zp[None, :], m[None, :], self.want)[0]
 
     def _run(self, t0, t_end, rows, state, stop_at_anchor):
-        """Integrate from ``state`` at t0 towards t_end; with ``stop_at_anchor``, the time of the first
-        anchor event after t0 (None if none) instead of the end state. A cycle starts just before
-        an anchor (``EPS`` periods): that one, within 1e-4 of (t_end - t0), is not the next."""
+        """Integrate from ``state`` at t0 towards t_end. With ``stop_at_anchor``: (time of the first
+        anchor event after t0, the last output row before it as (t, state)), (None, None) if none;
+        else the state at t_end. A cycle starts just before an anchor (``EPS`` periods): that one,
+        within 1e-4 of (t_end - t0), is not the next."""
         pb = dataclasses.replace(self.base, t0=t0, t_end=t_end, dt=(t_end - t0) / rows, n_out=rows + 1)
         self.session.close()
-        self.session = open_session(self.system, pb, self.info["backend"], {})
-        status = self.session.start(*state)
+        self.session = self._session(pb)
+        status, last = self.session.start(*state), (t0, state)
         while status == 0:
             chunk = self.session.advance(8)
             status = chunk["status"]
-            hit = chunk["event_time"][(chunk["event_index"] == self.anchor) & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
+            hit = chunk["event_time"][(chunk["event_index"] == self.anchor)
+                                      & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
+            before = np.flatnonzero(chunk["t"] < (hit[0] if len(hit) else np.inf) * (1 - 1e-9))
+            if stop_at_anchor and len(before):
+                j = before[-1]
+                last = (float(chunk["t"][j]), (chunk["y"][j].copy(), chunk["yp"][j].copy(), chunk["modes"][j].copy()))
             if stop_at_anchor and len(hit):
                 self.steps += int(self.session.stats().get("steps", 0))
-                return float(hit[0])
+                return float(hit[0]), last
         self.steps += int(self.session.stats().get("steps", 0))
         if status != 1:
             msg = self.session.stats().get("message", "")
             raise SolverError(f"averaged model: the full model failed in the cycle from t = {t0:.6g} s ({msg})")
-        return None if stop_at_anchor else (self.session.state()[1:])
+        return (None, (None, None)) if stop_at_anchor else self.session.state()[1:]
 
     def cycle_end(self, t0, state, period_guess) -> tuple[float, tuple]:
-        """The next anchor after t0 and the state just before it."""
+        """The next anchor after t0 and the state just before it: the anchor found on a coarse output
+        grid, then the last row before it run on to the end (a fraction of a cycle)."""
         if self.anchor < 0:
             t_next = t0 + self.stroke_period
             return t_next, self._run(t0, t_next, 4, state, False)
         span = 1.5 * period_guess
         for _ in range(6):
-            t_next = self._run(t0, t0 + span, 16, state, True)
-            if t_next is not None:
+            t_hit, (t_row, row) = self._run(t0, t0 + span, 24, state, True)
+            if t_hit is not None:
                 break
             span *= 2.0
         else:
             raise SolverError(f"averaged model: no valve cycle within {span:.3g} s from t = {t0:.6g} s "
                               f"(the valve is stalled; run the full model)")
-        return t_next - EPS * period_guess, self._run(t0, t_next - EPS * period_guess, 4, state, False)
+        t_end = t_hit - EPS * period_guess
+        return t_end, self._run(t_row, t_end, 1, row, False)
 
 
 def _kind(component) -> str:
@@ -177,7 +193,8 @@ class _Stepper:
         self.r, self.tol = robot, tol
         self.nom = robot.system.nominal
         out_nom = np.array([o.nominal for o in robot.system.outputs])
-        self.in_cell = np.where(robot.irr, 0.0, tol.state * out_nom[robot.inputs])
+        self.out_nom = out_nom[robot.inputs]
+        self.in_cell = np.where(robot.irr, 1.0, tol.state * self.out_nom)
         self.cache: dict = {}
         self.rows: list = []
 
@@ -193,12 +210,13 @@ class _Stepper:
                 tuple(int(m) for m in modes[self.r.lamp_slots]))
 
     def moved(self, a, b) -> bool:
-        """Whether the inputs moved by more than one cell between ``a`` and ``b``."""
+        """Whether the inputs moved by more than ``jump`` between ``a`` and ``b`` (relative for the
+        irradiance, of the nominal for the others)."""
         if a is None or b is None:
             return False
         ea, eb = a[self.r.irr], b[self.r.irr]
-        jump = np.abs(np.log1p(np.maximum(ea, 0.0)) - np.log1p(np.maximum(eb, 0.0))) > math.log1p(self.tol.irradiance)
-        other = np.abs(a[~self.r.irr] - b[~self.r.irr]) > self.in_cell[~self.r.irr]
+        jump = np.abs(np.log1p(np.maximum(ea, 0.0)) - np.log1p(np.maximum(eb, 0.0))) > math.log1p(self.tol.jump)
+        other = np.abs(a[~self.r.irr] - b[~self.r.irr]) > self.tol.jump * self.out_nom[~self.r.irr]
         return bool(jump.any() or other.any())
 
     def switch_within(self, t0, t1) -> bool:
@@ -276,12 +294,14 @@ def run(scene, cycles: int | None = None, *, backend: str | None = None,
     xarray.Dataset
         One row per cycle (dimension ``cycle``): ``time``, ``x``, ``y``, ``heading``, ``period``,
         ``source`` (0 computed, 1 reused, 2 fallback), the slow states, strains and inputs at the
-        robot; attributes: counts per source, full-model steps, wall time.
+        robot; attributes: counts per source (``n_computed`` ...), ``full_model_steps``,
+        ``wall_time`` and its ``setup_time`` (assembly, compilation) in s.
     """
     tol = _tolerances(tolerances)
     n = _cycles(cycles)
     wall0 = time.perf_counter()
     robot = _Robot(scene, backend)
+    robot.setup_time = time.perf_counter() - wall0
     try:
         return _loop(robot, tol, n, scene.experiment.duration, progress, wall0)
     finally:
@@ -350,6 +370,19 @@ def _dataset(robot, st, wall):
         ds[name].attrs["units"] = unit
     counts = {s: int(np.sum(rows[:, 5] == j)) for j, s in enumerate(SOURCES)}
     ds.attrs.update(model="averaged", scene_name=robot.scene.name, full_model_steps=robot.steps,
-                    wall_time=wall, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
+                    wall_time=wall, setup_time=robot.setup_time, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
                     **{f"n_{s}": c for s, c in counts.items()})
     return ds
+
+
+def save(ds, path) -> Path:
+    """Write ``ds`` to the netCDF file ``path`` atomically (a complete file or none)."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        ds.to_netcdf(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
