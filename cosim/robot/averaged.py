@@ -40,8 +40,10 @@ MODELS = ("full", "averaged")
 SLOW_TYPES = ("lce_strip", "lce_mask", "swelling_strip")
 SOURCES = ("computed", "reused", "fallback")
 MAX_CYCLES = 10 ** 6
-#: a cycle ends this many periods before its anchor event (the valve's snap is the next cycle's first act)
-EPS = 1e-7
+#: a cycle ends this many (first) periods before its anchor event (the snap is the next cycle's first act)
+EPS = 1e-5
+#: the rerun to a cycle's end starts from an output row at least this many spans before the anchor
+LEAD = 0.02
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,6 +107,7 @@ class _Robot:
         self.want = np.zeros(len(sysm.outputs), dtype=np.int32)
         self.want[list(self.inputs) + self.strain] = 1
         self.steps = 0
+        self.lead = 0.0         # s before the anchor where a cycle ends (set by the first cycle)
 
     def _session(self, pb):
         """A session on ``pb``: the compiled model's (built once, in ``__init__``) or the reference."""
@@ -116,49 +119,55 @@ class _Robot:
         return self.session.outputs(np.array([t]), z[None, :], zp[None, :], m[None, :], self.want)[0]
 
     def _run(self, t0, t_end, rows, state, stop_at_anchor):
-        """Integrate from ``state`` at t0 towards t_end. With ``stop_at_anchor``: (time of the first
-        anchor event after t0, the last output row before it as (t, state)), (None, None) if none;
-        else the state at t_end. A cycle starts just before an anchor (``EPS`` periods): that one,
-        within 1e-4 of (t_end - t0), is not the next."""
+        """Integrate from ``state`` at t0 towards t_end: (time of the first anchor event after t0 or
+        None, the last output row at least ``LEAD`` periods before it as (t, state), the end state).
+        A cycle starts just before an anchor: that one (within 1e-4 of t_end - t0) is not the next."""
         pb = dataclasses.replace(self.base, t0=t0, t_end=t_end, dt=(t_end - t0) / rows, n_out=rows + 1)
         self.session.close()
         self.session = self._session(pb)
-        status, last = self.session.start(*state), (t0, state)
-        while status == 0:
-            chunk = self.session.advance(8)
+        status, last, hit = self.session.start(*state), (t0, state), None
+        while status == 0 and hit is None:
+            chunk = self.session.advance(2)   # the anchor found at most 2 rows late
             status = chunk["status"]
-            hit = chunk["event_time"][(chunk["event_index"] == self.anchor)
-                                      & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
-            before = np.flatnonzero(chunk["t"] < (hit[0] if len(hit) else np.inf) * (1 - 1e-9))
-            if stop_at_anchor and len(before):
+            found = chunk["event_time"][(chunk["event_index"] == self.anchor)
+                                        & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
+            hit = float(found[0]) if len(found) else None
+            limit = np.inf if hit is None else hit - LEAD * (t_end - t0)
+            before = np.flatnonzero(chunk["t"] < limit)
+            if len(before):
                 j = before[-1]
                 last = (float(chunk["t"][j]), (chunk["y"][j].copy(), chunk["yp"][j].copy(), chunk["modes"][j].copy()))
-            if stop_at_anchor and len(hit):
-                self.steps += int(self.session.stats().get("steps", 0))
-                return float(hit[0]), last
         self.steps += int(self.session.stats().get("steps", 0))
-        if status != 1:
+        if hit is None and status != 1:
             msg = self.session.stats().get("message", "")
             raise SolverError(f"averaged model: the full model failed in the cycle from t = {t0:.6g} s ({msg})")
-        return (None, (None, None)) if stop_at_anchor else self.session.state()[1:]
+        return hit, last, (None if stop_at_anchor else self.session.state()[1:])
 
     def cycle_end(self, t0, state, period_guess) -> tuple[float, tuple]:
-        """The next anchor after t0 and the state just before it: the anchor found on a coarse output
-        grid, then the last row before it run on to the end (a fraction of a cycle)."""
+        """The next anchor after t0 and the state ``EPS`` periods before it: the anchor found on a
+        coarse output grid, then the last row well before it run on to the end (a fraction of a
+        cycle; again from further back if that run meets the anchor first)."""
         if self.anchor < 0:
             t_next = t0 + self.stroke_period
-            return t_next, self._run(t0, t_next, 4, state, False)
+            return t_next, self._run(t0, t_next, 4, state, False)[2]
         span = 1.5 * period_guess
         for _ in range(6):
-            t_hit, (t_row, row) = self._run(t0, t0 + span, 24, state, True)
+            t_hit, (t_row, row), _ = self._run(t0, t0 + span, 23, state, True)
             if t_hit is not None:
                 break
             span *= 2.0
         else:
             raise SolverError(f"averaged model: no valve cycle within {span:.3g} s from t = {t0:.6g} s "
                               f"(the valve is stalled; run the full model)")
-        t_end = t_hit - EPS * period_guess
-        return t_end, self._run(t_row, t_end, 1, row, False)
+        # one lead time for the whole run, so that the cycles' lengths are their periods exactly
+        self.lead = self.lead or EPS * period_guess
+        for lead in (self.lead, 100 * self.lead):
+            t_end = t_hit - lead
+            early, _, end = self._run(t_row, t_end, 1, row, False)
+            if early is None:
+                return t_end, end
+        raise SolverError(f"averaged model: the valve snapped before t = {t_end:.9g} s in a rerun of the cycle "
+                          f"from t = {t0:.6g} s (the cycle's end is not reproducible; tighten [solver] rtol)")
 
 
 def _kind(component) -> str:
@@ -295,7 +304,8 @@ def run(scene, cycles: int | None = None, *, backend: str | None = None,
         One row per cycle (dimension ``cycle``): ``time``, ``x``, ``y``, ``heading``, ``period``,
         ``source`` (0 computed, 1 reused, 2 fallback), the slow states, strains and inputs at the
         robot; attributes: counts per source (``n_computed`` ...), ``full_model_steps``,
-        ``wall_time`` and its ``setup_time`` (assembly, compilation) in s.
+        ``wall_time`` and its ``setup_time`` (assembly, compilation) in s, ``lead_time`` (a row's
+        time is this long before the valve's snap).
     """
     tol = _tolerances(tolerances)
     n = _cycles(cycles)
@@ -370,7 +380,7 @@ def _dataset(robot, st, wall):
         ds[name].attrs["units"] = unit
     counts = {s: int(np.sum(rows[:, 5] == j)) for j, s in enumerate(SOURCES)}
     ds.attrs.update(model="averaged", scene_name=robot.scene.name, full_model_steps=robot.steps,
-                    wall_time=wall, setup_time=robot.setup_time, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
+                    wall_time=wall, setup_time=robot.setup_time, lead_time=robot.lead, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
                     **{f"n_{s}": c for s, c in counts.items()})
     return ds
 
