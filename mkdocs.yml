@@ -33,6 +33,7 @@ nav:
       - User guide: guide.md
       - Plots: plots.md
       - The robot: robot.md
+      - The cycle-averaged robot: averaged.md
       - FMU export and import: fmu.md
       - Sweeps: sweeps.md
   - Reference:

@@ -7,7 +7,9 @@ obtained, the heading error [deg] and the position error [% of the distance craw
 path length] at the last cycle and their maxima over the run, the wall times end to end and without
 the setup both share (assembly, compilation), and the speed-ups.
 
-    python benchmarks/averaged.py [--cycles 100 1000] [--scenes phototaxis crawler phototaxis_stroke]
+    python benchmarks/averaged.py [--cycles 100 1000] [--scenes phototaxis crawler phototaxis_stroke] [--write-docs]
+
+``--write-docs`` writes the table into docs/averaged.md (its ``generated:averaged`` block).
 """
 
 from __future__ import annotations
@@ -17,9 +19,11 @@ import math
 import time
 
 import numpy as np
+import xarray  # noqa: F401 - imported once before any timing (the averaged Dataset needs it)
 
 import cosim
 from cosim.robot import averaged
+from docs_tables import write_generated   # beside this script (on sys.path when run as one)
 
 SCENES = ("phototaxis", "crawler", "phototaxis_stroke")
 
@@ -43,7 +47,7 @@ def compare(scene: str, cycles: int, tolerances=None) -> dict:
     path = float(np.sum(np.hypot(np.diff(xf), np.diff(yf))[tf[1:] <= t[-1]]))
     pos = np.hypot(ds["x"].values - xi, ds["y"].values - yi)
     head = np.degrees(np.abs(ds["heading"].values - hi))
-    step_wall = ds.attrs["wall_time"] - ds.attrs["setup_time"]
+    step_wall = ds.attrs["step_time"]
     return {"scene": scene, "cycles": cycles, "computed": ds.attrs["n_computed"], "reused": ds.attrs["n_reused"],
             "fallback": ds.attrs["n_fallback"], "distance": path, "head_end": head[-1], "head_max": head.max(),
             "pos_end": 100 * pos[-1] / path, "pos_max": 100 * pos.max() / path, "wall_full": wall_full,
@@ -69,9 +73,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cycles", type=int, nargs="+", default=[100, 1000])
     ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--write-docs", action="store_true", help="write the table into docs/averaged.md")
     args = ap.parse_args(argv)
     rows = [compare(s, n) for s in args.scenes for n in args.cycles]
-    print(table(rows))
+    text = table(rows)
+    print(text)
+    if args.write_docs:
+        write_generated("averaged", text.splitlines())
     return 0 if all(math.isfinite(r["pos_end"]) for r in rows) else 1
 
 

@@ -45,9 +45,7 @@ def _parser() -> argparse.ArgumentParser:
     r.add_argument("--stats", action="store_true", help="print the solver statistics")
     r.add_argument("--max-wall", type=float, metavar="SECONDS",
                    help="stop cleanly after this much wall-clock time (partial results kept)")
-    r.add_argument("--model", default="full", metavar="MODEL",
-                   help="full (default) or averaged: the robot stepped cycle by cycle, one row per cycle")
-    r.add_argument("--cycles", type=int, metavar="N", help="cycles for --model averaged (default: the duration's)")
+    _add_model(r)
     _add_force(r)
     pl = sub.add_parser("plot", help="draw a results file (a run's, or a sweep's)")
     pl.add_argument("netcdf", help="a file written by 'cosim run' or 'cosim sweep'")
@@ -105,6 +103,12 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a scene value before exporting (VALUE is TOML)")
     _add_force(fx)
     return p
+
+
+def _add_model(parser) -> None:
+    parser.add_argument("--model", default="full", metavar="MODEL",
+                        help="full (default) or averaged: the robot stepped cycle by cycle, one row per cycle")
+    parser.add_argument("--cycles", type=int, metavar="N", help="cycles for --model averaged (default: the duration's)")
 
 
 def _add_force(parser) -> None:

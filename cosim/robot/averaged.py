@@ -66,8 +66,8 @@ class Tolerances:
 class _Cycle:
     """One cycle's map: body-frame displacement, slow-state change, period, end fast state."""
 
-    d_body: np.ndarray
-    d_slow: np.ndarray
+    d_body: tuple         # forward, left [m], turn [rad]
+    d_slow: list
     period: float
     end: tuple            # (z, zp, modes) at the cycle's end
     inputs_end: np.ndarray
@@ -99,7 +99,7 @@ class _Robot:
         self.lamp_slots = [k for k, name in enumerate(sysm.mode_slot_names)
                            if sysm.mode_components[k] in _stimuli(scene)]
         self.anchor, self.stroke_period = _anchor(scene, sysm)
-        self.te_times = np.array([ev.time for ev in sysm.events[sysm.n_root_events:]], dtype=float)
+        self.te_list = [float(ev.time) for ev in sysm.events[sysm.n_root_events:]]
         settings = dataclasses.replace(scene.solver, backend=backend or scene.solver.backend)
         self.base = make_problem(sysm, settings, 1.0, 1.0)
         self.info: dict = {"requested": settings.backend, "fallback": ""}
@@ -115,6 +115,9 @@ class _Robot:
         return model.session(pb) if model is not None else open_session(self.system, pb, "reference", {})
 
     def outputs(self, t, state) -> np.ndarray:
+        """The stimuli's and the strips' outputs at ``state`` (the others NaN; none asked: no call)."""
+        if not self.want.any():
+            return np.full(len(self.want), np.nan)
         z, zp, m = state
         return self.session.outputs(np.array([t]), z[None, :], zp[None, :], m[None, :], self.want)[0]
 
@@ -204,24 +207,35 @@ class _Stepper:
         out_nom = np.array([o.nominal for o in robot.system.outputs])
         self.out_nom = out_nom[robot.inputs]
         self.in_cell = np.where(robot.irr, 1.0, tol.state * self.out_nom)
+        # plain floats for the per-cycle work (numpy's overhead on a few numbers dominates a reused cycle)
+        self.slow_cell = (tol.state * self.nom[robot.slow]).tolist()
+        self.irr_at = np.flatnonzero(robot.irr).tolist()
+        self.rest_at = [(k, c) for k, c in enumerate(self.in_cell.tolist()) if not robot.irr[k]]
+        self.log_cell = math.log1p(tol.irradiance)
+        self.pose_in = [(int(i), float(self.nom[i])) for i in robot.pose]
+        self.slow_in = [(int(i), float(self.nom[i])) for i in robot.slow]
+        self.row_outs = [int(k) for k in robot.strain] + [int(k) for k in robot.inputs]
         self.cache: dict = {}
         self.rows: list = []
+        self.outs = None
 
     def slow_of(self, state):
-        z = state[0]
-        return z[self.r.pose] * self.nom[self.r.pose], z[self.r.slow] * self.nom[self.r.slow]
+        """(pose, slow states) of ``state`` in SI, as lists."""
+        z = state[0].tolist()
+        return [z[i] * c for i, c in self.pose_in], [z[i] * c for i, c in self.slow_in]
 
     def key(self, slow, inputs, modes):
-        cells = np.round(slow / (self.tol.state * self.nom[self.r.slow]))
-        irr = np.round(np.log1p(np.maximum(inputs[self.r.irr], 0.0)) / math.log1p(self.tol.irradiance))
-        rest = np.round(inputs[~self.r.irr] / self.in_cell[~self.r.irr])
-        return (tuple(cells.astype(int)), tuple(irr.astype(int)), tuple(rest.astype(int)),
-                tuple(int(m) for m in modes[self.r.lamp_slots]))
+        """The cache key: the slow states, the inputs (irradiance on a log grid) and the lamps' modes."""
+        values = inputs.tolist()
+        return (tuple(round(v / c) for v, c in zip(slow, self.slow_cell)),
+                tuple(round(math.log1p(max(values[k], 0.0)) / self.log_cell) for k in self.irr_at),
+                tuple(round(values[k] / c) for k, c in self.rest_at),
+                tuple(int(modes[k]) for k in self.r.lamp_slots))
 
     def moved(self, a, b) -> bool:
         """Whether the inputs moved by more than ``jump`` between ``a`` and ``b`` (relative for the
         irradiance, of the nominal for the others)."""
-        if a is None or b is None:
+        if a is None or b is None or not len(a):
             return False
         ea, eb = a[self.r.irr], b[self.r.irr]
         jump = np.abs(np.log1p(np.maximum(ea, 0.0)) - np.log1p(np.maximum(eb, 0.0))) > math.log1p(self.tol.jump)
@@ -229,8 +243,7 @@ class _Stepper:
         return bool(jump.any() or other.any())
 
     def switch_within(self, t0, t1) -> bool:
-        te = self.r.te_times
-        return bool(np.any((te > t0) & (te <= t1)))
+        return any(t0 < te <= t1 for te in self.r.te_list)
 
     def full(self, t, state, period):
         """One cycle of the full model: (t_next, end state, the cycle's map)."""
@@ -239,8 +252,8 @@ class _Stepper:
         pose1, slow1 = self.slow_of(end)
         dx, dy = _rotate(pose1[0] - pose0[0], pose1[1] - pose0[1], -pose0[2])
         inputs_end = self.r.outputs(t_next, end)[self.r.inputs]
-        return t_next, end, _Cycle(np.array([dx, dy, pose1[2] - pose0[2]]), slow1 - slow0, t_next - t, end,
-                                   inputs_end)
+        return t_next, end, _Cycle((dx, dy, pose1[2] - pose0[2]), [b - a for a, b in zip(slow0, slow1)],
+                                   t_next - t, end, inputs_end)
 
     def reuse(self, state, cyc: _Cycle):
         """The state after the cached cycle ``cyc`` from ``state``: the pose stepped by the rotated
@@ -254,19 +267,21 @@ class _Stepper:
         vx, vy = _rotate(zp[ix] * self.nom[ix], zp[iy] * self.nom[iy], turn)
         zp[ix], zp[iy] = vx / self.nom[ix], vy / self.nom[iy]
         z[ix], z[iy], z[ih] = (pose0[0] + dx) / self.nom[ix], (pose0[1] + dy) / self.nom[iy], heading / self.nom[ih]
-        z[self.r.slow] = (slow0 + cyc.d_slow) / self.nom[self.r.slow]
+        for (i, c), v, d in zip(self.slow_in, slow0, cyc.d_slow):
+            z[i] = (v + d) / c
         return z, zp, m
 
     def record(self, t, state, source, period):
+        """Append the row of (t, state); keep its outputs for the cycle that starts there."""
         pose, slow = self.slow_of(state)
-        outs = self.r.outputs(t, state)
-        self.rows.append((t, *pose, period, SOURCES.index(source), *slow, *outs[self.r.strain],
-                          *outs[self.r.inputs]))
+        self.outs = self.r.outputs(t, state)
+        outs = self.outs.tolist()
+        self.rows.append([t, *pose, period, SOURCES.index(source), *slow, *(outs[k] for k in self.row_outs)])
 
     def step(self, t, state, period, inputs_prev):
         """One cycle from (t, state): (t_next, state, source, period, inputs at the start)."""
         pose, slow = self.slow_of(state)
-        inputs = self.r.outputs(t, state)[self.r.inputs]
+        inputs = self.outs[self.r.inputs]       # recorded at this state
         forced = self.switch_within(t, t + 1.2 * period) or self.moved(inputs_prev, inputs)
         key = self.key(slow, inputs, state[2])
         if not forced and key in self.cache:
@@ -304,7 +319,7 @@ def run(scene, cycles: int | None = None, *, backend: str | None = None,
         One row per cycle (dimension ``cycle``): ``time``, ``x``, ``y``, ``heading``, ``period``,
         ``source`` (0 computed, 1 reused, 2 fallback), the slow states, strains and inputs at the
         robot; attributes: counts per source (``n_computed`` ...), ``full_model_steps``,
-        ``wall_time`` and its ``setup_time`` (assembly, compilation) in s, ``lead_time`` (a row's
+        ``wall_time``, its ``setup_time`` (assembly, compilation) and ``step_time`` (the cycles) in s, ``lead_time`` (a row's
         time is this long before the valve's snap).
     """
     tol = _tolerances(tolerances)
@@ -332,6 +347,7 @@ def _loop(robot, tol, n, duration, progress, wall0):
         k += 1
         if progress is not None:
             progress(t, duration if n is None else float("nan"))
+    robot.step_time = time.perf_counter() - wall0 - robot.setup_time
     return _dataset(robot, st, time.perf_counter() - wall0)
 
 
@@ -380,7 +396,7 @@ def _dataset(robot, st, wall):
         ds[name].attrs["units"] = unit
     counts = {s: int(np.sum(rows[:, 5] == j)) for j, s in enumerate(SOURCES)}
     ds.attrs.update(model="averaged", scene_name=robot.scene.name, full_model_steps=robot.steps,
-                    wall_time=wall, setup_time=robot.setup_time, lead_time=robot.lead, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
+                    wall_time=wall, setup_time=robot.setup_time, step_time=robot.step_time, lead_time=robot.lead, backend=robot.info.get("backend", ""), cache_entries=len(st.cache),
                     **{f"n_{s}": c for s, c in counts.items()})
     return ds
 
