@@ -130,7 +130,7 @@ class _Robot:
         self.session = self._session(pb)
         status, last, hit = self.session.start(*state), (t0, state), None
         while status == 0 and hit is None:
-            chunk = self.session.advance(2)   # the anchor found at most 2 rows late
+            chunk = self.session.advance(2)   # the anchor found at most 2 rows (3 % of a cycle) late
             status = chunk["status"]
             found = chunk["event_time"][(chunk["event_index"] == self.anchor)
                                         & (chunk["event_time"] > t0 + 1e-4 * (t_end - t0))]
@@ -155,7 +155,7 @@ class _Robot:
             return t_next, self._run(t0, t_next, 4, state, False)[2]
         span = 1.5 * period_guess
         for _ in range(6):
-            t_hit, (t_row, row), _ = self._run(t0, t0 + span, 23, state, True)
+            t_hit, (t_row, row), _ = self._run(t0, t0 + span, 95, state, True)
             if t_hit is not None:
                 break
             span *= 2.0
