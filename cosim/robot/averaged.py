@@ -31,7 +31,7 @@ import numpy as np
 
 from cosim.compiler.assembly import assemble
 from cosim.core.errors import SceneError, SolverError
-from cosim.solver.native import build as native_build
+from cosim.io.scene import Scene
 from cosim.solver.problem import make_problem
 from cosim.solver.simulate import open_session
 
@@ -322,6 +322,9 @@ def run(scene, cycles: int | None = None, *, backend: str | None = None,
         ``wall_time``, its ``setup_time`` (assembly, compilation) and ``step_time`` (the cycles) in s, ``lead_time`` (a row's
         time is this long before the valve's snap).
     """
+    if not isinstance(scene, Scene):
+        raise SceneError([("scene", f"{scene!r}: expected a loaded Scene (cosim.load_scene); cosim.run(..., "
+                                    f"model='averaged') takes a name or a file")])
     tol = _tolerances(tolerances)
     n = _cycles(cycles)
     wall0 = time.perf_counter()

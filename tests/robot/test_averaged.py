@@ -124,6 +124,8 @@ def test_bad_tolerances(value, key):
 def test_scene_without_a_gait_is_refused():
     with pytest.raises(SceneError, match="planar_gait"):
         averaged.run(cosim.load_scene("oscillator"), 2)
+    with pytest.raises(SceneError, match="expected a loaded Scene"):
+        averaged.run("crawler", 2)
 
 
 def test_cli(tmp_path, capsys):
