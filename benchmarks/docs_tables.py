@@ -16,7 +16,7 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 #: every generated block: its name -> the docs page that holds it (tests/test_docs_tables.py checks both ways)
 BLOCKS = {"startup": "startup.md", "memory": "startup.md", "oscillator": "results.md",
-          "work_precision": "results.md"}
+          "work_precision": "results.md", "peers": "peers.md"}
 
 
 def markers(name: str) -> tuple[str, str]:

@@ -15,7 +15,7 @@ import zipfile
 from dataclasses import replace
 from pathlib import Path
 
-from cosim.core.errors import CosimError, Interrupted, SolverError
+from cosim.core.errors import CosimError, Interrupted, SceneError, SolverError
 from cosim.core.version import __version__
 from cosim.io.files import check_target, safe_name, same_file
 
@@ -88,6 +88,9 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
     bn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scene value (VALUE is TOML), e.g. --set experiment.duration='\"30 s\"'")
+    bn.add_argument("--peers", action="store_true", help="instead: the oscillator, crawler and phototaxis on both "
+                    "backends and the installed peers (scipy, casadi, fmpy), rtol 1e-3 ... 1e-9 (docs/peers.md)")
+    bn.add_argument("--budget", type=float, default=60.0, help="with --peers: wall seconds per peer run (default 60)")
     fx = sub.add_parser("export-fmu", help="export a scene, or some of its components, as an FMU (FMI 3.0 or 2.0, "
                         "Model Exchange and Co-Simulation)")
     fx.add_argument("scene", nargs="?", default=None,
@@ -380,6 +383,8 @@ def _case_progress():
 
 
 def _cmd_bench(args) -> int:
+    if args.peers:
+        return _cmd_bench_peers(args)
     from cosim.analysis import work_precision as bench
     from cosim.io import scene as scene_io
     sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
@@ -392,6 +397,25 @@ def _cmd_bench(args) -> int:
     _print_warnings(caught)
     print(f"{sc.name}: {sc.experiment.duration:g} s simulated, {sc.solver.backend} backend")
     print(bench.table(rows, reference))
+    return 0
+
+
+def _cmd_bench_peers(args) -> int:
+    from cosim.analysis import work_precision as bench
+    from cosim.analysis.peers import runner
+    from cosim.fmi.exporter import export_fmu
+    if args.scene or args.set or args.backend:
+        raise SceneError([("--peers", "runs its own cases: expected no scene, --set or --backend with it")])
+    problems = bench.check_rtols([float(r) for r in args.rtol or runner.RTOLS], runner.REFERENCE_RTOL)
+    if not (math.isfinite(args.budget) and args.budget > 0):
+        problems.append(("--budget", f"{args.budget!r}: expected a positive number of seconds"))
+    if args.repeats < 1:
+        problems.append(("--repeats", f"{args.repeats!r}: expected at least 1"))
+    if problems:
+        raise SceneError(problems)
+    print("\n".join(runner.HEADER))
+    runner.sweep(rtols=[float(r) for r in args.rtol or runner.RTOLS], repeats=args.repeats, budget=args.budget,
+                 make_fmu=lambda sc, path: export_fmu(sc, path))
     return 0
 
 
