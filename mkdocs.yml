@@ -42,6 +42,7 @@ nav:
       - Results and benchmarks: results.md
       - Verification: verification.md
       - Start-up and memory: startup.md
+      - Peers side by side: peers.md
   - Background:
       - Facts behind the defaults: facts.md
       - Design: design.md

@@ -8,7 +8,8 @@ semi-explicit form with x = y_d, z = (y'_d, y_a): dx/dtau = dt z_d, 0 = F(t0 + t
 segment by segment: integrate over the output points, evaluate our event functions there and, at a
 sign change in an event's direction, locate the root by Illinois regula falsi on re-integrations from
 the last output point (to 1e-12 s), apply our event rules and restart IDAS there. Its JIT
-(``jit=True``, the system C compiler) is used where it builds; the row says whether it did.
+(``jit=True``, the system C compiler) is used where it builds; the row says whether it did. The wall
+includes our Python event checks between the calls; the time inside CasADi's calls is reported too.
 """
 
 from __future__ import annotations
@@ -94,12 +95,14 @@ class _Model:
         opts = {"reltol": rtol, "abstol": rtol, "calc_ic": False, "max_num_steps": 10 ** 6}
         if jit:
             opts.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
-        self.ca, self.nd = ca, nd
+        self.ca, self.nd, self.inside = ca, nd, 0.0
         self.one = ca.integrator("one", "idas", problem, 0.0, [1.0], opts)
         self.many = ca.integrator("many", "idas", problem, 0.0, list(np.arange(1, per_call + 1) / per_call), opts)
 
     def call(self, f, x, z, t0, dt, modes):
+        start = time.perf_counter()
         out = f(x0=x, z0=z, p=[t0, dt, *modes])
+        self.inside += time.perf_counter() - start
         st = f.stats()
         return np.array(out["xf"]), np.array(out["zf"]), int(st.get("nsteps", 0) or 0)
 
@@ -124,7 +127,7 @@ def run(system, settings, y0, duration: float, interval: float, rtol: float, per
     wall = time.perf_counter() - t0
     times, names = dae.logged()
     return PeerRun(name, rtol, wall, steps, output_grid(duration, interval), dae.unscaled(np.array(rows)),
-                   times, names)
+                   times, names, inside=model.inside)
 
 
 def _complete(dae, x, z):

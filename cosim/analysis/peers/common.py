@@ -30,13 +30,16 @@ class Case:
     pressure: str = "actuator.pressure"
     period_event: str = "snap_open"     # the period is the mean interval between these events
     interval: float = 0.05              # s between outputs
+    explicit: bool = True               # dF/d(y'_d, y_a) regular along the run: the ODE form exists
 
 
 #: the cases of ``cosim bench --peers`` (short horizons: the Python-callback peers are slow)
 CASES = {
-    "oscillator": Case("oscillator_benchmark", 20.0, ("feet.front_position",)),
-    "crawler": Case("crawler", 5.0, ("gait.x", "gait.y")),
-    "phototaxis": Case("phototaxis", 5.0, ("gait.x", "gait.y")),
+    "oscillator": Case("oscillator_benchmark", 10.0, ("feet.front_position",)),
+    # the robots' quasi-static gait balance makes dF/d(y'_d, y_a) singular within 0.15 s (measured):
+    # no ODE form for solve_ivp there
+    "crawler": Case("crawler", 3.0, ("gait.x", "gait.y"), explicit=False),
+    "phototaxis": Case("phototaxis", 3.0, ("gait.x", "gait.y"), explicit=False),
 }
 
 
@@ -54,6 +57,7 @@ class PeerRun:
     event_names: list = field(default_factory=list)
     failure: str = ""
     calls: int = -1                     # right-hand side / residual calls (-1: not reported)
+    inside: float = float("nan")        # s of the wall spent inside the peer's own calls (NaN: all of it)
 
 
 def from_result(peer: str, rtol: float, res, wall: float) -> PeerRun:
@@ -177,12 +181,15 @@ class Dae:
         self.calls += 1
         y, yp, z = np.zeros(self.n), np.zeros(self.n), self.z.copy()
         y[self.dif] = x
-        fresh = self._jz is None
         for k in range(40):
             y[self.alg], yp[self.dif] = z[self.alg], z[self.dif]
-            if fresh or k == 4:
-                self._jz, fresh = self._newton_matrix(t, y, yp), False
-            step = np.linalg.solve(self._jz, self.residual(t, y, yp))
+            if self._jz is None or k >= 2:       # the old matrix converges slowly here: full Newton
+                self._jz = self._newton_matrix(t, y, yp)
+            try:
+                step = np.linalg.solve(self._jz, self.residual(t, y, yp))
+            except np.linalg.LinAlgError:
+                raise ArithmeticError(f"dF/d(y'_d, y_a) is singular at t={float(t)!r}: not index 1 in the "
+                                      "explicit form there") from None
             z = z - step
             if np.all(np.abs(step) <= tol * (1.0 + np.abs(z))):
                 break

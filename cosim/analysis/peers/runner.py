@@ -18,6 +18,7 @@ import numpy as np
 from cosim.analysis import work_precision as bench
 from cosim.analysis.peers import casadi_idas, common, fmpy_cvode, scipy_ivp
 from cosim.core.errors import CosimError, Interrupted
+from cosim.io.files import atomic_write
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import build
 
@@ -61,7 +62,7 @@ def sweep(cases=tuple(common.CASES), rtols=RTOLS, peers=PEERS, repeats: int = 1,
             for peer, fn in [("native", lambda r: _ours(case, r, "native", repeats))] + runners:
                 run = fn(rtol)
                 row = {"case": name, "peer": run.peer, "rtol": rtol, "wall": run.wall, "steps": run.steps,
-                       "calls": run.calls, "failure": run.failure, "reference_rtol": ref_rtol}
+                       "calls": run.calls, "inside": run.inside, "failure": run.failure, "reference_rtol": ref_rtol}
                 if not run.failure:
                     row.update(common.errors(run, ref, case))
                 mine.append(row)
@@ -86,7 +87,10 @@ def _runners(name, case, scene, system, y0, peers, budget, make_fmu, say) -> lis
     out = []
     if "reference" in peers:
         out.append(("reference", lambda r: _ours(case, r, "reference", 1)))
-    if "scipy" in peers:
+    if "scipy" in peers and not case.explicit:
+        say(f"scipy: skipped on {name}: its DAE has no explicit ODE form along the run (dF/d(y'_d, y_a) "
+            "singular in the gait's stick phases)")
+    elif "scipy" in peers:
         out += [(m, lambda r, m=m: scipy_ivp.run(system, scene.solver, y0, case.duration, case.interval, r, m,
                                                  budget=budget)) for m in scipy_ivp.METHODS]
     if "casadi" in peers:
@@ -137,7 +141,8 @@ def line(row: dict) -> str:
     work = str(row["steps"]) if row["steps"] >= 0 else (f"({row['calls']} calls)" if row["calls"] >= 0 else "")
     ratios = [("" if row.get(f"x_{m}_inside", True) else "~") + _num(row.get(f"x_{m}", math.nan), ".2f")
               if math.isfinite(row.get(f"x_{m}", math.nan)) else "" for m in ("pressure", "distance")]
-    return (f"| {row['case']} | {row['peer']} | {row['rtol']:g} | {row['wall']:.4g} | {work} | "
+    inside = f" ({row['inside']:.3g} in it)" if math.isfinite(row.get("inside", math.nan)) else ""
+    return (f"| {row['case']} | {row['peer']} | {row['rtol']:g} | {row['wall']:.4g}{inside} | {work} | "
             f"{_num(row['distance'])} | {_num(row['period'])} | {_num(row['events'])} | "
             f"{_num(row['pressure'] / 1e3)} | {ratios[0]} | {ratios[1]} |")
 
@@ -155,7 +160,6 @@ def plot(rows: list[dict], path) -> None:
     import matplotlib   # deferred: matplotlib is heavy
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from cosim.io.files import atomic_write
     cases = list(dict.fromkeys(r["case"] for r in rows))
     fig, axes = plt.subplots(1, max(len(cases), 1), figsize=(5 * max(len(cases), 1), 4.2), squeeze=False)
     for ax, case in zip(axes[0], cases):
