@@ -14,7 +14,8 @@ valve fidelity and rtol (atol = rtol x each variable's nominal), on the native b
 * ``x C+jac`` = our wall divided by docs/performance.md's ``C+jac`` anchor (its C driver with the analytic
   Jacobian on the same SUNDIALS libraries) interpolated log-log at the same ``err p``; ``~``: outside
   the anchor's measured range (extrapolated). The peers' walls at a matched error are in docs/performance.md
-  section 3 (scipy solve_ivp LSODA/BDF/Radau: 60-400 x C+jac; scikit-sundae with Python callbacks 25-65 x).
+  section 3 (scipy solve_ivp LSODA/BDF/Radau: 60-400 x C+jac; scikit-sundae with Python callbacks 25-65 x);
+  the peers run side by side on the same equations, with events, are benchmarks/peers.py (docs/peers.md).
 
 Writes work_precision.png (wall against err p, log-log, with the anchor) into --out.
 

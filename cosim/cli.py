@@ -88,9 +88,8 @@ def _parser() -> argparse.ArgumentParser:
     bn.add_argument("--backend", choices=("native", "reference"), help="override [solver].backend")
     bn.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scene value (VALUE is TOML), e.g. --set experiment.duration='\"30 s\"'")
-    bn.add_argument("--peers", action="store_true", help="instead: the oscillator, crawler and phototaxis on both "
-                    "backends and the installed peers (scipy, casadi, fmpy), rtol 1e-3 ... 1e-9 (docs/peers.md)")
-    bn.add_argument("--budget", type=float, default=60.0, help="with --peers: wall seconds per peer run (default 60)")
+    bn.add_argument("--peers", action="store_true", help="the peers side by side instead (docs/peers.md)")
+    bn.add_argument("--budget", type=float, default=60.0, help="with --peers: wall s per peer run (default 60)")
     fx = sub.add_parser("export-fmu", help="export a scene, or some of its components, as an FMU (FMI 3.0 or 2.0, "
                         "Model Exchange and Co-Simulation)")
     fx.add_argument("scene", nargs="?", default=None,

@@ -96,3 +96,20 @@ def test_cli_rejects_bad_peers_options(capsys):
     assert "--budget" in capsys.readouterr().err
     assert main(["bench", "--peers", "oscillator"]) == 2
     assert main(["bench", "--peers", "--rtol", "1e-12"]) == 2
+
+
+def test_sweep_rows_and_ratios(monkeypatch):
+    """The runner on a short oscillator with SciPy: every row has its errors; native against itself at
+    its own errors is a ratio of exactly 1; the lines say what was skipped."""
+    from cosim.analysis.peers import runner
+    monkeypatch.setitem(common.CASES, "oscillator", replace(common.CASES["oscillator"], duration=T))
+    said = []
+    rows = runner.sweep(("oscillator",), rtols=(1e-4, 1e-6), peers=("scipy", "fonsim"), say=said.append)
+    assert [r["peer"] for r in rows] == ["native", "scipy BDF", "scipy Radau", "scipy LSODA"] * 2
+    assert not any(r["failure"] for r in rows)
+    for r in rows:
+        assert all(math.isfinite(r[m]) for m in ("distance", "period", "pressure"))
+        if r["peer"] == "native":
+            assert r["x_pressure"] == pytest.approx(1.0, rel=1e-12) and r["x_pressure_inside"]
+    assert any(s.startswith("fonsim: skipped") for s in said)
+    assert len(runner.table(rows)) == 2 + len(rows)
