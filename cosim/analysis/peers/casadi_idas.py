@@ -92,7 +92,8 @@ class _Model:
         res = to_sx(list(dae.system.functions.residuals), ca, leaf)
         zz = ca.vertcat(*[z[k] for k in range(nd)], *[z[nd + k] for k in range(len(alg))])
         problem = {"x": x, "z": zz, "p": par, "t": tau, "ode": par[1] * zz[:nd], "alg": ca.vertcat(*res)}
-        opts = {"reltol": rtol, "abstol": rtol, "calc_ic": False, "max_num_steps": 10 ** 6}
+        # max_num_steps is per call (at most 1 s simulated): it bounds a stalled call's wall time
+        opts = {"reltol": rtol, "abstol": rtol, "calc_ic": False, "max_num_steps": 50_000}
         if jit:
             opts.update(jit=True, compiler="shell", jit_options={"flags": ["-O2"], "verbose": False})
         self.ca, self.nd, self.inside = ca, nd, 0.0
