@@ -123,7 +123,7 @@ def run(system, settings, y0, duration: float, interval: float, rtol: float, per
     t0 = time.perf_counter()
     try:
         rows, steps = _integrate(dae, model, y, output_grid(duration, interval), interval, per_call, t0, budget)
-    except RuntimeError as exc:
+    except (RuntimeError, ArithmeticError) as exc:
         return PeerRun(name, rtol, failure=str(exc).splitlines()[0][:200])
     wall = time.perf_counter() - t0
     times, names = dae.logged()
@@ -139,6 +139,16 @@ def _complete(dae, x, z):
     return y, yp
 
 
+def _consistent(dae, t, x, z_old) -> np.ndarray:
+    """z = (y'_d, y_a) consistent with x after an event (our Newton); IDAS's last z where that Newton
+    has no regular matrix (IDAS then corrects it in its first step)."""
+    try:
+        y, yp = dae.complete(t, x)
+    except ArithmeticError:
+        return np.asarray(z_old, dtype=float).ravel()
+    return np.concatenate([yp[dae.dif], y[dae.alg]])
+
+
 def _crossing(dae, g0, g1) -> list:
     """The directions of the root events whose functions change sign from g0 to g1 as they must."""
     out = []
@@ -152,7 +162,7 @@ def _integrate(dae, model, y, grid, interval, per_call, t0, budget):
     """The output rows and IDAS's steps; RuntimeError (CasADi's) on a failed integration."""
     nd = len(dae.dif)
     t, x = 0.0, y[dae.dif].copy()
-    z = np.concatenate([dae.complete(0.0, x)[1][dae.dif], y[dae.alg]])
+    z = _consistent(dae, 0.0, x, np.concatenate([np.zeros(nd), y[dae.alg]]))
     rows, steps, k = [y.copy()], 0, 1            # k: the next output point
     while k < len(grid):
         if time.perf_counter() - t0 > budget:
@@ -179,7 +189,7 @@ def _integrate(dae, model, y, grid, interval, per_call, t0, budget):
                 yy, yyp = _complete(dae, x, z)
                 dae.root_fired(t, yy, yyp, fired)
                 x = yy[dae.dif]
-                z = np.concatenate([dae.complete(t, x)[1][dae.dif], yy[dae.alg]])
+                z = _consistent(dae, t, x, z)
                 break
             t, x, z, g_prev = tj, xs[:, j], zs[:, j], g
             if k < len(grid) and abs(tj - grid[k]) < 1e-12:
@@ -187,7 +197,7 @@ def _integrate(dae, model, y, grid, interval, per_call, t0, budget):
                 k += 1
             if tj >= t_next_ev:
                 dae.time_event(tj, yy, yyp)
-                x, z = yy[dae.dif], np.concatenate([dae.complete(tj, yy[dae.dif])[1][dae.dif], yy[dae.alg]])
+                x, z = yy[dae.dif], _consistent(dae, tj, yy[dae.dif], zs[:, j])
                 break
     return rows, steps
 
