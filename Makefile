@@ -51,6 +51,7 @@ docs-tables: $(STAMP)
 	$(BIN)/python experiments/bending_vs_pressure.py --quick --out build/docs-tables --write-docs
 	$(BIN)/python experiments/crawl_straight.py --out build/docs-tables --write-docs
 	$(BIN)/python benchmarks/averaged.py --write-docs
+	$(BIN)/python benchmarks/peers.py --write-docs
 
 gallery: $(STAMP)
 	$(BIN)/python docs/gen/gallery.py

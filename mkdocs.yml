@@ -44,6 +44,7 @@ nav:
       - Validation against the paper: validation.md
       - Verification: verification.md
       - Start-up and memory: startup.md
+      - Peers side by side: peers.md
   - Background:
       - Facts behind the defaults: facts.md
       - Design: design.md

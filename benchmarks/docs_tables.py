@@ -22,7 +22,7 @@ BLOCKS = {"startup": "startup.md", "memory": "startup.md", "oscillator": "result
           "work_precision": "results.md", "fig7_oscillator": "results.md", "actuator_extension": "results.md",
           "bending_vs_pressure": "results.md", "crawl_straight": "results.md", "crawl": "results.md",
           "stress": "results.md", "elements": "results.md", "rerun": "results.md",
-          "robustness": "verification.md", "averaged": "averaged.md"}
+          "robustness": "verification.md", "averaged": "averaged.md", "peers": "peers.md"}
 
 #: the script that writes each block (``--write-docs``), relative to the repository; ``make docs-tables`` runs
 #: them all (tests/test_docs_tables.py checks that every block has one, that it takes --write-docs and that
@@ -35,7 +35,7 @@ SCRIPTS = {"startup": "benchmarks/startup.py", "memory": "benchmarks/memory.py",
            "actuator_extension": "experiments/actuator_extension.py",
            "bending_vs_pressure": "experiments/bending_vs_pressure.py",
            "crawl_straight": "experiments/crawl_straight.py",
-           "averaged": "benchmarks/averaged.py"}
+           "averaged": "benchmarks/averaged.py", "peers": "benchmarks/peers.py"}
 
 
 def machine_note() -> str:
