@@ -31,12 +31,12 @@ LAYERS = [
     ("cosim.analysis",),
     ("cosim.fmi",),
     ("cosim.sweep",),
-    ("cosim.robot",),
+    ("cosim.robot", "cosim.design"),
     ("cosim.cli", "cosim.api", "cosim.__main__", "cosim"),
 ]
 #: heavy or optional dependencies a function may import late (start-up time, optional extras), directly or
 #: through a cosim module that imports one of them at its top
-HEAVY = {"fmpy", "dask", "distributed", "matplotlib", "xarray", "netCDF4", "scipy", "sksundae", "tqdm", "pint"}
+HEAVY = {"fmpy", "dask", "distributed", "matplotlib", "xarray", "netCDF4", "scipy", "sksundae", "tqdm", "pint", "cma", "optuna"}
 #: the entry points, whose start-up a user waits for (numpy alone takes most of `cosim --help`'s 0.2 s)
 ENTRY_POINTS = {"cosim", "cosim.api", "cosim.cli", "cosim.__main__"}
 #: what the physics may import of cosim

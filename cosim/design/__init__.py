@@ -1,0 +1,92 @@
+"""Design toward a target: free scene values with bounds, objectives and constraints as run metrics,
+searched by CMA-ES, Nelder-Mead, TPE or NSGA-II (or a plain grid), each batch of evaluations run as
+cases on the sweep engine and kept in its case store (an interrupted design, rerun, recomputes
+nothing); one results Dataset and the best design as a runnable scene. docs/design_optimisation.md.
+
+A design file (TOML)::
+
+    [design]
+    scene = "oscillator"            # a bundled scene or a scene file, as a sweep's
+    method = "cmaes"                # cmaes | nelder-mead | tpe | nsga2 | grid
+    budget = 40                     # evaluations
+    batch = 8                       # evaluations per batch (CMA-ES population, NSGA-II generation)
+    seed = 1
+
+    [set]                           # fixed changes to the base scene, as a sweep's ([[connect]] too)
+    experiment.duration = "20 s"
+
+    [[parameter]]
+    key = "components.valve.params.snap_pressure"    # any numeric value a sweep can vary; keys = [...] tie several
+    low = "16 kPa"
+    high = "28 kPa"
+
+    [[objective]]
+    metric = "period"               # a run metric (cosim.analysis.metrics), as a sweep names it
+    goal = "target"                 # min | max | target
+    target = "2.5 s"
+
+    [[constraint]]
+    metric = "air_used"
+    max = "1 g"
+
+Stands beside :mod:`cosim.robot`, on :mod:`cosim.sweep`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+from cosim.core.errors import CosimError
+from cosim.design import metrics as _metrics   # noqa: F401 - registers the design's metrics
+from cosim.design.engine import DesignRun, Evaluation, Evaluator
+from cosim.design.methods import run_method
+from cosim.design.results import best, front, to_dataset, write_scene
+from cosim.design.spec import METHODS, Design, DesignError, bundled, design_path, load, loads
+from cosim.io.files import atomic_write, check_target
+
+__all__ = ["Design", "DesignError", "DesignResult", "load", "loads", "bundled", "design_path", "run_design",
+           "METHODS", "Evaluation", "front", "best"]
+
+
+@dataclass
+class DesignResult:
+    design: Design
+    output: Path
+    scene_file: Path | None
+    best: Evaluation | None
+    run: DesignRun
+    dataset: object
+
+    @property
+    def evaluations_per_second(self) -> float:
+        computed = sum(n for n, _ in self.run.timings)
+        wall = sum(t for _, t in self.run.timings)
+        return computed / wall if wall > 0 else float("nan")
+
+
+def run_design(design: Design, output: str | os.PathLike, *, scheduler: str | None = None,
+               workers: int | None = None, resume: bool = True) -> DesignResult:
+    """Run the design's method to its budget; write the Dataset to ``output`` (netCDF) and the best
+    design beside it (``OUT.best.toml``). Evaluations are kept in ``OUT.evaluations.cases/``."""
+    output = check_target(output, "design results")
+    t0 = time.perf_counter()
+    evaluate = Evaluator(design, output, scheduler=scheduler, workers=workers, resume=resume)
+    try:
+        run_method(design, evaluate)
+    finally:
+        evaluate.close()
+    evs = evaluate.evaluations
+    run = DesignRun(evs, evaluate.computed, evaluate.reused, evaluate.cluster_text, time.perf_counter() - t0,
+                    evaluate.compute_time, evaluate.n_workers, evaluate.timings)
+    b = best(evs)
+    ds = to_dataset(design, run, b)
+    atomic_write(output, lambda tmp: ds.to_netcdf(tmp, engine="netcdf4"))
+    scene_file = None
+    if b is not None:
+        scene_file = write_scene(design, evs[b], output.with_name(output.stem + ".best.toml"))
+    elif not evs:
+        raise CosimError("the design ran no evaluation")
+    return DesignResult(design, output, scene_file, evs[b] if b is not None else None, run, ds)
