@@ -8,6 +8,7 @@ The Python API (:mod:`cosim.api`, docs/api.md)::
     result.plot("phototaxis.png")
     result.save("phototaxis.nc")
     cosim.scenes(), cosim.component_types(), cosim.load_scene("oscillator", set={"solver.rtol": 1e-8})
+    best = cosim.design("oscillator_period").best      # optimise scene values (cosim.design)
 
 (The component types are ``cosim.component_types()``: ``cosim.components`` is the package of the physics.)
 """
@@ -16,7 +17,7 @@ from cosim.core.version import __version__
 
 #: the names of cosim.api offered here, imported on first use
 API = ("run", "load_scene", "scenes", "component_types", "component_type", "Result", "RecordedEvent",
-       "ComponentInfo", "ParameterInfo")
+       "ComponentInfo", "ParameterInfo", "design")
 
 __all__ = ["__version__", *API]
 

@@ -37,7 +37,7 @@ from cosim.io.files import safe_name, same_file
 from cosim.io.records import RunResult
 
 __all__ = ["run", "load_scene", "scenes", "component_types", "component_type", "Result", "RecordedEvent",
-           "ComponentInfo", "ParameterInfo", "scene_path", "overrides"]
+           "ComponentInfo", "ParameterInfo", "scene_path", "overrides", "design"]
 
 
 # -- scenes -----------------------------------------------------------------------------------------
@@ -369,3 +369,12 @@ def component_types() -> dict[str, ComponentInfo]:
     """Every component type a scene may name: type -> :class:`ComponentInfo` (parameters with unit,
     default, bounds and source; inputs; outputs)."""
     return {name: component_type(name) for name in sorted([*COMPONENTS, *ADAPTERS])}
+
+
+def design(spec: Any, output: str | Path | None = None, **options):
+    """Optimise scene values for objectives of a run: a design file (or a bundled design's name) run
+    to its budget on the sweep engine; a :class:`cosim.design.DesignResult` (the evaluations as one
+    Dataset, the best evaluation, the best design as a scene file). ``options``: ``set``, ``budget``,
+    ``scheduler``, ``workers``, ``resume`` (docs/design_optimisation.md)."""
+    import cosim.design as design_package   # deferred: the sweep engine and the optimisers
+    return design_package.design(spec, output, **options)

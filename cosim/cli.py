@@ -1,5 +1,5 @@
 """The ``cosim`` command: ``cosim run [SCENE] [-o OUT.nc]``, ``cosim plot OUT.nc``, ``cosim animate OUT.nc``,
-``cosim sweep SWEEP.toml``, ``cosim bench [SCENE]``, ``cosim export-fmu``; and what there is: ``cosim scenes``,
+``cosim sweep SWEEP.toml``, ``cosim design DESIGN.toml``, ``cosim bench [SCENE]``, ``cosim export-fmu``; and what there is: ``cosim scenes``,
 ``cosim components``, ``cosim info TYPE``, ``cosim check [SCENE]``, ``cosim --version``."""
 
 from __future__ import annotations
@@ -78,6 +78,7 @@ def _parser() -> argparse.ArgumentParser:
                          "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
     _add_force(sw)
+    _add_design_command(sub)
     bn = sub.add_parser("bench", help="work-precision of a scene: run time against error over a tolerance sweep")
     bn.add_argument("scene", nargs="?", default=None,
                     help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
@@ -104,6 +105,48 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+def _add_design_command(sub) -> None:
+    dz = sub.add_parser("design", help="optimise scene values for objectives of a run (CMA-ES, Nelder-Mead, TPE, "
+                        "NSGA-II) on the sweep engine: one results dataset and the best design as a scene")
+    dz.add_argument("design", help="design TOML file, or the name of a bundled design (cosim/scenes/designs/)")
+    dz.add_argument("-o", "--output", help="netCDF file of the evaluations (default: <design name>.nc; the best "
+                    "design beside it as OUT.best.toml, evaluations kept in OUT.evaluations.cases/ for resuming)")
+    dz.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (default: a LocalCluster)")
+    dz.add_argument("--workers", type=int, help="LocalCluster worker processes (default: all cores)")
+    dz.add_argument("--budget", type=int, help="override [design].budget (evaluations)")
+    dz.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="change the base scene, as the design file's [set] (VALUE is TOML)")
+    dz.add_argument("--fresh", action="store_true", help="recompute every evaluation (ignore the stored ones)")
+    _add_force(dz)
+
+
+def _cmd_design(args) -> int:
+    import cosim.design as design   # the package (cosim.design the attribute is the API call until imported)
+    from cosim.io.scene import overrides_from
+    if args.workers is not None and args.workers < 1:
+        raise CosimError(f"--workers {args.workers}: expected a positive integer")
+    spec = design.load(design.design_path(args.design), overrides_from(args.set))   # every problem first
+    if args.budget is not None:
+        if not 1 <= args.budget <= 100_000:
+            raise CosimError(f"--budget {args.budget}: expected a positive number of evaluations (at most 100000)")
+        spec.budget = args.budget
+    out = Path(args.output) if args.output else Path.cwd() / f"{safe_name(spec.name)}.nc"
+    _guard(check_target(out, "design results"), DESIGN_RESULTS, args.force)
+    print(f"design {spec.name}: {spec.method}, {spec.budget} evaluations of {len(spec.parameters)} parameter"
+          f"{'s' if len(spec.parameters) > 1 else ''} ({', '.join(p.name for p in spec.parameters)})")
+    done = design.run_design(spec, out, scheduler=args.scheduler, workers=args.workers, resume=not args.fresh)
+    print(f"{done.run.computed} evaluations computed on {done.run.cluster}, {done.run.reused} taken from the "
+          f"store ({done.run.wall_time:.1f} s)")
+    if done.best is not None:
+        values = ", ".join(f"{p.name} = {x:.6g} {p.unit}" for p, x in zip(spec.parameters, done.best.x))
+        metrics = ", ".join(f"{k} = {v:.6g}" for k, v in done.best.metrics.items())
+        print(f"best (evaluation {done.best.index}): {values}; {metrics}"
+              + ("" if done.best.violation == 0 else f" (violates a constraint by {done.best.violation:.3g})"))
+        print(f"wrote {done.scene_file}")
+    print(f"wrote {out}")
+    return 0
+
+
 def _add_force(parser) -> None:
     parser.add_argument("--force", action="store_true", help="replace an existing file of another kind (a "
                         "run's or a sweep's results, an FMU) that an output would overwrite")
@@ -111,6 +154,7 @@ def _add_force(parser) -> None:
 
 #: kinds of file an output may replace only with --force when it writes another kind
 RUN_RESULTS, SWEEP_RESULTS, FMU, FIGURE = "a run's results", "a sweep's results", "an FMU", "a figure"
+DESIGN_RESULTS = "a design's results"
 _NETCDF_MAGIC = (b"\x89HDF\r\n\x1a\n", b"CDF\x01", b"CDF\x02", b"CDF\x05")
 
 
@@ -119,6 +163,8 @@ def _netcdf_kind(path: Path) -> str:
     try:
         with netCDF4.Dataset(path) as nc:
             attrs = set(nc.ncattrs())
+            if "design_name" in attrs:
+                return DESIGN_RESULTS
             if "sweep_name" in attrs or "metrics" in attrs:
                 return SWEEP_RESULTS
             return RUN_RESULTS if "time" in nc.dimensions else "a netCDF file"
@@ -497,6 +543,10 @@ def _cmd_plot(args) -> int:
     except (OSError, ValueError) as exc:
         raise CosimError(f"cannot read {nc}: {exc} (expected a netCDF file written by 'cosim run')") from None
     with ds:
+        if "design_name" in ds.attrs:       # a design's evaluations: cosim.design.plot draws them
+            from cosim.design.plot import plot_design
+            print(f"wrote {plot_design(ds, target, title=nc.name)}")
+            return 0
         try:
             out = plot_dataset(ds, target, variables=args.vars, window=args.window,
                                title=ds.attrs.get("scene_name") or nc.name)
@@ -608,6 +658,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _dispatch(args) -> int:
     commands = {"run": _cmd_run, "plot": _cmd_plot, "animate": _cmd_animate, "sweep": _cmd_sweep,
+                "design": _cmd_design,
                 "export-fmu": _cmd_export_fmu, "bench": _cmd_bench, "scenes": _cmd_scenes,
                 "components": _cmd_components, "info": _cmd_info, "check": _cmd_check}
     _signalled.clear()

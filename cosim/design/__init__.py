@@ -35,7 +35,9 @@ Stands beside :mod:`cosim.robot`, on :mod:`cosim.sweep`.
 from __future__ import annotations
 
 import os
+import sys
 import time
+import types
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,7 +50,7 @@ from cosim.design.spec import METHODS, Design, DesignError, bundled, design_path
 from cosim.io.files import atomic_write, check_target
 
 __all__ = ["Design", "DesignError", "DesignResult", "load", "loads", "bundled", "design_path", "run_design",
-           "METHODS", "Evaluation", "front", "best"]
+           "METHODS", "Evaluation", "front", "best", "design"]
 
 
 @dataclass
@@ -90,3 +92,38 @@ def run_design(design: Design, output: str | os.PathLike, *, scheduler: str | No
     elif not evs:
         raise CosimError("the design ran no evaluation")
     return DesignResult(design, output, scene_file, evs[b] if b is not None else None, run, ds)
+
+
+def design(spec: "str | os.PathLike | Design", output: str | os.PathLike | None = None, *,
+           set: dict | None = None, budget: int | None = None,   # noqa: A002 - the CLI's --set
+           scheduler: str | None = None, workers: int | None = None, resume: bool = True) -> DesignResult:
+    """Load a design file (or a bundled design's name), check it, and run it (:func:`run_design`).
+
+    ``set``: scene values changed for every evaluation (``{"experiment.duration": "20 s"}``), as the
+    file's [set]; ``budget`` overrides [design].budget; ``output`` defaults to ``<name>.nc`` here."""
+    if not isinstance(spec, Design):
+        overrides = {}
+        for key, value in (set or {}).items():
+            node = overrides
+            *head, last = str(key).split(".")
+            for part in head:
+                node = node.setdefault(part, {})
+            node[last] = value
+        spec = load(design_path(str(spec)), overrides or None)
+    if budget is not None:
+        if isinstance(budget, bool) or not isinstance(budget, int) or not 1 <= budget <= 100_000:
+            raise DesignError([("design.budget", f"{budget!r}: expected an integer from 1 to 100000")])
+        spec.budget = budget
+    out = Path(output) if output is not None else Path.cwd() / f"{spec.name}.nc"
+    return run_design(spec, out, scheduler=scheduler, workers=workers, resume=resume)
+
+
+class _CallableModule(types.ModuleType):
+    """``cosim.design(...)`` is the API's design call, and ``cosim.design`` is also this package once
+    imported (Python sets the attribute): the package itself is made callable so both are one."""
+
+    def __call__(self, *args, **kwargs):
+        return design(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

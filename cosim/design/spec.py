@@ -155,7 +155,8 @@ def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".",
                   "grid": [{"name": f"p{i}", "key": k, "values": [lo, hi]} for i, (k, lo, hi) in enumerate(keys)]}
     if "connect" in data:
         sweep_data["connect"] = data["connect"]
-    sw = _sweep(problems, sweep_data, source, folder, overrides, owner, [w for w, m in zip(where, metrics) if m])
+    sw = _sweep(problems, sweep_data, source, folder, overrides, owner,
+                [(w, m) for w, m in zip(where, metrics) if m])
     if problems or sw is None:
         raise DesignError(problems)
     design = _build(problems, data, table, settings, params, objectives, constraints, sw, source, text)
@@ -230,7 +231,10 @@ def _sweep(problems, sweep_data, source, folder, overrides, owner, metric_where)
         for key, msg in exc.problems:
             m, g = _METRIC_INDEX.match(key), _GRID_INDEX.match(key)
             if m:
-                key = metric_where[int(m.group(1))]
+                key = metric_where[int(m.group(1))][0]
+            elif key == "sweep" and "names no variable" in msg:     # a variable a metric reads
+                named = msg.split("'")[1] if "'" in msg else ""
+                key = next((w for w, metric in metric_where if named and named in metric), "objective")
             elif g:
                 i = owner[int(g.group(1))]
                 key = f"parameter[{i}]" + ({"0": ".low", "1": ".high"}[g.group(3)] if g.group(3) else ".key")
