@@ -68,6 +68,14 @@ class DesignResult:
         wall = sum(t for _, t in self.run.timings)
         return computed / wall if wall > 0 else float("nan")
 
+    @property
+    def parallel_efficiency(self) -> float:
+        """Busy time of the workers (each computed case's wall time) / (workers x wall time of the
+        batches that computed): 1 when every worker computes all the time."""
+        busy = sum(e.wall_time for e in self.run.evaluations if e.computed)
+        wall = sum(t for _, t in self.run.timings)
+        return busy / (self.run.workers * wall) if wall > 0 and self.run.workers else float("nan")
+
 
 def run_design(design: Design, output: str | os.PathLike, *, scheduler: str | None = None,
                workers: int | None = None, resume: bool = True) -> DesignResult:

@@ -39,6 +39,8 @@ class Evaluation:
     score: float = math.nan
     violation: float = 0.0
     values: list = field(default_factory=list)   # the objectives as minimised
+    wall_time: float = math.nan                  # of the case on its worker (s)
+    computed: bool = False                       # run now (not taken from the store)
 
 
 @dataclass
@@ -111,6 +113,7 @@ class Evaluator:
         sw.cases = generate(sw)
         missing = [c for c in sw.cases if not (self.resume and complete(self.store.get(c.hash), sw, None))]
         scheduler = self.scheduler or (self._local() if missing else None)
+        fresh = {c.hash for c in missing}
         t0 = time.perf_counter()
         done = run_sweep(sw, self.work, scheduler=scheduler, resume=self.resume)
         if done.computed:
@@ -124,10 +127,13 @@ class Evaluator:
         out = []
         for x, case in zip(points, sw.cases):
             rec = done.records[case.hash]
+            computed = case.hash in fresh        # a point repeated in the batch ran once
+            fresh.discard(case.hash)
             metrics = dict(rec.get("metrics", {}))
             values, violation = score(d, metrics)
             ev = Evaluation(len(self.evaluations), batch, tuple(x), case.hash, rec["status"], rec.get("error", ""),
-                            metrics, case.scene, violation=violation)
+                            metrics, case.scene, violation=violation, wall_time=float(rec.get("wall_time", math.nan)),
+                            computed=computed)
             ev.score = sum(values) + (1e3 * violation if len(values) == 1 else 0.0)
             ev.values = values
             self.evaluations.append(ev)

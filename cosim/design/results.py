@@ -20,11 +20,13 @@ __all__ = ["best", "front", "to_dataset", "write_scene"]
 
 
 def best(evaluations) -> int | None:
-    """Index of the best feasible ok evaluation (least score), else the least violation; None if none ran."""
-    ok = [e for e in evaluations if e.status == "ok" and all(math.isfinite(v) for v in e.values)]
+    """Index of the best feasible ok evaluation (least score; of several objectives, the first one's
+    best), else the least violation; None if none ran."""
+    ok = [e for e in evaluations if e.status == "ok" and all(math.isfinite(v) and v < 1e299 for v in e.values)]
     if not ok:
         return None
-    return min(ok, key=lambda e: (e.violation > 0, e.violation, e.score, e.index)).index
+    return min(ok, key=lambda e: (e.violation > 0, e.violation, e.values[0] if len(e.values) > 1 else e.score,
+                                  e.index)).index
 
 
 def front(evaluations) -> np.ndarray:
