@@ -35,6 +35,7 @@ nav:
       - The robot: robot.md
       - FMU export and import: fmu.md
       - Sweeps: sweeps.md
+      - Design optimisation: design_optimisation.md
   - Reference:
       - Components: reference/components.md
       - Examples gallery: gallery.md
