@@ -108,9 +108,14 @@ def _optuna(design, evaluate) -> None:
 
 
 def _grid(design, evaluate) -> None:
+    """As many points as the budget allows: k per axis, then one more along the first axes while the
+    product stays within the budget (24 evaluations of 3 parameters: 3 x 3 x 2)."""
     n = len(design.parameters)
-    k = max(1, int(math.floor(design.budget ** (1.0 / n) + 1e-9)))
-    axis = [0.5] if k == 1 else list(np.linspace(0.0, 1.0, k))
-    points = [evaluate.point(u) for u in itertools.product(*[axis] * n)]
+    counts = [max(1, int(math.floor(design.budget ** (1.0 / n) + 1e-9)))] * n
+    for k in range(n):
+        if math.prod(counts) // counts[k] * (counts[k] + 1) <= design.budget:
+            counts[k] += 1
+    axes = [[0.5] if c == 1 else list(np.linspace(0.0, 1.0, c)) for c in counts]
+    points = [evaluate.point(u) for u in itertools.product(*axes)]
     for start in range(0, len(points), max(design.batch, 1)):
         evaluate(points[start:start + design.batch])

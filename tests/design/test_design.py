@@ -173,3 +173,17 @@ max = "0.04 g"
     # rho_n = 1.185 kg/m^3 (ISO 8778, components/sources.py); to the integrator's tolerance
     flow = np.asarray(ds["flow_rate"])
     assert air == pytest.approx(1.185 * flow * 15.0, rel=1e-6)
+
+
+def test_the_crawler_study_checks_its_design_by_a_plain_run(tmp_path):
+    """experiments/design_crawler.py at a small budget: the front, the rerun of the fastest design under
+    the cap identical, and the grid of the same budget (2 x 2 x 2 of 8) counted."""
+    root = __import__("pathlib").Path(__file__).resolve().parents[2]
+    cli = subprocess.run([sys.executable, str(root / "experiments" / "design_crawler.py"), "--out", str(tmp_path),
+                          "--budget", "8", "--workers", "2"], capture_output=True, text=True, timeout=900)
+    assert cli.returncode == 0, cli.stdout + cli.stderr
+    assert "(identical)" in cli.stdout and "check: passed" in cli.stdout
+    assert "grid of 8" in cli.stdout and "parallel efficiency" in cli.stdout
+    ds = __import__("xarray").open_dataset(tmp_path / "design_crawler.nc")
+    with ds:
+        assert ds.sizes["evaluation"] == 8 and float(ds["air_used"].where(ds["pareto"]).max()) <= 0.05e-3
