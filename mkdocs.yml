@@ -36,6 +36,7 @@ nav:
       - The cycle-averaged robot: averaged.md
       - FMU export and import: fmu.md
       - Sweeps: sweeps.md
+      - Design optimisation: design_optimisation.md
   - Reference:
       - Components: reference/components.md
       - Examples gallery: gallery.md
