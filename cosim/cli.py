@@ -452,15 +452,20 @@ def _cmd_info(args) -> int:
 
 def _cmd_check(args) -> int:
     from cosim.io import scene as scene_io   # deferred: the scene loader imports the unit registry
-    from cosim.solver.simulate import build, columns   # deferred: the solver is heavy
+    from cosim.compiler.assembly import assemble        # deferred: the compiler is heavy
+    from cosim.solver.simulate import columns           # deferred: the solver is heavy
     with warnings.catch_warnings(record=True) as load_warnings:   # e.g. a loose rtol
         warnings.simplefilter("always")
         sc = scene_io.load(_scene_path(args.scene), scene_io.overrides_from(args.set))
     _print_warnings(load_warnings)
-    system = build(sc)
+    system = assemble(sc.components, sc.connections, record=sc.experiment.record)
     kinds = [v.kind for v in system.variables]
     print(f"scene {sc.name} ({sc.path}): {sc.description}")
     print(f"  {len(sc.components)} components, {len(sc.connections)} connections")
+    if system.skipped:
+        print(f"  {len(system.skipped)} components skipped (not assembled):")
+        for name, why in system.skipped:
+            print(f"    {name}: {why}")
     print(f"  {system.n} unknowns: {kinds.count('state')} states, {kinds.count('algebraic')} algebraic")
     _print_events(system)
     recorded = columns(system, sc.experiment.record)

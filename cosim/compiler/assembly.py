@@ -3,6 +3,7 @@
 This is the one place that knows the global layout. :func:`assemble` runs the stages in order,
 each its own module of :mod:`cosim.compiler`:
 
+* :mod:`~cosim.compiler.needs`: the components nothing records or reads are skipped;
 * :mod:`~cosim.compiler.wiring`: names, connections and units are checked, every problem collected
   before it raises; each input resolves to the expression it is wired to (summed inputs summed);
 * :mod:`~cosim.compiler.equations`: the components' equations, built against parameter slots
@@ -23,7 +24,7 @@ The names other layers use (:class:`Connection`, :class:`System`, :class:`EventI
 
 from __future__ import annotations
 
-from cosim.compiler import external, jacobian, layout, wiring
+from cosim.compiler import external, jacobian, layout, needs, wiring
 from cosim.compiler.equations import build_equations
 from cosim.compiler.external import BlockError
 from cosim.compiler.folding import fold_parameters
@@ -41,11 +42,20 @@ __all__ = ["BlockError", "Connection", "ElementTable", "EventInfo", "System", "V
            "check_wiring", "evaluate_params"]
 
 
-def assemble(components: list[Component], connections: list[Connection], exposed=frozenset()) -> System:
+def assemble(components: list[Component], connections: list[Connection], exposed=frozenset(),
+             record=("*",)) -> System:
     """Wire ``components`` by ``connections`` into one System; raise SceneError with every problem.
-    ``exposed``: variables read from outside (an exported FMU's outputs), which feed something."""
+    ``exposed``: variables read from outside (an exported FMU's outputs), which feed something.
+    ``record``: names or globs of the variables the caller reads; components nothing needs are
+    skipped (:mod:`cosim.compiler.needs`) and listed in :attr:`System.skipped`."""
     components = [_prepared(c) for c in components]   # what an application computes for a component (registry)
     problems = wiring.duplicate_names(components)
+    skipped: tuple = ()
+    if "*" not in record and not problems and not check_wiring(components, connections, exposed=exposed)[0]:
+        # a broken scene is judged whole; a sound one loses what nothing needs
+        chosen = needs.select(components, connections, record, exposed)
+        components, connections, skipped = chosen.components, chosen.connections, chosen.skipped
+        exposed = frozenset(exposed) | chosen.read_by_skipped
     if any(c.external for c in components):   # blocks read variables: outputs feeding them get copies
         components, connections = external.copy_inputs(components, connections)
     params = ParameterSlots()
@@ -56,7 +66,7 @@ def assemble(components: list[Component], connections: list[Connection], exposed
     _raise_any(problems)
     resolver = wiring.Resolver(components, built, symbols, wired, declared_vars, declared_inputs)
     parts = _model(components, built, symbols, params, resolver, (variables, z0))
-    return build_system(components, connections, params, parts)
+    return build_system(components, connections, params, parts, skipped)
 
 
 def _prepared(component: Component) -> Component:

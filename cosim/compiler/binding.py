@@ -28,7 +28,7 @@ def bind(system, values: dict):
     """``system`` with ``values`` ({"component.field": SI value}); see System.bind."""
     problems: list[tuple[str, str]] = []
     by_name = {c.name: c for c in system.components}
-    changes = _changes_by_component(values, by_name, problems)
+    changes = _changes_by_component(values, by_name, problems, system.skipped)
     p = system.params.copy()
     new_components = _rebuilt(system, changes, p, problems)
     if problems:
@@ -53,11 +53,15 @@ def bind(system, values: dict):
     return out
 
 
-def _changes_by_component(values: dict, by_name: dict, problems: list) -> dict[str, dict]:
+def _changes_by_component(values: dict, by_name: dict, problems: list, skipped=()) -> dict[str, dict]:
     """{component: {field: new value}} of ``values``; a key naming no component is a problem."""
     changes: dict[str, dict] = {}
+    skipped = dict(skipped)
     for key, value in values.items():
         comp, _, field_name = str(key).partition(".")
+        if comp in skipped:
+            problems.append((str(key), f"component {comp} was not assembled: {skipped[comp]}"))
+            continue
         if comp not in by_name or not field_name:
             problems.append((str(key), f"not a parameter of the system (expected 'component.field'; "
                              f"components: {', '.join(by_name)})"))

@@ -96,6 +96,7 @@ class System:
     row_nominal_slots: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     row_nominal_exprs: tuple = ()
     connections: tuple[Connection, ...] = field(default=())
+    skipped: tuple[tuple[str, str], ...] = ()   # (component, why) not assembled: nothing needs it
 
     @property
     def n(self) -> int:
@@ -197,7 +198,7 @@ class Parts:
     hoisted: tuple
 
 
-def build_system(components, connections, params: ParameterSlots, parts: Parts) -> System:
+def build_system(components, connections, params: ParameterSlots, parts: Parts, skipped=()) -> System:
     """The System of the assembled ``parts`` and the final parameter vector ``params``."""
     n = len(parts.variables)
     fns = codegen.ModelFunctions(
@@ -221,7 +222,8 @@ def build_system(components, connections, params: ParameterSlots, parts: Parts) 
         colptr=parts.colptr, rowidx=parts.rowidx, elements=tuple(parts.element_tables), blocks=tuple(parts.blocks),
         mode_slot_names=tuple(name for _, name, _ in slots), derived=tuple(params.derived), hoisted=parts.hoisted,
         nominal_slots=parts.nominal_slots, row_nominal_slots=parts.row_nominal_slots,
-        row_nominal_exprs=tuple(parts.row_nominal_exprs), connections=tuple(connections))
+        row_nominal_exprs=tuple(parts.row_nominal_exprs), connections=tuple(connections),
+        skipped=tuple(skipped))
 
 
 def groups(keys) -> tuple[tuple[int, ...], ...]:

@@ -224,9 +224,10 @@ def _setup(scene, backend, system, output, record) -> _Setup:
     settings = scene.solver
     chosen = backend or settings.backend
     wall0 = time.perf_counter()
-    system = system or assemble(scene.components, scene.connections)
-    t_assembled = time.perf_counter()
     exp = scene.experiment
+    # what nothing records or reads is not assembled (cosim.compiler.needs)
+    system = system or assemble(scene.components, scene.connections, record=tuple(record or exp.record))
+    t_assembled = time.perf_counter()
     problem = make_problem(system, settings, exp.duration, exp.output_interval)
     info = {"requested": chosen, "fallback": ""}
     session = open_session(system, problem, chosen, info)

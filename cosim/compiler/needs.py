@@ -1,0 +1,79 @@
+"""What a scene needs: the components whose variables something reads, the rest skipped.
+
+A component is needed if one of its variables or modes is recorded (a name or glob of the
+record list), if it has events (the event log is part of what a run produces), if one of its
+variables is read from outside (an exported FMU's outputs), or if a needed component reads one
+of its variables through a connection. :func:`select` keeps those, in scene order, and says
+of every other one why it was skipped. The record ``("*",)`` (the default) needs everything.
+
+Skipping removes unknowns from the DAE, so the solver's error norm runs over fewer of them: the
+kept variables' values then agree with the full scene's to the tolerance, not bit for bit.
+"""
+
+from __future__ import annotations
+
+import fnmatch
+import re
+from dataclasses import dataclass
+
+from cosim.core.component import Component
+
+_ARRAY_NAME = re.compile(r"^(.*)\[(\d+)\]$")
+
+
+@dataclass(frozen=True)
+class Selection:
+    """The components and connections a scene needs, and the skipped components with the reason."""
+
+    components: list
+    connections: list
+    skipped: tuple[tuple[str, str], ...]      # (component, why it was skipped), in scene order
+    read_by_skipped: frozenset[str]            # kept variables whose only readers were skipped
+
+
+def variable_names(c: Component) -> list[str]:
+    """The names a record list can match for ``c``: its states, algebraics, outputs (an array
+    variable ``x[k]`` also as ``x``) and mode slots, as ``component.name``."""
+    names = []
+    for v in (*c.states, *c.algebraics, *c.outputs):
+        names.append(f"{c.name}.{v.name}")
+        m = _ARRAY_NAME.match(v.name)
+        if m:
+            names.append(f"{c.name}.{m.group(1)}")
+    names += [f"{c.name}.{slot}" for slot, _ in c.mode_slots]
+    return names
+
+
+def select(components: list[Component], connections: list, record=("*",), exposed=frozenset()) -> Selection:
+    """The components ``record`` (names or globs), events, ``exposed`` variables and connections need."""
+    patterns = tuple(record)
+    by_name = {c.name: c for c in components}
+    readers: dict[str, set[str]] = {}    # component -> the components reading its variables
+    for con in connections:
+        src, dst = con.source.split(".", 1)[0], con.target.split(".", 1)[0]
+        if src in by_name and dst in by_name and src != dst:
+            readers.setdefault(dst, set()).add(src)
+    exposed_of = {name.split(".", 1)[0] for name in exposed}
+    roots = [c.name for c in components
+             if c.events or c.time_events() or c.name in exposed_of
+             or any(fnmatch.fnmatchcase(n, p) for n in variable_names(c) for p in patterns)]
+    needed, stack = set(roots), list(roots)
+    while stack:
+        for src in readers.get(stack.pop(), ()):
+            if src not in needed:
+                needed.add(src)
+                stack.append(src)
+    if len(needed) == len(by_name):
+        return Selection(list(components), list(connections), (), frozenset())
+    kept = [c for c in components if c.name in needed]
+    kept_cons = [con for con in connections if con.target.split(".", 1)[0] in needed]
+    dropped = [con for con in connections if con.target.split(".", 1)[0] not in needed]
+    skipped = tuple((c.name, _reason(c.name, dropped, patterns)) for c in components if c.name not in needed)
+    return Selection(kept, kept_cons, skipped, frozenset(con.source for con in dropped))
+
+
+def _reason(name: str, dropped: list, patterns: tuple) -> str:
+    fed = sorted({con.target.split(".", 1)[0] for con in dropped if con.source.split(".", 1)[0] == name})
+    reads = f"only skipped components read it ({', '.join(fed)})" if fed else "nothing reads its variables"
+    return (f"no recorded variable, no event and {reads}; record = {list(patterns)}: "
+            f"add \"{name}.*\" to it to keep it")
