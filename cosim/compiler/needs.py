@@ -47,29 +47,45 @@ def variable_names(c: Component) -> list[str]:
 def select(components: list[Component], connections: list, record=("*",), exposed=frozenset()) -> Selection:
     """The components ``record`` (names or globs), events, ``exposed`` variables and connections need."""
     patterns = tuple(record)
-    by_name = {c.name: c for c in components}
-    readers: dict[str, set[str]] = {}    # component -> the components reading its variables
-    for con in connections:
-        src, dst = con.source.split(".", 1)[0], con.target.split(".", 1)[0]
-        if src in by_name and dst in by_name and src != dst:
-            readers.setdefault(dst, set()).add(src)
-    exposed_of = {name.split(".", 1)[0] for name in exposed}
-    roots = [c.name for c in components
-             if c.events or c.time_events() or c.name in exposed_of
-             or any(fnmatch.fnmatchcase(n, p) for n in variable_names(c) for p in patterns)]
-    needed, stack = set(roots), list(roots)
-    while stack:
-        for src in readers.get(stack.pop(), ()):
-            if src not in needed:
-                needed.add(src)
-                stack.append(src)
-    if len(needed) == len(by_name):
+    needed = _closure(_roots(components, patterns, exposed), _readers(components, connections))
+    if len(needed) == len(components):
         return Selection(list(components), list(connections), (), frozenset())
     kept = [c for c in components if c.name in needed]
     kept_cons = [con for con in connections if con.target.split(".", 1)[0] in needed]
     dropped = [con for con in connections if con.target.split(".", 1)[0] not in needed]
     skipped = tuple((c.name, _reason(c.name, dropped, patterns)) for c in components if c.name not in needed)
     return Selection(kept, kept_cons, skipped, frozenset(con.source for con in dropped))
+
+
+def _roots(components, patterns: tuple, exposed) -> list[str]:
+    """Components with a recorded variable, an event or a variable read from outside."""
+    exposed_of = {name.split(".", 1)[0] for name in exposed}
+
+    def recorded(c):
+        return any(fnmatch.fnmatchcase(n, p) for n in variable_names(c) for p in patterns)
+
+    return [c.name for c in components if c.events or c.time_events() or c.name in exposed_of or recorded(c)]
+
+
+def _readers(components, connections) -> dict[str, set[str]]:
+    """Component -> the components whose variables it reads."""
+    names = {c.name for c in components}
+    reads: dict[str, set[str]] = {}
+    for con in connections:
+        src, dst = con.source.split(".", 1)[0], con.target.split(".", 1)[0]
+        if src in names and dst in names and src != dst:
+            reads.setdefault(dst, set()).add(src)
+    return reads
+
+
+def _closure(roots: list[str], reads: dict[str, set[str]]) -> set[str]:
+    needed, stack = set(roots), list(roots)
+    while stack:
+        for src in reads.get(stack.pop(), ()):
+            if src not in needed:
+                needed.add(src)
+                stack.append(src)
+    return needed
 
 
 def _reason(name: str, dropped: list, patterns: tuple) -> str:
