@@ -12,11 +12,13 @@ kept variables' values then agree with the full scene's to the tolerance, not bi
 
 from __future__ import annotations
 
+import difflib
 import fnmatch
 import re
 from dataclasses import dataclass
 
 from cosim.core.component import Component
+from cosim.core.errors import SceneError
 
 _ARRAY_NAME = re.compile(r"^(.*)\[(\d+)\]$")
 
@@ -47,6 +49,7 @@ def variable_names(c: Component) -> list[str]:
 def select(components: list[Component], connections: list, record=("*",), exposed=frozenset()) -> Selection:
     """The components ``record`` (names or globs), events, ``exposed`` variables and connections need."""
     patterns = tuple(record)
+    _check_patterns(components, patterns)
     needed = _closure(_roots(components, patterns, exposed), _readers(components, connections))
     if len(needed) == len(components):
         return Selection(list(components), list(connections), (), frozenset())
@@ -55,6 +58,17 @@ def select(components: list[Component], connections: list, record=("*",), expose
     dropped = [con for con in connections if con.target.split(".", 1)[0] not in needed]
     skipped = tuple((c.name, _reason(c.name, dropped, patterns)) for c in components if c.name not in needed)
     return Selection(kept, kept_cons, skipped, frozenset(con.source for con in dropped))
+
+
+def _check_patterns(components, patterns: tuple) -> None:
+    """A record entry that names nothing would silently skip what it meant to keep: refuse it."""
+    names = [n for c in components for n in variable_names(c)]
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(n, p) for n in names)]
+    if unmatched:
+        close = difflib.get_close_matches(unmatched[0], names, n=3, cutoff=0.6)
+        hint = f"; did you mean {', '.join(close)}?" if close else ""
+        raise SceneError([("experiment.record", f"{', '.join(map(repr, unmatched))} matches no variable of the "
+                           f"scene (expected 'component.variable' names or globs such as \"valve.*\"){hint}")])
 
 
 def _roots(components, patterns: tuple, exposed) -> list[str]:

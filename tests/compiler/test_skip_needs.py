@@ -171,3 +171,10 @@ def test_the_jacobian_pattern_carries_no_structural_zero():
             assert all(not (e.op == "num" and e.payload == 0.0) for _, e in k.jacobian)
         slots = {s for s, _ in entries} | {int(s) for t in system.elements for s in t.jac.ravel()}
         assert slots == set(range(system.nnz))
+
+
+def test_a_record_entry_naming_nothing_is_refused_before_anything_is_skipped():
+    sc = load(bundled("oscillator_benchmark"))
+    with pytest.raises(SceneError, match=r"experiment.record.+'actuater.pressure' matches no variable.+"
+                                         r"did you mean actuator.pressure"):
+        assemble(sc.components, sc.connections, record=("actuater.pressure", "valve.*"))
