@@ -35,6 +35,8 @@ import cosim
 from cosim.io.scene import bundled, load
 from cosim.solver.simulate import build
 
+RATE = 2000   # perf samples per second of CPU
+
 # symbol -> bucket of table 2 (first match of a prefix wins; the rest is "other")
 BUCKETS = (
     ("model: residual", ("cosim_residual", "res_wrapper", "model_residual")),
@@ -96,19 +98,21 @@ def bucket_of(symbol: str) -> str:
     return "other (kernel, libc, loader)"
 
 
-def perf_table(report: str, st: dict) -> list[str]:
-    shares: dict[str, float] = {}
+def perf_table(report: str, st: dict, rate: float) -> list[str]:
+    """Table 2 from ``perf report -n`` lines (share %, samples, [.], symbol) sampled at ``rate`` Hz:
+    CPU microseconds, so a loaded machine does not inflate them."""
+    samples: dict[str, int] = {}
     for line in report.splitlines():
         parts = line.split()
-        if len(parts) < 3 or not parts[0].endswith("%") or line.lstrip().startswith("#"):
+        if len(parts) < 4 or not parts[0].endswith("%") or not parts[1].isdigit():
             continue
-        shares[bucket_of(parts[-1])] = shares.get(bucket_of(parts[-1]), 0.0) + float(parts[0][:-1])
+        samples[bucket_of(parts[-1])] = samples.get(bucket_of(parts[-1]), 0) + int(parts[1])
+    total = max(1, sum(samples.values()))
     steps = max(1, st["steps"])
-    total_us = 1e6 * (st["solve_time"] + st["record_time"]) / steps
-    lines = [f"perf samples of the run, shares of its wall time (solve + recording: {total_us:.2f} us per step)", "",
-             "| where | share % | us per step |", "|---|---|---|"]
-    for name, share in sorted(shares.items(), key=lambda kv: -kv[1]):
-        lines.append(f"| {name} | {share:.1f} | {share / 100 * total_us:.2f} |")
+    lines = [f"perf: {total} CPU samples of the run at {rate:g} Hz, {1e6 * total / rate / steps:.2f} us of CPU per "
+             f"step", "", "| where | share % | us of CPU per step |", "|---|---|---|"]
+    for name, n in sorted(samples.items(), key=lambda kv: -kv[1]):
+        lines.append(f"| {name} | {100 * n / total:.1f} | {1e6 * n / rate / steps:.2f} |")
     return lines
 
 
@@ -120,7 +124,7 @@ def profile(args) -> list[str] | None:
         ctl, ack, data = (os.path.join(tmp, n) for n in ("ctl", "ack", "perf.data"))
         os.mkfifo(ctl)
         os.mkfifo(ack)
-        cmd = [perf, "record", "-q", "-F", "2000", "-e", "cpu-clock", "-D", "-1", "--control",
+        cmd = [perf, "record", "-q", "-F", str(RATE), "-e", "cpu-clock", "-D", "-1", "--control",
                f"fifo:{ctl},{ack}", "-o", data, sys.executable, __file__, "--child", "--scene", args.scene,
                "--ctl", ctl, "--ack", ack] + (["--duration", str(args.duration)] if args.duration else [])
         out = subprocess.run(cmd, capture_output=True, text=True)
@@ -128,8 +132,9 @@ def profile(args) -> list[str] | None:
             print(f"perf failed ({out.stderr.strip()[-200:]}): table 2 left out")
             return None
         st = json.loads(out.stdout.strip().splitlines()[-1])
-        rep = subprocess.run([perf, "report", "-i", data, "--sort", "sym", "--stdio"], capture_output=True, text=True)
-        return perf_table(rep.stdout, st)
+        rep = subprocess.run([perf, "report", "-n", "-i", data, "--sort", "sym", "--stdio"], capture_output=True,
+                             text=True)
+        return perf_table(rep.stdout, st, RATE)
 
 
 def recording(args) -> list[str]:
