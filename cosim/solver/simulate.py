@@ -260,7 +260,8 @@ def _setup(scene, backend, system, output, record) -> _Setup:
             # communication point at the end acts), which an FMU told the stop time must refuse
             if hasattr(c, "stop_time") and not getattr(c, "cs", False):
                 c.stop_time = exp.end
-    system = system or assemble(scene.components, scene.connections)
+    # what nothing records or reads is not assembled (cosim.compiler.needs)
+    system = system or assemble(scene.components, scene.connections, record=tuple(record or exp.record))
     t_assembled = time.perf_counter()
     problem = make_problem(system, settings, exp.duration, exp.output_interval, exp.start)
     info = {"requested": chosen, "fallback": ""}
