@@ -6,9 +6,14 @@ absolute rotation phi (counter-clockwise). Neighbours are joined at a corner by 
 longitudinal spring K_l (along the bond), a shear spring K_s (across it) and a torsional spring
 K_theta ([SM] Eq. 9: K_l = E A/L_h, K_s = 3 E I/L_h^3, K_theta = E I/L_h, A = b h, I = b h^3/12).
 
-Geometry. Square (n, m) has sign s = (-1)^(n+m); its hinge for the bond direction beta (0, 90,
+Geometry. Square (n, m) has the corner sign s; its hinge for the bond direction beta (0, 90,
 180, 270 degrees) sits at the corner at angle beta + s theta0 from its centre, at the half
-diagonal d. The centre spacing is therefore 2 d cos(theta0): theta0 = pi/4 is the closed lattice
+diagonal d. The chirality (:data:`CHIRALITIES`) fixes s: ``"printed"`` (the default) is the pattern
+the supplement's Eqs. 1-6 describe, s = -(-1)^(n+m) (square (0, 0) has its right-bond corner below the
+bond); ``"mirrored"`` is its mirror image, s = +(-1)^(n+m). The two are one lattice reflected in a
+diagonal (a printed N_w x N_L lattice transposed is a mirrored N_L x N_w one, tested), or shifted by
+one square, so in the bulk they are the same material; on a finite strip loaded on its two middle rows
+the squares at its edges differ, and so do the steering and the extension (docs/robot.md "The lattice"). The centre spacing is therefore 2 d cos(theta0): theta0 = pi/4 is the closed lattice
 of the supplement's parametric study (spacing = side a), theta0 = pi/4 - phi0/2 a lattice moulded
 open by phi0 between neighbours (docs/facts.md Gaps 1: phi0 = 5 deg gives theta0 = 42.5 deg, spacing
 p(phi0) = a (cos phi0/2 + sin phi0/2) = 1.043 a, fully open sqrt(2) a, strain 35.6 %).
@@ -30,7 +35,7 @@ tests/components/test_kirigami.py (the printed forms, with the corrections below
 rounding at random states):
 
 * Convention. The printed theta is the *alternating* rotation, theta = (-1)^(n+m) phi (every
-  square's arm then makes the angle theta0 + theta with its bonds), u, v are displacements and
+  square's arm then makes the angle theta0 + theta with its bonds; theta = s phi), u, v are displacements and
   a is the centre spacing; the hinge arm is a/(2 cos theta0). With that reading the printed
   longitudinal and torsional terms follow from W exactly; in the absolute phi the torsion would
   be a Laplacian -K_theta(sum phi_nb - 4 phi).
@@ -43,10 +48,10 @@ rounding at random states):
   [cos_(n+1) - cos_(n-1) - cos_(m+1) - cos_(m-1) - 4 cos + 8 cos theta0]; the energy gives
   [-cos_(n+1) - cos_(n-1) - cos_(m+1) - cos_(m-1) - 4 cos + 8 cos theta0] (all four neighbours
   with the same sign, as in the shear bracket): the sign of the cos_(n+1) term is a typo.
-* The (-1)^(n+m) of the shear terms (Eqs. 1, 2 and the shear moment of 3, 4-6) belongs to the
-  mirror-image lattice (square (0, 0) with its right-bond corner below the bond); with the corner
-  assignment above the same terms carry -(-1)^(n+m). A chirality convention, not an error: the
-  tests compare with s = -(-1)^(n+m) and find every other shear term as printed.
+* The (-1)^(n+m) of the shear terms (Eqs. 1, 2 and the shear moment of 3, 4-6) is -s: it fixes the
+  chirality (square (0, 0) with its right-bond corner below the bond, ``chirality="printed"``). The
+  ``"mirrored"`` pattern carries +s there instead; the tests compare both, and find every other term
+  as printed, and the printed steering angle with an independent solve of Eqs. 1-6.
 * Normalisation: in Eqs. 4-6 a is the centre spacing (K2 = K_theta/(K_l a^2)); it equals the
   square's side only for the closed lattice theta0 = pi/4 used in the parametric study.
 * Eq. 11 names l the original and L the deformed length but writes (l - L)/L: the extension is
@@ -73,6 +78,8 @@ HINGE_VARIABLES = ("u_a", "v_a", "phi_a", "u_b", "v_b", "phi_b")
 HINGE_PARAMETERS = ("e_x", "e_y", "sign_a", "torsion_factor")
 #: torsional stiffening of a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven steering")
 CONSTRAINT_STIFFENING = 1000.0
+#: the corner patterns: the printed equations' (s = -(-1)^(n+m)) and its mirror image (s = +(-1)^(n+m))
+CHIRALITIES = ("printed", "mirrored")
 
 
 def hinge_energy(x, q, stiffness, arm):
@@ -196,14 +203,16 @@ class Constraint:
 @dataclass(frozen=True)
 class Lattice:
     """An N_w x N_L rotating-squares lattice of square side ``side`` with reference arm angle
-    ``theta0`` (pi/4: closed) and rigid ``constraints``; square (n, m) has index n N_w + m and
-    degrees of freedom 3 k + (0, 1, 2) = (u, v, phi)."""
+    ``theta0`` (pi/4: closed), rigid ``constraints`` and corner pattern ``chirality`` (one of
+    :data:`CHIRALITIES`); square (n, m) has index n N_w + m and degrees of freedom 3 k + (0, 1, 2)
+    = (u, v, phi)."""
 
     n_width: int
     n_length: int
     theta0: float = math.pi / 4
     side: float = 1.0
     constraints: tuple[Constraint, ...] = ()
+    chirality: str = "printed"
 
     def problems(self) -> list[tuple[str, str]]:
         """What is wrong with the lattice, as (name, message), before anything is built."""
@@ -213,6 +222,9 @@ class Lattice:
                         "(the actuator's caps hold the two middle squares of each end column)"))
         if int(self.n_length) != self.n_length or self.n_length < 2:
             out.append(("n_length", f"{self.n_length!r} squares along: expected a whole number >= 2"))
+        if self.chirality not in CHIRALITIES:
+            out.append(("chirality", f"{self.chirality!r}: expected one of {CHIRALITIES} (the supplement's "
+                        "printed corner pattern or its mirror image)"))
         if not 0.0 < self.theta0 <= math.pi / 4:
             out.append(("theta0", f"{self.theta0!r} rad: expected 0 < theta0 <= pi/4 (pi/4 is closed)"))
         for c in self.constraints:
@@ -278,11 +290,12 @@ class Lattice:
         order of :data:`HINGE_PARAMETERS`; horizontal bonds first, then vertical ones."""
         pairs, data = [], []
         stiff = self._stiffened()
+        first = -1.0 if self.chirality == "printed" else 1.0     # corner sign of square (0, 0)
         for direction, (dn, dm) in (((1.0, 0.0), (1, 0)), ((0.0, 1.0), (0, 1))):
             for n in range(self.n_length - dn):
                 for m in range(self.n_width - dm):
                     a, b = self.index(n, m), self.index(n + dn, m + dm)
-                    sign = 1.0 if (n + m) % 2 == 0 else -1.0
+                    sign = first if (n + m) % 2 == 0 else -first
                     pairs.append((a, b))
                     data.append((*direction, sign, stiff.get((a, b), 1.0)))
         return np.array(pairs, dtype=np.int64), np.array(data, dtype=float)
@@ -386,6 +399,6 @@ def arm_of(side, theta0):
     return d * cos(theta0), d * sin(theta0)
 
 
-__all__ = ["HINGE_EXPRESSIONS", "HINGE_FRACTION", "HINGE_MINIMUM", "SQUARE_SIDE_RANGE", "Constraint", "Lattice",
+__all__ = ["CHIRALITIES", "HINGE_EXPRESSIONS", "HINGE_FRACTION", "HINGE_MINIMUM", "SQUARE_SIDE_RANGE", "Constraint", "Lattice",
            "hinge_energy", "geometry_problems", "end_angle",
            "steering_angle", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernel"]

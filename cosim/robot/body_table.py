@@ -24,7 +24,7 @@ from cosim.io.files import atomic_write
 from cosim.robot.statics import LatticeStatics
 from cosim.solver.native.backend import cache_dir
 
-TABLE_VERSION = 1
+TABLE_VERSION = 2     # 2: the printed corner pattern by default (was the mirrored one)
 
 
 @dataclass(frozen=True)

@@ -236,6 +236,9 @@ class LatticeStatics:
     the free dofs; :meth:`full` puts them back into the 3 N vector (u, v, phi per square)."""
 
     def __init__(self, lattice, stiffness):
+        problems = lattice.problems()
+        if problems:
+            raise ValueError("the lattice cannot be built: " + "; ".join(f"{k}: {m}" for k, m in problems))
         self.lattice = lattice
         self.stiffness = tuple(float(k) for k in stiffness)
         pairs, data = lattice.hinges

@@ -17,8 +17,8 @@ from cosim.components.kirigami import Constraint, Lattice
 from cosim.robot.statics import LatticeStatics, arc_length, load_stepping, newton, numpy_function
 
 
-def _statics(n_width=4, n_length=5, theta0=math.pi / 4, k=(1.0, 0.2, 0.02), constraints=()):
-    lattice = Lattice(n_width, n_length, theta0=theta0, constraints=constraints)
+def _statics(n_width=4, n_length=5, theta0=math.pi / 4, k=(1.0, 0.2, 0.02), constraints=(), chirality="printed"):
+    lattice = Lattice(n_width, n_length, theta0=theta0, constraints=constraints, chirality=chirality)
     return lattice, LatticeStatics(lattice, k)
 
 
@@ -51,11 +51,13 @@ def test_constraint_stiffens_only_its_inner_hinges():
 
 
 def _printed(st, lattice, q, n, m, k1, k2):
-    """[SM] Eqs. 4-6 as printed, with the module docstring's corrections (alternating theta,
-    shear sign -(-1)^(n+m), -cos(theta_(n+1,m) + theta0) in the longitudinal bracket, no stray L,
-    U, V in every term); theta0 = pi/4 so that the spacing a is the side."""
+    """[SM] Eqs. 4-6 as printed, with the module docstring's corrections (alternating theta = s phi,
+    -cos(theta_(n+1,m) + theta0) in the longitudinal bracket, no stray L, U, V in every term) and the
+    shear sign -s: (-1)^(n+m) as printed for the printed chirality, -(-1)^(n+m) for the mirrored one;
+    theta0 = pi/4 so that the spacing a is the side."""
     th0 = lattice.theta0
-    sgn = lambda i, j: 1 if (i + j) % 2 == 0 else -1  # noqa: E731
+    first = -1 if lattice.chirality == "printed" else 1
+    sgn = lambda i, j: first if (i + j) % 2 == 0 else -first  # noqa: E731
     U = lambda i, j: q[3 * lattice.index(i, j)]  # noqa: E731
     V = lambda i, j: q[3 * lattice.index(i, j) + 1]  # noqa: E731
     T = lambda i, j: sgn(i, j) * q[3 * lattice.index(i, j) + 2]  # noqa: E731
@@ -77,14 +79,15 @@ def _printed(st, lattice, q, n, m, k1, k2):
     return fu, fv, mt
 
 
-def test_energy_gradient_equals_the_corrected_printed_equations_term_by_term():
+@pytest.mark.parametrize("chirality", ["printed", "mirrored"])
+def test_energy_gradient_equals_the_corrected_printed_equations_term_by_term(chirality):
     k1, k2 = 0.2, 0.02
-    lattice, st = _statics(n_width=4, n_length=6, k=(1.0, k1, k2))
+    lattice, st = _statics(n_width=4, n_length=6, k=(1.0, k1, k2), chirality=chirality)
     q = 0.1 * np.random.default_rng(3).standard_normal(lattice.n_dof)
     force = -st.internal_force(q)          # [SM] F_int = -dW/dq (normalised: K_l = 1, a = 1)
     for n, m in [(1, 1), (2, 1), (3, 2), (4, 2)]:
         k = lattice.index(n, m)
-        sign = 1 if (n + m) % 2 == 0 else -1
+        sign = (-1 if chirality == "printed" else 1) * (1 if (n + m) % 2 == 0 else -1)
         printed = _printed(st, lattice, q, n, m, k1, k2)
         np.testing.assert_allclose(printed, (force[3 * k], force[3 * k + 1], sign * force[3 * k + 2]),
                                    rtol=0, atol=1e-13)
@@ -96,7 +99,7 @@ def test_printed_sign_of_the_longitudinal_bracket_is_a_typo():
     q = 0.1 * np.random.default_rng(4).standard_normal(lattice.n_dof)
     n, m = 2, 1
     k = lattice.index(n, m)
-    sign = 1 if (n + m) % 2 == 0 else -1
+    sign = -1 if (n + m) % 2 == 0 else 1          # the printed pattern's corner sign
     th0, C = lattice.theta0, 2 * math.cos(lattice.theta0)
     theta_next = (-sign) * q[3 * lattice.index(n + 1, m) + 2]
     theta = sign * q[3 * k + 2]
