@@ -22,10 +22,18 @@ One hinge's energy, written once (:func:`hinge_energy`), with the hinge points' 
 Delta = (u_B - u_A) + (R(phi_B) - I) r_B - (R(phi_A) - I) r_A (r the reference arms; the points
 coincide in the moulded state, where every spring is slack):
 
-    W = 1/2 K_l (Delta . e)^2 + 1/2 K_s (Delta . e_perp)^2 + 1/2 c K_theta (phi_B - phi_A)^2,
+    W = 1/2 K_l (Delta . e)^2 + 1/2 K_s (Delta . e_perp)^2 + 1/2 c K_theta (phi_B - phi_A)^2
+        + lock 1/2 (S - 1) c K_theta rho(o - o_lim),
 
-c = 1, or 1000 for a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven
-steering"). Forces and moments are its symbolic gradient, the stiffness its Hessian, both by
+c = 1, or S = 1000 for a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven
+steering"). The last term is the ligament law (``hinge_law="ligament"``, the body's default; the
+supplement's springs have lock = 0): the hinge's opening o = s_A (phi_B - phi_A) beyond the moulded
+state bends the ligament of thickness h and length L_h to an outer-fibre strain h o/(2 L_h); past
+o_lim = 2 e* L_h/h = e* sqrt(K_l/K_s) (e* = :data:`LIGAMENT_STRAIN`) the ligament no longer rotates as
+a hinge, and its torsion stiffens by S, the factor the supplement gives a hinge that cannot turn.
+rho(x) = x^3/(x + w) for x > 0 and 0 below (w = :data:`LOCK_WIDTH`: C2, rho -> x^2 - w x). The
+limit is written with K_s/K_l = h^2/(4 L_h^2), so that the DAE's kernels and the normalised tables
+need no other parameter. Forces and moments are its symbolic gradient, the stiffness its Hessian, both by
 :func:`cosim.core.expr.derivative` (:data:`HINGE_EXPRESSIONS`); :func:`hinge_kernel` makes the DAE's
 element kernel from them: the hinge's forces, and its Hessian times a tangent vector (the rows of
 d q/d(load), for exact rates in the DAE).
@@ -70,28 +78,39 @@ from functools import cached_property
 import numpy as np
 
 from cosim.core.component import ElementKernel
-from cosim.core.expr import atan, cos, derivative, power, sin, substitute, symbol
+from cosim.core.expr import atan, cos, derivative, power, sin, sqrt, substitute, symbol, where
 
 #: local variables of one hinge: square A's (u, v, phi), then square B's
 HINGE_VARIABLES = ("u_a", "v_a", "phi_a", "u_b", "v_b", "phi_b")
-#: per-hinge data: bond direction (e_x, e_y), sign s of square A, torsion multiplier c
-HINGE_PARAMETERS = ("e_x", "e_y", "sign_a", "torsion_factor")
+#: per-hinge data: bond direction (e_x, e_y), sign s of square A, torsion multiplier c, rotation lock (1: the
+#: ligament law's finite opening, 0: the supplement's linear springs)
+HINGE_PARAMETERS = ("e_x", "e_y", "sign_a", "torsion_factor", "lock")
 #: torsional stiffening of a hinge inside a rigid constraint ([SM] "Mechanical constraint-driven steering")
 CONSTRAINT_STIFFENING = 1000.0
 #: the corner patterns: the printed equations' (s = -(-1)^(n+m)) and its mirror image (s = +(-1)^(n+m))
 CHIRALITIES = ("printed", "mirrored")
+#: the hinge laws: ``"ligament"`` (the body's: a hinge opens by at most o_lim = 2 LIGAMENT_STRAIN L_h/h, then
+#: locks) and ``"springs"`` (the supplement's discrete model, Eqs. 1-6: linear springs at any rotation)
+HINGE_LAWS = ("ligament", "springs")
+#: the outer-fibre strain e* = h o/(2 L_h) at which a bent ligament stops acting as a hinge (calibrated once:
+#: the 27 % critical strain of the 1.0 mm hinges, [SM] Fig. S10A; the 1.7 mm hinges' 12.5 % is then a
+#: prediction, docs/robot.md "The lattice")
+LIGAMENT_STRAIN = 0.373
+#: the opening [rad] over which the lock's stiffness sets in (C2: rho(x) = x^3/(x + w) beyond the limit)
+LOCK_WIDTH = 0.02
 
 
 def hinge_energy(x, q, stiffness, arm):
     """Elastic energy of one hinge (see the module docstring).
 
-    ``x`` = (u_A, v_A, phi_A, u_B, v_B, phi_B); ``q`` = (e_x, e_y, s_A, c) with e the unit bond
-    vector from A to B, s_A = +-1 and c the torsion multiplier; ``stiffness`` = (K_l, K_s,
+    ``x`` = (u_A, v_A, phi_A, u_B, v_B, phi_B); ``q`` = (e_x, e_y, s_A, c, lock) with e the unit bond
+    vector from A to B, s_A = +-1, c the torsion multiplier and lock 1 or 0 (the ligament law's
+    rotation limit or none); ``stiffness`` = (K_l, K_s,
     K_theta); ``arm`` = (d cos theta0, d sin theta0), the reference hinge arm's components along
     and across the bond. Works on :mod:`cosim.core.expr` expressions and on floats.
     """
     u_a, v_a, p_a, u_b, v_b, p_b = x
-    ex, ey, s_a, factor = q
+    ex, ey, s_a, factor, lock = q
     k_l, k_s, k_t = stiffness
     along, across = arm
     # reference arms in the global frame: A's corner at beta + s_A theta0, B's at beta + pi - s_A theta0
@@ -104,7 +123,11 @@ def hinge_energy(x, q, stiffness, arm):
     stretch = ex * gap_x + ey * gap_y
     shear = ex * gap_y - ey * gap_x
     twist = p_b - p_a
-    return 0.5 * (k_l * power(stretch, 2) + k_s * power(shear, 2) + factor * k_t * power(twist, 2))
+    # past the opening limit (K_s + 1e-300 K_l: no limit, not a division by zero, for K_s = 0)
+    beyond = s_a * twist - LIGAMENT_STRAIN * sqrt(k_l / (k_s + 1e-300 * k_l))
+    past = where(beyond > 0.0, beyond, 0.0)
+    locked = lock * (CONSTRAINT_STIFFENING - 1.0) * factor * k_t * power(past, 3) / (past + LOCK_WIDTH)
+    return 0.5 * (k_l * power(stretch, 2) + k_s * power(shear, 2) + factor * k_t * power(twist, 2) + locked)
 
 
 def _arm_motion(r_x, r_y, phi):
@@ -125,14 +148,14 @@ def end_angle(x_bottom, y_bottom, x_top, y_top):
 # -- the energy's derivatives, once, in local symbols ---------------------------------------------
 _X = tuple(symbol("hinge_x", k) for k in range(6))
 _W = tuple(symbol("hinge_w", k) for k in range(6))
-_Q = tuple(symbol("hinge_q", k) for k in range(4))
+_Q = tuple(symbol("hinge_q", k) for k in range(5))
 _K = tuple(symbol("hinge_k", k) for k in range(3))
 _R = tuple(symbol("hinge_r", k) for k in range(2))
 
 
 @dataclass(frozen=True)
 class HingeExpressions:
-    """The hinge energy and its derivatives in the local symbols ``x`` (6), ``q`` (4),
+    """The hinge energy and its derivatives in the local symbols ``x`` (6), ``q`` (5),
     ``stiffness`` (3), ``arm`` (2) and the tangent ``w`` (6): the one source that the DAE's
     element kernels and the vectorised statics both evaluate."""
 
@@ -203,8 +226,8 @@ class Constraint:
 @dataclass(frozen=True)
 class Lattice:
     """An N_w x N_L rotating-squares lattice of square side ``side`` with reference arm angle
-    ``theta0`` (pi/4: closed), rigid ``constraints`` and corner pattern ``chirality`` (one of
-    :data:`CHIRALITIES`); square (n, m) has index n N_w + m and degrees of freedom 3 k + (0, 1, 2)
+    ``theta0`` (pi/4: closed), rigid ``constraints``, corner pattern ``chirality`` (one of
+    :data:`CHIRALITIES`) and ``hinge_law`` (one of :data:`HINGE_LAWS`); square (n, m) has index n N_w + m and degrees of freedom 3 k + (0, 1, 2)
     = (u, v, phi)."""
 
     n_width: int
@@ -213,6 +236,7 @@ class Lattice:
     side: float = 1.0
     constraints: tuple[Constraint, ...] = ()
     chirality: str = "printed"
+    hinge_law: str = "ligament"
 
     def problems(self) -> list[tuple[str, str]]:
         """What is wrong with the lattice, as (name, message), before anything is built."""
@@ -225,6 +249,9 @@ class Lattice:
         if self.chirality not in CHIRALITIES:
             out.append(("chirality", f"{self.chirality!r}: expected one of {CHIRALITIES} (the supplement's "
                         "printed corner pattern or its mirror image)"))
+        if self.hinge_law not in HINGE_LAWS:
+            out.append(("hinge_law", f"{self.hinge_law!r}: expected one of {HINGE_LAWS} (the ligament's finite "
+                        "opening or the supplement's linear springs)"))
         if not 0.0 < self.theta0 <= math.pi / 4:
             out.append(("theta0", f"{self.theta0!r} rad: expected 0 < theta0 <= pi/4 (pi/4 is closed)"))
         for c in self.constraints:
@@ -286,18 +313,19 @@ class Lattice:
 
     @cached_property
     def hinges(self) -> tuple[np.ndarray, np.ndarray]:
-        """(pairs, data): square indices (n_hinges, 2) and per-hinge data (n_hinges, 4) in the
+        """(pairs, data): square indices (n_hinges, 2) and per-hinge data (n_hinges, 5) in the
         order of :data:`HINGE_PARAMETERS`; horizontal bonds first, then vertical ones."""
         pairs, data = [], []
         stiff = self._stiffened()
         first = -1.0 if self.chirality == "printed" else 1.0     # corner sign of square (0, 0)
+        lock = 1.0 if self.hinge_law == "ligament" else 0.0
         for direction, (dn, dm) in (((1.0, 0.0), (1, 0)), ((0.0, 1.0), (0, 1))):
             for n in range(self.n_length - dn):
                 for m in range(self.n_width - dm):
                     a, b = self.index(n, m), self.index(n + dn, m + dm)
                     sign = first if (n + m) % 2 == 0 else -first
                     pairs.append((a, b))
-                    data.append((*direction, sign, stiff.get((a, b), 1.0)))
+                    data.append((*direction, sign, stiff.get((a, b), 1.0), lock))
         return np.array(pairs, dtype=np.int64), np.array(data, dtype=float)
 
     def _stiffened(self) -> dict:
@@ -377,6 +405,39 @@ def geometry_problems(square_side, hinge_thickness, hinge_length) -> list[tuple[
     return out
 
 
+def critical_strain(strain, force) -> float:
+    """The rotation-to-stretch transition of a force-strain curve, as the supplement reads it off Fig. S10A:
+    the strain where the curve's two straight regimes meet.
+
+    Extracted as the break point of the continuous two-segment (bilinear) least-squares fit to all the
+    points, i.e. the intersection of the two fitted tangent lines (the soft rotation-dominated line and
+    the steep stretch-dominated one); the break point is searched over the interior points, then refined
+    by golden section. ``strain`` increasing, at least 5 finite points; raises ValueError otherwise."""
+    x, y = np.asarray(strain, dtype=float), np.asarray(force, dtype=float)
+    if x.ndim != 1 or x.shape != y.shape or len(x) < 5 or not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
+        raise ValueError(f"critical_strain: expected two equal 1-d arrays of at least 5 finite values, "
+                         f"got shapes {x.shape} and {y.shape}")
+    if not np.all(np.diff(x) > 0):
+        raise ValueError("critical_strain: the strains must increase")
+
+    def misfit(b):
+        basis = np.column_stack([np.ones_like(x), x, np.maximum(x - b, 0.0)])
+        coef = np.linalg.lstsq(basis, y, rcond=None)[0]
+        return float(np.sum((basis @ coef - y) ** 2))
+
+    grid = np.linspace(x[1], x[-2], 4 * len(x))
+    k = int(np.argmin([misfit(b) for b in grid]))
+    lo, hi = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
+    ratio = (math.sqrt(5.0) - 1.0) / 2.0
+    for _ in range(60):
+        b1, b2 = hi - ratio * (hi - lo), lo + ratio * (hi - lo)
+        if misfit(b1) <= misfit(b2):
+            hi = b2
+        else:
+            lo = b1
+    return 0.5 * (lo + hi)
+
+
 def physical_stiffness(c10, layer_thickness, hinge_thickness, hinge_length):
     """(K_l, K_s, K_theta) of a rectangular hinge ([SM] Eq. 9) with E = 6 C10 (incompressible
     neo-Hookean small-strain modulus, docs/facts.md §5: C10 = 20 kPa); expressions or floats."""
@@ -399,6 +460,6 @@ def arm_of(side, theta0):
     return d * cos(theta0), d * sin(theta0)
 
 
-__all__ = ["CHIRALITIES", "HINGE_EXPRESSIONS", "HINGE_FRACTION", "HINGE_MINIMUM", "SQUARE_SIDE_RANGE", "Constraint", "Lattice",
+__all__ = ["CHIRALITIES", "HINGE_EXPRESSIONS", "HINGE_LAWS", "LIGAMENT_STRAIN", "LOCK_WIDTH", "HINGE_FRACTION", "HINGE_MINIMUM", "SQUARE_SIDE_RANGE", "Constraint", "Lattice",
            "hinge_energy", "geometry_problems", "end_angle",
-           "steering_angle", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernel"]
+           "steering_angle", "critical_strain", "physical_stiffness", "normalised_stiffness", "arm_of", "hinge_kernel"]

@@ -13,18 +13,19 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from cosim.components.kirigami import Constraint, Lattice
+from cosim.components.kirigami import Constraint, Lattice, critical_strain, normalised_stiffness
 from cosim.core.errors import WallTimeExceeded
 from cosim.io.files import atomic_write
 from cosim.robot.statics import LatticeStatics
 from cosim.solver.native.backend import cache_dir
 
-TABLE_VERSION = 2     # 2: the printed corner pattern by default (was the mirrored one)
+TABLE_VERSION = 2     # 2: the printed corner pattern and the ligament hinge law by default
 
 
 @dataclass(frozen=True)
@@ -49,7 +50,8 @@ def compute(params: dict) -> BodyTable:
 
     Raises WallTimeExceeded naming the table if the current wall-clock limit passes meanwhile."""
     lattice = Lattice(int(params["n_width"]), int(params["n_length"]), theta0=float(params["theta0"]), side=1.0,
-                      constraints=tuple(Constraint(*c) for c in params["constraints"]))
+                      constraints=tuple(Constraint(*c) for c in params["constraints"]),
+                      chirality=params.get("chirality", "printed"), hinge_law=params.get("hinge_law", "ligament"))
     eps = np.linspace(0.0, float(params["max_extension"]), int(params["points"]))
     try:
         statics = LatticeStatics(lattice, (1.0, float(params["k1"]), float(params["k2"])))
@@ -102,3 +104,16 @@ def _write(path: Path, table: BodyTable, params: dict) -> None:
     except OSError:
         pass   # an unwritable cache only costs the recomputation next time
 
+
+
+def predicted_critical_strain(hinge_thickness, hinge_length, square_side, opening_angle, *, hinge_law="ligament",
+                              n_width=4, n_length=14, max_extension=0.45, points=46) -> float:
+    """The rotation-to-stretch critical strain ([SM] Fig. S10A) of a body's hinge geometry [m, rad]: the
+    break point (:func:`cosim.components.kirigami.critical_strain`) of its force-extension curve from 0 to
+    ``max_extension`` under prescribed extension, the body's loading (normalised lattice, K1 and K2 from
+    the hinge, theta0 = pi/4 - opening/2)."""
+    k1, k2 = normalised_stiffness(hinge_thickness, hinge_length, square_side)
+    lattice = Lattice(n_width, n_length, theta0=0.25 * math.pi - 0.5 * opening_angle, hinge_law=hinge_law)
+    eps = np.linspace(0.0, max_extension, points)
+    force, _, _ = LatticeStatics(lattice, (1.0, k1, k2)).stretch_path(eps)
+    return critical_strain(eps, force)

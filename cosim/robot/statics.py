@@ -273,7 +273,7 @@ class LatticeStatics:
     # -- evaluation ------------------------------------------------------------------------
     def _args(self, q):
         x = q[self.dofs]
-        return ([x[:, k] for k in range(6)] + [self.data[:, k] for k in range(4)] + list(self.stiffness)
+        return ([x[:, k] for k in range(6)] + [self.data[:, k] for k in range(5)] + list(self.stiffness)
                 + list(self.lattice.arm))
 
     def energy(self, q) -> float:

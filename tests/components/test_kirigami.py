@@ -18,7 +18,9 @@ from cosim.robot.statics import LatticeStatics, arc_length, load_stepping, newto
 
 
 def _statics(n_width=4, n_length=5, theta0=math.pi / 4, k=(1.0, 0.2, 0.02), constraints=(), chirality="printed"):
-    lattice = Lattice(n_width, n_length, theta0=theta0, constraints=constraints, chirality=chirality)
+    # the supplement's discrete model (linear hinge springs), whose equations and trends these tests check
+    lattice = Lattice(n_width, n_length, theta0=theta0, constraints=constraints, chirality=chirality,
+                      hinge_law="springs")
     return lattice, LatticeStatics(lattice, k)
 
 
@@ -156,8 +158,10 @@ def test_fig_s5_steering_grows_as_k2_and_gamma_fall():
 
 
 def test_arc_length_passes_the_limit_point_of_a_follower_force():
-    # a pure follower force (lambda = 0) curls the constrained lattice: the force passes a maximum
-    lattice, st = _statics(n_width=4, n_length=14, k=(1.0, 0.2, 0.02), constraints=(Constraint("right", 6, 2),))
+    # a pure follower force (lambda = 0) curls the constrained lattice: the force passes a maximum (the
+    # mirrored pattern, whose peak comes before 45 deg of steering; the printed one steers past it first)
+    lattice, st = _statics(n_width=4, n_length=14, k=(1.0, 0.2, 0.02), constraints=(Constraint("right", 6, 2),),
+                           chirality="mirrored")
     residual, jacobian = st.force_problem(follow=0.0)
     path = arc_length(residual, jacobian, np.zeros(len(st.free)), 0.0, 1.0, step=0.05, max_step=0.2,
                       y_scale=lattice.length, stop=lambda y, lam: st.angle(st.full(y))[0] < -math.radians(45))

@@ -121,7 +121,7 @@ class PrintedLattice:
 
 def _project(chirality, k1, k2, force, follow=None, constrained=True):
     constraints = (Constraint("right", 6, 2),) if constrained else ()
-    lat = Lattice(4, 14, constraints=constraints, chirality=chirality)
+    lat = Lattice(4, 14, constraints=constraints, chirality=chirality, hinge_law="springs")
     st = LatticeStatics(lat, (1.0, k1, k2))
     residual, jacobian = st.force_problem(follow=follow)
     path = arc_length(residual, jacobian, np.zeros(len(st.free)), 0.0, force, step=0.01, max_step=0.05,
@@ -173,7 +173,7 @@ def test_the_two_chiralities_are_one_lattice_reflected_in_a_diagonal():
     # transposing a printed N_w x N_L lattice (n <-> m, u <-> v, phi -> -phi) gives a mirrored N_L x N_w one:
     # the same energy and the transposed forces at any state
     rng = np.random.default_rng(11)
-    a, b = Lattice(4, 6), Lattice(6, 4, chirality="mirrored")
+    a, b = Lattice(4, 6), Lattice(6, 4, chirality="mirrored")       # (the ligament law: reflected alike)
     sa, sb = LatticeStatics(a, (1.0, 0.3, 0.05)), LatticeStatics(b, (1.0, 0.3, 0.05))
     q = 0.1 * rng.standard_normal(a.n_dof)
     t = np.zeros(b.n_dof)
@@ -197,8 +197,8 @@ def test_a_constraint_on_the_other_edge_steers_the_other_way(chirality):
     # for an even width the reflection about the middle line keeps each pattern: alpha changes sign only.
     # A horizontal dead load: its vertical reaction is zero, so that U1 = V1 = U2 = 0 and its reflection
     # U1 = U2 = V2 = 0 hold the lattice alike (a follower load's vertical reaction would enter at V1 or V2)
-    lat_r = Lattice(4, 10, constraints=(Constraint("right", 4, 2),), chirality=chirality)
-    lat_l = Lattice(4, 10, constraints=(Constraint("left", 4, 2),), chirality=chirality)
+    lat_r = Lattice(4, 10, constraints=(Constraint("right", 4, 2),), chirality=chirality, hinge_law="springs")
+    lat_l = Lattice(4, 10, constraints=(Constraint("left", 4, 2),), chirality=chirality, hinge_law="springs")
     out = []
     for lat in (lat_r, lat_l):
         st = LatticeStatics(lat, (1.0, 0.2, 0.02))
