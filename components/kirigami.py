@@ -95,9 +95,9 @@ HINGE_LAWS = ("ligament", "springs")
 #: the outer-fibre strain e* = h o/(2 L_h) at which a bent ligament stops acting as a hinge (calibrated once:
 #: the 27 % critical strain of the 1.0 mm hinges, [SM] Fig. S10A; the 1.7 mm hinges' 12.5 % is then a
 #: prediction, docs/robot.md "The lattice")
-LIGAMENT_STRAIN = 0.373
+LIGAMENT_STRAIN = 0.368
 #: the opening [rad] over which the lock's stiffness sets in (C2: rho(x) = x^3/(x + w) beyond the limit)
-LOCK_WIDTH = 0.02
+LOCK_WIDTH = 0.1
 
 
 def hinge_energy(x, q, stiffness, arm):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from cosim.components.bending import sector_bending
-from cosim.components.body import KirigamiBody, KirigamiBodyParams
+from cosim.components.body import KirigamiBody, KirigamiBodyParams, curve_expression
 from cosim.components.kirigami import physical_stiffness
 from cosim.compiler.assembly import Connection, assemble
 from cosim.core.component import Component, Equations, Row, Var, param
@@ -22,6 +22,7 @@ from cosim.core.errors import SceneError
 from cosim.core.expr import cos, sin
 from cosim.io.scene import Experiment, Scene, SolverSettings, loads
 from cosim.solver.simulate import run
+from cosim.robot.prepare import curve_of
 from cosim.robot.statics import LatticeStatics
 
 
@@ -81,12 +82,17 @@ def test_lattice_body_in_the_dae_equals_the_statics_at_the_same_stretch(lattice_
 
 
 def test_lattice_bending_rate_is_the_time_derivative_of_bending(lattice_run):
-    r, _ = lattice_run
+    r, body = lattice_run
     t, alpha, rate = np.asarray(r.time), np.asarray(r["body.bending"]), np.asarray(r["body.bending_rate"])
-    fd = np.gradient(alpha, t, edge_order=2)
     scale = float(np.max(np.abs(rate)))
     assert scale > 0.05
-    np.testing.assert_allclose(rate[2:-2], fd[2:-2], rtol=0, atol=0.01 * scale)   # O(dt^2) differences
+    # the chain rule on the statics: d alpha/d eps by central differences of the lattice's equilibria
+    # (step 1e-5; the hinges' lock turns alpha(eps) within a few per cent of strain, too sharp for
+    # differences of the 0.02 s output), times the prescribed rate
+    eps, h = np.asarray(r["swing.extension"]), 1e-5
+    statics = _statics_of(body)
+    slope = (statics.stretch_path(eps + h)[1] - statics.stretch_path(eps - h)[1]) / (2 * h)
+    np.testing.assert_allclose(rate, slope * np.asarray(r["swing.extension_rate"]), rtol=0, atol=1e-4 * scale)
 
 
 def test_table_body_agrees_with_the_lattice(lattice_run):
@@ -97,9 +103,15 @@ def test_table_body_agrees_with_the_lattice(lattice_run):
     # PCHIP through statics every 1 % of strain: interpolation error only
     assert np.max(np.abs(f_t - f_l)) < 5e-3 * np.max(np.abs(f_l))
     assert np.max(np.abs(a_t - a_l)) < 5e-3 * np.max(np.abs(a_l))
-    t, rate = np.asarray(r_t.time), np.asarray(r_t["body.bending_rate"])
-    fd = np.gradient(a_t, t, edge_order=2)
-    np.testing.assert_allclose(rate[2:-2], fd[2:-2], rtol=0, atol=0.01 * np.max(np.abs(rate)))
+    # its rate is the table's slope (central differences of the tabulated curve, step 1e-6: the hinges'
+    # lock bends the curve too sharply for differences of the 0.02 s output) times the prescribed rate
+    curve = curve_of(body.lattice_key())
+    eps, h = np.asarray(r_t["swing.extension"]), 1e-6
+    slope = np.array([(curve_expression(curve.extension, curve.bending, e + h)
+                       - curve_expression(curve.extension, curve.bending, e - h)) / (2 * h) for e in eps])
+    rate = np.asarray(r_t["body.bending_rate"])
+    np.testing.assert_allclose(rate, slope * np.asarray(r_t["swing.extension_rate"]), rtol=0,
+                               atol=1e-4 * np.max(np.abs(rate)))
 
 
 def test_table_at_its_knots_is_the_statics():
