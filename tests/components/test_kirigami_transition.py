@@ -60,11 +60,15 @@ def test_ligament_hinge_locks_at_its_opening_limit():
             o = limit + x
             expect = 0.5 * k[2] * o * o + 0.5 * (CONSTRAINT_STIFFENING - 1) * k[2] * x ** 3 / (x + LOCK_WIDTH)
             assert _twist_energy(sign * o, sign, k, 1.0) == pytest.approx(expect, rel=1e-13)
-    # well past the limit the torsional stiffness (second difference) is S K_theta, with the lock off K_theta
-    o, d = limit + 0.5, 1e-4
+    # the torsional stiffness (second difference) past the limit: K_theta (1 + (S - 1) rho''/2) with
+    # rho'' = 2 x (x^2 + 3 w x + 3 w^2)/(x + w)^3 -> 2, i.e. S K_theta well past it; K_theta with the lock off
+    x, d, w = 0.5, 1e-4, LOCK_WIDTH
+    o = limit + x
     stiffness = [(_twist_energy(o + d, 1.0, k, lock) - 2 * _twist_energy(o, 1.0, k, lock)
                   + _twist_energy(o - d, 1.0, k, lock)) / d ** 2 for lock in (1.0, 0.0)]
-    assert stiffness[0] == pytest.approx(CONSTRAINT_STIFFENING * k[2], rel=2e-3)
+    rho2 = 2 * x * (x * x + 3 * w * x + 3 * w * w) / (x + w) ** 3
+    assert stiffness[0] == pytest.approx(k[2] * (1 + 0.5 * (CONSTRAINT_STIFFENING - 1) * rho2), rel=1e-5)
+    assert 0.99 * CONSTRAINT_STIFFENING * k[2] < stiffness[0] < CONSTRAINT_STIFFENING * k[2]
     assert stiffness[1] == pytest.approx(k[2], rel=1e-6)
     # a hinge with no shear stiffness (an infinitely slender ligament) never locks, and nothing divides by 0
     assert _twist_energy(3.0, 1.0, (1.0, 0.0, 0.01), 1.0) == pytest.approx(0.5 * 0.01 * 9.0, rel=1e-14)
