@@ -76,6 +76,12 @@ from cosim.components.bending import module_bending, sector_bending
 from cosim.components.kirigami import (Constraint, Lattice, arm_of, end_angle, geometry_problems, hinge_kernel,
                                        normalised_stiffness, physical_stiffness)
 
+#: the robot body's corner pattern and hinge law. The lattice's own defaults are the supplement's printed
+#: pattern with the ligament hinge law (components/kirigami.py); the robot keeps the mirrored pattern with
+#: plain hinge springs until its scenes start consistently on the printed pattern (with the ligament law the
+#: trajectories experiment's consistent initialisation fails at t = 0, which is still open)
+ROBOT_LATTICE = {"chirality": "mirrored", "hinge_law": "springs"}
+
 CONSTRAINT_SIDES = ("none", "left", "right")
 
 
@@ -146,9 +152,11 @@ class BodyGeometry:
         return math.pi / 4 - 0.5 * self.opening_angle
 
     def lattice(self, constraints=(), lattice_geometry: bool = True) -> Lattice:
-        """The rotating-squares lattice (of unit side unless ``lattice_geometry``)."""
+        """The rotating-squares lattice (of unit side unless ``lattice_geometry``), in the robot's
+        corner pattern and hinge law (:data:`ROBOT_LATTICE`)."""
         return Lattice(int(self.n_width), int(self.n_length), theta0=self.theta0,
-                       side=self.square_side if lattice_geometry else 1.0, constraints=tuple(constraints))
+                       side=self.square_side if lattice_geometry else 1.0, constraints=tuple(constraints),
+                       **ROBOT_LATTICE)
 
     def stiffness(self, p):
         """(K_l, K_s, K_theta): runtime in c10 and layer thickness (``p``: runtime parameters), the
