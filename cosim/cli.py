@@ -67,6 +67,14 @@ def _parser() -> argparse.ArgumentParser:
     _add_force(an)
     sub.add_parser("scenes", help="list the bundled scenes with their descriptions")
     _add_discovery_commands(sub)
+    _add_sweep_command(sub)
+    _add_design_command(sub)
+    _add_bench_command(sub)
+    _add_export_command(sub)
+    return p
+
+
+def _add_sweep_command(sub) -> None:
     sw = sub.add_parser("sweep", help="run a design sweep (grids, Monte Carlo) on Dask: one results dataset")
     sw.add_argument("sweep", help="sweep TOML file, or the name of a bundled sweep (cosim/scenes/sweeps/)")
     sw.add_argument("-o", "--output", help="netCDF file of the results (default: <sweep name>.nc in the current "
@@ -80,7 +88,9 @@ def _parser() -> argparse.ArgumentParser:
                          "e.g. --set experiment.duration='\"60 s\"'")
     sw.add_argument("--fresh", action="store_true", help="recompute every case (ignore the stored ones)")
     _add_force(sw)
-    _add_design_command(sub)
+
+
+def _add_bench_command(sub) -> None:
     bn = sub.add_parser("bench", help="work-precision of a scene: run time against error over a tolerance sweep")
     bn.add_argument("scene", nargs="?", default=None,
                     help="scene TOML file, or the name of a bundled scene (default: the bundled 'default')")
@@ -93,6 +103,9 @@ def _parser() -> argparse.ArgumentParser:
                     help="override a scene value (VALUE is TOML), e.g. --set experiment.duration='\"30 s\"'")
     bn.add_argument("--peers", action="store_true", help="the peers side by side instead (docs/peers.md)")
     bn.add_argument("--budget", type=float, default=60.0, help="with --peers: wall s per peer run (default 60)")
+
+
+def _add_export_command(sub) -> None:
     fx = sub.add_parser("export-fmu", help="export a scene, or some of its components, as an FMU (FMI 3.0 or 2.0, "
                         "Model Exchange and Co-Simulation)")
     fx.add_argument("scene", nargs="?", default=None,
@@ -106,7 +119,6 @@ def _parser() -> argparse.ArgumentParser:
     fx.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scene value before exporting (VALUE is TOML)")
     _add_force(fx)
-    return p
 
 
 def _add_model(parser) -> None:

@@ -90,7 +90,9 @@ def _tables(sub, variables, token: str, settings, pb) -> list[str]:
              f"const int fmu_max_order = {settings.max_order}, fmu_max_nonlin_iters = {settings.max_nonlin_iters};",
              f"const int fmu_max_conv_fails = {settings.max_conv_fails}, fmu_chatter_warn = {settings.chatter_warn};",
              f"const int fmu_chatter_max = {settings.chatter_max};",
-             f"const long fmu_max_num_steps = {settings.max_num_steps}L;", ""]
+             f"const long fmu_max_num_steps = {settings.max_num_steps}L;",
+             f"const double fmu_nonlin_conv_coef = {float(getattr(settings, 'nonlin_conv_coef', 0.0))!r};",
+             f"const double fmu_newton_rate_floor = {float(getattr(settings, 'newton_rate_floor', 0.0))!r};", ""]
     return parts
 
 

@@ -85,6 +85,8 @@ static void problem_solver(fmu_inst *m, cosim_problem *pb) {
   pb->max_nonlin_iters = fmu_max_nonlin_iters;
   pb->max_conv_fails = fmu_max_conv_fails;
   pb->max_num_steps = fmu_max_num_steps;
+  pb->nonlin_conv_coef = fmu_nonlin_conv_coef;
+  pb->newton_rate_floor = fmu_newton_rate_floor;
   pb->atol = m->cs_atol;
   pb->id = fmu_id;
   pb->linsol = fmu_linsol;

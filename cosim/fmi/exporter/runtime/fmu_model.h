@@ -37,6 +37,7 @@ extern const double fmu_calc_init_dt, fmu_chatter_window;
 extern const int fmu_max_order, fmu_max_nonlin_iters, fmu_max_conv_fails, fmu_chatter_warn;
 extern const int fmu_chatter_max;
 extern const long fmu_max_num_steps;
+extern const double fmu_nonlin_conv_coef, fmu_newton_rate_floor;   /* the native driver's Newton test */
 /* derived parameters from the user parameters, in slot order */
 void fmu_derived(double *p);
 /* d[i + n*k] = dF_i/du_k (u_k: input k, physical units), zeroed by the callee */
