@@ -19,6 +19,7 @@ from cosim.core import units
 from cosim.io import scene as scene_io
 from cosim.sweep import Axis, Sweep, SweepError
 from cosim.sweep import loads as sweep_loads
+from cosim.sweep.spec import bundled_in, file_or_bundled
 from cosim.design import toml
 
 __all__ = ["Design", "Parameter", "Objective", "Constraint", "DesignError", "load", "loads", "bundled",
@@ -97,18 +98,12 @@ class Design:
 
 def bundled(name: str) -> Path:
     """A design file shipped with the package (``cosim/scenes/designs/NAME.toml``)."""
-    path = BUNDLED / f"{name}.toml"
-    if not path.is_file():
-        choices = ", ".join(sorted(p.stem for p in BUNDLED.glob("*.toml")))
-        raise DesignError([("design", f"no bundled design {name!r} (bundled: {choices})")])
-    return path
+    return bundled_in(BUNDLED, name, "design", DesignError)
 
 
 def design_path(arg: str) -> Path:
-    path = Path(arg)
-    if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
-        return path
-    return bundled(arg)
+    """A design file (a .toml name, an existing file or a path), else the name of a bundled design."""
+    return file_or_bundled(arg, BUNDLED, "design", DesignError)
 
 
 def load(path: str | os.PathLike, overrides: dict | None = None) -> Design:

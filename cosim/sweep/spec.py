@@ -89,21 +89,32 @@ class Sweep:
         return [column for _, _, column in self.metrics]
 
 
+def bundled_in(folder: Path, name: str, noun: str, error=None) -> Path:
+    """``folder/NAME.toml``, a file shipped with the package; ``error`` (a SweepError class) names the
+    bundled ones when there is none of that name."""
+    path = folder / f"{name}.toml"
+    if not path.is_file():
+        choices = ", ".join(sorted(p.stem for p in folder.glob("*.toml")))
+        raise (error or SweepError)([(noun, f"no bundled {noun} {name!r} (bundled: {choices})")])
+    return path
+
+
+def file_or_bundled(arg: str, folder: Path, noun: str, error=None) -> Path:
+    """A file (a .toml name, an existing file or a path), else the name of a file bundled in ``folder``."""
+    path = Path(arg)
+    if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
+        return path
+    return bundled_in(folder, arg, noun, error)
+
+
 def bundled(name: str) -> Path:
     """A sweep file shipped with the package (``cosim/scenes/sweeps/NAME.toml``)."""
-    path = BUNDLED / f"{name}.toml"
-    if not path.is_file():
-        choices = ", ".join(sorted(p.stem for p in BUNDLED.glob("*.toml")))
-        raise SweepError([("sweep", f"no bundled sweep {name!r} (bundled: {choices})")])
-    return path
+    return bundled_in(BUNDLED, name, "sweep")
 
 
 def sweep_path(arg: str) -> Path:
     """A sweep file (a .toml name, an existing file or a path), else the name of a bundled sweep."""
-    path = Path(arg)
-    if path.suffix.lower() == ".toml" or path.is_file() or len(path.parts) > 1:
-        return path
-    return bundled(arg)
+    return file_or_bundled(arg, BUNDLED, "sweep")
 
 
 def load(path: str | os.PathLike, overrides: dict | None = None) -> Sweep:
