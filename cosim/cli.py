@@ -716,6 +716,14 @@ def main(argv: list[str] | None = None) -> int:
                 previous[sig] = signal.signal(sig, _on_signal)
     try:
         return _dispatch(args)
+    except Exception:
+        # a signal's KeyboardInterrupt raised inside a module being imported can surface as another
+        # error (Python wraps it, e.g. a RuntimeError from a class's __set_name__): it was the signal
+        if not _signalled.is_set():
+            raise
+        _exiting()
+        print("interrupted", file=sys.stderr)
+        return EXIT_INTERRUPT
     finally:
         for sig, handler in previous.items():
             if signal.getsignal(sig) is _on_signal:

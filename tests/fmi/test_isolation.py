@@ -70,18 +70,30 @@ def _cli(tmp_path, fmu_path, extra="", args=(), interrupt_after=None):
     (tmp_path / "s.toml").write_text(SCENE.format(path=fmu_path, extra=extra))
     env = {**os.environ, "TMPDIR": str(tmpdir)}
     cmd = [sys.executable, "-m", "cosim", "run", "s.toml", "-o", "r.nc", "--no-plot", *args]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True)
-    if interrupt_after is not None:
-        assert _wait_for(lambda: _solving(tmp_path), 300)
-        time.sleep(interrupt_after)
-        proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=300)
+    # Ctrl-C restored in the child: a shell's background job (CI started with `&`) inherits SIGINT
+    # ignored, and cosim keeps an ignored SIGINT ignored on purpose
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_default_sigint)
+    try:
+        if interrupt_after is not None:
+            assert _wait_for(lambda: _solving(tmp_path), 300)
+            time.sleep(interrupt_after)
+            proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:   # never leave a hung run behind a failed test
+            proc.kill()
+            proc.wait()
     return proc.returncode, err, tmpdir
 
 
+def _default_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _solving(folder: Path) -> bool:
-    """The run writes its rows (its temporary results file exists): the worker is set up."""
-    return any(p.name.startswith("r.nc") for p in folder.iterdir())
+    """The run writes its rows (its temporary results file, .r.nc.*, exists): the worker is set up."""
+    return any(p.name.startswith(("r.nc", ".r.nc")) for p in folder.iterdir())
 
 
 def _workers(pid: int) -> list[int]:
