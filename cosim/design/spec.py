@@ -124,6 +124,8 @@ def loads(text: str, source: str = "<string>", folder: str | os.PathLike = ".",
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DesignError([("design", f"{source} is not valid TOML: {exc}")]) from None
+    except RecursionError:
+        raise DesignError([("design", f"{source} nests arrays or tables too deeply")]) from None
     problems: list[tuple[str, str]] = []
     scene_io._unknown(problems, "", data, _TOP)
     table = data.get("design", {})
